@@ -1,0 +1,19 @@
+"""Aerodynamic drag shared by the quad body and the load.
+
+``F = 0.5 rho Cd A |v_rel| v_rel`` with ``v_rel = wind - velocity`` (the air's velocity relative
+to the body, both in the inertial frame, m/s), so drag pushes the body along the relative wind.
+Units: rho [kg/m^3], Cd [-], A [m^2], F [N].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["drag_force"]
+
+
+def drag_force(velocity: np.ndarray, wind: np.ndarray, drag_coeff: float, area: float,
+               air_density: float) -> np.ndarray:
+    """Quadratic drag on a body moving at ``velocity`` through air moving at ``wind`` [N]."""
+    v_rel = np.asarray(wind, dtype=float) - np.asarray(velocity, dtype=float)
+    return 0.5 * air_density * drag_coeff * area * np.linalg.norm(v_rel) * v_rel

@@ -1,0 +1,181 @@
+"""The coupled quadrotor + slung-load prediction model (paper section 2, SPEC 2).
+
+Frames, units and signs
+-----------------------
+* Inertial frame I: x north/forward, y east/right, **z down**. Altitude is ``-z``; gravity is
+  ``+g e3``. Units SI (m, s, kg, N, rad).
+* Euler angles yaw-pitch-roll, ``R = Rz(psi) Ry(theta) Rx(phi)`` maps body to inertial. The
+  prediction model assumes ``psi = 0`` (a separate loop holds yaw at zero).
+* Thrust ``T`` acts along body +z, so a lifting thrust is **negative**; the thrust force in I is
+  ``F = T R e3 = T (cos(phi) sin(theta), -sin(phi), cos(phi) cos(theta))``.
+* Load offset ``rho = (r, s, zeta)`` from the quad's centre of gravity to the load, expressed in
+  I, with ``zeta = +sqrt(l^2 - r^2 - s^2) > 0`` (the load hangs below the quad).
+
+State ``x = (x, y, z, u, v, w, phi, theta, r, s, r_dot, s_dot)`` with (u, v, w) the quad's
+inertial velocity; input ``u = (phi_dot, theta_dot, T)``.
+
+Derivation (Newton with a Lagrange multiplier, equivalent to Euler-Lagrange in x, y, z, r, s)
+------------------------------------------------------------------------------------------
+Let ``a_q = F_q / M`` be the quad's acceleration from every force except the cable (gravity,
+thrust, drag) and ``a_l = F_l / m`` the load's (gravity, drag). With cable tension ``t`` pulling
+the quad towards the load and the load towards the quad::
+
+    M p_ddot             = F_q + t rho / l
+    m (p_ddot + rho_ddot) = F_l - t rho / l
+
+so ``rho_ddot = a_l - a_q - t rho (M + m) / (M m l)``. The cable is inextensible,
+``|rho|^2 = l^2``, hence ``rho . rho_ddot = -|rho_dot|^2`` and::
+
+    t = M m (|rho_dot|^2 + rho . (a_l - a_q)) / ((M + m) l)
+
+For the prediction model (``a_q = g e3 + F/M``, ``a_l = g e3``) this is SPEC 2's closed form
+``t = m (M |rho_dot|^2 - rho . F) / ((M + m) l)`` and
+``rho_ddot = -F/M - (rho / l^2)(|rho_dot|^2 - rho . F / M)``. At hover (rho = l e3,
+T = -(M + m) g) the tension is m g and every acceleration vanishes.
+
+The general form (:func:`cable_coupling`) is shared with the detailed simulation's
+``SlungLoad`` block, which feeds it the detailed plant's non-cable force and load drag.
+
+Scalar types
+------------
+:func:`cable_coupling` and :func:`prediction_rhs_components` use only arithmetic and
+``numpy`` ufuncs (sin, cos, sqrt), so one implementation serves ``float``, ``AutoDiffXd``,
+symbolic ``Expression`` and numpy arrays of many (x, u) pairs at once (the NMPC evaluates a
+whole horizon per call through :meth:`PredictionModel.derivatives_batch`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+
+__all__ = ["PredictionModel", "cable_coupling", "thrust_direction", "load_offset"]
+
+NUM_STATES = 12
+NUM_INPUTS = 3
+
+
+def thrust_direction(phi: Any, theta: Any) -> tuple[Any, Any, Any]:
+    """Body z axis in I for yaw 0: ``R e3 = (cos phi sin theta, -sin phi, cos phi cos theta)``."""
+    cphi = np.cos(phi)
+    return cphi * np.sin(theta), -np.sin(phi), cphi * np.cos(theta)
+
+
+def load_offset(r: Any, s: Any, r_dot: Any, s_dot: Any, cable_length: float
+                ) -> tuple[tuple[Any, Any, Any], tuple[Any, Any, Any]]:
+    """``rho = (r, s, zeta)`` and its rate, with ``zeta = sqrt(l^2 - r^2 - s^2)`` [m, m/s]."""
+    zeta = np.sqrt(cable_length**2 - r * r - s * s)
+    zeta_dot = -(r * r_dot + s * s_dot) / zeta
+    return (r, s, zeta), (r_dot, s_dot, zeta_dot)
+
+
+def cable_coupling(rho: Sequence[Any], rho_dot: Sequence[Any],
+                   a_quad: Sequence[Any], a_load: Sequence[Any],
+                   quad_mass: float, load_mass: float, cable_length: float
+                   ) -> tuple[list[Any], list[Any], Any]:
+    """Exact accelerations of a quad and a point load joined by a taut massless cable.
+
+    Args:
+        rho, rho_dot: load offset from the quad's CoG and its rate, in I [m, m/s].
+        a_quad: the quad's acceleration from every non-cable force, ``F_q / M`` [m/s^2].
+        a_load: the load's acceleration from every non-cable force, ``F_l / m`` [m/s^2].
+        quad_mass, load_mass: M, m [kg]; cable_length: l [m].
+
+    Returns:
+        ``(p_ddot, rho_ddot, tension)``: the quad's acceleration, the offset's acceleration
+        (both in I, m/s^2) and the cable tension [N] (positive when taut; the model is only
+        valid while it is).
+    """
+    M, m, l = quad_mass, load_mass, cable_length
+    rel = [a_load[i] - a_quad[i] for i in range(3)]
+    speed_sq = rho_dot[0] * rho_dot[0] + rho_dot[1] * rho_dot[1] + rho_dot[2] * rho_dot[2]
+    rho_dot_rel = rho[0] * rel[0] + rho[1] * rel[1] + rho[2] * rel[2]
+    tension = M * m * (speed_sq + rho_dot_rel) / ((M + m) * l)
+    pull = tension / l  # cable force on the quad is pull * rho
+    p_ddot = [a_quad[i] + pull * rho[i] / M for i in range(3)]
+    rho_ddot = [rel[i] - pull * rho[i] * (M + m) / (M * m) for i in range(3)]
+    return p_ddot, rho_ddot, tension
+
+
+@dataclass(frozen=True)
+class PredictionModel:
+    """The controllers' 12-state model: point-mass quad, rate-commanded attitude, slung load.
+
+    Construct with :meth:`from_params`. All methods accept any scalar type supported by numpy
+    ufuncs (float, AutoDiffXd, Expression).
+    """
+
+    quad_mass: float
+    load_mass: float
+    cable_length: float
+    gravity: float
+
+    @classmethod
+    def from_params(cls, vehicle: VehicleParams, load: LoadParams,
+                    env: EnvironmentParams) -> "PredictionModel":
+        return cls(vehicle.mass, load.mass, load.cable_length, env.gravity)
+
+    # Reference points ----------------------------------------------------------------------
+    @property
+    def hover_thrust(self) -> float:
+        """Collective thrust that holds quad and load at rest: ``-(M + m) g`` [N]."""
+        return -(self.quad_mass + self.load_mass) * self.gravity
+
+    def hover_input(self) -> np.ndarray:
+        """``u`` at hover: zero rates and the hover thrust."""
+        return np.array([0.0, 0.0, self.hover_thrust])
+
+    def pendulum_frequency(self) -> float:
+        """Small-swing frequency at hover, ``sqrt((M + m) g / (M l))`` [rad/s]."""
+        return float(np.sqrt((self.quad_mass + self.load_mass) * self.gravity
+                             / (self.quad_mass * self.cable_length)))
+
+    # Core ----------------------------------------------------------------------------------
+    def rhs_components(self, x: Sequence[Any], u: Sequence[Any]) -> tuple[list[Any], Any]:
+        """State derivative as a list of 12 components, and the cable tension.
+
+        ``x[i]``/``u[j]`` may be scalars or equally shaped arrays (one entry per sample).
+        """
+        _, _, _, vx, vy, vz, phi, theta, r, s, r_dot, s_dot = (x[i] for i in range(NUM_STATES))
+        phi_dot, theta_dot, thrust = (u[j] for j in range(NUM_INPUTS))
+        g = self.gravity
+        rho, rho_dot = load_offset(r, s, r_dot, s_dot, self.cable_length)
+        e = thrust_direction(phi, theta)
+        a_quad = [thrust * e[0] / self.quad_mass,
+                  thrust * e[1] / self.quad_mass,
+                  g + thrust * e[2] / self.quad_mass]
+        a_load = [0.0, 0.0, g]
+        p_ddot, rho_ddot, tension = cable_coupling(
+            rho, rho_dot, a_quad, a_load, self.quad_mass, self.load_mass, self.cable_length)
+        xdot = [vx, vy, vz, p_ddot[0], p_ddot[1], p_ddot[2], phi_dot, theta_dot,
+                r_dot, s_dot, rho_ddot[0], rho_ddot[1]]
+        return xdot, tension
+
+    def derivatives(self, x: Sequence[Any], u: Sequence[Any]) -> np.ndarray:
+        """``x_dot = f(x, u)`` for one state (12,) and input (3,), any scalar type."""
+        xdot, _ = self.rhs_components(x, u)
+        return np.array(xdot)
+
+    def tension(self, x: Sequence[Any], u: Sequence[Any]) -> Any:
+        """Cable tension [N] at (x, u); the model requires it to stay positive."""
+        return self.rhs_components(x, u)[1]
+
+    def derivatives_batch(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised ``f`` over K pairs: X (K, 12), U (K, 3) -> (X_dot (K, 12), tension (K,))."""
+        X = np.asarray(X, dtype=float)
+        U = np.asarray(U, dtype=float)
+        if X.ndim != 2 or X.shape[1] != NUM_STATES or U.shape != (X.shape[0], NUM_INPUTS):
+            raise ValueError(f"expected X (K, {NUM_STATES}) and U (K, {NUM_INPUTS}); "
+                             f"got {X.shape} and {U.shape}")
+        xdot, tension = self.rhs_components(X.T, U.T)
+        return np.stack(np.broadcast_arrays(*xdot), axis=1), np.asarray(tension)
+
+    def hover_state(self, position: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+        """State at rest at ``position`` (in I, z down) with the load straight below."""
+        x = np.zeros(NUM_STATES)
+        x[:3] = position
+        return x

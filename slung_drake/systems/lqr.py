@@ -1,0 +1,80 @@
+"""``LqrController``: the paper's LQR, designed on the prediction model linearised at hover.
+
+The gain comes from Drake: :func:`design_lqr` builds a ``SlungLoadPredictionPlant``, fixes
+its input at the hover thrust, linearises it with ``Linearize`` and solves the continuous
+algebraic Riccati equation with ``LinearQuadraticRegulator(A, B, Q, R)``.
+
+Ports: inputs ``"state"`` (12) and ``"reference"`` (12), both in
+:data:`slung_drake.params.STATE_NAMES` order; output ``"u"`` (3)
+``= u_hover - K (state - reference)`` with ``u_hover = (0, 0, -(M + m) g)``. There is no
+saturation here, on purpose: the paper's point is that the LQR ignores the limits and the
+mixer has to clip what it asks for.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.controllers import LinearQuadraticRegulator
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.primitives import Linearize
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
+from slung_drake.params import CostWeights, EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
+
+__all__ = ["LqrDesign", "design_lqr", "LqrController", "LqrController_"]
+
+
+@dataclass(frozen=True)
+class LqrDesign:
+    """An LQR gain and the operating point it was designed about."""
+
+    K: np.ndarray        #: (3, 12) state-feedback gain
+    S: np.ndarray        #: (12, 12) Riccati solution (cost-to-go x' S x)
+    u_hover: np.ndarray  #: (3,) input at the operating point
+
+
+def design_lqr(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
+               weights: CostWeights) -> LqrDesign:
+    """Linearise the prediction plant at hover and solve the infinite-horizon LQR."""
+    plant = SlungLoadPredictionPlant(vehicle, load, env)
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(plant.model.hover_state())
+    u_hover = plant.model.hover_input()
+    plant.get_input_port(0).FixValue(context, u_hover)
+    linear = Linearize(plant, context)
+    K, S = LinearQuadraticRegulator(linear.A(), linear.B(), weights.Q, weights.R)
+    return LqrDesign(K=np.asarray(K), S=np.asarray(S), u_hover=u_hover)
+
+
+@TemplateSystem.define("LqrController_")
+def LqrController_(T):
+
+    class Impl(LeafSystem_[T]):
+        """``u = u_hover - K (state - reference)`` (see module docstring)."""
+
+        def _construct(self, design: LqrDesign, converter=None) -> None:
+            LeafSystem_[T].__init__(self, converter=converter)
+            if design.K.shape != (NUM_INPUTS, NUM_STATES):
+                raise ValueError(f"LQR gain must be {NUM_INPUTS}x{NUM_STATES}, "
+                                 f"got {design.K.shape}")
+            self.design = design
+            self.DeclareVectorInputPort("state", NUM_STATES)
+            self.DeclareVectorInputPort("reference", NUM_STATES)
+            self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u)
+
+        def _construct_copy(self, other, converter=None) -> None:
+            Impl._construct(self, other.design, converter=converter)
+
+        def _calc_u(self, context, output: BasicVector_[T]) -> None:
+            x = self.get_input_port(0).Eval(context)
+            x_ref = self.get_input_port(1).Eval(context)
+            output.SetFromVector(self.design.u_hover - self.design.K @ (x - x_ref))
+
+    return Impl
+
+
+LqrController = LqrController_[None]

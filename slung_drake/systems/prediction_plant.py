@@ -1,0 +1,66 @@
+"""``SlungLoadPredictionPlant``: the controllers' 12-state model as a Drake system.
+
+Continuous state, in :data:`slung_drake.params.STATE_NAMES` order
+``(x, y, z, u, v, w, phi, theta, r, s, r_dot, s_dot)`` (inertial frame, z down, SI units);
+input port ``"u"`` = (phi_dot [rad/s], theta_dot [rad/s], T [N], negative = up); output ports
+``"state"`` (12) and ``"cable_tension"`` (1, N). The equations are
+:class:`slung_drake.dynamics.PredictionModel`'s.
+
+The system is scalar-convertible (float, AutoDiffXd, Expression), so Drake's ``Linearize``,
+``LinearQuadraticRegulator`` and ``System.ToAutoDiffXd()`` work on it. Use
+``SlungLoadPredictionPlant`` (the float instantiation) or ``SlungLoadPredictionPlant_[T]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from slung_drake.dynamics import NUM_INPUTS, NUM_STATES, PredictionModel
+from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+
+__all__ = ["SlungLoadPredictionPlant", "SlungLoadPredictionPlant_"]
+
+
+@TemplateSystem.define("SlungLoadPredictionPlant_")
+def SlungLoadPredictionPlant_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The coupled quad + slung-load prediction model (see module docstring)."""
+
+        def _construct(self, vehicle: VehicleParams | None = None, load: LoadParams | None = None,
+                       env: EnvironmentParams | None = None, converter=None) -> None:
+            LeafSystem_[T].__init__(self, converter=converter)
+            self.vehicle = vehicle or VehicleParams()
+            self.load = load or LoadParams()
+            self.env = env or EnvironmentParams()
+            self.model = PredictionModel.from_params(self.vehicle, self.load, self.env)
+            self.DeclareContinuousState(NUM_STATES)
+            self.DeclareVectorInputPort("u", NUM_INPUTS)
+            self.DeclareVectorOutputPort("state", NUM_STATES, self._calc_state,
+                                         {self.all_state_ticket()})
+            self.DeclareVectorOutputPort("cable_tension", 1, self._calc_tension)
+
+        def _construct_copy(self, other, converter=None) -> None:
+            Impl._construct(self, other.vehicle, other.load, other.env, converter=converter)
+
+        def _state(self, context) -> np.ndarray:
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+            u = self.get_input_port(0).Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(
+                self.model.derivatives(self._state(context), u))
+
+        def _calc_state(self, context, output: BasicVector_[T]) -> None:
+            output.SetFromVector(self._state(context))
+
+        def _calc_tension(self, context, output: BasicVector_[T]) -> None:
+            u = self.get_input_port(0).Eval(context)
+            output.SetAtIndex(0, self.model.tension(self._state(context), u))
+
+    return Impl
+
+
+SlungLoadPredictionPlant = SlungLoadPredictionPlant_[None]
