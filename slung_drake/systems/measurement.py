@@ -1,0 +1,46 @@
+"""``StateMeasurement``: the controllers' 12-state measurement, perfect state feedback (y = x).
+
+The paper feeds the states straight back to the top-level controller, without sensor noise or
+an observer (paper section 4; SPEC 1). This block only reorders signals:
+
+* input ``"quad_state"`` (12, ``QuadrotorPlant`` order): position (x, y, z) [m] in the inertial
+  frame (z down), Euler angles (phi, theta, psi) [rad] (``R = Rz Ry Rx``), inertial velocity
+  (vx, vy, vz) [m/s], body rates (p, q, r) [rad/s];
+* input ``"load_state"`` (4, ``SlungLoad`` order): load offset (r, s) [m] from the quad's CoG
+  along inertial x and y, and its rate (r_dot, s_dot) [m/s];
+* output ``"state"`` (12): :data:`slung_drake.params.STATE_NAMES` order
+  ``(x, y, z, u, v, w, phi, theta, r, s, r_dot, s_dot)`` with (u, v, w) the inertial velocity.
+
+Yaw and the body rates are not part of the prediction model's state and are dropped.
+The output depends on both inputs (direct feedthrough), and on nothing else.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from slung_drake.dynamics import NUM_STATES
+
+__all__ = ["StateMeasurement", "QUAD_STATE_INDICES"]
+
+#: For each prediction-model state taken from the quad: its index in the quad's 12-state.
+#: (x, y, z) <- position 0..2; (u, v, w) <- inertial velocity 6..8; (phi, theta) <- 3, 4.
+QUAD_STATE_INDICES: tuple[int, ...] = (0, 1, 2, 6, 7, 8, 3, 4)
+_QUAD_STATES = 12
+_LOAD_STATES = 4
+
+
+class StateMeasurement(LeafSystem):
+    """Assembles the 12-state measurement from the quad and load states (module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._quad = self.DeclareVectorInputPort("quad_state", _QUAD_STATES)
+        self._load = self.DeclareVectorInputPort("load_state", _LOAD_STATES)
+        self.DeclareVectorOutputPort("state", NUM_STATES, self._calc_state)
+
+    def _calc_state(self, context: Context, output: BasicVector) -> None:
+        quad = self._quad.Eval(context)
+        load = self._load.Eval(context)
+        output.SetFromVector(np.concatenate([quad[list(QUAD_STATE_INDICES)], load]))
