@@ -1,0 +1,132 @@
+"""The LQR flying the prediction plant from hover with the load displaced (the foundation demo).
+
+``slung-drake lqr-demo`` runs :func:`run_lqr_demo`: quad at hover at 2 m altitude
+(z = -2 m, z down), load displaced ``r0`` in +r and at rest, reference = hover with the load
+straight below. Prints a summary table and writes a PNG of quad x, z and load r, s over time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from slung_drake.params import (
+    STATE_NAMES, CostWeights, EnvironmentParams, LoadParams, VehicleParams,
+)
+from slung_drake.reference import ConstantReference, ReferenceSource
+from slung_drake.systems.lqr import LqrController, design_lqr
+from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
+
+__all__ = ["LqrDemoResult", "simulate_lqr_prediction", "run_lqr_demo"]
+
+_R = STATE_NAMES.index("r")
+_S = STATE_NAMES.index("s")
+
+
+@dataclass(frozen=True)
+class LqrDemoResult:
+    """Logged signals of one run: time (K,), state (K, 12), input u (K, 3), tension (K,)."""
+
+    time: np.ndarray
+    state: np.ndarray
+    u: np.ndarray
+    tension: np.ndarray
+
+    def swing(self) -> np.ndarray:
+        """Load swing radius sqrt(r^2 + s^2) [m] at each sample."""
+        return np.hypot(self.state[:, _R], self.state[:, _S])
+
+
+def simulate_lqr_prediction(initial_state: np.ndarray, duration: float,
+                            vehicle: VehicleParams | None = None,
+                            load: LoadParams | None = None,
+                            env: EnvironmentParams | None = None,
+                            weights: CostWeights | None = None,
+                            log_period: float = 0.01) -> LqrDemoResult:
+    """Simulate prediction plant + LQR (reference: hover at the initial position)."""
+    vehicle, load = vehicle or VehicleParams(), load or LoadParams()
+    env, weights = env or EnvironmentParams(), weights or CostWeights()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", SlungLoadPredictionPlant(vehicle, load, env))
+    controller = builder.AddNamedSystem(
+        "controller", LqrController(design_lqr(vehicle, load, env, weights)))
+    hover = plant.model.hover_state(position=initial_state[:3])
+    reference = builder.AddNamedSystem("reference", ReferenceSource(ConstantReference(hover)))
+    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(reference.GetOutputPort("reference"), controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("u"), plant.GetInputPort("u"))
+    state_log = LogVectorOutput(plant.GetOutputPort("state"), builder, log_period)
+    u_log = LogVectorOutput(controller.GetOutputPort("u"), builder, log_period)
+    tension_log = LogVectorOutput(plant.GetOutputPort("cable_tension"), builder, log_period)
+    diagram = builder.Build()
+
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant.GetMyMutableContextFromRoot(context).SetContinuousState(initial_state)
+    simulator.AdvanceTo(duration)
+    logs = [log.FindLog(context) for log in (state_log, u_log, tension_log)]
+    return LqrDemoResult(time=logs[0].sample_times(), state=logs[0].data().T,
+                         u=logs[1].data().T, tension=logs[2].data()[0])
+
+
+def _settling_time(time: np.ndarray, swing: np.ndarray, threshold: float) -> float | None:
+    """First time after which the swing stays below ``threshold`` (None if it never does)."""
+    above = np.nonzero(swing >= threshold)[0]
+    if above.size == 0:
+        return float(time[0])
+    if above[-1] == swing.size - 1:
+        return None
+    return float(time[above[-1] + 1])
+
+
+def run_lqr_demo(out_dir: Path, r0: float = 0.3, duration: float = 10.0) -> LqrDemoResult:
+    """Run the demo, print the summary table, write ``lqr_demo.png`` into ``out_dir``."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x0 = np.zeros(len(STATE_NAMES))
+    x0[STATE_NAMES.index("z")] = -2.0
+    x0[_R] = r0
+    result = simulate_lqr_prediction(x0, duration)
+    swing = result.swing()
+    settle = _settling_time(result.time, swing, 0.02)
+    rows = [
+        ("initial load offset r0", f"{r0:.3f} m"),
+        ("final load swing", f"{swing[-1] * 100:.2f} cm"),
+        ("swing < 2 cm from", "never" if settle is None else f"{settle:.2f} s"),
+        ("max quad |x| excursion", f"{np.max(np.abs(result.state[:, 0])):.3f} m"),
+        ("max altitude error", f"{np.max(np.abs(result.state[:, 2] + 2.0)) * 100:.2f} cm"),
+        ("thrust range", f"{result.u[:, 2].min():.2f} .. {result.u[:, 2].max():.2f} N"),
+        ("min cable tension", f"{result.tension.min():.2f} N"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print(f"LQR on the prediction plant, {duration:g} s from hover, load displaced {r0:g} m")
+    for key, value in rows:
+        print(f"  {key:<{width}}  {value}")
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(9, 6), layout="constrained")
+    t = result.time
+    axes[0].plot(t, result.state[:, 0], label="quad x")
+    axes[0].plot(t, -result.state[:, 2], label="quad altitude (-z)")
+    axes[0].set_ylabel("position [m]")
+    axes[1].plot(t, result.state[:, _R], label="load r")
+    axes[1].plot(t, result.state[:, _S], label="load s")
+    axes[1].axhspan(-0.02, 0.02, color="0.85", label="±2 cm")
+    axes[1].set_ylabel("load offset [m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.4)
+        ax.legend(loc="upper right")
+    fig.suptitle("LQR damping a displaced slung load (prediction model)")
+    path = out_dir / "lqr_demo.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"plot written to {path}")
+    return result

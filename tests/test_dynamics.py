@@ -1,0 +1,150 @@
+"""The prediction model: hover equilibrium, SPEC 2's closed form, linear structure, scalar types."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.symbolic import Evaluate, Expression, Variable
+
+from slung_drake.dynamics import PredictionModel
+from slung_drake.params import STATE_NAMES
+
+IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+RNG = np.random.default_rng(7)
+
+
+def random_states(model: PredictionModel, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Swinging, tilted, moving states well inside the sphere, and lifting inputs."""
+    X = RNG.uniform(-1.0, 1.0, (count, 12))
+    X[:, IDX["phi"]] *= 0.4
+    X[:, IDX["theta"]] *= 0.4
+    X[:, IDX["r"]] *= 0.6 * model.cable_length
+    X[:, IDX["s"]] *= 0.6 * model.cable_length
+    U = np.column_stack([RNG.uniform(-1, 1, count), RNG.uniform(-1, 1, count),
+                         model.hover_thrust * RNG.uniform(0.6, 1.4, count)])
+    return X, U
+
+
+def spec2_closed_form(model: PredictionModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """SPEC 2's printed equations, written out independently of dynamics.py."""
+    M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
+    phi, theta, r, s, rd, sd = x[6], x[7], x[8], x[9], x[10], x[11]
+    T = u[2]
+    zeta = np.sqrt(l**2 - r**2 - s**2)
+    rho = np.array([r, s, zeta])
+    rho_dot = np.array([rd, sd, -(r * rd + s * sd) / zeta])
+    F = T * np.array([np.cos(phi) * np.sin(theta), -np.sin(phi), np.cos(phi) * np.cos(theta)])
+    t_c = m * (M * rho_dot @ rho_dot - rho @ F) / ((M + m) * l)
+    p_ddot = g * np.array([0, 0, 1.0]) + F / M + t_c / (M * l) * rho
+    rho_ddot = -F / M - rho / l**2 * (rho_dot @ rho_dot - rho @ F / M)
+    return np.concatenate([x[3:6], p_ddot, u[:2], [rd, sd], rho_ddot[:2], [t_c]])
+
+
+def test_hover_is_an_exact_equilibrium(model: PredictionModel) -> None:
+    x = model.hover_state(position=(1.0, -2.0, -2.0))
+    u = model.hover_input()
+    # Zero up to the round-off of summing g, T/M and t_c/M (a few ulps of g).
+    np.testing.assert_allclose(model.derivatives(x, u), np.zeros(12), rtol=0,
+                               atol=4 * np.finfo(float).eps * model.gravity)
+    assert model.tension(x, u) == pytest.approx(model.load_mass * model.gravity, rel=1e-15)
+
+
+def test_matches_spec2_closed_form(model: PredictionModel) -> None:
+    X, U = random_states(model, 50)
+    for x, u in zip(X, U):
+        expected = spec2_closed_form(model, x, u)
+        np.testing.assert_allclose(model.derivatives(x, u), expected[:12], rtol=1e-12, atol=1e-12)
+        assert model.tension(x, u) == pytest.approx(expected[12], rel=1e-12)
+
+
+def test_cable_stays_on_the_sphere(model: PredictionModel) -> None:
+    # d^2/dt^2 |rho|^2 = 2 (|rho_dot|^2 + rho . rho_ddot) must vanish (inextensible cable);
+    # zeta_ddot follows from the r, s accelerations by differentiating zeta = sqrt(l^2-r^2-s^2).
+    from slung_drake.dynamics import cable_coupling, load_offset, thrust_direction
+    X, U = random_states(model, 20)
+    for x, u in zip(X, U):
+        rho, rho_dot = load_offset(x[8], x[9], x[10], x[11], model.cable_length)
+        e = thrust_direction(x[6], x[7])
+        a_q = [u[2] * e[i] / model.quad_mass + (model.gravity if i == 2 else 0) for i in range(3)]
+        _, rho_ddot, _ = cable_coupling(rho, rho_dot, a_q, [0, 0, model.gravity],
+                                        model.quad_mass, model.load_mass, model.cable_length)
+        assert np.dot(rho_dot, rho_dot) + np.dot(rho, rho_ddot) == pytest.approx(0, abs=1e-11)
+
+
+def test_batch_matches_pointwise(model: PredictionModel) -> None:
+    X, U = random_states(model, 64)
+    Xdot, tension = model.derivatives_batch(X, U)
+    assert Xdot.shape == (64, 12) and tension.shape == (64,)
+    for k in range(64):
+        np.testing.assert_allclose(Xdot[k], model.derivatives(X[k], U[k]), rtol=1e-14, atol=1e-14)
+        assert tension[k] == pytest.approx(model.tension(X[k], U[k]), rel=1e-14)
+    with pytest.raises(ValueError, match="expected X"):
+        model.derivatives_batch(X[:, :11], U)
+
+
+def test_autodiff_gradient_matches_finite_differences(model: PredictionModel) -> None:
+    X, U = random_states(model, 3)
+    for x, u in zip(X, U):
+        xu = InitializeAutoDiff(np.concatenate([x, u]))[:, 0]
+        f_ad = model.derivatives(xu[:12], xu[12:])
+        np.testing.assert_allclose(ExtractValue(f_ad)[:, 0], model.derivatives(x, u), rtol=1e-14)
+        jac = ExtractGradient(f_ad)
+        # Central differences: truncation ~h^2 f''' and round-off ~eps/h, so 1e-5 relative.
+        h = 1e-6
+        z = np.concatenate([x, u])
+        fd = np.column_stack([
+            (model.derivatives(*np.split(z + h * e, [12])) -
+             model.derivatives(*np.split(z - h * e, [12]))) / (2 * h)
+            for e in np.eye(15)])
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6)
+
+
+def test_symbolic_expression_evaluates_to_float(model: PredictionModel) -> None:
+    xs = [Variable(n) for n in STATE_NAMES]
+    us = [Variable(n) for n in ("p", "q", "T")]
+    # numpy reports a floating-point "invalid" flag left raised inside Drake's symbolic
+    # library during object-dtype ufuncs; the expressions themselves are checked below.
+    with np.errstate(invalid="ignore"):
+        f_sym = model.derivatives(np.array([Expression(v) for v in xs]),
+                                  np.array([Expression(v) for v in us]))
+    x, u = (a[0] for a in random_states(model, 1))
+    env = dict(zip(xs + us, np.concatenate([x, u])))
+    np.testing.assert_allclose(Evaluate(f_sym, env)[:, 0], model.derivatives(x, u), rtol=1e-12)
+
+
+def test_hover_linearisation_has_the_analytic_structure(model: PredictionModel) -> None:
+    """Jacobian at hover against the hand-linearised SPEC 2 model.
+
+    Small angles: F = T (theta, -phi, 1), T = -(M+m) g, rho = (r, s, l):
+      r_ddot = (M+m) g theta / M - w_p^2 r,   s_ddot = -(M+m) g phi / M - w_p^2 s,
+      u_dot = -(M+m) g theta / M + m g r / (M l),  v_dot = (M+m) g phi / M + m g s / (M l),
+      w_dot = g + (T + t_c)/M with dt_c/dT = -m/(M+m)  =>  dw_dot/dT = 1/(M+m).
+    """
+    M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
+    xu = InitializeAutoDiff(np.concatenate([model.hover_state(), model.hover_input()]))[:, 0]
+    jac = ExtractGradient(model.derivatives(xu[:12], xu[12:]))
+    A, B = jac[:, :12], jac[:, 12:]
+    wp2 = model.pendulum_frequency() ** 2
+    assert wp2 == pytest.approx((M + m) * g / (M * l))
+    expected_A = np.zeros((12, 12))
+    for i in range(3):
+        expected_A[i, 3 + i] = 1.0
+    expected_A[IDX["r"], IDX["r_dot"]] = expected_A[IDX["s"], IDX["s_dot"]] = 1.0
+    expected_A[IDX["r_dot"], IDX["theta"]] = (M + m) * g / M
+    expected_A[IDX["r_dot"], IDX["r"]] = -wp2
+    expected_A[IDX["s_dot"], IDX["phi"]] = -(M + m) * g / M
+    expected_A[IDX["s_dot"], IDX["s"]] = -wp2
+    expected_A[IDX["u"], IDX["theta"]] = -(M + m) * g / M
+    expected_A[IDX["u"], IDX["r"]] = m * g / (M * l)
+    expected_A[IDX["v"], IDX["phi"]] = (M + m) * g / M
+    expected_A[IDX["v"], IDX["s"]] = m * g / (M * l)
+    expected_B = np.zeros((12, 3))
+    expected_B[IDX["phi"], 0] = expected_B[IDX["theta"], 1] = 1.0
+    expected_B[IDX["w"], 2] = 1.0 / (M + m)
+    np.testing.assert_allclose(A, expected_A, atol=1e-12)
+    np.testing.assert_allclose(B, expected_B, atol=1e-12)
+    # The swing sub-block (r, r_dot) oscillates at the pendulum frequency.
+    sub = A[np.ix_([IDX["r"], IDX["r_dot"]], [IDX["r"], IDX["r_dot"]])]
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(sub).imag),
+                               [-np.sqrt(wp2), np.sqrt(wp2)], rtol=1e-12)

@@ -1,0 +1,88 @@
+"""The hover LQR: Drake's gain, a stable closed loop, and the damped 0.3 m load offset."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Linearize
+
+from slung_drake.lqr_demo import simulate_lqr_prediction
+from slung_drake.params import STATE_NAMES
+from slung_drake.systems.lqr import LqrController, design_lqr
+from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
+
+IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+
+
+def closed_loop(vehicle, load, env, weights, x_ref):
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", SlungLoadPredictionPlant(vehicle, load, env))
+    design = design_lqr(vehicle, load, env, weights)
+    controller = builder.AddNamedSystem("controller", LqrController(design))
+    reference = builder.AddSystem(ConstantVectorSource(x_ref))
+    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("u"), plant.GetInputPort("u"))
+    return builder.Build(), plant, design
+
+
+def test_gain_solves_the_riccati_equation(vehicle, load, env, weights, model) -> None:
+    design = design_lqr(vehicle, load, env, weights)
+    plant = SlungLoadPredictionPlant(vehicle, load, env)
+    context = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(context, model.hover_input())
+    lin = Linearize(plant, context)
+    A, B, Q, R, S = lin.A(), lin.B(), weights.Q, weights.R, design.S
+    residual = A.T @ S + S @ A - S @ B @ np.linalg.solve(R, B.T @ S) + Q
+    assert np.abs(residual).max() < 1e-8 * np.abs(S).max()
+    np.testing.assert_allclose(design.K, np.linalg.solve(R, B.T @ S), rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(design.u_hover, model.hover_input())
+
+
+def test_closed_loop_diagram_is_stable(vehicle, load, env, weights, model) -> None:
+    x_ref = model.hover_state(position=(0, 0, -2))
+    diagram, _, design = closed_loop(vehicle, load, env, weights, x_ref)
+    context = diagram.CreateDefaultContext()
+    context.SetContinuousState(x_ref)
+    eig = np.linalg.eigvals(Linearize(diagram, context).A())
+    # Strictly stable, with a margin: the slowest mode decays faster than e^{-0.05 t}.
+    assert eig.real.max() < -0.05
+    # The same spectrum as A - B K computed by hand.
+    plant = SlungLoadPredictionPlant(vehicle, load, env)
+    pc = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(pc, model.hover_input())
+    lin = Linearize(plant, pc)
+    expected = np.linalg.eigvals(lin.A() - lin.B() @ design.K)
+    np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(expected), atol=1e-9)
+
+
+def test_controller_output_is_hover_minus_gain_times_error(vehicle, load, env, weights) -> None:
+    design = design_lqr(vehicle, load, env, weights)
+    controller = LqrController(design)
+    context = controller.CreateDefaultContext()
+    x = np.linspace(-0.5, 0.5, 12)
+    x_ref = np.zeros(12)
+    x_ref[IDX["x"]] = 5.0  # far from the reference: the LQR does not saturate
+    controller.GetInputPort("state").FixValue(context, x)
+    controller.GetInputPort("reference").FixValue(context, x_ref)
+    u = controller.GetOutputPort("u").Eval(context)
+    np.testing.assert_allclose(u, design.u_hover - design.K @ (x - x_ref), rtol=1e-14)
+    assert np.abs(u[:2]).max() > np.pi  # beyond the Table 1 rate limit: no clipping inside
+    with pytest.raises(ValueError, match="3x12"):
+        LqrController(type(design)(K=np.zeros((3, 11)), S=design.S, u_hover=design.u_hover))
+
+
+def test_damps_a_displaced_load_within_ten_seconds() -> None:
+    x0 = np.zeros(12)
+    x0[IDX["z"]] = -2.0
+    x0[IDX["r"]] = 0.3
+    result = simulate_lqr_prediction(x0, duration=10.0)
+    swing = result.swing()
+    assert swing[0] == pytest.approx(0.3)
+    late = result.time >= 8.0
+    # The issue's requirement: under 2 cm within 10 s (here: throughout the last 2 s).
+    assert swing[late].max() < 0.02
+    # And the quad returns to its hover point with the cable taut throughout.
+    assert np.abs(result.state[-1, :3] - x0[:3]).max() < 0.05
+    assert result.tension.min() > 0.0
