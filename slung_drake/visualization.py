@@ -1,0 +1,426 @@
+"""Meshcat 3-D view of the quadrotor and its slung load: live frames and self-contained replays.
+
+Everything is drawn with Drake's own :class:`pydrake.geometry.Meshcat`.
+
+Frames, units and signs
+-----------------------
+* The data are in the paper's inertial frame I: x forward/north, y right/east, **z down**
+  [m]; altitude is ``-z``; the ground is the plane ``z = 0``.
+* Drake's (and so Meshcat's) world frame W is z **up**. The whole scene hangs under one
+  Meshcat path, ``/<prefix>``, whose pose is the single fixed transform
+  :data:`X_WI` = a rotation by pi about the x axis, ``(x, y, z)_I -> (x, -y, -z)_W``. Every
+  object below that path is posed in paper coordinates, so the load (``z_load > z_quad`` in I)
+  hangs below the quad on screen and altitude points up.
+* Body frame B of the quad: x forward, y right, z down; ``R_IB = Rz(psi) Ry(theta) Rx(phi)``
+  from the Euler angles (phi, theta, psi) [rad]. Rotors in the "+" layout at
+  ``(d, 0, h), (0, d, h), (-d, 0, h), (0, -d, h)`` (1 front, 2 right, 3 back, 4 left) with
+  ``h = VehicleParams.rotor_height`` (negative: rotor plane above the CoG).
+
+What is drawn (paths relative to ``/<prefix>``)
+-----------------------------------------------
+``ground`` (plane z = 0), ``reference`` (static line strip), ``quad`` (body, two arms, four rotor
+discs; rotor 1 in red so the nose is visible), ``cable`` (thin cylinder, quad CoG to load),
+``load`` (sphere), ``prediction/quad`` and ``prediction/load`` (the NMPC's predicted paths).
+
+Meshcat animations can only record transforms and properties, not new line geometry, so every
+straight piece that moves (the cable and each piece of a predicted path) is a fixed unit-length
+object along its local +z, posed per frame by a rigid transform and stretched by the ``scale``
+property (:func:`segment_pose`). The same code draws a live frame and a recorded frame.
+
+Two ways to use it
+------------------
+* Replay: :func:`record_replay` animates recorded arrays with ``StartRecording`` /
+  ``SetTransform`` / ``SetProperty`` per frame / ``StopRecording`` / ``PublishRecording``, and
+  :func:`save_replay_html` writes ``Meshcat.StaticHtml()``, a page that needs no server.
+* Live: :meth:`SlungLoadVisualizer.draw_frame` draws one instant from arrays (a scenario runner
+  may call it as often as it likes), or :class:`SlungLoadMeshcatPublisher`, a ``LeafSystem`` with
+  vector inputs ``quad_position`` (3), ``quad_euler`` (3), ``load_position`` (3) that draws a
+  frame on a periodic publish event (30 Hz by default). It passes the simulation time as
+  ``time_in_recording``, so a live run made while Meshcat is recording also becomes a replay.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from pydrake.geometry import Box, Cylinder, Meshcat, Rgba, Sphere
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.framework import Context, EventStatus, LeafSystem
+
+from slung_drake.params import (
+    POSITIVE,
+    LoadParams,
+    ParameterError,
+    ParamSet,
+    Range,
+    VehicleParams,
+    _ranged,
+)
+
+__all__ = [
+    "X_WI",
+    "SceneStyle",
+    "SceneTrajectory",
+    "SlungLoadVisualizer",
+    "SlungLoadMeshcatPublisher",
+    "start_meshcat",
+    "quad_pose",
+    "rotor_offsets",
+    "segment_pose",
+    "frame_sample_indices",
+    "record_replay",
+    "save_replay_html",
+]
+
+#: Pose of the paper's z-down inertial frame I in Drake's z-up world W: rotation by pi about x.
+X_WI = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
+
+#: Colours (RGBA in [0, 1]); the browser test looks for the load and rotor colours on screen.
+LOAD_RGBA = Rgba(1.0, 0.5, 0.0, 1.0)
+ROTOR_RGBA = Rgba(0.1, 0.3, 0.95, 0.85)
+FRONT_ROTOR_RGBA = Rgba(0.9, 0.1, 0.1, 0.85)
+BODY_RGBA = Rgba(0.2, 0.2, 0.2, 1.0)
+CABLE_RGBA = Rgba(0.05, 0.05, 0.05, 1.0)
+GROUND_RGBA = Rgba(0.75, 0.85, 0.7, 0.6)
+REFERENCE_RGBA = Rgba(0.0, 0.6, 0.0, 1.0)
+PREDICTED_QUAD_RGBA = Rgba(0.6, 0.0, 0.8, 1.0)
+PREDICTED_LOAD_RGBA = Rgba(0.9, 0.4, 0.6, 1.0)
+
+# Length below which a segment is drawn with the length floor, so that its scale matrix stays
+# invertible (three.js inverts it for normals) [m].
+_MIN_SEGMENT_LENGTH = 1e-6
+
+
+@dataclass(frozen=True)
+class SceneStyle(ParamSet):
+    """Sizes of the drawn shapes [m] and line widths [px]; purely cosmetic."""
+
+    load_radius: float = _ranged(0.1, POSITIVE, "radius of the load sphere [m]")
+    cable_radius: float = _ranged(0.008, POSITIVE, "radius of the cable cylinder [m]")
+    body_size: float = _ranged(0.12, POSITIVE, "edge of the cubic body at the CoG [m]")
+    arm_width: float = _ranged(0.025, POSITIVE, "width and height of the two rotor arms [m]")
+    rotor_thickness: float = _ranged(0.006, POSITIVE, "thickness of the rotor discs [m]")
+    ground_size: float = _ranged(20.0, POSITIVE, "edge of the square ground plane [m]")
+    line_width: float = _ranged(3.0, Range(1.0, 20.0), "reference/prediction line width [px]")
+    camera_distance: float = _ranged(
+        1.2, POSITIVE, "camera distance from the scene centre, in scene extents [-]")
+
+
+def start_meshcat(port: int | None = None) -> Meshcat:
+    """A Drake Meshcat server on ``port``.
+
+    ``None`` takes the first free port from 7000 to 7999, ``0`` an arbitrary free ("ephemeral")
+    port (use it in tests so that parallel runs never collide); otherwise 1024..65535.
+    """
+    if port is not None and port != 0 and not 1024 <= port <= 65535:
+        raise ParameterError(
+            f"start_meshcat.port = {port!r} is invalid; allowed: None, 0 or an integer in "
+            "[1024, 65535]")
+    return Meshcat(port)
+
+
+def _as_array(owner: str, name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a finite float array of ``shape`` (None = any length), else ParameterError."""
+    array = np.asarray(value, dtype=float)
+    matches = array.ndim == len(shape) and all(
+        want is None or want == got for want, got in zip(shape, array.shape))
+    expected = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+    if not matches:
+        raise ParameterError(
+            f"{owner}.{name} has shape {array.shape}; allowed: shape {expected}")
+    if not np.all(np.isfinite(array)):
+        raise ParameterError(f"{owner}.{name} contains non-finite values; allowed: finite numbers")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class SceneTrajectory:
+    """Recorded motion to replay; all positions in the paper's inertial frame (z down) [m].
+
+    Attributes:
+        t: sample times (K,) [s], strictly increasing.
+        quad_position: quad CoG (K, 3) [m].
+        quad_euler: (phi, theta, psi) (K, 3) [rad], ``R_IB = Rz(psi) Ry(theta) Rx(phi)``.
+        load_position: load (K, 3) [m].
+        reference_path: optional reference line (P, 3) [m], P >= 2.
+        predicted_quad: optional NMPC-predicted quad positions (K, N + 1, 3) [m] per sample.
+        predicted_load: optional NMPC-predicted load positions (K, N + 1, 3) [m] per sample.
+    """
+
+    t: np.ndarray
+    quad_position: np.ndarray
+    quad_euler: np.ndarray
+    load_position: np.ndarray
+    reference_path: np.ndarray | None = None
+    predicted_quad: np.ndarray | None = None
+    predicted_load: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        t = _as_array(owner, "t", self.t, (None,))
+        if t.size < 1 or np.any(np.diff(t) <= 0.0):
+            raise ParameterError(
+                f"{owner}.t is invalid; allowed: at least one sample, strictly increasing")
+        k = t.size
+        fixed = {"t": t}
+        for name in ("quad_position", "quad_euler", "load_position"):
+            fixed[name] = _as_array(owner, name, getattr(self, name), (k, 3))
+        if self.reference_path is not None:
+            fixed["reference_path"] = _as_array(owner, "reference_path", self.reference_path,
+                                                (None, 3))
+            if fixed["reference_path"].shape[0] < 2:
+                raise ParameterError(
+                    f"{owner}.reference_path has {fixed['reference_path'].shape[0]} point(s); "
+                    "allowed: at least 2")
+        for name in ("predicted_quad", "predicted_load"):
+            value = getattr(self, name)
+            if value is not None:
+                fixed[name] = _as_array(owner, name, value, (k, None, 3))
+                if fixed[name].shape[1] < 2:
+                    raise ParameterError(
+                        f"{owner}.{name} has {fixed[name].shape[1]} point(s) per sample; "
+                        "allowed: at least 2 (N + 1 with N >= 1)")
+        for name, value in fixed.items():
+            object.__setattr__(self, name, value)
+
+
+def quad_pose(position: Sequence[float], euler: Sequence[float]) -> RigidTransform:
+    """``X_IB``: the quad body pose in I from its CoG position [m] and (phi, theta, psi) [rad]."""
+    phi, theta, psi = (float(a) for a in euler)
+    return RigidTransform(RollPitchYaw(phi, theta, psi).ToRotationMatrix(),
+                          np.asarray(position, dtype=float))
+
+
+def rotor_offsets(vehicle: VehicleParams) -> np.ndarray:
+    """Rotor hub positions ``D_i`` in the body frame (4, 3) [m], rotors 1..4 ("+" layout)."""
+    d, h = vehicle.arm_length, vehicle.rotor_height
+    return np.array([[d, 0.0, h], [0.0, d, h], [-d, 0.0, h], [0.0, -d, h]])
+
+
+def segment_pose(start: Sequence[float], end: Sequence[float]) -> tuple[RigidTransform, float]:
+    """Pose and length of a straight piece from ``start`` to ``end`` (same frame) [m].
+
+    The pose puts the origin at ``start`` with its +z axis along ``end - start``; an object
+    spanning local z in [0, 1], scaled by the returned length along z, then spans the segment.
+    A (near) zero-length segment gets the identity rotation and the length floor 1e-6 m.
+    """
+    start = np.asarray(start, dtype=float)
+    delta = np.asarray(end, dtype=float) - start
+    length = float(np.linalg.norm(delta))
+    if length < _MIN_SEGMENT_LENGTH:
+        return RigidTransform(start), _MIN_SEGMENT_LENGTH
+    return RigidTransform(RotationMatrix.MakeFromOneVector(delta, 2), start), length
+
+
+def frame_sample_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """Sample shown in each replay frame: the latest sample at or before ``t[0] + k / fps``.
+
+    Frames k = 0 .. floor((t[-1] - t[0]) fps) (zero-order hold: no interpolation, so predicted
+    trajectories stay those the controller really computed). Returns (F,) integer indices.
+    """
+    if not (np.isfinite(fps) and 0.0 < fps <= 1000.0):
+        raise ParameterError(f"fps = {fps!r} is invalid; allowed: a finite number in (0, 1000]")
+    t = np.asarray(t, dtype=float)
+    count = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
+    frame_times = t[0] + np.arange(count) / fps
+    return np.searchsorted(t, frame_times + 1e-12, side="right") - 1
+
+
+class SlungLoadVisualizer:
+    """Draws the quad, rotors, cable, load, ground, reference and predictions in a Meshcat.
+
+    The static scene is set up on construction; :meth:`draw_frame` then poses the moving parts
+    for one instant. Several visualizers can share one Meshcat under different ``prefix`` es.
+    """
+
+    def __init__(self, meshcat: Meshcat, vehicle: VehicleParams = VehicleParams(),
+                 load: LoadParams = LoadParams(), style: SceneStyle = SceneStyle(),
+                 prefix: str = "slung_load") -> None:
+        if not prefix or "/" in prefix:
+            raise ParameterError(
+                f"SlungLoadVisualizer.prefix = {prefix!r} is invalid; allowed: a non-empty "
+                "name without '/'")
+        self.meshcat = meshcat
+        self.vehicle = vehicle
+        self.load = load
+        self.style = style
+        self.root = f"/{prefix}"
+        self._prediction_pieces = {"quad": 0, "load": 0}
+        self._build()
+
+    # Scene set-up -----------------------------------------------------------------------
+    def _build(self) -> None:
+        mc, st, root = self.meshcat, self.style, self.root
+        mc.Delete(root)
+        mc.SetTransform(root, X_WI)
+        # Ground: a thin slab whose top face is the plane z = 0 (z down: the slab is at z > 0).
+        slab = 0.01
+        mc.SetObject(f"{root}/ground", Box(st.ground_size, st.ground_size, slab), GROUND_RGBA)
+        mc.SetTransform(f"{root}/ground", RigidTransform([0.0, 0.0, slab / 2.0]))
+        quad = f"{root}/quad"
+        mc.SetObject(f"{quad}/body", Box(st.body_size, st.body_size, st.body_size), BODY_RGBA)
+        span = 2.0 * self.vehicle.arm_length
+        h = self.vehicle.rotor_height
+        mc.SetObject(f"{quad}/arm_x", Box(span, st.arm_width, st.arm_width), BODY_RGBA)
+        mc.SetObject(f"{quad}/arm_y", Box(st.arm_width, span, st.arm_width), BODY_RGBA)
+        for arm in ("arm_x", "arm_y"):
+            mc.SetTransform(f"{quad}/{arm}", RigidTransform([0.0, 0.0, h]))
+        disc = Cylinder(self.vehicle.rotor_radius, st.rotor_thickness)
+        for i, offset in enumerate(rotor_offsets(self.vehicle), start=1):
+            rgba = FRONT_ROTOR_RGBA if i == 1 else ROTOR_RGBA
+            mc.SetObject(f"{quad}/rotor_{i}", disc, rgba)
+            mc.SetTransform(f"{quad}/rotor_{i}", RigidTransform(offset))
+        self._add_unit_piece(f"{root}/cable", Cylinder(st.cable_radius, 1.0), CABLE_RGBA)
+        mc.SetObject(f"{root}/load", Sphere(st.load_radius), LOAD_RGBA)
+
+    def _add_unit_piece(self, path: str, cylinder: Cylinder | None, rgba: Rgba) -> None:
+        """A unit-length straight piece along local +z in [0, 1] at ``path`` (see segment_pose).
+
+        With ``cylinder`` None it is a line of ``style.line_width`` pixels.
+        """
+        if cylinder is None:
+            self.meshcat.SetLine(f"{path}/geometry", np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]]),
+                                 self.style.line_width, rgba)
+        else:
+            self.meshcat.SetObject(f"{path}/geometry", cylinder, rgba)
+            self.meshcat.SetTransform(f"{path}/geometry", RigidTransform([0.0, 0.0, 0.5]))
+
+    def set_reference_path(self, points: np.ndarray) -> None:
+        """Draw the reference path, (P, 3) points in I [m], as a static line strip."""
+        points = _as_array("set_reference_path", "points", points, (None, 3))
+        self.meshcat.SetLine(f"{self.root}/reference", points.T.copy(), self.style.line_width,
+                             REFERENCE_RGBA)
+
+    def set_camera(self, points: np.ndarray) -> None:
+        """Point the camera at the centre of ``points`` (M, 3) in I [m], from behind-left above.
+
+        The camera stands back ``style.camera_distance`` times the points' extent (at least the
+        cable length), in Drake's world frame (z up).
+        """
+        points_w = X_WI.multiply(np.asarray(points, dtype=float).T).T
+        centre = 0.5 * (points_w.min(axis=0) + points_w.max(axis=0))
+        extent = max(float(np.ptp(points_w, axis=0).max()), self.load.cable_length)
+        direction = np.array([-1.0, -1.3, 0.8]) / np.linalg.norm([-1.0, -1.3, 0.8])
+        camera = centre + self.style.camera_distance * extent * direction
+        self.meshcat.SetCameraPose(camera, centre)
+
+    # One instant ------------------------------------------------------------------------
+    def _set_piece(self, path: str, start: np.ndarray, end: np.ndarray,
+                   time: float | None) -> None:
+        pose, length = segment_pose(start, end)
+        self.meshcat.SetTransform(path, pose, time)
+        self.meshcat.SetProperty(path, "scale", [1.0, 1.0, length], time)
+
+    def _draw_prediction(self, which: str, points: np.ndarray | None, rgba: Rgba,
+                         time: float | None) -> None:
+        """Pose the pieces of one predicted path; pieces are created on first use."""
+        if points is None:
+            return
+        base = f"{self.root}/prediction/{which}"
+        points = _as_array("draw_frame", f"predicted_{which}", points, (None, 3))
+        pieces = points.shape[0] - 1
+        for j in range(self._prediction_pieces[which], pieces):
+            self._add_unit_piece(f"{base}/piece_{j}", None, rgba)
+        self._prediction_pieces[which] = max(self._prediction_pieces[which], pieces)
+        for j in range(pieces):
+            self._set_piece(f"{base}/piece_{j}", points[j], points[j + 1], time)
+        # Pieces beyond this horizon (a shorter prediction than before) collapse to its end.
+        for j in range(pieces, self._prediction_pieces[which]):
+            self._set_piece(f"{base}/piece_{j}", points[-1], points[-1], time)
+
+    def draw_frame(self, quad_position: Sequence[float], quad_euler: Sequence[float],
+                   load_position: Sequence[float], predicted_quad: np.ndarray | None = None,
+                   predicted_load: np.ndarray | None = None,
+                   time_in_recording: float | None = None) -> None:
+        """Pose everything that moves for one instant (all in I, z down).
+
+        Args:
+            quad_position: quad CoG (3,) [m].
+            quad_euler: (phi, theta, psi) (3,) [rad].
+            load_position: load (3,) [m].
+            predicted_quad, predicted_load: optional predicted paths (N + 1, 3) [m].
+            time_in_recording: replay time [s] when Meshcat is recording (ignored otherwise).
+        """
+        quad_position = _as_array("draw_frame", "quad_position", quad_position, (3,))
+        load_position = _as_array("draw_frame", "load_position", load_position, (3,))
+        quad_euler = _as_array("draw_frame", "quad_euler", quad_euler, (3,))
+        mc, root = self.meshcat, self.root
+        mc.SetTransform(f"{root}/quad", quad_pose(quad_position, quad_euler), time_in_recording)
+        mc.SetTransform(f"{root}/load", RigidTransform(load_position), time_in_recording)
+        self._set_piece(f"{root}/cable", quad_position, load_position, time_in_recording)
+        self._draw_prediction("quad", predicted_quad, PREDICTED_QUAD_RGBA, time_in_recording)
+        self._draw_prediction("load", predicted_load, PREDICTED_LOAD_RGBA, time_in_recording)
+
+
+def record_replay(meshcat: Meshcat, trajectory: SceneTrajectory,
+                  vehicle: VehicleParams = VehicleParams(), load: LoadParams = LoadParams(),
+                  fps: float = 30.0, style: SceneStyle = SceneStyle(),
+                  prefix: str = "slung_load") -> int:
+    """Record ``trajectory`` as a Meshcat animation at ``fps`` frames per second; returns frames.
+
+    Any previous recording in ``meshcat`` is deleted first. Frame k shows the latest sample at
+    or before ``t[0] + k / fps`` (:func:`frame_sample_indices`); replay time starts at 0. The
+    camera is aimed at the whole trajectory, and the recording is published so that
+    :func:`save_replay_html` (or a connected browser) can play it.
+    """
+    visualizer = SlungLoadVisualizer(meshcat, vehicle, load, style, prefix)
+    if trajectory.reference_path is not None:
+        visualizer.set_reference_path(trajectory.reference_path)
+    scene_points = [trajectory.quad_position, trajectory.load_position]
+    if trajectory.reference_path is not None:
+        scene_points.append(trajectory.reference_path)
+    visualizer.set_camera(np.vstack(scene_points))
+    indices = frame_sample_indices(trajectory.t, fps)
+    meshcat.DeleteRecording()
+    meshcat.StartRecording(fps, True)
+    for frame, k in enumerate(indices):
+        visualizer.draw_frame(
+            trajectory.quad_position[k], trajectory.quad_euler[k], trajectory.load_position[k],
+            None if trajectory.predicted_quad is None else trajectory.predicted_quad[k],
+            None if trajectory.predicted_load is None else trajectory.predicted_load[k],
+            time_in_recording=frame / fps)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    return int(indices.size)
+
+
+def save_replay_html(meshcat: Meshcat, path: str | Path) -> Path:
+    """Write ``meshcat.StaticHtml()`` (a self-contained page, about 2 MB) to ``path``."""
+    path = Path(path)
+    path.write_text(meshcat.StaticHtml(), encoding="utf-8")
+    return path
+
+
+class SlungLoadMeshcatPublisher(LeafSystem):
+    """Live view: draws one frame of a :class:`SlungLoadVisualizer` on each periodic publish.
+
+    Input ports (all in I, z down): ``quad_position`` (3) [m], ``quad_euler`` (3)
+    (phi, theta, psi) [rad], ``load_position`` (3) [m]. No outputs, no state. Each publish also
+    reports the simulation time to Meshcat (real-time-rate display) and passes it as
+    ``time_in_recording``, which Meshcat ignores unless it is recording.
+    """
+
+    def __init__(self, visualizer: SlungLoadVisualizer, publish_period: float = 1.0 / 30.0
+                 ) -> None:
+        super().__init__()
+        if not (np.isfinite(publish_period) and publish_period > 0.0):
+            raise ParameterError(
+                f"SlungLoadMeshcatPublisher.publish_period = {publish_period!r} is invalid; "
+                "allowed: a finite number in (0, inf) [s]")
+        self._visualizer = visualizer
+        self._quad_position = self.DeclareVectorInputPort("quad_position", 3)
+        self._quad_euler = self.DeclareVectorInputPort("quad_euler", 3)
+        self._load_position = self.DeclareVectorInputPort("load_position", 3)
+        self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
+
+    def _publish(self, context: Context) -> EventStatus:
+        time = context.get_time()
+        self._visualizer.meshcat.SetSimulationTime(time)
+        self._visualizer.draw_frame(
+            self._quad_position.Eval(context), self._quad_euler.Eval(context),
+            self._load_position.Eval(context), time_in_recording=time)
+        return EventStatus.Succeeded()

@@ -1,0 +1,224 @@
+"""Meshcat scene: frame transform, rotor layout, segment poses, replay sampling, live publisher.
+
+Geometry is checked through Drake's own transforms, and what the visualizer sent to Meshcat is
+read back from Meshcat's scene tree (``_GetPackedTransform`` / ``_GetPackedProperty``, the
+msgpack messages a browser would receive; Drake's own Meshcat tests read them the same way).
+Tolerances: poses are products of a few 3x3 rotations in double precision, exact to ~1e-15 per
+operation; 1e-12 leaves a wide margin and still catches any wrong sign or axis.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from slung_drake.params import LoadParams, ParameterError, VehicleParams
+from slung_drake.visualization import (
+    X_WI,
+    SceneStyle,
+    SceneTrajectory,
+    SlungLoadMeshcatPublisher,
+    SlungLoadVisualizer,
+    frame_sample_indices,
+    quad_pose,
+    record_replay,
+    rotor_offsets,
+    segment_pose,
+    start_meshcat,
+)
+
+TOL = 1e-12  # see module docstring
+
+
+def _trailing_doubles(packed: bytes, count: int) -> np.ndarray:
+    """The last ``count`` msgpack float64 values (0xcb + 8 bytes big-endian) of a message."""
+    tail = packed[-9 * count:]
+    assert all(tail[9 * i] == 0xCB for i in range(count)), "not a float64 array"
+    return np.array([struct.unpack(">d", tail[9 * i + 1: 9 * i + 9])[0] for i in range(count)])
+
+
+def _sent_pose(meshcat, path: str) -> RigidTransform:
+    """The pose last sent to Meshcat for ``path`` (relative to its parent)."""
+    matrix = _trailing_doubles(meshcat._GetPackedTransform(path), 16).reshape(4, 4).T
+    return RigidTransform(matrix)
+
+
+def _sent_scale(meshcat, path: str) -> np.ndarray:
+    return _trailing_doubles(meshcat._GetPackedProperty(path, "scale"), 3)
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    # Port 0: an ephemeral port chosen by the OS, so parallel test runs never collide.
+    return start_meshcat(0)
+
+
+def _world(point_i) -> np.ndarray:
+    return X_WI.multiply(np.asarray(point_i, dtype=float))
+
+
+def test_paper_frame_is_shown_z_up_with_altitude_up():
+    np.testing.assert_allclose(_world([1.0, 2.0, 3.0]), [1.0, -2.0, -3.0], atol=TOL)
+    assert np.linalg.det(X_WI.rotation().matrix()) == pytest.approx(1.0, abs=TOL)  # proper
+    # Hover at altitude 2 m (z = -2) with the load hanging l below: on screen the quad is at
+    # height 2 and the load at height 2 - l, i.e. below it.
+    l = LoadParams().cable_length
+    assert _world([0.0, 0.0, -2.0])[2] == pytest.approx(2.0, abs=TOL)
+    assert _world([0.0, 0.0, -2.0 + l])[2] == pytest.approx(2.0 - l, abs=TOL)
+
+
+def _rotors_in_world(position, euler) -> np.ndarray:
+    x_wb = X_WI.multiply(quad_pose(position, euler))
+    return np.array([x_wb.multiply(d) for d in rotor_offsets(VehicleParams())])
+
+
+def test_rotor_layout_is_plus_with_rotor_1_in_front():
+    v = VehicleParams()
+    d, h = v.arm_length, v.rotor_height
+    rotors = _rotors_in_world([0.0, 0.0, -2.0], [0.0, 0.0, 0.0])
+    # Rotor plane 7 mm above the CoG (h < 0 in z down); front +x, right (+y_I) is -y_W.
+    np.testing.assert_allclose(rotors, [[d, 0, 2 - h], [0, -d, 2 - h], [-d, 0, 2 - h],
+                                        [0, d, 2 - h]], atol=TOL)
+    # Yaw +90 deg turns the nose to the east (+y_I): rotor 1 then sits at +y_I.
+    yawed = _rotors_in_world([0.0, 0.0, -2.0], [0.0, 0.0, np.pi / 2])
+    np.testing.assert_allclose(X_WI.inverse().multiply(yawed[0]), [0, d, -2 + h], atol=TOL)
+
+
+@pytest.mark.parametrize("angle", [0.2, -0.3])
+def test_attitude_signs_follow_aerospace_convention(angle):
+    d = VehicleParams().arm_length
+    # Positive pitch is nose up: the front rotor rises, the back one sinks, by d sin(theta).
+    pitched = _rotors_in_world([0.0, 0.0, -2.0], [0.0, angle, 0.0])
+    assert pitched[0, 2] - pitched[2, 2] == pytest.approx(2 * d * np.sin(angle), abs=TOL)
+    # Positive roll is right side down: rotor 2 (right) sinks relative to rotor 4 (left).
+    rolled = _rotors_in_world([0.0, 0.0, -2.0], [angle, 0.0, 0.0])
+    assert rolled[3, 2] - rolled[1, 2] == pytest.approx(2 * d * np.sin(angle), abs=TOL)
+
+
+def test_segment_pose_spans_the_segment():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        start, end = rng.normal(size=3), rng.normal(size=3)
+        pose, length = segment_pose(start, end)
+        assert length == pytest.approx(np.linalg.norm(end - start), abs=TOL)
+        np.testing.assert_allclose(pose.multiply([0.0, 0.0, 0.0]), start, atol=TOL)
+        np.testing.assert_allclose(pose.multiply([0.0, 0.0, length]), end, atol=TOL)
+    # Degenerate piece: identity rotation and the strictly positive length floor.
+    pose, length = segment_pose([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
+    assert 0.0 < length <= 1e-6
+    np.testing.assert_allclose(pose.rotation().matrix(), np.eye(3), atol=TOL)
+
+
+@pytest.mark.parametrize("times", [np.arange(0.0, 2.0, 0.01),
+                                   np.cumsum(np.random.default_rng(1).uniform(0.001, 0.1, 60))])
+def test_frames_hold_the_latest_sample(times):
+    fps = 30.0
+    indices = frame_sample_indices(times, fps)
+    frame_times = times[0] + np.arange(indices.size) / fps
+    assert indices.size == int(np.floor((times[-1] - times[0]) * fps + 1e-9)) + 1
+    assert np.all(times[indices] <= frame_times + 1e-12)
+    later = indices + 1 < times.size
+    assert np.all(times[indices[later] + 1] > frame_times[later])
+
+
+def _swing_trajectory(count: int = 90, horizon: int = 5) -> SceneTrajectory:
+    """Quad drifting in +x at altitude 2 m, load swinging in the x-z plane."""
+    t = np.linspace(0.0, 3.0, count)
+    l = LoadParams().cable_length
+    quad = np.stack([0.5 * t, 0 * t, -2.0 + 0 * t], axis=1)
+    swing = 0.4 * np.cos(2.8 * t)
+    load = quad + np.stack([l * np.sin(swing), 0 * t, l * np.cos(swing)], axis=1)
+    euler = np.stack([0 * t, 0.1 * np.sin(t), 0 * t], axis=1)
+    steps = np.linspace(0.0, 1.0, horizon + 1)[None, :, None] * np.array([0.5, 0.0, 0.0])
+    return SceneTrajectory(t, quad, euler, load, reference_path=quad[::max(count // 10, 1)],
+                           predicted_quad=quad[:, None, :] + steps,
+                           predicted_load=load[:, None, :] + steps)
+
+
+def test_draw_frame_sends_the_pose_of_every_moving_part(meshcat):
+    viz = SlungLoadVisualizer(meshcat)
+    quad, euler, load = np.array([1.0, 2.0, -3.0]), np.array([0.1, -0.2, 0.3]), None
+    load = quad + np.array([0.3, -0.2, np.sqrt(1.5**2 - 0.13)])
+    prediction = np.array([[0.0, 0.0, -2.0], [1.0, 0.0, -2.0], [1.0, 1.0, -2.5]])
+    viz.draw_frame(quad, euler, load, predicted_quad=prediction)
+    root = "/slung_load"
+    # Root = the single fixed paper-to-world transform.
+    np.testing.assert_allclose(_sent_pose(meshcat, root).GetAsMatrix4(), X_WI.GetAsMatrix4(),
+                               atol=TOL)
+    np.testing.assert_allclose(_sent_pose(meshcat, f"{root}/quad").GetAsMatrix4(),
+                               quad_pose(quad, euler).GetAsMatrix4(), atol=TOL)
+    np.testing.assert_allclose(_sent_pose(meshcat, f"{root}/load").translation(), load, atol=TOL)
+    # The cable, a unit piece along local z, starts at the CoG and ends at the load.
+    cable, scale = _sent_pose(meshcat, f"{root}/cable"), _sent_scale(meshcat, f"{root}/cable")
+    np.testing.assert_allclose(cable.multiply([0.0, 0.0, scale[2]]), load, atol=TOL)
+    np.testing.assert_allclose(cable.translation(), quad, atol=TOL)
+    for j in range(2):
+        piece = f"{root}/prediction/quad/piece_{j}"
+        end = _sent_pose(meshcat, piece).multiply([0.0, 0.0, _sent_scale(meshcat, piece)[2]])
+        np.testing.assert_allclose(end, prediction[j + 1], atol=TOL)
+    for i in range(1, 5):
+        assert meshcat.HasPath(f"{root}/quad/rotor_{i}")
+    assert meshcat.HasPath(f"{root}/ground") and not meshcat.HasPath(f"{root}/prediction/load")
+
+
+def test_record_replay_draws_each_frame_and_ends_on_the_last_sample(meshcat):
+    trajectory = _swing_trajectory()
+    fps = 20.0
+    frames = record_replay(meshcat, trajectory, fps=fps, prefix="replay")
+    indices = frame_sample_indices(trajectory.t, fps)
+    assert frames == indices.size
+    last = indices[-1]
+    # Recording also sends each frame live, so the scene holds the last frame's poses.
+    np.testing.assert_allclose(_sent_pose(meshcat, "/replay/load").translation(),
+                               trajectory.load_position[last], atol=TOL)
+    horizon = trajectory.predicted_load.shape[1] - 1
+    assert meshcat.HasPath(f"/replay/prediction/load/piece_{horizon - 1}")
+    assert meshcat.HasPath("/replay/reference")
+    # The animation is stored at the requested rate: replay time 1 s is frame 20.
+    animation = meshcat.get_mutable_recording()
+    assert animation.frames_per_second() == fps and animation.frame(1.0) == 20
+    html = meshcat.StaticHtml()
+    assert "<html" in html.lower() and len(html) > 100_000  # the page embeds the three.js app
+
+
+def test_publisher_draws_its_inputs_during_a_simulation(meshcat):
+    viz = SlungLoadVisualizer(meshcat, prefix="live")
+    builder = DiagramBuilder()
+    publisher = builder.AddSystem(SlungLoadMeshcatPublisher(viz, publish_period=0.05))
+    quad, euler, load = [0.5, -1.0, -2.0], [0.0, 0.1, 0.2], [0.6, -1.0, -0.5]
+    for name, value in (("quad_position", quad), ("quad_euler", euler), ("load_position", load)):
+        source = builder.AddSystem(ConstantVectorSource(np.array(value)))
+        builder.Connect(source.get_output_port(), publisher.GetInputPort(name))
+    assert publisher.num_input_ports() == 3 and publisher.num_output_ports() == 0
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.12)
+    np.testing.assert_allclose(_sent_pose(meshcat, "/live/load").translation(), load, atol=TOL)
+    np.testing.assert_allclose(_sent_pose(meshcat, "/live/quad").GetAsMatrix4(),
+                               quad_pose(quad, euler).GetAsMatrix4(), atol=TOL)
+
+
+def test_bad_input_is_rejected_with_field_and_range():
+    good = _swing_trajectory(count=10)
+    with pytest.raises(ParameterError, match=r"SceneTrajectory\.load_position .*shape \(10, 2\)"):
+        SceneTrajectory(good.t, good.quad_position, good.quad_euler, good.load_position[:, :2])
+    with pytest.raises(ParameterError, match=r"SceneTrajectory\.t .*strictly increasing"):
+        SceneTrajectory(good.t[::-1], good.quad_position, good.quad_euler, good.load_position)
+    with pytest.raises(ParameterError, match=r"SceneTrajectory\.quad_euler .*non-finite"):
+        SceneTrajectory(good.t, good.quad_position, good.quad_euler * np.nan, good.load_position)
+    with pytest.raises(ParameterError, match=r"SceneTrajectory\.predicted_quad .*\(10, any, 3\)"):
+        SceneTrajectory(good.t, good.quad_position, good.quad_euler, good.load_position,
+                        predicted_quad=good.predicted_quad[:5])
+    with pytest.raises(ParameterError, match=r"fps = 0\.0 .*\(0, 1000\]"):
+        frame_sample_indices(good.t, 0.0)
+    with pytest.raises(ParameterError, match=r"SceneStyle\.load_radius = -1.*\(0, inf\)"):
+        SceneStyle(load_radius=-1.0)
+    with pytest.raises(ParameterError, match=r"start_meshcat\.port = 80 .*\[1024, 65535\]"):
+        start_meshcat(80)
+    with pytest.raises(ParameterError, match=r"publish_period = 0 .*\(0, inf\)"):
+        SlungLoadMeshcatPublisher(None, publish_period=0)
