@@ -1,0 +1,125 @@
+"""The saved replay page renders in a real (headless) browser, with the load below the quad.
+
+A synthetic replay (quad drifting at altitude 2 m, load swinging under it) is saved with
+``save_replay_html``, opened in headless Chromium with software WebGL, and the screenshot is
+checked: the page is not blank, the load's orange and the rotors' blue are on screen, and the
+load is drawn below the rotors (altitude up). The same check on an empty Meshcat page must find
+neither colour, so the colour test cannot pass on background alone.
+
+Without a Chromium binary the test is skipped, unless the environment variable CI is "true":
+then a missing browser is a failure (the CI script installs it).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib import image
+
+from slung_drake.params import LoadParams
+from slung_drake.visualization import (
+    SceneStyle,
+    SceneTrajectory,
+    record_replay,
+    save_replay_html,
+    start_meshcat,
+)
+
+WIDTH, HEIGHT = 800, 600
+# Flags from shared/notes/FACTS.md: software WebGL, and no network chatter on a closed network.
+CHROMIUM_FLAGS = (
+    "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=8000",
+)
+# Enough pixels to be a drawn object rather than anti-aliasing noise: the load sphere
+# (radius 0.2 m at ~4 m) and the four rotor discs cover hundreds of pixels each at 800x600.
+MIN_OBJECT_PIXELS = 30
+
+
+def _chromium() -> str:
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        found = shutil.which(name)
+        if found:
+            return found
+    if os.environ.get("CI") == "true":
+        pytest.fail("CI=true but no chromium binary on PATH (the CI script must install it)")
+    pytest.skip("no chromium binary on PATH; install it with `apt-get install -y chromium`")
+
+
+def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
+    """RGB floats in [0, 1], shape (HEIGHT, WIDTH, 3), of ``page`` rendered headless."""
+    shot = tmp_path / f"{page.stem}.png"
+    result = subprocess.run(
+        [browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
+         f"--screenshot={shot}", page.as_uri()],
+        capture_output=True, text=True, timeout=35)
+    assert result.returncode == 0 and shot.exists(), result.stderr[-2000:]
+    return image.imread(shot)[:, :, :3]
+
+
+def _distinct_colours(rgb: np.ndarray) -> int:
+    return len(np.unique((rgb * 255).round().reshape(-1, 3), axis=0))
+
+
+def _load_mask(rgb: np.ndarray) -> np.ndarray:
+    """Shaded versions of the load's orange (1, 0.5, 0): red high, green about half, no blue."""
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (r > 0.5) & (g > 0.25 * r) & (g < 0.75 * r) & (b < 0.3 * r)
+
+
+def _rotor_mask(rgb: np.ndarray) -> np.ndarray:
+    """Shaded versions of the rotors' blue (0.1, 0.3, 0.95): blue dominant."""
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (b > 0.4) & (b > 2.0 * r) & (b > 1.5 * g)
+
+
+def _meshcat_without_axes():
+    """A Meshcat on a free port with its world triad hidden (its blue z axis is rotor-blue)."""
+    meshcat = start_meshcat(0)
+    meshcat.SetProperty("/Axes", "visible", False)
+    return meshcat
+
+
+def _swinging_load_replay() -> SceneTrajectory:
+    t = np.linspace(0.0, 4.0, 201)
+    l = LoadParams().cable_length
+    quad = np.stack([0.25 * t, 0.0 * t, -2.0 + 0.0 * t], axis=1)
+    swing = 0.4 * np.cos(2.8 * t)  # rad, near the hover pendulum frequency
+    load = quad + np.stack([l * np.sin(swing), 0.0 * t, l * np.cos(swing)], axis=1)
+    euler = np.stack([0.0 * t, -0.1 * np.sin(2.8 * t), 0.0 * t], axis=1)
+    return SceneTrajectory(t, quad, euler, load, reference_path=quad[::20])
+
+
+def test_replay_page_renders_quad_and_load_in_chromium(tmp_path):
+    browser = _chromium()
+    meshcat = _meshcat_without_axes()
+    record_replay(meshcat, _swinging_load_replay(), fps=30.0, style=SceneStyle(load_radius=0.2))
+    page = save_replay_html(meshcat, tmp_path / "replay.html")
+    rgb = _screenshot(browser, page, tmp_path)
+
+    empty = save_replay_html(_meshcat_without_axes(), tmp_path / "empty.html")
+    blank = _screenshot(browser, empty, tmp_path)
+
+    assert rgb.shape == (HEIGHT, WIDTH, 3)
+    # Not blank: a page that failed to render is one flat colour (std 0); the scene's shaded
+    # objects add many colours to the empty page's background gradient (measured: about 4200
+    # distinct colours against 440 for the empty page).
+    assert rgb.std() > 0.05
+    assert _distinct_colours(rgb) > 2 * _distinct_colours(blank)
+    load, rotors = _load_mask(rgb), _rotor_mask(rgb)
+    assert load.sum() >= MIN_OBJECT_PIXELS and rotors.sum() >= MIN_OBJECT_PIXELS
+    # Altitude up on screen: the load (1.5 m below the quad) is drawn lower (larger row index)
+    # than the rotors, by far more than the sphere's own size.
+    load_row = np.nonzero(load)[0].mean()
+    rotor_row = np.nonzero(rotors)[0].mean()
+    assert load_row - rotor_row > 20.0
+
+    # Neither object colour appears on the empty page.
+    assert _load_mask(blank).sum() == 0 and _rotor_mask(blank).sum() == 0
