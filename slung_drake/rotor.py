@@ -76,6 +76,11 @@ def rotor_positions(vehicle: VehicleParams) -> np.ndarray:
     return np.array([[d, 0.0, h], [0.0, d, h], [-d, 0.0, h], [0.0, -d, h]])
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    """``[v]x`` with ``[v]x u = v x u`` (3, 3)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 @dataclass(frozen=True)
 class FlappingLimits(ParamSet):
     """Caps that keep the small-angle flapping model finite at low rotor speed (see module).
@@ -115,6 +120,14 @@ class RotorModel:
     twist: float             #: theta1 = tip - root [rad]
     limits: FlappingLimits
 
+    def __post_init__(self) -> None:
+        # Fixed lever-arm matrices (np.cross costs more than the rest of the model):
+        # rows of (lever_rates @ omega).reshape(4, 3) are omega x D_i, and
+        # lever_moment @ thrust.ravel() is sum_i D_i x T_i.
+        skews = [_skew(position) for position in self.positions]
+        object.__setattr__(self, "_lever_rates", -np.vstack(skews))
+        object.__setattr__(self, "_lever_moment", np.hstack(skews))
+
     @classmethod
     def from_params(cls, vehicle: VehicleParams, env: EnvironmentParams,
                     limits: FlappingLimits | None = None) -> "RotorModel":
@@ -141,7 +154,7 @@ class RotorModel:
         w_abs = np.abs(rotor_speeds)
         turning = w_abs > 0.0
         tip_speed = np.where(turning, w_abs * self.radius, 1.0)
-        v_rotor = np.cross(body_rates, self.positions) + air_velocity   # (4, 3)
+        v_rotor = (self._lever_rates @ body_rates).reshape(NUM_ROTORS, 3) + air_velocity
         mu = np.minimum(np.hypot(v_rotor[:, 0], v_rotor[:, 1]) / tip_speed,
                         self.limits.max_advance_ratio)
         lambda_c = v_rotor[:, 2] / tip_speed
@@ -171,9 +184,12 @@ class RotorModel:
         else:
             a1s = b1s = np.zeros(NUM_ROTORS)
         magnitude = self.thrust_constant * w**2
-        thrust = magnitude[:, None] * np.stack(
-            [-np.cos(b1s) * np.sin(a1s), np.sin(b1s), -np.cos(a1s) * np.cos(b1s)], axis=1)
-        reaction = -self.torque_constant * np.sum(w * np.abs(w))
-        moment = np.sum(np.cross(self.positions, thrust), axis=0) + np.array([0.0, 0.0, reaction])
+        cos_b1s = np.cos(b1s)
+        thrust = np.empty((NUM_ROTORS, 3))
+        thrust[:, 0] = -magnitude * cos_b1s * np.sin(a1s)
+        thrust[:, 1] = magnitude * np.sin(b1s)
+        thrust[:, 2] = -magnitude * np.cos(a1s) * cos_b1s
+        moment = self._lever_moment @ thrust.ravel()
+        moment[2] -= self.torque_constant * np.dot(w, np.abs(w))
         return RotorWrench(thrust=thrust, a1s=a1s, b1s=b1s, force=thrust.sum(axis=0),
                            moment=moment)

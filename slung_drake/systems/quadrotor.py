@@ -178,7 +178,10 @@ class QuadrotorPlant(LeafSystem):
         _, wrench, non_cable = self.rotor_wrench(context)
         force = non_cable + self._optional(self._external_force, context)
         J = self._inertia
-        omega_dot = (-np.cross(omega, J * omega) + wrench.moment) / J
+        p, q, r = omega
+        gyroscopic = np.array([(J[1] - J[2]) * q * r, (J[2] - J[0]) * r * p,
+                               (J[0] - J[1]) * p * q])  # -omega x J omega, J diagonal
+        omega_dot = (gyroscopic + wrench.moment) / J
         xdot = np.concatenate([x[VELOCITY], euler_rates(x[EULER], omega),
                                force / self.vehicle.mass, omega_dot])
         derivatives.get_mutable_vector().SetFromVector(xdot)
