@@ -31,7 +31,7 @@ _NZ = NUM_STATES + NUM_INPUTS
 
 
 class IntegrationError(RuntimeError):
-    """The implicit stage equations did not converge (or produced non-finite values)."""
+    """The implicit stage equations did not converge."""
 
 
 class Integrator(ABC):
@@ -52,15 +52,18 @@ class Integrator(ABC):
 
     def integrate_with_sensitivities(self, X: np.ndarray, U: np.ndarray
                                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """End states (N, 12), A (N, 12, 12) and B (N, 12, 3)."""
+        """End states (N, 12), A (N, 12, 12) and B (N, 12, 3).
+
+        Points outside the model's domain (load above the quad's horizon, r^2 + s^2 >= l^2)
+        give NaN rather than an exception, so that a solver's line search can back off.
+        """
         n = X.shape[0]
         x = np.array(X, dtype=float)
         S = np.zeros((n, NUM_STATES, _NZ))
         S[:, :, :NUM_STATES] = np.eye(NUM_STATES)
-        for _ in range(self.substeps):
-            x, S = self._substep(x, S, U)
-        if not np.all(np.isfinite(x)):
-            raise IntegrationError("non-finite state in the integrated prediction")
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            for _ in range(self.substeps):
+                x, S = self._substep(x, S, U)
         return x, S[:, :, :NUM_STATES], S[:, :, NUM_STATES:]
 
     @abstractmethod
@@ -155,7 +158,8 @@ class GaussLegendreIntegrator(Integrator):
             f, A, B = self._evaluate(self._stage_points(x, K), U)
             residual = K - f
             if not np.all(np.isfinite(residual)):
-                raise IntegrationError("non-finite Gauss-Legendre stage residual")
+                nan = np.full_like(x, np.nan)
+                return nan, np.full_like(S, np.nan)
             Mat = self._newton_matrix(A)
             if np.max(np.abs(residual)) < self.newton_tol:
                 break

@@ -1,0 +1,29 @@
+"""Nonlinear MPC of the quad + slung load (paper section 3, SPEC 3).
+
+* :mod:`.settings` -- :class:`NmpcSettings` (solver, horizon, step, integrator, budget).
+* :mod:`.ocp` -- the multiple-shooting OCP: cost, bounds, sphere-surface constraints.
+* :mod:`.jacobians`, :mod:`.integrators` -- analytic batched model Jacobians; RK4 and
+  Gauss-Legendre integrators with sensitivities.
+* :mod:`.nlp` -- Drake ``MathematicalProgram`` solved by Ipopt or SNOPT.
+* :mod:`.sqp` -- Gauss-Newton SQP: real-time iteration ("rti") and converged ("sqp").
+
+The Drake block is :class:`slung_drake.systems.nmpc.NmpcController`.
+"""
+
+from __future__ import annotations
+
+from slung_drake.nmpc.nlp import DrakeNlpSolver
+from slung_drake.nmpc.ocp import SlungLoadOcp
+from slung_drake.nmpc.result import SolveResult
+from slung_drake.nmpc.settings import NmpcSettings
+from slung_drake.nmpc.sqp import GaussNewtonSqp
+
+__all__ = ["NmpcSettings", "SlungLoadOcp", "SolveResult", "DrakeNlpSolver", "GaussNewtonSqp",
+           "make_solver"]
+
+
+def make_solver(ocp: SlungLoadOcp, settings: NmpcSettings) -> DrakeNlpSolver | GaussNewtonSqp:
+    """The solver object for ``settings.solver``; each has ``solve(x0, Xref, X, U)``."""
+    if settings.solver in ("ipopt", "snopt"):
+        return DrakeNlpSolver(ocp, settings)
+    return GaussNewtonSqp(ocp, settings)

@@ -1,0 +1,231 @@
+"""The OCP as one Drake ``MathematicalProgram``, solved by Ipopt or SNOPT.
+
+The program is built once. Per control step only (a) the bounds fixing ``x_0`` to the
+measured state and (b) the linear terms of the per-node quadratic costs (which hold the
+reference) are updated in place, and the solver is warm-started from the caller's guess
+(normally the shifted previous plan). Units and frames: the OCP's (SI, inertial z down).
+
+Dynamics are one Python constraint over all of X and U that evaluates every shooting defect
+and its Jacobian in one batched integrator call (see FACTS.md: symbolic constraints and
+per-interval AutoDiff callbacks are much slower). Its sparsity pattern (blocks A_k, B_k, -I)
+is declared so Ipopt/SNOPT do not treat the Jacobian as dense. The sphere-surface constraints
+are a second batched callback. Ipopt runs with SPRAL options that FACTS.md measured ~15x
+faster than SPRAL's defaults on this problem.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import (IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions)
+
+from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
+from slung_drake.nmpc.integrators import IntegrationError
+from slung_drake.nmpc.ocp import SlungLoadOcp
+from slung_drake.nmpc.result import (STATUS_ITERATION_LIMIT, STATUS_NUMERICAL_ERROR,
+                                     STATUS_OK, STATUS_SOLVER_FAILURE, STATUS_TIME_LIMIT,
+                                     SolveResult)
+from slung_drake.nmpc.settings import NmpcSettings
+
+__all__ = ["DrakeNlpSolver", "set_quadratic_error_cost"]
+
+_NZ = NUM_STATES + NUM_INPUTS
+_R, _S = 8, 9
+
+# SNOPT "INFO" codes (SNOPT 7 user guide, table of exit conditions).
+_SNOPT_OK = {1}
+_SNOPT_ITERATION = {31, 32}
+_SNOPT_TIME = {34}
+
+
+def set_quadratic_error_cost(binding, weights: np.ndarray, target: np.ndarray) -> None:
+    """Make a Drake QuadraticCost equal to ``(z - target)' diag(weights) (z - target)``.
+
+    Drake's form is ``0.5 z' Q z + b' z + c``, so Q = 2 W, b = -2 W target, c = target' W target.
+    """
+    w = np.asarray(weights, dtype=float)
+    binding.evaluator().UpdateCoefficients(
+        np.diag(2.0 * w), -2.0 * w * target, float(target @ (w * target)), True)
+
+
+def _autodiff_output(value: np.ndarray, jac: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """AutoDiff result ``value`` with gradient ``jac @ dz`` (dz = identity skipped)."""
+    grad_in = ExtractGradient(z)
+    if grad_in.shape[0] == grad_in.shape[1] and np.array_equal(grad_in, np.eye(grad_in.shape[0])):
+        return InitializeAutoDiff(value, jac)[:, 0]
+    return InitializeAutoDiff(value, jac @ grad_in)[:, 0]
+
+
+class DrakeNlpSolver:
+    """Ipopt or SNOPT on the multiple-shooting NLP (see module docstring)."""
+
+    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings) -> None:
+        if settings.solver not in ("ipopt", "snopt"):
+            raise ValueError(f"DrakeNlpSolver needs solver 'ipopt' or 'snopt', "
+                             f"got {settings.solver!r}")
+        self.ocp = ocp
+        self.settings = settings
+        N = ocp.N
+        prog = MathematicalProgram()
+        self.X = prog.NewContinuousVariables(N + 1, NUM_STATES, "x")
+        self.U = prog.NewContinuousVariables(N, NUM_INPUTS, "u")
+        self.prog = prog
+        self._jacobian_evaluations = 0
+
+        # Costs: one quadratic per node, reference written into the linear terms per solve.
+        self._stage_costs = [
+            prog.AddQuadraticCost(np.eye(_NZ), np.zeros(_NZ), 0.0,
+                                  np.concatenate([self.X[k], self.U[k]]), is_convex=True)
+            for k in range(N)]
+        self._terminal_cost = prog.AddQuadraticCost(
+            np.eye(NUM_STATES), np.zeros(NUM_STATES), 0.0, self.X[N], is_convex=True)
+
+        # Initial state, state and input bounds.
+        self._x0_bounds = prog.AddBoundingBoxConstraint(
+            np.zeros(NUM_STATES), np.zeros(NUM_STATES), self.X[0])
+        prog.AddBoundingBoxConstraint(np.tile(ocp.x_lb, N), np.tile(ocp.x_ub, N),
+                                      self.X[1:].flatten())
+        prog.AddBoundingBoxConstraint(np.tile(ocp.u_lb, N), np.tile(ocp.u_ub, N),
+                                      self.U.flatten())
+
+        # Dynamics defects over z = (X.flatten(), U.flatten()).
+        self._nx_all = (N + 1) * NUM_STATES
+        dyn_vars = np.concatenate([self.X.flatten(), self.U.flatten()])
+        # Position of each (X.flatten(), U.flatten()) entry in Drake's decision-variable
+        # vector (Drake orders matrix variables column by column).
+        self._guess_index = np.array([prog.FindDecisionVariableIndex(v) for v in dyn_vars])
+        dyn = prog.AddConstraint(self._defects, np.zeros(N * NUM_STATES),
+                                 np.zeros(N * NUM_STATES), dyn_vars, "shooting defects")
+        dyn.evaluator().SetGradientSparsityPattern(self._defect_pattern())
+
+        # Sphere-surface constraints on (r_k, s_k), k = 1..N.
+        swing_vars = np.concatenate([self.X[1:, _R], self.X[1:, _S]])
+        sw = prog.AddConstraint(self._swing, np.full(2 * N, -np.inf),
+                                np.full(2 * N, ocp.swing_limit), swing_vars, "sphere surface")
+        sw.evaluator().SetGradientSparsityPattern(
+            [(2 * k + i, j * N + k) for k in range(N) for i in range(2) for j in range(2)])
+
+        self.solver = IpoptSolver() if settings.solver == "ipopt" else SnoptSolver()
+        self.options = self._solver_options(settings)
+
+    # Callbacks ---------------------------------------------------------------------------
+    def _split(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        N = self.ocp.N
+        return (v[:self._nx_all].reshape(N + 1, NUM_STATES),
+                v[self._nx_all:].reshape(N, NUM_INPUTS))
+
+    def _defect_pattern(self) -> list[tuple[int, int]]:
+        N, nx = self.ocp.N, NUM_STATES
+        pattern = []
+        for k in range(N):
+            for i in range(nx):
+                row = k * nx + i
+                pattern += [(row, k * nx + j) for j in range(nx)]
+                pattern.append((row, (k + 1) * nx + i))
+                pattern += [(row, self._nx_all + k * NUM_INPUTS + j) for j in range(NUM_INPUTS)]
+        return pattern
+
+    def _defects(self, z: np.ndarray) -> np.ndarray:
+        ocp, N, nx = self.ocp, self.ocp.N, NUM_STATES
+        if z.dtype != object:
+            X, U = self._split(z)
+            return ocp.defects(X, U).flatten()
+        self._jacobian_evaluations += 1
+        X, U = self._split(ExtractValue(z)[:, 0])
+        xn, A, B = ocp.integrator.integrate_with_sensitivities(X[:-1], U)
+        value = (xn - X[1:]).flatten()
+        jac = np.zeros((N * nx, z.shape[0]))
+        for k in range(N):
+            rows = slice(k * nx, (k + 1) * nx)
+            jac[rows, k * nx:(k + 1) * nx] = A[k]
+            jac[rows, (k + 1) * nx:(k + 2) * nx] = -np.eye(nx)
+            jac[rows, self._nx_all + k * NUM_INPUTS:self._nx_all + (k + 1) * NUM_INPUTS] = B[k]
+        return _autodiff_output(value, jac, z)
+
+    def _swing(self, z: np.ndarray) -> np.ndarray:
+        N = self.ocp.N
+        v = ExtractValue(z)[:, 0] if z.dtype == object else np.asarray(z, dtype=float)
+        g, G = self.ocp.swing(v[:N], v[N:])
+        if z.dtype != object:
+            return g.flatten()
+        jac = np.zeros((2 * N, 2 * N))
+        idx = np.arange(N)
+        for i in range(2):
+            for j in range(2):
+                jac[2 * idx + i, j * N + idx] = G[:, i, j]
+        return _autodiff_output(g.flatten(), jac, z)
+
+    # Solve -------------------------------------------------------------------------------
+    @staticmethod
+    def _solver_options(settings: NmpcSettings) -> SolverOptions:
+        opts = SolverOptions()
+        if settings.solver == "ipopt":
+            sid = IpoptSolver.id()
+            for name, value in (("tol", settings.tolerance),
+                                ("constr_viol_tol", settings.constraint_tolerance),
+                                ("max_iter", settings.max_iterations),
+                                ("max_wall_time", settings.time_budget),
+                                ("print_level", 0),
+                                ("spral_scaling", "none"), ("spral_order", "metis"),
+                                ("spral_nemin", 4), ("mu_strategy", "adaptive")):
+                opts.SetOption(sid, name, value)
+        else:
+            sid = SnoptSolver.id()
+            for name, value in (("Major optimality tolerance", settings.tolerance),
+                                ("Major feasibility tolerance", settings.constraint_tolerance),
+                                ("Major iterations limit", settings.max_iterations),
+                                ("Iterations limit", 1000 * settings.max_iterations),
+                                ("Time limit", settings.time_budget)):
+                opts.SetOption(sid, name, value)
+        return opts
+
+    def update(self, x0: np.ndarray, Xref: np.ndarray) -> None:
+        """Write the measured state and the reference (N+1, 12) into the program."""
+        ocp = self.ocp
+        self._x0_bounds.evaluator().set_bounds(x0, x0)
+        for k, binding in enumerate(self._stage_costs):
+            set_quadratic_error_cost(binding, np.concatenate([ocp.q, ocp.r]),
+                                     np.concatenate([Xref[k], ocp.u_ref]))
+        set_quadratic_error_cost(self._terminal_cost, ocp.p, Xref[-1])
+
+    def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
+              U_guess: np.ndarray) -> SolveResult:
+        """Solve from the guess; the result's X, U are the solver's last iterate."""
+        self.update(x0, Xref)
+        guess = np.empty(self.prog.num_vars())
+        guess[self._guess_index] = np.concatenate([X_guess.flatten(), U_guess.flatten()])
+        self._jacobian_evaluations = 0
+        try:
+            result = self.solver.Solve(self.prog, guess, self.options)
+        except (IntegrationError, RuntimeError, ValueError, FloatingPointError) as exc:
+            return SolveResult(X_guess, U_guess, STATUS_NUMERICAL_ERROR, 0, str(exc))
+        X = result.GetSolution(self.X)
+        U = result.GetSolution(self.U)
+        status, message = self._status(result)
+        if status == STATUS_OK and not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            status, message = STATUS_NUMERICAL_ERROR, "non-finite solution"
+        return SolveResult(X, U, status, self._jacobian_evaluations, message)
+
+    def _status(self, result) -> tuple[int, str]:
+        details = result.get_solver_details()
+        if self.settings.solver == "ipopt":
+            text = details.ConvertStatusToString()
+            if result.is_success():
+                return STATUS_OK, text
+            lowered = text.lower()
+            if "iteration" in lowered:
+                return STATUS_ITERATION_LIMIT, text
+            if "time" in lowered:
+                return STATUS_TIME_LIMIT, text
+            return STATUS_SOLVER_FAILURE, text
+        info = int(details.info)
+        message = f"SNOPT info {info}"
+        if info in _SNOPT_OK:
+            return STATUS_OK, message
+        if info in _SNOPT_ITERATION:
+            return STATUS_ITERATION_LIMIT, message
+        if info in _SNOPT_TIME:
+            return STATUS_TIME_LIMIT, message
+        return STATUS_SOLVER_FAILURE, message

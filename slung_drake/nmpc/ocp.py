@@ -1,0 +1,140 @@
+"""The paper's optimal control problem (SPEC 3), discretised by direct multiple shooting.
+
+Decision variables: states ``X = (x_0 .. x_N)`` (N+1, 12) and inputs ``U = (u_0 .. u_{N-1})``
+(N, 3), inputs held constant over each interval of ``step`` seconds. Frames, units, signs:
+the prediction model's (inertial z down, SI units, T < 0 lifts).
+
+    min  sum_{k<N} dx_k' Q dx_k + du_k' R du_k  +  dx_N' P dx_N
+         dx_k = x_k - xref_k,  du_k = u_k - u_ref  (u_ref = hover input (0, 0, -(M+m) g))
+    s.t. x_0 = measured state
+         x_{k+1} = F(x_k, u_k)                     (integrator over one interval; "defects")
+         |phi|, |theta| <= roll_max, pitch_max     on x_1..x_N
+         |phi_dot|, |theta_dot| <= rate bounds;  thrust_min <= T <= thrust_max  on u_k
+         sphere-surface (Table 1) on x_1..x_N:  |r| / sqrt(l^2 - s^2) <= c  and the same for s,
+         written without square roots as  r^2 + c^2 s^2 <= c^2 l^2,  s^2 + c^2 r^2 <= c^2 l^2
+         (equivalent whenever the load hangs below the quad, r^2 + s^2 < l^2).
+
+The initial state is not bounded (it is measured, not chosen), so a measured state outside the
+angle bounds does not make the problem infeasible by itself.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slung_drake.dynamics import NUM_INPUTS, NUM_STATES, PredictionModel
+from slung_drake.nmpc.integrators import Integrator, make_integrator
+from slung_drake.nmpc.settings import NmpcSettings
+from slung_drake.params import STATE_NAMES, ControlConstraints, CostWeights
+
+__all__ = ["SlungLoadOcp"]
+
+_PHI, _THETA = STATE_NAMES.index("phi"), STATE_NAMES.index("theta")
+_R, _S = STATE_NAMES.index("r"), STATE_NAMES.index("s")
+
+
+class SlungLoadOcp:
+    """Problem data and evaluation of the multiple-shooting OCP (see module docstring)."""
+
+    def __init__(self, model: PredictionModel, weights: CostWeights,
+                 constraints: ControlConstraints, horizon: int, step: float,
+                 integrator: Integrator) -> None:
+        if abs(integrator.step - step) > 1e-12:
+            raise ValueError(f"integrator interval {integrator.step} s != OCP step {step} s")
+        self.model = model
+        self.weights = weights
+        self.constraints = constraints
+        self.N = int(horizon)
+        self.step = float(step)
+        self.integrator = integrator
+        self.q = np.asarray(weights.state_diag, dtype=float)
+        self.r = np.asarray(weights.input_diag, dtype=float)
+        self.p = np.asarray(weights.terminal_diag, dtype=float)
+        self.u_ref = model.hover_input()
+        c = constraints
+        self.x_lb = np.full(NUM_STATES, -np.inf)
+        self.x_ub = np.full(NUM_STATES, np.inf)
+        self.x_lb[[_PHI, _THETA]] = -c.roll_max, -c.pitch_max
+        self.x_ub[[_PHI, _THETA]] = c.roll_max, c.pitch_max
+        self.u_lb = np.array([-c.roll_rate_max, -c.pitch_rate_max, c.thrust_min])
+        self.u_ub = np.array([c.roll_rate_max, c.pitch_rate_max, c.thrust_max])
+        self.swing_c2 = c.swing_ratio_max**2
+        self.swing_limit = self.swing_c2 * model.cable_length**2
+
+    @classmethod
+    def from_settings(cls, model: PredictionModel, weights: CostWeights,
+                      constraints: ControlConstraints, settings: NmpcSettings) -> "SlungLoadOcp":
+        integrator = make_integrator(model, settings.integrator, settings.step,
+                                     settings.substeps, settings.gl_stages)
+        return cls(model, weights, constraints, settings.horizon, settings.step, integrator)
+
+    # Cost --------------------------------------------------------------------------------
+    def cost(self, X: np.ndarray, U: np.ndarray, Xref: np.ndarray) -> float:
+        """The OCP objective for states (N+1, 12), inputs (N, 3), reference (N+1, 12)."""
+        dx = X - Xref
+        du = U - self.u_ref
+        return float(np.sum(dx[:-1] ** 2 * self.q) + np.sum(du**2 * self.r)
+                     + np.sum(dx[-1] ** 2 * self.p))
+
+    def state_weights(self) -> np.ndarray:
+        """Diagonal state weights per node (N+1, 12): Q for k < N, P for k = N."""
+        W = np.tile(self.q, (self.N + 1, 1))
+        W[-1] = self.p
+        return W
+
+    # Constraints -------------------------------------------------------------------------
+    def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """``F(x_k, u_k) - x_{k+1}``, (N, 12)."""
+        return self.integrator.integrate(X[:-1], U) - X[1:]
+
+    def swing(self, R: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sphere-surface constraint values (M, 2) (must be <= swing_limit) and their
+        gradients with respect to (r, s), (M, 2, 2), for load offsets R, S (M,) [m]."""
+        c2 = self.swing_c2
+        g = np.stack([R * R + c2 * S * S, S * S + c2 * R * R], axis=1)
+        G = np.empty((R.shape[0], 2, 2))
+        G[:, 0, 0], G[:, 0, 1] = 2.0 * R, 2.0 * c2 * S
+        G[:, 1, 0], G[:, 1, 1] = 2.0 * c2 * R, 2.0 * S
+        return g, G
+
+    def violations(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray) -> dict[str, float]:
+        """Largest violation of each constraint group (0 when satisfied) in SI units."""
+        g, _ = self.swing(X[1:, _R], X[1:, _S])
+        return {
+            "initial": float(np.max(np.abs(X[0] - x0))),
+            "defects": float(np.max(np.abs(self.defects(X, U)))),
+            "state_bounds": float(max(np.max(X[1:] - self.x_ub), np.max(self.x_lb - X[1:]), 0.0)),
+            "input_bounds": float(max(np.max(U - self.u_ub), np.max(self.u_lb - U), 0.0)),
+            "swing": float(max(np.max(g - self.swing_limit), 0.0)),
+        }
+
+    # Guesses -----------------------------------------------------------------------------
+    def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """States (N+1, 12) from x0 under inputs U (N, 3), interval by interval."""
+        X = np.empty((U.shape[0] + 1, NUM_STATES))
+        X[0] = x0
+        for k in range(U.shape[0]):
+            X[k + 1] = self.integrator.integrate(X[k:k + 1], U[k:k + 1])[0]
+        return X
+
+    def initial_guess(self, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hover inputs and the states they produce from x0 (a feasible cold start)."""
+        U = np.tile(np.clip(self.u_ref, self.u_lb, self.u_ub), (self.N, 1))
+        return self.rollout(x0, U), U
+
+    @staticmethod
+    def shift(X: np.ndarray, U: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Drop the first ``count`` intervals and repeat the last node/input at the end."""
+        if count <= 0:
+            return X.copy(), U.copy()
+        count = min(count, U.shape[0])
+        Xs = np.concatenate([X[count:], np.repeat(X[-1:], count, axis=0)])
+        Us = np.concatenate([U[count:], np.repeat(U[-1:], count, axis=0)])
+        return Xs, Us
+
+
+def check_shapes(X: np.ndarray, U: np.ndarray, N: int) -> None:
+    """Raise ValueError unless X is (N+1, 12) and U is (N, 3)."""
+    if X.shape != (N + 1, NUM_STATES) or U.shape != (N, NUM_INPUTS):
+        raise ValueError(f"expected X ({N + 1}, {NUM_STATES}) and U ({N}, {NUM_INPUTS}); "
+                         f"got {X.shape} and {U.shape}")

@@ -1,0 +1,69 @@
+"""``NmpcSettings``: the NMPC's solver, horizon, discretisation and budget, validated.
+
+Units: seconds for ``step``, ``control_period`` and ``time_budget``. Tolerances are in the
+OCP's own units (cost and constraint residuals in SI state units). Defaults and why:
+
+* ``step`` 0.1 s with ``horizon`` 30: a 3 s horizon covers ~1.4 pendulum periods
+  (omega_p = 3.0 rad/s for the default vehicle and load). The paper's printed 0.4 s (a 12 s
+  horizon) is not used: see benchmarks/README.md for what was measured.
+* ``integrator`` "rk4" with 1 substep: the paper used 4 Gauss-Legendre steps (ACADO); "gl"
+  with ``substeps`` 4 reproduces that and is a setting away, but costs ~8x more per
+  linearisation for a state error < 1e-4 of the same quantity at this step.
+* ``solver`` "rti": one Gauss-Newton SQP iteration per control step, as the paper.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from slung_drake.params import POSITIVE, ParamSet, Range, _ranged
+
+__all__ = ["NmpcSettings", "SOLVERS", "INTEGRATORS", "QP_SOLVERS"]
+
+SOLVERS = ("ipopt", "snopt", "rti", "sqp")
+INTEGRATORS = ("rk4", "gl")
+QP_SOLVERS = ("osqp", "clarabel")
+
+
+def _choice(default: str, choices: tuple[str, ...], doc: str) -> Any:
+    """A string field restricted to ``choices``."""
+    return field(default=default, metadata={"choices": choices, "doc": doc})
+
+
+def _integer(default: int, allowed: Range, doc: str) -> Any:
+    """A ranged field that must also be an integer."""
+    return field(default=default, metadata={"range": allowed, "doc": doc, "integer": True})
+
+
+@dataclass(frozen=True)
+class NmpcSettings(ParamSet):
+    """How the NMPC discretises and solves the paper's OCP (SPEC 3, Table 2)."""
+
+    solver: str = _choice("rti", SOLVERS, "NLP method: Drake Ipopt/SNOPT, RTI, or converged SQP")
+    horizon: int = _integer(30, Range(1, 500), "shooting intervals N (Table 2: 30)")
+    step: float = _ranged(0.1, Range(1e-3, 2.0), "shooting interval length [s]")
+    integrator: str = _choice("rk4", INTEGRATORS, "rk4 (explicit) or gl (Gauss-Legendre)")
+    substeps: int = _integer(1, Range(1, 50), "integration steps per interval")
+    gl_stages: int = _integer(2, Range(1, 3), "Gauss-Legendre collocation points (order 2 s)")
+    control_period: float = _ranged(0.02, Range(1e-4, 10.0), "time between NMPC updates [s]")
+    max_iterations: int = _integer(50, Range(1, 10000), "NLP / SQP iteration limit per step")
+    time_budget: float = _ranged(1.0, POSITIVE, "wall-clock budget per control step [s]")
+    tolerance: float = _ranged(1e-8, Range(1e-14, 1.0), "optimality / SQP step tolerance")
+    constraint_tolerance: float = _ranged(1e-8, Range(1e-14, 1.0),
+                                          "defect and bound violation tolerance")
+    qp_solver: str = _choice("osqp", QP_SOLVERS, "Drake QP solver for rti / sqp")
+
+    def _check_relations(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            choices = f.metadata.get("choices")
+            if choices is not None and value not in choices:
+                self._fail(f.name, value, "one of " + ", ".join(map(repr, choices)))
+            if f.metadata.get("integer") and (isinstance(value, bool) or
+                                             not float(value).is_integer()):
+                self._fail(f.name, value, f"an integer in {f.metadata['range']}")
+        if not math.isfinite(self.time_budget):
+            self._fail("time_budget", self.time_budget, f"a finite number in {POSITIVE}")

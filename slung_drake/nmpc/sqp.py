@@ -1,0 +1,153 @@
+"""Gauss-Newton SQP on the multiple-shooting OCP: real-time iteration ("rti") and converged
+SQP ("sqp"), with the QP subproblem as a Drake ``MathematicalProgram`` updated in place.
+
+Around a linearisation point (Xbar, Ubar) the QP is, in the deltas (dx_k, du_k),
+
+    min  sum_k (xbar_k + dx_k - xref_k)' W_k (...) + (ubar_k + du_k - u_ref)' R (...)
+    s.t. dx_0 = x0 - xbar_0
+         dx_{k+1} = A_k dx_k + B_k du_k + (F(xbar_k, ubar_k) - xbar_{k+1})
+         state / input bounds shifted by Xbar, Ubar
+         g(rbar_k, sbar_k) + G_k (dr_k, ds_k) <= c^2 l^2          (sphere surface, linearised)
+
+with A_k, B_k the integrator's sensitivities. The OCP's cost is already quadratic, so the
+Gauss-Newton Hessian is its exact Hessian; constraint curvature is dropped (so the full-step
+iteration converges linearly, to a KKT point of the NLP). The QP is built once: per
+iteration only coefficients (``UpdateCoefficients``) and bounds (``set_bounds``) change.
+Units and frames are the OCP's (SI, inertial z down, T < 0 lifts).
+
+Decision vector layout: z = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N), 15 per node, so
+interval k's dynamics bind the contiguous slice [15 k, 15 k + 27).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions)
+
+from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
+from slung_drake.nmpc.integrators import IntegrationError
+from slung_drake.nmpc.nlp import set_quadratic_error_cost
+from slung_drake.nmpc.ocp import SlungLoadOcp
+from slung_drake.nmpc.result import (STATUS_ITERATION_LIMIT, STATUS_NUMERICAL_ERROR,
+                                     STATUS_OK, STATUS_SOLVER_FAILURE, STATUS_TIME_LIMIT,
+                                     SolveResult)
+from slung_drake.nmpc.settings import NmpcSettings
+
+__all__ = ["GaussNewtonSqp"]
+
+_NZ = NUM_STATES + NUM_INPUTS
+_R, _S = 8, 9
+
+
+class GaussNewtonSqp:
+    """RTI (``settings.solver == "rti"``: one iteration) or SQP iterated to convergence.
+
+    Convergence (sqp): the largest QP step component is below ``settings.tolerance``.
+    """
+
+    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings) -> None:
+        if settings.solver not in ("rti", "sqp"):
+            raise ValueError(f"GaussNewtonSqp needs solver 'rti' or 'sqp', "
+                             f"got {settings.solver!r}")
+        self.ocp = ocp
+        self.settings = settings
+        N = ocp.N
+        prog = MathematicalProgram()
+        z = prog.NewContinuousVariables(N * _NZ + NUM_STATES, "dz")
+        self.prog, self.z = prog, z
+        self._x_index = np.array([k * _NZ + np.arange(NUM_STATES) for k in range(N + 1)])
+        self._u_index = np.array([k * _NZ + NUM_STATES + np.arange(NUM_INPUTS)
+                                  for k in range(N)])
+        self._stage_costs = [prog.AddQuadraticCost(np.eye(_NZ), np.zeros(_NZ), 0.0,
+                                                   z[k * _NZ:(k + 1) * _NZ], is_convex=True)
+                             for k in range(N)]
+        self._terminal_cost = prog.AddQuadraticCost(
+            np.eye(NUM_STATES), np.zeros(NUM_STATES), 0.0, z[self._x_index[N]], is_convex=True)
+        self._stage_weights = np.concatenate([ocp.q, ocp.r])
+        block = np.zeros((NUM_STATES, _NZ + NUM_STATES))
+        block[:, _NZ:] = -np.eye(NUM_STATES)
+        self._block = block
+        self._dynamics = [prog.AddLinearEqualityConstraint(
+            block, np.zeros(NUM_STATES), z[k * _NZ:k * _NZ + _NZ + NUM_STATES])
+            for k in range(N)]
+        self._x0 = prog.AddBoundingBoxConstraint(np.zeros(NUM_STATES), np.zeros(NUM_STATES),
+                                                 z[self._x_index[0]])
+        self._bounded_states = np.flatnonzero(np.isfinite(ocp.x_lb) | np.isfinite(ocp.x_ub))
+        self._xb_index = self._x_index[1:][:, self._bounded_states].flatten()
+        self._x_bounds = prog.AddBoundingBoxConstraint(
+            np.zeros(self._xb_index.size), np.zeros(self._xb_index.size), z[self._xb_index])
+        self._u_bounds = prog.AddBoundingBoxConstraint(
+            np.zeros(N * NUM_INPUTS), np.zeros(N * NUM_INPUTS), z[self._u_index.flatten()])
+        self._swing_index = np.concatenate([self._x_index[1:, _R], self._x_index[1:, _S]])
+        self._swing = prog.AddLinearConstraint(np.eye(2 * N), np.full(2 * N, -np.inf),
+                                               np.zeros(2 * N), z[self._swing_index])
+        if settings.qp_solver == "osqp":
+            self.qp_solver = OsqpSolver()
+            self.options = SolverOptions()
+            for name, value in (("eps_abs", 1e-9), ("eps_rel", 1e-9), ("polishing", 1),
+                                ("max_iter", 20000), ("verbose", 0)):
+                self.options.SetOption(OsqpSolver.id(), name, value)
+        else:
+            self.qp_solver = ClarabelSolver()
+            self.options = SolverOptions()
+
+    def _update_qp(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray,
+                   Ubar: np.ndarray) -> None:
+        ocp, N = self.ocp, self.ocp.N
+        Fbar, A, B = ocp.integrator.integrate_with_sensitivities(Xbar[:-1], Ubar)
+        if not (np.all(np.isfinite(Fbar)) and np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+            raise IntegrationError("non-finite prediction along the linearisation point")
+        for k in range(N):
+            set_quadratic_error_cost(self._stage_costs[k], self._stage_weights,
+                                     np.concatenate([Xref[k] - Xbar[k], ocp.u_ref - Ubar[k]]))
+            block = self._block.copy()
+            block[:, :NUM_STATES] = A[k]
+            block[:, NUM_STATES:_NZ] = B[k]
+            self._dynamics[k].evaluator().UpdateCoefficients(block, Xbar[k + 1] - Fbar[k])
+        set_quadratic_error_cost(self._terminal_cost, ocp.p, Xref[N] - Xbar[N])
+        self._x0.evaluator().set_bounds(x0 - Xbar[0], x0 - Xbar[0])
+        xb = Xbar[1:][:, self._bounded_states]
+        self._x_bounds.evaluator().set_bounds(
+            (ocp.x_lb[self._bounded_states] - xb).flatten(),
+            (ocp.x_ub[self._bounded_states] - xb).flatten())
+        self._u_bounds.evaluator().set_bounds((ocp.u_lb - Ubar).flatten(),
+                                              (ocp.u_ub - Ubar).flatten())
+        g, G = ocp.swing(Xbar[1:, _R], Xbar[1:, _S])
+        Aswing = np.zeros((2 * N, 2 * N))
+        idx = np.arange(N)
+        for i in range(2):
+            for j in range(2):
+                Aswing[2 * idx + i, j * N + idx] = G[:, i, j]
+        self._swing.evaluator().UpdateCoefficients(
+            Aswing, np.full(2 * N, -np.inf), (ocp.swing_limit - g).flatten())
+
+    def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
+              U_guess: np.ndarray) -> SolveResult:
+        """Iterate from the guess (once for "rti"); returns the last iterate."""
+        start = time.perf_counter()
+        settings = self.settings
+        max_iter = 1 if settings.solver == "rti" else settings.max_iterations
+        Xbar, Ubar = X_guess.copy(), U_guess.copy()
+        for iteration in range(1, max_iter + 1):
+            try:
+                self._update_qp(x0, Xref, Xbar, Ubar)
+            except IntegrationError as exc:
+                return SolveResult(Xbar, Ubar, STATUS_NUMERICAL_ERROR, iteration, str(exc))
+            result = self.qp_solver.Solve(self.prog, None, self.options)
+            if not result.is_success():
+                return SolveResult(Xbar, Ubar, STATUS_SOLVER_FAILURE, iteration,
+                                   f"QP: {result.get_solution_result()}")
+            dz = result.GetSolution(self.z)
+            Xbar = Xbar + dz[self._x_index]
+            Ubar = Ubar + dz[self._u_index]
+            step = float(np.max(np.abs(dz)))
+            if settings.solver == "rti":
+                return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}")
+            if step < settings.tolerance:
+                return SolveResult(Xbar, Ubar, STATUS_OK, iteration, f"step {step:.3g}")
+            if time.perf_counter() - start > settings.time_budget:
+                return SolveResult(Xbar, Ubar, STATUS_TIME_LIMIT, iteration,
+                                   f"time budget {settings.time_budget:g} s, step {step:.3g}")
+        return SolveResult(Xbar, Ubar, STATUS_ITERATION_LIMIT, max_iter, f"step {step:.3g}")
