@@ -59,6 +59,7 @@ from slung_drake.params import (
     VehicleParams,
     _ranged,
 )
+from slung_drake.rotor import rotor_positions
 
 __all__ = [
     "X_WI",
@@ -68,7 +69,6 @@ __all__ = [
     "SlungLoadMeshcatPublisher",
     "start_meshcat",
     "quad_pose",
-    "rotor_offsets",
     "segment_pose",
     "frame_sample_indices",
     "record_replay",
@@ -194,12 +194,6 @@ def quad_pose(position: Sequence[float], euler: Sequence[float]) -> RigidTransfo
                           np.asarray(position, dtype=float))
 
 
-def rotor_offsets(vehicle: VehicleParams) -> np.ndarray:
-    """Rotor hub positions ``D_i`` in the body frame (4, 3) [m], rotors 1..4 ("+" layout)."""
-    d, h = vehicle.arm_length, vehicle.rotor_height
-    return np.array([[d, 0.0, h], [0.0, d, h], [-d, 0.0, h], [0.0, -d, h]])
-
-
 def segment_pose(start: Sequence[float], end: Sequence[float]) -> tuple[RigidTransform, float]:
     """Pose and length of a straight piece from ``start`` to ``end`` (same frame) [m].
 
@@ -269,7 +263,7 @@ class SlungLoadVisualizer:
         for arm in ("arm_x", "arm_y"):
             mc.SetTransform(f"{quad}/{arm}", RigidTransform([0.0, 0.0, h]))
         disc = Cylinder(self.vehicle.rotor_radius, st.rotor_thickness)
-        for i, offset in enumerate(rotor_offsets(self.vehicle), start=1):
+        for i, offset in enumerate(rotor_positions(self.vehicle), start=1):
             rgba = FRONT_ROTOR_RGBA if i == 1 else ROTOR_RGBA
             mc.SetObject(f"{quad}/rotor_{i}", disc, rgba)
             mc.SetTransform(f"{quad}/rotor_{i}", RigidTransform(offset))

@@ -19,6 +19,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from slung_drake.params import LoadParams, ParameterError, VehicleParams
+from slung_drake.rotor import rotor_positions
 from slung_drake.visualization import (
     X_WI,
     SceneStyle,
@@ -28,7 +29,6 @@ from slung_drake.visualization import (
     frame_sample_indices,
     quad_pose,
     record_replay,
-    rotor_offsets,
     segment_pose,
     start_meshcat,
 )
@@ -75,7 +75,7 @@ def test_paper_frame_is_shown_z_up_with_altitude_up():
 
 def _rotors_in_world(position, euler) -> np.ndarray:
     x_wb = X_WI.multiply(quad_pose(position, euler))
-    return np.array([x_wb.multiply(d) for d in rotor_offsets(VehicleParams())])
+    return np.array([x_wb.multiply(d) for d in rotor_positions(VehicleParams())])
 
 
 def test_rotor_layout_is_plus_with_rotor_1_in_front():
