@@ -45,7 +45,15 @@ INPUT_NAMES: tuple[str, ...] = ("phi_dot", "theta_dot", "T")
 
 
 class ParameterError(ValueError):
-    """A parameter value is missing, unknown, non-finite or outside its allowed range."""
+    """A parameter value is missing, unknown, non-finite or outside its allowed range.
+
+    ``field`` names the offending field (None for errors about the key set as a whole), so a
+    scenario loader can point at the key in its file.
+    """
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 @dataclass(frozen=True)
@@ -104,8 +112,7 @@ class ParamSet:
 
     def _fail(self, name: str, value: Any, allowed: str) -> None:
         raise ParameterError(
-            f"{type(self).__name__}.{name} = {value!r} is invalid; allowed: {allowed}"
-        )
+            f"{type(self).__name__}.{name} = {value!r} is invalid; allowed: {allowed}", name)
 
     def _check_relations(self) -> None:
         """Cross-field rules; subclasses override."""
@@ -126,8 +133,7 @@ class ParamSet:
         if unknown:
             raise ParameterError(
                 f"{cls.__name__}: unknown key(s) {', '.join(map(repr, unknown))}; "
-                f"allowed keys: {', '.join(known)}"
-            )
+                f"allowed keys: {', '.join(known)}", unknown[0])
         kwargs: dict[str, Any] = {}
         for name, value in data.items():
             default = known[name].default
@@ -135,8 +141,7 @@ class ParamSet:
                 if not isinstance(value, (list, tuple)) or len(value) != len(default):
                     raise ParameterError(
                         f"{cls.__name__}.{name} = {value!r} is invalid; "
-                        f"allowed: a list of {len(default)} numbers"
-                    )
+                        f"allowed: a list of {len(default)} numbers", name)
                 value = tuple(value)
             kwargs[name] = value
         return cls(**kwargs)

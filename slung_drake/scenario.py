@@ -1,0 +1,296 @@
+"""Scenario files: a TOML description of one experiment, validated completely at load time.
+
+A scenario names the vehicle, load, environment, constraint and weight overrides (each section
+goes through the parameter dataclass of the same name), the initial state, the reference, an
+optional gust, the controllers to fly and the NMPC settings. Every mistake — TOML syntax,
+unknown or missing key, wrong type, non-finite or out-of-range number, empty waypoint list,
+unknown controller or solver — raises :class:`ScenarioError` with ONE line naming the file, the
+key and what is allowed. Nothing is simulated before the whole file has been checked.
+
+File layout (all sections but ``[reference]`` optional; see ``scenarios/*.toml``)::
+
+    name = "load_displacement"          # defaults to the file stem
+    description = "..."
+    duration = 10.0                     # simulated time [s], required
+    controllers = ["nmpc", "lqr"]       # any of "nmpc", "lqr"
+    [vehicle] / [load] / [environment] / [constraints] / [weights]   # parameter overrides
+    [initial]   position = [x, y, z] (z down), velocity, attitude = [phi, theta],
+                load_offset = [r, s], load_rate = [r_dot, s_dot]
+    [reference] kind = "hover" | "waypoints" | "load_circle" and its keys (below)
+    [gust]      start_time, amplitude = [Vx, Vy, Vz], rise_time or rise_length + nominal_airspeed
+    [nmpc]      solver, horizon, step, control_period, ... (NmpcSettings)
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from slung_drake.params import (
+    ControlConstraints, CostWeights, EnvironmentParams, LoadParams,
+    ParameterError, ParamSet, Range, VehicleParams, _ranged,
+)
+
+__all__ = [
+    "ScenarioError", "Scenario", "InitialCondition", "HoverSpec", "WaypointSpec",
+    "LoadCircleSpec", "load_scenario", "bundled_scenarios", "resolve_scenario", "CONTROLLERS",
+]
+
+CONTROLLERS = ("nmpc", "lqr")
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+_COORD = Range(-1e4, 1e4)
+_SPEED = Range(-100.0, 100.0)
+_ANGLE = Range(-math.pi / 2, math.pi / 2, lo_open=True, hi_open=True)
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message is one line: file, key, what is allowed."""
+
+    def __init__(self, path: Path | str, key: str, problem: str) -> None:
+        super().__init__(f"{path}: {key}: {problem}")
+        self.path, self.key, self.problem = str(path), key, problem
+
+
+@dataclass(frozen=True)
+class InitialCondition(ParamSet):
+    """Initial state in the paper's frame (z down); the load starts at (r, s) from the CoG."""
+
+    position: tuple[float, float, float] = _ranged((0.0, 0.0, -2.0), _COORD,
+                                                   "quad position [m] (z down)")
+    velocity: tuple[float, float, float] = _ranged((0.0, 0.0, 0.0), _SPEED,
+                                                   "quad inertial velocity [m/s]")
+    attitude: tuple[float, float] = _ranged((0.0, 0.0), _ANGLE, "roll, pitch [rad]")
+    load_offset: tuple[float, float] = _ranged((0.0, 0.0), _COORD, "load r, s [m]")
+    load_rate: tuple[float, float] = _ranged((0.0, 0.0), _SPEED, "load r_dot, s_dot [m/s]")
+
+    def state(self) -> np.ndarray:
+        """The 12-state in :data:`STATE_NAMES` order."""
+        return np.array([*self.position, *self.velocity, *self.attitude,
+                         *self.load_offset, *self.load_rate], dtype=float)
+
+
+@dataclass(frozen=True)
+class HoverSpec(ParamSet):
+    """Hold a point with the load at rest straight below."""
+
+    position: tuple[float, float, float] = _ranged((0.0, 0.0, -2.0), _COORD,
+                                                   "hover position [m] (z down)")
+
+
+@dataclass(frozen=True)
+class WaypointSpec:
+    """Fly straight segments through waypoints at constant speed, then hold the last one."""
+
+    waypoints: tuple[tuple[float, float, float], ...]
+    segment_time: float  #: time per segment [s]
+    start_time: float    #: time the quad leaves the first waypoint [s]
+
+
+@dataclass(frozen=True)
+class LoadCircleSpec(ParamSet):
+    """Quad holds ``position``; the load follows r = R cos(2 pi t / P), s = R sin(2 pi t / P)."""
+
+    position: tuple[float, float, float] = _ranged((0.0, 0.0, -2.0), _COORD,
+                                                   "quad hover position [m] (z down)")
+    radius: float = _ranged(1.0, Range(0.0, 10.0, lo_open=True), "load circle radius [m]")
+    period: float = _ranged(3.0, Range(0.0, 1e3, lo_open=True), "load circle period [s]")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully validated experiment."""
+
+    name: str
+    description: str
+    path: Path
+    duration: float
+    controllers: tuple[str, ...]
+    vehicle: VehicleParams
+    load: LoadParams
+    environment: EnvironmentParams
+    constraints: ControlConstraints
+    weights: CostWeights
+    initial: InitialCondition
+    reference: HoverSpec | WaypointSpec | LoadCircleSpec
+    gust: Any = None                  #: GustParams or None
+    nmpc: Any = None                  #: NmpcSettings
+
+    def initial_state(self) -> np.ndarray:
+        return self.initial.state()
+
+
+_TOP_KEYS = {"name", "description", "duration", "controllers", "vehicle", "load",
+             "environment", "constraints", "weights", "initial", "reference", "gust", "nmpc"}
+_PARAM_SECTIONS: dict[str, type[ParamSet]] = {
+    "vehicle": VehicleParams, "load": LoadParams, "environment": EnvironmentParams,
+    "weights": CostWeights, "initial": InitialCondition,
+}
+_REFERENCE_KINDS = ("hover", "waypoints", "load_circle")
+
+
+class _Reader:
+    """Validates one parsed file, turning every problem into a one-line ScenarioError."""
+
+    def __init__(self, path: Path, data: Mapping[str, Any]) -> None:
+        self.path, self.data = path, data
+
+    def fail(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.path, key, problem)
+
+    def section(self, name: str) -> Mapping[str, Any]:
+        value = self.data.get(name, {})
+        if not isinstance(value, Mapping):
+            raise self.fail(name, f"must be a table ([{name}]), got {type(value).__name__}")
+        return value
+
+    def params(self, name: str, cls: type[ParamSet], data: Mapping[str, Any] | None = None,
+               **base: Any) -> Any:
+        data = self.section(name) if data is None else data
+        try:
+            return cls.from_dict({**base, **data})
+        except ParameterError as error:
+            key = f"{name}.{error.field}" if error.field else name
+            raise self.fail(key, str(error)) from None
+        except TypeError as error:  # e.g. a None that from_dict could not place
+            raise self.fail(name, str(error)) from None
+
+    def number(self, data: Mapping[str, Any], key: str, where: str, allowed: Range,
+               default: float | None = None) -> float:
+        if key not in data:
+            if default is None:
+                raise self.fail(f"{where}{key}", f"missing; required: a number in {allowed}")
+            return default
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(f"{where}{key}", f"expected a number in {allowed}, got {value!r}")
+        if not math.isfinite(value) or not allowed.contains(value):
+            raise self.fail(f"{where}{key}", f"{value!r} is outside the allowed range {allowed}")
+        return float(value)
+
+    def string(self, data: Mapping[str, Any], key: str, where: str,
+               choices: tuple[str, ...] | None = None, default: str | None = None) -> str:
+        if key not in data:
+            if default is None:
+                allowed = f"one of {', '.join(choices)}" if choices else "a string"
+                raise self.fail(f"{where}{key}", f"missing; required: {allowed}")
+            return default
+        value = data[key]
+        if not isinstance(value, str) or (choices and value not in choices):
+            allowed = f"one of {', '.join(map(repr, choices))}" if choices else "a string"
+            raise self.fail(f"{where}{key}", f"{value!r} is not allowed; allowed: {allowed}")
+        return value
+
+    def check_keys(self, data: Mapping[str, Any], allowed: set[str], where: str) -> None:
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise self.fail(f"{where}{unknown[0]}",
+                            f"unknown key; allowed keys: {', '.join(sorted(allowed))}")
+
+
+def _read_reference(reader: _Reader, load: LoadParams) -> HoverSpec | WaypointSpec | LoadCircleSpec:
+    if "reference" not in reader.data:
+        raise reader.fail("reference", "missing; required: a [reference] table with kind = "
+                          + " | ".join(map(repr, _REFERENCE_KINDS)))
+    data = dict(reader.section("reference"))
+    kind = reader.string(data, "kind", "reference.", _REFERENCE_KINDS)
+    data.pop("kind")
+    if kind == "hover":
+        return reader.params("reference", HoverSpec, data)
+    if kind == "load_circle":
+        spec = reader.params("reference", LoadCircleSpec, data)
+        if spec.radius >= load.cable_length:
+            raise reader.fail("reference.radius", f"{spec.radius:g} must be less than the "
+                              f"cable length {load.cable_length:g} m")
+        return spec
+    reader.check_keys(data, {"waypoints", "segment_time", "start_time"}, "reference.")
+    points = data.get("waypoints")
+    if not isinstance(points, list) or not points:
+        raise reader.fail("reference.waypoints", "must be a non-empty list of [x, y, z] points")
+    checked = []
+    for i, point in enumerate(points):
+        if (not isinstance(point, list) or len(point) != 3
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool)
+                           and math.isfinite(c) and _COORD.contains(c) for c in point)):
+            raise reader.fail(f"reference.waypoints[{i}]",
+                              f"{point!r} is not a point; allowed: [x, y, z] with finite "
+                              f"coordinates in {_COORD} m")
+        checked.append(tuple(float(c) for c in point))
+    return WaypointSpec(
+        waypoints=tuple(checked),
+        segment_time=reader.number(data, "segment_time", "reference.",
+                                   Range(0.0, 1e3, lo_open=True)),
+        start_time=reader.number(data, "start_time", "reference.", Range(0.0, 1e3), 0.0))
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    """Read and validate a scenario file; raises :class:`ScenarioError` (one line)."""
+    from slung_drake.nmpc.settings import NmpcSettings
+    from slung_drake.systems.wind_gust import GustParams
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(path, "file", "not found") from None
+    except tomllib.TOMLDecodeError as error:
+        raise ScenarioError(path, "syntax", f"not valid TOML ({error})") from None
+    reader = _Reader(path, data)
+    reader.check_keys(data, _TOP_KEYS, "")
+
+    duration = reader.number(data, "duration", "", Range(0.0, 3600.0, lo_open=True))
+    controllers = data.get("controllers", list(CONTROLLERS))
+    if (not isinstance(controllers, list) or not controllers
+            or any(c not in CONTROLLERS for c in controllers) or len(set(controllers)) != len(controllers)):
+        raise reader.fail("controllers", f"{controllers!r} is not allowed; allowed: a non-empty "
+                          f"list of distinct names from {', '.join(map(repr, CONTROLLERS))}")
+    sections = {name: reader.params(name, cls) for name, cls in _PARAM_SECTIONS.items()}
+    vehicle, env = sections["vehicle"], sections["environment"]
+    constraints_data = reader.section("constraints")
+    defaults = ControlConstraints.for_vehicle(vehicle, env).to_dict()
+    constraints = reader.params("constraints", ControlConstraints, constraints_data, **defaults)
+
+    load: LoadParams = sections["load"]
+    initial: InitialCondition = sections["initial"]
+    r, s = initial.load_offset
+    for key, (a, b) in (("r", (r, s)), ("s", (s, r))):
+        if abs(a) >= constraints.swing_ratio_max * math.sqrt(max(load.cable_length**2 - b**2, 0)):
+            raise reader.fail("initial.load_offset",
+                              f"{key} = {a:g} m puts the load on or beyond the sphere bound; "
+                              f"allowed: |{key}| < sqrt(l^2 - other^2) with l = "
+                              f"{load.cable_length:g} m")
+
+    gust = None
+    if "gust" in data:
+        gust = reader.params("gust", GustParams)
+    nmpc = reader.params("nmpc", NmpcSettings)
+    return Scenario(
+        name=reader.string(data, "name", "", default=path.stem),
+        description=reader.string(data, "description", "", default=""),
+        path=path, duration=duration, controllers=tuple(controllers),
+        vehicle=vehicle, load=load, environment=env, constraints=constraints,
+        weights=sections["weights"], initial=initial,
+        reference=_read_reference(reader, load), gust=gust, nmpc=nmpc)
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """Bundled scenario names and their files (``scenarios/*.toml``)."""
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+
+
+def resolve_scenario(name_or_path: str) -> Path:
+    """A bundled scenario name or a path to a TOML file."""
+    bundled = bundled_scenarios()
+    if name_or_path in bundled:
+        return bundled[name_or_path]
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        return path
+    raise ScenarioError(name_or_path, "scenario",
+                        f"not a bundled scenario or a file; bundled: {', '.join(bundled)}")
+

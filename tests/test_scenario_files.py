@@ -1,0 +1,110 @@
+"""Scenario files: the bundled ones load; each kind of mistake gives one clear line."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from slung_drake.reference import LoadCircleReference
+from slung_drake.scenario import (
+    HoverSpec, LoadCircleSpec, ScenarioError, WaypointSpec, bundled_scenarios, load_scenario,
+)
+
+VALID = """
+duration = 5.0
+controllers = ["nmpc", "lqr"]
+[load]
+mass = 1.5
+[initial]
+position = [0.0, 0.0, -2.0]
+load_offset = [1.0, 0.0]
+[reference]
+kind = "hover"
+position = [0.0, 0.0, -2.0]
+[nmpc]
+solver = "rti"
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+def test_bundled_scenarios_load() -> None:
+    names = bundled_scenarios()
+    assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle"}
+    kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
+    assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
+                     "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec}
+    gust = load_scenario(names["wind_gust"]).gust
+    assert gust.amplitude == (3.5, 0.0, 0.0)
+    one = load_scenario(names["load_displacement"])
+    assert one.initial_state()[8] == 1.0 and one.constraints.thrust_min == pytest.approx(
+        -1.6 * one.vehicle.mass * one.environment.gravity)
+
+
+def test_the_valid_template_loads(tmp_path: Path) -> None:
+    scenario = load_scenario(write(tmp_path, VALID))
+    assert scenario.name == "bad" and scenario.controllers == ("nmpc", "lqr")
+
+
+# One case per kind of mistake: (what to change in VALID, the key the error must name, a word
+# of the allowed value or range that the message must contain).
+MISTAKES = {
+    "toml syntax": (VALID.replace("duration = 5.0", "duration = = 5.0"), "syntax", "TOML"),
+    "unknown top-level key": ("colour = 'red'\n" + VALID, "colour", "allowed keys"),
+    "unknown key in a section": (VALID.replace("mass = 1.5", "mas = 1.5"), "load.mas",
+                                 "allowed keys"),
+    "wrong type": (VALID.replace("mass = 1.5", "mass = 'heavy'"), "load.mass", "(0, inf)"),
+    "missing key": (VALID.replace("duration = 5.0", ""), "duration", "required"),
+    "out of range": (VALID.replace("mass = 1.5", "mass = -1.5"), "load.mass", "(0, inf)"),
+    "non-finite": (VALID.replace("duration = 5.0", "duration = nan"), "duration", "(0, 3600]"),
+    "infinite vector entry": (VALID.replace("position = [0.0, 0.0, -2.0]\nload",
+                                            "position = [inf, 0.0, -2.0]\nload"),
+                              "initial.position", "[-10000, 10000]"),
+    "wrong vector length": (VALID.replace("load_offset = [1.0, 0.0]", "load_offset = [1.0]"),
+                            "initial.load_offset", "2 numbers"),
+    "empty waypoint list": (VALID.replace('kind = "hover"\nposition = [0.0, 0.0, -2.0]',
+                                          'kind = "waypoints"\nwaypoints = []\nsegment_time = 2.0'),
+                            "reference.waypoints", "non-empty"),
+    "bad waypoint": (VALID.replace('kind = "hover"\nposition = [0.0, 0.0, -2.0]',
+                                   'kind = "waypoints"\nwaypoints = [[0, 0]]\nsegment_time = 2.0'),
+                     "reference.waypoints[0]", "[x, y, z]"),
+    "unknown controller": (VALID.replace('["nmpc", "lqr"]', '["pid"]'), "controllers", "'lqr'"),
+    "unknown solver": (VALID.replace('solver = "rti"', 'solver = "gurobi"'), "nmpc.solver",
+                       "'ipopt'"),
+    "unknown reference kind": (VALID.replace('kind = "hover"', 'kind = "figure8"'),
+                               "reference.kind", "'load_circle'"),
+    "missing reference": (VALID.split("[reference]")[0], "reference", "kind"),
+    "load beyond the sphere": (VALID.replace("load_offset = [1.0, 0.0]", "load_offset = [1.6, 0.0]"),
+                               "initial.load_offset", "sqrt(l^2"),
+    "disordered thrust bounds": (VALID + "[constraints]\nthrust_min = -10.0\nthrust_max = -20.0\n",
+                                 "constraints.thrust_min", "thrust_max"),
+    "non-positive duration": (VALID.replace("duration = 5.0", "duration = 0.0"), "duration",
+                              "(0, 3600]"),
+    "section is not a table": (VALID.replace("[load]\nmass = 1.5", "load = 3"), "load", "table"),
+    "gust with both rise forms": (VALID + "[gust]\nrise_time = 2.0\nrise_length = 120.0\n"
+                                  "nominal_airspeed = 10.0\n", "gust", "rise"),
+}
+
+
+@pytest.mark.parametrize("kind", MISTAKES)
+def test_each_mistake_gives_one_line_naming_the_key(tmp_path: Path, kind: str) -> None:
+    text, key, allowed = MISTAKES[kind]
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: ")
+    assert info.value.key.startswith(key), message
+    assert allowed in message, message
+
+
+def test_missing_file_is_a_scenario_error(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match="not found"):
+        load_scenario(tmp_path / "nope.toml")
