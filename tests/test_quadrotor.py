@@ -187,10 +187,10 @@ def test_airspeed_uses_body_frame_and_wind() -> None:
     yawed = np.zeros(NUM_QUAD_STATES)
     yawed[EULER] = (0.0, 0.0, math.pi / 2)
     yawed[VELOCITY] = (0.0, 5.0, 0.0)
-    reference = plant.rotor_wrench(_plant_context(plant, state=moving))[1]
+    reference = plant.rotor_wrench(_plant_context(plant, state=moving))[0]
     for context in (_plant_context(plant, state=yawed),
                     _plant_context(plant, wind=(-5.0, 0.0, 0.0))):
-        wrench = plant.rotor_wrench(context)[1]
+        wrench = plant.rotor_wrench(context)[0]
         np.testing.assert_allclose(wrench.a1s, reference.a1s, rtol=1e-12)
         np.testing.assert_allclose(wrench.force, reference.force, rtol=1e-12, atol=1e-12)
     assert reference.force[0] < 0.0

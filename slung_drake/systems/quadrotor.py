@@ -153,11 +153,11 @@ class QuadrotorPlant(LeafSystem):
         return context.get_continuous_state_vector().CopyToVector()
 
     # Physics -----------------------------------------------------------------------------
-    def rotor_wrench(self, context: Context) -> tuple[np.ndarray, RotorWrench, np.ndarray]:
-        """``(R, wrench, non_cable_force)`` at this context.
+    def rotor_wrench(self, context: Context) -> tuple[RotorWrench, np.ndarray]:
+        """``(wrench, non_cable_force)`` at this context.
 
-        ``R`` is the attitude matrix (A to I), ``wrench`` the rotors' body-frame force and
-        moment, ``non_cable_force`` = rotor thrust in I + weight ``M g e3`` + body drag [N]
+        ``wrench`` holds the rotors' body-frame thrusts, flapping angles, force and moment;
+        ``non_cable_force`` = rotor thrust in I + weight ``M g e3`` + body drag [N]
         (everything but ``external_force``).
         """
         x = self._state(context)
@@ -170,12 +170,12 @@ class QuadrotorPlant(LeafSystem):
         if self.body_drag:
             force = force + drag_force(x[VELOCITY], wind, self.vehicle.drag_coeff,
                                        self.vehicle.drag_area, self.env.air_density)
-        return R, wrench, force
+        return wrench, force
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         x = self._state(context)
         omega = x[BODY_RATES]
-        _, wrench, non_cable = self.rotor_wrench(context)
+        wrench, non_cable = self.rotor_wrench(context)
         force = non_cable + self._optional(self._external_force, context)
         J = self._inertia
         p, q, r = omega
@@ -187,7 +187,7 @@ class QuadrotorPlant(LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(xdot)
 
     def _calc_non_cable_force(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self.rotor_wrench(context)[2])
+        output.SetFromVector(self.rotor_wrench(context)[1])
 
 
 def _require(value: object, kind: type, name: str) -> None:
