@@ -15,6 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
+from slung_drake.metrics import settling_time
 from slung_drake.params import (
     STATE_NAMES, CostWeights, EnvironmentParams, LoadParams, VehicleParams,
 )
@@ -74,16 +75,6 @@ def simulate_lqr_prediction(initial_state: np.ndarray, duration: float,
                          u=logs[1].data().T, tension=logs[2].data()[0])
 
 
-def _settling_time(time: np.ndarray, swing: np.ndarray, threshold: float) -> float | None:
-    """First time after which the swing stays below ``threshold`` (None if it never does)."""
-    above = np.nonzero(swing >= threshold)[0]
-    if above.size == 0:
-        return float(time[0])
-    if above[-1] == swing.size - 1:
-        return None
-    return float(time[above[-1] + 1])
-
-
 def run_lqr_demo(out_dir: Path, r0: float = 0.3, duration: float = 10.0) -> LqrDemoResult:
     """Run the demo, print the summary table, write ``lqr_demo.png`` into ``out_dir``."""
     import matplotlib
@@ -95,7 +86,7 @@ def run_lqr_demo(out_dir: Path, r0: float = 0.3, duration: float = 10.0) -> LqrD
     x0[_R] = r0
     result = simulate_lqr_prediction(x0, duration)
     swing = result.swing()
-    settle = _settling_time(result.time, swing, 0.02)
+    settle = settling_time(result.time, swing, 0.02)
     rows = [
         ("initial load offset r0", f"{r0:.3f} m"),
         ("final load swing", f"{swing[-1] * 100:.2f} cm"),
