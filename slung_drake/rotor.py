@@ -96,7 +96,7 @@ class FlappingLimits(ParamSet):
         "hinge stop: cap on |a1s| and |b1s| [rad]")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RotorWrench:
     """The four rotors' forces and moments on the body at one instant (body frame A)."""
 
@@ -107,7 +107,7 @@ class RotorWrench:
     moment: np.ndarray   #: (3,) total moment about the CoG, sum D_i x T_i + sum Q_i [N m]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RotorModel:
     """The X-4 Flyer's four rotors. Build with :meth:`from_params`."""
 
