@@ -13,14 +13,23 @@ import math
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, Context, ContinuousState, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    ContinuousState,
+    DiagramBuilder,
+    LeafSystem,
+)
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Sine
 
 from slung_drake.aero import drag_force
 from slung_drake.dynamics import thrust_direction
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.rotor import SPIN_DIRECTIONS
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
+from slung_drake.systems.quadrotor import QuadrotorPlant
 from slung_drake.systems.slung_load import CableGeometryError, SlungLoad
+from slung_drake.systems.wind_gust import GustParams, WindGust
 
 VEHICLE = VehicleParams()
 LOAD = LoadParams()
@@ -139,7 +148,8 @@ def test_drag_is_along_relative_wind_and_quadratic():
     np.testing.assert_allclose(np.cross(force, v_rel), 0.0, atol=1e-12)
     assert force @ v_rel > 0.0
     # Magnitude 0.5 rho Cd A |v_rel|^2, and scaling the relative wind by k scales it by k^2.
-    assert np.linalg.norm(force) == pytest.approx(0.5 * rho * cd * area * (v_rel @ v_rel), rel=1e-12)
+    expected = 0.5 * rho * cd * area * (v_rel @ v_rel)
+    assert np.linalg.norm(force) == pytest.approx(expected, rel=1e-12)
     doubled = drag_force(2.0 * velocity, 2.0 * wind, cd, area, rho)
     np.testing.assert_allclose(doubled, 4.0 * force, rtol=1e-12)
     # Moving with the air: no drag.
@@ -344,3 +354,59 @@ def test_context_starting_slack_counts_one_event():
     ports = _load_ports(load, simulator.get_context(), ["slack", "slack_events", "slack_time"])
     assert (ports["slack"][0], ports["slack_events"][0]) == (1.0, 1.0)
     assert ports["slack_time"][0] == pytest.approx(0.5, abs=1e-12)
+
+
+# With the real detailed plant ------------------------------------------------------------
+def _real_plant_diagram(gust: GustParams | None, flapping: bool = True):
+    builder = DiagramBuilder()
+    quad = builder.AddSystem(QuadrotorPlant(VEHICLE, ENV, flapping=flapping))
+    load = builder.AddSystem(SlungLoad(VEHICLE, LOAD, ENV))
+    hover_speed = math.sqrt((M + m) * g / (4.0 * VEHICLE.thrust_constant(ENV)))
+    rotors = builder.AddSystem(ConstantVectorSource(SPIN_DIRECTIONS * hover_speed))
+    builder.Connect(rotors.get_output_port(), quad.GetInputPort("rotor_speeds"))
+    builder.Connect(quad.GetOutputPort("state"), load.GetInputPort("quad_state"))
+    builder.Connect(quad.GetOutputPort("non_cable_force"), load.GetInputPort("quad_force"))
+    builder.Connect(load.GetOutputPort("cable_force"), quad.GetInputPort("external_force"))
+    if gust is not None:
+        wind = builder.AddSystem(WindGust(gust))
+        builder.Connect(wind.GetOutputPort("wind"), quad.GetInputPort("wind"))
+        builder.Connect(wind.GetOutputPort("wind"), load.GetInputPort("wind"))
+    else:
+        still = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
+        builder.Connect(still.get_output_port(), load.GetInputPort("wind"))
+    diagram = builder.Build()  # Drake throws here on an algebraic loop
+    simulator = Simulator(diagram)
+    quad.GetMyMutableContextFromRoot(simulator.get_mutable_context()).SetContinuousState(
+        np.r_[0.0, 0.0, -2.0, np.zeros(9)])
+    return simulator, quad, load
+
+
+def test_real_plant_hovers_with_load_weight_on_cable():
+    # Rotor speeds for thrust (M + m) g with the load straight below: an exact equilibrium of
+    # the detailed plant too (no airspeed, so no flapping; rotor moments cancel pairwise).
+    simulator, quad, load = _real_plant_diagram(gust=None)
+    simulator.AdvanceTo(1.0)
+    context = simulator.get_context()
+    xq = quad.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+    ports = _load_ports(load, context, ["cable_tension", "load_position", "load_state"])
+    # Tolerances: rounding of b w^2 sums (~1e-15 relative) integrated over 1 s.
+    np.testing.assert_allclose(xq, np.r_[0.0, 0.0, -2.0, np.zeros(9)], atol=1e-9)
+    assert ports["cable_tension"][0] == pytest.approx(m * g, rel=1e-9)
+    np.testing.assert_allclose(ports["load_position"], [0.0, 0.0, -2.0 + l], atol=1e-9)
+
+
+def test_real_plant_gust_blows_load_downwind_without_slack():
+    # Open-loop hover rotor speeds under a 3.5 m/s +x gust (rise 1 s from t = 0.2 s), flapping
+    # off so that drag is the only horizontal force (with flapping the rotors' blow-back
+    # pitches the quad and dominates). Drag per unit mass is larger on the load
+    # (Cd A / m = 0.033 m^2/kg) than on the quad (0.025 m^2/kg), so the load swings downwind
+    # relative to the quad: r > 0 during the first swing.
+    gust = GustParams(start_time=0.2, rise_time=1.0)
+    simulator, quad, load = _real_plant_diagram(gust, flapping=False)
+    simulator.AdvanceTo(1.2)
+    context = simulator.get_context()
+    xq = quad.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+    ports = _load_ports(load, context, ["load_state", "slack_events", "load_velocity"])
+    assert xq[6] > 0.0 and ports["load_velocity"][0] > 0.0  # both carried downwind
+    assert ports["load_state"][0] > 0.0
+    assert ports["slack_events"][0] == 0.0

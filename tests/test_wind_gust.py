@@ -90,7 +90,8 @@ def test_default_simulator_integrates_the_gust_without_events():
     (dict(rise_time=2.0, rise_length=120.0), r"rise_time = \{'rise_length': 120.0, 'rise_time'"
                                             r": 2.0\} is invalid; allowed: exactly one rise form"),
     (dict(rise_time=2.0, nominal_airspeed=30.0), "exactly one rise form"),
-    (dict(start_time=-1.0), r"start_time = -1.0 is invalid; allowed: a finite number in \[0, inf\)"),
+    (dict(start_time=-1.0),
+     r"start_time = -1.0 is invalid; allowed: a finite number in \[0, inf\)"),
     (dict(rise_time=0.0), r"rise_time = 0.0 is invalid; allowed: a finite number in \(0, inf\)"),
     (dict(rise_length=-5.0), r"rise_length = -5.0 is invalid; allowed: .*\(0, inf\)"),
     (dict(nominal_airspeed=math.inf), r"nominal_airspeed = inf is invalid"),

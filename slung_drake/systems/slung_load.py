@@ -15,8 +15,9 @@ Continuous state (4): ``(r, s, r_dot, s_dot)`` [m, m/s]. Discrete state: the sla
 Inputs:
 
 * ``"quad_state"`` (12): the ``QuadrotorPlant`` state (position, Euler angles, inertial
-  velocity, body rates). Only the position (0:3) and inertial velocity (6:9) are used: the
-  pivot is at the CoG, so attitude does not enter.
+  velocity, body rates). Only the position and inertial velocity are used (the slices
+  ``POSITION`` and ``VELOCITY`` of :mod:`slung_drake.systems.quadrotor`): the pivot is at
+  the CoG, so attitude does not enter.
 * ``"quad_force"`` (3): every force on the quad except the cable's, in I [N] (thrust + gravity +
   body drag; ``QuadrotorPlant``'s ``"non_cable_force"``).
 * ``"wind"`` (3): the air's velocity in I [m/s].
@@ -105,13 +106,10 @@ from pydrake.systems.framework import (
 from slung_drake.aero import drag_force
 from slung_drake.dynamics import cable_coupling, load_offset
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.systems.quadrotor import NUM_QUAD_STATES, POSITION, VELOCITY
 
-__all__ = ["SlungLoad", "CableGeometryError", "QUAD_STATE_SIZE", "LOAD_STATE_SIZE"]
+__all__ = ["SlungLoad", "CableGeometryError", "LOAD_STATE_SIZE"]
 
-#: Size of the ``QuadrotorPlant`` state: position, Euler angles, inertial velocity, body rates.
-QUAD_STATE_SIZE = 12
-_QUAD_POSITION = slice(0, 3)
-_QUAD_VELOCITY = slice(6, 9)
 #: (r, s, r_dot, s_dot).
 LOAD_STATE_SIZE = 4
 
@@ -184,7 +182,7 @@ class SlungLoad(LeafSystem):
 
         self.DeclareContinuousState(LOAD_STATE_SIZE)
         self._record_index = self.DeclareDiscreteState(_INITIAL_RECORD)
-        self._quad_state = self.DeclareVectorInputPort("quad_state", QUAD_STATE_SIZE)
+        self._quad_state = self.DeclareVectorInputPort("quad_state", NUM_QUAD_STATES)
         self._quad_force = self.DeclareVectorInputPort("quad_force", 3)
         self._wind = self.DeclareVectorInputPort("wind", 3)
 
@@ -225,7 +223,7 @@ class SlungLoad(LeafSystem):
     # Coupled solution ---------------------------------------------------------------------
     def _calc_coupling(self, context: Context, value: AbstractValue) -> None:
         rho, rho_dot = self._offset(context)
-        quad_velocity = self._quad_state.Eval(context)[_QUAD_VELOCITY]
+        quad_velocity = self._quad_state.Eval(context)[VELOCITY]
         a_quad = self._quad_force.Eval(context) / self.vehicle.mass
         a_load = np.array([0.0, 0.0, self.env.gravity])
         if self.load_drag:
@@ -273,11 +271,11 @@ class SlungLoad(LeafSystem):
 
     def _calc_load_position(self, context: Context, output: BasicVector) -> None:
         rho, _ = self._offset(context)
-        output.SetFromVector(self._quad_state.Eval(context)[_QUAD_POSITION] + rho)
+        output.SetFromVector(self._quad_state.Eval(context)[POSITION] + rho)
 
     def _calc_load_velocity(self, context: Context, output: BasicVector) -> None:
         _, rho_dot = self._offset(context)
-        output.SetFromVector(self._quad_state.Eval(context)[_QUAD_VELOCITY] + rho_dot)
+        output.SetFromVector(self._quad_state.Eval(context)[VELOCITY] + rho_dot)
 
     def _calc_load_state(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
