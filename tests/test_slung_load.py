@@ -371,9 +371,6 @@ def _real_plant_diagram(gust: GustParams | None, flapping: bool = True):
         wind = builder.AddSystem(WindGust(gust))
         builder.Connect(wind.GetOutputPort("wind"), quad.GetInputPort("wind"))
         builder.Connect(wind.GetOutputPort("wind"), load.GetInputPort("wind"))
-    else:
-        still = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
-        builder.Connect(still.get_output_port(), load.GetInputPort("wind"))
     diagram = builder.Build()  # Drake throws here on an algebraic loop
     simulator = Simulator(diagram)
     quad.GetMyMutableContextFromRoot(simulator.get_mutable_context()).SetContinuousState(
@@ -384,6 +381,7 @@ def _real_plant_diagram(gust: GustParams | None, flapping: bool = True):
 def test_real_plant_hovers_with_load_weight_on_cable():
     # Rotor speeds for thrust (M + m) g with the load straight below: an exact equilibrium of
     # the detailed plant too (no airspeed, so no flapping; rotor moments cancel pairwise).
+    # Both wind inputs are left unconnected: they read as still air.
     simulator, quad, load = _real_plant_diagram(gust=None)
     simulator.AdvanceTo(1.0)
     context = simulator.get_context()

@@ -20,7 +20,8 @@ Inputs:
   the CoG, so attitude does not enter.
 * ``"quad_force"`` (3): every force on the quad except the cable's, in I [N] (thrust + gravity +
   body drag; ``QuadrotorPlant``'s ``"non_cable_force"``).
-* ``"wind"`` (3): the air's velocity in I [m/s].
+* ``"wind"`` (3): the air's velocity in I [m/s]; reads as still air when not connected (as
+  in ``QuadrotorPlant``).
 
 Outputs:
 
@@ -227,7 +228,8 @@ class SlungLoad(LeafSystem):
         a_quad = self._quad_force.Eval(context) / self.vehicle.mass
         a_load = np.array([0.0, 0.0, self.env.gravity])
         if self.load_drag:
-            a_load += drag_force(quad_velocity + rho_dot, self._wind.Eval(context),
+            wind = self._wind.Eval(context) if self._wind.HasValue(context) else np.zeros(3)
+            a_load += drag_force(quad_velocity + rho_dot, wind,
                                  self.load.drag_coeff, self.load.drag_area,
                                  self.env.air_density) / self.load.mass
         _, rho_ddot, constraint_tension = cable_coupling(
