@@ -51,11 +51,18 @@ def set_quadratic_error_cost(binding, weights: np.ndarray, target: np.ndarray) -
 
 
 def _autodiff_output(value: np.ndarray, jac: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """AutoDiff result ``value`` with gradient ``jac @ dz`` (dz = identity skipped)."""
-    grad_in = ExtractGradient(z)
-    if grad_in.shape[0] == grad_in.shape[1] and np.array_equal(grad_in, np.eye(grad_in.shape[0])):
+    """AutoDiff result ``value`` with gradient ``jac @ dz/dw``.
+
+    Drake's Ipopt and SNOPT wrappers seed each binding's variables with the identity
+    (dz/dw = I, one derivative per bound variable); that case is recognised from the first and
+    last seeds and skips the costly full gradient extraction and product.
+    """
+    n = z.shape[0]
+    first, last = z[0].derivatives(), z[-1].derivatives()
+    if (first.size == n and first[0] == 1.0 and np.count_nonzero(first) == 1
+            and last[-1] == 1.0 and np.count_nonzero(last) == 1):
         return InitializeAutoDiff(value, jac)[:, 0]
-    return InitializeAutoDiff(value, jac @ grad_in)[:, 0]
+    return InitializeAutoDiff(value, jac @ ExtractGradient(z))[:, 0]
 
 
 class DrakeNlpSolver:

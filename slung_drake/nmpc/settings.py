@@ -49,12 +49,12 @@ class NmpcSettings(ParamSet):
     substeps: int = _integer(1, Range(1, 50), "integration steps per interval")
     gl_stages: int = _integer(2, Range(1, 3), "Gauss-Legendre collocation points (order 2 s)")
     control_period: float = _ranged(0.02, Range(1e-4, 10.0), "time between NMPC updates [s]")
-    max_iterations: int = _integer(50, Range(1, 10000), "NLP / SQP iteration limit per step")
+    max_iterations: int = _integer(100, Range(1, 10000), "NLP / SQP iteration limit per step")
     time_budget: float = _ranged(1.0, POSITIVE, "wall-clock budget per control step [s]")
-    tolerance: float = _ranged(1e-8, Range(1e-14, 1.0), "optimality / SQP step tolerance")
-    constraint_tolerance: float = _ranged(1e-8, Range(1e-14, 1.0),
+    tolerance: float = _ranged(1e-4, Range(1e-14, 1.0), "optimality / SQP step tolerance")
+    constraint_tolerance: float = _ranged(1e-6, Range(1e-14, 1.0),
                                           "defect and bound violation tolerance")
-    qp_solver: str = _choice("osqp", QP_SOLVERS, "Drake QP solver for rti / sqp")
+    qp_solver: str = _choice("clarabel", QP_SOLVERS, "Drake QP solver for rti / sqp")
 
     def _check_relations(self) -> None:
         for f in dataclasses.fields(self):

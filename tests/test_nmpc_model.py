@@ -1,0 +1,93 @@
+"""NMPC building blocks: analytic Jacobians, integrators, settings validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+from slung_drake.dynamics import PredictionModel
+from slung_drake.nmpc.integrators import GaussLegendreIntegrator, Rk4Integrator
+from slung_drake.nmpc.jacobians import model_jacobians
+from slung_drake.nmpc.settings import NmpcSettings
+from slung_drake.params import EnvironmentParams, LoadParams, ParameterError, VehicleParams
+
+MODEL = PredictionModel.from_params(VehicleParams(), LoadParams(), EnvironmentParams())
+
+
+def _samples(count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Random states with the load well below the quad, rates and thrusts near hover."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(scale=0.3, size=(count, 12))
+    U = rng.normal(scale=0.5, size=(count, 3))
+    U[:, 2] = MODEL.hover_thrust + 5.0 * U[:, 2]
+    return X, U
+
+
+def test_jacobians_match_model_and_autodiff():
+    X, U = _samples(8)
+    F, A, B = model_jacobians(MODEL, X, U)
+    # Same floating-point expressions up to reordering: agreement to a few ulps of |f| ~ 10.
+    np.testing.assert_allclose(F, MODEL.derivatives_batch(X, U)[0], rtol=0, atol=1e-12)
+    for k in range(X.shape[0]):
+        z = InitializeAutoDiff(np.concatenate([X[k], U[k]]))[:, 0]
+        G = ExtractGradient(MODEL.derivatives(z[:12], z[12:]))
+        # Both are exact derivatives; only rounding differs (entries are O(10)).
+        np.testing.assert_allclose(A[k], G[:, :12], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(B[k], G[:, 12:], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("integrator", [
+    Rk4Integrator(MODEL, 0.1, 1), Rk4Integrator(MODEL, 0.1, 4),
+    GaussLegendreIntegrator(MODEL, 0.1, 4, stages=2), GaussLegendreIntegrator(MODEL, 0.1, 1, 3)])
+def test_integrator_sensitivities_match_finite_differences(integrator):
+    X, U = _samples(6, seed=1)
+    _, A, B = integrator.integrate_with_sensitivities(X, U)
+    z = np.concatenate([X, U], axis=1)
+    for j in range(15):
+        eps = 1e-6 if j < 12 else 1e-4  # thrust is O(50 N): scale its step
+        dz = np.zeros(15)
+        dz[j] = eps
+        plus = integrator.integrate((z + dz)[:, :12], (z + dz)[:, 12:])
+        minus = integrator.integrate((z - dz)[:, :12], (z - dz)[:, 12:])
+        fd = (plus - minus) / (2 * eps)
+        exact = A[:, :, j] if j < 12 else B[:, :, j - 12]
+        # Central differences: truncation O(eps^2 f''') and rounding O(1e-16 / eps) ~ 1e-9.
+        np.testing.assert_allclose(exact, fd, rtol=0, atol=1e-7)
+
+
+def test_integrators_converge_at_their_order():
+    """RK4 error falls ~16x per halving of h, 2-stage Gauss-Legendre ~16x too (order 4)."""
+    X, U = _samples(4, seed=2)
+    truth = GaussLegendreIntegrator(MODEL, 0.2, 64, stages=3).integrate(X, U)
+    for make in (lambda n: Rk4Integrator(MODEL, 0.2, n),
+                 lambda n: GaussLegendreIntegrator(MODEL, 0.2, n, stages=2)):
+        e1 = np.max(np.abs(make(2).integrate(X, U) - truth))
+        e2 = np.max(np.abs(make(4).integrate(X, U) - truth))
+        # Order 4 gives a ratio of 16; allow 11..22 for the pre-asymptotic regime.
+        assert 11.0 < e1 / e2 < 22.0, (e1, e2)
+
+
+def test_hover_is_an_equilibrium_of_both_integrators():
+    x = MODEL.hover_state((1.0, -2.0, -3.0))[None, :]
+    u = MODEL.hover_input()[None, :]
+    for integ in (Rk4Integrator(MODEL, 0.1, 1), GaussLegendreIntegrator(MODEL, 0.1, 4)):
+        np.testing.assert_allclose(integ.integrate(x, u), x, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("field, value, allowed", [
+    ("solver", "acados", "'ipopt', 'snopt', 'rti', 'sqp'"),
+    ("integrator", "euler", "'rk4', 'gl'"),
+    ("qp_solver", "gurobi", "'osqp', 'clarabel'"),
+    ("horizon", 2.5, "an integer in [1, 500]"),
+    ("horizon", 0, "[1, 500]"),
+    ("step", 0.0, "[0.001, 2]"),
+    ("gl_stages", 4, "[1, 3]"),
+    ("time_budget", -1.0, "(0, inf)"),
+    ("control_period", float("nan"), "[0.0001, 10]"),
+])
+def test_settings_reject_bad_values_naming_field_and_range(field, value, allowed):
+    with pytest.raises(ParameterError) as info:
+        NmpcSettings(**{field: value})
+    message = str(info.value)
+    assert f"NmpcSettings.{field}" in message and allowed in message
