@@ -1,0 +1,443 @@
+"""Paper-style result figures (figures 6-10) as PNG files, controllers overlaid.
+
+Every function takes ``runs``, a mapping ``controller name -> RunRecord`` (or a mapping of
+RunRecord field names to arrays), draws all controllers on the same axes with one fixed colour
+per controller (NMPC blue, LQR red, others from a fixed palette in the order given; see
+:func:`controller_colours`), and writes one PNG of a fixed pixel size. Figures are built with
+:class:`matplotlib.figure.Figure` on the Agg canvas, so no pyplot state or GUI backend is
+touched.
+
+Frames, units and signs
+-----------------------
+* Inputs are in the paper's inertial frame I: x north/forward, y east/right, **z down** [m].
+  Plots show **altitude = -z** (up is up) and the load offset ``(r, s) = (x_load - x_quad,
+  y_load - y_quad)`` [m].
+* Plan views are seen from above with north up and east to the right: the horizontal axis is
+  y (east), the vertical axis x (north). 3-D views use the right-handed axes
+  (east y, north x, altitude -z), so they are not mirror images either.
+* Commands: roll and pitch rates [rad/s], collective thrust T [N] (negative = upward). When
+  :class:`~slung_drake.params.ControlConstraints` are given, their bounds are drawn dashed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from slung_drake.params import ControlConstraints, LoadParams, ParameterError
+from slung_drake.reference import Reference
+
+__all__ = [
+    "DPI",
+    "RunRecord",
+    "controller_colours",
+    "reference_record",
+    "plot_time_histories",
+    "plot_wind_and_drag",
+    "plot_waypoint_circuit",
+    "plot_load_circle",
+]
+
+#: Resolution of every PNG [dots per inch]; a figure of (w, h) inches is (100 w, 100 h) pixels.
+DPI = 100
+_KNOWN_COLOURS = {"nmpc": "#1f77b4", "lqr": "#d62728"}
+_PALETTE = ("#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
+_REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
+_LIMIT_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
+_LOAD_LINESTYLE = "-."
+
+
+def _array(owner: str, name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a finite float array of ``shape`` (None = any length), else ParameterError."""
+    array = np.asarray(value, dtype=float)
+    if array.ndim != len(shape) or any(w is not None and w != g
+                                       for w, g in zip(shape, array.shape)):
+        expected = "(" + ", ".join("K" if s is None else str(s) for s in shape) + ")"
+        raise ParameterError(f"{owner}.{name} has shape {array.shape}; allowed: {expected}")
+    if not np.all(np.isfinite(array)):
+        raise ParameterError(f"{owner}.{name} contains non-finite values; allowed: finite numbers")
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class RunRecord:
+    """One controller's simulated (or one reference's) time histories, in I (z down).
+
+    Attributes:
+        t: sample times (K,) [s], strictly increasing.
+        quad_position: quad CoG (K, 3) [m].
+        load_position: load (K, 3) [m].
+        inputs: optional top-level commands (K, 3) = (phi_dot, theta_dot [rad/s], T [N]).
+        wind_velocity: optional wind (K, 3) [m/s].
+        quad_drag: optional drag force on the vehicle (K, 3) [N].
+        load_drag: optional drag force on the load (K, 3) [N].
+    """
+
+    t: np.ndarray
+    quad_position: np.ndarray
+    load_position: np.ndarray
+    inputs: np.ndarray | None = None
+    wind_velocity: np.ndarray | None = None
+    quad_drag: np.ndarray | None = None
+    load_drag: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        t = _array(owner, "t", self.t, (None,))
+        if t.size < 2 or np.any(np.diff(t) <= 0.0):
+            raise ParameterError(
+                f"{owner}.t is invalid; allowed: at least 2 samples, strictly increasing")
+        object.__setattr__(self, "t", t)
+        for f in fields(self)[1:]:
+            value = getattr(self, f.name)
+            if value is not None:
+                object.__setattr__(self, f.name, _array(owner, f.name, value, (t.size, 3)))
+
+    @property
+    def altitude(self) -> np.ndarray:
+        """Quad altitude ``-z`` (K,) [m]."""
+        return -self.quad_position[:, 2]
+
+    @property
+    def load_altitude(self) -> np.ndarray:
+        """Load altitude ``-z_load`` (K,) [m]; 0 is the ground."""
+        return -self.load_position[:, 2]
+
+    @property
+    def load_offset(self) -> np.ndarray:
+        """Load position relative to the quad CoG, ``(r, s, zeta)`` (K, 3) [m]."""
+        return self.load_position - self.quad_position
+
+
+def reference_record(reference: Reference, t: np.ndarray, load: LoadParams = LoadParams()
+                     ) -> RunRecord:
+    """The reference's quad and load positions at times ``t`` (K,) [s], as a :class:`RunRecord`.
+
+    The load reference is the quad reference plus ``(r*, s*, +sqrt(l^2 - r*^2 - s*^2))``.
+    """
+    t = _array("reference_record", "t", t, (None,))
+    states = np.stack([reference.at(float(tk)) for tk in t])
+    quad = states[:, 0:3]
+    r, s = states[:, 8], states[:, 9]
+    below = load.cable_length**2 - r * r - s * s
+    if np.any(below <= 0.0):
+        raise ParameterError(
+            "reference_record: the reference load offset reaches r^2 + s^2 >= l^2 = "
+            f"{load.cable_length**2:g} m^2; allowed: r^2 + s^2 < l^2")
+    return RunRecord(t, quad, quad + np.stack([r, s, np.sqrt(below)], axis=1))
+
+
+def controller_colours(names: list[str] | tuple[str, ...]) -> dict[str, str]:
+    """One colour per controller: NMPC blue, LQR red (any case), then a fixed palette in order.
+
+    The same names in the same order always get the same colours, in every figure.
+    """
+    colours: dict[str, str] = {}
+    spare = iter(_PALETTE)
+    for name in names:
+        known = _KNOWN_COLOURS.get(name.lower())
+        colours[name] = known if known is not None else next(spare, "#7f7f7f")
+    return colours
+
+
+def _runs(runs: Mapping[str, RunRecord | Mapping[str, Any]]) -> dict[str, RunRecord]:
+    """Validate ``runs`` and convert plain mappings to :class:`RunRecord`."""
+    if not isinstance(runs, Mapping) or len(runs) == 0:
+        raise ParameterError("runs is invalid; allowed: a non-empty mapping name -> RunRecord")
+    allowed = [f.name for f in fields(RunRecord)]
+    out: dict[str, RunRecord] = {}
+    for name, run in runs.items():
+        if isinstance(run, RunRecord):
+            out[name] = run
+            continue
+        if not isinstance(run, Mapping) or not set(run) <= set(allowed):
+            given = sorted(run) if isinstance(run, Mapping) else type(run).__name__
+            raise ParameterError(f"runs[{name!r}] = {given} is invalid; allowed: a RunRecord "
+                                 f"or a mapping with keys among {allowed}")
+        out[name] = RunRecord(**run)
+    return out
+
+
+def _require(runs: dict[str, RunRecord], field: str, what: str) -> None:
+    missing = [name for name, run in runs.items() if getattr(run, field) is None]
+    if missing:
+        raise ParameterError(f"{what}: runs {missing} have no {field}; allowed: (K, 3) arrays")
+
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    fig.savefig(path, format="png", dpi=DPI)
+    return path
+
+
+def _decorate(ax: Axes, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.4)
+
+
+def _time_panel(ax: Axes, runs: dict[str, RunRecord], colours: dict[str, str],
+                value: Callable[[RunRecord], np.ndarray | None], ylabel: str, title: str,
+                reference: RunRecord | None = None, linestyle: str = "-") -> None:
+    """One quantity vs time for every run that has it (and the reference), labelled by name."""
+    drawn = False
+    for index, (name, run) in enumerate(runs.items()):
+        data = value(run)
+        if data is not None:
+            ax.plot(run.t, data, color=colours[name], linestyle=linestyle, label=name,
+                    linewidth=_line_width(index))
+            drawn = True
+    if reference is not None:
+        ax.plot(reference.t, value(reference), label="reference", **_REFERENCE_STYLE)
+    _decorate(ax, "time [s]", ylabel, title)
+    if not drawn:
+        ax.text(0.5, 0.5, "not recorded", transform=ax.transAxes, ha="center", va="center",
+                color="0.4")
+
+
+def _line_width(index: int) -> float:
+    """Earlier controllers are drawn wider, so identical curves (a shared wind) stay visible."""
+    return max(2.6 - 0.8 * index, 1.0)
+
+
+def _limits(ax: Axes, low: float, high: float) -> None:
+    """Dotted horizontal constraint bounds (Table 1)."""
+    ax.axhline(low, label="Table 1 bound", **_LIMIT_STYLE)
+    ax.axhline(high, **_LIMIT_STYLE)
+
+
+def _figure_legend(fig: Figure, axes: np.ndarray, load_style: bool) -> None:
+    """One legend above all panels: each label once, plus the load's line style if drawn."""
+    entries: dict[str, Any] = {}
+    for ax in np.ravel(axes):
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    if load_style:
+        entries["load (dash-dot)"] = Line2D([], [], color="black", linestyle=_LOAD_LINESTYLE)
+    fig.legend(list(entries.values()), list(entries), loc="outside lower center",
+               ncols=min(len(entries), 6))
+
+
+def _time_figure(size: tuple[float, float], rows: int, cols: int, title: str
+                 ) -> tuple[Figure, np.ndarray]:
+    """A figure of time panels sharing the time axis (labelled on the bottom row only)."""
+    fig = Figure(figsize=size, layout="constrained")
+    fig.suptitle(title)
+    axes = np.atleast_2d(fig.subplots(rows, cols, sharex=True, squeeze=False))
+    return fig, axes
+
+
+def _only_bottom_time_labels(axes: np.ndarray) -> None:
+    for ax in axes[:-1].flat:
+        ax.set_xlabel("")
+
+
+def plot_time_histories(runs: Mapping[str, RunRecord | Mapping[str, Any]], path: str | Path,
+                        reference: RunRecord | None = None,
+                        constraints: ControlConstraints | None = None,
+                        title: str = "Quadrotor and slung-load response") -> Path:
+    """Quad x, y, altitude, load r, s and the commands vs time (paper figures 6, 8, 10).
+
+    Left column: x, y [m], altitude of quad (solid) and load (dash-dot) [m] with the ground
+    shaded, thrust T [N]. Right column: r, s [m], roll and pitch rate commands [rad/s]. Command
+    panels skip runs without ``inputs`` and show the ``constraints`` bounds when given.
+    Writes a 1100 x 1100 pixel PNG to ``path`` and returns it.
+    """
+    runs = _runs(runs)
+    colours = controller_colours(list(runs))
+    fig, axes = _time_figure((11.0, 11.0), 4, 2, title)
+
+    def quad(i: int) -> Callable[[RunRecord], np.ndarray]:
+        return lambda run: run.quad_position[:, i]
+
+    def offset(i: int) -> Callable[[RunRecord], np.ndarray]:
+        return lambda run: run.load_offset[:, i]
+
+    def command(i: int) -> Callable[[RunRecord], np.ndarray | None]:
+        return lambda run: None if run.inputs is None else run.inputs[:, i]
+
+    _time_panel(axes[0, 0], runs, colours, quad(0), "x [m]", "Quad x (north)", reference)
+    _time_panel(axes[1, 0], runs, colours, quad(1), "y [m]", "Quad y (east)", reference)
+    _time_panel(axes[0, 1], runs, colours, offset(0), "r [m]", "Load offset r (x)", reference)
+    _time_panel(axes[1, 1], runs, colours, offset(1), "s [m]", "Load offset s (y)", reference)
+    ax = axes[2, 0]
+    _time_panel(ax, runs, colours, lambda run: run.altitude, "altitude -z [m]",
+                "Altitude: quad (solid), load (dash-dot)", reference)
+    _time_panel(ax, runs, colours, lambda run: run.load_altitude, "altitude -z [m]",
+                "Altitude: quad (solid), load (dash-dot)", linestyle=_LOAD_LINESTYLE)
+    low = min(0.0, *(run.load_altitude.min() for run in runs.values()))
+    ax.axhspan(low - 0.2, 0.0, color="0.85", zorder=0, label="ground (z = 0)")
+    panels = ((axes[2, 1], 0, "roll rate [rad/s]", "Roll rate command"),
+              (axes[3, 1], 1, "pitch rate [rad/s]", "Pitch rate command"),
+              (axes[3, 0], 2, "T [N] (negative = up)", "Collective thrust command"))
+    for ax, i, label, name in panels:
+        _time_panel(ax, runs, colours, command(i), label, name)
+    if constraints is not None:
+        _limits(axes[2, 1], -constraints.roll_rate_max, constraints.roll_rate_max)
+        _limits(axes[3, 1], -constraints.pitch_rate_max, constraints.pitch_rate_max)
+        _limits(axes[3, 0], constraints.thrust_min, constraints.thrust_max)
+    _only_bottom_time_labels(axes)
+    _figure_legend(fig, axes, load_style=True)
+    return _save(fig, path)
+
+
+def plot_wind_and_drag(runs: Mapping[str, RunRecord | Mapping[str, Any]], path: str | Path,
+                       title: str = "Wind gust and drag") -> Path:
+    """Wind speed and drag force magnitudes vs time (paper figure 7).
+
+    Top: ``|wind|`` [m/s]. Bottom: ``|F_d|`` on the vehicle (solid) and, where given, on the
+    load (dash-dot) [N]. Every run needs ``wind_velocity`` and ``quad_drag``. Writes a
+    1000 x 700 pixel PNG to ``path`` and returns it.
+    """
+    runs = _runs(runs)
+    _require(runs, "wind_velocity", "plot_wind_and_drag")
+    _require(runs, "quad_drag", "plot_wind_and_drag")
+    colours = controller_colours(list(runs))
+    fig, axes = _time_figure((10.0, 7.0), 2, 1, title)
+    top, bottom = axes[0, 0], axes[1, 0]
+    _time_panel(top, runs, colours, lambda run: np.linalg.norm(run.wind_velocity, axis=1),
+                "wind speed [m/s]", "Wind speed |v_w|")
+    drag_title = "Drag force |F_d|: vehicle (solid), load (dash-dot)"
+    _time_panel(bottom, runs, colours, lambda run: np.linalg.norm(run.quad_drag, axis=1),
+                "drag force [N]", drag_title)
+    has_load = any(run.load_drag is not None for run in runs.values())
+    if has_load:
+        _time_panel(bottom, runs, colours,
+                    lambda run: None if run.load_drag is None else np.linalg.norm(
+                        run.load_drag, axis=1), "drag force [N]", drag_title,
+                    linestyle=_LOAD_LINESTYLE)
+    _only_bottom_time_labels(axes)
+    _figure_legend(fig, axes, load_style=has_load)
+    return _save(fig, path)
+
+
+def _enu(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(east, north, up) = (y, x, -z) columns of (K, 3) points in I."""
+    return points[:, 1], points[:, 0], -points[:, 2]
+
+
+def _plan_axes(ax: Axes, title: str, east: str = "y (east) [m]",
+               north: str = "x (north) [m]") -> None:
+    _decorate(ax, east, north, title)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(loc="best", fontsize="small")
+
+
+def _space_axes(ax: Any, title: str, points: list[np.ndarray]) -> None:
+    """Label a 3-D axes (east, north, altitude) and give it equal scales on all three axes."""
+    ax.set_xlabel("y (east) [m]")
+    ax.set_ylabel("x (north) [m]")
+    ax.set_zlabel("altitude -z [m]")
+    ax.set_title(title)
+    stacked = np.vstack(points)
+    enu = np.stack(_enu(stacked), axis=1)
+    centre = 0.5 * (enu.min(axis=0) + enu.max(axis=0))
+    half = 0.5 * max(float(np.ptp(enu, axis=0).max()), 1.0)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.legend(loc="upper left", fontsize="small")
+
+
+def _paths(ax: Any, runs: dict[str, RunRecord], colours: dict[str, str], three_d: bool,
+           quad: bool = True, load: bool = True) -> None:
+    """Quad (solid) and load (dash-dot) paths of every run in plan or 3-D view."""
+    for index, (name, run) in enumerate(runs.items()):
+        for show, points, style, suffix in ((quad, run.quad_position, "-", "quad"),
+                                            (load, run.load_position, _LOAD_LINESTYLE, "load")):
+            if not show:
+                continue
+            east, north, up = _enu(points)
+            coords = (east, north, up) if three_d else (east, north)
+            ax.plot(*coords, color=colours[name], linestyle=style, label=f"{name} {suffix}",
+                    linewidth=_line_width(index))
+
+
+def _first_visits(points: np.ndarray, tolerance: float = 1e-6) -> list[int]:
+    """Indices of points not within ``tolerance`` [m] of an earlier one (a closed circuit's
+    last corner repeats its first and is numbered once)."""
+    return [k for k in range(len(points))
+            if not np.any(np.linalg.norm(points[:k] - points[k], axis=1) < tolerance)]
+
+
+def plot_waypoint_circuit(runs: Mapping[str, RunRecord | Mapping[str, Any]], path: str | Path,
+                          waypoints: np.ndarray | None = None,
+                          reference: RunRecord | None = None,
+                          title: str = "Waypoint circuit") -> Path:
+    """3-D and plan views of the quad and load paths around the waypoints (paper figure 9).
+
+    ``waypoints`` (P, 3) in I [m] are drawn as markers joined in order (the reference circuit);
+    ``reference`` adds the reference quad path. Writes a 1400 x 650 pixel PNG and returns it.
+    """
+    runs = _runs(runs)
+    colours = controller_colours(list(runs))
+    fig = Figure(figsize=(14.0, 6.5), layout="constrained")
+    space = fig.add_subplot(1, 2, 1, projection="3d")
+    plan = fig.add_subplot(1, 2, 2)
+    points = [run.quad_position for run in runs.values()] + [
+        run.load_position for run in runs.values()]
+    if waypoints is not None:
+        waypoints = _array("plot_waypoint_circuit", "waypoints", waypoints, (None, 3))
+        points.append(waypoints)
+    for ax, three_d in ((space, True), (plan, False)):
+        _paths(ax, runs, colours, three_d)
+        if reference is not None:
+            east, north, up = _enu(reference.quad_position)
+            ax.plot(*((east, north, up) if three_d else (east, north)),
+                    label="reference", **_REFERENCE_STYLE)
+        if waypoints is not None:
+            east, north, up = _enu(waypoints)
+            ax.plot(*((east, north, up) if three_d else (east, north)), color="black",
+                    linestyle="none", marker="o", markersize=6, label="waypoints")
+            for k in _first_visits(waypoints):
+                label = f" {k + 1}"
+                if three_d:
+                    ax.text(east[k], north[k], up[k], label, fontsize="small")
+                else:
+                    ax.annotate(label, (east[k], north[k]), fontsize="small")
+    _space_axes(space, "3-D view", points)
+    _plan_axes(plan, "Plan view from above")
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def plot_load_circle(runs: Mapping[str, RunRecord | Mapping[str, Any]], path: str | Path,
+                     reference: RunRecord | None = None,
+                     title: str = "Load position tracking") -> Path:
+    """The load's offset in the r-s plane and its 3-D path, with the reference (figure 10 style).
+
+    Left: load offset (s east, r north) seen from above, per controller, reference dashed.
+    Right: quad (solid) and load (dash-dot) paths in 3-D. Writes a 1300 x 650 pixel PNG.
+    """
+    runs = _runs(runs)
+    colours = controller_colours(list(runs))
+    fig = Figure(figsize=(13.0, 6.5), layout="constrained")
+    plane = fig.add_subplot(1, 2, 1)
+    space = fig.add_subplot(1, 2, 2, projection="3d")
+    for index, (name, run) in enumerate(runs.items()):
+        plane.plot(run.load_offset[:, 1], run.load_offset[:, 0], color=colours[name],
+                   label=name, linewidth=_line_width(index))
+    if reference is not None:
+        plane.plot(reference.load_offset[:, 1], reference.load_offset[:, 0], label="reference",
+                   **_REFERENCE_STYLE)
+    plane.plot([0.0], [0.0], marker="+", color="black", markersize=10, linestyle="none",
+               label="quad CoG")
+    _plan_axes(plane, "Load offset seen from above", "s (east) [m]", "r (north) [m]")
+    _paths(space, runs, colours, True)
+    points = [run.quad_position for run in runs.values()] + [
+        run.load_position for run in runs.values()]
+    if reference is not None:
+        east, north, up = _enu(reference.load_position)
+        space.plot(east, north, up, label="load reference", **_REFERENCE_STYLE)
+        points.append(reference.load_position)
+    _space_axes(space, "3-D view", points)
+    fig.suptitle(title)
+    return _save(fig, path)
