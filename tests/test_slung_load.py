@@ -92,18 +92,19 @@ def _u_source(builder: DiagramBuilder, amplitudes, frequencies, phases, offset):
     return adder.get_output_port()
 
 
-def _closed_loop(u_port_maker, load_drag: bool = False, wind=(0.0, 0.0, 0.0),
-                 leak: bool = False, with_prediction: bool = False):
-    """Stand-in quad + SlungLoad (+ the prediction plant on the same u), wired as in the paper."""
+def _closed_loop(u_port_maker, load_drag: bool = False, leak: bool = False,
+                 with_prediction: bool = False):
+    """Stand-in quad + SlungLoad (+ the prediction plant on the same u), wired as in the paper.
+
+    The load's wind input is left unconnected (still air).
+    """
     builder = DiagramBuilder()
     u = u_port_maker(builder)
     quad = builder.AddSystem(PointMassQuad(leak_external_force=leak))
     load = builder.AddSystem(SlungLoad(VEHICLE, LOAD, ENV, load_drag=load_drag))
-    wind_src = builder.AddSystem(ConstantVectorSource(np.asarray(wind, float)))
     builder.Connect(u, quad.GetInputPort("u"))
     builder.Connect(quad.GetOutputPort("state"), load.GetInputPort("quad_state"))
     builder.Connect(quad.GetOutputPort("non_cable_force"), load.GetInputPort("quad_force"))
-    builder.Connect(wind_src.get_output_port(), load.GetInputPort("wind"))
     builder.Connect(load.GetOutputPort("cable_force"), quad.GetInputPort("external_force"))
     prediction = None
     if with_prediction:
