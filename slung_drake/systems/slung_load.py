@@ -75,8 +75,9 @@ outputs ``slack``, ``slack_events`` and ``slack_time`` make every such interval 
 Slack events are recorded by a per-step discrete update that compares the sign of ``t*`` with
 the recorded mode and places each crossing by linear interpolation of ``t*`` between the
 previous step and this one, so the crossing time is localised within one integration step (to
-second order for a smooth tension). Outputs include a pending transition at the current time,
-so they are always current. Drake witness functions would localise the crossing exactly, but
+second order for a smooth tension); a slack interval that begins and ends between two step
+starts is not seen (limit the integrator's maximum step to resolve short ones). Outputs include
+a pending transition at the current time, so they are always current. Drake witness functions would localise the crossing exactly, but
 with Drake 1.51 they make an error-controlled ``Simulator`` (the default) throw unless the user
 calls ``Context.SetAccuracy``; a block that crashes a default simulation is worse.
 
