@@ -1,0 +1,101 @@
+"""The four NMPC solvers on one fixed problem: the paper's scenario 1 at N = 30.
+
+Hover at altitude 2 m with the load displaced r = 1 m; reference = hover with the load at rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slung_drake.dynamics import PredictionModel
+from slung_drake.nmpc import SlungLoadOcp, make_solver
+from slung_drake.nmpc.result import STATUS_OK
+from slung_drake.nmpc.settings import NmpcSettings
+from slung_drake.params import (ControlConstraints, CostWeights, EnvironmentParams, LoadParams,
+                                VehicleParams)
+
+VEHICLE, LOAD, ENV = VehicleParams(), LoadParams(), EnvironmentParams()
+MODEL = PredictionModel.from_params(VEHICLE, LOAD, ENV)
+# Tight tolerances so that four different algorithms can be compared on the optimum.
+TIGHT = dict(horizon=30, step=0.1, time_budget=60.0, max_iterations=400,
+             tolerance=1e-7, constraint_tolerance=1e-9)
+
+
+def _problem(**overrides):
+    settings = NmpcSettings(**{**TIGHT, **overrides})
+    ocp = SlungLoadOcp.from_settings(MODEL, CostWeights(),
+                                     ControlConstraints.for_vehicle(VEHICLE, ENV), settings)
+    x0 = MODEL.hover_state((0.0, 0.0, -2.0))
+    x0[8] = 1.0
+    Xref = np.tile(MODEL.hover_state((0.0, 0.0, -2.0)), (ocp.N + 1, 1))
+    return settings, ocp, x0, Xref
+
+
+@pytest.fixture(scope="module")
+def solutions():
+    out = {}
+    for solver in ("sqp", "snopt", "ipopt"):
+        settings, ocp, x0, Xref = _problem(solver=solver)
+        result = make_solver(ocp, settings).solve(x0, Xref, *ocp.initial_guess(x0))
+        out[solver] = (result, ocp.cost(result.X, result.U, Xref))
+    return out
+
+
+def test_solution_satisfies_every_constraint(solutions):
+    _, ocp, x0, _ = _problem()
+    for solver, (result, _) in solutions.items():
+        assert result.status == STATUS_OK, (solver, result.message)
+        v = ocp.violations(result.X, result.U, x0)
+        # Defects: below the constraint tolerance 1e-9 asked for, with margin for solver
+        # scaling (Ipopt/SNOPT check scaled residuals); bounds: Ipopt may sit a bound_push
+        # (1e-8 relative) outside an active bound.
+        assert v["defects"] < 1e-7, (solver, v)
+        assert v["initial"] < 1e-9 and v["swing"] < 1e-8, (solver, v)
+        assert v["state_bounds"] < 1e-7 and v["input_bounds"] < 1e-6, (solver, v)
+        # The scenario is constraint-active: the pitch-rate bound pi is reached (Table 1).
+        assert np.max(np.abs(result.U[:, 1])) > ocp.u_ub[1] - 1e-6
+
+
+def test_solvers_agree_on_the_optimum(solutions):
+    costs = {name: cost for name, (_, cost) in solutions.items()}
+    reference = costs["sqp"]
+    for name, cost in costs.items():
+        # Relative 1e-6: each solver's tolerance (1e-7 on steps / scaled KKT residuals)
+        # bounds the suboptimality far below that; measured spread ~1e-8.
+        assert abs(cost - reference) / reference < 1e-6, costs
+    U = {name: r.U for name, (r, _) in solutions.items()}
+    # Same minimiser, not only the same value: first inputs to 1e-3 (rad/s, N).
+    np.testing.assert_allclose(U["ipopt"][0], U["sqp"][0], atol=1e-3)
+    np.testing.assert_allclose(U["snopt"][0], U["sqp"][0], atol=1e-3)
+
+
+def test_rti_iterated_from_a_warm_start_converges_to_the_optimum(solutions):
+    settings, ocp, x0, Xref = _problem(solver="rti")
+    rti = make_solver(ocp, settings)
+    X, U = ocp.initial_guess(x0)
+    # A warm start: 20 RTI steps from the cold guess, then keep iterating.
+    steps = []
+    for _ in range(150):
+        result = rti.solve(x0, Xref, X, U)
+        assert result.status == STATUS_OK
+        steps.append(max(np.max(np.abs(result.X - X)), np.max(np.abs(result.U - U))))
+        X, U = result.X, result.U
+    # Gauss-Newton contracts linearly (measured factor ~0.85 per step) to the NLP's KKT point.
+    assert steps[-1] < 1e-7 and steps[-1] < 1e-3 * steps[20]
+    best = solutions["sqp"][1]
+    assert abs(ocp.cost(X, U, Xref) - best) / best < 1e-8
+
+
+def test_gauss_legendre_discretisation_solves_and_matches_rk4():
+    """Paper's integrator (Gauss-Legendre, 4 steps per interval), short horizon for speed."""
+    costs = {}
+    for integrator, substeps in (("gl", 4), ("rk4", 4)):
+        settings, ocp, x0, Xref = _problem(solver="sqp", horizon=10, integrator=integrator,
+                                           substeps=substeps)
+        result = make_solver(ocp, settings).solve(x0, Xref, *ocp.initial_guess(x0))
+        assert result.status == STATUS_OK
+        assert ocp.violations(result.X, result.U, x0)["defects"] < 1e-9
+        costs[integrator] = ocp.cost(result.X, result.U, Xref)
+    # Two fourth-order schemes at h = 0.025 s: state error ~1e-8, so the optima agree closely.
+    assert abs(costs["gl"] - costs["rk4"]) / costs["rk4"] < 1e-5
