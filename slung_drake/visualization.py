@@ -276,8 +276,8 @@ class SlungLoadVisualizer:
         With ``cylinder`` None it is a line of ``style.line_width`` pixels.
         """
         if cylinder is None:
-            self.meshcat.SetLine(f"{path}/geometry", np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]]),
-                                 self.style.line_width, rgba)
+            unit = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]])  # columns (0,0,0), (0,0,1)
+            self.meshcat.SetLine(f"{path}/geometry", unit, self.style.line_width, rgba)
         else:
             self.meshcat.SetObject(f"{path}/geometry", cylinder, rgba)
             self.meshcat.SetTransform(f"{path}/geometry", RigidTransform([0.0, 0.0, 0.5]))
@@ -289,7 +289,9 @@ class SlungLoadVisualizer:
                              REFERENCE_RGBA)
 
     def set_camera(self, points: np.ndarray) -> None:
-        """Point the camera at the centre of ``points`` (M, 3) in I [m], from behind-left above.
+        """Aim the camera at the centre of ``points`` (M, 3) in I [m], from behind, right, above.
+
+        "Behind, right" is -x and +y in I (the camera looks forward and to the left).
 
         The camera stands back ``style.camera_distance`` times the points' extent (at least the
         cable length), in Drake's world frame (z up).
