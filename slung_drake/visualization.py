@@ -106,7 +106,7 @@ class SceneStyle(ParamSet):
     ground_size: float = _ranged(20.0, POSITIVE, "edge of the square ground plane [m]")
     line_width: float = _ranged(3.0, Range(1.0, 20.0), "reference/prediction line width [px]")
     camera_distance: float = _ranged(
-        1.2, POSITIVE, "camera distance from the scene centre, in scene extents [-]")
+        1.5, POSITIVE, "camera distance from the scene centre, in scene extents [-]")
 
 
 def start_meshcat(port: int | None = None) -> Meshcat:
@@ -293,12 +293,12 @@ class SlungLoadVisualizer:
 
         "Behind, right" is -x and +y in I (the camera looks forward and to the left).
 
-        The camera stands back ``style.camera_distance`` times the points' extent (at least the
-        cable length), in Drake's world frame (z up).
+        The camera stands back ``style.camera_distance`` times the points' extent (at least
+        twice the cable length), in Drake's world frame (z up).
         """
         points_w = X_WI.multiply(np.asarray(points, dtype=float).T).T
         centre = 0.5 * (points_w.min(axis=0) + points_w.max(axis=0))
-        extent = max(float(np.ptp(points_w, axis=0).max()), self.load.cable_length)
+        extent = max(float(np.ptp(points_w, axis=0).max()), 2.0 * self.load.cable_length)
         direction = np.array([-1.0, -1.3, 0.8]) / np.linalg.norm([-1.0, -1.3, 0.8])
         camera = centre + self.style.camera_distance * extent * direction
         self.meshcat.SetCameraPose(camera, centre)
