@@ -24,6 +24,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
 from slung_drake.params import CostWeights, EnvironmentParams, LoadParams, VehicleParams
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
+from slung_drake.systems.scalar_types import fp_warning_guard
 
 __all__ = ["LqrDesign", "design_lqr", "LqrController", "LqrController_"]
 
@@ -62,6 +63,7 @@ def LqrController_(T):
                 raise ValueError(f"LQR gain must be {NUM_INPUTS}x{NUM_STATES}, "
                                  f"got {design.K.shape}")
             self.design = design
+            self._fp_guard = fp_warning_guard(T)
             self.DeclareVectorInputPort("state", NUM_STATES)
             self.DeclareVectorInputPort("reference", NUM_STATES)
             self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u)
@@ -72,7 +74,9 @@ def LqrController_(T):
         def _calc_u(self, context, output: BasicVector_[T]) -> None:
             x = self.get_input_port(0).Eval(context)
             x_ref = self.get_input_port(1).Eval(context)
-            output.SetFromVector(self.design.u_hover - self.design.K @ (x - x_ref))
+            with self._fp_guard():
+                u = self.design.u_hover - self.design.K @ (x - x_ref)
+            output.SetFromVector(u)
 
     return Impl
 

@@ -9,6 +9,7 @@ input port ``"u"`` = (phi_dot [rad/s], theta_dot [rad/s], T [N], negative = up);
 The system is scalar-convertible (float, AutoDiffXd, Expression), so Drake's ``Linearize``,
 ``LinearQuadraticRegulator`` and ``System.ToAutoDiffXd()`` work on it. Use
 ``SlungLoadPredictionPlant`` (the float instantiation) or ``SlungLoadPredictionPlant_[T]``.
+Non-float evaluations run under :func:`~slung_drake.systems.scalar_types.fp_warning_guard`.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from slung_drake.dynamics import NUM_INPUTS, NUM_STATES, PredictionModel
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.systems.scalar_types import fp_warning_guard
 
 __all__ = ["SlungLoadPredictionPlant", "SlungLoadPredictionPlant_"]
 
@@ -36,6 +38,7 @@ def SlungLoadPredictionPlant_(T):
             self.load = load or LoadParams()
             self.env = env or EnvironmentParams()
             self.model = PredictionModel.from_params(self.vehicle, self.load, self.env)
+            self._fp_guard = fp_warning_guard(T)
             self.DeclareContinuousState(NUM_STATES)
             self.DeclareVectorInputPort("u", NUM_INPUTS)
             self.DeclareVectorOutputPort("state", NUM_STATES, self._calc_state,
@@ -50,15 +53,17 @@ def SlungLoadPredictionPlant_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives) -> None:
             u = self.get_input_port(0).Eval(context)
-            derivatives.get_mutable_vector().SetFromVector(
-                self.model.derivatives(self._state(context), u))
+            with self._fp_guard():
+                xdot = self.model.derivatives(self._state(context), u)
+            derivatives.get_mutable_vector().SetFromVector(xdot)
 
         def _calc_state(self, context, output: BasicVector_[T]) -> None:
             output.SetFromVector(self._state(context))
 
         def _calc_tension(self, context, output: BasicVector_[T]) -> None:
             u = self.get_input_port(0).Eval(context)
-            output.SetAtIndex(0, self.model.tension(self._state(context), u))
+            with self._fp_guard():
+                output.SetAtIndex(0, self.model.tension(self._state(context), u))
 
     return Impl
 
