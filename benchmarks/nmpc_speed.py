@@ -1,0 +1,201 @@
+"""NMPC speed: each Drake mode vs the identical OCP in CasADi + Ipopt, in closed loop.
+
+Scenario 1 of the paper (hover at altitude 2 m, load displaced r = 1 m, reference = hover with
+the load at rest), N = 30, on the SlungLoadPredictionPlant in a Drake Diagram. Every mode runs
+the same NmpcController (same OCP, discretisation, constraints, tolerances, warm start = the
+previous plan shifted by one interval, primal values only); for "casadi-ipopt" the controller's
+solver object is replaced by :class:`CasadiIpopt`, which builds the same NLP from the same
+``PredictionModel`` equations in CasADi (exact Hessian, MUMPS). Timing is the controller's
+``solve_time`` output (wall clock around the solve, per control step).
+
+Usage: python benchmarks/nmpc_speed.py [--steps 100] [--quick] [--json FILE] [--modes ...]
+casadi is optional (``pip install casadi``); without it the Drake modes still run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from slung_drake.nmpc.ocp import SlungLoadOcp  # noqa: E402
+from slung_drake.nmpc.result import (STATUS_ITERATION_LIMIT, STATUS_OK,  # noqa: E402
+                                     STATUS_SOLVER_FAILURE, STATUS_TIME_LIMIT, SolveResult)
+from slung_drake.nmpc.settings import NmpcSettings  # noqa: E402
+from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams  # noqa: E402
+from slung_drake.reference import ConstantReference, ReferenceSource  # noqa: E402
+from slung_drake.systems.nmpc import NmpcController  # noqa: E402
+from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant  # noqa: E402
+
+DRAKE_MODES = ("rti", "sqp", "ipopt", "snopt")
+BASELINE = "casadi-ipopt"
+
+
+class CasadiIpopt:
+    """The OCP of :class:`SlungLoadOcp` in CasADi, solved by Ipopt; same ``solve`` contract.
+
+    Only the explicit RK4 discretisation is mirrored (the benchmark's setting).
+    """
+
+    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings) -> None:
+        import casadi as ca
+        try:
+            ca.GlobalOptions.setNumpyMode(-1)  # numpy ufuncs on SX: legacy, silent
+        except AttributeError:
+            pass
+        if settings.integrator != "rk4":
+            raise ValueError("CasadiIpopt mirrors the rk4 integrator only")
+        self.ocp, self.settings, N, nx, nu = ocp, settings, ocp.N, 12, 3
+        xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        rhs, _ = ocp.model.rhs_components([xs[i] for i in range(nx)], [us[i] for i in range(nu)])
+        f = ca.Function("f", [xs, us], [ca.vertcat(*rhs)])
+        h, xe = ocp.integrator.h, xs
+        for _ in range(ocp.integrator.substeps):
+            k1 = f(xe, us)
+            k2 = f(xe + h / 2 * k1, us)
+            k3 = f(xe + h / 2 * k2, us)
+            k4 = f(xe + h * k3, us)
+            xe = xe + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        step = ca.Function("F", [xs, us], [xe])
+        X, U = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N)
+        Xref = ca.SX.sym("Xref", nx, N + 1)
+        W = ocp.state_weights().T
+        cost = ca.sum1(ca.sum2(W * (X - Xref) ** 2)) + ca.sum1(ca.sum2(
+            ocp.r[:, None] * (U - ocp.u_ref[:, None]) ** 2))
+        defects = step.map(N)(X[:, :-1], U) - X[:, 1:]
+        r, s, c2 = X[8, 1:], X[9, 1:], ocp.swing_c2
+        swing = ca.vertcat(r**2 + c2 * s**2, s**2 + c2 * r**2)
+        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        g = ca.vertcat(ca.vec(defects), ca.vec(swing))
+        opts = {"ipopt.tol": settings.tolerance,
+                "ipopt.constr_viol_tol": settings.constraint_tolerance,
+                "ipopt.max_iter": settings.max_iterations,
+                "ipopt.max_wall_time": settings.time_budget,
+                "ipopt.mu_strategy": "adaptive", "ipopt.print_level": 0, "print_time": False}
+        self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": g,
+                                                  "p": ca.vec(Xref)}, opts)
+        x_lb = np.tile(ocp.x_lb[:, None], (1, N + 1))
+        x_ub = np.tile(ocp.x_ub[:, None], (1, N + 1))
+        self._x_lb, self._x_ub = x_lb, x_ub
+        self._u_lb = np.tile(ocp.u_lb[:, None], (1, N)).flatten(order="F")
+        self._u_ub = np.tile(ocp.u_ub[:, None], (1, N)).flatten(order="F")
+        self._lbg = np.concatenate([np.zeros(N * nx), np.full(2 * N, -np.inf)])
+        self._ubg = np.concatenate([np.zeros(N * nx), np.full(2 * N, ocp.swing_limit)])
+
+    def solve(self, x0, Xref, X_guess, U_guess) -> SolveResult:
+        N = self.ocp.N
+        x_lb, x_ub = self._x_lb.copy(), self._x_ub.copy()
+        x_lb[:, 0] = x_ub[:, 0] = x0
+        # CasADi stacks column-major: X is (12, N+1) there, so vec(X) == X.flatten() here.
+        sol = self.solver(x0=np.concatenate([X_guess.flatten(), U_guess.flatten()]),
+                          p=Xref.flatten(),
+                          lbx=np.concatenate([x_lb.flatten(order="F"), self._u_lb]),
+                          ubx=np.concatenate([x_ub.flatten(order="F"), self._u_ub]),
+                          lbg=self._lbg, ubg=self._ubg)
+        w = np.asarray(sol["x"]).ravel()
+        X = w[:(N + 1) * 12].reshape(N + 1, 12)
+        U = w[(N + 1) * 12:].reshape(N, 3)
+        stats = self.solver.stats()
+        text = stats["return_status"]
+        if stats["success"]:
+            status = STATUS_OK
+        elif "Iteration" in text:
+            status = STATUS_ITERATION_LIMIT
+        elif "Time" in text:
+            status = STATUS_TIME_LIMIT
+        else:
+            status = STATUS_SOLVER_FAILURE
+        return SolveResult(X, U, status, int(stats["iter_count"]), text)
+
+
+def run_mode(mode: str, steps: int, horizon: int) -> dict:
+    """Closed loop for ``steps`` control steps; per-step solve times [ms] and statistics."""
+    vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
+    settings = NmpcSettings(solver="ipopt" if mode == BASELINE else mode, horizon=horizon,
+                            control_period=NmpcSettings().step, time_budget=10.0)
+    hover = np.zeros(12)
+    hover[2] = -2.0
+    reference = ConstantReference(hover)
+    controller = NmpcController(vehicle, load, env, settings, reference)
+    if mode == BASELINE:
+        controller.solver = CasadiIpopt(controller.ocp, settings)  # same OCP, other solver
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(SlungLoadPredictionPlant(vehicle, load, env))
+    source = builder.AddSystem(ReferenceSource(reference))
+    builder.AddSystem(controller)
+    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("u"), plant.get_input_port())
+    logs = {}
+    for name in ("solve_time", "status", "iterations"):
+        logs[name] = builder.AddSystem(VectorLogSink(1, settings.control_period))
+        builder.Connect(controller.GetOutputPort(name), logs[name].get_input_port())
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    x0 = hover.copy()
+    x0[8] = 1.0
+    plant.GetMyContextFromRoot(context).SetContinuousState(x0)
+    start = time.perf_counter()
+    # Samples at k T (k >= 1) show the update at (k - 1) T: steps updates need steps + 1 samples.
+    simulator.AdvanceTo(steps * settings.control_period + 0.5 * settings.control_period)
+    wall = time.perf_counter() - start
+    data = {name: log.FindLog(context).data()[0, 1:steps + 1] for name, log in logs.items()}
+    ms = 1e3 * data["solve_time"]
+    return {"steps": int(ms.size), "median_ms": float(np.median(ms)),
+            "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
+            "failures": int(np.count_nonzero(data["status"])),
+            "median_iterations": float(np.median(data["iterations"])), "wall_s": wall}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=None,
+                        help="control steps per mode (default 100, 10 with --quick)")
+    parser.add_argument("--quick", action="store_true", help="few steps, N = 10")
+    parser.add_argument("--json", type=Path, help="write the numbers to this file")
+    parser.add_argument("--modes", nargs="+", default=list(DRAKE_MODES) + [BASELINE],
+                        choices=list(DRAKE_MODES) + [BASELINE])
+    args = parser.parse_args(argv)
+    steps = args.steps or (10 if args.quick else 100)
+    horizon = 10 if args.quick else 30
+    modes = list(args.modes)
+    if BASELINE in modes:
+        try:
+            import casadi  # noqa: F401
+        except ImportError:
+            print("casadi is not installed (pip install casadi): skipping the CasADi-Ipopt "
+                  "baseline; ratios are not available.")
+            modes.remove(BASELINE)
+    results = {mode: run_mode(mode, steps, horizon) for mode in modes}
+    base = results.get(BASELINE)
+    print(f"Scenario 1, N = {horizon}, {steps} closed-loop control steps per mode "
+          f"(step {NmpcSettings().step:g} s, {NmpcSettings().integrator}, "
+          f"{NmpcSettings().substeps} substep(s))")
+    print(f"{'mode':<14}{'median ms':>10}{'p95 ms':>10}{'ratio med':>10}{'ratio p95':>10}"
+          f"{'iters':>7}{'fails':>7}")
+    for mode, r in results.items():
+        if base:
+            r["ratio_median"] = r["median_ms"] / base["median_ms"]
+            r["ratio_p95"] = r["p95_ms"] / base["p95_ms"]
+        ratio = (f"{r['ratio_median']:>10.2f}{r['ratio_p95']:>10.2f}" if base
+                 else f"{'n/a':>10}{'n/a':>10}")
+        print(f"{mode:<14}{r['median_ms']:>10.2f}{r['p95_ms']:>10.2f}{ratio}"
+              f"{r['median_iterations']:>7.0f}{r['failures']:>7d}")
+    if args.json:
+        args.json.write_text(json.dumps({"horizon": horizon, "steps": steps,
+                                         "baseline": BASELINE if base else None,
+                                         "modes": results}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
