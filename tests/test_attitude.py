@@ -12,12 +12,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from slung_drake.params import EnvironmentParams, ParameterError, VehicleParams
-from slung_drake.systems.attitude import (
-    SPEC_ATTITUDE_GAINS,
-    AttitudeController,
-    AttitudeGains,
-    euler_to_body_rates,
-)
+from slung_drake.systems.attitude import AttitudeController, AttitudeGains, euler_to_body_rates
 from slung_drake.systems.mixer import ControlMixer
 from slung_drake.systems.quadrotor import BODY_RATES, EULER, QuadrotorPlant
 
@@ -32,16 +27,6 @@ def _controller_context(plant_state: np.ndarray, command: np.ndarray,
     controller.GetInputPort("plant_state").FixValue(context, plant_state)
     controller.GetInputPort("command").FixValue(context, command)
     return controller, context
-
-
-def test_default_gains_keep_spec_p_and_damp_at_zeta_0_8(vehicle: VehicleParams) -> None:
-    gains = AttitudeGains()
-    assert gains.attitude_p == SPEC_ATTITUDE_GAINS.attitude_p
-    assert gains.yaw_p == SPEC_ATTITUDE_GAINS.yaw_p
-    for p_gain, d_gain, inertia in ((gains.attitude_p, gains.attitude_d, vehicle.inertia[0]),
-                                    (gains.yaw_p, gains.yaw_d, vehicle.inertia[2])):
-        # J s^2 + P D s + P: zeta = P D / (2 sqrt(P J)); a closed form, so 1e-12.
-        assert p_gain * d_gain / (2.0 * math.sqrt(p_gain * inertia)) == pytest.approx(0.8, 1e-12)
 
 
 def test_restoring_torques_and_rate_feedforward() -> None:
@@ -118,16 +103,15 @@ def test_bad_gains_and_initial_angles_are_rejected() -> None:
 # Rate tracking on the real QuadrotorPlant (flapping and body drag on), no load
 
 
-def _fly(gains: AttitudeGains, breaks: list[float], commands: np.ndarray, duration: float,
+def _fly(gains: AttitudeGains, command: PiecewisePolynomial, duration: float,
          initial_euler: tuple[float, float, float] = (0.0, 0.0, 0.0)):
-    """Plant + mixer + attitude loop under a piecewise-constant command; logs at 2 ms."""
+    """Plant + mixer + attitude loop under a command trajectory; logs at 2 ms."""
     vehicle, env = VehicleParams(), EnvironmentParams()
     builder = DiagramBuilder()
     plant = builder.AddSystem(QuadrotorPlant(vehicle, env))
     mixer = builder.AddSystem(ControlMixer(vehicle, env))
     attitude = builder.AddSystem(AttitudeController(vehicle, gains))
-    source = builder.AddSystem(TrajectorySource(
-        PiecewisePolynomial.ZeroOrderHold(breaks, commands)))
+    source = builder.AddSystem(TrajectorySource(command))
     builder.Connect(source.get_output_port(), attitude.GetInputPort("command"))
     builder.Connect(plant.GetOutputPort("state"), attitude.GetInputPort("plant_state"))
     builder.Connect(attitude.GetOutputPort("thrust"), mixer.GetInputPort("thrust"))
@@ -135,6 +119,7 @@ def _fly(gains: AttitudeGains, breaks: list[float], commands: np.ndarray, durati
     builder.Connect(mixer.GetOutputPort("rotor_speeds"), plant.GetInputPort("rotor_speeds"))
     state_log = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.002)
     desired_log = LogVectorOutput(attitude.GetOutputPort("desired_angles"), builder, 0.002)
+    clip_log = LogVectorOutput(mixer.GetOutputPort("clipped_count"), builder, 0.002)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     x0 = np.zeros(12)
@@ -143,66 +128,77 @@ def _fly(gains: AttitudeGains, breaks: list[float], commands: np.ndarray, durati
     simulator.AdvanceTo(duration)
     context = simulator.get_context()
     return (state_log.FindLog(context).sample_times(), state_log.FindLog(context).data(),
-            desired_log.FindLog(context).data())
+            desired_log.FindLog(context).data(), clip_log.FindLog(context).data()[0])
 
 
 HOVER_T = -VehicleParams().mass * EnvironmentParams().gravity
+HOLD = PiecewisePolynomial(np.array([0.0, 0.0, HOVER_T]))  # zero rates, hover thrust
+
+
+def _axis_roots(p_gain: float, d_gain: float, inertia: float) -> np.ndarray:
+    """Roots of the rigid-body loop ``J s^2 + P D s + P`` [rad/s], slow one first."""
+    roots = np.roots([inertia, p_gain * d_gain, p_gain])
+    return roots[np.argsort(np.abs(roots))]
 
 
 @pytest.mark.parametrize("axis", [0, 1])
-def test_rate_step_is_tracked_as_the_linear_loop_predicts(axis: int, vehicle) -> None:
+def test_smooth_rate_command_is_tracked_as_the_linear_loop_predicts(axis: int, vehicle) -> None:
+    """A sinusoidal rate command: the angle error matches E/theta_d = J s^2 / (J s^2 + PDs + P)."""
     gains = AttitudeGains()
-    rate = 0.5
-    step = np.zeros(3)
-    step[axis] = rate
-    step[2] = HOVER_T
-    commands = np.column_stack([step, [0.0, 0.0, HOVER_T], [0.0, 0.0, HOVER_T]])
-    t, x, desired = _fly(gains, [0.0, 0.4, 1.0], commands, 1.0)
-    error = desired[axis] - x[EULER][axis]
-    # The angle ends where the integrated command says: 0.5 rad/s * 0.4 s. The variable-step
-    # integrator steps across the command's jump at 0.4 s without a break point; its error
-    # control (default accuracy 1e-3 on a ~0.2 rad state) keeps that within 1e-5 rad.
-    assert desired[axis][-1] == pytest.approx(rate * 0.4, abs=1e-5)
-    # Linear rigid-body loop J s^2 + P D s + P with the rate fed forward: a rate step a gives
-    # an angle error a / w_d exp(-zeta w_n t*) sin(w_d t*) at t* = atan(sqrt(1-zeta^2)/zeta)/w_d.
+    amplitude, period = 0.5, 1.5  # rad/s, s
+    omega = 2.0 * math.pi / period
+    times = np.arange(0.0, 4.0 * period + 1e-9, 0.002)
+    commands = np.zeros((3, times.size))
+    commands[axis] = amplitude * np.sin(omega * times)
+    commands[2] = HOVER_T
+    t, x, desired, clipped = _fly(gains, PiecewisePolynomial.FirstOrderHold(times, commands),
+                                  4.0 * period)
+    # The integrated desired angle is (a / w)(1 - cos w t), 0.33 rad peak; integrator error
+    # control (accuracy 1e-3) and the 2 ms linear interpolation of the sine keep it to 1e-5.
+    np.testing.assert_allclose(desired[axis], amplitude / omega * (1.0 - np.cos(omega * t)),
+                               atol=1e-5)
+    assert not clipped.any()  # the smooth manoeuvre stays inside the motor range
+    s = 1j * omega
     inertia = vehicle.inertia[axis]
-    w_n = math.sqrt(gains.attitude_p / inertia)
-    zeta = gains.attitude_p * gains.attitude_d / (2.0 * math.sqrt(gains.attitude_p * inertia))
-    w_d = w_n * math.sqrt(1.0 - zeta**2)
-    t_peak = math.atan2(math.sqrt(1.0 - zeta**2), zeta) / w_d
-    predicted = rate / w_d * math.exp(-zeta * w_n * t_peak) * math.sin(w_d * t_peak)
-    # 5 %: the linear model leaves out flapping's aerodynamic rate damping and the Euler-rate
-    # map at 0.2 rad, both small for this manoeuvre, and the mixer does not clip here.
-    assert np.abs(error[t < 0.4]).max() == pytest.approx(predicted, rel=0.05)
-    assert np.abs(error[t >= 0.4]).max() == pytest.approx(predicted, rel=0.05)
-    # 0.6 s after the step the linear error has decayed by exp(-zeta w_n 0.6) ~ 1e-7; what is
-    # left is the flapping moment at ~1.5 m/s sideways drift over P (well under 0.01 N m).
-    assert abs(error[-1]) < 1e-4
-    # The other axes and yaw are not disturbed (< 1 mrad).
-    assert np.abs(x[EULER][1 - axis]).max() < 1e-3
-    assert np.abs(x[EULER][2]).max() < 1e-3
+    gain = abs(inertia * s**2 / (inertia * s**2 + gains.attitude_p * gains.attitude_d * s
+                                 + gains.attitude_p))
+    predicted = amplitude / omega * gain  # 4e-4 rad for the defaults
+    error = desired[axis] - x[EULER][axis]
+    last = t >= 3.0 * period  # the slow mode's start-up transient has decayed (exp(-3 s)=5 %)
+    # 10 %: the linear model leaves out the rotor flapping moments from the sideways drift and
+    # rates (measured: +7 % with flapping and drag, 0.1 % without); the slow mode's start-up
+    # transient is ~1e-6 rad by then.
+    assert np.abs(error[last]).max() == pytest.approx(predicted, rel=0.10)
+    # The other tilt axis and yaw are not disturbed (< 0.1 mrad).
+    assert np.abs(x[EULER][1 - axis]).max() < 1e-4
+    assert np.abs(x[EULER][2]).max() < 1e-4
 
 
-def test_spec_gains_recover_slowly_and_defaults_fast() -> None:
-    """SPEC 5.6's D = 1 s puts a pole near -1/D: an attitude error decays in ~1 s."""
-    hold = np.column_stack([[0.0, 0.0, HOVER_T]] * 2)
-    remaining = {}
-    for name, gains in (("spec", SPEC_ATTITUDE_GAINS), ("default", AttitudeGains())):
-        t, x, _ = _fly(gains, [0.0, 0.5], hold, 0.3, initial_euler=(0.05, 0.0, 0.0))
-        remaining[name] = abs(x[EULER][0][-1]) / 0.05
-    # SPEC: slow pole ~ -1/D (-1.0 rad/s): exp(-0.3) = 0.74 left after 0.3 s (> 0.6 allows
-    # for the mixer clipping the large initial torque). Default (zeta 0.8, w_n 35 rad/s):
-    # envelope exp(-28 * 0.3) ~ 2e-4; 1 % allows for clipping at the start.
-    assert remaining["spec"] > 0.6
-    assert remaining["default"] < 0.01
+def test_attitude_error_decays_on_the_slow_pole(vehicle) -> None:
+    """SPEC's D = 1 s: an initial roll error decays as exp(s_slow t), s_slow ~ -1/D."""
+    gains = AttitudeGains()
+    t, x, _, _ = _fly(gains, HOLD, 0.6, initial_euler=(0.05, 0.0, 0.0))
+    s_slow = _axis_roots(gains.attitude_p, gains.attitude_d, vehicle.inertia[0])[0].real
+    fast = t > 0.05  # the -1218 rad/s mode (and the torque clipping it causes) is gone
+    # 1 %: the start is clipped by the mixer (100 N m/rad x 0.05 rad = 5 N m demand) and
+    # flapping adds a little rate damping; both shift the slow mode's amplitude slightly.
+    np.testing.assert_allclose(x[EULER][0][fast], 0.05 * np.exp(s_slow * t[fast]), rtol=0.01)
+    # A loop with the same P but D = 2 zeta / sqrt(P / J) (zeta 0.8, poles at 35 rad/s)
+    # removes the error in ~0.1 s; it is not the default because it flips the vehicle in the
+    # LQR closed loop once the mixer clips (docs/diagram.md).
+    damped = AttitudeGains(attitude_d=1.6 / math.sqrt(gains.attitude_p / vehicle.inertia[0]))
+    t, x, _, _ = _fly(damped, HOLD, 0.3, initial_euler=(0.05, 0.0, 0.0))
+    assert abs(x[EULER][0][-1]) < 0.01 * 0.05  # envelope exp(-28 * 0.3) ~ 2e-4, clipping at start
 
 
-def test_yaw_is_held_at_zero() -> None:
-    hold = np.column_stack([[0.0, 0.0, HOVER_T]] * 2)
-    t, x, _ = _fly(AttitudeGains(), [0.0, 3.0], hold, 2.0, initial_euler=(0.0, 0.0, 0.1))
+def test_yaw_is_held_at_zero(vehicle) -> None:
+    gains = AttitudeGains()
+    t, x, _, _ = _fly(gains, HOLD, 2.0, initial_euler=(0.0, 0.0, 0.1))
     psi = x[EULER][2]
-    # Yaw torque authority is only ~0.2 N m (reaction torques), so the 0.1 rad error is
-    # removed by a saturated manoeuvre: ~2 sqrt(0.1 / (0.2 / 0.149)) ~ 0.55 s, then linear.
-    assert abs(psi[-1]) < 1e-3
-    assert psi.min() > -0.02  # little overshoot (zeta 0.8 once out of saturation)
-    assert np.abs(x[BODY_RATES][2][t > 1.5]).max() < 0.01
+    s_slow = _axis_roots(gains.yaw_p, gains.yaw_d, vehicle.inertia[2])[0].real  # ~ -1/D
+    # Yaw decays on its slow pole (time constant ~ D = 2 s). 2 %: the start is torque-limited
+    # (yaw authority ~0.2 N m from reaction torques against a 2 N m demand) for ~0.05 s.
+    late = t > 0.2
+    np.testing.assert_allclose(psi[late], 0.1 * np.exp(s_slow * t[late]), rtol=0.02)
+    assert np.all(np.diff(psi) <= 1e-12)  # monotonic, no overshoot
+    assert np.abs(x[EULER][:2]).max() < 1e-4  # roll and pitch undisturbed

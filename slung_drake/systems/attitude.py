@@ -45,17 +45,21 @@ Ports: inputs ``"command"`` (3: phi_dot [rad/s], theta_dot [rad/s], T [N]) and
 body rates); outputs ``"thrust"`` (1 N; depends on ``"command"`` only), ``"torques"`` (3 body
 N m) and ``"desired_angles"`` (2: phi_d, theta_d [rad]; state only).
 
-Gains (see :class:`AttitudeGains` and ``docs/diagram.md``)
----------------------------------------------------------
-SPEC 5.6 (Corke's example flying the X-4) gives attitude P = 100, D = 1 s and yaw P = 20,
-D = 2 s. With ``J_xx = 0.082 kg m^2`` that loop has closed-loop poles at -1.0 and -1218 rad/s:
-the commanded rate is followed (the slow pole nearly cancels the feed-forward zero at -1/D), but
-any attitude error or torque disturbance decays with a 1 s time constant and the 1218 rad/s pole
-makes the simulation stiff (yaw: poles at -0.5 and -268 rad/s). The defaults keep SPEC's P and
-re-choose D for a damping ratio of 0.8 (``D = 2 zeta / sqrt(P / J)``): roll/pitch D = 0.0458 s
-(poles at ``omega_n = 34.9 rad/s``), yaw D = 0.138 s (``omega_n = 11.6 rad/s``). An attitude
-error then decays in about 0.1 s instead of seconds, with the same stiffness against torque
-disturbances (same P). Measured numbers are in ``docs/diagram.md``.
+Gains (see :class:`AttitudeGains`; measurements in ``docs/diagram.md``)
+-----------------------------------------------------------------------
+The defaults are SPEC 5.6's (Corke's example flying the X-4): attitude P = 100 N m/rad,
+D = 1 s; yaw P = 20 N m/rad, D = 2 s, with all signs positive in the physical convention.
+About each axis the rigid-body loop is ``J s^2 + P D s + P``: with ``Jxx = 0.082 kg m^2`` its
+poles are at -1.0 and -1218 rad/s (yaw: -0.5 and -268 rad/s), i.e. heavily overdamped, not
+poorly damped. The fast pole makes it a stiff rate loop (gain ``P D`` = 100 N m s/rad) that
+follows the commanded rate closely, and the slow pole (-1/D, nearly cancelled by the
+feed-forward zero) bleeds an angle error off in about 1 s. That suits the top-level
+controllers, whose model takes the rates as inputs and who close their own loop on the
+measured angles: in the closed loop with the LQR, when the mixer clips, a loop that instead
+forces the angle back onto the integrated command quickly (same P, D = 0.046 s for damping
+ratio 0.8: poles at 35 rad/s) overshoots and flips the vehicle even for a 0.3 m load offset,
+whereas SPEC's gains damp both the 0.3 m and the paper's 1 m offset. The price is stiffness
+(more integrator steps) and a slow return of the angle after a disturbance.
 """
 
 from __future__ import annotations
@@ -68,7 +72,7 @@ from pydrake.systems.framework import BasicVector, Context, ContinuousState, Lea
 
 from slung_drake.params import ControlConstraints, ParamSet, Range, VehicleParams, _ranged
 
-__all__ = ["AttitudeGains", "AttitudeController", "SPEC_ATTITUDE_GAINS", "euler_to_body_rates"]
+__all__ = ["AttitudeGains", "AttitudeController", "euler_to_body_rates"]
 
 #: ``QuadrotorPlant`` state slices (position, Euler angles, inertial velocity, body rates).
 _EULER = slice(3, 6)
@@ -76,53 +80,23 @@ _BODY_RATES = slice(9, 12)
 _PLANT_STATES = 12
 
 
-#: SPEC 5.6's proportional gains [N m/rad], kept; the damping ratio picks D.
-SPEC_ATTITUDE_P, SPEC_YAW_P = 100.0, 20.0
-DEFAULT_ZETA = 0.8
-
 #: Allowed gain ranges: P up to 1e4 N m/rad (SPEC's older 400 is inside), D up to 10 s.
 _P_RANGE = Range(0.0, 1e4, lo_open=True)
 _D_RANGE = Range(0.0, 10.0, lo_open=True)
-
-
-def damped_rate_constant(p_gain: float, zeta: float, inertia: float) -> float:
-    """D [s] giving ``J s^2 + P D s + P`` the damping ratio ``zeta``: ``2 zeta / sqrt(P / J)``."""
-    return 2.0 * zeta / math.sqrt(p_gain / inertia)
-
-
-_DEFAULT_J = VehicleParams().inertia
 
 
 @dataclass(frozen=True)
 class AttitudeGains(ParamSet):
     """Gains of ``tau = P (e + D (omega_d - omega))`` per body axis (physical sign, all > 0).
 
-    Defaults: :meth:`for_vehicle` of the default X-4: SPEC 5.6's P (100 and 20 N m/rad) with D
-    re-chosen for damping ratio 0.8 (0.0458 s, 0.138 s; poles at ``omega_n`` = 34.9 and
-    11.6 rad/s). :data:`SPEC_ATTITUDE_GAINS` holds SPEC 5.6's values (100, 1, 20, 2).
+    Defaults are SPEC 5.6's: attitude P = 100 N m/rad, D = 1 s; yaw P = 20 N m/rad, D = 2 s
+    (module docstring for why they were kept).
     """
 
-    attitude_p: float = _ranged(SPEC_ATTITUDE_P, _P_RANGE,
-                                "roll/pitch proportional gain P [N m/rad]")
-    attitude_d: float = _ranged(
-        damped_rate_constant(SPEC_ATTITUDE_P, DEFAULT_ZETA, 0.5 * (_DEFAULT_J[0] + _DEFAULT_J[1])),
-        _D_RANGE, "roll/pitch rate time constant D [s]")
-    yaw_p: float = _ranged(SPEC_YAW_P, _P_RANGE, "yaw proportional gain P [N m/rad]")
-    yaw_d: float = _ranged(damped_rate_constant(SPEC_YAW_P, DEFAULT_ZETA, _DEFAULT_J[2]),
-                           _D_RANGE, "yaw rate time constant D [s]")
-
-    @classmethod
-    def for_vehicle(cls, vehicle: VehicleParams, attitude_p: float = SPEC_ATTITUDE_P,
-                    yaw_p: float = SPEC_YAW_P, zeta: float = DEFAULT_ZETA) -> "AttitudeGains":
-        """Gains with the given P [N m/rad] and D chosen for damping ratio ``zeta`` [-].
-
-        The rigid-body loop about each axis is ``J s^2 + P D s + P``; roll and pitch share one
-        gain pair, placed with the mean of ``Jxx`` and ``Jyy``.
-        """
-        jxx, jyy, jzz = vehicle.inertia
-        return cls(attitude_p=attitude_p,
-                   attitude_d=damped_rate_constant(attitude_p, zeta, 0.5 * (jxx + jyy)),
-                   yaw_p=yaw_p, yaw_d=damped_rate_constant(yaw_p, zeta, jzz))
+    attitude_p: float = _ranged(100.0, _P_RANGE, "roll/pitch proportional gain P [N m/rad]")
+    attitude_d: float = _ranged(1.0, _D_RANGE, "roll/pitch rate time constant D [s]")
+    yaw_p: float = _ranged(20.0, _P_RANGE, "yaw proportional gain P [N m/rad]")
+    yaw_d: float = _ranged(2.0, _D_RANGE, "yaw rate time constant D [s]")
 
     @property
     def proportional(self) -> np.ndarray:
@@ -133,10 +107,6 @@ class AttitudeGains(ParamSet):
     def derivative(self) -> np.ndarray:
         """D per body axis (x, y, z) [s]."""
         return np.array([self.attitude_d, self.attitude_d, self.yaw_d])
-
-
-#: SPEC 5.6: Corke's published X-4 example (attitude P = 100, D = 1; yaw P = 20, D = 2).
-SPEC_ATTITUDE_GAINS = AttitudeGains(attitude_p=100.0, attitude_d=1.0, yaw_p=20.0, yaw_d=2.0)
 
 
 def euler_to_body_rates(phi: float, theta: float, euler_rates: np.ndarray) -> np.ndarray:
@@ -158,14 +128,18 @@ class AttitudeController(LeafSystem):
                  constraints: ControlConstraints | None = None) -> None:
         """
         Args:
-            vehicle: the vehicle; when ``gains`` is None they are placed for its inertia
-                (:meth:`AttitudeGains.for_vehicle`).
-            gains: PD gains.
+            vehicle: the vehicle these gains fly (kept as ``self.vehicle``; SPEC's gains were
+                tuned for the X-4's inertia).
+            gains: PD gains; SPEC 5.6's (:class:`AttitudeGains` defaults) when None.
             constraints: Table 1; ``roll_max``/``pitch_max`` bound the integrated desired
                 angles (defaults pi/2).
         """
         super().__init__()
-        self.gains = gains or AttitudeGains.for_vehicle(vehicle)
+        if not isinstance(vehicle, VehicleParams):
+            raise TypeError(f"AttitudeController: vehicle must be a VehicleParams, "
+                            f"got {type(vehicle).__name__}")
+        self.vehicle = vehicle
+        self.gains = gains or AttitudeGains()
         constraints = constraints or ControlConstraints()
         self._angle_max = np.array([constraints.roll_max, constraints.pitch_max])
         self._command = self.DeclareVectorInputPort("command", 3)
