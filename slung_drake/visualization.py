@@ -30,7 +30,8 @@ property (:func:`segment_pose`). The same code draws a live frame and a recorded
 Two ways to use it
 ------------------
 * Replay: :func:`record_replay` animates recorded arrays with ``StartRecording`` /
-  ``SetTransform`` / ``SetProperty`` per frame / ``StopRecording`` / ``PublishRecording``, and
+  ``SetTransform`` / ``SetProperty`` per frame / ``StopRecording`` / ``PublishRecording``
+  (one flight, or several overlaid at the same replay times, e.g. NMPC and LQR), and
   :func:`save_replay_html` writes ``Meshcat.StaticHtml()``, a page that needs no server.
 * Live: :meth:`SlungLoadVisualizer.draw_frame` draws one instant from arrays (a scenario runner
   may call it as often as it likes), or :class:`SlungLoadMeshcatPublisher`, a ``LeafSystem`` with
@@ -43,9 +44,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
+from matplotlib.colors import to_rgba
 from pydrake.geometry import Box, Cylinder, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import Context, EventStatus, LeafSystem
@@ -59,6 +61,7 @@ from slung_drake.params import (
     VehicleParams,
     _ranged,
 )
+from slung_drake.plots import controller_colours
 from slung_drake.rotor import rotor_positions
 
 __all__ = [
@@ -227,12 +230,14 @@ class SlungLoadVisualizer:
     """Draws the quad, rotors, cable, load, ground, reference and predictions in a Meshcat.
 
     The static scene is set up on construction; :meth:`draw_frame` then poses the moving parts
-    for one instant. Several visualizers can share one Meshcat under different ``prefix`` es.
+    for one instant. Several visualizers can share one Meshcat under different ``prefix`` es
+    (``body_rgba`` and ``load_rgba`` then tell them apart).
     """
 
     def __init__(self, meshcat: Meshcat, vehicle: VehicleParams = VehicleParams(),
                  load: LoadParams = LoadParams(), style: SceneStyle = SceneStyle(),
-                 prefix: str = "slung_load") -> None:
+                 prefix: str = "slung_load", body_rgba: Rgba = BODY_RGBA,
+                 load_rgba: Rgba = LOAD_RGBA) -> None:
         if not prefix or "/" in prefix:
             raise ParameterError(
                 f"SlungLoadVisualizer.prefix = {prefix!r} is invalid; allowed: a non-empty "
@@ -242,6 +247,8 @@ class SlungLoadVisualizer:
         self.load = load
         self.style = style
         self.root = f"/{prefix}"
+        self.body_rgba = body_rgba
+        self.load_rgba = load_rgba
         self._prediction_pieces = {"quad": 0, "load": 0}
         self._build()
 
@@ -255,11 +262,12 @@ class SlungLoadVisualizer:
         mc.SetObject(f"{root}/ground", Box(st.ground_size, st.ground_size, slab), GROUND_RGBA)
         mc.SetTransform(f"{root}/ground", RigidTransform([0.0, 0.0, slab / 2.0]))
         quad = f"{root}/quad"
-        mc.SetObject(f"{quad}/body", Box(st.body_size, st.body_size, st.body_size), BODY_RGBA)
+        mc.SetObject(f"{quad}/body", Box(st.body_size, st.body_size, st.body_size),
+                     self.body_rgba)
         span = 2.0 * self.vehicle.arm_length
         h = self.vehicle.rotor_height
-        mc.SetObject(f"{quad}/arm_x", Box(span, st.arm_width, st.arm_width), BODY_RGBA)
-        mc.SetObject(f"{quad}/arm_y", Box(st.arm_width, span, st.arm_width), BODY_RGBA)
+        mc.SetObject(f"{quad}/arm_x", Box(span, st.arm_width, st.arm_width), self.body_rgba)
+        mc.SetObject(f"{quad}/arm_y", Box(st.arm_width, span, st.arm_width), self.body_rgba)
         for arm in ("arm_x", "arm_y"):
             mc.SetTransform(f"{quad}/{arm}", RigidTransform([0.0, 0.0, h]))
         disc = Cylinder(self.vehicle.rotor_radius, st.rotor_thickness)
@@ -268,7 +276,7 @@ class SlungLoadVisualizer:
             mc.SetObject(f"{quad}/rotor_{i}", disc, rgba)
             mc.SetTransform(f"{quad}/rotor_{i}", RigidTransform(offset))
         self._add_unit_piece(f"{root}/cable", Cylinder(st.cable_radius, 1.0), CABLE_RGBA)
-        mc.SetObject(f"{root}/load", Sphere(st.load_radius), LOAD_RGBA)
+        mc.SetObject(f"{root}/load", Sphere(st.load_radius), self.load_rgba)
 
     def _add_unit_piece(self, path: str, cylinder: Cylinder | None, rgba: Rgba) -> None:
         """A unit-length straight piece along local +z in [0, 1] at ``path`` (see segment_pose).
@@ -351,36 +359,56 @@ class SlungLoadVisualizer:
         self._draw_prediction("load", predicted_load, PREDICTED_LOAD_RGBA, time_in_recording)
 
 
-def record_replay(meshcat: Meshcat, trajectory: SceneTrajectory,
+def record_replay(meshcat: Meshcat,
+                  trajectory: SceneTrajectory | Mapping[str, SceneTrajectory],
                   vehicle: VehicleParams = VehicleParams(), load: LoadParams = LoadParams(),
                   fps: float = 30.0, style: SceneStyle = SceneStyle(),
                   prefix: str = "slung_load") -> int:
-    """Record ``trajectory`` as a Meshcat animation at ``fps`` frames per second; returns frames.
+    """Record one flight, or several overlaid, as a Meshcat animation; returns the frame count.
 
-    Any previous recording in ``meshcat`` is deleted first. Frame k shows the latest sample at
-    or before ``t[0] + k / fps`` (:func:`frame_sample_indices`); replay time starts at 0. The
-    camera is aimed at the whole trajectory, and the recording is published so that
-    :func:`save_replay_html` (or a connected browser) can play it.
+    ``trajectory`` is one :class:`SceneTrajectory` (drawn under ``/<prefix>``) or a mapping
+    ``name -> SceneTrajectory`` (each drawn under ``/<name>``, at the same replay times, with
+    body and load in that controller's plot colour, :func:`slung_drake.plots.controller_colours`;
+    a flight that ends first holds its last frame). Any previous recording in ``meshcat`` is
+    deleted. Frame k shows each flight's latest sample at or before ``t[0] + k / fps``
+    (:func:`frame_sample_indices`); replay time starts at 0. The camera is aimed at everything
+    drawn, and the recording is published so that :func:`save_replay_html` (or a connected
+    browser) can play it.
     """
-    visualizer = SlungLoadVisualizer(meshcat, vehicle, load, style, prefix)
-    if trajectory.reference_path is not None:
-        visualizer.set_reference_path(trajectory.reference_path)
-    scene_points = [trajectory.quad_position, trajectory.load_position]
-    if trajectory.reference_path is not None:
-        scene_points.append(trajectory.reference_path)
-    visualizer.set_camera(np.vstack(scene_points))
-    indices = frame_sample_indices(trajectory.t, fps)
+    if isinstance(trajectory, SceneTrajectory):
+        flights = {prefix: (trajectory, BODY_RGBA, LOAD_RGBA)}
+    else:
+        accents = {name: Rgba(*to_rgba(hex_colour))
+                   for name, hex_colour in controller_colours(list(trajectory)).items()}
+        flights = {name: (flight, accents[name], accents[name])
+                   for name, flight in trajectory.items()}
+    if not flights:
+        raise ParameterError("record_replay.trajectory is an empty mapping; allowed: one "
+                             "SceneTrajectory or a non-empty mapping name -> SceneTrajectory")
+    drawn = []
+    scene_points = []
+    for name, (flight, body_rgba, load_rgba) in flights.items():
+        indices = frame_sample_indices(flight.t, fps)  # validates fps before drawing anything
+        visualizer = SlungLoadVisualizer(meshcat, vehicle, load, style, name, body_rgba,
+                                         load_rgba)
+        if flight.reference_path is not None:
+            visualizer.set_reference_path(flight.reference_path)
+            scene_points.append(flight.reference_path)
+        scene_points += [flight.quad_position, flight.load_position]
+        drawn.append((visualizer, flight, indices))
+    drawn[0][0].set_camera(np.vstack(scene_points))
     meshcat.DeleteRecording()
     meshcat.StartRecording(fps, True)
-    for frame, k in enumerate(indices):
-        visualizer.draw_frame(
-            trajectory.quad_position[k], trajectory.quad_euler[k], trajectory.load_position[k],
-            None if trajectory.predicted_quad is None else trajectory.predicted_quad[k],
-            None if trajectory.predicted_load is None else trajectory.predicted_load[k],
-            time_in_recording=frame / fps)
+    for visualizer, flight, indices in drawn:
+        for frame, k in enumerate(indices):
+            visualizer.draw_frame(
+                flight.quad_position[k], flight.quad_euler[k], flight.load_position[k],
+                None if flight.predicted_quad is None else flight.predicted_quad[k],
+                None if flight.predicted_load is None else flight.predicted_load[k],
+                time_in_recording=frame / fps)
     meshcat.StopRecording()
     meshcat.PublishRecording()
-    return int(indices.size)
+    return max(int(indices.size) for _, _, indices in drawn)
 
 
 def save_replay_html(meshcat: Meshcat, path: str | Path) -> Path:

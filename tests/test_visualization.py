@@ -187,6 +187,21 @@ def test_record_replay_draws_each_frame_and_ends_on_the_last_sample(meshcat):
     assert "<html" in html.lower() and len(html) > 100_000  # the page embeds the three.js app
 
 
+def test_overlaid_replays_share_the_replay_clock(meshcat):
+    long, short = _swing_trajectory(count=90), _swing_trajectory(count=30)
+    short = SceneTrajectory(short.t[:15], short.quad_position[:15] + 1.0, short.quad_euler[:15],
+                            short.load_position[:15] + 1.0)
+    fps = 10.0
+    frames = record_replay(meshcat, {"nmpc": long, "lqr": short}, fps=fps)
+    assert frames == frame_sample_indices(long.t, fps).size  # the longer flight sets the length
+    for name, flight in (("nmpc", long), ("lqr", short)):
+        last = frame_sample_indices(flight.t, fps)[-1]
+        np.testing.assert_allclose(_sent_pose(meshcat, f"/{name}/load").translation(),
+                                   flight.load_position[last], atol=TOL)
+    with pytest.raises(ParameterError, match=r"record_replay\.trajectory is an empty mapping"):
+        record_replay(meshcat, {})
+
+
 def test_publisher_draws_its_inputs_during_a_simulation(meshcat):
     viz = SlungLoadVisualizer(meshcat, prefix="live")
     builder = DiagramBuilder()
