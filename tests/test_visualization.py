@@ -9,6 +9,7 @@ operation; 1e-12 leaves a wide margin and still catches any wrong sign or axis.
 
 from __future__ import annotations
 
+import re
 import struct
 
 import numpy as np
@@ -29,6 +30,7 @@ from slung_drake.visualization import (
     frame_sample_indices,
     quad_pose,
     record_replay,
+    save_replay_html,
     segment_pose,
     start_meshcat,
 )
@@ -185,6 +187,15 @@ def test_record_replay_draws_each_frame_and_ends_on_the_last_sample(meshcat):
     assert animation.frames_per_second() == fps and animation.frame(1.0) == 20
     html = meshcat.StaticHtml()
     assert "<html" in html.lower() and len(html) > 100_000  # the page embeds the three.js app
+
+
+def test_saved_replay_page_is_self_contained(meshcat, tmp_path):
+    record_replay(meshcat, _swing_trajectory(count=20), fps=10.0, prefix="saved")
+    page = save_replay_html(meshcat, tmp_path / "replay.html")
+    html = page.read_text(encoding="utf-8")
+    assert html == meshcat.StaticHtml()
+    # Inline scripts only: the page must open without a server or a network.
+    assert "<script" in html and re.search(r"<script[^>]*\bsrc\s*=", html) is None
 
 
 def test_overlaid_replays_share_the_replay_clock(meshcat):
