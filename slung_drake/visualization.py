@@ -21,6 +21,8 @@ What is drawn (paths relative to ``/<prefix>``)
 ``ground`` (plane z = 0), ``reference`` (static line strip), ``quad`` (body, two arms, four rotor
 discs; rotor 1 in red so the nose is visible), ``cable`` (thin cylinder, quad CoG to load),
 ``load`` (sphere), ``prediction/quad`` and ``prediction/load`` (the NMPC's predicted paths).
+The ground is translucent: the simulation has no ground contact, so a vehicle or load that
+flies through it stays visible. Rotor speeds are not drawn.
 
 Meshcat animations can only record transforms and properties, not new line geometry, so every
 straight piece that moves (the cable and each piece of a predicted path) is a fixed unit-length
