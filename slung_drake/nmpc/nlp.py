@@ -15,7 +15,6 @@ faster than SPRAL's defaults on this problem.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slung_drake.dynamics import NUM_INPUTS, NUM_STATES, PredictionModel
+from slung_drake.dynamics import NUM_STATES, PredictionModel
 from slung_drake.nmpc.integrators import Integrator, make_integrator
 from slung_drake.nmpc.settings import NmpcSettings
 from slung_drake.params import STATE_NAMES, ControlConstraints, CostWeights
@@ -132,9 +132,3 @@ class SlungLoadOcp:
         Us = np.concatenate([U[count:], np.repeat(U[-1:], count, axis=0)])
         return Xs, Us
 
-
-def check_shapes(X: np.ndarray, U: np.ndarray, N: int) -> None:
-    """Raise ValueError unless X is (N+1, 12) and U is (N, 3)."""
-    if X.shape != (N + 1, NUM_STATES) or U.shape != (N, NUM_INPUTS):
-        raise ValueError(f"expected X ({N + 1}, {NUM_STATES}) and U ({N}, {NUM_INPUTS}); "
-                         f"got {X.shape} and {U.shape}")

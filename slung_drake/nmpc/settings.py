@@ -10,6 +10,14 @@ OCP's own units (cost and constraint residuals in SI state units). Defaults and 
   with ``substeps`` 4 reproduces that and is a setting away, but costs ~8x more per
   linearisation for a state error < 1e-4 of the same quantity at this step.
 * ``solver`` "rti": one Gauss-Newton SQP iteration per control step, as the paper.
+* ``qp_solver`` "clarabel": interior point, accurate, time nearly independent of the warm
+  start; OSQP (option "osqp") was ~10% faster per RTI step but took up to ~160 ms on
+  near-zero steps at the tight tolerances needed for the converged SQP.
+* ``tolerance`` 1e-4: Ipopt/SNOPT optimality (scaled) and the SQP step; on scenario 1 it
+  gives costs within ~3e-6 (relative) of the 1e-7 solutions. ``max_iterations`` 100 lets the
+  linearly converging Gauss-Newton SQP (factor ~0.83 per iteration) reach it from a cold start.
+* ``control_period`` 0.02 s (50 Hz; the paper ran its RTI at ~200 Hz), ``time_budget`` 1 s
+  (simulation use; set it to the control period for real-time use).
 """
 
 from __future__ import annotations
