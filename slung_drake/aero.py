@@ -14,6 +14,11 @@ __all__ = ["drag_force"]
 
 def drag_force(velocity: np.ndarray, wind: np.ndarray, drag_coeff: float, area: float,
                air_density: float) -> np.ndarray:
-    """Quadratic drag on a body moving at ``velocity`` through air moving at ``wind`` [N]."""
+    """Quadratic drag on a body moving at ``velocity`` through air moving at ``wind`` [N].
+
+    ``velocity`` and ``wind`` are (3,) or (K, 3) (one row per sample); the result has their
+    broadcast shape.
+    """
     v_rel = np.asarray(wind, dtype=float) - np.asarray(velocity, dtype=float)
-    return 0.5 * air_density * drag_coeff * area * np.linalg.norm(v_rel) * v_rel
+    speed = np.linalg.norm(v_rel, axis=-1, keepdims=True)
+    return 0.5 * air_density * drag_coeff * area * speed * v_rel
