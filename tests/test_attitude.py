@@ -135,10 +135,24 @@ HOVER_T = -VehicleParams().mass * EnvironmentParams().gravity
 HOLD = PiecewisePolynomial(np.array([0.0, 0.0, HOVER_T]))  # zero rates, hover thrust
 
 
-def _axis_roots(p_gain: float, d_gain: float, inertia: float) -> np.ndarray:
-    """Roots of the rigid-body loop ``J s^2 + P D s + P`` [rad/s], slow one first."""
-    roots = np.roots([inertia, p_gain * d_gain, p_gain])
-    return roots[np.argsort(np.abs(roots))]
+def _slow_pole(gains: AttitudeGains, axis: int) -> float:
+    """The slower root of ``J s^2 + P D s + P`` about a body axis [rad/s] (~ -1/D here)."""
+    poles = AttitudeController(VehicleParams(), gains).loop_poles()[axis]
+    return float(poles[np.argmin(np.abs(poles))].real)
+
+
+def test_loop_poles_are_the_roots_of_the_rigid_body_loop(vehicle) -> None:
+    gains = AttitudeGains()
+    poles = AttitudeController(vehicle, gains).loop_poles()
+    for axis, (p_gain, d_gain) in enumerate(zip(gains.proportional, gains.derivative)):
+        inertia = vehicle.inertia[axis]
+        residual = inertia * poles[axis] ** 2 + p_gain * d_gain * poles[axis] + p_gain
+        # Roots of a quadratic whose terms are ~1e2 at the slow and ~1e5 at the fast root.
+        scale = p_gain * d_gain * np.abs(poles[axis]).max()
+        np.testing.assert_allclose(residual, 0.0, atol=1e-9 * scale)
+    # Overdamped: real poles, the slow one near -1/D (P D^2 >> 4 J).
+    assert np.all(np.isreal(poles))
+    np.testing.assert_allclose(np.abs(poles).min(axis=1), 1.0 / gains.derivative, rtol=0.01)
 
 
 @pytest.mark.parametrize("axis", [0, 1])
@@ -178,7 +192,7 @@ def test_attitude_error_decays_on_the_slow_pole(vehicle) -> None:
     """SPEC's D = 1 s: an initial roll error decays as exp(s_slow t), s_slow ~ -1/D."""
     gains = AttitudeGains()
     t, x, _, _ = _fly(gains, HOLD, 0.6, initial_euler=(0.05, 0.0, 0.0))
-    s_slow = _axis_roots(gains.attitude_p, gains.attitude_d, vehicle.inertia[0])[0].real
+    s_slow = _slow_pole(gains, 0)
     fast = t > 0.05  # the -1218 rad/s mode (and the torque clipping it causes) is gone
     # 1 %: the start is clipped by the mixer (100 N m/rad x 0.05 rad = 5 N m demand) and
     # flapping adds a little rate damping; both shift the slow mode's amplitude slightly.
@@ -195,7 +209,7 @@ def test_yaw_is_held_at_zero(vehicle) -> None:
     gains = AttitudeGains()
     t, x, _, _ = _fly(gains, HOLD, 2.0, initial_euler=(0.0, 0.0, 0.1))
     psi = x[EULER][2]
-    s_slow = _axis_roots(gains.yaw_p, gains.yaw_d, vehicle.inertia[2])[0].real  # ~ -1/D
+    s_slow = _slow_pole(gains, 2)  # ~ -1/D
     # Yaw decays on its slow pole (time constant ~ D = 2 s). 2 %: the start is torque-limited
     # (yaw authority ~0.2 N m from reaction torques against a 2 N m demand) for ~0.05 s.
     late = t > 0.2

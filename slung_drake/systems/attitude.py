@@ -159,6 +159,17 @@ class AttitudeController(LeafSystem):
                 f"|phi| <= {self._angle_max[0]:g}, |theta| <= {self._angle_max[1]:g}")
         context.get_mutable_continuous_state_vector().SetFromVector([phi_d, theta_d])
 
+    def loop_poles(self) -> np.ndarray:
+        """Poles of the rigid-body loop ``J s^2 + P D s + P`` about body x, y, z: (3, 2) [rad/s].
+
+        The linear small-angle model without flapping or clipping; SPEC's defaults give
+        about (-1.0, -1218) for roll and pitch and (-0.5, -268) for yaw. The fastest pole sets
+        the largest stable step of an explicit integrator.
+        """
+        g = self.gains
+        return np.array([np.roots([inertia, p_gain * d_gain, p_gain]) for inertia, p_gain, d_gain
+                         in zip(self.vehicle.inertia, g.proportional, g.derivative)])
+
     # Internals ---------------------------------------------------------------------------
     def _desired_angles(self, context: Context) -> np.ndarray:
         angles = context.get_continuous_state_vector().CopyToVector()

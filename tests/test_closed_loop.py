@@ -1,0 +1,228 @@
+"""The closed-loop diagram: wiring, initial conditions, hover trim, model consistency, LQR."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from slung_drake.diagram import LOGGED_SIGNALS, ClosedLoop, build_closed_loop
+from slung_drake.dynamics import PredictionModel
+from slung_drake.params import (
+    STATE_NAMES,
+    CostWeights,
+    EnvironmentParams,
+    LoadParams,
+    VehicleParams,
+)
+from slung_drake.reference import ConstantReference
+from slung_drake.systems.lqr import LqrController, design_lqr
+from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
+
+IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+ALTITUDE = 2.0  # m; the paper's scenarios hover at z = -2 (z down)
+
+
+class Playback(LeafSystem):
+    """A stand-in controller: ports "state", "reference" (ignored) and "u" = a trajectory."""
+
+    def __init__(self, command: PiecewisePolynomial) -> None:
+        super().__init__()
+        self._command = command
+        self.DeclareVectorInputPort("state", 12)
+        self.DeclareVectorInputPort("reference", 12)
+        self.DeclareVectorOutputPort("u", 3, self._calc, {self.time_ticket()})
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(self._command.value(context.get_time())[:, 0])
+
+
+@pytest.fixture
+def hover(model: PredictionModel) -> np.ndarray:
+    return model.hover_state((0.0, 0.0, -ALTITUDE))
+
+
+def _offset(hover: np.ndarray, r: float) -> np.ndarray:
+    x0 = hover.copy()
+    x0[IDX["r"]] = r
+    return x0
+
+
+def _hold(model: PredictionModel) -> Playback:
+    return Playback(PiecewisePolynomial(model.hover_input()))
+
+
+# --------------------------------------------------------------------------------------------
+# Wiring and initial conditions
+
+
+def test_named_subsystems_and_initial_conditions(vehicle, load, env, model, hover) -> None:
+    x0 = hover.copy()
+    x0[[IDX["u"], IDX["phi"], IDX["theta"], IDX["r"], IDX["s"], IDX["s_dot"]]] = (
+        0.5, 0.1, -0.2, 0.3, -0.1, 0.4)
+    loop = build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
+                             initial_state=x0)
+    names = {loop.diagram.GetSubsystemByName(n).get_name() for n in
+             ("plant", "load", "mixer", "attitude", "gust", "controller", "reference",
+              "measurement")}
+    assert len(names) == 8
+    context = loop.create_context()
+    measured = loop.systems["measurement"].GetOutputPort("state").Eval(
+        loop.systems["measurement"].GetMyContextFromRoot(context))
+    np.testing.assert_array_equal(measured, x0)  # plant and load set from x0, exactly
+    attitude = loop.systems["attitude"]
+    np.testing.assert_array_equal(
+        attitude.GetOutputPort("desired_angles").Eval(attitude.GetMyContextFromRoot(context)),
+        x0[[IDX["phi"], IDX["theta"]]])  # integrator starts on the quad's attitude
+
+
+def test_bad_arguments_are_rejected(vehicle, load, env, model, hover) -> None:
+    with pytest.raises(ValueError, match=r"r\^2 \+ s\^2 < l\^2"):
+        build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
+                          initial_state=_offset(hover, 1.6))
+    with pytest.raises(ValueError, match="12 finite numbers"):
+        build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
+                          initial_state=np.zeros(11))
+    not_a_controller = SlungLoadPredictionPlant(vehicle, load, env)  # input "u", no "state"
+    with pytest.raises(ValueError, match="lacks input 'state', input 'reference', output 'u'"):
+        build_closed_loop(vehicle, load, env, not_a_controller, ConstantReference(hover))
+    with pytest.raises(ValueError, match="log_period"):
+        build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
+                          log_period=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Hover trim, open loop
+
+
+def test_open_loop_hover_trim_stays_put(vehicle, load, env, model, hover) -> None:
+    """Mixer's hover speeds, no controller motion: quad and load stay at rest for 2 s."""
+    loop = build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover))
+    result = loop.simulate(2.0)
+    assert result.time[-1] == pytest.approx(2.0)
+    assert set(result.signals) == set(LOGGED_SIGNALS)
+    hover_speed = np.sqrt(-model.hover_thrust / (4.0 * vehicle.thrust_constant(env)))
+    # Hover is an exact equilibrium of plant + load (thrust vertical, no airspeed, so no
+    # flapping or drag); what remains is round-off in the mixer's 4x4 inverse (~1e-16
+    # relative), integrated twice over 2 s: far below 1e-9 m.
+    np.testing.assert_allclose(np.abs(result["rotor_speeds"]), hover_speed, rtol=1e-12)
+    drift = np.abs(result["state"] - hover).max(axis=0)
+    assert drift.max() < 1e-9
+    np.testing.assert_allclose(result["cable_tension"], load.mass * env.gravity, rtol=1e-12)
+    assert not result["clipped_count"].any()
+    assert not result["slack_events"].any()
+
+
+# --------------------------------------------------------------------------------------------
+# Detailed diagram vs prediction model
+
+
+def test_detailed_diagram_flies_like_the_prediction_model(vehicle, load, env, model,
+                                                          hover) -> None:
+    """Flapping, drags and wind off: both models fly the same (phi_dot, theta_dot, T) history.
+
+    Measured (3 s, 4 m of lateral travel, 0.2 m initial swing): angle mismatch 0.25 mrad,
+    quad position 1.5 mm, load offset (r, s) 1.5 mm.
+    """
+    duration = 3.0
+    times = np.arange(0.0, duration + 1e-9, 0.002)
+    command = np.vstack([0.3 * np.sin(np.pi * times), 0.2 * np.sin(2.0 * np.pi * times / 1.5),
+                         model.hover_thrust * (1.0 + 0.05 * np.sin(2.0 * np.pi * times / 2.5))])
+    history = PiecewisePolynomial.FirstOrderHold(times, command)
+    x0 = _offset(hover, 0.2)
+
+    loop = build_closed_loop(vehicle, load, env, Playback(history), ConstantReference(hover),
+                             initial_state=x0, flapping=False, body_drag=False,
+                             load_drag=False)
+    detailed = loop.simulate(duration)
+
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(SlungLoadPredictionPlant(vehicle, load, env))
+    source = builder.AddSystem(TrajectorySource(history))
+    builder.Connect(source.get_output_port(), plant.get_input_port(0))
+    log = LogVectorOutput(plant.GetOutputPort("state"), builder, loop.log_period)
+    simulator = Simulator(builder.Build())
+    plant.GetMyContextFromRoot(simulator.get_mutable_context()).SetContinuousState(x0)
+    simulator.AdvanceTo(duration)
+    predicted = log.FindLog(simulator.get_context()).data().T
+
+    assert predicted.shape == detailed["state"].shape
+    mismatch = np.abs(detailed["state"] - predicted)
+    assert not detailed["clipped_count"].any()
+    assert detailed["cable_tension"].min() > 0.0
+    # The only modelled difference left is the attitude loop: the angles lag the integrated
+    # command. Its sine-tracking error for 0.3 rad/s at these frequencies is a few 1e-4 rad.
+    angle_error = mismatch[:, [IDX["phi"], IDX["theta"]]].max()
+    assert angle_error < 1e-3
+    # A tilt error d gives a lateral acceleration error of at most g d; integrated twice over
+    # the run that bounds the position and load-offset mismatch by g d t^2 / 2 (~1 cm here).
+    bound = env.gravity * angle_error * duration**2 / 2.0
+    for block in (["x", "y", "z"], ["r", "s"]):
+        assert np.abs(mismatch[:, [IDX[n] for n in block]]).max() < bound
+    assert np.abs(detailed["quad_state"][:, 5]).max() < 1e-3  # yaw held
+
+
+# --------------------------------------------------------------------------------------------
+# The paper's LQR on the detailed plant (flapping, body and load drag on, still air)
+
+
+@pytest.fixture(scope="module")
+def lqr_runs() -> dict[float, "object"]:
+    vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
+    design = design_lqr(vehicle, load, env, CostWeights())
+    hover = PredictionModel.from_params(vehicle, load, env).hover_state((0.0, 0.0, -ALTITUDE))
+    runs = {}
+    for r0 in (0.3, 1.0):
+        loop: ClosedLoop = build_closed_loop(vehicle, load, env, LqrController(design),
+                                             ConstantReference(hover),
+                                             initial_state=_offset(hover, r0))
+        runs[r0] = loop.simulate(10.0)
+    return runs
+
+
+def _swing(result) -> np.ndarray:
+    return np.hypot(result.column("state", "r"), result.column("state", "s"))
+
+
+def _lqr_slowest_decay(vehicle, load, env) -> float:
+    """Slowest decay rate of the LQR closed loop on the linearised prediction model [1/s]."""
+    from pydrake.systems.primitives import Linearize
+    plant = SlungLoadPredictionPlant(vehicle, load, env)
+    context = plant.CreateDefaultContext()
+    context.SetContinuousState(plant.model.hover_state())
+    plant.get_input_port(0).FixValue(context, plant.model.hover_input())
+    linear = Linearize(plant, context)
+    K = design_lqr(vehicle, load, env, CostWeights()).K
+    return float(-np.linalg.eigvals(linear.A() - linear.B() @ K).real.max())
+
+
+def test_lqr_damps_a_small_load_offset(lqr_runs, vehicle, load, env) -> None:
+    result = lqr_runs[0.3]
+    t = result.time
+    # Bound: the design's own slowest closed-loop decay (0.33 1/s) applied to the 0.3 m start,
+    # 0.3 exp(-0.33 * 8) ~ 2 cm after 8 s. The detailed plant must do at least that well.
+    bound = 0.3 * np.exp(-_lqr_slowest_decay(vehicle, load, env) * 8.0)
+    assert _swing(result)[t >= 8.0].max() < bound
+    assert result["slack_events"][-1, 0] == 0
+    assert np.abs(result["quad_state"][:, 5]).max() < 0.05  # yaw stays near zero
+    # The start already asks for more than the motors give (u = (0, -7.9 rad/s, ...)).
+    assert result["clipped_count"][0, 0] > 0
+
+
+def test_lqr_saturates_the_mixer_for_the_papers_one_metre_offset(lqr_runs) -> None:
+    small, large = lqr_runs[0.3], lqr_runs[1.0]
+    period = small.time[1] - small.time[0]
+    clipped_small = np.count_nonzero(small["clipped_count"][:, 0]) * period
+    clipped_large = np.count_nonzero(large["clipped_count"][:, 0]) * period
+    # Measured: 1.5 s of clipping for 0.3 m, 5.7 s for 1 m. The LQR ignores the motor limits
+    # (the paper's point), so the larger offset clips for longer and from the first instant.
+    assert large["clipped_count"][0, 0] > 0
+    assert clipped_large > 2.0 * clipped_small
+    assert clipped_large > 1.0
+    # It loses altitude: the quad sinks by more than a metre (the paper: the load touches the
+    # ground, z = 0), yet the load swing is still damped by the end.
+    assert large.column("state", "z").max() > -ALTITUDE + 1.0
+    assert _swing(large)[large.time >= 8.0].max() < 0.05
