@@ -59,9 +59,10 @@ import math
 import re
 import shutil
 import subprocess
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -138,14 +139,16 @@ class SimulationResult:
     """One simulation's logs as plain numpy arrays on a common time grid.
 
     ``time`` is (K,) [s]; ``signals[name]`` is (K, n) with one row per sample and the columns
-    named by ``columns[name]`` (see :data:`LOGGED_SIGNALS` for units). ``result["state"]`` is
+    named by ``columns[name]`` (see :data:`LOGGED_SIGNALS` for units; controller diagnostics,
+    when logged, are named after the controller's output ports). ``result["state"]`` is
     ``signals["state"]``; ``result.column("state", "z")`` is one column (K,).
     """
 
     time: np.ndarray
     signals: dict[str, np.ndarray]
     columns: dict[str, tuple[str, ...]]
-    num_steps: int  #: integrator steps taken
+    num_steps: int      #: integrator steps taken
+    wall_time: float    #: wall-clock time of the simulation [s] (0 if not measured)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self.signals:
@@ -154,10 +157,11 @@ class SimulationResult:
 
     def column(self, signal: str, name: str) -> np.ndarray:
         """One named column of a logged signal, shape (K,)."""
-        names = self.columns[signal] if signal in self.columns else self[signal]
+        values = self[signal]
+        names = self.columns[signal]
         if name not in names:
             raise KeyError(f"signal {signal!r} has no column {name!r}; columns: {names}")
-        return self.signals[signal][:, names.index(name)]
+        return values[:, names.index(name)]
 
     def at(self, t: float) -> dict[str, np.ndarray]:
         """Every signal at the logged sample nearest to time ``t`` [s]."""
@@ -172,6 +176,7 @@ class ClosedLoop:
     diagram: Diagram
     systems: dict[str, System]
     loggers: dict[str, VectorLogSink]
+    columns: dict[str, tuple[str, ...]]  #: column names of every logged signal
     initial_state: np.ndarray  #: (12,) STATE_NAMES order
     cable_length: float        #: l [m], for validating initial conditions
     log_period: float          #: [s]
@@ -204,9 +209,24 @@ class ClosedLoop:
         attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context),
                                     x0[names["phi"]], x0[names["theta"]])
 
+    def create_simulator(self, context: Context | None = None,
+                         max_step: float | None = None) -> Simulator:
+        """A ``Simulator`` on ``context`` (default :meth:`create_context`) with the step cap.
+
+        Use this (not a bare ``Simulator``) when stepping the loop yourself: without the cap
+        the stiff attitude modes chatter (module docstring). ``max_step`` [s] overrides
+        ``self.max_step``.
+        """
+        simulator = Simulator(self.diagram, context if context is not None
+                              else self.create_context())
+        simulator.get_mutable_integrator().set_maximum_step_size(
+            self.max_step if max_step is None else max_step)
+        return simulator
+
     def simulate(self, duration: float, *, accuracy: float | None = None,
-                 max_step: float | None = None,
-                 context: Context | None = None) -> SimulationResult:
+                 max_step: float | None = None, context: Context | None = None,
+                 on_progress: Callable[[float], None] | None = None,
+                 progress_chunks: int = 100) -> SimulationResult:
         """Simulate from the initial condition (or ``context``) for ``duration`` [s].
 
         Args:
@@ -215,32 +235,62 @@ class ClosedLoop:
                 when None).
             max_step: integrator step cap [s]; ``self.max_step`` when None.
             context: start from this context instead of :meth:`create_context`.
+            on_progress: called with the simulated time [s] after each of
+                ``progress_chunks`` equal parts of the run (e.g. a progress bar).
         """
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"duration = {duration!r} s is invalid; allowed: a finite number > 0")
         context = context if context is not None else self.create_context()
         if accuracy is not None:
             context.SetAccuracy(accuracy)
-        simulator = Simulator(self.diagram, context)
-        simulator.get_mutable_integrator().set_maximum_step_size(
-            self.max_step if max_step is None else max_step)
+        simulator = self.create_simulator(context, max_step)
+        start_wall = time.perf_counter()
         simulator.Initialize()
-        simulator.AdvanceTo(context.get_time() + duration)
-        return self.result(context, simulator.get_integrator().get_num_steps_taken())
+        start = context.get_time()
+        chunks = progress_chunks if on_progress is not None else 1
+        for k in range(1, chunks + 1):
+            simulator.AdvanceTo(start + duration * k / chunks)
+            if on_progress is not None:
+                on_progress(context.get_time())
+        return self.result(context, simulator.get_integrator().get_num_steps_taken(),
+                           time.perf_counter() - start_wall)
 
-    def result(self, context: Context, num_steps: int = 0) -> SimulationResult:
+    def result(self, context: Context, num_steps: int = 0,
+               wall_time: float = 0.0) -> SimulationResult:
         """The logs held in ``context`` as a :class:`SimulationResult`."""
         logs = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
-        time = next(iter(logs.values())).sample_times().copy()
+        times = logs["state"].sample_times().copy()
         signals = {}
         for name, log in logs.items():
-            if log.num_samples() != time.size:
+            if log.num_samples() != times.size:
                 raise RuntimeError(f"logger {name!r} has {log.num_samples()} samples, "
-                                   f"expected {time.size} (loggers share one period)")
+                                   f"expected {times.size} (loggers share one period)")
             signals[name] = log.data().T.copy()
-        columns = {name: LOGGED_SIGNALS[name][2] for name in signals}
-        return SimulationResult(time=time, signals=signals, columns=columns,
-                                num_steps=num_steps)
+        return SimulationResult(time=times, signals=signals, columns=dict(self.columns),
+                                num_steps=num_steps, wall_time=wall_time)
+
+    def controller_solve_times(self, result: SimulationResult) -> np.ndarray:
+        """The controller's ``"solve_time"`` [s] of each of its periodic updates in ``result``.
+
+        Needs ``controller_logs=True`` and a controller with one periodic discrete update
+        and an output ``"solve_time"`` (the NMPC). The output is held between updates and a
+        publish at an update instant runs before that update, so update k (at t_k) is read
+        at the first sample in (t_k, t_k + period]; hence ``log_period <= period`` is required.
+        """
+        if "solve_time" not in result.signals:
+            raise KeyError("no 'solve_time' logged: build with controller_logs=True and a "
+                           "controller that has a 'solve_time' output")
+        timing = self.systems["controller"].GetUniquePeriodicDiscreteUpdateAttribute()
+        if timing is None:
+            raise ValueError("the controller has no unique periodic discrete update")
+        period, offset = timing.period_sec(), timing.offset_sec()
+        if self.log_period > period * (1.0 + 1e-9):
+            raise ValueError(f"log_period = {self.log_period:g} s exceeds the controller period "
+                             f"{period:g} s; every update needs a sample")
+        tol = 1e-9 * period
+        updates = np.arange(offset, result.time[-1] - tol, period)
+        samples = np.searchsorted(result.time, updates + tol, side="left")
+        return result["solve_time"][samples, 0]
 
 
 def _validated_state(state: Sequence[float], cable_length: float) -> np.ndarray:
@@ -272,7 +322,7 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                       initial_state: Sequence[float] | None = None, *,
                       constraints: ControlConstraints | None = None,
                       flapping: bool = True, body_drag: bool = True, load_drag: bool = True,
-                      log_period: float = 0.01) -> ClosedLoop:
+                      log_period: float = 0.01, controller_logs: bool = False) -> ClosedLoop:
     """Wire the detailed closed loop (module docstring) and its loggers.
 
     Args:
@@ -283,12 +333,15 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
         reference: the desired 12-state over time, played by a ``ReferenceSource``.
         gust: the wind: ``GustParams`` (a ``WindGust`` is built), any system with an output
             ``"wind"`` (3, m/s in I), or None for still air.
-        attitude_gains: low-level loop gains; ``AttitudeGains.for_vehicle(vehicle)`` if None.
+        attitude_gains: low-level loop gains; SPEC 5.6's (``AttitudeGains()``) if None.
         initial_state: 12-state in STATE_NAMES order; ``reference.at(0)`` if None.
         constraints: Table 1; its roll/pitch bounds limit the attitude integrator.
         flapping, body_drag: the detailed plant's rotor flapping and body drag.
         load_drag: drag on the load.
         log_period: logging period [s] of every ``VectorLogSink``.
+        controller_logs: also log every controller output other than ``"u"`` (e.g. the
+            NMPC's ``"solve_time"``, ``"status"``, ``"failures"``, ``"predicted_states"``),
+            under the port's name; a name clashing with :data:`LOGGED_SIGNALS` is an error.
     """
     if not (math.isfinite(log_period) and log_period > 0.0):
         raise ValueError(f"log_period = {log_period!r} s is invalid; allowed: a finite number > 0")
@@ -332,16 +385,29 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     systems = {"plant": plant, "load": load_block, "mixer": mixer, "attitude": attitude,
                "gust": wind, "controller": controller, "reference": reference_source,
                "measurement": measurement}
+    sources = {name: wind_port if name == "wind" else systems[system].GetOutputPort(port)
+               for name, (system, port, _, _) in LOGGED_SIGNALS.items()}
+    columns = {name: spec[2] for name, spec in LOGGED_SIGNALS.items()}
+    if controller_logs:
+        for k in range(controller.num_output_ports()):
+            port = controller.get_output_port(k)
+            name = port.get_name()
+            if name == "u":
+                continue
+            if name in sources:
+                raise ValueError(f"controller output {name!r} clashes with a logged signal")
+            sources[name] = port
+            columns[name] = ((name,) if port.size() == 1
+                             else tuple(f"{name}[{i}]" for i in range(port.size())))
     loggers = {}
-    for name, (system, port, _, _) in LOGGED_SIGNALS.items():
-        source = wind_port if name == "wind" else systems[system].GetOutputPort(port)
+    for name, source in sources.items():
         loggers[name] = LogVectorOutput(source, builder, log_period)
         loggers[name].set_name(f"{_LOG_PREFIX}{name}")
     diagram = builder.Build()
     diagram.set_name("slung_load_closed_loop")
     x0 = reference.at(0.0) if initial_state is None else initial_state
     fastest = float(np.abs(attitude.loop_poles()).max())
-    return ClosedLoop(diagram=diagram, systems=systems, loggers=loggers,
+    return ClosedLoop(diagram=diagram, systems=systems, loggers=loggers, columns=columns,
                       initial_state=_validated_state(x0, load.cable_length),
                       cable_length=load.cable_length, log_period=log_period,
                       max_step=min(log_period, _RK3_STABLE_STEP / fastest))

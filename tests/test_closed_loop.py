@@ -94,6 +94,44 @@ def test_bad_arguments_are_rejected(vehicle, load, env, model, hover) -> None:
                           log_period=0.0)
 
 
+class CountingController(LeafSystem):
+    """A periodic stand-in for the NMPC: u = hover; "solve_time" = 1 ms x update number."""
+
+    def __init__(self, model: PredictionModel, period: float) -> None:
+        super().__init__()
+        self._u = model.hover_input()
+        self.DeclareVectorInputPort("state", 12)
+        self.DeclareVectorInputPort("reference", 12)
+        count = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort("u", 3, lambda c, o: o.SetFromVector(self._u))
+        self.DeclareVectorOutputPort(
+            "solve_time", 1,
+            lambda c, o: o.SetAtIndex(0, 1e-3 * c.get_discrete_state(count).GetAtIndex(0)),
+            {self.discrete_state_ticket(count)})
+        self._count = count
+
+    def _update(self, context: Context, discrete_state) -> None:
+        value = context.get_discrete_state(self._count).GetAtIndex(0)
+        discrete_state.get_mutable_vector(self._count).SetAtIndex(0, value + 1.0)
+
+
+def test_controller_logs_and_solve_time_per_update(vehicle, load, env, model, hover) -> None:
+    period = 0.02
+    loop = build_closed_loop(vehicle, load, env, CountingController(model, period),
+                             ConstantReference(hover), controller_logs=True)
+    result = loop.simulate(0.2)
+    assert result.columns["solve_time"] == ("solve_time",)
+    # Updates at 0, 0.02, ..., 0.18 s (the one at 0.2 s is after the last sample is taken):
+    # the k-th reports k ms, each read exactly once.
+    np.testing.assert_array_equal(loop.controller_solve_times(result),
+                                  1e-3 * np.arange(1, 11))
+    coarse = build_closed_loop(vehicle, load, env, CountingController(model, period),
+                               ConstantReference(hover), controller_logs=True, log_period=0.05)
+    with pytest.raises(ValueError, match="exceeds the controller period"):
+        coarse.controller_solve_times(coarse.simulate(0.1))
+
+
 # --------------------------------------------------------------------------------------------
 # Hover trim, open loop
 
