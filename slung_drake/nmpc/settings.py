@@ -33,7 +33,7 @@ __all__ = ["NmpcSettings", "SOLVERS", "INTEGRATORS", "QP_SOLVERS"]
 
 SOLVERS = ("ipopt", "snopt", "rti", "sqp")
 INTEGRATORS = ("rk4", "gl")
-QP_SOLVERS = ("osqp", "clarabel")
+QP_SOLVERS = ("dense", "osqp", "clarabel")
 
 
 def _choice(default: str, choices: tuple[str, ...], doc: str) -> Any:
@@ -62,7 +62,7 @@ class NmpcSettings(ParamSet):
     tolerance: float = _ranged(1e-4, Range(1e-14, 1.0), "optimality / SQP step tolerance")
     constraint_tolerance: float = _ranged(1e-6, Range(1e-14, 1.0),
                                           "defect and bound violation tolerance")
-    qp_solver: str = _choice("clarabel", QP_SOLVERS, "Drake QP solver for rti / sqp")
+    qp_solver: str = _choice("dense", QP_SOLVERS, "QP solver for rti / sqp")
 
     def _check_relations(self) -> None:
         for f in dataclasses.fields(self):

@@ -1,5 +1,7 @@
 """Gauss-Newton SQP on the multiple-shooting OCP: real-time iteration ("rti") and converged
-SQP ("sqp"), with the QP subproblem as a Drake ``MathematicalProgram`` updated in place.
+SQP ("sqp"). The QP subproblem is either condensed onto the inputs and solved by a dense
+warm-started active-set method (``qp_solver="dense"``, :mod:`.condensing`) or kept sparse in a
+Drake ``MathematicalProgram`` updated in place and solved by OSQP or Clarabel.
 
 Around a linearisation point (Xbar, Ubar) the QP is, in the deltas (dx_k, du_k),
 
@@ -27,6 +29,7 @@ import numpy as np
 from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions)
 
 from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
+from slung_drake.nmpc.condensing import CondensedQp
 from slung_drake.nmpc.integrators import IntegrationError
 from slung_drake.nmpc.nlp import set_quadratic_error_cost
 from slung_drake.nmpc.ocp import SlungLoadOcp
@@ -53,7 +56,15 @@ class GaussNewtonSqp:
                              f"got {settings.solver!r}")
         self.ocp = ocp
         self.settings = settings
-        N = ocp.N
+        if settings.qp_solver == "dense":
+            self.condensed: CondensedQp | None = CondensedQp(ocp)
+        else:
+            self.condensed = None
+            self._build_sparse_qp()
+
+    def _build_sparse_qp(self) -> None:
+        """The QP over all deltas as a Drake MathematicalProgram (OSQP / Clarabel)."""
+        ocp, settings, N = self.ocp, self.settings, self.ocp.N
         prog = MathematicalProgram()
         z = prog.NewContinuousVariables(N * _NZ + NUM_STATES, "dz")
         self.prog, self.z = prog, z
@@ -93,12 +104,25 @@ class GaussNewtonSqp:
             self.qp_solver = ClarabelSolver()
             self.options = SolverOptions()
 
-    def _update_qp(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray,
-                   Ubar: np.ndarray) -> None:
-        ocp, N = self.ocp, self.ocp.N
-        Fbar, A, B = ocp.integrator.integrate_with_sensitivities(Xbar[:-1], Ubar)
+    def _qp_step(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray,
+                 Ubar: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, str]:
+        """Linearise along (Xbar, Ubar) and solve the QP: (dX, dU, ok, message)."""
+        Fbar, A, B = self.ocp.integrator.integrate_with_sensitivities(Xbar[:-1], Ubar)
         if not (np.all(np.isfinite(Fbar)) and np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
             raise IntegrationError("non-finite prediction along the linearisation point")
+        if self.condensed is not None:
+            return self.condensed.solve(x0, Xref, Xbar, Ubar, Fbar, A, B)
+        self._update_qp(x0, Xref, Xbar, Ubar, Fbar, A, B)
+        result = self.qp_solver.Solve(self.prog, None, self.options)
+        if not result.is_success():
+            return Xbar, Ubar, False, f"QP: {result.get_solution_result()}"
+        dz = result.GetSolution(self.z)
+        return dz[self._x_index], dz[self._u_index], True, "sparse QP"
+
+    def _update_qp(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray,
+                   Ubar: np.ndarray, Fbar: np.ndarray, A: np.ndarray, B: np.ndarray) -> None:
+        """Write the QP about (Xbar, Ubar) into the sparse Drake program, in place."""
+        ocp, N = self.ocp, self.ocp.N
         for k in range(N):
             set_quadratic_error_cost(self._stage_costs[k], self._stage_weights,
                                      np.concatenate([Xref[k] - Xbar[k], ocp.u_ref - Ubar[k]]))
@@ -132,19 +156,16 @@ class GaussNewtonSqp:
         Xbar, Ubar = X_guess.copy(), U_guess.copy()
         for iteration in range(1, max_iter + 1):
             try:
-                self._update_qp(x0, Xref, Xbar, Ubar)
+                dX, dU, ok, message = self._qp_step(x0, Xref, Xbar, Ubar)
             except IntegrationError as exc:
                 return SolveResult(Xbar, Ubar, STATUS_NUMERICAL_ERROR, iteration, str(exc))
-            result = self.qp_solver.Solve(self.prog, None, self.options)
-            if not result.is_success():
-                return SolveResult(Xbar, Ubar, STATUS_SOLVER_FAILURE, iteration,
-                                   f"QP: {result.get_solution_result()}")
-            dz = result.GetSolution(self.z)
-            Xbar = Xbar + dz[self._x_index]
-            Ubar = Ubar + dz[self._u_index]
-            step = float(np.max(np.abs(dz)))
+            if not ok:
+                return SolveResult(Xbar, Ubar, STATUS_SOLVER_FAILURE, iteration, message)
+            Xbar = Xbar + dX
+            Ubar = Ubar + dU
+            step = float(max(np.max(np.abs(dX)), np.max(np.abs(dU))))
             if settings.solver == "rti":
-                return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}")
+                return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}, {message}")
             if step < settings.tolerance:
                 return SolveResult(Xbar, Ubar, STATUS_OK, iteration, f"step {step:.3g}")
             if time.perf_counter() - start > settings.time_budget:

@@ -1,0 +1,102 @@
+"""The Gauss-Newton QP of the multiple-shooting OCP, condensed onto the inputs and solved
+densely: a structured alternative to a general sparse QP solver.
+
+Frames and units are the OCP's (SI, inertial z down). With the linearisation
+``dx_{k+1} = A_k dx_k + B_k du_k + c_k`` (``c_k = F(xbar_k, ubar_k) - xbar_{k+1}``) and the
+fixed ``dx_0 = x0 - xbar_0``, the state deltas are affine in the input deltas,
+``dX = w + G dU``, so the QP becomes
+
+    min 0.5 dU' H dU + g' dU,   H = 2 (G' W G + R),  g = 2 (G' W (w - ex) - R eu),
+    s.t. input bounds (a box on dU) and general rows C dU <= d for the angle bounds and the
+    linearised sphere-surface constraints at nodes 1..N,
+
+where W holds the node weights, ``ex = xref - xbar`` and ``eu = u_ref - ubar``. The box QP is
+solved by a warm-started primal active-set method (:func:`solve_box_qp`); if its solution
+violates a general row, the full QP is solved by the dense interior-point method
+(:func:`solve_dense_qp`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
+from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
+from slung_drake.nmpc.ocp import SlungLoadOcp
+
+__all__ = ["CondensedQp"]
+
+_R, _S = 8, 9
+
+
+class CondensedQp:
+    """Builds and solves the condensed QP; keeps the last working set as a warm start."""
+
+    def __init__(self, ocp: SlungLoadOcp, tol: float = 1e-10) -> None:
+        self.ocp = ocp
+        self.tol = tol
+        N = ocp.N
+        self._W = ocp.state_weights()                         # (N+1, 12)
+        self._Rdiag = np.tile(ocp.r, N)                       # (3N,)
+        self._bounded = np.flatnonzero(np.isfinite(ocp.x_lb) | np.isfinite(ocp.x_ub))
+        n = N * NUM_INPUTS
+        self._at_lower = np.zeros(n, bool)
+        self._at_upper = np.zeros(n, bool)
+
+    def solve(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
+              Fbar: np.ndarray, A: np.ndarray, B: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, bool, str]:
+        """QP step ``(dX (N+1, 12), dU (N, 3), ok, message)`` about (Xbar, Ubar)."""
+        ocp, N, nu = self.ocp, self.ocp.N, NUM_INPUTS
+        n = N * nu
+        G = np.zeros((N + 1, NUM_STATES, n))
+        w = np.empty((N + 1, NUM_STATES))
+        w[0] = x0 - Xbar[0]
+        c = Fbar - Xbar[1:]
+        for k in range(N):
+            cols = k * nu
+            if cols:
+                G[k + 1, :, :cols] = A[k] @ G[k, :, :cols]
+            G[k + 1, :, cols:cols + nu] = B[k]
+            w[k + 1] = A[k] @ w[k] + c[k]
+        Gf = G.reshape(-1, n)
+        Wf = self._W.reshape(-1)
+        eu = (ocp.u_ref - Ubar).reshape(-1)
+        H = 2.0 * (Gf.T @ (Wf[:, None] * Gf))
+        H[np.diag_indices(n)] += 2.0 * self._Rdiag
+        g = 2.0 * (Gf.T @ (Wf * (w - (Xref - Xbar)).reshape(-1)) - self._Rdiag * eu)
+        lb = (ocp.u_lb - Ubar).reshape(-1)
+        ub = (ocp.u_ub - Ubar).reshape(-1)
+        C, d = self._general_rows(Xbar, w, G)
+
+        box = solve_box_qp(H, g, lb, ub, self._at_lower, self._at_upper, tol=self.tol)
+        if box.converged and np.all(C @ box.z <= d + 1e-9):
+            du, message = box.z, f"box active set, {box.iterations} it"
+            self._at_lower, self._at_upper = box.at_lower, box.at_upper
+        else:
+            full = solve_dense_qp(H, g, lb, ub, C, d, tol=self.tol)
+            if not full.converged:
+                return np.zeros_like(Xbar), np.zeros_like(Ubar), False, \
+                    f"dense QP did not converge in {full.iterations} iterations (infeasible?)"
+            du, message = full.z, f"interior point, {full.iterations} it"
+            self._at_lower = np.isclose(du, lb, rtol=0, atol=1e-9)
+            self._at_upper = np.isclose(du, ub, rtol=0, atol=1e-9)
+        dX = w + (Gf @ du).reshape(N + 1, NUM_STATES)
+        return dX, du.reshape(N, nu), True, message
+
+    def _general_rows(self, Xbar: np.ndarray, w: np.ndarray, G: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Angle bounds and linearised sphere constraints at nodes 1..N as C dU <= d."""
+        ocp, b = self.ocp, self._bounded
+        Gb = G[1:, b, :].reshape(-1, G.shape[2])          # (N * |b|, 3N)
+        base = (Xbar[1:, b] + w[1:, b]).reshape(-1)
+        x_ub = np.tile(ocp.x_ub[b], ocp.N)
+        x_lb = np.tile(ocp.x_lb[b], ocp.N)
+        g_sw, J = ocp.swing(Xbar[1:, _R], Xbar[1:, _S])    # (N, 2), (N, 2, 2)
+        Grs = G[1:, [_R, _S], :]                           # (N, 2, 3N)
+        C_sw = np.einsum("kij,kjn->kin", J, Grs).reshape(-1, G.shape[2])
+        d_sw = (ocp.swing_limit - g_sw - np.einsum("kij,kj->ki", J, w[1:, [_R, _S]])).reshape(-1)
+        C = np.concatenate([Gb, -Gb, C_sw])
+        d = np.concatenate([x_ub - base, base - x_lb, d_sw])
+        keep = np.isfinite(d)
+        return C[keep], d[keep]
