@@ -8,18 +8,21 @@ Everything is in the paper's inertial frame I (x forward, y right, **z down**; a
 s_dot)`` is what the top-level controllers see and what :func:`build_closed_loop` takes as the
 initial condition.
 
-Block layout (named subsystems)
--------------------------------
+Block layout (named subsystems) and connections
+-----------------------------------------------
 ::
 
-    reference --reference--> controller --u--> attitude --thrust, torques--> mixer
-        ^                        ^                 ^                            |
-        |                   measurement.state      | plant.state          rotor_speeds
-        |                        ^                 |                            v
-    (time only)       plant.state, load.load_state +------------------------ plant
-                                                                      non_cable_force |
-    gust --wind--> plant, load                   load.cable_force --> plant.external_force
-                                                 plant.state, non_cable_force --> load
+    reference.reference          -> controller.reference
+    measurement.state            -> controller.state
+    controller.u                 -> attitude.command
+    attitude.thrust, .torques    -> mixer.thrust, .torques
+    mixer.rotor_speeds           -> plant.rotor_speeds
+    plant.state                  -> attitude.plant_state, load.quad_state,
+                                    measurement.quad_state
+    plant.non_cable_force        -> load.quad_force
+    load.cable_force             -> plant.external_force
+    load.load_state              -> measurement.load_state
+    gust.wind                    -> plant.wind, load.wind
 
 * ``"plant"``: :class:`~slung_drake.systems.quadrotor.QuadrotorPlant` (detailed X-4).
 * ``"load"``: :class:`~slung_drake.systems.slung_load.SlungLoad`.

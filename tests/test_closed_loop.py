@@ -79,6 +79,19 @@ def test_named_subsystems_and_initial_conditions(vehicle, load, env, model, hove
         x0[[IDX["phi"], IDX["theta"]]])  # integrator starts on the quad's attitude
 
 
+def test_no_algebraic_loop(vehicle, load, env, hover) -> None:
+    """Drake's Build refuses algebraic loops; the LQR (direct feedthrough) loop must build."""
+    design = design_lqr(vehicle, load, env, CostWeights())
+    loop = build_closed_loop(vehicle, load, env, LqrController(design), ConstantReference(hover))
+    plant = loop.systems["plant"]
+    external = plant.GetInputPort("external_force").get_index()
+    # The one loop of feedthrough ports (plant -> load -> plant) is cut here:
+    for k in range(plant.num_output_ports()):
+        assert not plant.HasDirectFeedthrough(external, k)
+    controller = loop.systems["controller"]
+    assert controller.HasDirectFeedthrough(0, 0)  # the LQR's u does depend on state directly
+
+
 def test_bad_arguments_are_rejected(vehicle, load, env, model, hover) -> None:
     with pytest.raises(ValueError, match=r"r\^2 \+ s\^2 < l\^2"):
         build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
