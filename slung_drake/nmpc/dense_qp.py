@@ -37,6 +37,9 @@ def solve_dense_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
                    max_iterations: int = 60) -> DenseQpResult:
     """Mehrotra predictor-corrector on the inequality-form QP (see module docstring).
 
+    Converged when the stationarity and primal residuals and the mean complementarity are
+    below ``tol`` times ``1 + max(|g|, |h|)`` (h: the stacked inequality right-hand sides).
+
     ``H`` must be symmetric positive definite (the condensed OCP Hessian is: R > 0).
     Infeasible problems end with ``converged = False`` after ``max_iterations``.
     """
@@ -68,7 +71,7 @@ def solve_dense_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
         r_p = G_times(z) + s - h
         mu = float(s @ lam) / m if m else 0.0
         if (np.max(np.abs(r_d)) < tol * scale and (m == 0 or np.max(np.abs(r_p)) < tol * scale)
-                and mu < tol):
+                and mu < tol * scale):
             return DenseQpResult(z, True, iteration - 1)
         w = lam / s
         K = H.copy()

@@ -1,0 +1,95 @@
+"""The dense QP solvers and the condensed RTI QP against Drake's Clarabel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.solvers import ClarabelSolver, MathematicalProgram
+
+from slung_drake.dynamics import PredictionModel
+from slung_drake.nmpc import SlungLoadOcp, make_solver
+from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
+from slung_drake.nmpc.settings import NmpcSettings
+from slung_drake.params import ControlConstraints, CostWeights, EnvironmentParams, LoadParams, VehicleParams
+
+
+def _random_qp(seed: int, rows: int):
+    rng = np.random.default_rng(seed)
+    n = 40
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + np.eye(n)
+    g = 10.0 * rng.normal(size=n)
+    lb, ub = -np.ones(n), np.ones(n)
+    lb[::5] = -np.inf
+    A = rng.normal(size=(rows, n))
+    b = rng.uniform(0.1, 1.0, rows)
+    return H, g, lb, ub, A, b
+
+
+def _kkt_residual(H, g, lb, ub, A, b, z):
+    """Largest violation of primal feasibility and of the projected-gradient optimality of a
+    box-only problem (used where A is empty)."""
+    grad = H @ z + g
+    at_lb, at_ub = np.isclose(z, lb, atol=1e-9), np.isclose(z, ub, atol=1e-9)
+    stat = np.where(at_lb, np.minimum(grad, 0.0), np.where(at_ub, np.maximum(grad, 0.0), grad))
+    return max(np.max(np.abs(stat)), np.max(np.maximum(lb - z, 0)), np.max(np.maximum(z - ub, 0)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_box_active_set_and_interior_point_agree_and_satisfy_kkt(seed):
+    H, g, lb, ub, A, b = _random_qp(seed, rows=0)
+    cold = solve_box_qp(H, g, lb, ub)
+    ip = solve_dense_qp(H, g, lb, ub, A, b, tol=1e-12)
+    assert cold.converged and ip.converged
+    # Active set is exact up to the linear solves (cond(H) ~ 1e3): KKT residual ~1e-12.
+    assert _kkt_residual(H, g, lb, ub, A, b, cold.z) < 1e-9
+    np.testing.assert_allclose(cold.z, ip.z, atol=1e-8)
+    # Warm start from the working set of a nearby problem: same answer, few iterations.
+    g2 = g + 0.1 * np.random.default_rng(seed + 10).normal(size=g.size)
+    warm = solve_box_qp(H, g2, lb, ub, cold.at_lower, cold.at_upper)
+    assert warm.converged and warm.iterations < cold.iterations
+    np.testing.assert_allclose(warm.z, solve_box_qp(H, g2, lb, ub).z, atol=1e-9)
+
+
+def test_interior_point_matches_clarabel_with_general_rows():
+    H, g, lb, ub, A, b = _random_qp(3, rows=15)
+    ip = solve_dense_qp(H, g, lb, ub, A, b, tol=1e-12)
+    prog = MathematicalProgram()
+    z = prog.NewContinuousVariables(g.size)
+    prog.AddQuadraticCost(H, g, z, is_convex=True)
+    prog.AddBoundingBoxConstraint(lb, ub, z)
+    prog.AddLinearConstraint(A, np.full(b.size, -np.inf), b, z)
+    result = ClarabelSolver().Solve(prog)
+    assert ip.converged and result.is_success()
+    assert np.max(A @ ip.z - b) < 1e-9
+    # Clarabel's default tolerances are ~1e-8 relative: agreement to 1e-5 in z (|z| <= ~1).
+    np.testing.assert_allclose(ip.z, result.GetSolution(z), atol=1e-5)
+    assert np.any(np.abs(A @ ip.z - b) < 1e-8), "the test wants an active general row"
+
+
+def test_condensed_rti_step_equals_sparse_step_with_active_state_bounds():
+    """One RTI step, scenario 1 with pitch bounded to 0.15 rad so angle rows are active."""
+    vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
+    model = PredictionModel.from_params(vehicle, load, env)
+    constraints = ControlConstraints.for_vehicle(vehicle, env, pitch_max=0.15)
+    x0 = model.hover_state((0.0, 0.0, -2.0))
+    x0[8] = 1.0
+    steps, costs = {}, {}
+    for qp in ("dense", "clarabel"):
+        settings = NmpcSettings(solver="rti", qp_solver=qp, horizon=30)
+        ocp = SlungLoadOcp.from_settings(model, CostWeights(), constraints, settings)
+        Xref = np.tile(model.hover_state((0.0, 0.0, -2.0)), (ocp.N + 1, 1))
+        X, U = ocp.initial_guess(x0)
+        solver = make_solver(ocp, settings)
+        for _ in range(3):
+            result = solver.solve(x0, Xref, X, U)
+            X, U = result.X, result.U
+        steps[qp] = (X, U, result.message)
+        costs[qp] = ocp.cost(X, U, Xref)
+        assert ocp.violations(X, U, x0)["state_bounds"] < 1e-8
+    assert "interior point" in steps["dense"][2]  # the general rows were needed
+    assert np.max(np.abs(steps["dense"][0][1:, 7])) > 0.15 - 1e-6  # and are active
+    # Same QPs, two solvers: Clarabel's default tolerances are ~1e-8 relative and the
+    # condensed Hessian has cond ~1e4, so inputs agree to ~1e-6 (measured 9e-7), costs ~1e-9.
+    assert abs(costs["dense"] - costs["clarabel"]) / costs["clarabel"] < 1e-8
+    np.testing.assert_allclose(steps["dense"][1], steps["clarabel"][1], atol=1e-5)
