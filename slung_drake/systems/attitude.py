@@ -18,7 +18,9 @@ The top-level controller commands Euler rates ``(phi_dot_c, theta_dot_c)`` and c
 (initial value settable with :meth:`AttitudeController.set_desired_angles`, default 0). Each
 desired angle is held inside the Table 1 bound ``|phi_d| <= roll_max``, ``|theta_d| <=
 pitch_max`` (pi/2 by default) by conditional integration: at the bound, a rate pushing outwards
-is not integrated (and not fed forward). Yaw is held at ``psi_d = 0`` by the same PD law about
+is not integrated (and not fed forward). A pitch held at pi/2 drives the plant into its Euler
+singularity, where ``QuadrotorPlant`` stops with an error; the bound is Table 1's, not a
+flight envelope. Yaw is held at ``psi_d = 0`` by the same PD law about
 body z (the paper's separate minimal yaw loop; the top-level controllers assume yaw = 0).
 
 The law is SPEC 5.6's "P (error + D rate error)" form, per body axis::
@@ -71,14 +73,9 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, ContinuousState, LeafSystem
 
 from slung_drake.params import ControlConstraints, ParamSet, Range, VehicleParams, _ranged
+from slung_drake.systems.quadrotor import BODY_RATES, EULER, NUM_QUAD_STATES
 
 __all__ = ["AttitudeGains", "AttitudeController", "euler_to_body_rates"]
-
-#: ``QuadrotorPlant`` state slices (position, Euler angles, inertial velocity, body rates).
-_EULER = slice(3, 6)
-_BODY_RATES = slice(9, 12)
-_PLANT_STATES = 12
-
 
 #: Allowed gain ranges: P up to 1e4 N m/rad (SPEC's older 400 is inside), D up to 10 s.
 _P_RANGE = Range(0.0, 1e4, lo_open=True)
@@ -128,8 +125,8 @@ class AttitudeController(LeafSystem):
                  constraints: ControlConstraints | None = None) -> None:
         """
         Args:
-            vehicle: the vehicle these gains fly (kept as ``self.vehicle``; SPEC's gains were
-                tuned for the X-4's inertia).
+            vehicle: the vehicle these gains fly; its inertia gives :meth:`loop_poles`
+                (SPEC's gains were tuned for the X-4).
             gains: PD gains; SPEC 5.6's (:class:`AttitudeGains` defaults) when None.
             constraints: Table 1; ``roll_max``/``pitch_max`` bound the integrated desired
                 angles (defaults pi/2).
@@ -143,8 +140,8 @@ class AttitudeController(LeafSystem):
         constraints = constraints or ControlConstraints()
         self._angle_max = np.array([constraints.roll_max, constraints.pitch_max])
         self._command = self.DeclareVectorInputPort("command", 3)
-        self._plant_state = self.DeclareVectorInputPort("plant_state", _PLANT_STATES)
-        self._desired = self.DeclareContinuousState(2)
+        self._plant_state = self.DeclareVectorInputPort("plant_state", NUM_QUAD_STATES)
+        self.DeclareContinuousState(2)
         self.DeclareVectorOutputPort("thrust", 1, self._calc_thrust,
                                      {self._command.ticket()})
         self.DeclareVectorOutputPort("torques", 3, self._calc_torques)
@@ -192,8 +189,8 @@ class AttitudeController(LeafSystem):
 
     def _calc_torques(self, context: Context, output: BasicVector) -> None:
         x = self._plant_state.Eval(context)
-        phi, theta, psi = x[_EULER]
-        omega = x[_BODY_RATES]
+        phi, theta, psi = x[EULER]
+        omega = x[BODY_RATES]
         phi_d, theta_d = self._desired_angles(context)
         rates = self._integrated_rates(context)
         yaw_error = math.remainder(-psi, 2.0 * math.pi)

@@ -21,14 +21,17 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from slung_drake.dynamics import NUM_STATES
+from slung_drake.systems.quadrotor import EULER, NUM_QUAD_STATES, POSITION, VELOCITY
+from slung_drake.systems.slung_load import LOAD_STATE_SIZE
 
 __all__ = ["StateMeasurement", "QUAD_STATE_INDICES"]
 
-#: For each prediction-model state taken from the quad: its index in the quad's 12-state.
-#: (x, y, z) <- position 0..2; (u, v, w) <- inertial velocity 6..8; (phi, theta) <- 3, 4.
-QUAD_STATE_INDICES: tuple[int, ...] = (0, 1, 2, 6, 7, 8, 3, 4)
-_QUAD_STATES = 12
-_LOAD_STATES = 4
+#: For each prediction-model state taken from the quad, its index in the quad's state:
+#: (x, y, z) <- position, (u, v, w) <- inertial velocity, (phi, theta) <- the first two Euler
+#: angles.
+QUAD_STATE_INDICES: tuple[int, ...] = (
+    *range(NUM_QUAD_STATES)[POSITION], *range(NUM_QUAD_STATES)[VELOCITY],
+    *range(NUM_QUAD_STATES)[EULER][:2])
 
 
 class StateMeasurement(LeafSystem):
@@ -36,8 +39,8 @@ class StateMeasurement(LeafSystem):
 
     def __init__(self) -> None:
         super().__init__()
-        self._quad = self.DeclareVectorInputPort("quad_state", _QUAD_STATES)
-        self._load = self.DeclareVectorInputPort("load_state", _LOAD_STATES)
+        self._quad = self.DeclareVectorInputPort("quad_state", NUM_QUAD_STATES)
+        self._load = self.DeclareVectorInputPort("load_state", LOAD_STATE_SIZE)
         self.DeclareVectorOutputPort("state", NUM_STATES, self._calc_state)
 
     def _calc_state(self, context: Context, output: BasicVector) -> None:
