@@ -166,11 +166,6 @@ class SimulationResult:
             raise KeyError(f"signal {signal!r} has no column {name!r}; columns: {names}")
         return values[:, names.index(name)]
 
-    def at(self, t: float) -> dict[str, np.ndarray]:
-        """Every signal at the logged sample nearest to time ``t`` [s]."""
-        k = int(np.argmin(np.abs(self.time - t)))
-        return {name: values[k] for name, values in self.signals.items()}
-
 
 @dataclass
 class ClosedLoop:

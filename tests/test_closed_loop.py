@@ -152,8 +152,11 @@ def test_controller_logs_and_solve_time_per_update(vehicle, load, env, model, ho
 def test_open_loop_hover_trim_stays_put(vehicle, load, env, model, hover) -> None:
     """Mixer's hover speeds, no controller motion: quad and load stay at rest for 2 s."""
     loop = build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover))
-    result = loop.simulate(2.0)
+    progress: list[float] = []
+    result = loop.simulate(2.0, on_progress=progress.append, progress_chunks=4)
+    np.testing.assert_allclose(progress, [0.5, 1.0, 1.5, 2.0], rtol=1e-12)
     assert result.time[-1] == pytest.approx(2.0)
+    np.testing.assert_allclose(np.diff(result.time), loop.log_period, rtol=1e-9)
     assert set(result.signals) == set(LOGGED_SIGNALS)
     hover_speed = np.sqrt(-model.hover_thrust / (4.0 * vehicle.thrust_constant(env)))
     # Hover is an exact equilibrium of plant + load (thrust vertical, no airspeed, so no
