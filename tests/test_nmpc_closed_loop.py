@@ -12,7 +12,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
-from slung_drake.nmpc.result import STATUS_ITERATION_LIMIT, STATUS_SOLVER_FAILURE
+from slung_drake.nmpc.result import (STATUS_ITERATION_LIMIT, STATUS_SOLVER_FAILURE,
+                                     STATUS_TIME_LIMIT)
 from slung_drake.nmpc.settings import NmpcSettings
 from slung_drake.params import (ControlConstraints, CostWeights, EnvironmentParams, LoadParams,
                                 VehicleParams)
@@ -151,3 +152,11 @@ def test_benchmark_runs_quickly(tmp_path):
     for mode in ("rti", "sqp", "ipopt", "snopt"):
         assert data["modes"][mode]["steps"] == 3
         assert data["modes"][mode]["median_ms"] > 0
+
+
+def test_time_limited_solves_are_handled_and_counted():
+    # A 1 ns budget is below any solve's duration, so every update is time-limited.
+    logs = _closed_loop(_nmpc(solver="sqp", horizon=8, control_period=0.1, time_budget=1e-9),
+                        duration=0.25, log_period=0.1)
+    np.testing.assert_array_equal(logs["status"].data()[0, 1:], [STATUS_TIME_LIMIT] * 2)
+    np.testing.assert_array_equal(logs["failures"].data()[0], [0, 1, 2])

@@ -8,11 +8,14 @@ OCP's own units (cost and constraint residuals in SI state units). Defaults and 
   horizon) is not used: see benchmarks/README.md for what was measured.
 * ``integrator`` "rk4" with 1 substep: the paper used 4 Gauss-Legendre steps (ACADO); "gl"
   with ``substeps`` 4 reproduces that and is a setting away, but costs ~8x more per
-  linearisation for a state error < 1e-4 of the same quantity at this step.
+  linearisation. One RK4 step of 0.1 s is within 1e-4 (measured 7e-5, SI state units) of a
+  converged integration from random near-hover states.
 * ``solver`` "rti": one Gauss-Newton SQP iteration per control step, as the paper.
-* ``qp_solver`` "clarabel": interior point, accurate, time nearly independent of the warm
-  start; OSQP (option "osqp") was ~10% faster per RTI step but took up to ~160 ms on
-  near-zero steps at the tight tolerances needed for the converged SQP.
+* ``qp_solver`` "dense": the QP condensed onto the 3 N inputs, solved by a warm-started
+  box active-set method (dense interior point when angle / sphere rows are needed); measured
+  ~5x faster per RTI step than the sparse QP in Drake's Clarabel ("clarabel"), same iterates
+  to ~1e-6. "osqp" is also available (it took up to ~160 ms on near-zero steps at the tight
+  tolerances a converged SQP needs).
 * ``tolerance`` 1e-4: Ipopt/SNOPT optimality (scaled) and the SQP step; on scenario 1 it
   gives costs within ~3e-6 (relative) of the 1e-7 solutions. ``max_iterations`` 100 lets the
   linearly converging Gauss-Newton SQP (factor ~0.83 per iteration) reach it from a cold start.
