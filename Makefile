@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/slung-drake lqr-demo
+	$(VENV)/bin/slung-drake run waypoint_square --controller both
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest

@@ -1,12 +1,92 @@
-"""The ``slung-drake`` command line."""
+"""The ``slung-drake`` command line: list, run (every bundled scenario), errors, determinism."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from slung_drake.cli import main
+from slung_drake.metrics import METRIC_KEYS
+from slung_drake.scenario import bundled_scenarios
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMING_KEYS = {"solve_ms_median", "solve_ms_p95", "solve_ms_max", "wall_s", "realtime_factor"}
+
+
+def test_list_names_every_bundled_scenario(capsys) -> None:
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert sorted(line.split()[0] for line in out) == sorted(bundled_scenarios())
+
+
+@pytest.mark.parametrize("name", sorted(bundled_scenarios()))
+def test_every_scenario_runs_end_to_end_with_both_controllers(name: str, tmp_path: Path,
+                                                             capsys) -> None:
+    assert main(["run", name, "--controller", "both", "--duration", "0.6",
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "rmsd_quad_m" in out and "nmpc" in out and "lqr" in out
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics) == {"nmpc", "lqr"}
+    for controller in ("nmpc", "lqr"):
+        assert tuple(metrics[controller]) == METRIC_KEYS
+        header = (tmp_path / f"signals_{controller}.csv").read_text().splitlines()[0]
+        assert header.startswith("time,state.x") and "rotor_speeds.w1" in header
+    assert metrics["nmpc"]["solve_ms_median"] is not None
+    assert metrics["lqr"]["solve_ms_median"] is None
+    assert (tmp_path / "time_histories.png").stat().st_size > 10_000
+    assert (tmp_path / "replay.html").stat().st_size > 100_000
+    info = json.loads((tmp_path / "run_info.json").read_text())
+    assert info["scenario"] == name and info["duration_s"] == 0.6
+
+
+def test_scenario_specific_plots(tmp_path: Path) -> None:
+    for name, plot in (("wind_gust", "wind_and_drag.png"),
+                       ("waypoint_square", "waypoint_circuit.png"),
+                       ("load_circle", "load_circle.png")):
+        assert main(["run", name, "--controller", "lqr", "--duration", "0.3",
+                     "--out", str(tmp_path / name)]) == 0
+        assert (tmp_path / name / plot).stat().st_size > 10_000
+
+
+def test_same_scenario_twice_gives_identical_metrics(tmp_path: Path) -> None:
+    runs = []
+    for k in range(2):
+        assert main(["run", "load_displacement", "--duration", "0.5",
+                     "--out", str(tmp_path / str(k))]) == 0
+        runs.append(json.loads((tmp_path / str(k) / "metrics.json").read_text()))
+    for controller in ("nmpc", "lqr"):
+        a, b = ({k: v for k, v in r[controller].items() if k not in TIMING_KEYS} for r in runs)
+        assert a == b
+
+
+def test_a_malformed_file_is_one_line_and_exit_code_2(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('duration = 5.0\n[load]\nmass = -2.0\n[reference]\nkind = "hover"\n')
+    proc = subprocess.run([sys.executable, "-m", "slung_drake.cli", "run", str(bad)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert f"{bad}: load.mass" in lines[0] and "(0, inf)" in lines[0]
+
+
+def test_an_unknown_scenario_name_is_one_line_and_exit_code_2(capsys) -> None:
+    assert main(["run", "no_such_scenario"]) == 2
+    err = capsys.readouterr().err
+    assert "bundled" in err and len(err.strip().splitlines()) == 1
+
+
+def test_scenario_script_uses_the_same_runner(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "scenarios/load_displacement.py", "--controller",
+                           "lqr", "--duration", "0.3", "--out", str(tmp_path)],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert tuple(json.loads((tmp_path / "metrics.json").read_text())["lqr"]) == METRIC_KEYS
 
 
 def test_lqr_demo_prints_a_table_and_writes_a_plot(tmp_path: Path, capsys) -> None:
@@ -19,6 +99,6 @@ def test_lqr_demo_prints_a_table_and_writes_a_plot(tmp_path: Path, capsys) -> No
 
 def test_bad_duration_is_rejected_before_simulating(capsys) -> None:
     with pytest.raises(SystemExit) as info:
-        main(["lqr-demo", "--duration", "-1"])
+        main(["run", "load_displacement", "--duration", "-1"])
     assert info.value.code == 2
     assert "--duration" in capsys.readouterr().err

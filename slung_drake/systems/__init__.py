@@ -1,14 +1,41 @@
-"""Drake ``LeafSystem`` blocks, one module per physical or control element."""
+"""Drake ``LeafSystem`` blocks, one module per physical or control element.
 
+Physical blocks: :class:`QuadrotorPlant` (detailed X-4 Flyer), :class:`SlungLoad` (the load
+coupled by the cable force), :class:`WindGust` (MIL-F-8785C discrete gust) and the
+controllers' model :class:`SlungLoadPredictionPlant`. Control blocks: :class:`LqrController`,
+:class:`NmpcController`, :class:`AttitudeController`, :class:`ControlMixer`, and
+:class:`StateMeasurement` (perfect state feedback). Wiring: :mod:`slung_drake.diagram`.
+"""
+
+from slung_drake.systems.attitude import AttitudeController, AttitudeGains
+from slung_drake.systems.lqr import LqrController, LqrController_, LqrDesign, design_lqr
+from slung_drake.systems.measurement import StateMeasurement
+from slung_drake.systems.mixer import ControlMixer
+from slung_drake.systems.nmpc import NmpcController
 from slung_drake.systems.prediction_plant import (
     SlungLoadPredictionPlant,
     SlungLoadPredictionPlant_,
 )
-from slung_drake.systems.lqr import LqrController, design_lqr
+from slung_drake.systems.quadrotor import QuadrotorPlant
+from slung_drake.systems.slung_load import CableGeometryError, SlungLoad
+from slung_drake.systems.wind_gust import GustParams, WindGust, gust_wind
 
 __all__ = [
+    "AttitudeController",
+    "AttitudeGains",
+    "CableGeometryError",
+    "ControlMixer",
+    "GustParams",
+    "LqrController",
+    "LqrController_",
+    "LqrDesign",
+    "NmpcController",
+    "QuadrotorPlant",
+    "SlungLoad",
     "SlungLoadPredictionPlant",
     "SlungLoadPredictionPlant_",
-    "LqrController",
+    "StateMeasurement",
+    "WindGust",
     "design_lqr",
+    "gust_wind",
 ]

@@ -1,0 +1,83 @@
+"""``slung-drake compare``: the four scenarios, both controllers, next to the paper's figures.
+
+The paper's numbers (SPEC 4) are quoted here once, as data: RMSD for scenarios 3 and 4, and
+the qualitative findings of scenarios 1 and 2 (ground contact, damping time).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any, TextIO
+
+from slung_drake.runner import run_scenario
+from slung_drake.scenario import bundled_scenarios, load_scenario
+
+__all__ = ["PAPER", "compare_with_paper", "comparison_table"]
+
+#: The paper's results per (scenario, controller). None = not reported.
+PAPER: dict[tuple[str, str], dict[str, Any]] = {
+    ("load_displacement", "nmpc"): {"ground_contact": False, "settling_s": 4.0},
+    ("load_displacement", "lqr"): {"ground_contact": True, "settling_s": 4.0},
+    ("wind_gust", "nmpc"): {"ground_contact": False},
+    ("wind_gust", "lqr"): {"ground_contact": False},
+    ("waypoint_square", "nmpc"): {"rmsd_quad_m": 0.064, "rmsd_load_m": 0.091},
+    ("waypoint_square", "lqr"): {"rmsd_quad_m": 0.569, "rmsd_load_m": 0.021},
+    ("load_circle", "nmpc"): {"rmsd_quad_m": 0.779, "rmsd_load_m": 0.915},
+    ("load_circle", "lqr"): {"rmsd_quad_m": 0.781, "rmsd_load_m": 0.924,
+                             "ground_contact": True},
+}
+
+_COLUMNS = ("scenario", "controller", "rmsd quad (paper)", "rmsd load (paper)",
+            "ground contact (paper)", "settling s (paper)", "clipping s", "violations")
+
+
+def _pair(ours: Any, paper: Any) -> str:
+    def fmt(v: Any) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        return f"{v:.3f}" if isinstance(v, float) else str(v)
+    return f"{fmt(ours)} ({fmt(paper)})"
+
+
+def comparison_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """A Markdown table: our figure, the paper's in parentheses."""
+    lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
+    for scenario, per_controller in results.items():
+        for controller, m in per_controller.items():
+            paper = PAPER.get((scenario, controller), {})
+            contact = m["ground_contact_s"]
+            ours_contact = "no" if contact is None else f"at {contact:.2f} s"
+            paper_contact = paper.get("ground_contact")
+            cells = [
+                scenario, controller,
+                _pair(m["rmsd_quad_m"], paper.get("rmsd_quad_m")),
+                _pair(m["rmsd_load_m"], paper.get("rmsd_load_m")),
+                f"{ours_contact} ({'-' if paper_contact is None else ('yes' if paper_contact else 'no')})",
+                _pair(m["load_settling_s"], paper.get("settling_s")),
+                f"{m['motor_clipping_s']:.2f}", str(m["constraint_violations"]),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def compare_with_paper(out_dir: Path, duration: float | None = None, solver: str | None = None,
+                       stream: TextIO | None = None) -> dict[str, dict[str, dict[str, Any]]]:
+    """Run every bundled scenario with both controllers; write and print the comparison."""
+    stream = sys.stdout if stream is None else stream
+    results: dict[str, dict[str, dict[str, Any]]] = {}
+    for name, path in bundled_scenarios().items():
+        scenario = load_scenario(path)
+        runs = run_scenario(scenario, ("nmpc", "lqr"), solver, duration, out_dir / name,
+                            stream=stream)
+        results[name] = {c: r.metrics for c, r in runs.items()}
+    table = comparison_table(results)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "compare.md").write_text(
+        "Ours, with the paper's figure in parentheses (SPEC 4).\n\n" + table + "\n")
+    (out_dir / "compare.json").write_text(json.dumps(results, indent=2) + "\n")
+    stream.write("\nOurs (paper):\n" + table + "\n")
+    return results

@@ -1,0 +1,282 @@
+"""The scenario runner: one code path for the CLI, the scenario scripts and the notebooks.
+
+:func:`run_scenario` flies each requested controller through a :class:`Scenario` on the
+detailed closed-loop diagram (:func:`slung_drake.diagram.build_closed_loop`), with a progress
+bar, and writes into the output folder:
+
+* ``metrics.json`` — one object per controller (keys :data:`slung_drake.metrics.METRIC_KEYS`);
+* ``signals_<controller>.csv`` — every logged signal, one column per component;
+* the plots (paper figures 6-10 style, controllers overlaid) as PNG;
+* ``replay.html`` — a self-contained Meshcat replay of every controller's flight.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+import numpy as np
+from pydrake.systems.framework import System
+
+from slung_drake.aero import drag_force
+from slung_drake.diagram import ClosedLoop, SimulationResult, build_closed_loop
+from slung_drake.metrics import FlightLog, compute_metrics, format_table
+from slung_drake.reference import (
+    ConstantReference, LoadCircleReference, Reference, WaypointReference,
+)
+from slung_drake.scenario import HoverSpec, LoadCircleSpec, Scenario, WaypointSpec
+from slung_drake.systems.lqr import LqrController, design_lqr
+from slung_drake.systems.nmpc import NmpcController
+
+__all__ = ["ControllerRun", "build_reference", "build_controller", "fly", "run_scenario"]
+
+
+@dataclass(frozen=True)
+class ControllerRun:
+    """One controller's flight through a scenario."""
+
+    controller: str
+    result: SimulationResult
+    metrics: dict[str, Any]
+    solve_times: np.ndarray       #: per-control-step solve times [s] (empty for the LQR)
+    predicted_states: np.ndarray | None  #: (K, N + 1, 12) NMPC plans at each log sample
+    stopped: str | None           #: why the run ended early (left the models' validity)
+
+
+def build_reference(scenario: Scenario) -> Reference:
+    """The reference object a scenario's ``[reference]`` table describes."""
+    spec = scenario.reference
+    if isinstance(spec, HoverSpec):
+        state = np.zeros(12)
+        state[:3] = spec.position
+        return ConstantReference(state)
+    if isinstance(spec, WaypointSpec):
+        return WaypointReference(spec.waypoints, spec.segment_time, spec.start_time)
+    if isinstance(spec, LoadCircleSpec):
+        return LoadCircleReference(spec.position, spec.radius, spec.period)
+    raise TypeError(f"unknown reference spec {type(spec).__name__}")
+
+
+def build_controller(name: str, scenario: Scenario, reference: Reference,
+                     solver: str | None = None) -> System:
+    """The LQR or the NMPC of ``scenario`` (``solver`` overrides the file's NMPC solver)."""
+    if name == "lqr":
+        return LqrController(design_lqr(scenario.vehicle, scenario.load, scenario.environment,
+                                        scenario.weights))
+    if name == "nmpc":
+        settings = scenario.nmpc if solver is None else replace(scenario.nmpc, solver=solver)
+        return NmpcController(scenario.vehicle, scenario.load, scenario.environment, settings,
+                              reference, weights=scenario.weights,
+                              constraints=scenario.constraints)
+    raise ValueError(f"controller {name!r} is unknown; allowed: 'nmpc', 'lqr'")
+
+
+class ProgressBar:
+    """A one-line text progress bar on a stream (redrawn in place on a terminal)."""
+
+    def __init__(self, label: str, total: float, stream: TextIO | None = None,
+                 width: int = 30) -> None:
+        self.label, self.total, self.width = label, total, width
+        self.stream = sys.stderr if stream is None else stream
+        self.start = time.perf_counter()
+        self.interactive = self.stream.isatty()
+        self._last_decile = -1
+
+    def update(self, done: float) -> None:
+        fraction = min(max(done / self.total, 0.0), 1.0)
+        decile = int(fraction * 10)
+        if not self.interactive and decile == self._last_decile:
+            return  # in logs, one line per 10 %
+        self._last_decile = decile
+        filled = int(round(fraction * self.width))
+        bar = "#" * filled + "." * (self.width - filled)
+        wall = time.perf_counter() - self.start
+        line = (f"{self.label:<22} [{bar}] {fraction * 100:5.1f}%  t = {done:6.2f} / "
+                f"{self.total:g} s  wall {wall:6.1f} s")
+        self.stream.write(("\r" + line) if self.interactive else (line + "\n"))
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.interactive:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _simulate(closed: ClosedLoop, duration: float,
+              on_progress: Callable[[float], None] | None, chunks: int = 100
+              ) -> tuple[SimulationResult, str | None]:
+    """Simulate in ``chunks`` steps (for progress).
+
+    A run that leaves the models' validity (the load reaching the cable sphere's equator, the
+    attitude reaching gimbal lock: both raise ``RuntimeError``) is stopped there, not crashed:
+    the logs up to that instant are returned with the reason.
+    """
+    context = closed.create_context()
+    simulator = closed.create_simulator(context)
+    start = time.perf_counter()
+    stopped = None
+    try:
+        simulator.Initialize()
+        for k in range(1, chunks + 1):
+            simulator.AdvanceTo(duration * k / chunks)
+            if on_progress is not None:
+                on_progress(context.get_time())
+    except RuntimeError as error:
+        stopped = f"stopped at t = {context.get_time():.3f} s: {error}"
+    wall = time.perf_counter() - start
+    steps = simulator.get_integrator().get_num_steps_taken()
+    return closed.result(context, steps, wall), stopped
+
+
+def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.ndarray,
+                failures: int) -> FlightLog:
+    return FlightLog(
+        time=result.time, state=result["state"], reference=result["reference"], u=result["u"],
+        euler=result["quad_state"][:, 3:6], load_position=result["load_position"],
+        clipped_count=result["clipped_count"][:, 0], cable_tension=result["cable_tension"][:, 0],
+        slack_events=result["slack_events"][:, 0], solve_times=solve_times,
+        solver_failures=failures)
+
+
+def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
+        duration: float | None = None, progress: bool = True) -> ControllerRun:
+    """Fly one controller through ``scenario`` on the detailed closed loop."""
+    duration = scenario.duration if duration is None else duration
+    reference = build_reference(scenario)
+    controller = build_controller(controller_name, scenario, reference, solver)
+    closed = build_closed_loop(
+        scenario.vehicle, scenario.load, scenario.environment, controller, reference,
+        gust=scenario.gust, initial_state=scenario.initial_state(),
+        constraints=scenario.constraints, controller_logs=controller_name == "nmpc")
+    bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
+    result, stopped = _simulate(closed, duration, None if bar is None else bar.update)
+    if bar is not None:
+        bar.close()
+    if controller_name == "nmpc":
+        solve_times = closed.controller_solve_times(result)
+        failures = int(result["failures"][-1, 0])
+        N1 = scenario.nmpc.horizon + 1
+        predicted = result["predicted_states"].reshape(len(result.time), N1, 12)
+    else:
+        solve_times, failures, predicted = np.array([]), 0, None
+    metrics = compute_metrics(_flight_log(scenario, result, solve_times, failures),
+                              scenario.constraints, scenario.load.cable_length, result.wall_time)
+    return ControllerRun(controller_name, result, metrics, solve_times, predicted, stopped)
+
+
+def write_signals_csv(result: SimulationResult, path: Path) -> Path:
+    """Every logged signal as CSV: ``time`` then ``<signal>.<column>`` columns."""
+    names = [n for n in result.signals if n != "predicted_states"]
+    header = ["time"] + [f"{n}.{c}" for n in names for c in result.columns[n]]
+    table = np.column_stack([result.time] + [result[n] for n in names])
+    with path.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(header)
+        writer.writerows(np.round(table, 9).tolist())
+    return path
+
+
+def _drags(scenario: Scenario, result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """Drag on the vehicle and on the load (K, 3) [N], recomputed from the logged motion."""
+    wind, rho = result["wind"], scenario.environment.air_density
+    vehicle, load = scenario.vehicle, scenario.load
+    quad = drag_force(result["quad_state"][:, 6:9], wind, vehicle.drag_coeff,
+                      vehicle.drag_area, rho)
+    on_load = drag_force(result["load_velocity"], wind, load.drag_coeff, load.drag_area, rho)
+    return quad, on_load
+
+
+def write_plots(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Path) -> list[Path]:
+    """The paper-style figures for this scenario, every controller overlaid."""
+    from slung_drake import plots
+
+    records = {}
+    for name, run in runs.items():
+        quad_drag, load_drag = _drags(scenario, run.result)
+        records[name] = plots.RunRecord(
+            t=run.result.time, quad_position=run.result["state"][:, :3],
+            load_position=run.result["load_position"], inputs=run.result["u"],
+            wind_velocity=run.result["wind"], quad_drag=quad_drag, load_drag=load_drag)
+    t = next(iter(runs.values())).result.time
+    reference = plots.reference_record(build_reference(scenario), t, scenario.load)
+    title = scenario.description or scenario.name
+    paths = [plots.plot_time_histories(records, out_dir / "time_histories.png", reference,
+                                       scenario.constraints, title=title)]
+    if scenario.gust is not None:
+        paths.append(plots.plot_wind_and_drag(records, out_dir / "wind_and_drag.png"))
+    if isinstance(scenario.reference, WaypointSpec):
+        paths.append(plots.plot_waypoint_circuit(
+            records, out_dir / "waypoint_circuit.png",
+            waypoints=np.array(scenario.reference.waypoints), reference=reference))
+    if isinstance(scenario.reference, LoadCircleSpec):
+        paths.append(plots.plot_load_circle(records, out_dir / "load_circle.png", reference))
+    return paths
+
+
+def _scene(scenario: Scenario, run: ControllerRun, reference_path: np.ndarray | None):
+    """A run as a Meshcat scene trajectory, with the NMPC's predicted paths when it has them."""
+    from slung_drake.visualization import SceneTrajectory
+
+    result = run.result
+    predicted_quad = predicted_load = None
+    if run.predicted_states is not None:
+        plans = run.predicted_states
+        predicted_quad = plans[:, :, :3]
+        r, s = plans[:, :, 8], plans[:, :, 9]
+        zeta = np.sqrt(np.maximum(scenario.load.cable_length**2 - r**2 - s**2, 0.0))
+        predicted_load = predicted_quad + np.stack([r, s, zeta], axis=-1)
+    return SceneTrajectory(
+        t=result.time, quad_position=result["quad_state"][:, :3],
+        quad_euler=result["quad_state"][:, 3:6], load_position=result["load_position"],
+        reference_path=reference_path, predicted_quad=predicted_quad,
+        predicted_load=predicted_load)
+
+
+def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Path,
+                 meshcat: Any = None) -> Path:
+    """``replay.html``: every controller's flight overlaid on one clock (NMPC plan drawn)."""
+    from slung_drake import visualization as vis
+
+    meshcat = meshcat if meshcat is not None else vis.start_meshcat(0)
+    reference = build_reference(scenario)
+    end = max(run.result.time[-1] for run in runs.values())
+    path = np.stack([reference.at(t)[:3] for t in np.linspace(0.0, end, 400)])
+    path = path if np.ptp(path, axis=0).max() > 1e-9 else None  # a hover has no path
+    vis.record_replay(meshcat, {name: _scene(scenario, run, path) for name, run in runs.items()},
+                      scenario.vehicle, scenario.load)
+    return vis.save_replay_html(meshcat, out_dir / "replay.html")
+
+
+def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
+                 solver: str | None = None, duration: float | None = None,
+                 out_dir: Path | None = None, meshcat: Any = None, progress: bool = True,
+                 stream: TextIO | None = None) -> dict[str, ControllerRun]:
+    """Fly ``controllers`` (default: the scenario's), print the table, write the outputs."""
+    controllers = controllers or scenario.controllers
+    stream = sys.stdout if stream is None else stream
+    runs = {name: fly(scenario, name, solver, duration, progress) for name in controllers}
+    stream.write(f"\n{scenario.name}: {scenario.description}\n")
+    stream.write(format_table({n: r.metrics for n, r in runs.items()}) + "\n")
+    for name, run in runs.items():
+        if run.stopped:
+            stream.write(f"{name}: {run.stopped}\n")
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "metrics.json").write_text(
+            json.dumps({n: r.metrics for n, r in runs.items()}, indent=2) + "\n")
+        info = {"scenario": scenario.name, "file": str(scenario.path),
+                "duration_s": duration or scenario.duration,
+                "nmpc_solver": solver or scenario.nmpc.solver,
+                "stopped": {n: r.stopped for n, r in runs.items()}}
+        (out_dir / "run_info.json").write_text(json.dumps(info, indent=2) + "\n")
+        for name, run in runs.items():
+            write_signals_csv(run.result, out_dir / f"signals_{name}.csv")
+        write_plots(scenario, runs, out_dir)
+        write_replay(scenario, runs, out_dir, meshcat)
+        stream.write(f"outputs written to {out_dir}\n")
+    return runs
