@@ -67,22 +67,32 @@ class CondensedQp:
         g = 2.0 * (Gf.T @ (Wf * (w - (Xref - Xbar)).reshape(-1)) - self._Rdiag * eu)
         lb = (ocp.u_lb - Ubar).reshape(-1)
         ub = (ocp.u_ub - Ubar).reshape(-1)
-        C, d = self._general_rows(Xbar, w, G)
-
         box = solve_box_qp(H, g, lb, ub, self._at_lower, self._at_upper, tol=self.tol)
-        if box.converged and np.all(C @ box.z <= d + 1e-9):
-            du, message = box.z, f"box active set, {box.iterations} it"
-            self._at_lower, self._at_upper = box.at_lower, box.at_upper
-        else:
-            full = solve_dense_qp(H, g, lb, ub, C, d, tol=self.tol)
-            if not full.converged:
-                return np.zeros_like(Xbar), np.zeros_like(Ubar), False, \
-                    f"dense QP did not converge in {full.iterations} iterations (infeasible?)"
-            du, message = full.z, f"interior point, {full.iterations} it"
-            self._at_lower = np.isclose(du, lb, rtol=0, atol=1e-9)
-            self._at_upper = np.isclose(du, ub, rtol=0, atol=1e-9)
+        if box.converged:
+            dX = w + (Gf @ box.z).reshape(N + 1, NUM_STATES)
+            if self._rows_satisfied(Xbar, dX):
+                self._at_lower, self._at_upper = box.at_lower, box.at_upper
+                return dX, box.z.reshape(N, nu), True, f"box active set, {box.iterations} it"
+        C, d = self._general_rows(Xbar, w, G)
+        full = solve_dense_qp(H, g, lb, ub, C, d, tol=self.tol)
+        if not full.converged:
+            return np.zeros_like(Xbar), np.zeros_like(Ubar), False, \
+                f"dense QP did not converge in {full.iterations} iterations (infeasible?)"
+        du = full.z
+        self._at_lower = np.isclose(du, lb, rtol=0, atol=1e-9)
+        self._at_upper = np.isclose(du, ub, rtol=0, atol=1e-9)
         dX = w + (Gf @ du).reshape(N + 1, NUM_STATES)
-        return dX, du.reshape(N, nu), True, message
+        return dX, du.reshape(N, nu), True, f"interior point, {full.iterations} it"
+
+    def _rows_satisfied(self, Xbar: np.ndarray, dX: np.ndarray, slack: float = 1e-9) -> bool:
+        """Whether a step satisfies the angle bounds and linearised sphere rows (nodes 1..N)."""
+        ocp, b = self.ocp, self._bounded
+        x = Xbar[1:, b] + dX[1:, b]
+        if np.any(x > ocp.x_ub[b] + slack) or np.any(x < ocp.x_lb[b] - slack):
+            return False
+        g_sw, J = ocp.swing(Xbar[1:, _R], Xbar[1:, _S])
+        lin = g_sw + np.einsum("kij,kj->ki", J, dX[1:, [_R, _S]])
+        return bool(np.all(lin <= ocp.swing_limit + slack))
 
     def _general_rows(self, Xbar: np.ndarray, w: np.ndarray, G: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
