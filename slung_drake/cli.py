@@ -59,6 +59,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"Meshcat: {meshcat.web_url()}")
     out = Path(args.out) if args.out else _default_out(scenario.name)
     run_scenario(scenario, controllers, args.solver, args.duration, out, meshcat=meshcat)
+    if meshcat is not None and sys.stdin.isatty():
+        input(f"Meshcat still serving {meshcat.web_url()}; press Enter to exit. ")
     return 0
 
 
@@ -95,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="simulated time [s] (default: the scenario file's)")
     run.add_argument("--out", default=None, help="output folder (default runs/<name>-<time>)")
     run.add_argument("--meshcat", action="store_true",
-                     help="also show the replay in a live Meshcat browser tab")
+                     help="show each flight live in Meshcat (open the printed URL)")
     run.set_defaults(func=_run)
 
     compare = commands.add_parser("compare", help="all four scenarios, both controllers, "

@@ -70,7 +70,10 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, System
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
+from pydrake.geometry import Meshcat
+from pydrake.systems.primitives import (
+    ConstantVectorSource, Demultiplexer, LogVectorOutput, VectorLogSink,
+)
 
 from slung_drake.params import (
     INPUT_NAMES,
@@ -320,7 +323,8 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                       initial_state: Sequence[float] | None = None, *,
                       constraints: ControlConstraints | None = None,
                       flapping: bool = True, body_drag: bool = True, load_drag: bool = True,
-                      log_period: float = 0.01, controller_logs: bool = False) -> ClosedLoop:
+                      log_period: float = 0.01, controller_logs: bool = False,
+                      meshcat: Meshcat | None = None) -> ClosedLoop:
     """Wire the detailed closed loop (module docstring) and its loggers.
 
     Args:
@@ -340,6 +344,9 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
         controller_logs: also log every controller output other than ``"u"`` (e.g. the
             NMPC's ``"solve_time"``, ``"status"``, ``"failures"``, ``"predicted_states"``),
             under the port's name; a name clashing with :data:`LOGGED_SIGNALS` is an error.
+        meshcat: if given, a live view: a ``SlungLoadMeshcatPublisher`` (subsystem
+            ``"meshcat"``) draws quad, cable and load at 30 Hz while simulating, with the
+            reference path over the first minute.
     """
     if not (math.isfinite(log_period) and log_period > 0.0):
         raise ValueError(f"log_period = {log_period!r} s is invalid; allowed: a finite number > 0")
@@ -383,6 +390,9 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     systems = {"plant": plant, "load": load_block, "mixer": mixer, "attitude": attitude,
                "gust": wind, "controller": controller, "reference": reference_source,
                "measurement": measurement}
+    if meshcat is not None:
+        systems["meshcat"] = _add_live_view(builder, meshcat, vehicle, load, reference,
+                                            plant, load_block)
     sources = {name: wind_port if name == "wind" else systems[system].GetOutputPort(port)
                for name, (system, port, _, _) in LOGGED_SIGNALS.items()}
     columns = {name: spec[2] for name, spec in LOGGED_SIGNALS.items()}
@@ -409,6 +419,30 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                       initial_state=_validated_state(x0, load.cable_length),
                       cable_length=load.cable_length, log_period=log_period,
                       max_step=min(log_period, _RK3_STABLE_STEP / fastest))
+
+
+def _add_live_view(builder: DiagramBuilder, meshcat: Meshcat, vehicle: VehicleParams,
+                   load: LoadParams, reference: Reference, plant: System,
+                   load_block: System) -> System:
+    """Wire a live Meshcat view of the plant and load states into ``builder``."""
+    from slung_drake.visualization import SlungLoadMeshcatPublisher, SlungLoadVisualizer
+
+    visualizer = SlungLoadVisualizer(meshcat, vehicle, load)
+    path = np.stack([reference.at(t)[:3] for t in np.linspace(0.0, 60.0, 601)])
+    if np.ptp(path, axis=0).max() > 1e-9:
+        visualizer.set_reference_path(path)
+    visualizer.set_camera(np.vstack([path, path + [0.0, 0.0, load.cable_length]]))
+    publisher = builder.AddSystem(SlungLoadMeshcatPublisher(visualizer))
+    publisher.set_name("meshcat")
+    # QuadrotorPlant's state starts with POSITION (0:3) and EULER (3:6).
+    split = builder.AddSystem(Demultiplexer([3, 3, NUM_QUAD_STATES - 6]))
+    split.set_name("quad_state_split")
+    builder.Connect(plant.GetOutputPort("state"), split.get_input_port())
+    builder.Connect(split.get_output_port(0), publisher.GetInputPort("quad_position"))
+    builder.Connect(split.get_output_port(1), publisher.GetInputPort("quad_euler"))
+    builder.Connect(load_block.GetOutputPort("load_position"),
+                    publisher.GetInputPort("load_position"))
+    return publisher
 
 
 def write_diagram_svg(closed_loop: ClosedLoop, path: str | Path, max_depth: int = 1,

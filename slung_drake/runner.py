@@ -144,15 +144,20 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
 
 
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
-        duration: float | None = None, progress: bool = True) -> ControllerRun:
-    """Fly one controller through ``scenario`` on the detailed closed loop."""
+        duration: float | None = None, progress: bool = True,
+        live_meshcat: Any = None) -> ControllerRun:
+    """Fly one controller through ``scenario`` on the detailed closed loop.
+
+    ``live_meshcat`` (a ``pydrake.geometry.Meshcat``) shows the flight while it simulates.
+    """
     duration = scenario.duration if duration is None else duration
     reference = build_reference(scenario)
     controller = build_controller(controller_name, scenario, reference, solver)
     closed = build_closed_loop(
         scenario.vehicle, scenario.load, scenario.environment, controller, reference,
         gust=scenario.gust, initial_state=scenario.initial_state(),
-        constraints=scenario.constraints, controller_logs=controller_name == "nmpc")
+        constraints=scenario.constraints, controller_logs=controller_name == "nmpc",
+        meshcat=live_meshcat)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
     result, stopped = _simulate(closed, duration, None if bar is None else bar.update)
     if bar is not None:
@@ -237,12 +242,11 @@ def _scene(scenario: Scenario, run: ControllerRun, reference_path: np.ndarray | 
         predicted_load=predicted_load)
 
 
-def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Path,
-                 meshcat: Any = None) -> Path:
+def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Path) -> Path:
     """``replay.html``: every controller's flight overlaid on one clock (NMPC plan drawn)."""
     from slung_drake import visualization as vis
 
-    meshcat = meshcat if meshcat is not None else vis.start_meshcat(0)
+    meshcat = vis.start_meshcat(0)  # a private server: the page is all that is kept
     reference = build_reference(scenario)
     end = max(run.result.time[-1] for run in runs.values())
     path = np.stack([reference.at(t)[:3] for t in np.linspace(0.0, end, 400)])
@@ -256,10 +260,14 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
                  solver: str | None = None, duration: float | None = None,
                  out_dir: Path | None = None, meshcat: Any = None, progress: bool = True,
                  stream: TextIO | None = None) -> dict[str, ControllerRun]:
-    """Fly ``controllers`` (default: the scenario's), print the table, write the outputs."""
+    """Fly ``controllers`` (default: the scenario's), print the table, write the outputs.
+
+    ``meshcat``: a Meshcat server for a live view of each flight as it simulates.
+    """
     controllers = controllers or scenario.controllers
     stream = sys.stdout if stream is None else stream
-    runs = {name: fly(scenario, name, solver, duration, progress) for name in controllers}
+    runs = {name: fly(scenario, name, solver, duration, progress, meshcat)
+            for name in controllers}
     stream.write(f"\n{scenario.name}: {scenario.description}\n")
     stream.write(format_table({n: r.metrics for n, r in runs.items()}) + "\n")
     for name, run in runs.items():
@@ -277,6 +285,6 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
         for name, run in runs.items():
             write_signals_csv(run.result, out_dir / f"signals_{name}.csv")
         write_plots(scenario, runs, out_dir)
-        write_replay(scenario, runs, out_dir, meshcat)
+        write_replay(scenario, runs, out_dir)
         stream.write(f"outputs written to {out_dir}\n")
     return runs

@@ -9,6 +9,8 @@ from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, Leaf
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from meshcat_probe import sent_pose
+
 from slung_drake.diagram import LOGGED_SIGNALS, ClosedLoop, build_closed_loop
 from slung_drake.dynamics import PredictionModel
 from slung_drake.params import (
@@ -280,3 +282,19 @@ def test_lqr_saturates_the_mixer_for_the_papers_one_metre_offset(lqr_runs) -> No
     # ground, z = 0), yet the load swing is still damped by the end.
     assert large.column("state", "z").max() > -ALTITUDE + 1.0
     assert _swing(large)[large.time >= 8.0].max() < 0.05
+
+
+def test_live_meshcat_view_draws_the_flight(vehicle, load, env, model, hover) -> None:
+    from slung_drake.visualization import start_meshcat
+
+    meshcat = start_meshcat(0)
+    controller = LqrController(design_lqr(vehicle, load, env, CostWeights()))
+    closed = build_closed_loop(vehicle, load, env, controller, ConstantReference(hover),
+                               initial_state=_offset(hover, 0.3), meshcat=meshcat)
+    assert "meshcat" in closed.systems
+    result = closed.simulate(0.2)
+    # The last frame drawn (30 Hz: t = 0.2 s is a frame) shows the simulated load, exactly.
+    assert result["load_position"][-1, 0] > 0.2  # the displaced load (r0 = 0.3 m), not 0
+    np.testing.assert_allclose(sent_pose(meshcat, "/slung_load/load").translation(),
+                               result["load_position"][-1], atol=1e-12)
+    assert meshcat.HasPath("/slung_load/cable")

@@ -10,7 +10,6 @@ operation; 1e-12 leaves a wide margin and still catches any wrong sign or axis.
 from __future__ import annotations
 
 import re
-import struct
 
 import numpy as np
 import pytest
@@ -18,6 +17,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
+
+from meshcat_probe import sent_pose as _sent_pose, sent_scale as _sent_scale
 
 from slung_drake.params import LoadParams, ParameterError, VehicleParams
 from slung_drake.rotor import rotor_positions
@@ -36,23 +37,6 @@ from slung_drake.visualization import (
 )
 
 TOL = 1e-12  # see module docstring
-
-
-def _trailing_doubles(packed: bytes, count: int) -> np.ndarray:
-    """The last ``count`` msgpack float64 values (0xcb + 8 bytes big-endian) of a message."""
-    tail = packed[-9 * count:]
-    assert all(tail[9 * i] == 0xCB for i in range(count)), "not a float64 array"
-    return np.array([struct.unpack(">d", tail[9 * i + 1: 9 * i + 9])[0] for i in range(count)])
-
-
-def _sent_pose(meshcat, path: str) -> RigidTransform:
-    """The pose last sent to Meshcat for ``path`` (relative to its parent)."""
-    matrix = _trailing_doubles(meshcat._GetPackedTransform(path), 16).reshape(4, 4).T
-    return RigidTransform(matrix)
-
-
-def _sent_scale(meshcat, path: str) -> np.ndarray:
-    return _trailing_doubles(meshcat._GetPackedProperty(path, "scale"), 3)
 
 
 @pytest.fixture(scope="module")
