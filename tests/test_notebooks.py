@@ -1,0 +1,54 @@
+"""The notebooks run top to bottom (short durations), so they cannot rot.
+
+Each code cell is executed in order in one namespace, as a kernel would; IPython magics are not
+used in these notebooks. ``SLUNG_DRAKE_NOTEBOOK_DURATION`` shortens every simulation.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
+
+
+def code_cells(path: Path) -> list[str]:
+    cells = json.loads(path.read_text())["cells"]
+    return ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
+
+
+def test_both_walkthroughs_exist() -> None:
+    assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr"}
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_notebook_executes(path: Path, tmp_path: Path, monkeypatch) -> None:
+    matplotlib.use("Agg")
+    monkeypatch.setenv("SLUNG_DRAKE_NOTEBOOK_DURATION", "0.8")
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "__main__"}
+    for k, source in enumerate(code_cells(path)):
+        assert not any(line.lstrip().startswith(("%", "!")) for line in source.splitlines())
+        exec(compile(source, f"{path.name}[cell {k}]", "exec"), namespace)
+    assert namespace["DURATION"] == 0.8
+    CHECKS[path.stem](namespace)
+    import matplotlib.pyplot as plt
+    plt.close("all")
+
+
+def _check_build(ns: dict) -> None:
+    # The hover trim shown in the notebook is exact (see tests/test_quadrotor.py) ...
+    assert abs(ns["xdot"]).max() < 1e-9
+    # ... and the closed loop really flew for the requested duration.
+    assert abs(ns["result"].time[-1] - 0.8) < 1e-9
+
+
+def _check_compare(ns: dict) -> None:
+    assert set(ns["runs"]) == {"nmpc", "lqr"}
+    assert all(p.stat().st_size > 10_000 for p in ns["paths"])
+
+
+CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare}
