@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from slung_drake.dynamics import NUM_INPUTS, NUM_STATES
-from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
+from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp, weighted_gram
 from slung_drake.nmpc.ocp import SlungLoadOcp
 
 __all__ = ["CondensedQp"]
@@ -62,7 +62,7 @@ class CondensedQp:
         Gf = G.reshape(-1, n)
         Wf = self._W.reshape(-1)
         eu = (ocp.u_ref - Ubar).reshape(-1)
-        H = 2.0 * (Gf.T @ (Wf[:, None] * Gf))
+        H = 2.0 * weighted_gram(Gf, Wf)
         H[np.diag_indices(n)] += 2.0 * self._Rdiag
         g = 2.0 * (Gf.T @ (Wf * (w - (Xref - Xbar)).reshape(-1)) - self._Rdiag * eu)
         lb = (ocp.u_lb - Ubar).reshape(-1)

@@ -12,7 +12,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["DenseQpResult", "solve_dense_qp", "BoxQpResult", "solve_box_qp"]
+__all__ = ["DenseQpResult", "solve_dense_qp", "BoxQpResult", "solve_box_qp", "weighted_gram"]
+
+
+def weighted_gram(A: np.ndarray, w: np.ndarray, chunk: int = 12) -> np.ndarray:
+    """``A' diag(w) A`` as a sum of products of ``chunk``-row blocks.
+
+    One (m x n)' (m x n) product with m ~ 100-400, n ~ 90 crosses OpenBLAS's threading
+    threshold; on a loaded 2-core machine that was measured 10-50x slower than these small
+    single-threaded products.
+    """
+    m, n = A.shape
+    pad = (-m) % chunk
+    if pad:
+        A = np.concatenate([A, np.zeros((pad, n))])
+        w = np.concatenate([w, np.zeros(pad)])
+    blocks = A.reshape(-1, chunk, n)
+    return np.sum(np.matmul(blocks.transpose(0, 2, 1), w.reshape(-1, chunk, 1) * blocks), axis=0)
 
 
 @dataclass
@@ -78,7 +94,7 @@ def solve_dense_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
         K[lo, lo] += w[:m_l]
         K[hi, hi] += w[m_l:m_l + m_u]
         if m_g:
-            K += A.T @ (w[m_l + m_u:, None] * A)
+            K += weighted_gram(A, w[m_l + m_u:])
 
         def newton(r_c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             rhs = -r_d - Gt_times((lam * r_p - r_c) / s)
