@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +18,7 @@ from slung_drake.nmpc.result import (STATUS_ITERATION_LIMIT, STATUS_SOLVER_FAILU
 from slung_drake.nmpc.settings import NmpcSettings
 from slung_drake.params import (ControlConstraints, CostWeights, EnvironmentParams, LoadParams,
                                 VehicleParams)
-from slung_drake.reference import ConstantReference, ReferenceSource
+from slung_drake.reference import ConstantReference, ReferenceSource, WaypointReference
 from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.nmpc import NmpcController
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
@@ -147,7 +148,6 @@ def test_benchmark_runs_quickly(tmp_path):
                            "--quick", "--steps", "3", "--json", str(out)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    import json
     data = json.loads(out.read_text())
     for mode in ("rti", "sqp", "ipopt", "snopt"):
         assert data["modes"][mode]["steps"] == 3
@@ -160,3 +160,38 @@ def test_time_limited_solves_are_handled_and_counted():
                         duration=0.25, log_period=0.1)
     np.testing.assert_array_equal(logs["status"].data()[0, 1:], [STATUS_TIME_LIMIT] * 2)
     np.testing.assert_array_equal(logs["failures"].data()[0], [0, 1, 2])
+
+
+def test_benchmark_without_casadi_says_so_and_runs_drake_modes(monkeypatch, capsys):
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import nmpc_speed
+    monkeypatch.setitem(sys.modules, "casadi", None)  # makes `import casadi` raise ImportError
+    assert nmpc_speed.main(["--quick", "--steps", "2", "--modes", "rti", "casadi-ipopt"]) == 0
+    out = capsys.readouterr().out
+    assert "casadi is not installed" in out and "\nrti " in out
+
+
+def test_nmpc_previews_the_reference_over_its_horizon():
+    """At t = 0 the reference still says "hover here", but a move +x starts at t = 1 s.
+    The NMPC samples the Reference object over its 3 s horizon and starts early; a
+    controller that only sees the instantaneous reference (the port) could not."""
+    start = HOVER[:3]
+    reference = WaypointReference([start, start + [2.0, 0.0, 0.0]], segment_time=1.0,
+                                  start_time=1.0)
+    np.testing.assert_array_equal(reference.at(0.0), HOVER)
+    ctrl = NmpcController(VEHICLE, LOAD, ENV, NmpcSettings(solver="sqp", horizon=30),
+                          reference)
+    simulator = Simulator(ctrl)
+    context = simulator.get_mutable_context()
+    ctrl.GetInputPort("state").FixValue(context, HOVER)
+    ctrl.GetInputPort("reference").FixValue(context, reference.at(0.0))
+    simulator.AdvanceTo(0.01)  # runs the update at t = 0 only (period 0.02 s)
+    u = ctrl.GetOutputPort("u").Eval(context)
+    plan = ctrl.GetOutputPort("predicted_states").Eval(context).reshape(31, 12)
+    assert ctrl.GetOutputPort("status").Eval(context)[0] == 0
+    # Pitching nose down (theta_dot < 0) tilts the thrust towards +x (z down, T < 0);
+    # 0.1 rad/s is far above the solver tolerance. With Q(x) = 1 against Q(r) = 1e3 the
+    # planned approach is slow (measured 0.56 m of 2 m by the horizon end) but it is there
+    # already before the reference itself moves (node 10 = 1 s).
+    assert u[1] < -0.1
+    assert plan[10, 0] > 0.05 and plan[-1, 0] > 0.3
