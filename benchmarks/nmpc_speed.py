@@ -69,8 +69,9 @@ class CasadiIpopt:
         X, U = ca.SX.sym("X", nx, N + 1), ca.SX.sym("U", nu, N)
         Xref = ca.SX.sym("Xref", nx, N + 1)
         W = ocp.state_weights().T
-        cost = ca.sum1(ca.sum2(W * (X - Xref) ** 2)) + ca.sum1(ca.sum2(
-            ocp.r[:, None] * (U - ocp.u_ref[:, None]) ** 2))
+        # The same objective as DrakeNlpSolver: the OCP cost times nlp_cost_scale.
+        cost = settings.nlp_cost_scale * (ca.sum1(ca.sum2(W * (X - Xref) ** 2)) + ca.sum1(
+            ca.sum2(ocp.r[:, None] * (U - ocp.u_ref[:, None]) ** 2)))
         defects = step.map(N)(X[:, :-1], U) - X[:, 1:]
         r, s, c2 = X[8, 1:], X[9, 1:], ocp.swing_c2
         swing = ca.vertcat(r**2 + c2 * s**2, s**2 + c2 * r**2)

@@ -85,6 +85,7 @@ def test_hover_is_an_equilibrium_of_both_integrators():
     ("gl_stages", 4, "[1, 3]"),
     ("time_budget", -1.0, "(0, inf)"),
     ("control_period", float("nan"), "[0.0001, 10]"),
+    ("nlp_cost_scale", 0.0, "(1e-09, 1e+09]"),
 ])
 def test_settings_reject_bad_values_naming_field_and_range(field, value, allowed):
     with pytest.raises(ParameterError) as info:

@@ -188,13 +188,18 @@ class DrakeNlpSolver:
         return opts
 
     def update(self, x0: np.ndarray, Xref: np.ndarray) -> None:
-        """Write the measured state and the reference (N+1, 12) into the program."""
-        ocp = self.ocp
+        """Write the measured state and the reference (N+1, 12) into the program.
+
+        The program's objective is the OCP cost times ``settings.nlp_cost_scale`` (same
+        minimiser; it sets what the solvers' optimality tolerance means).
+        """
+        ocp, scale = self.ocp, self.settings.nlp_cost_scale
         self._x0_bounds.evaluator().set_bounds(x0, x0)
+        stage_weights = scale * np.concatenate([ocp.q, ocp.r])
         for k, binding in enumerate(self._stage_costs):
-            set_quadratic_error_cost(binding, np.concatenate([ocp.q, ocp.r]),
+            set_quadratic_error_cost(binding, stage_weights,
                                      np.concatenate([Xref[k], ocp.u_ref]))
-        set_quadratic_error_cost(self._terminal_cost, ocp.p, Xref[-1])
+        set_quadratic_error_cost(self._terminal_cost, scale * ocp.p, Xref[-1])
 
     def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
               U_guess: np.ndarray) -> SolveResult:

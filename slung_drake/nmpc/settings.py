@@ -19,6 +19,9 @@ OCP's own units (cost and constraint residuals in SI state units). Defaults and 
 * ``tolerance`` 1e-4: Ipopt/SNOPT optimality (scaled) and the SQP step; on scenario 1 it
   gives costs within ~3e-6 (relative) of the 1e-7 solutions. ``max_iterations`` 100 lets the
   linearly converging Gauss-Newton SQP (factor ~0.83 per iteration) reach it from a cold start.
+* ``nlp_cost_scale`` 1e-3: the scenario-1 cost is ~3e3; scaled to O(1) the quasi-Newton
+  Ipopt in Drake needed 12 instead of 47 iterations per warm step (SNOPT: see the benchmark
+  README) for a cost within ~1e-5 (relative) of the converged optimum.
 * ``control_period`` 0.02 s (50 Hz; the paper ran its RTI at ~200 Hz), ``time_budget`` 1 s
   (simulation use; set it to the control period for real-time use).
 """
@@ -65,6 +68,8 @@ class NmpcSettings(ParamSet):
     tolerance: float = _ranged(1e-4, Range(1e-14, 1.0), "optimality / SQP step tolerance")
     constraint_tolerance: float = _ranged(1e-6, Range(1e-14, 1.0),
                                           "defect and bound violation tolerance")
+    nlp_cost_scale: float = _ranged(1e-3, Range(1e-9, 1e9, lo_open=True),
+                                    "factor on the cost inside the ipopt / snopt NLP")
     qp_solver: str = _choice("dense", QP_SOLVERS, "QP solver for rti / sqp")
 
     def _check_relations(self) -> None:
