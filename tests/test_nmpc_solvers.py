@@ -99,3 +99,25 @@ def test_gauss_legendre_discretisation_solves_and_matches_rk4():
         costs[integrator] = ocp.cost(result.X, result.U, Xref)
     # Two fourth-order schemes at h = 0.025 s: state error ~1e-8, so the optima agree closely.
     assert abs(costs["gl"] - costs["rk4"]) / costs["rk4"] < 1e-5
+
+
+def test_nlp_constraint_gradients_match_finite_differences():
+    """The Drake callbacks' AutoDiff gradients (batched Jacobians scattered into the sparse
+    pattern) against central differences of their own values, on a short horizon."""
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+    settings, ocp, x0, Xref = _problem(solver="snopt", horizon=4)
+    nlp = make_solver(ocp, settings)
+    X, U = ocp.initial_guess(x0)
+    rng = np.random.default_rng(0)
+    X, U = X + 0.01 * rng.normal(size=X.shape), U + 0.1 * rng.normal(size=U.shape)
+    checks = ((nlp._defects, np.concatenate([X.flatten(), U.flatten()])),
+              (nlp._swing, np.concatenate([X[1:, 8], X[1:, 9]])))
+    for func, z in checks:
+        G = ExtractGradient(func(InitializeAutoDiff(z)[:, 0]))
+        fd = np.zeros_like(G)
+        for j in range(z.size):
+            dz = np.zeros(z.size)
+            dz[j] = 1e-6
+            fd[:, j] = (func(z + dz) - func(z - dz)) / 2e-6
+        # Central differences with h = 1e-6 on O(1-100) values: error ~1e-9.
+        np.testing.assert_allclose(G, fd, rtol=0, atol=1e-7)

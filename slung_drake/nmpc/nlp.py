@@ -122,19 +122,27 @@ class DrakeNlpSolver:
         return (v[:self._nx_all].reshape(N + 1, NUM_STATES),
                 v[self._nx_all:].reshape(N, NUM_INPUTS))
 
+    def _defect_indices(self) -> None:
+        """Row/column indices of the A_k, B_k and -I blocks in the defect Jacobian."""
+        N, nx, nu = self.ocp.N, NUM_STATES, NUM_INPUTS
+        k, i, j = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nx), indexing="ij")
+        self._a_rows, self._a_cols = (k * nx + i).ravel(), (k * nx + j).ravel()
+        k, i, j = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nu), indexing="ij")
+        self._b_rows = (k * nx + i).ravel()
+        self._b_cols = (self._nx_all + k * nu + j).ravel()
+        rows = np.arange(N * nx)
+        self._jac_template = np.zeros((N * nx, self._nx_all + N * nu))
+        self._jac_template[rows, rows + nx] = -1.0  # d(defect_k) / d(x_{k+1}) = -I
+
     def _defect_pattern(self) -> list[tuple[int, int]]:
-        N, nx = self.ocp.N, NUM_STATES
-        pattern = []
-        for k in range(N):
-            for i in range(nx):
-                row = k * nx + i
-                pattern += [(row, k * nx + j) for j in range(nx)]
-                pattern.append((row, (k + 1) * nx + i))
-                pattern += [(row, self._nx_all + k * NUM_INPUTS + j) for j in range(NUM_INPUTS)]
-        return pattern
+        self._defect_indices()
+        rows = np.concatenate([self._a_rows, self._b_rows, np.arange(self.ocp.N * NUM_STATES)])
+        cols = np.concatenate([self._a_cols, self._b_cols,
+                               np.arange(self.ocp.N * NUM_STATES) + NUM_STATES])
+        return list(zip(rows.tolist(), cols.tolist()))
 
     def _defects(self, z: np.ndarray) -> np.ndarray:
-        ocp, N, nx = self.ocp, self.ocp.N, NUM_STATES
+        ocp = self.ocp
         if z.dtype != object:
             X, U = self._split(z)
             return ocp.defects(X, U).flatten()
@@ -142,12 +150,9 @@ class DrakeNlpSolver:
         X, U = self._split(ExtractValue(z)[:, 0])
         xn, A, B = ocp.integrator.integrate_with_sensitivities(X[:-1], U)
         value = (xn - X[1:]).flatten()
-        jac = np.zeros((N * nx, z.shape[0]))
-        for k in range(N):
-            rows = slice(k * nx, (k + 1) * nx)
-            jac[rows, k * nx:(k + 1) * nx] = A[k]
-            jac[rows, (k + 1) * nx:(k + 2) * nx] = -np.eye(nx)
-            jac[rows, self._nx_all + k * NUM_INPUTS:self._nx_all + (k + 1) * NUM_INPUTS] = B[k]
+        jac = self._jac_template.copy()
+        jac[self._a_rows, self._a_cols] = A.ravel()
+        jac[self._b_rows, self._b_cols] = B.ravel()
         return _autodiff_output(value, jac, z)
 
     def _swing(self, z: np.ndarray) -> np.ndarray:
