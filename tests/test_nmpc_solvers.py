@@ -105,12 +105,14 @@ def test_nlp_constraint_gradients_match_finite_differences():
     """The Drake callbacks' AutoDiff gradients (batched Jacobians scattered into the sparse
     pattern) against central differences of their own values, on a short horizon."""
     from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-    settings, ocp, x0, Xref = _problem(solver="snopt", horizon=4)
+    settings, ocp, x0, Xref = _problem(solver="snopt", horizon=5, nlp_chunk=3)
     nlp = make_solver(ocp, settings)
     X, U = ocp.initial_guess(x0)
     rng = np.random.default_rng(0)
     X, U = X + 0.01 * rng.normal(size=X.shape), U + 0.1 * rng.normal(size=U.shape)
-    checks = ((nlp._defects, np.concatenate([X.flatten(), U.flatten()])),
+    first, second = nlp._chunks  # intervals 0..2 and 3..4
+    checks = ((first, np.concatenate([X[0:4].flatten(), U[0:3].flatten()])),
+              (second, np.concatenate([X[3:6].flatten(), U[3:5].flatten()])),
               (nlp._swing, np.concatenate([X[1:, 8], X[1:, 9]])))
     for func, z in checks:
         G = ExtractGradient(func(InitializeAutoDiff(z)[:, 0]))

@@ -5,10 +5,13 @@ measured state and (b) the linear terms of the per-node quadratic costs (which h
 reference) are updated in place, and the solver is warm-started from the caller's guess
 (normally the shifted previous plan). Units and frames: the OCP's (SI, inertial z down).
 
-Dynamics are one Python constraint over all of X and U that evaluates every shooting defect
-and its Jacobian in one batched integrator call (see FACTS.md: symbolic constraints and
-per-interval AutoDiff callbacks are much slower). Its sparsity pattern (blocks A_k, B_k, -I)
-is declared so Ipopt/SNOPT do not treat the Jacobian as dense. The sphere-surface constraints
+Dynamics are Python constraints over chunks of ``settings.nlp_chunk`` consecutive intervals,
+each evaluating its shooting defects and their Jacobian in one batched integrator call (see
+FACTS.md: symbolic constraints and per-interval AutoDiff callbacks are much slower; chunks of
+10 measured ~15 % faster than one constraint over the whole horizon for SNOPT, because
+Drake's AutoDiffXd conversion grows with variables x (variables + rows)). Their sparsity
+pattern (blocks A_k, B_k, -I) is declared so Ipopt/SNOPT do not treat the Jacobian as dense.
+The cost is multiplied by ``settings.nlp_cost_scale``. The sphere-surface constraints
 are a second batched callback. Ipopt runs with SPRAL options that FACTS.md measured ~15x
 faster than SPRAL's defaults on this problem.
 """
@@ -64,6 +67,50 @@ def _autodiff_output(value: np.ndarray, jac: np.ndarray, z: np.ndarray) -> np.nd
     return InitializeAutoDiff(value, jac @ ExtractGradient(z))[:, 0]
 
 
+class _DefectChunk:
+    """Shooting defects ``F(x_k, u_k) - x_{k+1}`` for intervals k0..k1-1 as one Drake
+    constraint over (x_k0..x_k1, u_k0..u_k1-1), with its sparsity pattern.
+
+    Chunks trade numpy batching (longer is better) against the cost of Drake's AutoDiffXd
+    conversion, which grows with (variables) x (variables + rows) of the binding.
+    """
+
+    def __init__(self, nlp: "DrakeNlpSolver", k0: int, k1: int) -> None:
+        self.ocp, self.nlp = nlp.ocp, nlp
+        n, nx, nu = k1 - k0, NUM_STATES, NUM_INPUTS
+        self.n, self._nx_all = n, (n + 1) * nx
+        k, i, j = np.meshgrid(np.arange(n), np.arange(nx), np.arange(nx), indexing="ij")
+        self._a_rows, self._a_cols = (k * nx + i).ravel(), (k * nx + j).ravel()
+        k, i, j = np.meshgrid(np.arange(n), np.arange(nx), np.arange(nu), indexing="ij")
+        self._b_rows, self._b_cols = (k * nx + i).ravel(), (self._nx_all + k * nu + j).ravel()
+        rows = np.arange(n * nx)
+        self._template = np.zeros((n * nx, self._nx_all + n * nu))
+        self._template[rows, rows + nx] = -1.0  # d(defect_k) / d(x_{k+1}) = -I
+        variables = np.concatenate([nlp.X[k0:k1 + 1].flatten(), nlp.U[k0:k1].flatten()])
+        binding = nlp.prog.AddConstraint(self, np.zeros(n * nx), np.zeros(n * nx), variables,
+                                         f"shooting defects {k0}..{k1 - 1}")
+        pattern_rows = np.concatenate([self._a_rows, self._b_rows, rows])
+        pattern_cols = np.concatenate([self._a_cols, self._b_cols, rows + nx])
+        binding.evaluator().SetGradientSparsityPattern(
+            list(zip(pattern_rows.tolist(), pattern_cols.tolist())))
+
+    def _split(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (v[:self._nx_all].reshape(self.n + 1, NUM_STATES),
+                v[self._nx_all:].reshape(self.n, NUM_INPUTS))
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        if z.dtype != object:
+            X, U = self._split(z)
+            return self.ocp.defects(X, U).flatten()
+        self.nlp.jacobian_evaluations += 1
+        X, U = self._split(ExtractValue(z)[:, 0])
+        xn, A, B = self.ocp.integrator.integrate_with_sensitivities(X[:-1], U)
+        jac = self._template.copy()
+        jac[self._a_rows, self._a_cols] = A.ravel()
+        jac[self._b_rows, self._b_cols] = B.ravel()
+        return _autodiff_output((xn - X[1:]).flatten(), jac, z)
+
+
 class DrakeNlpSolver:
     """Ipopt or SNOPT on the multiple-shooting NLP (see module docstring)."""
 
@@ -78,7 +125,7 @@ class DrakeNlpSolver:
         self.X = prog.NewContinuousVariables(N + 1, NUM_STATES, "x")
         self.U = prog.NewContinuousVariables(N, NUM_INPUTS, "u")
         self.prog = prog
-        self._jacobian_evaluations = 0
+        self.jacobian_evaluations = 0  #: defect-Jacobian evaluations (all chunks) this solve
 
         # Costs: one quadratic per node, reference written into the linear terms per solve.
         self._stage_costs = [
@@ -96,15 +143,14 @@ class DrakeNlpSolver:
         prog.AddBoundingBoxConstraint(np.tile(ocp.u_lb, N), np.tile(ocp.u_ub, N),
                                       self.U.flatten())
 
-        # Dynamics defects over z = (X.flatten(), U.flatten()).
-        self._nx_all = (N + 1) * NUM_STATES
-        dyn_vars = np.concatenate([self.X.flatten(), self.U.flatten()])
         # Position of each (X.flatten(), U.flatten()) entry in Drake's decision-variable
         # vector (Drake orders matrix variables column by column).
-        self._guess_index = np.array([prog.FindDecisionVariableIndex(v) for v in dyn_vars])
-        dyn = prog.AddConstraint(self._defects, np.zeros(N * NUM_STATES),
-                                 np.zeros(N * NUM_STATES), dyn_vars, "shooting defects")
-        dyn.evaluator().SetGradientSparsityPattern(self._defect_pattern())
+        all_vars = np.concatenate([self.X.flatten(), self.U.flatten()])
+        self._guess_index = np.array([prog.FindDecisionVariableIndex(v) for v in all_vars])
+
+        # Dynamics defects, one batched callback per chunk of consecutive intervals.
+        size = settings.nlp_chunk
+        self._chunks = [_DefectChunk(self, k0, min(k0 + size, N)) for k0 in range(0, N, size)]
 
         # Sphere-surface constraints on (r_k, s_k), k = 1..N.
         swing_vars = np.concatenate([self.X[1:, _R], self.X[1:, _S]])
@@ -117,44 +163,6 @@ class DrakeNlpSolver:
         self.options = self._solver_options(settings)
 
     # Callbacks ---------------------------------------------------------------------------
-    def _split(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        N = self.ocp.N
-        return (v[:self._nx_all].reshape(N + 1, NUM_STATES),
-                v[self._nx_all:].reshape(N, NUM_INPUTS))
-
-    def _defect_indices(self) -> None:
-        """Row/column indices of the A_k, B_k and -I blocks in the defect Jacobian."""
-        N, nx, nu = self.ocp.N, NUM_STATES, NUM_INPUTS
-        k, i, j = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nx), indexing="ij")
-        self._a_rows, self._a_cols = (k * nx + i).ravel(), (k * nx + j).ravel()
-        k, i, j = np.meshgrid(np.arange(N), np.arange(nx), np.arange(nu), indexing="ij")
-        self._b_rows = (k * nx + i).ravel()
-        self._b_cols = (self._nx_all + k * nu + j).ravel()
-        rows = np.arange(N * nx)
-        self._jac_template = np.zeros((N * nx, self._nx_all + N * nu))
-        self._jac_template[rows, rows + nx] = -1.0  # d(defect_k) / d(x_{k+1}) = -I
-
-    def _defect_pattern(self) -> list[tuple[int, int]]:
-        self._defect_indices()
-        rows = np.concatenate([self._a_rows, self._b_rows, np.arange(self.ocp.N * NUM_STATES)])
-        cols = np.concatenate([self._a_cols, self._b_cols,
-                               np.arange(self.ocp.N * NUM_STATES) + NUM_STATES])
-        return list(zip(rows.tolist(), cols.tolist()))
-
-    def _defects(self, z: np.ndarray) -> np.ndarray:
-        ocp = self.ocp
-        if z.dtype != object:
-            X, U = self._split(z)
-            return ocp.defects(X, U).flatten()
-        self._jacobian_evaluations += 1
-        X, U = self._split(ExtractValue(z)[:, 0])
-        xn, A, B = ocp.integrator.integrate_with_sensitivities(X[:-1], U)
-        value = (xn - X[1:]).flatten()
-        jac = self._jac_template.copy()
-        jac[self._a_rows, self._a_cols] = A.ravel()
-        jac[self._b_rows, self._b_cols] = B.ravel()
-        return _autodiff_output(value, jac, z)
-
     def _swing(self, z: np.ndarray) -> np.ndarray:
         N = self.ocp.N
         v = ExtractValue(z)[:, 0] if z.dtype == object else np.asarray(z, dtype=float)
@@ -212,7 +220,7 @@ class DrakeNlpSolver:
         self.update(x0, Xref)
         guess = np.empty(self.prog.num_vars())
         guess[self._guess_index] = np.concatenate([X_guess.flatten(), U_guess.flatten()])
-        self._jacobian_evaluations = 0
+        self.jacobian_evaluations = 0
         try:
             result = self.solver.Solve(self.prog, guess, self.options)
         except (IntegrationError, RuntimeError, ValueError, FloatingPointError) as exc:
@@ -222,7 +230,8 @@ class DrakeNlpSolver:
         status, message = self._status(result)
         if status == STATUS_OK and not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
             status, message = STATUS_NUMERICAL_ERROR, "non-finite solution"
-        return SolveResult(X, U, status, self._jacobian_evaluations, message)
+        evaluations = self.jacobian_evaluations // len(self._chunks)
+        return SolveResult(X, U, status, evaluations, message)
 
     def _status(self, result) -> tuple[int, str]:
         details = result.get_solver_details()

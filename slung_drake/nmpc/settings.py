@@ -70,6 +70,8 @@ class NmpcSettings(ParamSet):
                                           "defect and bound violation tolerance")
     nlp_cost_scale: float = _ranged(1e-3, Range(1e-9, 1e9, lo_open=True),
                                     "factor on the cost inside the ipopt / snopt NLP")
+    nlp_chunk: int = _integer(10, Range(1, 500),
+                              "shooting intervals per dynamics constraint (ipopt / snopt)")
     qp_solver: str = _choice("dense", QP_SOLVERS, "QP solver for rti / sqp")
 
     def _check_relations(self) -> None:
