@@ -8,7 +8,8 @@ solver object is replaced by :class:`CasadiIpopt`, which builds the same NLP fro
 ``PredictionModel`` equations in CasADi (exact Hessian, MUMPS). Timing is the controller's
 ``solve_time`` output (wall clock around the solve, per control step).
 
-Usage: python benchmarks/nmpc_speed.py [--steps 100] [--quick] [--json FILE] [--modes ...]
+Usage: python benchmarks/nmpc_speed.py [--steps 100] [--rounds 3] [--quick] [--json FILE]
+                                       [--modes ...]
 casadi is optional (``pip install casadi``); without it the Drake modes still run.
 """
 
@@ -17,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -118,8 +118,8 @@ class CasadiIpopt:
         return SolveResult(X, U, status, int(stats["iter_count"]), text)
 
 
-def run_mode(mode: str, steps: int, horizon: int) -> dict:
-    """Closed loop for ``steps`` control steps; per-step solve times [ms] and statistics."""
+def run_mode(mode: str, steps: int, horizon: int) -> dict[str, np.ndarray]:
+    """Closed loop for ``steps`` control steps: per-step solve time [ms], status, iterations."""
     vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
     settings = NmpcSettings(solver="ipopt" if mode == BASELINE else mode, horizon=horizon,
                             control_period=NmpcSettings().step, time_budget=10.0)
@@ -145,28 +145,37 @@ def run_mode(mode: str, steps: int, horizon: int) -> dict:
     x0 = hover.copy()
     x0[8] = 1.0
     plant.GetMyContextFromRoot(context).SetContinuousState(x0)
-    start = time.perf_counter()
     # Samples at k T (k >= 1) show the update at (k - 1) T: steps updates need steps + 1 samples.
     simulator.AdvanceTo(steps * settings.control_period + 0.5 * settings.control_period)
-    wall = time.perf_counter() - start
     data = {name: log.FindLog(context).data()[0, 1:steps + 1] for name, log in logs.items()}
-    ms = 1e3 * data["solve_time"]
+    data["ms"] = 1e3 * data.pop("solve_time")
+    return data
+
+
+def summarise(runs: list[dict[str, np.ndarray]]) -> dict:
+    """Statistics over all control steps of all rounds of one mode."""
+    ms = np.concatenate([r["ms"] for r in runs])
     return {"steps": int(ms.size), "median_ms": float(np.median(ms)),
             "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
-            "failures": int(np.count_nonzero(data["status"])),
-            "median_iterations": float(np.median(data["iterations"])), "wall_s": wall}
+            "failures": int(sum(np.count_nonzero(r["status"]) for r in runs)),
+            "median_iterations": float(np.median(np.concatenate(
+                [r["iterations"] for r in runs])))}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=None,
                         help="control steps per mode (default 100, 10 with --quick)")
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="repeat the modes in turn this many times (default 3, 1 with "
+                             "--quick), so a change in machine load hits every mode alike")
     parser.add_argument("--quick", action="store_true", help="few steps, N = 10")
     parser.add_argument("--json", type=Path, help="write the numbers to this file")
     parser.add_argument("--modes", nargs="+", default=list(DRAKE_MODES) + [BASELINE],
                         choices=list(DRAKE_MODES) + [BASELINE])
     args = parser.parse_args(argv)
     steps = args.steps or (10 if args.quick else 100)
+    rounds = args.rounds or (1 if args.quick else 3)
     horizon = 10 if args.quick else 30
     modes = list(args.modes)
     if BASELINE in modes:
@@ -176,10 +185,14 @@ def main(argv: list[str] | None = None) -> int:
             print("casadi is not installed (pip install casadi): skipping the CasADi-Ipopt "
                   "baseline; ratios are not available.")
             modes.remove(BASELINE)
-    results = {mode: run_mode(mode, steps, horizon) for mode in modes}
+    runs: dict[str, list] = {mode: [] for mode in modes}
+    for _ in range(rounds):
+        for mode in modes:
+            runs[mode].append(run_mode(mode, steps, horizon))
+    results = {mode: summarise(r) for mode, r in runs.items()}
     base = results.get(BASELINE)
-    print(f"Scenario 1, N = {horizon}, {steps} closed-loop control steps per mode "
-          f"(step {NmpcSettings().step:g} s, {NmpcSettings().integrator}, "
+    print(f"Scenario 1, N = {horizon}, {rounds} round(s) of {steps} closed-loop control steps "
+          f"per mode (step {NmpcSettings().step:g} s, {NmpcSettings().integrator}, "
           f"{NmpcSettings().substeps} substep(s))")
     print(f"{'mode':<14}{'median ms':>10}{'p95 ms':>10}{'ratio med':>10}{'ratio p95':>10}"
           f"{'iters':>7}{'fails':>7}")
@@ -192,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{mode:<14}{r['median_ms']:>10.2f}{r['p95_ms']:>10.2f}{ratio}"
               f"{r['median_iterations']:>7.0f}{r['failures']:>7d}")
     if args.json:
-        args.json.write_text(json.dumps({"horizon": horizon, "steps": steps,
+        args.json.write_text(json.dumps({"horizon": horizon, "steps": steps, "rounds": rounds,
                                          "baseline": BASELINE if base else None,
                                          "modes": results}, indent=2))
     return 0

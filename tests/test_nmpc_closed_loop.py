@@ -150,7 +150,7 @@ def test_benchmark_runs_quickly(tmp_path):
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     for mode in ("rti", "sqp", "ipopt", "snopt"):
-        assert data["modes"][mode]["steps"] == 3
+        assert data["modes"][mode]["steps"] == 3 and data["rounds"] == 1
         assert data["modes"][mode]["median_ms"] > 0
 
 
