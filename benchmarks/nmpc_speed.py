@@ -38,15 +38,20 @@ from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant  # noq
 
 DRAKE_MODES = ("rti", "sqp", "ipopt", "snopt")
 BASELINE = "casadi-ipopt"
+#: Diagnostic: CasADi's Ipopt with the limited-memory Hessian Drake's Ipopt has to use, which
+#: separates the cost of the missing Hessian from the cost of Drake's interface.
+LBFGS = "casadi-ipopt-lbfgs"
 
 
 class CasadiIpopt:
     """The OCP of :class:`SlungLoadOcp` in CasADi, solved by Ipopt; same ``solve`` contract.
 
     Only the explicit RK4 discretisation is mirrored (the benchmark's setting).
+    ``limited_memory`` switches Ipopt to L-BFGS (as Drake's Ipopt runs).
     """
 
-    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings) -> None:
+    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings,
+                 limited_memory: bool = False) -> None:
         import casadi as ca
         try:
             ca.GlobalOptions.setNumpyMode(-1)  # numpy ufuncs on SX: legacy, silent
@@ -82,6 +87,8 @@ class CasadiIpopt:
                 "ipopt.max_iter": settings.max_iterations,
                 "ipopt.max_wall_time": settings.time_budget,
                 "ipopt.mu_strategy": "adaptive", "ipopt.print_level": 0, "print_time": False}
+        if limited_memory:
+            opts["ipopt.hessian_approximation"] = "limited-memory"
         self.solver = ca.nlpsol("nmpc", "ipopt", {"x": w, "f": cost, "g": g,
                                                   "p": ca.vec(Xref)}, opts)
         x_lb = np.tile(ocp.x_lb[:, None], (1, N + 1))
@@ -121,14 +128,15 @@ class CasadiIpopt:
 def run_mode(mode: str, steps: int, horizon: int) -> dict[str, np.ndarray]:
     """Closed loop for ``steps`` control steps: per-step solve time [ms], status, iterations."""
     vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
-    settings = NmpcSettings(solver="ipopt" if mode == BASELINE else mode, horizon=horizon,
+    casadi_mode = mode in (BASELINE, LBFGS)
+    settings = NmpcSettings(solver="ipopt" if casadi_mode else mode, horizon=horizon,
                             control_period=NmpcSettings().step, time_budget=10.0)
     hover = np.zeros(12)
     hover[2] = -2.0
     reference = ConstantReference(hover)
     controller = NmpcController(vehicle, load, env, settings, reference)
-    if mode == BASELINE:
-        controller.solver = CasadiIpopt(controller.ocp, settings)  # same OCP, other solver
+    if casadi_mode:  # same OCP, other solver
+        controller.solver = CasadiIpopt(controller.ocp, settings, limited_memory=mode == LBFGS)
     builder = DiagramBuilder()
     plant = builder.AddSystem(SlungLoadPredictionPlant(vehicle, load, env))
     source = builder.AddSystem(ReferenceSource(reference))
@@ -171,20 +179,20 @@ def main(argv: list[str] | None = None) -> int:
                              "--quick), so a change in machine load hits every mode alike")
     parser.add_argument("--quick", action="store_true", help="few steps, N = 10")
     parser.add_argument("--json", type=Path, help="write the numbers to this file")
-    parser.add_argument("--modes", nargs="+", default=list(DRAKE_MODES) + [BASELINE],
-                        choices=list(DRAKE_MODES) + [BASELINE])
+    parser.add_argument("--modes", nargs="+", default=list(DRAKE_MODES) + [BASELINE, LBFGS],
+                        choices=list(DRAKE_MODES) + [BASELINE, LBFGS])
     args = parser.parse_args(argv)
     steps = args.steps or (10 if args.quick else 100)
     rounds = args.rounds or (1 if args.quick else 3)
     horizon = 10 if args.quick else 30
     modes = list(args.modes)
-    if BASELINE in modes:
+    if BASELINE in modes or LBFGS in modes:
         try:
             import casadi  # noqa: F401
         except ImportError:
             print("casadi is not installed (pip install casadi): skipping the CasADi-Ipopt "
                   "baseline; ratios are not available.")
-            modes.remove(BASELINE)
+            modes = [mode for mode in modes if mode not in (BASELINE, LBFGS)]
     runs: dict[str, list] = {mode: [] for mode in modes}
     for _ in range(rounds):
         for mode in modes:
@@ -194,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"Scenario 1, N = {horizon}, {rounds} round(s) of {steps} closed-loop control steps "
           f"per mode (step {NmpcSettings().step:g} s, {NmpcSettings().integrator}, "
           f"{NmpcSettings().substeps} substep(s))")
-    print(f"{'mode':<14}{'median ms':>10}{'p95 ms':>10}{'ratio med':>10}{'ratio p95':>10}"
+    print(f"{'mode':<20}{'median ms':>10}{'p95 ms':>10}{'ratio med':>10}{'ratio p95':>10}"
           f"{'iters':>7}{'fails':>7}")
     for mode, r in results.items():
         if base:
@@ -202,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             r["ratio_p95"] = r["p95_ms"] / base["p95_ms"]
         ratio = (f"{r['ratio_median']:>10.2f}{r['ratio_p95']:>10.2f}" if base
                  else f"{'n/a':>10}{'n/a':>10}")
-        print(f"{mode:<14}{r['median_ms']:>10.2f}{r['p95_ms']:>10.2f}{ratio}"
+        print(f"{mode:<20}{r['median_ms']:>10.2f}{r['p95_ms']:>10.2f}{ratio}"
               f"{r['median_iterations']:>7.0f}{r['failures']:>7d}")
     if args.json:
         args.json.write_text(json.dumps({"horizon": horizon, "steps": steps, "rounds": rounds,
