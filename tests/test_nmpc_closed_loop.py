@@ -195,3 +195,32 @@ def test_nmpc_previews_the_reference_over_its_horizon():
     # already before the reference itself moves (node 10 = 1 s).
     assert u[1] < -0.1
     assert plan[10, 0] > 0.05 and plan[-1, 0] > 0.3
+
+
+def test_solver_exceptions_fall_back_to_the_plan_then_to_hover():
+    """After one good solve every solve raises: the block plays the remaining N - 1 planned
+    inputs, then, with the plan used up, holds hover; every failure is counted."""
+    ctrl = _nmpc(solver="rti", horizon=3, control_period=0.1)
+    real = ctrl.solver
+
+    class FailsAfterFirst:
+        calls = 0
+
+        def solve(self, *args):
+            FailsAfterFirst.calls += 1
+            if FailsAfterFirst.calls == 1:
+                return real.solve(*args)
+            raise RuntimeError("injected solver failure")
+
+    ctrl.solver = FailsAfterFirst()
+    logs = _closed_loop(ctrl, duration=0.55, log_period=0.1)
+    u, status = logs["u"].data(), logs["status"].data()[0]
+    failures = logs["failures"].data()[0]
+    hover = [0.0, 0.0, -(VEHICLE.mass + LOAD.mass) * ENV.gravity]
+    # Samples at 0.1 .. 0.5 s show the updates at 0 .. 0.4 s.
+    np.testing.assert_array_equal(status[1:], [0, 4, 4, 4, 4])
+    np.testing.assert_array_equal(failures[1:], [0, 1, 2, 3, 4])
+    # Updates at 0.1 and 0.2 s replay plan inputs 1 and 2 (the transient's large pitch rates),
+    # from 0.3 s (shift = N = 3) hover.
+    assert np.all(np.abs(u[1, 2:4]) > 0.1)
+    np.testing.assert_allclose(u[:, 4:6].T, [hover, hover])

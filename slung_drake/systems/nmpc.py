@@ -12,13 +12,15 @@ Ports (drop-in for :class:`slung_drake.systems.lqr.LqrController`):
   constant between updates (zero-order hold);
 * diagnostics: ``"solve_time"`` (1, wall-clock s of the last update), ``"status"`` (1; 0 ok,
   codes in :mod:`slung_drake.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
-  cumulative count), ``"predicted_states"`` ((N+1) * 12, the current plan, node-major).
+  cumulative count), ``"predicted_states"`` ((N+1) * 12, node-major: the last successful
+  plan, which starts at the time of that solve).
 
 Every ``settings.control_period`` seconds (first at t = 0) a discrete update solves the OCP
 from the measured state, warm-started from the previous plan shifted by the time elapsed.
 If the solve fails, is iteration- or time-limited (wall-clock above ``settings.time_budget``)
-or raises, the block applies the shifted previous plan (hover thrust if there is none),
-counts a failure and reports the status; the simulation never stops for it. The plan, applied
+or raises, the block applies the shifted previous plan (hover thrust if there is none, or
+once it is used up after N failed steps), counts a failure and reports the status; the
+simulation never stops for it. The plan, applied
 input and counters live in the discrete state, so contexts are independent; the solver's
 ``MathematicalProgram`` is a reusable workspace.
 """
@@ -115,11 +117,11 @@ class NmpcController(LeafSystem):
         has_plan = d[_HAS_PLAN] > 0.5
         if has_plan:
             shift = int(math.floor((t - d[_PLAN_TIME]) / self.settings.step + 1e-9))
+            has_plan = shift < self.settings.horizon  # an exhausted plan is no plan
+        if has_plan:
             X0, U0 = self.ocp.shift(*self._plan(d), shift)
-            plan_time = d[_PLAN_TIME] + shift * self.settings.step
         else:
             X0, U0 = self.ocp.initial_guess(x)
-            plan_time = t
         start = time.perf_counter()
         result = self._solve(x, t, X0, U0)
         elapsed = time.perf_counter() - start
@@ -127,19 +129,19 @@ class NmpcController(LeafSystem):
         if status == STATUS_OK and elapsed > self.settings.time_budget:
             status = STATUS_TIME_LIMIT
         if status == STATUS_OK:
-            X, U, plan_time, has_plan = result.X, result.U, t, True
-            u = U[0]
+            d[_PLAN_TIME], has_plan = t, True
+            d[_PLAN:_PLAN + self._nX] = result.X.flatten()
+            d[_PLAN + self._nX:] = result.U.flatten()
+            # Solvers meet bounds to their tolerance (Ipopt ~1e-8 outside); the command
+            # itself is kept exactly inside Table 1.
+            u = np.clip(result.U[0], self.ocp.u_lb, self.ocp.u_ub)
         else:
+            # Keep the last good plan and its start time, so that its age keeps counting.
             d[_FAILURES] += 1
-            X, U = X0, U0
             u = U0[0] if has_plan else self.fallback_input
         d[_U:_U + NUM_INPUTS] = u
         d[_SOLVE_TIME] = elapsed
         d[_STATUS] = status
         d[_ITERATIONS] = result.iterations
-        d[_PLAN_TIME] = plan_time
         d[_HAS_PLAN] = 1.0 if has_plan else 0.0
-        if has_plan:
-            d[_PLAN:_PLAN + self._nX] = X.flatten()
-            d[_PLAN + self._nX:] = U.flatten()
         discrete_state.set_value(self._group, d)
