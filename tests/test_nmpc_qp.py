@@ -67,7 +67,7 @@ def test_interior_point_matches_clarabel_with_general_rows():
     assert np.any(np.abs(A @ ip.z - b) < 1e-8), "the test wants an active general row"
 
 
-def test_condensed_rti_step_equals_sparse_step_with_active_state_bounds():
+def test_condensed_rti_step_equals_sparse_steps_with_active_state_bounds():
     """One RTI step, scenario 1 with pitch bounded to 0.15 rad so angle rows are active."""
     vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
     model = PredictionModel.from_params(vehicle, load, env)
@@ -75,7 +75,7 @@ def test_condensed_rti_step_equals_sparse_step_with_active_state_bounds():
     x0 = model.hover_state((0.0, 0.0, -2.0))
     x0[8] = 1.0
     steps, costs = {}, {}
-    for qp in ("dense", "clarabel"):
+    for qp in ("dense", "clarabel", "osqp"):
         settings = NmpcSettings(solver="rti", qp_solver=qp, horizon=30)
         ocp = SlungLoadOcp.from_settings(model, CostWeights(), constraints, settings)
         Xref = np.tile(model.hover_state((0.0, 0.0, -2.0)), (ocp.N + 1, 1))
@@ -89,7 +89,9 @@ def test_condensed_rti_step_equals_sparse_step_with_active_state_bounds():
         assert ocp.violations(X, U, x0)["state_bounds"] < 1e-8
     assert "interior point" in steps["dense"][2]  # the general rows were needed
     assert np.max(np.abs(steps["dense"][0][1:, 7])) > 0.15 - 1e-6  # and are active
-    # Same QPs, two solvers: Clarabel's default tolerances are ~1e-8 relative and the
-    # condensed Hessian has cond ~1e4, so inputs agree to ~1e-6 (measured 9e-7), costs ~1e-9.
-    assert abs(costs["dense"] - costs["clarabel"]) / costs["clarabel"] < 1e-8
-    np.testing.assert_allclose(steps["dense"][1], steps["clarabel"][1], atol=1e-5)
+    # Same QPs, three solvers: Clarabel's default tolerances are ~1e-8 relative, OSQP runs at
+    # eps 1e-9 with polishing, and the condensed Hessian has cond ~1e4, so inputs agree to
+    # ~1e-6 (measured 9e-7), costs to ~1e-9.
+    for other in ("clarabel", "osqp"):
+        assert abs(costs["dense"] - costs[other]) / costs[other] < 1e-8, costs
+        np.testing.assert_allclose(steps["dense"][1], steps[other][1], atol=1e-5)
