@@ -13,12 +13,12 @@ Around a linearisation point (Xbar, Ubar) the QP is, in the deltas (dx_k, du_k),
 
 with A_k, B_k the integrator's sensitivities. The OCP's cost is already quadratic, so the
 Gauss-Newton Hessian is its exact Hessian; constraint curvature is dropped (so the full-step
-iteration converges linearly, to a KKT point of the NLP). The QP is built once: per
-iteration only coefficients (``UpdateCoefficients``) and bounds (``set_bounds``) change.
-Units and frames are the OCP's (SI, inertial z down, T < 0 lifts).
+iteration converges linearly, to a KKT point of the NLP). Units and frames are the OCP's
+(SI, inertial z down, T < 0 lifts).
 
-Decision vector layout: z = (x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N), 15 per node, so
-interval k's dynamics bind the contiguous slice [15 k, 15 k + 27).
+The sparse QP is built once: per iteration only coefficients (``UpdateCoefficients``) and
+bounds (``set_bounds``) change. Its decision vector is z = (x_0, u_0, x_1, u_1, ..., x_N),
+15 per node, so interval k's dynamics bind the contiguous slice [15 k, 15 k + 27).
 """
 
 from __future__ import annotations
