@@ -204,12 +204,13 @@ def test_solver_exceptions_fall_back_to_the_plan_then_to_hover():
     real = ctrl.solver
 
     class FailsAfterFirst:
-        calls = 0
+        calls, first = 0, None
 
         def solve(self, *args):
             FailsAfterFirst.calls += 1
             if FailsAfterFirst.calls == 1:
-                return real.solve(*args)
+                FailsAfterFirst.first = real.solve(*args)
+                return FailsAfterFirst.first
             raise RuntimeError("injected solver failure")
 
     ctrl.solver = FailsAfterFirst()
@@ -220,7 +221,9 @@ def test_solver_exceptions_fall_back_to_the_plan_then_to_hover():
     # Samples at 0.1 .. 0.5 s show the updates at 0 .. 0.4 s.
     np.testing.assert_array_equal(status[1:], [0, 4, 4, 4, 4])
     np.testing.assert_array_equal(failures[1:], [0, 1, 2, 3, 4])
-    # Updates at 0.1 and 0.2 s replay plan inputs 1 and 2 (the transient's large pitch rates),
-    # from 0.3 s (shift = N = 3) hover.
-    assert np.all(np.abs(u[1, 2:4]) > 0.1)
+    # Updates at 0.1 and 0.2 s replay inputs 1 and 2 of the plan made at 0 s exactly;
+    # from 0.3 s (shift = N = 3) the block holds hover.
+    plan_u = FailsAfterFirst.first.U
+    np.testing.assert_allclose(u[:, 1:4].T, plan_u[0:3], rtol=0, atol=1e-9)
+    assert np.max(np.abs(plan_u[1:3] - hover)) > 1e-3  # the replay differs from hover
     np.testing.assert_allclose(u[:, 4:6].T, [hover, hover])

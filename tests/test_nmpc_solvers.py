@@ -17,6 +17,9 @@ from slung_drake.params import (ControlConstraints, CostWeights, EnvironmentPara
 
 VEHICLE, LOAD, ENV = VehicleParams(), LoadParams(), EnvironmentParams()
 MODEL = PredictionModel.from_params(VEHICLE, LOAD, ENV)
+# Table 1 with the pitch rate limited to 1.5 rad/s, so that an input bound is active in the
+# optimum whatever reading of the garbled Table 4 weights CostWeights() uses.
+CONSTRAINTS = ControlConstraints.for_vehicle(VEHICLE, ENV, pitch_rate_max=1.5)
 # Tight tolerances so that four different algorithms can be compared on the optimum.
 TIGHT = dict(horizon=30, step=0.1, time_budget=60.0, max_iterations=400,
              tolerance=1e-7, constraint_tolerance=1e-9)
@@ -24,8 +27,7 @@ TIGHT = dict(horizon=30, step=0.1, time_budget=60.0, max_iterations=400,
 
 def _problem(**overrides):
     settings = NmpcSettings(**{**TIGHT, **overrides})
-    ocp = SlungLoadOcp.from_settings(MODEL, CostWeights(),
-                                     ControlConstraints.for_vehicle(VEHICLE, ENV), settings)
+    ocp = SlungLoadOcp.from_settings(MODEL, CostWeights(), CONSTRAINTS, settings)
     x0 = MODEL.hover_state((0.0, 0.0, -2.0))
     x0[8] = 1.0
     Xref = np.tile(MODEL.hover_state((0.0, 0.0, -2.0)), (ocp.N + 1, 1))
@@ -53,7 +55,7 @@ def test_solution_satisfies_every_constraint(solutions):
         assert v["defects"] < 1e-7, (solver, v)
         assert v["initial"] < 1e-9 and v["swing"] < 1e-8, (solver, v)
         assert v["state_bounds"] < 1e-7 and v["input_bounds"] < 1e-6, (solver, v)
-        # The scenario is constraint-active: the pitch-rate bound pi is reached (Table 1).
+        # The problem is constraint-active: the pitch-rate bound is reached.
         assert np.max(np.abs(result.U[:, 1])) > ocp.u_ub[1] - 1e-6
 
 
