@@ -290,7 +290,7 @@ class ControlConstraints(ParamSet):
 def _default_q() -> tuple[float, ...]:
     q = [1.0] * len(STATE_NAMES)
     q[STATE_NAMES.index("z")] = 1e3
-    q[STATE_NAMES.index("r")] = 1e3
+    q[STATE_NAMES.index("r")] = 1e2
     q[STATE_NAMES.index("s")] = 1e2
     return tuple(q)
 
@@ -300,8 +300,12 @@ class CostWeights(ParamSet):
     """Diagonal quadratic weights (Table 4), shared by the NMPC and the LQR.
 
     The paper gives identity everywhere except Q(z), Q(r), Q(s). Its scan shows Q(s) = 1e2
-    clearly; the exponents of Q(z) and Q(r) are garbled and read here as 1e3 (the readings
-    consistent with the scan). ``terminal_diag`` P defaults to Q, as in the paper.
+    clearly; the exponents of Q(z) and Q(r) are garbled. We read Q(z) = 1e3 and Q(r) = 1e2
+    (= Q(s), symmetric swing weights). Q(r) = 1e3, the other reading, was measured to drive
+    both controllers out of the flight envelope in scenario 1 on the detailed plant (the LQR's
+    first pitch-rate demand is 26 rad/s; the load reaches the quad's horizontal plane), which
+    contradicts the paper's results; with 1e2 the paper's scenario-1 findings reappear
+    (README, "Results"). ``terminal_diag`` P defaults to Q, as in the paper.
     State order is :data:`STATE_NAMES`, input order :data:`INPUT_NAMES`.
     """
 

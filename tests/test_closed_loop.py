@@ -273,14 +273,16 @@ def test_lqr_saturates_the_mixer_for_the_papers_one_metre_offset(lqr_runs) -> No
     period = small.time[1] - small.time[0]
     clipped_small = np.count_nonzero(small["clipped_count"][:, 0]) * period
     clipped_large = np.count_nonzero(large["clipped_count"][:, 0]) * period
-    # Measured: 1.5 s of clipping for 0.3 m, 5.7 s for 1 m. The LQR ignores the motor limits
-    # (the paper's point), so the larger offset clips for longer and from the first instant.
+    # The LQR ignores the motor limits (the paper's point), so the larger offset clips for
+    # longer and from the first instant (measured with Table 4 as read in CostWeights: about
+    # 0.3 s for 0.3 m and 2 s for 1 m).
     assert large["clipped_count"][0, 0] > 0
     assert clipped_large > 2.0 * clipped_small
     assert clipped_large > 1.0
-    # It loses altitude: the quad sinks by more than a metre (the paper: the load touches the
-    # ground, z = 0), yet the load swing is still damped by the end.
-    assert large.column("state", "z").max() > -ALTITUDE + 1.0
+    # It loses altitude and the load touches the ground (z >= 0), as in the paper, yet the
+    # load swing is still damped by the end.
+    assert large.column("state", "z").max() > -ALTITUDE + 0.5
+    assert large["load_position"][:, 2].max() >= 0.0
     assert _swing(large)[large.time >= 8.0].max() < 0.05
 
 

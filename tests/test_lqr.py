@@ -54,7 +54,9 @@ def test_closed_loop_diagram_is_stable(vehicle, load, env, weights, model) -> No
     plant.get_input_port(0).FixValue(pc, model.hover_input())
     lin = Linearize(plant, pc)
     expected = np.linalg.eigvals(lin.A() - lin.B() @ design.K)
-    np.testing.assert_allclose(np.sort_complex(eig), np.sort_complex(expected), atol=1e-9)
+    # Match as multisets (the x and y axes give repeated pairs, so sorting is ambiguous).
+    distance = np.abs(eig[:, None] - expected[None, :])
+    assert distance.min(axis=0).max() < 1e-9 and distance.min(axis=1).max() < 1e-9
 
 
 def test_controller_output_is_hover_minus_gain_times_error(vehicle, load, env, weights) -> None:
