@@ -17,8 +17,9 @@ OCP's own units (cost and constraint residuals in SI state units). Defaults and 
   to ~1e-6. "osqp" is also available (it took up to ~160 ms on near-zero steps at the tight
   tolerances a converged SQP needs).
 * ``tolerance`` 1e-4: Ipopt/SNOPT optimality (scaled) and the SQP step; on scenario 1 it
-  gives costs within ~3e-6 (relative) of the 1e-7 solutions. ``max_iterations`` 100 lets the
-  linearly converging Gauss-Newton SQP (factor ~0.83 per iteration) reach it from a cold start.
+  gives costs within ~3e-6 (relative) of the 1e-7 solutions. ``max_iterations`` 300 lets the
+  linearly converging Gauss-Newton SQP (factor ~0.83-0.9 per iteration) reach it from a cold
+  start in scenario 1 (measured 55 iterations with Q(r) = 1e3, 127 with Q(r) = 1e2).
 * ``nlp_cost_scale`` 1e-3: the scenario-1 cost is ~3e3; scaled to O(1) the quasi-Newton
   Ipopt in Drake needed 12 instead of 47 iterations per warm step (SNOPT: see the benchmark
   README) for a cost within ~1e-5 (relative) of the converged optimum.
@@ -64,7 +65,7 @@ class NmpcSettings(ParamSet):
     substeps: int = _integer(1, Range(1, 50), "integration steps per interval")
     gl_stages: int = _integer(2, Range(1, 3), "Gauss-Legendre collocation points (order 2 s)")
     control_period: float = _ranged(0.02, Range(1e-4, 10.0), "time between NMPC updates [s]")
-    max_iterations: int = _integer(100, Range(1, 10000), "NLP / SQP iteration limit per step")
+    max_iterations: int = _integer(300, Range(1, 10000), "NLP / SQP iteration limit per step")
     time_budget: float = _ranged(1.0, POSITIVE, "wall-clock budget per control step [s]")
     tolerance: float = _ranged(1e-4, Range(1e-14, 1.0), "optimality / SQP step tolerance")
     constraint_tolerance: float = _ranged(1e-6, Range(1e-14, 1.0),
