@@ -21,8 +21,8 @@ OCP's own units (cost and constraint residuals in SI state units). Defaults and 
   linearly converging Gauss-Newton SQP (factor ~0.83-0.9 per iteration) reach it from a cold
   start in scenario 1 (measured 55 iterations with Q(r) = 1e3, 127 with Q(r) = 1e2).
 * ``nlp_cost_scale`` 1e-3: the scenario-1 cost is ~3e3; scaled to O(1) the quasi-Newton
-  Ipopt in Drake needed 12 instead of 47 iterations per warm step (SNOPT: see the benchmark
-  README) for a cost within ~1e-5 (relative) of the converged optimum.
+  Ipopt in Drake needed 12 instead of 47 iterations per warm step (measured with
+  Q(r) = 1e3) for a cost within ~1e-5 (relative) of the converged optimum.
 * ``nlp_chunk`` 10: intervals per Drake dynamics constraint (see :mod:`.nlp`).
 * ``control_period`` 0.02 s (50 Hz; the paper ran its RTI at ~200 Hz), ``time_budget`` 1 s
   (simulation use; set it to the control period for real-time use).
