@@ -6,11 +6,15 @@ Frames and units are the OCP's (SI, inertial z down). With the linearisation
 fixed ``dx_0 = x0 - xbar_0``, the state deltas are affine in the input deltas,
 ``dX = w + G dU``, so the QP becomes
 
-    min 0.5 dU' H dU + g' dU,   H = 2 (G' W G + R),  g = 2 (G' W (w - ex) - R eu),
+    min 0.5 dU' H dU + g' dU,   H = 2 (G' W G + (1 + mu) R),  g = 2 (G' W (w - ex) - R eu),
     s.t. input bounds (a box on dU) and general rows C dU <= d for the angle bounds and the
     linearised sphere-surface constraints at nodes 1..N,
 
-where W holds the node weights, ``ex = xref - xbar`` and ``eu = u_ref - ubar``. The box QP is
+where W holds the node weights, ``ex = xref - xbar`` and ``eu = u_ref - ubar``, and
+``mu dU' R dU`` is a Levenberg-Marquardt term (``NmpcSettings.levenberg_marquardt``): it
+damps the step without moving the fixed point (at convergence dU = 0), and it keeps the
+iteration from diverging when the plan is far from the plant's motion (measured on the detailed
+X-4 plant: scenario 1 from a 1 m offset diverges with mu = 0 and flies cleanly with mu >= 0.1). The box QP is
 solved by a warm-started primal active-set method (:func:`solve_box_qp`); if its solution
 violates a general row, the full QP is solved by the dense interior-point method
 (:func:`solve_dense_qp`).
@@ -32,12 +36,14 @@ _R, _S = 8, 9
 class CondensedQp:
     """Builds and solves the condensed QP; keeps the last working set as a warm start."""
 
-    def __init__(self, ocp: SlungLoadOcp, tol: float = 1e-10) -> None:
+    def __init__(self, ocp: SlungLoadOcp, levenberg_marquardt: float = 0.0,
+                 tol: float = 1e-10) -> None:
         self.ocp = ocp
         self.tol = tol
         N = ocp.N
         self._W = ocp.state_weights()                         # (N+1, 12)
         self._Rdiag = np.tile(ocp.r, N)                       # (3N,)
+        self._lm = float(levenberg_marquardt)
         self._bounded = np.flatnonzero(np.isfinite(ocp.x_lb) | np.isfinite(ocp.x_ub))
         n = N * NUM_INPUTS
         self._at_lower = np.zeros(n, bool)
@@ -63,7 +69,7 @@ class CondensedQp:
         Wf = self._W.reshape(-1)
         eu = (ocp.u_ref - Ubar).reshape(-1)
         H = 2.0 * weighted_gram(Gf, Wf)
-        H[np.diag_indices(n)] += 2.0 * self._Rdiag
+        H[np.diag_indices(n)] += 2.0 * (1.0 + self._lm) * self._Rdiag  # R and mu R (LM)
         g = 2.0 * (Gf.T @ (Wf * (w - (Xref - Xbar)).reshape(-1)) - self._Rdiag * eu)
         lb = (ocp.u_lb - Ubar).reshape(-1)
         ub = (ocp.u_ub - Ubar).reshape(-1)

@@ -11,6 +11,14 @@ written out by hand, so one call evaluates f and both Jacobians for K samples at
 
 The equations mirror ``PredictionModel.rhs_components`` / ``cable_coupling``; the tests check
 values against ``derivatives_batch`` and Jacobians against Drake's AutoDiffXd.
+
+One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
+``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
+and a prediction from a fast-swinging measured state (or an RK4 stage of one) can cross it;
+without the floor that is NaN and the solve fails exactly when the controller is needed most.
+Where the floor is active (load within ~3 degrees of the horizontal plane, far outside the
+sphere-surface constraint the plans must satisfy) zeta is held constant and its gradient is
+zero; everywhere else the model is exact.
 """
 
 from __future__ import annotations
@@ -19,7 +27,10 @@ import numpy as np
 
 from slung_drake.dynamics import NUM_INPUTS, NUM_STATES, PredictionModel
 
-__all__ = ["model_jacobians"]
+__all__ = ["model_jacobians", "ZETA_FLOOR"]
+
+#: Floor of zeta / l in the NMPC's predictions (module docstring).
+ZETA_FLOOR = 0.05
 
 # Columns of q in the (x, u) stack of 15: phi, theta, r, s, r_dot, s_dot (states) and T.
 _Q_COLUMNS = np.array([6, 7, 8, 9, 10, 11, 14])
@@ -57,18 +68,23 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
     dF[:, :, _T] = e
 
     # Load offset rho = (r, s, zeta) and its rate (zeta_dot = -num / zeta).
-    zeta = np.sqrt(l * l - r * r - s * s)
+    # zeta is floored at ZETA_FLOOR l (see module docstring): beyond it zeta is a constant.
+    zeta_sq = l * l - r * r - s * s
+    inside = zeta_sq > (ZETA_FLOOR * l) ** 2
+    zeta = np.sqrt(np.where(inside, zeta_sq, (ZETA_FLOOR * l) ** 2))
+    dzeta_r = np.where(inside, -r / zeta, 0.0)
+    dzeta_s = np.where(inside, -s / zeta, 0.0)
     rho = np.stack([r, s, zeta])
     drho = np.zeros((3, K, 7))
     drho[0, :, _R] = 1.0
     drho[1, :, _S] = 1.0
-    drho[2, :, _R] = -r / zeta
-    drho[2, :, _S] = -s / zeta
+    drho[2, :, _R] = dzeta_r
+    drho[2, :, _S] = dzeta_s
     num = r * rd + s * sd
     zeta_dot = -num / zeta
     dzeta_dot = np.zeros((K, 7))
-    dzeta_dot[:, _R] = -rd / zeta - num * r / zeta**3
-    dzeta_dot[:, _S] = -sd / zeta - num * s / zeta**3
+    dzeta_dot[:, _R] = -rd / zeta + num * dzeta_r / zeta**2
+    dzeta_dot[:, _S] = -sd / zeta + num * dzeta_s / zeta**2
     dzeta_dot[:, _RD] = -r / zeta
     dzeta_dot[:, _SD] = -s / zeta
 

@@ -74,6 +74,8 @@ class NmpcSettings(ParamSet):
                                     "factor on the cost inside the ipopt / snopt NLP")
     nlp_chunk: int = _integer(10, Range(1, 500),
                               "shooting intervals per dynamics constraint (ipopt / snopt)")
+    levenberg_marquardt: float = _ranged(
+        1.0, Range(0.0, 1e6), "QP step regularisation mu: adds mu du' R du (0 = plain Gauss-Newton)")
     qp_solver: str = _choice("dense", QP_SOLVERS, "QP solver for rti / sqp")
 
     def _check_relations(self) -> None:

@@ -57,7 +57,7 @@ class GaussNewtonSqp:
         self.ocp = ocp
         self.settings = settings
         if settings.qp_solver == "dense":
-            self.condensed: CondensedQp | None = CondensedQp(ocp)
+            self.condensed: CondensedQp | None = CondensedQp(ocp, settings.levenberg_marquardt)
         else:
             self.condensed = None
             self._build_sparse_qp()
@@ -76,7 +76,8 @@ class GaussNewtonSqp:
                              for k in range(N)]
         self._terminal_cost = prog.AddQuadraticCost(
             np.eye(NUM_STATES), np.zeros(NUM_STATES), 0.0, z[self._x_index[N]], is_convex=True)
-        self._stage_weights = np.concatenate([ocp.q, ocp.r])
+        self._stage_weights = np.concatenate(
+            [ocp.q, (1.0 + settings.levenberg_marquardt) * ocp.r])
         block = np.zeros((NUM_STATES, _NZ + NUM_STATES))
         block[:, _NZ:] = -np.eye(NUM_STATES)
         self._block = block
@@ -123,9 +124,12 @@ class GaussNewtonSqp:
                    Ubar: np.ndarray, Fbar: np.ndarray, A: np.ndarray, B: np.ndarray) -> None:
         """Write the QP about (Xbar, Ubar) into the sparse Drake program, in place."""
         ocp, N = self.ocp, self.ocp.N
+        # R (u - u_ref)^2 + mu R du^2 = (1 + mu) R (du - eu / (1 + mu))^2 + const (LM term).
+        lm = 1.0 + self.settings.levenberg_marquardt
         for k in range(N):
             set_quadratic_error_cost(self._stage_costs[k], self._stage_weights,
-                                     np.concatenate([Xref[k] - Xbar[k], ocp.u_ref - Ubar[k]]))
+                                     np.concatenate([Xref[k] - Xbar[k],
+                                                     (ocp.u_ref - Ubar[k]) / lm]))
             block = self._block.copy()
             block[:, :NUM_STATES] = A[k]
             block[:, NUM_STATES:_NZ] = B[k]

@@ -119,7 +119,12 @@ class NmpcController(LeafSystem):
             shift = int(math.floor((t - d[_PLAN_TIME]) / self.settings.step + 1e-9))
             has_plan = shift < self.settings.horizon  # an exhausted plan is no plan
         if has_plan:
-            X0, U0 = self.ocp.shift(*self._plan(d), shift)
+            X_shift, U_shift = self.ocp.shift(*self._plan(d), shift)
+        # Warm start from the shifted plan after a good step; after a failed one, restart
+        # cold from the measured state (re-linearising along the plan that just failed
+        # tends to fail again).
+        if has_plan and d[_STATUS] == STATUS_OK:
+            X0, U0 = X_shift, U_shift
         else:
             X0, U0 = self.ocp.initial_guess(x)
         start = time.perf_counter()
@@ -138,7 +143,7 @@ class NmpcController(LeafSystem):
         else:
             # Keep the last good plan and its start time, so that its age keeps counting.
             d[_FAILURES] += 1
-            u = U0[0] if has_plan else self.fallback_input
+            u = U_shift[0] if has_plan else self.fallback_input
         d[_U:_U + NUM_INPUTS] = u
         d[_SOLVE_TIME] = elapsed
         d[_STATUS] = status
