@@ -4,6 +4,10 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed-stamp
 
+# Single-threaded BLAS: the NMPC's many small products are slower threaded on 2 shared cores
+# (measured: one 372x90 product 50x slower under load), and results stay reproducible.
+export OPENBLAS_NUM_THREADS ?= 1
+
 .PHONY: run test
 
 $(STAMP): pyproject.toml

@@ -30,7 +30,8 @@ PAPER: dict[tuple[str, str], dict[str, Any]] = {
 }
 
 _COLUMNS = ("scenario", "controller", "rmsd quad (paper)", "rmsd load (paper)",
-            "ground contact (paper)", "settling s (paper)", "clipping s", "violations")
+            "ground contact (paper)", "settling s (paper)", "clipping s", "violations",
+            "flew to the end")
 
 
 def _pair(ours: Any, paper: Any) -> str:
@@ -43,8 +44,20 @@ def _pair(ours: Any, paper: Any) -> str:
     return f"{fmt(ours)} ({fmt(paper)})"
 
 
-def comparison_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
-    """A Markdown table: our figure, the paper's in parentheses."""
+def _ended(reason: str | None) -> str:
+    """'yes', or the time the run left the models' validity ('stopped at t = 1.984 s: ...')."""
+    if reason is None:
+        return "yes"
+    return "no: " + reason.split(":")[0].replace("stopped at t = ", "left the envelope at ")
+
+
+def comparison_table(results: dict[str, dict[str, dict[str, Any]]],
+                     stopped: dict[str, dict[str, str | None]] | None = None) -> str:
+    """A Markdown table: our figure, the paper's in parentheses.
+
+    ``stopped[scenario][controller]`` is why a run ended early (None if it flew to the end).
+    """
+    stopped = stopped or {}
     lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + "---|" * len(_COLUMNS)]
     for scenario, per_controller in results.items():
         for controller, m in per_controller.items():
@@ -59,6 +72,7 @@ def comparison_table(results: dict[str, dict[str, dict[str, Any]]]) -> str:
                 f"{ours_contact} ({'-' if paper_contact is None else ('yes' if paper_contact else 'no')})",
                 _pair(m["load_settling_s"], paper.get("settling_s")),
                 f"{m['motor_clipping_s']:.2f}", str(m["constraint_violations"]),
+                _ended(stopped.get(scenario, {}).get(controller)),
             ]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -69,15 +83,18 @@ def compare_with_paper(out_dir: Path, duration: float | None = None, solver: str
     """Run every bundled scenario with both controllers; write and print the comparison."""
     stream = sys.stdout if stream is None else stream
     results: dict[str, dict[str, dict[str, Any]]] = {}
+    stopped: dict[str, dict[str, str | None]] = {}
     for name, path in bundled_scenarios().items():
         scenario = load_scenario(path)
         runs = run_scenario(scenario, ("nmpc", "lqr"), solver, duration, out_dir / name,
                             stream=stream)
         results[name] = {c: r.metrics for c, r in runs.items()}
-    table = comparison_table(results)
+        stopped[name] = {c: r.stopped for c, r in runs.items()}
+    table = comparison_table(results, stopped)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "compare.md").write_text(
         "Ours, with the paper's figure in parentheses (SPEC 4).\n\n" + table + "\n")
-    (out_dir / "compare.json").write_text(json.dumps(results, indent=2) + "\n")
+    (out_dir / "compare.json").write_text(
+        json.dumps({"metrics": results, "stopped": stopped}, indent=2) + "\n")
     stream.write("\nOurs (paper):\n" + table + "\n")
     return results

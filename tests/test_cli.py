@@ -102,3 +102,13 @@ def test_bad_duration_is_rejected_before_simulating(capsys) -> None:
         main(["run", "load_displacement", "--duration", "-1"])
     assert info.value.code == 2
     assert "--duration" in capsys.readouterr().err
+
+
+def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys) -> None:
+    assert main(["compare", "--duration", "0.3", "--out", str(tmp_path)]) == 0
+    table = (tmp_path / "compare.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| ") and "scenario" not in line]
+    assert len(rows) == 2 * len(bundled_scenarios())
+    assert "(0.064)" in table and "Ours (paper)" in capsys.readouterr().out
+    data = json.loads((tmp_path / "compare.json").read_text())
+    assert set(data["metrics"]) == set(bundled_scenarios())

@@ -1,0 +1,30 @@
+"""The comparison with the paper: its figures quoted once, ours beside them."""
+
+from __future__ import annotations
+
+from slung_drake.compare import PAPER, comparison_table
+from slung_drake.metrics import METRIC_KEYS
+
+
+def _metrics(**values) -> dict:
+    m = dict.fromkeys(METRIC_KEYS, 0)
+    m.update(ground_contact_s=None, load_settling_s=None)
+    m.update(values)
+    return m
+
+
+def test_table_pairs_our_figures_with_the_papers() -> None:
+    results = {"waypoint_square": {"nmpc": _metrics(rmsd_quad_m=0.25, rmsd_load_m=0.2),
+                                   "lqr": _metrics(rmsd_quad_m=0.6, ground_contact_s=1.5)}}
+    stopped = {"waypoint_square": {"nmpc": None,
+                                   "lqr": "stopped at t = 1.984 s: SlungLoad: load offset"}}
+    table = comparison_table(results, stopped).splitlines()
+    assert len(table) == 4
+    assert "0.250 (0.064)" in table[2] and "| yes |" in table[2]
+    assert "0.600 (0.569)" in table[3] and "at 1.50 s" in table[3]
+    assert "left the envelope at 1.984 s" in table[3]
+
+
+def test_paper_figures_are_those_of_spec_section_4() -> None:
+    assert PAPER[("waypoint_square", "nmpc")] == {"rmsd_quad_m": 0.064, "rmsd_load_m": 0.091}
+    assert PAPER[("load_circle", "lqr")]["rmsd_load_m"] == 0.924
