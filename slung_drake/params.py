@@ -34,6 +34,7 @@ __all__ = [
     "CostWeights",
     "STATE_NAMES",
     "INPUT_NAMES",
+    "checked_array",
 ]
 
 #: Prediction-model state order (SPEC 2). Velocities u, v, w are inertial-frame (z down).
@@ -54,6 +55,25 @@ class ParameterError(ValueError):
     def __init__(self, message: str, field: str | None = None) -> None:
         super().__init__(message)
         self.field = field
+
+
+def checked_array(owner: str, name: str, value: Any, shape: tuple[int | None, ...]
+                  ) -> np.ndarray:
+    """``value`` as a finite float array of ``shape`` (None = any length), else ParameterError.
+
+    The error names ``owner.name``, the shape given and the shape allowed ("any" for None).
+    """
+    array = np.asarray(value, dtype=float)
+    matches = array.ndim == len(shape) and all(
+        want is None or want == got for want, got in zip(shape, array.shape))
+    if not matches:
+        expected = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+        raise ParameterError(f"{owner}.{name} has shape {array.shape}; allowed: shape {expected}",
+                             name)
+    if not np.all(np.isfinite(array)):
+        raise ParameterError(f"{owner}.{name} contains non-finite values; allowed: finite numbers",
+                             name)
+    return array
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,9 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from slung_drake.params import ControlConstraints, LoadParams, ParameterError
+from slung_drake.params import (
+    ControlConstraints, LoadParams, ParameterError, checked_array,
+)
 from slung_drake.reference import Reference
 
 __all__ = [
@@ -51,18 +53,6 @@ _PALETTE = ("#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 _REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
 _LIMIT_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
 _LOAD_LINESTYLE = "-."
-
-
-def _array(owner: str, name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
-    """``value`` as a finite float array of ``shape`` (None = any length), else ParameterError."""
-    array = np.asarray(value, dtype=float)
-    if array.ndim != len(shape) or any(w is not None and w != g
-                                       for w, g in zip(shape, array.shape)):
-        expected = "(" + ", ".join("K" if s is None else str(s) for s in shape) + ")"
-        raise ParameterError(f"{owner}.{name} has shape {array.shape}; allowed: {expected}")
-    if not np.all(np.isfinite(array)):
-        raise ParameterError(f"{owner}.{name} contains non-finite values; allowed: finite numbers")
-    return array
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +79,7 @@ class RunRecord:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        t = _array(owner, "t", self.t, (None,))
+        t = checked_array(owner, "t", self.t, (None,))
         if t.size < 2 or np.any(np.diff(t) <= 0.0):
             raise ParameterError(
                 f"{owner}.t is invalid; allowed: at least 2 samples, strictly increasing")
@@ -97,7 +87,8 @@ class RunRecord:
         for f in fields(self)[1:]:
             value = getattr(self, f.name)
             if value is not None:
-                object.__setattr__(self, f.name, _array(owner, f.name, value, (t.size, 3)))
+                object.__setattr__(self, f.name,
+                                   checked_array(owner, f.name, value, (t.size, 3)))
 
     @property
     def altitude(self) -> np.ndarray:
@@ -121,7 +112,7 @@ def reference_record(reference: Reference, t: np.ndarray, load: LoadParams = Loa
 
     The load reference is the quad reference plus ``(r*, s*, +sqrt(l^2 - r*^2 - s*^2))``.
     """
-    t = _array("reference_record", "t", t, (None,))
+    t = checked_array("reference_record", "t", t, (None,))
     states = np.stack([reference.at(float(tk)) for tk in t])
     quad = states[:, 0:3]
     r, s = states[:, 8], states[:, 9]
@@ -385,7 +376,7 @@ def plot_waypoint_circuit(runs: Mapping[str, RunRecord | Mapping[str, Any]], pat
     points = [run.quad_position for run in runs.values()] + [
         run.load_position for run in runs.values()]
     if waypoints is not None:
-        waypoints = _array("plot_waypoint_circuit", "waypoints", waypoints, (None, 3))
+        waypoints = checked_array("plot_waypoint_circuit", "waypoints", waypoints, (None, 3))
         points.append(waypoints)
     for ax, three_d in ((space, True), (plan, False)):
         _paths(ax, runs, colours, three_d)

@@ -62,6 +62,7 @@ from slung_drake.params import (
     Range,
     VehicleParams,
     _ranged,
+    checked_array,
 )
 from slung_drake.plots import controller_colours
 from slung_drake.rotor import rotor_positions
@@ -127,20 +128,6 @@ def start_meshcat(port: int | None = None) -> Meshcat:
     return Meshcat(port)
 
 
-def _as_array(owner: str, name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarray:
-    """``value`` as a finite float array of ``shape`` (None = any length), else ParameterError."""
-    array = np.asarray(value, dtype=float)
-    matches = array.ndim == len(shape) and all(
-        want is None or want == got for want, got in zip(shape, array.shape))
-    expected = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
-    if not matches:
-        raise ParameterError(
-            f"{owner}.{name} has shape {array.shape}; allowed: shape {expected}")
-    if not np.all(np.isfinite(array)):
-        raise ParameterError(f"{owner}.{name} contains non-finite values; allowed: finite numbers")
-    return array
-
-
 @dataclass(frozen=True, eq=False)
 class SceneTrajectory:
     """Recorded motion to replay; all positions in the paper's inertial frame (z down) [m].
@@ -165,16 +152,16 @@ class SceneTrajectory:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        t = _as_array(owner, "t", self.t, (None,))
+        t = checked_array(owner, "t", self.t, (None,))
         if t.size < 1 or np.any(np.diff(t) <= 0.0):
             raise ParameterError(
                 f"{owner}.t is invalid; allowed: at least one sample, strictly increasing")
         k = t.size
         fixed = {"t": t}
         for name in ("quad_position", "quad_euler", "load_position"):
-            fixed[name] = _as_array(owner, name, getattr(self, name), (k, 3))
+            fixed[name] = checked_array(owner, name, getattr(self, name), (k, 3))
         if self.reference_path is not None:
-            fixed["reference_path"] = _as_array(owner, "reference_path", self.reference_path,
+            fixed["reference_path"] = checked_array(owner, "reference_path", self.reference_path,
                                                 (None, 3))
             if fixed["reference_path"].shape[0] < 2:
                 raise ParameterError(
@@ -183,7 +170,7 @@ class SceneTrajectory:
         for name in ("predicted_quad", "predicted_load"):
             value = getattr(self, name)
             if value is not None:
-                fixed[name] = _as_array(owner, name, value, (k, None, 3))
+                fixed[name] = checked_array(owner, name, value, (k, None, 3))
                 if fixed[name].shape[1] < 2:
                     raise ParameterError(
                         f"{owner}.{name} has {fixed[name].shape[1]} point(s) per sample; "
@@ -294,7 +281,7 @@ class SlungLoadVisualizer:
 
     def set_reference_path(self, points: np.ndarray) -> None:
         """Draw the reference path, (P, 3) points in I [m], as a static line strip."""
-        points = _as_array("set_reference_path", "points", points, (None, 3))
+        points = checked_array("set_reference_path", "points", points, (None, 3))
         self.meshcat.SetLine(f"{self.root}/reference", points.T.copy(), self.style.line_width,
                              REFERENCE_RGBA)
 
@@ -326,7 +313,7 @@ class SlungLoadVisualizer:
         if points is None:
             return
         base = f"{self.root}/prediction/{which}"
-        points = _as_array("draw_frame", f"predicted_{which}", points, (None, 3))
+        points = checked_array("draw_frame", f"predicted_{which}", points, (None, 3))
         pieces = points.shape[0] - 1
         for j in range(self._prediction_pieces[which], pieces):
             self._add_unit_piece(f"{base}/piece_{j}", None, rgba)
@@ -350,9 +337,9 @@ class SlungLoadVisualizer:
             predicted_quad, predicted_load: optional predicted paths (N + 1, 3) [m].
             time_in_recording: replay time [s] when Meshcat is recording (ignored otherwise).
         """
-        quad_position = _as_array("draw_frame", "quad_position", quad_position, (3,))
-        load_position = _as_array("draw_frame", "load_position", load_position, (3,))
-        quad_euler = _as_array("draw_frame", "quad_euler", quad_euler, (3,))
+        quad_position = checked_array("draw_frame", "quad_position", quad_position, (3,))
+        load_position = checked_array("draw_frame", "load_position", load_position, (3,))
+        quad_euler = checked_array("draw_frame", "quad_euler", quad_euler, (3,))
         mc, root = self.meshcat, self.root
         mc.SetTransform(f"{root}/quad", quad_pose(quad_position, quad_euler), time_in_recording)
         mc.SetTransform(f"{root}/load", RigidTransform(load_position), time_in_recording)
