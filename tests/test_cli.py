@@ -112,3 +112,17 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
     assert "(0.064)" in table and "Ours (paper)" in capsys.readouterr().out
     data = json.loads((tmp_path / "compare.json").read_text())
     assert set(data["metrics"]) == set(bundled_scenarios())
+
+
+def test_a_flight_that_leaves_the_model_envelope_is_stopped_and_reported(tmp_path: Path,
+                                                                         capsys) -> None:
+    # Scenario 4's LQR flings the load up to the quad's horizontal plane at ~2 s (README):
+    # the run must end there with its logs, metrics and a reason, not with a traceback.
+    assert main(["run", "load_circle", "--controller", "lqr", "--duration", "3",
+                 "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "lqr: stopped at t = " in out and "r^2 + s^2" in out
+    info = json.loads((tmp_path / "run_info.json").read_text())
+    assert info["stopped"]["lqr"].startswith("stopped at t = ")
+    metrics = json.loads((tmp_path / "metrics.json").read_text())["lqr"]
+    assert metrics["ground_contact_s"] is not None and metrics["constraint_violations"] > 0
