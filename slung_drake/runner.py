@@ -32,6 +32,7 @@ from slung_drake.reference import (
 from slung_drake.scenario import HoverSpec, LoadCircleSpec, Scenario, WaypointSpec
 from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.nmpc import NmpcController
+from slung_drake.systems.quadrotor import EULER, POSITION, VELOCITY
 
 __all__ = ["ControllerRun", "build_reference", "build_controller", "fly", "run_scenario"]
 
@@ -137,7 +138,7 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
                 failures: int) -> FlightLog:
     return FlightLog(
         time=result.time, state=result["state"], reference=result["reference"], u=result["u"],
-        euler=result["quad_state"][:, 3:6], load_position=result["load_position"],
+        euler=result["quad_state"][:, EULER], load_position=result["load_position"],
         clipped_count=result["clipped_count"][:, 0], cable_tension=result["cable_tension"][:, 0],
         slack_events=result["slack_events"][:, 0], solve_times=solve_times,
         solver_failures=failures)
@@ -190,7 +191,7 @@ def _drags(scenario: Scenario, result: SimulationResult) -> tuple[np.ndarray, np
     """Drag on the vehicle and on the load (K, 3) [N], recomputed from the logged motion."""
     wind, rho = result["wind"], scenario.environment.air_density
     vehicle, load = scenario.vehicle, scenario.load
-    quad = drag_force(result["quad_state"][:, 6:9], wind, vehicle.drag_coeff,
+    quad = drag_force(result["quad_state"][:, VELOCITY], wind, vehicle.drag_coeff,
                       vehicle.drag_area, rho)
     on_load = drag_force(result["load_velocity"], wind, load.drag_coeff, load.drag_area, rho)
     return quad, on_load
@@ -236,8 +237,8 @@ def _scene(scenario: Scenario, run: ControllerRun, reference_path: np.ndarray | 
         zeta = np.sqrt(np.maximum(scenario.load.cable_length**2 - r**2 - s**2, 0.0))
         predicted_load = predicted_quad + np.stack([r, s, zeta], axis=-1)
     return SceneTrajectory(
-        t=result.time, quad_position=result["quad_state"][:, :3],
-        quad_euler=result["quad_state"][:, 3:6], load_position=result["load_position"],
+        t=result.time, quad_position=result["quad_state"][:, POSITION],
+        quad_euler=result["quad_state"][:, EULER], load_position=result["load_position"],
         reference_path=reference_path, predicted_quad=predicted_quad,
         predicted_load=predicted_load)
 
