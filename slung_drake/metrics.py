@@ -69,7 +69,10 @@ def rmsd(actual: np.ndarray, reference: np.ndarray) -> float:
 
 
 def load_reference_positions(reference: np.ndarray, cable_length: float) -> np.ndarray:
-    """Load positions (K, 3) that a reference 12-state history asks for."""
+    """Load positions (K, 3) of a 12-state history (a reference, or an NMPC plan's nodes).
+
+    The quad position plus ``(r, s, zeta)``; zeta is floored at 0 for offsets beyond the cable.
+    """
     r, s = reference[:, _S["r"]], reference[:, _S["s"]]
     zeta = np.sqrt(np.maximum(cable_length**2 - r**2 - s**2, 0.0))
     return reference[:, :3] + np.column_stack([r, s, zeta])

@@ -25,7 +25,9 @@ from pydrake.systems.framework import System
 
 from slung_drake.aero import drag_force
 from slung_drake.diagram import ClosedLoop, SimulationResult, build_closed_loop
-from slung_drake.metrics import FlightLog, compute_metrics, format_table
+from slung_drake.metrics import (
+    FlightLog, compute_metrics, format_table, load_reference_positions,
+)
 from slung_drake.reference import (
     ConstantReference, LoadCircleReference, Reference, WaypointReference,
 )
@@ -231,11 +233,11 @@ def _scene(scenario: Scenario, run: ControllerRun, reference_path: np.ndarray | 
     result = run.result
     predicted_quad = predicted_load = None
     if run.predicted_states is not None:
-        plans = run.predicted_states
+        plans = run.predicted_states  # (K, N + 1, 12): quad position and load offset per node
         predicted_quad = plans[:, :, :3]
-        r, s = plans[:, :, 8], plans[:, :, 9]
-        zeta = np.sqrt(np.maximum(scenario.load.cable_length**2 - r**2 - s**2, 0.0))
-        predicted_load = predicted_quad + np.stack([r, s, zeta], axis=-1)
+        predicted_load = load_reference_positions(
+            plans.reshape(-1, plans.shape[2]), scenario.load.cable_length).reshape(
+            predicted_quad.shape)
     return SceneTrajectory(
         t=result.time, quad_position=result["quad_state"][:, POSITION],
         quad_euler=result["quad_state"][:, EULER], load_position=result["load_position"],
