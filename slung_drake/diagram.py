@@ -155,6 +155,7 @@ class SimulationResult:
     columns: dict[str, tuple[str, ...]]
     num_steps: int      #: integrator steps taken
     wall_time: float    #: wall-clock time of the simulation [s] (0 if not measured)
+    stopped: str | None = None  #: why the run ended early (``stop_on_model_error``), else None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self.signals:
@@ -227,7 +228,8 @@ class ClosedLoop:
     def simulate(self, duration: float, *, accuracy: float | None = None,
                  max_step: float | None = None, context: Context | None = None,
                  on_progress: Callable[[float], None] | None = None,
-                 progress_chunks: int = 100) -> SimulationResult:
+                 progress_chunks: int = 100,
+                 stop_on_model_error: bool = False) -> SimulationResult:
         """Simulate from the initial condition (or ``context``) for ``duration`` [s].
 
         Args:
@@ -238,6 +240,10 @@ class ClosedLoop:
             context: start from this context instead of :meth:`create_context`.
             on_progress: called with the simulated time [s] after each of
                 ``progress_chunks`` equal parts of the run (e.g. a progress bar).
+            stop_on_model_error: a run that leaves the models' validity (the load reaching
+                the quad's horizontal plane, gimbal lock: both raise ``RuntimeError``) ends
+                there instead of raising; the logs up to that instant are returned with the
+                reason in ``SimulationResult.stopped``.
         """
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"duration = {duration!r} s is invalid; allowed: a finite number > 0")
@@ -246,18 +252,24 @@ class ClosedLoop:
             context.SetAccuracy(accuracy)
         simulator = self.create_simulator(context, max_step)
         start_wall = time.perf_counter()
-        simulator.Initialize()
         start = context.get_time()
         chunks = progress_chunks if on_progress is not None else 1
-        for k in range(1, chunks + 1):
-            simulator.AdvanceTo(start + duration * k / chunks)
-            if on_progress is not None:
-                on_progress(context.get_time())
+        stopped = None
+        try:
+            simulator.Initialize()
+            for k in range(1, chunks + 1):
+                simulator.AdvanceTo(start + duration * k / chunks)
+                if on_progress is not None:
+                    on_progress(context.get_time())
+        except RuntimeError as error:
+            if not stop_on_model_error:
+                raise
+            stopped = f"stopped at t = {context.get_time():.3f} s: {error}"
         return self.result(context, simulator.get_integrator().get_num_steps_taken(),
-                           time.perf_counter() - start_wall)
+                           time.perf_counter() - start_wall, stopped)
 
-    def result(self, context: Context, num_steps: int = 0,
-               wall_time: float = 0.0) -> SimulationResult:
+    def result(self, context: Context, num_steps: int = 0, wall_time: float = 0.0,
+               stopped: str | None = None) -> SimulationResult:
         """The logs held in ``context`` as a :class:`SimulationResult`."""
         logs = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
         times = logs["state"].sample_times().copy()
@@ -268,7 +280,7 @@ class ClosedLoop:
                                    f"expected {times.size} (loggers share one period)")
             signals[name] = log.data().T.copy()
         return SimulationResult(time=times, signals=signals, columns=dict(self.columns),
-                                num_steps=num_steps, wall_time=wall_time)
+                                num_steps=num_steps, wall_time=wall_time, stopped=stopped)
 
     def controller_solve_times(self, result: SimulationResult) -> np.ndarray:
         """The controller's ``"solve_time"`` [s] of each of its periodic updates in ``result``.

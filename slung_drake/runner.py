@@ -18,13 +18,13 @@ import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
 import numpy as np
 from pydrake.systems.framework import System
 
 from slung_drake.aero import drag_force
-from slung_drake.diagram import ClosedLoop, SimulationResult, build_closed_loop
+from slung_drake.diagram import SimulationResult, build_closed_loop
 from slung_drake.metrics import (
     FlightLog, compute_metrics, format_table, load_reference_positions,
 )
@@ -48,7 +48,11 @@ class ControllerRun:
     metrics: dict[str, Any]
     solve_times: np.ndarray       #: per-control-step solve times [s] (empty for the LQR)
     predicted_states: np.ndarray | None  #: (K, N + 1, 12) NMPC plans at each log sample
-    stopped: str | None           #: why the run ended early (left the models' validity)
+
+    @property
+    def stopped(self) -> str | None:
+        """Why the run ended early (it left the models' validity), or None."""
+        return self.result.stopped
 
 
 def build_reference(scenario: Scenario) -> Reference:
@@ -110,32 +114,6 @@ class ProgressBar:
             self.stream.flush()
 
 
-def _simulate(closed: ClosedLoop, duration: float,
-              on_progress: Callable[[float], None] | None, chunks: int = 100
-              ) -> tuple[SimulationResult, str | None]:
-    """Simulate in ``chunks`` steps (for progress).
-
-    A run that leaves the models' validity (the load reaching the cable sphere's equator, the
-    attitude reaching gimbal lock: both raise ``RuntimeError``) is stopped there, not crashed:
-    the logs up to that instant are returned with the reason.
-    """
-    context = closed.create_context()
-    simulator = closed.create_simulator(context)
-    start = time.perf_counter()
-    stopped = None
-    try:
-        simulator.Initialize()
-        for k in range(1, chunks + 1):
-            simulator.AdvanceTo(duration * k / chunks)
-            if on_progress is not None:
-                on_progress(context.get_time())
-    except RuntimeError as error:
-        stopped = f"stopped at t = {context.get_time():.3f} s: {error}"
-    wall = time.perf_counter() - start
-    steps = simulator.get_integrator().get_num_steps_taken()
-    return closed.result(context, steps, wall), stopped
-
-
 def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.ndarray,
                 failures: int) -> FlightLog:
     return FlightLog(
@@ -162,7 +140,8 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         constraints=scenario.constraints, controller_logs=controller_name == "nmpc",
         meshcat=live_meshcat)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
-    result, stopped = _simulate(closed, duration, None if bar is None else bar.update)
+    result = closed.simulate(duration, on_progress=None if bar is None else bar.update,
+                             stop_on_model_error=True)
     if bar is not None:
         bar.close()
     if controller_name == "nmpc":
@@ -174,7 +153,7 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         solve_times, failures, predicted = np.array([]), 0, None
     metrics = compute_metrics(_flight_log(scenario, result, solve_times, failures),
                               scenario.constraints, scenario.load.cable_length, result.wall_time)
-    return ControllerRun(controller_name, result, metrics, solve_times, predicted, stopped)
+    return ControllerRun(controller_name, result, metrics, solve_times, predicted)
 
 
 def write_signals_csv(result: SimulationResult, path: Path) -> Path:
