@@ -35,6 +35,7 @@ __all__ = [
     "STATE_NAMES",
     "INPUT_NAMES",
     "checked_array",
+    "checked_times",
 ]
 
 #: Prediction-model state order (SPEC 2). Velocities u, v, w are inertial-frame (z down).
@@ -74,6 +75,16 @@ def checked_array(owner: str, name: str, value: Any, shape: tuple[int | None, ..
         raise ParameterError(f"{owner}.{name} contains non-finite values; allowed: finite numbers",
                              name)
     return array
+
+
+def checked_times(owner: str, value: Any, min_samples: int) -> np.ndarray:
+    """Sample times [s]: a finite 1-D array of at least ``min_samples``, strictly increasing."""
+    t = checked_array(owner, "t", value, (None,))
+    if t.size < min_samples or np.any(np.diff(t) <= 0.0):
+        count = "one sample" if min_samples == 1 else f"{min_samples} samples"
+        raise ParameterError(
+            f"{owner}.t is invalid; allowed: at least {count}, strictly increasing", "t")
+    return t
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from slung_drake.params import (
-    ControlConstraints, LoadParams, ParameterError, checked_array,
+    ControlConstraints, LoadParams, ParameterError, checked_array, checked_times,
 )
 from slung_drake.reference import Reference
 
@@ -79,10 +79,7 @@ class RunRecord:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        t = checked_array(owner, "t", self.t, (None,))
-        if t.size < 2 or np.any(np.diff(t) <= 0.0):
-            raise ParameterError(
-                f"{owner}.t is invalid; allowed: at least 2 samples, strictly increasing")
+        t = checked_times(owner, self.t, 2)
         object.__setattr__(self, "t", t)
         for f in fields(self)[1:]:
             value = getattr(self, f.name)

@@ -63,6 +63,7 @@ from slung_drake.params import (
     VehicleParams,
     _ranged,
     checked_array,
+    checked_times,
 )
 from slung_drake.plots import controller_colours
 from slung_drake.rotor import rotor_positions
@@ -152,10 +153,7 @@ class SceneTrajectory:
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        t = checked_array(owner, "t", self.t, (None,))
-        if t.size < 1 or np.any(np.diff(t) <= 0.0):
-            raise ParameterError(
-                f"{owner}.t is invalid; allowed: at least one sample, strictly increasing")
+        t = checked_times(owner, self.t, 1)
         k = t.size
         fixed = {"t": t}
         for name in ("quad_position", "quad_euler", "load_position"):
