@@ -46,7 +46,8 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -140,6 +141,13 @@ class LoadCircleSpec(ParamSet):
                                                   "quad hover position [m] (z down)")
     radius: float = ranged(1.0, Range(0.0, 10.0, lo_open=True), "load circle radius [m]")
     period: float = ranged(3.0, Range(0.0, 1e3, lo_open=True), "load circle period [s]")
+
+    #: NMPC settings a load circle gets unless its file sets them: Table 2's printed 0.4 s step
+    #: (with N = 30, a 12 s horizon) so the swing-up from rest is planned as a whole, two RK4
+    #: substeps for accuracy at that step, and a simulation budget for the NLP solvers on the
+    #: long horizon. Measured on five circles (docs/scenarios.md#scenario-4).
+    NMPC_DEFAULTS: ClassVar[Mapping[str, float]] = MappingProxyType(
+        {"step": 0.4, "substeps": 2, "time_budget": 10.0})
 
 
 @dataclass(frozen=True)
@@ -360,7 +368,9 @@ def load_scenario(path: Path | str) -> Scenario:
     gust = None
     if "gust" in data:
         gust = reader.params("gust", GustParams)
-    nmpc = reader.params("nmpc", NmpcSettings)
+    reference = _read_reference(reader, load)
+    nmpc_defaults = reference.NMPC_DEFAULTS if isinstance(reference, LoadCircleSpec) else {}
+    nmpc = reader.params("nmpc", NmpcSettings, **nmpc_defaults)
     low_level = _read_low_level(reader, vehicle)
     return Scenario(
         name=name,
@@ -368,7 +378,7 @@ def load_scenario(path: Path | str) -> Scenario:
         path=path, duration=duration, controllers=tuple(controllers),
         vehicle=vehicle, load=load, environment=env, constraints=constraints,
         weights=sections["weights"], initial=initial,
-        reference=_read_reference(reader, load), gust=gust, nmpc=nmpc, low_level=low_level)
+        reference=reference, gust=gust, nmpc=nmpc, low_level=low_level)
 
 
 def bundled_scenarios() -> dict[str, Path]:

@@ -118,6 +118,18 @@ def test_each_mistake_gives_one_line_naming_the_key(tmp_path: Path, kind: str) -
     assert allowed in message, message
 
 
+def test_a_load_circle_gets_the_long_horizon_unless_its_file_sets_one(tmp_path: Path) -> None:
+    circle = 'duration = 1.0\n[reference]\nkind = "load_circle"\nradius = 0.5\n'
+    nmpc = load_scenario(write(tmp_path, circle)).nmpc
+    assert (nmpc.step, nmpc.substeps, nmpc.time_budget) == (0.4, 2, 10.0)
+    assert nmpc.step * nmpc.horizon == pytest.approx(12.0)
+    own = load_scenario(write(tmp_path, circle + "[nmpc]\nstep = 0.2\n")).nmpc
+    assert (own.step, own.substeps) == (0.2, 2)
+    # Other references keep the general defaults (0.1 s, one substep).
+    hover = load_scenario(write(tmp_path, 'duration = 1.0\n[reference]\nkind = "hover"\n')).nmpc
+    assert (hover.step, hover.substeps, hover.time_budget) == (0.1, 1, 1.0)
+
+
 def test_a_label_is_a_valid_name(tmp_path: Path) -> None:
     assert load_scenario(write(tmp_path, 'name = "Gust_2.v3-a"\n' + VALID)).name == "Gust_2.v3-a"
 

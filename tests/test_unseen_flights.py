@@ -52,6 +52,32 @@ UNSEEN = {
         kind = "hover"
         position = [0.0, 0.0, -3.0]
         """,
+    # 2 kg on a 2 m cable swung 1.2 m out, higher up (the LQR touches the ground here).
+    "heavy_long_cable": """
+        duration = 6.0
+        [load]
+        mass = 2.0
+        cable_length = 2.0
+        [initial]
+        position = [0.0, 0.0, -3.0]
+        load_offset = [1.2, 0.0]
+        [reference]
+        kind = "hover"
+        position = [0.0, 0.0, -3.0]
+        """,
+    # A load circle on a long cable, slower than the paper's.
+    "long_cable_circle": """
+        duration = 8.0
+        [load]
+        cable_length = 2.0
+        [initial]
+        position = [0.0, 0.0, -3.0]
+        [reference]
+        kind = "load_circle"
+        position = [0.0, 0.0, -3.0]
+        radius = 0.8
+        period = 3.5
+        """,
     # A smaller, slower load circle (the LQR loses this one on the paper-era loop).
     "small_slow_circle": """
         duration = 8.0
