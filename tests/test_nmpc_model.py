@@ -1,4 +1,4 @@
-"""NMPC building blocks: analytic Jacobians, integrators, settings validation."""
+"""NMPC building blocks: complex-step Jacobians, integrators, settings validation."""
 
 from __future__ import annotations
 
@@ -43,6 +43,32 @@ def test_jacobians_match_model_and_autodiff():
         # Both are exact derivatives; only rounding differs (entries are O(10)).
         np.testing.assert_allclose(A[k], G[:, :NX], rtol=0, atol=1e-12)
         np.testing.assert_allclose(B[k], G[:, NX:], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_rk4_sensitivities_equal_autodiff_through_the_scheme(substeps):
+    """The complex step through whole RK4 intervals against Drake's AutoDiffXd pushed through
+    the same RK4 steps of ``PredictionModel.derivatives``: both exact derivatives of the
+    discrete map, so they agree to rounding (entries O(1); measured ~1e-15)."""
+    X, U = _samples(5, seed=4)
+    integrator = Rk4Integrator(MODEL, 0.1, substeps)
+    Xn, A, B = integrator.integrate_with_sensitivities(X, U)
+    # The value-only path runs in real arithmetic: equal up to an ulp of the O(1) states.
+    np.testing.assert_allclose(Xn, integrator.integrate(X, U), rtol=0, atol=1e-14)
+    h = integrator.h
+    for k in range(X.shape[0]):
+        z = InitializeAutoDiff(np.concatenate([X[k], U[k]]))[:, 0]
+        x, u = z[:NX], z[NX:]
+        for _ in range(substeps):
+            k1 = MODEL.derivatives(x, u)
+            k2 = MODEL.derivatives(x + 0.5 * h * k1, u)
+            k3 = MODEL.derivatives(x + 0.5 * h * k2, u)
+            k4 = MODEL.derivatives(x + h * k3, u)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        np.testing.assert_allclose(Xn[k], [v.value() for v in x], rtol=0, atol=1e-13)
+        gradient = ExtractGradient(x)
+        np.testing.assert_allclose(A[k], gradient[:, :NX], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(B[k], gradient[:, NX:], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("integrator", [

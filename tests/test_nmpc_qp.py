@@ -103,3 +103,53 @@ def test_condensed_rti_step_equals_sparse_steps_with_active_state_bounds():
     for other in ("clarabel", "osqp"):
         assert abs(costs["dense"] - costs[other]) / costs[other] < 1e-8, costs
         np.testing.assert_allclose(steps["dense"][1], steps[other][1], atol=1e-5)
+
+
+@pytest.mark.parametrize("with_prev", [False, True])
+def test_recursive_condensing_equals_the_dense_products(with_prev):
+    """``CondensedQp.condense`` (one forward and one backward pass) against the condensed QP
+    written out densely: ``G`` row by row as products of the A_k, ``H = 2 (G' W G + (1 + mu) R
+    + E' S E)``, ``g = 2 (G' W (w - ex) - R eu + E' S (E ubar - c))``, at a random plan near
+    scenario 1. Same arithmetic in another order: agreement to 1e-10 relative (measured 2e-15)."""
+    vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
+    model = PredictionModel.from_params(vehicle, load, env)
+    settings = NmpcSettings(solver="rti", horizon=30)
+    ocp = SlungLoadOcp.from_settings(model, CostWeights(),
+                                     ControlConstraints.for_vehicle(vehicle, env), settings)
+    rng = np.random.default_rng(3)
+    x0 = model.hover_state((0.0, 0.0, -2.0))
+    x0[PredictionState.R] = 1.0
+    Xbar, Ubar = ocp.initial_guess(x0)
+    Xbar = Xbar + 0.05 * rng.normal(size=Xbar.shape)
+    Ubar = Ubar + 0.1 * rng.normal(size=Ubar.shape)
+    Xref = np.tile(model.hover_state((0.0, 0.0, -2.0)), (ocp.N + 1, 1))
+    u_prev = np.array([0.3, -0.5, model.hover_thrust]) if with_prev else None
+    Fbar, A, B = ocp.integrator.integrate_with_sensitivities(Xbar[:-1], Ubar)
+    qp = make_solver(ocp, settings).condensed
+    H, g, w, G = qp.condense(x0, Xref, Xbar, Ubar, Fbar, A, B, u_prev)
+
+    N, nx, nu = ocp.N, Xbar.shape[1], Ubar.shape[1]
+    G_ref = np.zeros((N + 1, nx, N * nu))
+    w_ref = np.zeros((N + 1, nx))
+    w_ref[0] = x0 - Xbar[0]
+    for k in range(1, N + 1):
+        w_ref[k] = A[k - 1] @ w_ref[k - 1] + Fbar[k - 1] - Xbar[k]
+        for j in range(k):
+            block = B[j]
+            for m in range(j + 1, k):
+                block = A[m] @ block
+            G_ref[k, :, j * nu:(j + 1) * nu] = block
+    Gf, Wf = G_ref.reshape(-1, N * nu), ocp.state_weights().reshape(-1)
+    R, S = np.diag(np.tile(ocp.r, N)), np.diag(np.tile(ocp.s, N))
+    E = ocp.change_operator(with_prev)
+    H_ref = 2.0 * (Gf.T @ (Wf[:, None] * Gf) + (1.0 + settings.levenberg_marquardt) * R
+                   + E.T @ S @ E)
+    change = E @ Ubar.reshape(-1)
+    if with_prev:
+        change[:nu] -= u_prev
+    g_ref = 2.0 * (Gf.T @ (Wf * (w_ref - (Xref - Xbar)).reshape(-1))
+                   - R @ (ocp.u_ref - Ubar).reshape(-1) + E.T @ S @ change)
+    np.testing.assert_allclose(G, G_ref, rtol=0, atol=1e-10 * np.max(np.abs(G_ref)))
+    np.testing.assert_allclose(w, w_ref, rtol=0, atol=1e-10 * np.max(np.abs(w_ref)))
+    np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-10 * np.max(np.abs(H_ref)))
+    np.testing.assert_allclose(g, g_ref, rtol=0, atol=1e-10 * np.max(np.abs(g_ref)))

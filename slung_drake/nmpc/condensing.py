@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
-from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp, weighted_gram
+from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
 from slung_drake.nmpc.ocp import SlungLoadOcp
 
 __all__ = ["CondensedQp"]
@@ -52,30 +52,74 @@ class CondensedQp:
         n = N * NUM_INPUTS
         self._at_lower = np.zeros(n, bool)
         self._at_upper = np.zeros(n, bool)
+        # Scratch arrays and index sets of :meth:`condense`.
+        nx, nu = NUM_PREDICTION_STATES, NUM_INPUTS
+        self._Gw = np.zeros((N + 1, nx, n + 1))                 # [G_k | w_k]
+        self._inject = np.zeros((N, nx, n + 1))                 # [B_k in block k | c_k]
+        self._k_index = np.repeat(np.arange(N), nu)
+        self._b_cols = np.arange(n)
+        self._T = np.zeros((N, nx + 1, nx + 1 + nu))            # [[A_k 0 B_k], [0 1 0]]
+        self._T[:, nx, nx] = 1.0
+        self._D = np.zeros((N + 1, nx, nx + 1))                 # [W_k | W_k e_k]
+        self._D[:, np.arange(nx), np.arange(nx)] = self._W
+        self._X = np.empty((N, nx, nx + 1 + nu))
+        self._Y = np.empty((N, nx + nu, nx + 1 + nu))
+        self._M = np.empty((nx, nx + 1))
+        self._diag_n = np.diag_indices(n)
+        block = np.arange(n) // nu
+        self._strict_upper = block[:, None] < block[None, :]   # above the diagonal blocks
 
-    def solve(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
-              Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
-              u_prev: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray, bool, str]:
-        """QP step ``(dX (N+1, 12), dU (N, 3), ok, message)`` about (Xbar, Ubar)."""
-        ocp, N, nu = self.ocp, self.ocp.N, NUM_INPUTS
+    def condense(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
+                 Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
+                 u_prev: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The condensed QP about (Xbar, Ubar): ``(H (3N, 3N), g (3N,), w (N+1, 12),
+        G (N+1, 12, 3N))`` with ``dX = w + G dU`` (see module docstring). ``w`` and ``G``
+        are views of scratch arrays, valid until the next call.
+
+        Forward pass: ``[G_{k+1} | w_{k+1}] = A_k [G_k | w_k] + [B_k in column block k | c_k]``.
+        ``G' W G`` is not formed as a product of the (12 (N+1), 3N) matrix G: with
+        ``P_k = W_k + A_k' P_{k+1} A_k`` (``P_N = W_N``) and the adjoint
+        ``lam_k = W_k e_k + A_k' lam_{k+1}`` (``e = w - ex``) of one backward pass, block
+        column j of its upper triangle is ``G_{j+1}' P_{j+1} B_j`` (G_{j+1}: the block row of
+        node j + 1, zero right of column block j) and ``(G' W e)_j = B_j' lam_{j+1}``.
+        Both passes are N steps of two or three numpy calls each (numpy's per-call cost, not
+        the flops, dominates at these sizes): the backward step is
+        ``[P A | lam | P B] = [P | lam] T_k``, ``Y = [A B]' [P A | lam | P B]``,
+        ``[P | lam] <- Y[:12, :13] + [W_k | W_k e_k]`` with ``T_k = [[A_k 0 B_k], [0 1 0]]``,
+        and ``P_{k+1} B_k``, ``B_k' lam_{k+1}`` are read from the stored products afterwards.
+        """
+        ocp, N, nu, nx = self.ocp, self.ocp.N, NUM_INPUTS, NUM_PREDICTION_STATES
         n = N * nu
-        G = np.zeros((N + 1, NUM_PREDICTION_STATES, n))
-        w = np.empty((N + 1, NUM_PREDICTION_STATES))
-        w[0] = x0 - Xbar[0]
-        c = Fbar - Xbar[1:]
+        Gw, inject = self._Gw, self._inject
+        inject[self._k_index, :, self._b_cols] = B.transpose(0, 2, 1).reshape(N * nu, nx)
+        inject[:, :, n] = Fbar - Xbar[1:]
+        Gw[0, :, n] = x0 - Xbar[0]
         for k in range(N):
-            cols = k * nu
-            if cols:
-                G[k + 1, :, :cols] = A[k] @ G[k, :, :cols]
-            G[k + 1, :, cols:cols + nu] = B[k]
-            w[k + 1] = A[k] @ w[k] + c[k]
-        Gf = G.reshape(-1, n)
-        Wf = self._W.reshape(-1)
+            np.matmul(A[k], Gw[k], out=Gw[k + 1])
+            Gw[k + 1] += inject[k]
+        G, w = Gw[:, :, :n], Gw[:, :, n]
+        W = self._W
+        # Backward pass (see docstring): T (N, 13, 16), D (N+1, 12, 13).
+        T, D, X_, Y_, M = self._T, self._D, self._X, self._Y, self._M
+        T[:, :nx, :nx] = A
+        T[:, :nx, nx + 1:] = B
+        AB_t = T[:, :nx, np.r_[0:nx, nx + 1:nx + 1 + nu]].transpose(0, 2, 1)   # (N, 15, 12)
+        D[:, :, nx] = W * (w - (Xref - Xbar))
+        M[:] = D[N]
+        for k in range(N - 1, -1, -1):  # M holds [P_{k+1} | lam_{k+1}]
+            np.matmul(M, T[k], out=X_[k])
+            np.matmul(AB_t[k], X_[k], out=Y_[k])
+            np.add(Y_[k, :nx, :nx + 1], D[k], out=M)
+        PB = X_[:, :, nx + 1:]                  # P_{k+1} B_k
+        BtLam = Y_[:, nx:, nx]                  # B_k' lam_{k+1}
+        # Block column j of the upper triangle: G_{j+1}' (P_{j+1} B_j), zero below block j.
+        H = np.matmul(G[1:].transpose(0, 2, 1), PB).transpose(1, 0, 2).reshape(n, n)
+        H += (H * self._strict_upper).T
+        H *= 2.0
+        H[self._diag_n] += 2.0 * (1.0 + self._lm) * self._Rdiag  # R and mu R (LM)
         eu = (ocp.u_ref - Ubar).reshape(-1)
-        H = 2.0 * weighted_gram(Gf, Wf)
-        H[np.diag_indices(n)] += 2.0 * (1.0 + self._lm) * self._Rdiag  # R and mu R (LM)
-        g = 2.0 * (Gf.T @ (Wf * (w - (Xref - Xbar)).reshape(-1)) - self._Rdiag * eu)
+        g = 2.0 * (BtLam.reshape(-1) - self._Rdiag * eu)
         with_prev = u_prev is not None
         E = self._E[with_prev]
         H += 2.0 * self._ESE[with_prev]
@@ -83,11 +127,20 @@ class CondensedQp:
         if with_prev:
             change[:nu] -= u_prev
         g += 2.0 * E.T @ (self._Sdiag * change)
+        return H, g, w, G
+
+    def solve(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
+              Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
+              u_prev: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, bool, str]:
+        """QP step ``(dX (N+1, 12), dU (N, 3), ok, message)`` about (Xbar, Ubar)."""
+        ocp, N, nu = self.ocp, self.ocp.N, NUM_INPUTS
+        H, g, w, G = self.condense(x0, Xref, Xbar, Ubar, Fbar, A, B, u_prev)
         lb = (ocp.u_lb - Ubar).reshape(-1)
         ub = (ocp.u_ub - Ubar).reshape(-1)
         box = solve_box_qp(H, g, lb, ub, self._at_lower, self._at_upper, tol=self.tol)
         if box.converged:
-            dX = w + (Gf @ box.z).reshape(N + 1, NUM_PREDICTION_STATES)
+            dX = w + G @ box.z
             if self._rows_satisfied(Xbar, dX):
                 self._at_lower, self._at_upper = box.at_lower, box.at_upper
                 return dX, box.z.reshape(N, nu), True, f"box active set, {box.iterations} it"
@@ -99,7 +152,7 @@ class CondensedQp:
         du = full.z
         self._at_lower = np.isclose(du, lb, rtol=0, atol=1e-9)
         self._at_upper = np.isclose(du, ub, rtol=0, atol=1e-9)
-        dX = w + (Gf @ du).reshape(N + 1, NUM_PREDICTION_STATES)
+        dX = w + G @ du
         return dX, du.reshape(N, nu), True, f"interior point, {full.iterations} it"
 
     def _rows_satisfied(self, Xbar: np.ndarray, dX: np.ndarray, slack: float = 1e-9) -> bool:

@@ -6,8 +6,8 @@ the sensitivities ``A_k = d x_{k+1} / d x_k`` (N, 12, 12) and ``B_k = d x_{k+1} 
 (N, 12, 3). All N intervals are integrated together (numpy batches), ``substeps`` equal steps
 each. Frames, units and signs are the prediction model's (inertial z down, SI, T < 0 lifting).
 
-* :class:`Rk4Integrator`: explicit Runge-Kutta 4; sensitivities by differentiating the stages
-  (forward variational equations of the discrete scheme, exact for the scheme).
+* :class:`Rk4Integrator`: explicit Runge-Kutta 4; sensitivities by the complex step through
+  the whole interval (exact for the scheme, to rounding).
 * :class:`GaussLegendreIntegrator`: implicit Gauss-Legendre collocation with 1-3 stages (order
   2, 4, 6). The stage equations ``K_i = f(x + h sum_j a_ij K_j, u)`` are solved by Newton's
   method (exact Jacobian, batched linear solves); sensitivities follow from the implicit
@@ -22,14 +22,21 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from slung_drake.dynamics import PredictionModel
-from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES
-from slung_drake.nmpc.jacobians import model_jacobians
+from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
+from slung_drake.nmpc.jacobians import (
+    SEEDED_COLUMNS,
+    model_jacobians,
+    prediction_rates,
+    seeded,
+    unseed,
+)
 
 __all__ = ["IntegrationError", "Integrator", "Rk4Integrator", "GaussLegendreIntegrator",
            "make_integrator"]
 
 _NX = NUM_PREDICTION_STATES  #: prediction-model states
 _NZ = _NX + NUM_INPUTS       #: states and inputs, (x, u)
+_IX = PredictionState
 
 
 class IntegrationError(RuntimeError):
@@ -52,6 +59,7 @@ class Integrator(ABC):
         """End states (N, 12) of the intervals starting at X (N, 12) with inputs U (N, 3)."""
         return self.integrate_with_sensitivities(X, U)[0]
 
+    @abstractmethod
     def integrate_with_sensitivities(self, X: np.ndarray, U: np.ndarray
                                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """End states (N, 12), A (N, 12, 12) and B (N, 12, 3).
@@ -59,45 +67,57 @@ class Integrator(ABC):
         Points outside the model's domain (load above the quad's horizon, r^2 + s^2 >= l^2)
         give NaN rather than an exception, so that a solver's line search can back off.
         """
-        n = X.shape[0]
-        x = np.array(X, dtype=float)
-        S = np.zeros((n, _NX, _NZ))
-        S[:, :, :_NX] = np.eye(_NX)
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            for _ in range(self.substeps):
-                x, S = self._substep(x, S, U)
-        return x, S[:, :, :_NX], S[:, :, _NX:]
-
-    @abstractmethod
-    def _substep(self, x: np.ndarray, S: np.ndarray, U: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """One step of length h: new states and d(new state)/d(x_k, u_k) (N, 12, 15)."""
-
-
-def _stage_gradient(A: np.ndarray, B: np.ndarray, dY: np.ndarray) -> np.ndarray:
-    """d f(Y, u) / d(x_k, u_k) = A dY + [0 | B] for a stage point Y with gradient dY."""
-    out = A @ dY
-    out[:, :, _NX:] += B
-    return out
 
 
 class Rk4Integrator(Integrator):
-    """Classical explicit Runge-Kutta 4 (see module docstring)."""
+    """Classical explicit Runge-Kutta 4 (see module docstring).
 
-    def _substep(self, x, S, U):
-        h = self.h
-        f1, A1, B1 = model_jacobians(self.model, x, U)
-        d1 = _stage_gradient(A1, B1, S)
-        f2, A2, B2 = model_jacobians(self.model, x + 0.5 * h * f1, U)
-        d2 = _stage_gradient(A2, B2, S + 0.5 * h * d1)
-        f3, A3, B3 = model_jacobians(self.model, x + 0.5 * h * f2, U)
-        d3 = _stage_gradient(A3, B3, S + 0.5 * h * d2)
-        f4, A4, B4 = model_jacobians(self.model, x + h * f3, U)
-        d4 = _stage_gradient(A4, B4, S + h * d3)
-        x_new = x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
-        S_new = S + (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-        return x_new, S_new
+    The sensitivities are the complex step through the whole interval
+    (:mod:`slung_drake.nmpc.jacobians`): the ``substeps`` RK4 steps are run on the nine seeded
+    copies of every interval at once, and ``Im / step`` of the end state is the derivative of
+    the discrete map along each seeded column, exact to rounding. The position and velocity
+    columns need no seed: f ignores the position, and the velocity only moves the position,
+    so ``d x_{k+1} / d p = I`` on the position rows and ``d x_{k+1} / d v`` is I on the
+    velocity rows and ``step * I`` on the position rows.
+    """
 
+    def __init__(self, model: PredictionModel, step: float, substeps: int) -> None:
+        super().__init__(model, step, substeps)
+        seeded_states = SEEDED_COLUMNS[SEEDED_COLUMNS < _NX]
+        self._a_columns = seeded_states
+        self._b_seeds = np.flatnonzero(SEEDED_COLUMNS >= _NX)
+        self._a_seeds = np.flatnonzero(SEEDED_COLUMNS < _NX)
+        free = np.setdiff1d(np.arange(_NX), seeded_states)   # positions and velocities
+        self._fixed = np.eye(_NX)[:, free]
+        rows = np.arange(_NX)
+        self._fixed[rows[_IX.POSITION], np.searchsorted(free, rows[_IX.VELOCITY])] = self.step
+        self._free = free
+
+    def _steps(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """``substeps`` RK4 steps of h from x (12, n) under U (3, n), component-major."""
+        h, model = self.h, self.model
+        for _ in range(self.substeps):
+            k1 = prediction_rates(model, x, U)
+            k2 = prediction_rates(model, x + 0.5 * h * k1, U)
+            k3 = prediction_rates(model, x + 0.5 * h * k2, U)
+            k4 = prediction_rates(model, x + h * k3, U)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return x
+
+    def integrate(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            return self._steps(np.asarray(X, dtype=float).T, np.asarray(U, dtype=float).T).T
+
+    def integrate_with_sensitivities(self, X: np.ndarray, U: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = X.shape[0]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            x, D = unseed(self._steps(*seeded(np.asarray(X, dtype=float),
+                                               np.asarray(U, dtype=float))))
+        A = np.empty((n, _NX, _NX))
+        A[:, :, self._free] = self._fixed
+        A[:, :, self._a_columns] = D[:, :, self._a_seeds]
+        return x, A, D[:, :, self._b_seeds]
 
 def _gauss_legendre_tableau(stages: int) -> tuple[np.ndarray, np.ndarray]:
     """Butcher matrix a (s, s) and weights b (s,) of the s-stage Gauss-Legendre method."""
@@ -152,7 +172,20 @@ class GaussLegendreIntegrator(Integrator):
         Mat += np.eye(s * _NX)
         return Mat
 
-    def _substep(self, x, S, U):
+    def integrate_with_sensitivities(self, X: np.ndarray, U: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = X.shape[0]
+        x = np.array(X, dtype=float)
+        S = np.zeros((n, _NX, _NZ))
+        S[:, :, :_NX] = np.eye(_NX)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            for _ in range(self.substeps):
+                x, S = self._substep(x, S, U)
+        return x, S[:, :, :_NX], S[:, :, _NX:]
+
+    def _substep(self, x: np.ndarray, S: np.ndarray, U: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """One step of length h: new states and d(new state)/d(x_k, u_k) (N, 12, 15)."""
         n, s = x.shape[0], self.stages
         f0 = self.model.derivatives_batch(x, U)[0]
         K = np.repeat(f0[:, None, :], s, axis=1)

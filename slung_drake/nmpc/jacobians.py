@@ -1,17 +1,19 @@
-"""Analytic, batched first derivatives of the prediction model ``x_dot = f(x, u)``.
+"""The NMPC's prediction model ``x_dot = f(x, u)`` and its batched first derivatives.
 
 The model is :class:`slung_drake.dynamics.PredictionModel` (docs/model.md#prediction-model):
 inertial frame z down, SI units, state ``(x, y, z, vx, vy, vz, phi, theta, r, s, r_dot, s_dot)``
 (:class:`slung_drake.layouts.PredictionState`), input ``(phi_dot, theta_dot, T)``
-(:class:`slung_drake.layouts.Input`) with T < 0 lifting. Only seven quantities enter the
-non-trivial rows: ``q = (phi, theta, r, s, r_dot, s_dot, T)``. Every intermediate below is
-carried as a value (K,) and its gradient with respect to ``q`` (K, 7) (vectors in I as (3, K)
-and (3, K, 7)) -- the chain rule
-written out by hand, so one call evaluates f and both Jacobians for K samples at once
-(the NMPC's integrators call it for every stage of every shooting interval together).
-
-The equations mirror ``PredictionModel.rhs_components`` / ``cable_coupling``; the tests check
-values against ``derivatives_batch`` and Jacobians against Drake's AutoDiffXd.
+(:class:`slung_drake.layouts.Input`) with T < 0 lifting. :func:`prediction_rates` evaluates f
+for many samples at once in a component-major layout (rows = components, columns = samples);
+its equations mirror ``PredictionModel.rhs_components`` / ``cable_coupling`` and use only
+complex-analytic operations, so that derivatives come from the complex step: for a real
+point z and a tiny real step t, ``f(z + i t e_j) = f(z) + i t df/dz_j + O(t^2)``, so
+``Im f / t`` is ``df/dz_j`` to rounding (no cancellation, unlike finite differences) and
+``Re f`` is f itself. f does not depend on the position and only its position rows depend on
+the velocity, so only the nine columns of :data:`SEEDED_COLUMNS` are seeded
+(:func:`seeded` / :func:`unseed`): one call evaluates f and the Jacobian of K samples as one
+batch of 9 K complex samples (the NMPC's integrators seed whole RK4 steps the same way).
+The tests check values against ``derivatives_batch`` and Jacobians against Drake's AutoDiffXd.
 
 One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
 ``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
@@ -29,26 +31,82 @@ import numpy as np
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
-__all__ = ["model_jacobians", "ZETA_FLOOR"]
+__all__ = ["model_jacobians", "prediction_rates", "seeded", "unseed", "SEEDED_COLUMNS",
+           "ZETA_FLOOR"]
 
 #: Floor of zeta / l in the NMPC's predictions (module docstring).
 ZETA_FLOOR = 0.05
 
 _NX = NUM_PREDICTION_STATES  # the inputs follow the states in the (x, u) stack of 15
 _IX = PredictionState        # index constants of a state x
-# Columns of q in the (x, u) stack: phi, theta, r, s, r_dot, s_dot (states) and T.
-_Q_COLUMNS = np.array([_IX.PHI, _IX.THETA, _IX.R, _IX.S, _IX.R_DOT, _IX.S_DOT, _NX + Input.THRUST])
-_PHI, _THETA, _R, _S, _RD, _SD, _T = range(len(_Q_COLUMNS))  # positions in q
-# Constant unit entries of d(x_dot)/d(x, u): position <- velocity, angles <- rates,
-# (r, s) <- (r_dot, s_dot).
-_UNIT_ROWS = np.array([_IX.X, _IX.Y, _IX.Z, _IX.PHI, _IX.THETA, _IX.R, _IX.S])
-_UNIT_COLS = np.array([_IX.VX, _IX.VY, _IX.VZ, _NX + Input.PHI_DOT, _NX + Input.THETA_DOT,
-                       _IX.R_DOT, _IX.S_DOT])
+#: The columns of the (x, u) stack that f depends on other than through the positions' unit
+#: dependence on the velocities: phi, theta, r, s, r_dot, s_dot and the three inputs.
+SEEDED_COLUMNS = np.r_[_IX.PHI:_NX + NUM_INPUTS]
+_NSEED = SEEDED_COLUMNS.size
+_POS_ROWS = np.arange(_NX)[_IX.POSITION]
+_VEL_COLS = np.arange(_NX)[_IX.VELOCITY]
+#: The complex step (module docstring): far below any rounding of the O(1e-3..1e2) SI values.
+_STEP = 1e-20
+_SEED = np.zeros((_NX + NUM_INPUTS, _NSEED))
+_SEED[SEEDED_COLUMNS, np.arange(_NSEED)] = _STEP
+
+
+def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """f at the columns of X (12, K) and U (3, K), real or complex: x_dot (12, K) in SI units.
+
+    Component-major, so that each component is one contiguous row; only complex-analytic
+    operations (and the floor's branch, taken on the real part).
+    """
+    M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
+    phi, theta = X[_IX.PHI], X[_IX.THETA]
+    r, s, rd, sd = X[_IX.R], X[_IX.S], X[_IX.R_DOT], X[_IX.S_DOT]
+    T = U[Input.THRUST]
+    cphi = np.cos(phi)
+    # Thrust force F = T (cphi sth, -sphi, cphi cth).
+    Fx, Fy, Fz = T * cphi * np.sin(theta), -T * np.sin(phi), T * cphi * np.cos(theta)
+    zeta_sq = l * l - r * r - s * s
+    zeta = np.sqrt(np.where(zeta_sq.real > (ZETA_FLOOR * l) ** 2, zeta_sq, (ZETA_FLOOR * l) ** 2))
+    zeta_dot = -(r * rd + s * sd) / zeta
+    v2 = rd * rd + sd * sd + zeta_dot * zeta_dot
+    rho_f = r * Fx + s * Fy + zeta * Fz
+    # Tension t = m (M v2 - rho.F) / ((M + m) l); the quad gets t rho / (M l), and
+    # rho_ddot = -F / M - rho w / l^2 with w = v2 - rho.F / M.
+    pull = (m / ((M + m) * l)) * (M * v2 - rho_f) / (M * l)
+    w = (v2 - rho_f / M) / (l * l)
+    out = np.empty_like(X, dtype=np.result_type(X, U))
+    out[_IX.POSITION] = X[_IX.VELOCITY]
+    out[_IX.VX] = Fx / M + pull * r
+    out[_IX.VY] = Fy / M + pull * s
+    out[_IX.VZ] = Fz / M + pull * zeta + g
+    out[_IX.ANGLES] = U[Input.RATES]
+    out[_IX.LOAD_OFFSET] = X[_IX.LOAD_RATE]
+    out[_IX.R_DOT] = -Fx / M - w * r
+    out[_IX.S_DOT] = -Fy / M - w * s
+    return out
+
+
+def seeded(X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Complex-step seeds of K samples X (K, 12), U (K, 3): states (12, 9 K) and inputs
+    (3, 9 K), column ``9 k + j`` sample k with the step in :data:`SEEDED_COLUMNS` [j]."""
+    K = X.shape[0]
+    Z = np.empty((_NX + NUM_INPUTS, K, _NSEED), complex)
+    Z.real = np.concatenate([X, U], axis=1).T[:, :, None]
+    Z.imag = _SEED[:, None, :]
+    Z = Z.reshape(_NX + NUM_INPUTS, K * _NSEED)
+    return Z[:_NX], Z[_NX:]
+
+
+def unseed(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Values (K, n) and derivatives (K, n, 9) along :data:`SEEDED_COLUMNS` of a seeded
+    result Y (n, 9 K) (see :func:`seeded`)."""
+    n = Y.shape[0]
+    Y = Y.reshape(n, -1, _NSEED)
+    return Y[:, :, 0].real.T, Y.imag.transpose(1, 0, 2) / _STEP
 
 
 def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``f``, ``df/dx`` and ``df/du`` at K samples.
+    """``f``, ``df/dx`` and ``df/du`` at K samples, by the complex step (module docstring).
 
     Args:
         model: the prediction model (masses [kg], cable length [m], gravity [m/s^2]).
@@ -57,72 +115,8 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
     Returns:
         ``(F, A, B)``: F (K, 12) state derivatives, A (K, 12, 12) = df/dx, B (K, 12, 3) = df/du.
     """
-    K = X.shape[0]
-    M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
-    phi, theta = X[:, _IX.PHI], X[:, _IX.THETA]
-    r, s, rd, sd = X[:, _IX.R], X[:, _IX.S], X[:, _IX.R_DOT], X[:, _IX.S_DOT]
-    T = U[:, Input.THRUST]
-    cphi, sphi, cth, sth = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-
-    # Vectors in I are stacked (3, K); their gradients with respect to q are (3, K, 7).
-    # Thrust force F = T e, e = (cphi sth, -sphi, cphi cth).
-    e = np.stack([cphi * sth, -sphi, cphi * cth])
-    F = T * e
-    dF = np.zeros((3, K, 7))
-    dF[0, :, _PHI], dF[1, :, _PHI], dF[2, :, _PHI] = -T * sphi * sth, -T * cphi, -T * sphi * cth
-    dF[0, :, _THETA], dF[2, :, _THETA] = T * cphi * cth, -T * cphi * sth
-    dF[:, :, _T] = e
-
-    # Load offset rho = (r, s, zeta) and its rate (zeta_dot = -num / zeta).
-    # zeta is floored at ZETA_FLOOR l (see module docstring): beyond it zeta is a constant.
-    zeta_sq = l * l - r * r - s * s
-    inside = zeta_sq > (ZETA_FLOOR * l) ** 2
-    zeta = np.sqrt(np.where(inside, zeta_sq, (ZETA_FLOOR * l) ** 2))
-    dzeta_r = np.where(inside, -r / zeta, 0.0)
-    dzeta_s = np.where(inside, -s / zeta, 0.0)
-    rho = np.stack([r, s, zeta])
-    drho = np.zeros((3, K, 7))
-    drho[0, :, _R] = 1.0
-    drho[1, :, _S] = 1.0
-    drho[2, :, _R] = dzeta_r
-    drho[2, :, _S] = dzeta_s
-    num = r * rd + s * sd
-    zeta_dot = -num / zeta
-    dzeta_dot = np.zeros((K, 7))
-    dzeta_dot[:, _R] = -rd / zeta + num * dzeta_r / zeta**2
-    dzeta_dot[:, _S] = -sd / zeta + num * dzeta_s / zeta**2
-    dzeta_dot[:, _RD] = -r / zeta
-    dzeta_dot[:, _SD] = -s / zeta
-
-    # |rho_dot|^2 and rho . F.
-    v2 = rd * rd + sd * sd + zeta_dot * zeta_dot
-    dv2 = 2.0 * zeta_dot[:, None] * dzeta_dot
-    dv2[:, _RD] += 2.0 * rd
-    dv2[:, _SD] += 2.0 * sd
-    rho_f = np.sum(rho * F, axis=0)
-    drho_f = np.sum(rho[:, :, None] * dF + F[:, :, None] * drho, axis=0)
-
-    # Tension t = m (M v2 - rho.F) / ((M + m) l); quad and offset accelerations.
-    c_t = m / ((M + m) * l)
-    tension = c_t * (M * v2 - rho_f)
-    dtension = c_t * (M * dv2 - drho_f)
-    w = v2 - rho_f / M  # rho_ddot = -F/M - rho w / l^2
-    dw = dv2 - drho_f / M
-    p_ddot = F / M + tension * rho / (M * l)
-    p_ddot[2] += g
-    dp_ddot = dF / M + (dtension[None] * rho[:, :, None] + tension[None, :, None] * drho) / (M * l)
-    rho_ddot = -F[:2] / M - rho[:2] * w / (l * l)
-    drho_ddot = -dF[:2] / M - (drho[:2] * w[None, :, None] + rho[:2, :, None] * dw[None]) / (l * l)
-
-    f = np.empty((K, _NX))
-    f[:, _IX.POSITION] = X[:, _IX.VELOCITY]
-    f[:, _IX.VELOCITY] = p_ddot.T
-    f[:, _IX.ANGLES] = U[:, Input.RATES]
-    f[:, _IX.LOAD_OFFSET] = X[:, _IX.LOAD_RATE]
-    f[:, _IX.LOAD_RATE] = rho_ddot.T
-
-    J = np.zeros((K, _NX, _NX + NUM_INPUTS))
-    J[:, _UNIT_ROWS, _UNIT_COLS] = 1.0
-    J[:, _IX.VELOCITY, _Q_COLUMNS] = dp_ddot.transpose(1, 0, 2)
-    J[:, _IX.LOAD_RATE, _Q_COLUMNS] = drho_ddot.transpose(1, 0, 2)
+    f, D = unseed(prediction_rates(model, *seeded(X, U)))
+    J = np.zeros((X.shape[0], _NX, _NX + NUM_INPUTS))
+    J[:, :, SEEDED_COLUMNS] = D
+    J[:, _POS_ROWS, _VEL_COLS] = 1.0  # position rows <- velocity
     return f, J[:, :, :_NX], J[:, :, _NX:]
