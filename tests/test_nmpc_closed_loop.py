@@ -180,11 +180,11 @@ def test_benchmark_reports_the_solve_times_the_controller_logged(monkeypatch):
 
 
 def test_benchmark_ratios_use_this_runs_baseline(monkeypatch, tmp_path):
-    """Ratios divide each mode's statistics by the CasADi baseline measured in the same
-    process and rounds (here with stand-in measurements)."""
+    """Ratios divide each mode's statistics by the CasADi baseline, and rti's by its peer
+    casadi-rti, measured in the same process and rounds (here with stand-in measurements)."""
     nmpc_speed = _benchmark()
     monkeypatch.setitem(sys.modules, "casadi", type(sys)("casadi"))  # importable stand-in
-    medians = {"rti": 2.0, "casadi-ipopt": 8.0}
+    medians = {"rti": 2.0, "casadi-rti": 4.0, "casadi-ipopt": 8.0}
 
     def fake_run(mode, steps, horizon):
         ms = medians[mode] * np.linspace(0.5, 1.5, steps)
@@ -192,14 +192,17 @@ def test_benchmark_ratios_use_this_runs_baseline(monkeypatch, tmp_path):
 
     monkeypatch.setattr(nmpc_speed, "run_mode", fake_run)
     out = tmp_path / "bench.json"
-    assert nmpc_speed.main(["--steps", "5", "--rounds", "2", "--modes", "rti", "casadi-ipopt",
-                            "--json", str(out)]) == 0
+    assert nmpc_speed.main(["--steps", "5", "--rounds", "2", "--modes", "rti", "casadi-rti",
+                            "casadi-ipopt", "--no-check", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     rti, base = data["modes"]["rti"], data["modes"]["casadi-ipopt"]
     assert data["baseline"] == "casadi-ipopt" and rti["steps"] == base["steps"] == 10
     assert rti["ratio_median"] == pytest.approx(rti["median_ms"] / base["median_ms"]) == 0.25
     assert rti["ratio_p95"] == pytest.approx(rti["p95_ms"] / base["p95_ms"])
     assert base["ratio_median"] == base["ratio_p95"] == 1.0
+    assert rti["peer"] == "casadi-rti" and rti["ratio_to_peer_median"] == pytest.approx(0.5)
+    assert rti["ratio_to_peer_p95"] == pytest.approx(0.5)
+    assert data["check"] is None  # --no-check
 
 
 def test_time_limited_solves_are_handled_and_counted():
