@@ -10,9 +10,12 @@ from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS as NU
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input
+from slung_drake.nmpc import SlungLoadOcp
 from slung_drake.nmpc.integrators import GaussLegendreIntegrator, Rk4Integrator
 from slung_drake.nmpc.jacobians import model_jacobians
 from slung_drake.params import (
+    ControlConstraints,
+    CostWeights,
     EnvironmentParams,
     LoadParams,
     NmpcSettings,
@@ -126,3 +129,16 @@ def test_settings_reject_bad_values_naming_field_and_range(field, value, allowed
         NmpcSettings(**{field: value})
     message = str(info.value)
     assert f"NmpcSettings.{field}" in message and allowed in message
+
+
+def test_linearised_swing_rows_are_the_swing_constraint_plus_its_gradient():
+    """``SlungLoadOcp.swing_linearised`` (the RTI's quick feasibility check) equals
+    ``swing`` plus its gradient times the step: the same polynomial, to rounding."""
+    settings = NmpcSettings(horizon=5)
+    ocp = SlungLoadOcp.from_settings(MODEL, CostWeights(), ControlConstraints.for_vehicle(
+        VehicleParams(), EnvironmentParams()), settings)
+    rng = np.random.default_rng(6)
+    R, S, dR, dS = rng.normal(scale=0.5, size=(4, 20))
+    g, G = ocp.swing(R, S)
+    expected = g + np.einsum("kij,kj->ki", G, np.stack([dR, dS], axis=1))
+    np.testing.assert_allclose(ocp.swing_linearised(R, S, dR, dS), expected, rtol=0, atol=1e-14)

@@ -96,7 +96,7 @@ class CondensedQp:
         inject[:, :, n] = Fbar - Xbar[1:]
         Gw[0, :, n] = x0 - Xbar[0]
         for k in range(N):
-            np.matmul(A[k], Gw[k], out=Gw[k + 1])
+            np.dot(A[k], Gw[k], out=Gw[k + 1])  # np.dot: less per-call cost than matmul
             Gw[k + 1] += inject[k]
         G, w = Gw[:, :, :n], Gw[:, :, n]
         W = self._W
@@ -108,8 +108,8 @@ class CondensedQp:
         D[:, :, nx] = W * (w - (Xref - Xbar))
         M[:] = D[N]
         for k in range(N - 1, -1, -1):  # M holds [P_{k+1} | lam_{k+1}]
-            np.matmul(M, T[k], out=X_[k])
-            np.matmul(AB_t[k], X_[k], out=Y_[k])
+            np.dot(M, T[k], out=X_[k])
+            np.dot(AB_t[k], X_[k], out=Y_[k])
             np.add(Y_[k, :nx, :nx + 1], D[k], out=M)
         PB = X_[:, :, nx + 1:]                  # P_{k+1} B_k
         BtLam = Y_[:, nx:, nx]                  # B_k' lam_{k+1}
@@ -161,8 +161,8 @@ class CondensedQp:
         x = Xbar[1:, b] + dX[1:, b]
         if np.any(x > ocp.x_ub[b] + slack) or np.any(x < ocp.x_lb[b] - slack):
             return False
-        g_sw, J = ocp.swing_of_states(Xbar[1:])
-        lin = g_sw + np.einsum("kij,kj->ki", J, dX[1:, PredictionState.LOAD_OFFSET])
+        lin = ocp.swing_linearised(Xbar[1:, PredictionState.R], Xbar[1:, PredictionState.S],
+                                   dX[1:, PredictionState.R], dX[1:, PredictionState.S])
         return bool(np.all(lin <= ocp.swing_limit + slack))
 
     def _general_rows(self, Xbar: np.ndarray, w: np.ndarray, G: np.ndarray

@@ -160,8 +160,11 @@ def solve_box_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
             free[worst] = True
         # Minimiser on the working set: z_F solves H_FF z_F = -(g_F + H_FA z_A).
         fixed = ~free
-        target = np.linalg.solve(H[np.ix_(free, free)],
-                                 -(g[free] + H[np.ix_(free, fixed)] @ z[fixed]))
+        if not np.any(fixed):  # no bound in the working set: the unconstrained minimiser
+            target = np.linalg.solve(H, -g)
+        else:
+            target = np.linalg.solve(H[np.ix_(free, free)],
+                                     -(g[free] + H[np.ix_(free, fixed)] @ z[fixed]))
         p = np.zeros(n)
         p[free] = target - z[free]
         # Largest step in [0, 1] keeping the free variables inside their bounds.

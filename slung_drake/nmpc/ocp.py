@@ -129,6 +129,14 @@ class SlungLoadOcp:
         G[:, 1, 0], G[:, 1, 1] = 2.0 * c2 * R, 2.0 * S
         return g, G
 
+    def swing_linearised(self, R: np.ndarray, S: np.ndarray, dR: np.ndarray, dS: np.ndarray
+                         ) -> np.ndarray:
+        """:meth:`swing` linearised at offsets R, S (M,) and evaluated at the steps dR, dS (M,)
+        [m]: ``g + G (dR, dS)``, (M, 2); with ``a = R (R + 2 dR)``, ``b = S (S + 2 dS)`` it
+        is ``(a + c^2 b, b + c^2 a)``."""
+        a, b = R * (R + 2.0 * dR), S * (S + 2.0 * dS)
+        return np.stack([a + self.swing_c2 * b, b + self.swing_c2 * a], axis=1)
+
     @staticmethod
     def swing_jacobian_pattern(M: int) -> tuple[np.ndarray, np.ndarray]:
         """Rows and columns of the nonzero entries of the stacked sphere-surface Jacobian.
