@@ -54,17 +54,21 @@ class CondensedQp:
         self._at_upper = np.zeros(n, bool)
         # Scratch arrays and index sets of :meth:`condense`.
         nx, nu = NUM_PREDICTION_STATES, NUM_INPUTS
-        self._Gw = np.zeros((N + 1, nx, n + 1))                 # [G_k | w_k]
-        self._inject = np.zeros((N, nx, n + 1))                 # [B_k in block k | c_k]
+        eye = np.eye(nx)
+        self._GI = np.zeros((N + 1, 2 * nx, n + 1))
+        self._AI = np.zeros((N, nx, 2 * nx))
+        self._AI[:, :, nx:] = eye
         self._k_index = np.repeat(np.arange(N), nu)
         self._b_cols = np.arange(n)
-        self._T = np.zeros((N, nx + 1, nx + 1 + nu))            # [[A_k 0 B_k], [0 1 0]]
+        self._T = np.zeros((N, nx + 1, nx + 1 + nu))
         self._T[:, nx, nx] = 1.0
-        self._D = np.zeros((N + 1, nx, nx + 1))                 # [W_k | W_k e_k]
-        self._D[:, np.arange(nx), np.arange(nx)] = self._W
-        self._X = np.empty((N, nx, nx + 1 + nu))
+        self._XD = np.zeros((N, 2 * nx, nx + 1 + nu))
+        self._XD[:, nx + np.arange(nx), np.arange(nx)] = self._W[:N]      # D_k = [W_k | .]
+        self._ABE = np.zeros((N, nx + nu, 2 * nx))
+        self._ABE[:, :nx, nx:] = eye
         self._Y = np.empty((N, nx + nu, nx + 1 + nu))
-        self._M = np.empty((nx, nx + 1))
+        self._M_N = np.zeros((nx, nx + 1))
+        self._M_N[:, :nx] = np.diag(self._W[N])
         self._diag_n = np.diag_indices(n)
         block = np.arange(n) // nu
         self._strict_upper = block[:, None] < block[None, :]   # above the diagonal blocks
@@ -83,36 +87,41 @@ class CondensedQp:
         ``lam_k = W_k e_k + A_k' lam_{k+1}`` (``e = w - ex``) of one backward pass, block
         column j of its upper triangle is ``G_{j+1}' P_{j+1} B_j`` (G_{j+1}: the block row of
         node j + 1, zero right of column block j) and ``(G' W e)_j = B_j' lam_{j+1}``.
-        Both passes are N steps of two or three numpy calls each (numpy's per-call cost, not
-        the flops, dominates at these sizes): the backward step is
-        ``[P A | lam | P B] = [P | lam] T_k``, ``Y = [A B]' [P A | lam | P B]``,
-        ``[P | lam] <- Y[:12, :13] + [W_k | W_k e_k]`` with ``T_k = [[A_k 0 B_k], [0 1 0]]``,
-        and ``P_{k+1} B_k``, ``B_k' lam_{k+1}`` are read from the stored products afterwards.
+        Both passes are N steps of one or two numpy calls (numpy's per-call cost, not the
+        flops, dominates at these sizes): the additive terms ride in the products as extra
+        identity columns, ``[G_{k+1} | w_{k+1}] = [A_k | I] [[G_k | w_k]; [B_k | c_k]]`` and
+        ``[[A_k' I]; [B_k' 0]] [[P A | lam | P B]; [W_k | W_k e_k | 0]]`` (top-left block:
+        the new ``[P_k | lam_k]``; bottom row: ``B_k' lam_{k+1}``), with
+        ``[P A | lam | P B] = [P | lam] [[A_k 0 B_k], [0 1 0]]``.
         """
         ocp, N, nu, nx = self.ocp, self.ocp.N, NUM_INPUTS, NUM_PREDICTION_STATES
         n = N * nu
-        Gw, inject = self._Gw, self._inject
-        inject[self._k_index, :, self._b_cols] = B.transpose(0, 2, 1).reshape(N * nu, nx)
-        inject[:, :, n] = Fbar - Xbar[1:]
-        Gw[0, :, n] = x0 - Xbar[0]
+        # Forward: GI[k] = [[G_k | w_k]; [B_k in block k | c_k]], AI[k] = [A_k | I].
+        GI, AI = self._GI, self._AI
+        AI[:, :, :nx] = A
+        GI[self._k_index, nx:, self._b_cols] = B.transpose(0, 2, 1).reshape(N * nu, nx)
+        GI[:N, nx:, n] = Fbar - Xbar[1:]
+        GI[0, :nx, n] = x0 - Xbar[0]
         for k in range(N):
-            np.dot(A[k], Gw[k], out=Gw[k + 1])  # np.dot: less per-call cost than matmul
-            Gw[k + 1] += inject[k]
-        G, w = Gw[:, :, :n], Gw[:, :, n]
-        W = self._W
-        # Backward pass (see docstring): T (N, 13, 16), D (N+1, 12, 13).
-        T, D, X_, Y_, M = self._T, self._D, self._X, self._Y, self._M
+            np.dot(AI[k], GI[k], out=GI[k + 1, :nx])
+        G, w = GI[:, :nx, :n], GI[:, :nx, n]
+        # Backward: XD[k] = [[M_{k+1} T_k]; [D_k | 0]], Y[k] = ABE_k XD[k], whose top-left
+        # (12, 13) block is M_k; T_k = [[A_k 0 B_k], [0 1 0]], ABE_k = [[A_k' I]; [B_k' 0]].
+        T, XD, ABE, Y, M_N = self._T, self._XD, self._ABE, self._Y, self._M_N
         T[:, :nx, :nx] = A
         T[:, :nx, nx + 1:] = B
-        AB_t = T[:, :nx, np.r_[0:nx, nx + 1:nx + 1 + nu]].transpose(0, 2, 1)   # (N, 15, 12)
-        D[:, :, nx] = W * (w - (Xref - Xbar))
-        M[:] = D[N]
+        ABE[:, :nx, :nx] = A.transpose(0, 2, 1)
+        ABE[:, nx:, :nx] = B.transpose(0, 2, 1)
+        We = self._W * (w - (Xref - Xbar))
+        XD[:, nx:, nx] = We[:N]
+        M_N[:, nx] = We[N]
+        M = M_N
         for k in range(N - 1, -1, -1):  # M holds [P_{k+1} | lam_{k+1}]
-            np.dot(M, T[k], out=X_[k])
-            np.dot(AB_t[k], X_[k], out=Y_[k])
-            np.add(Y_[k, :nx, :nx + 1], D[k], out=M)
-        PB = X_[:, :, nx + 1:]                  # P_{k+1} B_k
-        BtLam = Y_[:, nx:, nx]                  # B_k' lam_{k+1}
+            np.dot(M, T[k], out=XD[k, :nx])
+            np.dot(ABE[k], XD[k], out=Y[k])
+            M = Y[k, :nx, :nx + 1]
+        PB = XD[:, :nx, nx + 1:]                # P_{k+1} B_k
+        BtLam = Y[:, nx:, nx]                   # B_k' lam_{k+1}
         # Block column j of the upper triangle: G_{j+1}' (P_{j+1} B_j), zero below block j.
         H = np.matmul(G[1:].transpose(0, 2, 1), PB).transpose(1, 0, 2).reshape(n, n)
         H += (H * self._strict_upper).T
