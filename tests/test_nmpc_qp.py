@@ -58,6 +58,19 @@ def test_box_active_set_and_interior_point_agree_and_satisfy_kkt(seed):
     np.testing.assert_allclose(warm.z, solve_box_qp(H, g2, lb, ub).z, atol=1e-9)
 
 
+def test_box_qp_with_an_interior_minimiser_is_the_unconstrained_solution():
+    """Empty working set and the unconstrained minimiser inside the box: one solve, no
+    bookkeeping, the same point the iteration reaches (and the interior point method)."""
+    H, g, lb, ub, A, b = _random_qp(4, rows=0)
+    g = 1e-3 * g  # minimiser ~1e-3 from the origin, well inside the +-1 box
+    box = solve_box_qp(H, g, lb, ub)
+    assert box.converged and box.iterations == 1
+    assert not np.any(box.at_lower) and not np.any(box.at_upper)
+    np.testing.assert_allclose(box.z, np.linalg.solve(H, -g), rtol=0, atol=1e-14)
+    ip = solve_dense_qp(H, g, lb, ub, A, b, tol=1e-12)
+    np.testing.assert_allclose(box.z, ip.z, atol=1e-8)  # the interior point's tolerance
+
+
 def test_interior_point_matches_clarabel_with_general_rows():
     H, g, lb, ub, A, b = _random_qp(3, rows=15)
     ip = solve_dense_qp(H, g, lb, ub, A, b, tol=1e-12)

@@ -45,9 +45,12 @@ class CondensedQp:
         self._W = ocp.state_weights()                         # (N+1, 12)
         self._Rdiag = np.tile(ocp.r, N)                       # (3N,)
         self._Sdiag = np.tile(ocp.s, N)                       # (3N,)
-        self._E = {with_prev: ocp.change_operator(with_prev) for with_prev in (False, True)}
-        self._ESE = {key: E.T @ (self._Sdiag[:, None] * E) for key, E in self._E.items()}
+        self._ESE = {with_prev: E.T @ (self._Sdiag[:, None] * E) for with_prev, E in
+                     ((key, ocp.change_operator(key)) for key in (False, True))}
         self._lm = float(levenberg_marquardt)
+        #: The constant input part of H, 2 ((1 + mu) R + E' S E), with and without u_prev.
+        self._H_inputs = {key: 2.0 * (np.diag((1.0 + self._lm) * self._Rdiag) + ESE)
+                          for key, ESE in self._ESE.items()}
         self._bounded = np.flatnonzero(np.isfinite(ocp.x_lb) | np.isfinite(ocp.x_ub))
         n = N * NUM_INPUTS
         self._at_lower = np.zeros(n, bool)
@@ -69,7 +72,6 @@ class CondensedQp:
         self._Y = np.empty((N, nx + nu, nx + 1 + nu))
         self._M_N = np.zeros((nx, nx + 1))
         self._M_N[:, :nx] = np.diag(self._W[N])
-        self._diag_n = np.diag_indices(n)
         block = np.arange(n) // nu
         self._strict_upper = block[:, None] < block[None, :]   # above the diagonal blocks
 
@@ -126,16 +128,14 @@ class CondensedQp:
         H = np.matmul(G[1:].transpose(0, 2, 1), PB).transpose(1, 0, 2).reshape(n, n)
         H += (H * self._strict_upper).T
         H *= 2.0
-        H[self._diag_n] += 2.0 * (1.0 + self._lm) * self._Rdiag  # R and mu R (LM)
-        eu = (ocp.u_ref - Ubar).reshape(-1)
-        g = 2.0 * (BtLam.reshape(-1) - self._Rdiag * eu)
         with_prev = u_prev is not None
-        E = self._E[with_prev]
-        H += 2.0 * self._ESE[with_prev]
-        change = E @ Ubar.reshape(-1)
+        H += self._H_inputs[with_prev]          # 2 ((1 + mu) R + E' S E)
+        # g's input terms: -2 R eu + 2 E' S (E ubar - c), c = (u_prev, 0, ..).
+        g = 2.0 * (BtLam.reshape(-1) - self._Rdiag * (ocp.u_ref - Ubar).reshape(-1)
+                   + self._ESE[with_prev] @ Ubar.reshape(-1))
         if with_prev:
-            change[:nu] -= u_prev
-        g += 2.0 * E.T @ (self._Sdiag * change)
+            # E' S c = (S u_prev, 0, ..): E's first block row is I.
+            g[:nu] -= 2.0 * self._Sdiag[:nu] * u_prev
         return H, g, w, G
 
     def solve(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,

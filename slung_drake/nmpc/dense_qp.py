@@ -145,6 +145,12 @@ def solve_box_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
     max_iterations = max_iterations or 4 * n + 10
     lower = np.zeros(n, bool) if at_lower is None else at_lower & np.isfinite(lb)
     upper = np.zeros(n, bool) if at_upper is None else at_upper & np.isfinite(ub) & ~lower
+    if not (np.any(lower) or np.any(upper)):
+        # Empty working set: the unconstrained minimiser, if it is inside the box, is the
+        # solution (what the iteration below reaches in two passes, without its bookkeeping).
+        z = np.linalg.solve(H, -g)
+        if np.all(z >= lb) and np.all(z <= ub):
+            return BoxQpResult(z, lower, upper, True, 1)
     z = np.clip(np.zeros(n), lb, ub)
     z[lower], z[upper] = lb[lower], ub[upper]
     stationary = False  # z minimises the QP on the current working set
