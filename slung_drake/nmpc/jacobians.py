@@ -58,30 +58,32 @@ def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray) -> np
     operations (and the floor's branch, taken on the real part).
     """
     M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
-    phi, theta = X[_IX.PHI], X[_IX.THETA]
     r, s, rd, sd = X[_IX.R], X[_IX.S], X[_IX.R_DOT], X[_IX.S_DOT]
-    T = U[Input.THRUST]
-    cphi = np.cos(phi)
-    # Thrust force F = T (cphi sth, -sphi, cphi cth).
-    Fx, Fy, Fz = T * cphi * np.sin(theta), -T * np.sin(phi), T * cphi * np.cos(theta)
-    zeta_sq = l * l - r * r - s * s
-    zeta = np.sqrt(np.where(zeta_sq.real > (ZETA_FLOOR * l) ** 2, zeta_sq, (ZETA_FLOOR * l) ** 2))
-    zeta_dot = -(r * rd + s * sd) / zeta
-    v2 = rd * rd + sd * sd + zeta_dot * zeta_dot
-    rho_f = r * Fx + s * Fy + zeta * Fz
-    # Tension t = m (M v2 - rho.F) / ((M + m) l); the quad gets t rho / (M l), and
-    # rho_ddot = -F / M - rho w / l^2 with w = v2 - rho.F / M.
-    pull = (m / ((M + m) * l)) * (M * v2 - rho_f) / (M * l)
-    w = (v2 - rho_f / M) / (l * l)
+    # Thrust acceleration a = F / M = (T / M) (cphi sth, -sphi, cphi cth).
+    T_M = U[Input.THRUST] * (1.0 / M)
+    tc = T_M * np.cos(X[_IX.PHI])
+    ax, ay, az = tc * np.sin(X[_IX.THETA]), -T_M * np.sin(X[_IX.PHI]), tc * np.cos(X[_IX.THETA])
+    # zeta = sqrt(l^2 - r^2 - s^2), floored; zeta_dot = -(r r_dot + s s_dot) / zeta.
+    zeta_sq = l * l - (r * r + s * s)
+    zeta_sq = np.where(zeta_sq.real > (ZETA_FLOOR * l) ** 2, zeta_sq, (ZETA_FLOOR * l) ** 2)
+    zeta = np.sqrt(zeta_sq)
+    num = r * rd + s * sd
+    v2 = rd * rd + sd * sd + num * num / zeta_sq          # |rho_dot|^2
+    rho_a = r * ax + s * ay + zeta * az                    # rho . F / M
+    # Tension t = m (M v2 - rho.F) / ((M + m) l); the quad gets pull rho, pull = t / (M l),
+    # and rho_ddot = -a - w rho with w = (v2 - rho.F / M) / l^2.
+    d = v2 - rho_a
+    pull = (m / ((M + m) * l * l)) * d
+    w = (1.0 / (l * l)) * d
     out = np.empty_like(X, dtype=np.result_type(X, U))
     out[_IX.POSITION] = X[_IX.VELOCITY]
-    out[_IX.VX] = Fx / M + pull * r
-    out[_IX.VY] = Fy / M + pull * s
-    out[_IX.VZ] = Fz / M + pull * zeta + g
+    out[_IX.VX] = ax + pull * r
+    out[_IX.VY] = ay + pull * s
+    out[_IX.VZ] = az + pull * zeta + g
     out[_IX.ANGLES] = U[Input.RATES]
     out[_IX.LOAD_OFFSET] = X[_IX.LOAD_RATE]
-    out[_IX.R_DOT] = -Fx / M - w * r
-    out[_IX.S_DOT] = -Fy / M - w * s
+    out[_IX.R_DOT] = -(ax + w * r)
+    out[_IX.S_DOT] = -(ay + w * s)
     return out
 
 
