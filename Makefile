@@ -21,7 +21,7 @@ run: $(STAMP)
 	$(VENV)/bin/slung-drake run waypoint_square --controller both
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check slung_drake tests benchmarks scenarios
+	$(VENV)/bin/ruff check slung_drake tests benchmarks scenarios sweeps
 	$(VENV)/bin/python -m pytest
 
 # The docs extra (nbclient, ipykernel) executes the notebooks; it is not a runtime dependency.

@@ -6,6 +6,8 @@
                              [--meshcat]
     slung-drake compare [--duration S] [--solver rti|sqp|ipopt|snopt] [--out DIR]
     slung-drake lqr-demo [--r0 M] [--duration S] [--out DIR]
+    slung-drake sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
+                            [--duration S]
 
 Every input problem — a scenario file that is missing, unreadable, not UTF-8 or malformed, a
 numeric option out of range, an output folder that cannot be written — is ONE line on stderr,
@@ -199,6 +201,40 @@ def _lqr_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``sweep --workers``: LocalCluster worker processes.
+WORKERS = Range(1, 1024)
+
+
+def _workers(text: str) -> int:
+    """An argparse type: a whole number of worker processes in :data:`WORKERS`."""
+    if not text.isdigit() or not WORKERS.contains(int(text)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: an integer in "
+                                         f"{WORKERS}")
+    return int(text)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from slung_drake.sweep.report import write_report
+    from slung_drake.sweep.run import SchedulerUnreachable, run_sweep
+    from slung_drake.sweep.spec import load_sweep, resolve_sweep
+
+    if args.resume and args.out is None:
+        raise OptionError("--resume", "needs --out; allowed: --resume with --out DIR, the "
+                          "folder of the sweep to resume")
+    if args.workers is not None and args.scheduler is not None:
+        raise OptionError("--workers", "not with --scheduler (an existing cluster has its own "
+                          "workers); allowed: one of --workers, --scheduler")
+    sweep = load_sweep(resolve_sweep(args.sweep), duration=args.duration)
+    out = _make_out_folder(args.out, sweep.name)
+    try:
+        rows = run_sweep(sweep, out, args.workers, args.scheduler, args.resume)
+    except SchedulerUnreachable as error:
+        raise OptionError("--scheduler", str(error)) from None
+    table = write_report(sweep, rows, out)
+    print(f"\n{sweep.name}: {sweep.description}\n{table}\noutputs written to {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="slung-drake",
@@ -245,6 +281,22 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=_out_folder, default=None,
                       help="output folder (default: a new runs/lqr-demo-<time>)")
     demo.set_defaults(func=_lqr_demo)
+
+    sweep = commands.add_parser("sweep", help="a grid / Monte-Carlo sweep of flights on a Dask "
+                                              "cluster: results.csv, figures, summary.md")
+    sweep.add_argument("sweep", help="a bundled sweep name (sweeps/) or a sweep TOML file")
+    sweep.add_argument("--workers", type=_workers, default=None,
+                       help="local worker processes (default: one per core)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
+                            "LocalCluster)")
+    sweep.add_argument("--out", type=_out_folder, default=None,
+                       help="output folder (default: a new runs/<name>-<time>)")
+    sweep.add_argument("--resume", action="store_true",
+                       help="fly only the flights not yet in --out's results.csv")
+    sweep.add_argument("--duration", type=_number(DURATION), default=None,
+                       help=f"fly every variant for this many seconds, in {DURATION}")
+    sweep.set_defaults(func=_sweep)
     return parser
 
 

@@ -20,7 +20,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
@@ -141,10 +141,13 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
 
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         duration: float | None = None, progress: bool = True,
-        live_meshcat: Any = None) -> ControllerRun:
+        live_meshcat: Any = None,
+        on_progress: Callable[[float], None] | None = None) -> ControllerRun:
     """Fly one controller through ``scenario`` on the detailed closed loop.
 
     ``live_meshcat`` (a ``pydrake.geometry.Meshcat``) shows the flight while it simulates.
+    ``on_progress``, when there is no progress bar, is called with the simulated time [s]
+    after each hundredth of the flight; an exception it raises ends the flight.
     """
     duration = scenario.duration if duration is None else duration
     reference = build_reference(scenario)
@@ -156,7 +159,7 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         controller_logs=controller_name == "nmpc",
         meshcat=live_meshcat)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
-    result = closed.simulate(duration, on_progress=None if bar is None else bar.update,
+    result = closed.simulate(duration, on_progress=on_progress if bar is None else bar.update,
                              stop_on_model_error=True)
     if bar is not None:
         bar.close()

@@ -70,7 +70,8 @@ from slung_drake.reference import WAYPOINT_PROFILES
 
 __all__ = [
     "ScenarioError", "Scenario", "HoverSpec", "WaypointSpec",
-    "LoadCircleSpec", "FigureEightSpec", "load_scenario", "bundled_scenarios",
+    "LoadCircleSpec", "FigureEightSpec", "load_scenario", "read_toml", "scenario_from_data",
+    "bundled_scenarios", "TableReader", "read_name",
     "resolve_scenario", "CONTROLLERS", "DURATION", "number_problem", "load_offset_limit",
 ]
 
@@ -187,8 +188,10 @@ _PARAM_SECTIONS: dict[str, type[ParamSet]] = {
 _REFERENCE_KINDS = ("hover", "waypoints", "load_circle", "figure_eight")
 
 
-class _Reader:
-    """Validates one parsed file, turning every problem into a one-line ScenarioError."""
+class TableReader:
+    """Validates one parsed file, turning every problem into a one-line ScenarioError.
+
+    Shared with the sweep files (:mod:`slung_drake.sweep.spec`), which follow the same rules."""
 
     def __init__(self, path: Path, data: Mapping[str, Any]) -> None:
         self.path, self.data = path, data
@@ -244,7 +247,7 @@ class _Reader:
                             f"unknown key; allowed keys: {', '.join(sorted(allowed))}")
 
 
-def _read_reference(reader: _Reader, load: LoadParams
+def _read_reference(reader: TableReader, load: LoadParams
                     ) -> HoverSpec | WaypointSpec | LoadCircleSpec | FigureEightSpec:
     if "reference" not in reader.data:
         raise reader.fail("reference", "missing; required: a [reference] table with kind = "
@@ -288,7 +291,7 @@ def _read_reference(reader: _Reader, load: LoadParams
 _LOW_LEVEL_PRESETS = ("autopilot", "paper")
 
 
-def _read_low_level(reader: _Reader, vehicle: VehicleParams) -> LowLevelSettings:
+def _read_low_level(reader: TableReader, vehicle: VehicleParams) -> LowLevelSettings:
     """``[low_level]``: ``preset = "autopilot"`` (default) or ``"paper"``, then overrides."""
     data = dict(reader.section("low_level"))
     preset = reader.string(data, "preset", "low_level.", _LOW_LEVEL_PRESETS, "autopilot")
@@ -314,7 +317,7 @@ def _read_text(path: Path) -> str:
         raise ScenarioError(path, "file", f"cannot be read ({error.strerror}); {allowed}") from None
 
 
-def _read_name(reader: _Reader) -> str:
+def read_name(reader: TableReader) -> str:
     """``name``: a label (:data:`_NAME_RULE`), or the file stem when the key is absent."""
     name = reader.string(reader.data, "name", "", default=reader.path.stem)
     if "name" in reader.data and not _NAME.fullmatch(name):
@@ -322,17 +325,28 @@ def _read_name(reader: _Reader) -> str:
     return name
 
 
-def load_scenario(path: Path | str) -> Scenario:
-    """Read and validate a scenario file; raises :class:`ScenarioError` (one line)."""
+def read_toml(path: Path | str) -> dict[str, Any]:
+    """The parsed table of a TOML file; unreadable or not TOML: :class:`ScenarioError`."""
     path = Path(path)
     try:
-        data = tomllib.loads(_read_text(path))
+        return tomllib.loads(_read_text(path))
     except tomllib.TOMLDecodeError as error:
         raise ScenarioError(path, "syntax",
                             f"not valid TOML ({error}); allowed: TOML syntax") from None
-    reader = _Reader(path, data)
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    """Read and validate a scenario file; raises :class:`ScenarioError` (one line)."""
+    return scenario_from_data(read_toml(path), path)
+
+
+def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
+    """Validate a scenario's parsed table (a file's, or one built from it, e.g. a sweep's
+    variant); ``path`` names it in errors and becomes ``Scenario.path``."""
+    path = Path(path)
+    reader = TableReader(path, data)
     reader.check_keys(data, _TOP_KEYS, "")
-    name = _read_name(reader)
+    name = read_name(reader)
 
     duration = reader.number(data, "duration", "", DURATION)
     controllers = data.get("controllers", list(CONTROLLERS))
