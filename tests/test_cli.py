@@ -171,6 +171,8 @@ NUMERIC_OPTIONS = {
     ("compare", "--duration"): (["compare"], DURATIONS),
     ("lqr-demo", "--duration"): (["lqr-demo"], DURATIONS),
     ("lqr-demo", "--r0"): (["lqr-demo"], ("2.0", "-2.0", "1.5", "nan", "inf", "-inf", "abc", "")),
+    ("sweep", "--duration"): (["sweep", "load_robustness"], DURATIONS),
+    ("sweep", "--workers"): (["sweep", "load_robustness"], ("0", "-1", "1.5", "abc", "", "1025")),
 }
 
 # Every case: (setup, argv with {tmp} for the test's folder, what the line must name).

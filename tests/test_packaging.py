@@ -1,4 +1,4 @@
-"""The package installs as a wheel: its bundled scenarios travel inside it.
+"""The package installs as a wheel: its bundled scenarios and sweeps travel inside it.
 
 The wheel is built offline from a copy of the sources with this venv's setuptools, installed
 into a fresh venv, and run from another folder, so what is imported there is the installed
@@ -19,19 +19,23 @@ from pathlib import Path
 import pytest
 
 from slung_drake.scenario import bundled_scenarios
+from slung_drake.sweep.spec import bundled_sweeps
 
 ROOT = Path(__file__).resolve().parent.parent
 #: What the build reads (pyproject.toml names README.md as the long description).
-SOURCES = ("pyproject.toml", "README.md", "slung_drake", "scenarios")
+SOURCES = ("pyproject.toml", "README.md", "slung_drake", "scenarios", "sweeps")
 SCENARIO_FILES = sorted(p.name for p in (ROOT / "scenarios").glob("*.toml"))
+SWEEP_FILES = sorted(p.name for p in (ROOT / "sweeps").glob("*.toml"))
 
-# Run inside the fresh venv: where the package and each bundled scenario were found.
+# Run inside the fresh venv: where the package, each bundled scenario and sweep were found.
 PROBE = """
 import json, slung_drake
 from slung_drake.scenario import bundled_scenarios, load_scenario
+from slung_drake.sweep.spec import bundled_sweeps, load_sweep
 print(json.dumps({"module": slung_drake.__file__,
                   "scenarios": {n: str(load_scenario(p).path)
-                                for n, p in bundled_scenarios().items()}}))
+                                for n, p in bundled_scenarios().items()},
+                  "sweeps": {n: str(load_sweep(p).path) for n, p in bundled_sweeps().items()}}))
 """
 
 
@@ -62,16 +66,17 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return built
 
 
-def test_the_wheel_holds_every_package_and_the_scenario_files(wheel: Path) -> None:
+def test_the_wheel_holds_every_package_and_the_scenario_and_sweep_files(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert len(SCENARIO_FILES) == 4
+    assert len(SCENARIO_FILES) == 4 and len(SWEEP_FILES) == 2
     assert {f"slung_drake/scenarios/{name}" for name in SCENARIO_FILES} <= names
+    assert {f"slung_drake/sweeps/{name}" for name in SWEEP_FILES} <= names
     packages = {p.relative_to(ROOT).as_posix() for p in (ROOT / "slung_drake").rglob("__init__.py")}
     assert packages <= names  # pyproject.toml lists the packages: none may be forgotten
 
 
-def test_an_installed_wheel_lists_and_loads_the_bundled_scenarios(wheel: Path,
-                                                                   tmp_path: Path) -> None:
+def test_an_installed_wheel_lists_and_loads_the_bundled_scenarios_and_sweeps(
+        wheel: Path, tmp_path: Path) -> None:
     venv = tmp_path / "venv"
     _run(sys.executable, "-m", "venv", "--without-pip", venv)
     python = venv / "bin" / "python"
@@ -93,7 +98,10 @@ def test_an_installed_wheel_lists_and_loads_the_bundled_scenarios(wheel: Path,
     assert Path(found["module"]).is_relative_to(venv)
     assert sorted(Path(p).name for p in found["scenarios"].values()) == SCENARIO_FILES
     assert all(Path(p).is_relative_to(venv) for p in found["scenarios"].values())
+    assert sorted(Path(p).name for p in found["sweeps"].values()) == SWEEP_FILES
+    assert all(Path(p).is_relative_to(venv) for p in found["sweeps"].values())
 
 
-def test_the_editable_install_finds_the_source_trees_scenarios() -> None:
+def test_the_editable_install_finds_the_source_trees_scenarios_and_sweeps() -> None:
     assert {path.parent for path in bundled_scenarios().values()} == {ROOT / "scenarios"}
+    assert {path.parent for path in bundled_sweeps().values()} == {ROOT / "sweeps"}

@@ -252,8 +252,8 @@ def _base_path(reader: TableReader, path: Path) -> Path:
         return bundled[name]
     candidate = path.parent / name
     if not candidate.is_file():
-        raise reader.fail("scenario", f"{name!r} is not a bundled scenario or a file next to "
-                          f"the sweep; bundled: {', '.join(bundled)}")
+        raise reader.fail("scenario", f"{name!r} is not found; allowed: a bundled scenario "
+                          f"({', '.join(bundled)}) or a scenario file relative to the sweep's")
     return candidate
 
 
