@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from slung_drake.sweep.run import STATUSES
 from slung_drake.sweep.spec import Sweep
 
 __all__ = ["MAX_GROUPS", "is_success", "summary_table", "plot_parameter", "write_report"]
@@ -62,8 +63,7 @@ def summary_table(sweep: Sweep, rows: Sequence[dict[str, str]]) -> str:
         mine = [r for r in rows if r["controller"] == controller]
         if not mine:
             continue
-        counts = " / ".join(str(sum(r["status"] == s for r in mine))
-                            for s in ("ok", "envelope", "timeout", "error"))
+        counts = " / ".join(str(sum(r["status"] == s for r in mine)) for s in STATUSES)
         success = sum(map(is_success, mine))
 
         def values(key: str, group: list[dict[str, str]] = mine) -> list[float]:
@@ -162,7 +162,7 @@ def write_report(sweep: Sweep, rows: Sequence[dict[str, str]], out_dir: Path) ->
     figures = [plot_parameter(sweep, rows, key, out_dir / f"sweep_{_file_label(key)}.png")
                for key in sweep.keys] if rows else []
     failed = [r for r in rows if r["status"] != "ok"]
-    lines = [f"# Sweep {sweep.name}", "", sweep.description, "",
+    lines = [f"# Sweep {sweep.name}", "", *([sweep.description, ""] if sweep.description else []),
              f"Sweep file `{sweep.path}`, base scenario `{sweep.base}`, {len(sweep.variants)} "
              f"variants x {len(sweep.controllers)} controllers, {len(rows)} flights in "
              "`results.csv`.", "", table, "",

@@ -58,8 +58,8 @@ from slung_drake.scenario import scenario_from_data
 from slung_drake.sweep.spec import Flight, Sweep
 
 __all__ = ["FlightTask", "FlightTimeout", "SchedulerUnreachable", "CONNECT_TIMEOUT", "STATUSES",
-           "SINGLE_THREADED_BLAS", "run_flight", "run_sweep", "result_fields", "read_results",
-           "Progress"]
+           "SINGLE_THREADED_BLAS", "local_cluster", "run_flight", "run_sweep", "result_fields",
+           "read_results", "Progress"]
 
 #: A flight's outcome (module docstring).
 STATUSES = ("ok", "envelope", "timeout", "error")
@@ -234,10 +234,15 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         with client:
             yield client
         return
-    with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                      processes=True, dashboard_address=None, env=SINGLE_THREADED_BLAS) as cluster:
-        with Client(cluster) as client:
-            yield client
+    with local_cluster(workers) as cluster, Client(cluster) as client:
+        yield client
+
+
+def local_cluster(workers: int | None = None) -> LocalCluster:
+    """A new LocalCluster of ``workers`` (default: one per core) worker processes, one thread
+    and single-threaded BLAS each, no dashboard (many may run on one machine)."""
+    return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                        processes=True, dashboard_address=None, env=SINGLE_THREADED_BLAS)
 
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
