@@ -14,13 +14,22 @@ import sys
 import time
 from pathlib import Path
 
+import dask
 import pytest
+from dask.distributed import Client
 
 from slung_drake.cli import main
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.params import CostWeights
 from slung_drake.sweep.report import write_report
-from slung_drake.sweep.run import FlightTask, read_results, run_flight, run_sweep
+from slung_drake.sweep.run import (
+    SINGLE_THREADED_BLAS,
+    FlightTask,
+    local_cluster,
+    read_results,
+    run_flight,
+    run_sweep,
+)
 from slung_drake.sweep.spec import bundled_sweeps, load_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -261,3 +270,13 @@ def test_sweep_options_that_cannot_work_are_one_line_and_exit_code_2(
     line = _refused(["sweep", str(path), *(a.format(tmp=tmp_path) for a in argv)], capsys)
     assert f"argument {option}: " in line and "allowed" in line
     assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_local_workers_run_single_threaded_blas(monkeypatch) -> None:
+    # Without Dask's own default (the nanny's pre-spawn-environ) and with 4 threads asked for
+    # in the parent's environment, the workers still get one BLAS thread: local_cluster sets it.
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": {}}):
+        with local_cluster(1) as cluster, Client(cluster) as client:
+            seen = client.run(lambda: {k: os.environ.get(k) for k in SINGLE_THREADED_BLAS})
+    assert list(seen.values()) == [SINGLE_THREADED_BLAS]

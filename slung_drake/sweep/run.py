@@ -240,9 +240,10 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
 
 def local_cluster(workers: int | None = None) -> LocalCluster:
     """A new LocalCluster of ``workers`` (default: one per core) worker processes, one thread
-    and single-threaded BLAS each, no dashboard (many may run on one machine)."""
+    and single-threaded BLAS each; its scheduler's HTTP server (always started; the dashboard
+    with bokeh) on a free port, so that many clusters can run on one machine."""
     return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                        processes=True, dashboard_address=None, env=SINGLE_THREADED_BLAS)
+                        processes=True, dashboard_address=":0", env=SINGLE_THREADED_BLAS)
 
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
