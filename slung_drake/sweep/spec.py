@@ -191,11 +191,6 @@ def _write(data: dict[str, Any], path: _Path, value: Any, base: Scenario,
     table[path.key] = items
 
 
-def _plain(value: Any) -> Any:
-    """A drawn value as plain TOML-like data (numpy scalars to Python numbers)."""
-    return value.item() if isinstance(value, np.generic) else value
-
-
 def _finite_pair(reader: TableReader, key: str, value: Any, what: str) -> tuple[float, float]:
     if (not isinstance(value, list) or len(value) != 2
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -233,7 +228,7 @@ def _draw(rng: np.random.Generator, kind: str, args: Any) -> Any:
         return float(rng.uniform(*args))
     if kind == "normal":
         return float(rng.normal(*args))
-    return _plain(args[int(rng.integers(len(args)))])
+    return args[int(rng.integers(len(args)))]  # the TOML value itself
 
 
 def _integer(reader: TableReader, data: Mapping[str, Any], key: str, where: str,
@@ -255,6 +250,38 @@ def _base_path(reader: TableReader, path: Path) -> Path:
         raise reader.fail("scenario", f"{name!r} is not found; allowed: a bundled scenario "
                           f"({', '.join(bundled)}) or a scenario file relative to the sweep's")
     return candidate
+
+
+def _read_grid(reader: TableReader) -> dict[str, tuple[_Path, list[Any]]]:
+    """``[grid]``: each key path with its non-empty list of distinct values."""
+    grid = {}
+    for text, values in reader.section("grid").items():
+        parsed = _parse_path(reader, "grid", text)
+        if not isinstance(values, list) or not values:
+            raise reader.fail(f"grid.{text}", f"{values!r} is not allowed; allowed: a "
+                              "non-empty list of values")
+        if len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
+            raise reader.fail(f"grid.{text}", f"{values!r} repeats a value; allowed: distinct "
+                              "values (a repeated one would be the same flight)")
+        grid[text] = (parsed, values)
+    return grid
+
+
+def _read_random(reader: TableReader
+                 ) -> tuple[int, int, dict[str, tuple[_Path, tuple[str, Any]]]]:
+    """``[random]``: the draw count, the seed and each key path with its distribution."""
+    table = reader.section("random")
+    if not table:
+        return 0, 0, {}
+    count = _integer(reader, table, "count", "random.", _COUNT)
+    seed = _integer(reader, table, "seed", "random.", _SEED, 0)
+    draws = {text: (_parse_path(reader, "random", text),
+                    _distribution(reader, f"random.{text}", spec))
+             for text, spec in table.items() if text not in ("count", "seed")}
+    if not draws:
+        raise reader.fail("random", "draws nothing; allowed: count, seed and at least one "
+                          "key path = {uniform | normal | choice = ...}")
+    return count, seed, draws
 
 
 def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
@@ -288,35 +315,13 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
 
     fixed = {text: (_parse_path(reader, "set", text), value)
              for text, value in reader.section("set").items()}
-    grid_table = reader.section("grid")
-    grid = {}
-    for text, values in grid_table.items():
-        grid[text] = _parse_path(reader, "grid", text)
-        if not isinstance(values, list) or not values:
-            raise reader.fail(f"grid.{text}", f"{values!r} is not allowed; allowed: a "
-                              "non-empty list of values")
-        if len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
-            raise reader.fail(f"grid.{text}", f"{values!r} repeats a value; allowed: distinct "
-                              "values (a repeated one would be the same flight)")
-    random_table = reader.section("random")
-    draws: dict[str, tuple[_Path, tuple[str, Any]]] = {}
-    count = 0
-    if random_table:
-        count = _integer(reader, random_table, "count", "random.", _COUNT)
-        seed = _integer(reader, random_table, "seed", "random.", _SEED, 0)
-        for text, spec in random_table.items():
-            if text in ("count", "seed"):
-                continue
-            draws[text] = (_parse_path(reader, "random", text),
-                           _distribution(reader, f"random.{text}", spec))
-        if not draws:
-            raise reader.fail("random", "draws nothing; allowed: count, seed and at least one "
-                              "key path = {uniform | normal | choice = ...}")
+    grid = _read_grid(reader)
+    count, seed, draws = _read_random(reader)
     if not grid and not draws:
         raise reader.fail("grid", "missing; required: a [grid] and/or a [random] table of "
                           "key paths to vary")
-    keys = tuple(grid) + tuple(draws)
-    _check_overlaps(reader, [p for p, _ in fixed.values()] + list(grid.values())
+    paths = {text: parsed for text, (parsed, _) in {**grid, **draws}.items()}
+    _check_overlaps(reader, [p for p, _ in fixed.values()] + [p for p, _ in grid.values()]
                     + [p for p, _ in draws.values()])
 
     fixed_data = copy.deepcopy(base_data)
@@ -324,20 +329,16 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
         _write(fixed_data, parsed, value, base, reader, "set")
     if duration is not None:
         fixed_data["duration"] = duration
-    points = list(itertools.product(*grid_table.values())) if grid else [()]
-    samples: list[dict[str, Any]] = [{}]
-    if draws:
-        samples = []
-        for j in range(count):
-            rng = np.random.default_rng([seed, j])
-            samples.append({text: _draw(rng, *dist) for text, (_, dist) in draws.items()})
+    points = itertools.product(*(values for _, values in grid.values()))
+    samples = [{text: _draw(np.random.default_rng([seed, j]), *dist)
+                for text, (_, dist) in draws.items()} for j in range(count)] or [{}]
     variants = []
     for point, sample in itertools.product(points, samples):
         values = {**dict(zip(grid, point)), **sample}
         variant_data = copy.deepcopy(fixed_data)
         for text, value in values.items():
-            parsed = grid[text] if text in grid else draws[text][0]
-            _write(variant_data, parsed, value, base, reader, "grid" if text in grid else "random")
+            _write(variant_data, paths[text], value, base, reader,
+                   "grid" if text in grid else "random")
         index = len(variants)
         try:
             scenario = scenario_from_data(variant_data, base_file)
@@ -346,7 +347,7 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
                               error.problem) from None
         variants.append(Variant(index, values, variant_data, scenario))
     return Sweep(name=name, description=reader.string(data, "description", "", default=""),
-                 path=path, base=base_file, controllers=tuple(controllers), keys=keys,
+                 path=path, base=base_file, controllers=tuple(controllers), keys=tuple(paths),
                  variants=tuple(variants), flight_timeout=timeout, signals=signals)
 
 
