@@ -66,6 +66,9 @@ def test_the_bundled_sweeps_load_with_the_variants_the_issue_asks_for() -> None:
     assert len(load.variants) >= 40 and load.controllers == ("nmpc", "lqr")
     assert (min(masses), max(masses), min(cables), max(cables)) == (0.5, 2.5, 0.75, 2.5)
     assert {v.scenario.initial.load_offset for v in load.variants} == {(0.6, 0.0)}  # [set]
+    # hanging still, the longest cable's load is 1 m above the ground (z down, ground z = 0)
+    assert {v.scenario.reference.position[2] + v.scenario.load.cable_length
+            for v in load.variants if v.scenario.load.cable_length == 2.5} == {-1.0}
     gust = sweeps["gust_robustness"]
     amplitudes = {v.scenario.gust.amplitude for v in gust.variants}
     assert len(amplitudes) == len(gust.variants) == 25
