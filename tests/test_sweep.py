@@ -135,6 +135,7 @@ def test_a_flight_that_fails_at_run_time_is_a_row_with_its_reason(tmp_path: Path
 scenario = "load_displacement"
 controllers = ["lqr"]
 duration = 0.5
+signals = true
 [grid]
 "weights.state_diag" = [{list(CostWeights().state_diag)}, {zero}]
 """)
@@ -144,6 +145,9 @@ duration = 0.5
     assert (good["status"], good["reason"]) == ("ok", "")
     assert bad["status"] == "error" and "ContinuousAlgebraicRiccatiEquation" in bad["reason"]
     assert all(bad[k] == "" for k in METRIC_KEYS)
+    assert sorted(p.name for p in (out / "signals").iterdir()) == [f"{good['flight']}.csv"]
+    header = (out / "signals" / f"{good['flight']}.csv").read_text().splitlines()[0]
+    assert header.startswith("time,state.x")
     assert "1 failed" in capsys.readouterr().err
     summary = (out / "summary.md").read_text()
     assert "| lqr | 2 | 50% | 1 / 0 / 0 / 1 |" in summary and "RuntimeError" in summary

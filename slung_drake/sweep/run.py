@@ -189,28 +189,29 @@ def _versions() -> dict[str, str]:
 class Progress:
     """The live line: done / failed / running, flights per minute, ETA (stderr by default).
 
-    Redrawn in place on a terminal; in a log, one line per finished flight.
+    Redrawn in place on a terminal; in a log, one line per finished flight. ``running`` is
+    the flights left, at most the cluster's worker threads at that moment (``slots``).
     """
 
-    def __init__(self, total: int, slots: int, stream: TextIO | None = None) -> None:
-        self.total, self.slots = total, slots
+    def __init__(self, total: int, stream: TextIO | None = None) -> None:
+        self.total = total
         self.stream = sys.stderr if stream is None else stream
         self.interactive = self.stream.isatty()
         self.start = time.perf_counter()
         self.done = self.failed = 0
 
-    def line(self) -> str:
+    def line(self, slots: int) -> str:
         minutes = (time.perf_counter() - self.start) / 60.0
         rate = self.done / minutes if minutes > 0 else 0.0
         left = self.total - self.done
         eta = f"{left / rate:.1f} min" if rate > 0 else "-"
         return (f"sweep: {self.done}/{self.total} done, {self.failed} failed, "
-                f"{min(left, self.slots)} running, {rate:.1f} flights/min, ETA {eta}")
+                f"{min(left, slots)} running, {rate:.1f} flights/min, ETA {eta}")
 
-    def finished(self, failed: bool) -> None:
+    def finished(self, failed: bool, slots: int) -> None:
         self.done += 1
         self.failed += failed
-        text = self.line()
+        text = self.line(slots)
         self.stream.write(("\r" + text) if self.interactive else (text + "\n"))
         self.stream.flush()
 
@@ -293,7 +294,7 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
         ordered = save()
         if client is None:
             return ordered
-        progress = Progress(len(todo), sum(threads.values()), stream)
+        progress = Progress(len(todo), stream)
         futures = {client.submit(run_flight, FlightTask.of(flight, sweep, out_dir),
                                  pure=False): flight for flight in todo}
         for future in as_completed(futures):
@@ -305,6 +306,6 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
                            "reason": _one_line(f"{type(error).__name__}: {error}")}
             rows[flight.key] = _row(flight, outcome)
             ordered = save()
-            progress.finished(outcome["status"] != "ok")
+            progress.finished(outcome["status"] != "ok", sum(client.nthreads().values()))
         progress.close()
     return ordered
