@@ -35,6 +35,7 @@ _PANELS = (("rmsd_quad_m", "RMSD quad [m]"), ("rmsd_load_m", "RMSD load [m]"),
            ("load_settling_s", "load settling [s]\n(settled flights)"),
            ("motor_clipping_s", "motor clipping [s]"))
 _COLOURS = {"nmpc": "tab:blue", "lqr": "tab:orange"}
+_MARKERS = ("o", "s")
 
 
 def is_success(row: dict[str, str]) -> bool:
@@ -127,7 +128,8 @@ def plot_parameter(sweep: Sweep, rows: Sequence[dict[str, str]], key: str, path:
         success = np.array([is_success(r) for r in rows])
         groups = [g for g in range(axis.centres.size) if (mine & (axis.group == g)).any()]
         rate = [success[mine & (axis.group == g)].mean() * 100.0 for g in groups]
-        panels[0].plot(axis.centres[groups], rate, "o-", color=colour, label=controller)
+        panels[0].plot(axis.centres[groups] + offset, rate, _MARKERS[k % len(_MARKERS)] + "-",
+                       color=colour, label=controller)  # offset: equal rates stay visible
         for panel, (metric, _) in zip(panels[1:], _PANELS):
             value = np.array([_number(r[metric]) if r[metric] else np.nan for r in rows])
             have = mine & ~np.isnan(value)

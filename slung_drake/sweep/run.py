@@ -288,7 +288,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
         started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
         write_json({**sweep.resolved(), "software": _versions(),
                     "run": {"started": started, "scheduler": scheduler or "LocalCluster",
-                            "workers": len(threads), "threads": sum(threads.values()),
+                            "workers": len(threads) if client else None,  # None: no flight
+                            "threads": sum(threads.values()) if client else None,
                             "flights": len(flights), "already_done": len(rows)}},
                    out_dir / "sweep.json")
         ordered = save()
