@@ -65,7 +65,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, ContinuousState, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    ContinuousState,
+    LeafSystem,
+    ValueProducer,
+)
 
 from slung_drake.allocation import MotorEnvelope
 from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PlantState
@@ -140,12 +147,19 @@ class AttitudeController(LeafSystem):
         self._command = self.DeclareVectorInputPort("command", NUM_INPUTS)
         self._plant_state = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self.DeclareContinuousState(2)
+        # The law feeds the derivatives, "torques" and "torque_scale" at the same context:
+        # computed once per (state, command, plant state) and shared.
+        self._law_cache = self.DeclareCacheEntry(
+            "attitude law",
+            ValueProducer(allocate=lambda: AbstractValue.Make(object()), calc=self._calc_law),
+            {self.xc_ticket(), self._command.ticket(), self._plant_state.ticket()})
+        law = {self._law_cache.ticket()}
         self.DeclareVectorOutputPort("thrust", 1, self._calc_thrust,
                                      {self._command.ticket()})
-        self.DeclareVectorOutputPort("torques", 3, self._calc_torques)
+        self.DeclareVectorOutputPort("torques", 3, self._calc_torques, law)
         self.DeclareVectorOutputPort("desired_angles", 2, self._calc_desired,
                                      {self.all_state_ticket()})
-        self.DeclareVectorOutputPort("torque_scale", 1, self._calc_torque_scale)
+        self.DeclareVectorOutputPort("torque_scale", 1, self._calc_torque_scale, law)
 
     def set_desired_angles(self, context: Context, phi_d: float, theta_d: float) -> None:
         """Set the integrator's desired roll and pitch [rad] in this system's context."""
@@ -177,7 +191,10 @@ class AttitudeController(LeafSystem):
         return np.clip(angles, -self._angle_max, self._angle_max)
 
     def _law(self, context: Context) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(desired-angle rates, torques, torque_scale)`` at this context."""
+        """``(desired-angle rates, torques, torque_scale)`` at this context (cached)."""
+        return self._law_cache.Eval(context)
+
+    def _calc_law(self, context: Context, value: AbstractValue) -> None:
         x = self._plant_state.Eval(context)
         command = self._command.Eval(context)
         phi, theta, psi = x[PlantState.EULER]
@@ -205,7 +222,7 @@ class AttitudeController(LeafSystem):
         omega_d = euler_to_body_rates(phi, theta, np.array([feedforward[0], feedforward[1], 0.0]))
         demand = self.proportional * (error + self.derivative * (omega_d - omega))
         torques, scale = self._limited(command[Input.THRUST], demand)
-        return derivative, torques, scale
+        value.set_value((derivative, torques, scale))
 
     def _limited(self, thrust: float, demand: np.ndarray) -> tuple[np.ndarray, float]:
         """Torques the mixer can give for ``demand`` at ``thrust``, and the roll/pitch scale."""

@@ -77,7 +77,8 @@ def LqrController_(T):
             self._fp_guard = fp_warning_guard(T)
             self._state = self.DeclareVectorInputPort(PredictionState.PORT, NUM_PREDICTION_STATES)
             self._reference = self.DeclareVectorInputPort("reference", NUM_PREDICTION_STATES)
-            self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u)
+            self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u,
+                                         {self._state.ticket(), self._reference.ticket()})
 
         def _construct_copy(self, other, converter=None) -> None:
             Impl._construct(self, other.design, converter=converter)

@@ -52,7 +52,7 @@ class StateMeasurement(LeafSystem):
         self._plant = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self._load = self.DeclareVectorInputPort("load_state", NUM_LOAD_STATES)
         self.DeclareVectorOutputPort(PredictionState.PORT, NUM_PREDICTION_STATES,
-                                     self._calc_state)
+                                     self._calc_state, {self._plant.ticket(), self._load.ticket()})
 
     def _calc_state(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(prediction_state(self._plant.Eval(context), self._load.Eval(context)))

@@ -46,7 +46,8 @@ wrench given up, requested minus realised ``(thrust [N], tau_x, tau_y, tau_z [N 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from slung_drake.allocation import Allocation, MotorEnvelope, allocation_matrix
 from slung_drake.params import MIXER_MODES, EnvironmentParams, VehicleParams
@@ -94,18 +95,29 @@ class ControlMixer(LeafSystem):
         self.allocation = self.envelope.matrix
         self._thrust = self.DeclareVectorInputPort("thrust", 1)
         self._torques = self.DeclareVectorInputPort("torques", 3)
-        self.DeclareVectorOutputPort("rotor_speeds", NUM_ROTORS, self._calc_rotor_speeds)
-        self.DeclareVectorOutputPort("clipping", NUM_ROTORS, self._calc_clipping)
-        self.DeclareVectorOutputPort("clipped_count", 1, self._calc_clipped_count)
-        self.DeclareVectorOutputPort("unmet_demand", 4, self._calc_unmet)
+        # Every output reads the same allocation: computed once per demand and shared.
+        self._allocation_cache = self.DeclareCacheEntry(
+            "allocation",
+            ValueProducer(allocate=lambda: AbstractValue.Make(object()),
+                          calc=self._calc_allocation),
+            {self._thrust.ticket(), self._torques.ticket()})
+        allocated = {self._allocation_cache.ticket()}
+        self.DeclareVectorOutputPort("rotor_speeds", NUM_ROTORS, self._calc_rotor_speeds,
+                                     allocated)
+        self.DeclareVectorOutputPort("clipping", NUM_ROTORS, self._calc_clipping, allocated)
+        self.DeclareVectorOutputPort("clipped_count", 1, self._calc_clipped_count, allocated)
+        self.DeclareVectorOutputPort("unmet_demand", 4, self._calc_unmet, allocated)
 
     def mix(self, thrust: float, torques: np.ndarray) -> Allocation:
         """Mix one demand: ``thrust`` [N] (negative = up), ``torques`` (3,) [N m]."""
         return self.envelope.allocate(np.concatenate([[thrust], np.asarray(torques, float)]),
                                       self.mode)
 
+    def _calc_allocation(self, context: Context, value: AbstractValue) -> None:
+        value.set_value(self.mix(self._thrust.Eval(context)[0], self._torques.Eval(context)))
+
     def _evaluate(self, context: Context) -> Allocation:
-        return self.mix(self._thrust.Eval(context)[0], self._torques.Eval(context))
+        return self._allocation_cache.Eval(context)
 
     def _calc_rotor_speeds(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._evaluate(context).rotor_speeds)

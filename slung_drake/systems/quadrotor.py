@@ -48,10 +48,18 @@ The rotor airspeed is ``v_air = R^T (v - wind)`` plus ``omega x D_i``; body drag
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import BasicVector, Context, ContinuousState, LeafSystem
+import math
 
-from slung_drake.aero import drag_force
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    ContinuousState,
+    LeafSystem,
+    ValueProducer,
+)
+
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
@@ -66,13 +74,15 @@ __all__ = [
 
 #: ``|cos theta|`` below which the Euler-angle kinematics are refused (|theta| > 89.94 deg).
 GIMBAL_LOCK_COS = 1e-3
+_STILL_AIR = np.zeros(3)
+_STILL_AIR.setflags(write=False)
 
 
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """``R = Rz(psi) Ry(theta) Rx(phi)``, body A to inertial I (3, 3)."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
     return np.array([
         [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
         [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
@@ -89,15 +99,16 @@ def euler_rates(euler: np.ndarray, body_rates: np.ndarray) -> np.ndarray:
     """
     phi, theta = euler[0], euler[1]
     p, q, r = body_rates
-    cos_theta = np.cos(theta)
+    cos_theta = math.cos(theta)
     if abs(cos_theta) < GIMBAL_LOCK_COS:
         raise GimbalLockError(
             f"QuadrotorPlant: pitch theta = {theta:.6f} rad is at the Euler-angle singularity "
             f"(|cos theta| = {abs(cos_theta):.2e} < {GIMBAL_LOCK_COS:g}); the ZYX "
             "kinematics are undefined at |theta| = pi/2")
-    yaw_part = q * np.sin(phi) + r * np.cos(phi)
-    return np.array([p + yaw_part * np.sin(theta) / cos_theta,
-                     q * np.cos(phi) - r * np.sin(phi),
+    sin_phi, cos_phi = math.sin(phi), math.cos(phi)
+    yaw_part = q * sin_phi + r * cos_phi
+    return np.array([p + yaw_part * math.sin(theta) / cos_theta,
+                     q * cos_phi - r * sin_phi,
                      yaw_part / cos_theta])
 
 
@@ -144,54 +155,60 @@ class QuadrotorPlant(LeafSystem):
         self.body_drag = body_drag
         self.rotors = RotorModel.from_params(vehicle, env, flapping_limits)
         self._inertia = np.array(vehicle.inertia, dtype=float)
-        self._gravity = np.array([0.0, 0.0, env.gravity])
+        # (J_y - J_z, J_z - J_x, J_x - J_y): -omega x J omega for a diagonal J.
+        self._gyro = np.array([self._inertia[1] - self._inertia[2],
+                               self._inertia[2] - self._inertia[0],
+                               self._inertia[0] - self._inertia[1]])
+        self._weight = vehicle.mass * np.array([0.0, 0.0, env.gravity])
+        self._drag_gain = 0.5 * env.air_density * vehicle.drag_coeff * vehicle.drag_area
 
         state_index = self.DeclareContinuousState(NUM_PLANT_STATES)
         self._rotor_speeds = self.DeclareVectorInputPort("rotor_speeds", NUM_ROTORS)
         self._external_force = self.DeclareVectorInputPort("external_force", 3)
         self._wind = self.DeclareVectorInputPort("wind", 3)
         self.DeclareStateOutputPort(PlantState.PORT, state_index)
-        self.DeclareVectorOutputPort(
-            "non_cable_force", 3, self._calc_non_cable_force,
-            {self.all_state_ticket(), self._rotor_speeds.ticket(), self._wind.ticket()})
-
-    # Inputs ------------------------------------------------------------------------------
-    def _optional(self, port, context: Context) -> np.ndarray:
-        return port.Eval(context) if port.HasValue(context) else np.zeros(3)
-
-    def _state(self, context: Context) -> np.ndarray:
-        return context.get_continuous_state_vector().CopyToVector()
+        # The rotor wrench is needed by the derivatives and by "non_cable_force" at the same
+        # context: computed once per (state, rotor speeds, wind) and shared.
+        self._wrench_cache = self.DeclareCacheEntry(
+            "rotor wrench",
+            ValueProducer(allocate=lambda: AbstractValue.Make(object()),
+                          calc=self._calc_wrench),
+            {self.xc_ticket(), self._rotor_speeds.ticket(), self._wind.ticket()})
+        self.DeclareVectorOutputPort("non_cable_force", 3, self._calc_non_cable_force,
+                                     {self._wrench_cache.ticket()})
 
     # Physics -----------------------------------------------------------------------------
+    def _calc_wrench(self, context: Context, value: AbstractValue) -> None:
+        x = context.get_continuous_state_vector().CopyToVector()
+        wind = self._wind.Eval(context) if self._wind.HasValue(context) else _STILL_AIR
+        velocity = x[PlantState.VELOCITY]
+        R = rotation_matrix(*x[PlantState.EULER])
+        wrench = self.rotors.evaluate(self._rotor_speeds.Eval(context), R.T @ (velocity - wind),
+                                      x[PlantState.BODY_RATES], flapping=self.flapping)
+        force = R @ wrench.force + self._weight
+        if self.body_drag:
+            relative = wind - velocity  # drag_force(velocity, wind, ...) inlined
+            force += self._drag_gain * math.sqrt(relative @ relative) * relative
+        value.set_value((wrench, force))
+
     def rotor_wrench(self, context: Context) -> tuple[RotorWrench, np.ndarray]:
-        """``(wrench, non_cable_force)`` at this context.
+        """``(wrench, non_cable_force)`` at this context (cached: computed once per state,
+        rotor speeds and wind).
 
         ``wrench`` holds the rotors' body-frame thrusts, flapping angles, force and moment;
         ``non_cable_force`` = rotor thrust in I + weight ``M g e3`` + body drag [N]
         (everything but ``external_force``).
         """
-        x = self._state(context)
-        wind = self._optional(self._wind, context)
-        R = rotation_matrix(*x[PlantState.EULER])
-        wrench = self.rotors.evaluate(self._rotor_speeds.Eval(context),
-                                      R.T @ (x[PlantState.VELOCITY] - wind),
-                                      x[PlantState.BODY_RATES], flapping=self.flapping)
-        force = R @ wrench.force + self.vehicle.mass * self._gravity
-        if self.body_drag:
-            force = force + drag_force(x[PlantState.VELOCITY], wind, self.vehicle.drag_coeff,
-                                       self.vehicle.drag_area, self.env.air_density)
-        return wrench, force
+        return self._wrench_cache.Eval(context)
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
-        x = self._state(context)
+        x = context.get_continuous_state_vector().CopyToVector()
         omega = x[PlantState.BODY_RATES]
-        wrench, non_cable = self.rotor_wrench(context)
-        force = non_cable + self._optional(self._external_force, context)
-        J = self._inertia
+        wrench, non_cable = self._wrench_cache.Eval(context)
+        force = (non_cable + self._external_force.Eval(context)
+                 if self._external_force.HasValue(context) else non_cable)
         p, q, r = omega
-        gyroscopic = np.array([(J[1] - J[2]) * q * r, (J[2] - J[0]) * r * p,
-                               (J[0] - J[1]) * p * q])  # -omega x J omega, J diagonal
-        omega_dot = (gyroscopic + wrench.moment) / J
+        omega_dot = (self._gyro * np.array([q * r, r * p, p * q]) + wrench.moment) / self._inertia
         try:
             euler_dot = euler_rates(x[PlantState.EULER], omega)
         except GimbalLockError as error:
@@ -204,7 +221,7 @@ class QuadrotorPlant(LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(xdot)
 
     def _calc_non_cable_force(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self.rotor_wrench(context)[1])
+        output.SetFromVector(self._wrench_cache.Eval(context)[1])
 
 
 def _require(value: object, kind: type, name: str) -> None:
