@@ -9,7 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["drag_force"]
+__all__ = ["STILL_AIR", "drag_force", "drag_gain"]
+
+#: Wind of still air (3,) [m/s], read-only: what a block reads from an unconnected wind input.
+STILL_AIR = np.zeros(3)
+STILL_AIR.setflags(write=False)
+
+
+def drag_gain(drag_coeff: float, area: float, air_density: float) -> float:
+    """``0.5 rho Cd A`` [kg/m]: the drag force is this times ``|v_rel| v_rel``."""
+    return 0.5 * air_density * drag_coeff * area
 
 
 def drag_force(velocity: np.ndarray, wind: np.ndarray, drag_coeff: float, area: float,
@@ -21,4 +30,4 @@ def drag_force(velocity: np.ndarray, wind: np.ndarray, drag_coeff: float, area: 
     """
     v_rel = np.asarray(wind, dtype=float) - np.asarray(velocity, dtype=float)
     speed = np.linalg.norm(v_rel, axis=-1, keepdims=True)
-    return 0.5 * air_density * drag_coeff * area * speed * v_rel
+    return drag_gain(drag_coeff, area, air_density) * speed * v_rel

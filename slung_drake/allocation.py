@@ -111,14 +111,19 @@ class MotorEnvelope:
         thrust_column = self.inverse[:, 0]
         bounds = np.sort(np.stack([self.lo / thrust_column, self.hi / thrust_column]), axis=0)
         self.thrust_range = (float(np.max(bounds[0])), float(np.min(bounds[1])))
+        # Per rotor, the box edge that bounds the collective thrust from below / above
+        # (which one depends on the sign of the thrust column), for _shift_range.
+        self._thrust_column = thrust_column
+        self._shift_low = np.where(thrust_column > 0.0, self.lo, self.hi)
+        self._shift_high = np.where(thrust_column > 0.0, self.hi, self.lo)
 
     # Primitives --------------------------------------------------------------------------
     def _reach(self, base: np.ndarray, direction: np.ndarray) -> float:
         """Largest ``k >= 0`` with ``base + k direction`` inside the box (``base`` inside)."""
-        with np.errstate(divide="ignore", invalid="ignore"):
-            up = np.where(direction > 0.0, (self.hi - base) / direction, np.inf)
-            down = np.where(direction < 0.0, (self.lo - base) / direction, np.inf)
-        return float(max(min(np.min(up), np.min(down)), 0.0))
+        edge = np.where(direction > 0.0, self.hi, self.lo)  # the edge each rotor moves to
+        ratios = np.divide(edge - base, direction, out=np.full(direction.shape, np.inf),
+                           where=direction != 0.0)
+        return max(float(ratios.min()), 0.0)
 
     def _scale_into_box(self, base: np.ndarray, part: np.ndarray) -> float:
         """Largest ``k`` in [0, 1] with ``base + k part`` inside the box (``base`` inside)."""
@@ -126,9 +131,9 @@ class MotorEnvelope:
 
     def _shift_range(self, part: np.ndarray) -> tuple[float, float]:
         """Thrusts ``t`` with ``column_T t + part`` inside the box (empty if lo > hi)."""
-        column = self.inverse[:, 0]
-        a, b = (self.lo - part) / column, (self.hi - part) / column
-        return float(np.max(np.minimum(a, b))), float(np.min(np.maximum(a, b)))
+        column = self._thrust_column
+        return (float(((self._shift_low - part) / column).max()),
+                float(((self._shift_high - part) / column).min()))
 
     def torque_limits(self, thrust: float) -> np.ndarray:
         """(3,) largest |tau_x|, |tau_y|, |tau_z| [N m] each axis alone gets at ``thrust``.
@@ -174,10 +179,10 @@ class MotorEnvelope:
                              + ", ".join(map(repr, MIXER_MODES)))
         wrench = np.asarray(wrench, dtype=float)
         requested_sq = self.inverse @ wrench
-        if np.all((requested_sq >= self.lo) & (requested_sq <= self.hi)):
+        if self.lo <= requested_sq.min() and requested_sq.max() <= self.hi:
             applied_sq = requested_sq  # it fits: every strategy applies it unchanged
         elif mode == "clip":
-            applied_sq = np.clip(requested_sq, self.lo, self.hi)
+            applied_sq = np.minimum(np.maximum(requested_sq, self.lo), self.hi)
         else:
             applied_sq = self._desaturate(wrench, add_lift=mode == "airmode")
         return Allocation(wrench, self.matrix @ applied_sq, requested_sq, applied_sq)
@@ -186,10 +191,11 @@ class MotorEnvelope:
         """Roll/pitch fitted by moving the collective thrust (less lift at the top of the
         envelope, as PX4 and ArduPilot do; more lift at the bottom only if ``add_lift``),
         then scaled if they still do not fit; yaw scaled into what is left."""
-        thrust_part = self.inverse[:, 0]
+        thrust_part = self._thrust_column
         roll_pitch = self.inverse[:, 1:3] @ wrench[1:3]
         yaw = self.inverse[:, 3] * wrench[3]
-        thrust = float(np.clip(wrench[0], *self.thrust_range))  # negative = lift
+        strongest, weakest = self.thrust_range
+        thrust = min(max(float(wrench[0]), strongest), weakest)  # negative = lift
         most_lift, least_lift = self._shift_range(roll_pitch)
         if most_lift > least_lift:
             # It fits at no thrust: aim for the thrust where the scaled demand fits best,
@@ -202,4 +208,5 @@ class MotorEnvelope:
         base = thrust_part * thrust
         base = base + self._scale_into_box(base, roll_pitch) * roll_pitch
         applied = base + self._scale_into_box(base, yaw) * yaw
-        return np.clip(applied, self.lo, self.hi)  # round-off only: every part fits by design
+        # round-off only: every part fits by design
+        return np.minimum(np.maximum(applied, self.lo), self.hi)

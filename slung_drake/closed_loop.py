@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Context, Diagram, System
 from pydrake.systems.primitives import VectorLogSink
 
@@ -122,24 +122,31 @@ class ClosedLoop:
                                     x0[PredictionState.PHI], x0[PredictionState.THETA])
 
     def create_simulator(self, context: Context | None = None,
-                         max_step: float | None = None) -> Simulator:
+                         max_step: float | None = None,
+                         config: SimulatorConfig | None = None) -> Simulator:
         """A ``Simulator`` on ``context`` (default :meth:`create_context`) with the step cap.
 
         Use this (not a bare ``Simulator``) when stepping the loop yourself: without the cap
         the stiff attitude modes chatter (module docstring). ``max_step`` [s] overrides
-        ``self.max_step``.
+        ``self.max_step``. ``config`` replaces the integrator wholesale (scheme, step,
+        accuracy, error control: Drake's ``SimulatorConfig``); its ``max_step_size`` is used
+        as given.
         """
         simulator = Simulator(self.diagram, context if context is not None
                               else self.create_context())
-        simulator.get_mutable_integrator().set_maximum_step_size(
-            self.max_step if max_step is None else max_step)
+        if config is not None:
+            ApplySimulatorConfig(config, simulator)
+        else:
+            simulator.get_mutable_integrator().set_maximum_step_size(
+                self.max_step if max_step is None else max_step)
         return simulator
 
     def simulate(self, duration: float, *, accuracy: float | None = None,
                  max_step: float | None = None, context: Context | None = None,
                  on_progress: Callable[[float], None] | None = None,
                  progress_chunks: int = 100,
-                 stop_on_model_error: bool = False) -> SimulationResult:
+                 stop_on_model_error: bool = False,
+                 config: SimulatorConfig | None = None) -> SimulationResult:
         """Simulate from the initial condition (or ``context``) for ``duration`` [s].
 
         Args:
@@ -156,13 +163,14 @@ class ClosedLoop:
                 that instant are returned with a :class:`~slung_drake.envelope.StopReason` in
                 ``SimulationResult.stopped``. Every other exception propagates: it is a bug,
                 not a flight event.
+            config: the integrator as a Drake ``SimulatorConfig`` (:meth:`create_simulator`).
         """
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"duration = {duration!r} s is invalid; allowed: a finite number > 0")
         context = context if context is not None else self.create_context()
         if accuracy is not None:
             context.SetAccuracy(accuracy)
-        simulator = self.create_simulator(context, max_step)
+        simulator = self.create_simulator(context, max_step, config)
         start_wall = time.perf_counter()
         start = context.get_time()
         chunks = progress_chunks if on_progress is not None else 1

@@ -114,6 +114,10 @@ class RotorModel:
         skews = [_skew(position) for position in self.positions]
         object.__setattr__(self, "_lever_rates", -np.vstack(skews))
         object.__setattr__(self, "_lever_moment", np.hstack(skews))
+        # Constant factors of the flapping law: beta = (_beta_gain mu - 2 lambda_c mu) / ...,
+        # the rate terms' 16 / (gamma |w|) = _rate_gain / |w|.
+        object.__setattr__(self, "_beta_gain", (8.0 / 3.0) * self.root_angle + 2.0 * self.twist)
+        object.__setattr__(self, "_rate_gain", 16.0 / self.lock_number)
 
     @classmethod
     def from_params(cls, vehicle: VehicleParams, env: EnvironmentParams,
@@ -140,18 +144,22 @@ class RotorModel:
         """
         w_abs = np.abs(rotor_speeds)
         turning = w_abs > 0.0
-        tip_speed = np.where(turning, w_abs * self.radius, 1.0)
+        all_turning = bool(turning.all())  # the usual case: no masking needed
+        w_safe = w_abs if all_turning else np.where(turning, w_abs, 1.0)
+        tip_speed = w_safe * self.radius
         v_rotor = (self._lever_rates @ body_rates).reshape(NUM_ROTORS, 3) + air_velocity
-        mu = np.minimum(np.hypot(v_rotor[:, 0], v_rotor[:, 1]) / tip_speed,
-                        self.limits.max_advance_ratio)
+        vx, vy = v_rotor[:, 0], v_rotor[:, 1]
+        mu = np.minimum(np.hypot(vx, vy) / tip_speed, self.limits.max_advance_ratio)
         lambda_c = v_rotor[:, 2] / tip_speed
-        j = np.arctan2(v_rotor[:, 1], v_rotor[:, 0])
-        beta = (((8.0 / 3.0) * self.root_angle + 2.0 * self.twist) * mu - 2.0 * lambda_c * mu) \
-            / (1.0 - 0.5 * mu**2)
-        rate_gain = 16.0 / (self.lock_number * np.where(turning, w_abs, 1.0))
+        j = np.arctan2(vy, vx)
+        beta = (self._beta_gain * mu - 2.0 * lambda_c * mu) / (1.0 - 0.5 * mu**2)
+        rate_gain = self._rate_gain / w_safe
         limit = self.limits.max_flapping_angle
-        a1s = np.clip(beta * np.cos(j) - rate_gain * body_rates[1], -limit, limit)
-        b1s = np.clip(-beta * np.sin(j) - rate_gain * body_rates[0], -limit, limit)
+        a1s = np.minimum(np.maximum(beta * np.cos(j) - rate_gain * body_rates[1], -limit), limit)
+        b1s = np.minimum(np.maximum(-beta * np.sin(j) - rate_gain * body_rates[0], -limit),
+                         limit)
+        if all_turning:
+            return a1s, b1s
         return np.where(turning, a1s, 0.0), np.where(turning, b1s, 0.0)
 
     def evaluate(self, rotor_speeds: np.ndarray, air_velocity: np.ndarray,

@@ -63,6 +63,7 @@ position, Euler angles, inertial velocity, body rates); outputs ``"thrust"`` (1 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -86,7 +87,8 @@ from slung_drake.rotor import RotorModel
 
 __all__ = ["AttitudeController", "euler_to_body_rates"]
 
-def euler_to_body_rates(phi: float, theta: float, euler_rates: np.ndarray) -> np.ndarray:
+def euler_to_body_rates(phi: float, theta: float,
+                        euler_rates: Sequence[float] | np.ndarray) -> np.ndarray:
     """Body rates (p, q, r) [rad/s] for Euler-angle rates (phi_dot, theta_dot, psi_dot)."""
     phi_dot, theta_dot, psi_dot = euler_rates
     sphi, cphi = math.sin(phi), math.cos(phi)
@@ -144,6 +146,7 @@ class AttitudeController(LeafSystem):
                                       vehicle.min_rotor_speed, vehicle.max_rotor_speed)
         constraints = constraints or ControlConstraints()
         self._angle_max = np.array([constraints.roll_max, constraints.pitch_max])
+        self._angle_limits = (float(constraints.roll_max), float(constraints.pitch_max))
         self._command = self.DeclareVectorInputPort("command", NUM_INPUTS)
         self._plant_state = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self.DeclareContinuousState(2)
@@ -197,41 +200,50 @@ class AttitudeController(LeafSystem):
     def _calc_law(self, context: Context, value: AbstractValue) -> None:
         x = self._plant_state.Eval(context)
         command = self._command.Eval(context)
-        phi, theta, psi = x[PlantState.EULER]
-        omega = x[PlantState.BODY_RATES]
-        stored = context.get_continuous_state_vector().CopyToVector()
-        desired = np.clip(stored, -self._angle_max, self._angle_max)
-        rates = np.array(command[Input.RATES], dtype=float)
+        phi, theta, psi = x[PlantState.EULER].tolist()
+        stored = context.get_continuous_state_vector().CopyToVector().tolist()
+        commanded = command[Input.RATES].tolist()
+        (phi_d, rate_phi, ff_phi), (theta_d, rate_theta, ff_theta) = (
+            self._axis(stored[k], commanded[k], measured, self._angle_limits[k])
+            for k, measured in ((0, phi), (1, theta)))
+        error = euler_to_body_rates(phi, theta, (phi_d - phi, theta_d - theta,
+                                                 math.remainder(-psi, 2 * math.pi)))
+        omega_d = euler_to_body_rates(phi, theta, (ff_phi, ff_theta, 0.0))
+        demand = self.proportional * (error + self.derivative
+                                      * (omega_d - x[PlantState.BODY_RATES]))
+        torques, scale = self._limited(float(command[Input.THRUST]), demand)
+        value.set_value((np.array([rate_phi, rate_theta]), torques, scale))
+
+    def _axis(self, stored: float, rate: float, measured: float,
+              limit: float) -> tuple[float, float, float]:
+        """One of roll / pitch: ``(desired angle, its rate, fed-forward rate)`` [rad, rad/s]
+        from the stored integrator value, the commanded rate and the measured angle."""
+        desired = min(max(stored, -limit), limit)
         # Table 1: a desired angle at its bound is not pushed further out.
-        rates[((stored >= self._angle_max) & (rates > 0.0))
-              | ((stored <= -self._angle_max) & (rates < 0.0))] = 0.0
-        derivative, feedforward = rates, rates.copy()
+        if (stored >= limit and rate > 0.0) or (stored <= -limit and rate < 0.0):
+            rate = 0.0
+        derivative = feedforward = rate
         if self.settings.anti_windup:
-            lead = desired - np.array([phi, theta])  # desired minus measured [rad]
-            band = self.settings.angle_error_max
-            excess = np.sign(lead) * np.maximum(np.abs(lead) - band, 0.0)
-            derivative = rates - excess / self.settings.windup_time
-            feedforward[excess * rates > 0.0] = 0.0
+            lead = desired - measured  # desired minus measured [rad]
+            excess = math.copysign(max(abs(lead) - self.settings.angle_error_max, 0.0), lead)
+            derivative = rate - excess / self.settings.windup_time
+            # Outside the band, a commanded rate pushing further out is neither integrated
+            # (the pull-back cancels it) nor fed forward: the vehicle is not asked to outrun
+            # its limit.
+            if excess * rate > 0.0:
+                feedforward = 0.0
             # Table 1 again: the pull-back must not push a bounded angle outwards either.
-            derivative[((stored >= self._angle_max) & (derivative > 0.0))
-                       | ((stored <= -self._angle_max) & (derivative < 0.0))] = 0.0
-        # Outside the band, a commanded rate pushing further out is neither integrated (the
-        # pull-back cancels it) nor fed forward: the vehicle is not asked to outrun its limit.
-        error = euler_to_body_rates(phi, theta, np.array([desired[0] - phi, desired[1] - theta,
-                                                          math.remainder(-psi, 2 * math.pi)]))
-        omega_d = euler_to_body_rates(phi, theta, np.array([feedforward[0], feedforward[1], 0.0]))
-        demand = self.proportional * (error + self.derivative * (omega_d - omega))
-        torques, scale = self._limited(command[Input.THRUST], demand)
-        value.set_value((derivative, torques, scale))
+            if (stored >= limit and derivative > 0.0) or (stored <= -limit and derivative < 0.0):
+                derivative = 0.0
+        return desired, derivative, feedforward
 
     def _limited(self, thrust: float, demand: np.ndarray) -> tuple[np.ndarray, float]:
         """Torques the mixer can give for ``demand`` at ``thrust``, and the roll/pitch scale."""
         if not self.settings.limit_torque:
             return demand, 1.0
-        applied = self.envelope.allocate(np.concatenate([[thrust], demand]),
-                                         self.settings.mixer).applied
-        wanted = float(np.hypot(demand[0], demand[1]))
-        got = float(np.hypot(applied[1], applied[2]))
+        applied = self.envelope.allocate(np.array([thrust, *demand]), self.settings.mixer).applied
+        wanted = math.hypot(demand[0], demand[1])
+        got = math.hypot(applied[1], applied[2])
         scale = 1.0 if wanted <= 1e-12 else min(1.0, got / wanted)
         return applied[1:], scale
 

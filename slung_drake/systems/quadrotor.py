@@ -60,6 +60,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
+from slung_drake.aero import STILL_AIR, drag_gain
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
@@ -74,8 +75,6 @@ __all__ = [
 
 #: ``|cos theta|`` below which the Euler-angle kinematics are refused (|theta| > 89.94 deg).
 GIMBAL_LOCK_COS = 1e-3
-_STILL_AIR = np.zeros(3)
-_STILL_AIR.setflags(write=False)
 
 
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -160,7 +159,7 @@ class QuadrotorPlant(LeafSystem):
                                self._inertia[2] - self._inertia[0],
                                self._inertia[0] - self._inertia[1]])
         self._weight = vehicle.mass * np.array([0.0, 0.0, env.gravity])
-        self._drag_gain = 0.5 * env.air_density * vehicle.drag_coeff * vehicle.drag_area
+        self._drag_gain = drag_gain(vehicle.drag_coeff, vehicle.drag_area, env.air_density)
 
         state_index = self.DeclareContinuousState(NUM_PLANT_STATES)
         self._rotor_speeds = self.DeclareVectorInputPort("rotor_speeds", NUM_ROTORS)
@@ -180,14 +179,14 @@ class QuadrotorPlant(LeafSystem):
     # Physics -----------------------------------------------------------------------------
     def _calc_wrench(self, context: Context, value: AbstractValue) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
-        wind = self._wind.Eval(context) if self._wind.HasValue(context) else _STILL_AIR
+        wind = self._wind.Eval(context) if self._wind.HasValue(context) else STILL_AIR
         velocity = x[PlantState.VELOCITY]
         R = rotation_matrix(*x[PlantState.EULER])
         wrench = self.rotors.evaluate(self._rotor_speeds.Eval(context), R.T @ (velocity - wind),
                                       x[PlantState.BODY_RATES], flapping=self.flapping)
         force = R @ wrench.force + self._weight
         if self.body_drag:
-            relative = wind - velocity  # drag_force(velocity, wind, ...) inlined
+            relative = wind - velocity  # slung_drake.aero.drag_force for one body
             force += self._drag_gain * math.sqrt(relative @ relative) * relative
         value.set_value((wrench, force))
 

@@ -109,7 +109,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from slung_drake.aero import drag_force
+from slung_drake.aero import STILL_AIR, drag_gain
 from slung_drake.dynamics import cable_coupling, load_offset
 from slung_drake.envelope import CableGeometryError
 from slung_drake.layouts import NUM_LOAD_STATES, NUM_PLANT_STATES, LoadState, PlantState
@@ -202,6 +202,8 @@ class SlungLoad(LeafSystem):
         self.load = load
         self.env = env
         self.load_drag = load_drag
+        self._gravity = np.array([0.0, 0.0, env.gravity])
+        self._drag_gain = drag_gain(load.drag_coeff, load.drag_area, env.air_density)
 
         self.DeclareContinuousState(NUM_LOAD_STATES)
         self._record_index = self.DeclareDiscreteState(_INITIAL_RECORD)
@@ -232,9 +234,7 @@ class SlungLoad(LeafSystem):
     # Geometry -----------------------------------------------------------------------------
     def _offset(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """``rho`` and ``rho_dot`` in I [m, m/s]; raises outside ``r^2 + s^2 < l^2``."""
-        state = context.get_continuous_state_vector().CopyToVector()
-        r, s = state[LoadState.OFFSET]
-        r_dot, s_dot = state[LoadState.RATE]
+        r, s, r_dot, s_dot = context.get_continuous_state_vector().CopyToVector().tolist()
         l = self.load.cable_length
         if not r * r + s * s < l * l:
             raise CableGeometryError(
@@ -249,17 +249,17 @@ class SlungLoad(LeafSystem):
     # Coupled solution ---------------------------------------------------------------------
     def _calc_coupling(self, context: Context, value: AbstractValue) -> None:
         rho, rho_dot = self._offset(context)
-        quad_velocity = self._plant_state.Eval(context)[PlantState.VELOCITY]
         a_quad = self._quad_force.Eval(context) / self.vehicle.mass
-        a_load = np.array([0.0, 0.0, self.env.gravity])
+        a_load = self._gravity.copy()
         if self.load_drag:
-            wind = self._wind.Eval(context) if self._wind.HasValue(context) else np.zeros(3)
-            a_load += drag_force(quad_velocity + rho_dot, wind,
-                                 self.load.drag_coeff, self.load.drag_area,
-                                 self.env.air_density) / self.load.mass
+            wind = self._wind.Eval(context) if self._wind.HasValue(context) else STILL_AIR
+            # slung_drake.aero.drag_force on the load's absolute velocity
+            relative = wind - (self._plant_state.Eval(context)[PlantState.VELOCITY] + rho_dot)
+            a_load += self._drag_gain * math.sqrt(relative @ relative) * relative \
+                / self.load.mass
         _, rho_ddot, constraint_tension = cable_coupling(
-            rho, rho_dot, a_quad, a_load, self.vehicle.mass, self.load.mass,
-            self.load.cable_length)
+            rho.tolist(), rho_dot.tolist(), a_quad.tolist(), a_load.tolist(), self.vehicle.mass,
+            self.load.mass, self.load.cable_length)
         constraint_tension = float(constraint_tension)
         if constraint_tension > 0.0:
             tension, rho_ddot = constraint_tension, np.array(rho_ddot, dtype=float)
