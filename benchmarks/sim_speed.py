@@ -10,6 +10,9 @@ For every (scenario, controller) one *flight* is measured in a fresh Python proc
   (``metrics.json``, ``signals_<controller>.csv``, the plots and ``replay.html``);
 * ``derivatives_per_s``: ``QuadrotorPlant`` derivative evaluations per simulated second.
 
+``fly`` is also reported per CPU second of the worker process (``realtime_cpu``), which other
+jobs on a shared machine disturb less than the wall clock.
+
 ``--compare REV`` checks REV out into a temporary ``git worktree`` and flies the same flights
 there too, alternating (this tree, REV, this tree, REV, ...), each in its own subprocess with
 ``PYTHONPATH`` at the tree it measures, and prints the speed-up ratio (this tree's real-time
@@ -78,9 +81,9 @@ def measure_flight(scenario_name: str, controller: str, duration: float | None) 
     _count_calls(QuadrotorPlant, "DoCalcTimeDerivatives", counter, "derivatives")
     _count_calls(NmpcController, "_update", counter, "nmpc_s", timed=True)
     scenario = load_scenario(bundled_scenarios()[scenario_name])
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     run = runner.fly(scenario, controller, duration=duration, progress=False)
-    fly_wall = time.perf_counter() - start
+    fly_wall, fly_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     simulated = float(run.result.time[-1] - run.result.time[0])
     with tempfile.TemporaryDirectory() as out:
         out_dir = Path(out)
@@ -100,6 +103,8 @@ def measure_flight(scenario_name: str, controller: str, duration: float | None) 
                      "nmpc": simulated / nmpc_wall if controller == "nmpc" and nmpc_wall > 0
                      else None,
                      "outputs": simulated / outputs_wall},
+        # CPU time of the process: less sensitive than wall time to other jobs on the machine
+        "realtime_cpu": {"fly": simulated / fly_cpu},
         "derivatives_per_s": counter["derivatives"] / simulated,
         "integrator_steps": run.result.num_steps,
     }
@@ -148,6 +153,7 @@ def _median(rows: list[dict[str, Any]], get: Callable[[dict[str, Any]], float | 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Median real-time factors and derivative rate over repeated flights of one kind."""
     return {"realtime": {k: _median(rows, lambda r, k=k: r["realtime"][k]) for k in FACTORS},
+            "realtime_cpu": {"fly": _median(rows, lambda r: r["realtime_cpu"]["fly"])},
             "derivatives_per_s": _median(rows, lambda r: r["derivatives_per_s"]),
             "repeats": len(rows)}
 
@@ -158,17 +164,20 @@ def _fmt(value: float | None, digits: int = 2) -> str:
 
 def table(results: dict[str, dict[str, Any]], compare: str | None) -> str:
     """Markdown: real-time factors per flight (and the ratios to ``compare``)."""
-    head = ["flight", "fly x real time", "NMPC updates x", "outputs x", "derivatives / sim s"]
+    head = ["flight", "fly x real time", "fly x (CPU)", "NMPC updates x", "outputs x",
+            "derivatives / sim s"]
     if compare:
-        head += [f"fly speed-up vs {compare}", "outputs speed-up", f"{compare} fly x"]
+        head += [f"fly speed-up vs {compare}", "fly speed-up (CPU)", "outputs speed-up",
+                 f"{compare} fly x"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for flight, entry in results.items():
         ours = entry["current"]
-        cells = [flight, _fmt(ours["realtime"]["fly"]), _fmt(ours["realtime"]["nmpc"]),
-                 _fmt(ours["realtime"]["outputs"]), _fmt(ours["derivatives_per_s"], 0)]
+        cells = [flight, _fmt(ours["realtime"]["fly"]), _fmt(ours["realtime_cpu"]["fly"]),
+                 _fmt(ours["realtime"]["nmpc"]), _fmt(ours["realtime"]["outputs"]),
+                 _fmt(ours["derivatives_per_s"], 0)]
         if compare:
-            cells += [_fmt(entry["ratio"]["fly"], 1), _fmt(entry["ratio"]["outputs"], 1),
-                      _fmt(entry["other"]["realtime"]["fly"])]
+            cells += [_fmt(entry["ratio"]["fly"], 1), _fmt(entry["ratio_cpu"], 1),
+                      _fmt(entry["ratio"]["outputs"], 1), _fmt(entry["other"]["realtime"]["fly"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -226,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
                                   or entry["other"]["realtime"][k] is None
                                   else entry["current"]["realtime"][k]
                                   / entry["other"]["realtime"][k]) for k in FACTORS}
+            entry["ratio_cpu"] = (entry["current"]["realtime_cpu"]["fly"]
+                                  / entry["other"]["realtime_cpu"]["fly"])
         results[flight] = entry
     print(table(results, args.compare))
     if args.json is not None:

@@ -3,7 +3,7 @@
     slung-drake list
     slung-drake run SCENARIO [--controller nmpc|lqr|both] [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--mixer priority|airmode|clip] [--out DIR]
-                             [--meshcat]
+                             [--meshcat] [--no-plots] [--no-replay]
     slung-drake compare [--duration S] [--solver rti|sqp|ipopt|snopt] [--out DIR]
     slung-drake lqr-demo [--r0 M] [--duration S] [--out DIR]
 
@@ -161,7 +161,8 @@ def _run(args: argparse.Namespace) -> int:
         from slung_drake.visualization import start_meshcat
         meshcat = start_meshcat()
         print(f"Meshcat: {meshcat.web_url()}")
-    run_scenario(scenario, controllers, args.solver, args.duration, out, meshcat=meshcat)
+    run_scenario(scenario, controllers, args.solver, args.duration, out, meshcat=meshcat,
+                 plots=not args.no_plots, replay=not args.no_replay)
     if meshcat is not None and sys.stdin.isatty():
         input(f"Meshcat still serving {meshcat.web_url()}; press Enter to exit. ")
     return 0
@@ -222,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="output folder (default: a new runs/<name>-<time>)")
     run.add_argument("--meshcat", action="store_true",
                      help="show each flight live in Meshcat (open the printed URL)")
+    run.add_argument("--no-plots", action="store_true", help="write no PNG plots (batch use)")
+    run.add_argument("--no-replay", action="store_true", help="write no replay.html")
     run.set_defaults(func=_run)
 
     compare = commands.add_parser("compare", help="all four scenarios, both controllers, "

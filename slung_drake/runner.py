@@ -284,10 +284,12 @@ def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pa
 def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
                  solver: str | None = None, duration: float | None = None,
                  out_dir: Path | None = None, meshcat: Any = None, progress: bool = True,
-                 stream: TextIO | None = None) -> dict[str, ControllerRun]:
+                 stream: TextIO | None = None, plots: bool = True,
+                 replay: bool = True) -> dict[str, ControllerRun]:
     """Fly ``controllers`` (default: the scenario's), print the table, write the outputs.
 
-    ``meshcat``: a Meshcat server for a live view of each flight as it simulates. Before
+    ``meshcat``: a Meshcat server for a live view of each flight as it simulates. ``plots``
+    / ``replay``: write the PNG plots / ``replay.html`` (off for batch runs). Before
     flying, every steady thrust the scenario needs beyond what the vehicle (or the NMPC's
     plan) allows is reported on stderr, one line each (:mod:`slung_drake.feasibility`).
     """
@@ -314,7 +316,9 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
         write_json(info, out_dir / "run_info.json")
         for name, run in runs.items():
             write_signals_csv(run.result, out_dir / f"signals_{name}.csv")
-        write_plots(scenario, runs, out_dir)
-        write_replay(scenario, runs, out_dir)
+        if plots:
+            write_plots(scenario, runs, out_dir)
+        if replay:
+            write_replay(scenario, runs, out_dir)
         stream.write(f"outputs written to {out_dir}\n")
     return runs

@@ -61,6 +61,18 @@ def test_scenario_specific_plots(tmp_path: Path) -> None:
         assert (tmp_path / name / plot).stat().st_size > 10_000
 
 
+@pytest.mark.parametrize("flags, png, html", [(["--no-plots"], False, True),
+                                              (["--no-replay"], True, False),
+                                              (["--no-plots", "--no-replay"], False, False)])
+def test_no_plots_and_no_replay_skip_only_those_outputs(flags: list[str], png: bool,
+                                                         html: bool, tmp_path: Path) -> None:
+    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "0.2",
+                 "--out", str(tmp_path), *flags]) == 0
+    assert (tmp_path / "metrics.json").is_file() and (tmp_path / "signals_lqr.csv").is_file()
+    assert bool(list(tmp_path.glob("*.png"))) == png
+    assert (tmp_path / "replay.html").is_file() == html
+
+
 def test_same_scenario_twice_gives_identical_metrics(tmp_path: Path) -> None:
     runs = []
     for k in range(2):

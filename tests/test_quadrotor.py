@@ -368,3 +368,51 @@ def _fix_inputs(plant: QuadrotorPlant, context, speeds: np.ndarray) -> None:
     plant.GetInputPort("rotor_speeds").FixValue(context, speeds)
     plant.GetInputPort("external_force").FixValue(context, np.zeros(3))
     plant.GetInputPort("wind").FixValue(context, np.zeros(3))
+
+
+def _one_rotor(w: float, position: np.ndarray, air: np.ndarray, rates: np.ndarray,
+               limits: FlappingLimits) -> tuple[np.ndarray, float, float]:
+    """Rotor i alone, scalar by scalar from the rotor module's docstring: (T_i, a1s, b1s)."""
+    if w == 0.0:
+        return np.zeros(3), 0.0, 0.0
+    p, q, r = rates
+    lever = (q * position[2] - r * position[1], r * position[0] - p * position[2],
+             p * position[1] - q * position[0])  # omega x D_i
+    vx, vy, vz = (lever[k] + air[k] for k in range(3))
+    tip = abs(w) * VEHICLE.rotor_radius
+    mu = min(math.hypot(vx, vy) / tip, limits.max_advance_ratio)
+    j = math.atan2(vy, vx)
+    beta = _spec_flapping(mu, vz / tip)
+    cap = limits.max_flapping_angle
+    a1s = min(max(beta * math.cos(j) - 16.0 * q / (GAMMA * abs(w)), -cap), cap)
+    b1s = min(max(-beta * math.sin(j) - 16.0 * p / (GAMMA * abs(w)), -cap), cap)
+    thrust = B * w * w * np.array([-math.cos(b1s) * math.sin(a1s), math.sin(b1s),
+                                   -math.cos(a1s) * math.cos(b1s)])
+    return thrust, a1s, b1s
+
+
+def test_vectorised_rotors_equal_the_rotor_by_rotor_formulas() -> None:
+    """The four rotors evaluated as arrays equal the docstring's formulas applied to one rotor
+    at a time (plain floats, no shared arrays) over random flight conditions, stopped and
+    capped rotors included. The same operations in another order differ by round-off
+    (~1e-16 relative of O(1..50) N and N m quantities), so 1e-12 is tight yet safe."""
+    rng = np.random.default_rng(7)
+    rotors = RotorModel.from_params(VEHICLE, ENV)
+    positions = rotors.positions
+    for trial in range(300):
+        w = SPIN_DIRECTIONS * rng.uniform(0.0, VEHICLE.max_rotor_speed, 4)
+        if trial % 5 == 0:
+            w[rng.integers(4)] = 0.0  # a stopped rotor
+        if trial % 7 == 0:
+            w[rng.integers(4)] = 1.0  # a slow rotor: the caps bind
+        air, rates = rng.normal(0.0, 6.0, 3), rng.normal(0.0, 2.0, 3)
+        got = rotors.evaluate(w, air, rates)
+        singles = [_one_rotor(w[i], positions[i], air, rates, rotors.limits) for i in range(4)]
+        thrust = np.array([s[0] for s in singles])
+        moment = sum(np.cross(positions[i], thrust[i]) for i in range(4)) \
+            - K * np.array([0.0, 0.0, sum(w[i] * abs(w[i]) for i in range(4))])
+        np.testing.assert_allclose(got.a1s, [s[1] for s in singles], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got.b1s, [s[2] for s in singles], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got.thrust, thrust, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got.force, thrust.sum(axis=0), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got.moment, moment, rtol=1e-12, atol=1e-12)
