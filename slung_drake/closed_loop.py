@@ -6,12 +6,16 @@ y right, **z down**), SI units.
 
 Integration
 -----------
-:meth:`ClosedLoop.simulate` uses Drake's default error-controlled Runge-Kutta 3 integrator
-with its step capped at ``max_step = 2 / |fastest attitude-loop pole|`` (1.6 ms for the
-paper-era gains, docs/model.md#paper-era-attitude-gains; :func:`integration_step_cap`). RK3 is
-stable on a real pole ``lambda`` only for ``h |lambda| <= 2.51``; error control alone lets the
-stiff attitude modes chatter near equilibrium (measured at hover: +-1.8 rad/s of rotor speed
-from a numerically unstable yaw mode with 10 ms steps), the cap removes that.
+:meth:`ClosedLoop.simulate` uses Drake's error-controlled Runge-Kutta 3 integrator at
+:data:`INTEGRATOR_ACCURACY` (1e-3) with its step capped at
+``max_step = 2 / |fastest attitude-loop pole|`` (1.6 ms for the paper-era gains,
+docs/model.md#paper-era-attitude-gains; :func:`integration_step_cap`). RK3 is stable on a
+real pole ``lambda`` only for ``h |lambda| <= 2.51``; error control alone lets the stiff
+attitude modes chatter near equilibrium (measured at hover: +-1.8 rad/s of rotor speed from a
+numerically unstable yaw mode with 10 ms steps), the cap removes that. The accuracy was
+chosen by ``benchmarks/integrator_study.py`` (docs/integration.md): on every bundled flight
+the quad and the load stay within 1 mm of a Runge-Kutta 5 reference at accuracy 1e-9, with
+fewer derivative evaluations than any fixed-step or other error-controlled scheme that does.
 
 Logging
 -------
@@ -42,10 +46,14 @@ from slung_drake.layouts import (
     plant_and_load_states,
 )
 
-__all__ = ["ClosedLoop", "SimulationResult", "integration_step_cap", "validated_initial_state"]
+__all__ = ["ClosedLoop", "INTEGRATOR_ACCURACY", "SimulationResult", "integration_step_cap",
+           "validated_initial_state"]
 
 #: ``h |lambda|`` kept by the step cap, inside RK3's real-axis stability limit of 2.51.
 _RK3_STABLE_STEP = 2.0
+#: The RK3 integrator's target accuracy (Drake's Simulator would use 1e-4): see
+#: docs/integration.md for the evidence.
+INTEGRATOR_ACCURACY = 1e-3
 
 
 def integration_step_cap(log_period: float, fastest_rate: float) -> float:
@@ -124,11 +132,13 @@ class ClosedLoop:
     def create_simulator(self, context: Context | None = None,
                          max_step: float | None = None,
                          config: SimulatorConfig | None = None) -> Simulator:
-        """A ``Simulator`` on ``context`` (default :meth:`create_context`) with the step cap.
+        """A ``Simulator`` on ``context`` (default :meth:`create_context`) with the step cap
+        and :data:`INTEGRATOR_ACCURACY`.
 
         Use this (not a bare ``Simulator``) when stepping the loop yourself: without the cap
         the stiff attitude modes chatter (module docstring). ``max_step`` [s] overrides
-        ``self.max_step``. ``config`` replaces the integrator wholesale (scheme, step,
+        ``self.max_step``; a context accuracy (``Context.SetAccuracy``) overrides the
+        integrator's. ``config`` replaces the integrator wholesale (scheme, step,
         accuracy, error control: Drake's ``SimulatorConfig``); its ``max_step_size`` is used
         as given.
         """
@@ -137,8 +147,9 @@ class ClosedLoop:
         if config is not None:
             ApplySimulatorConfig(config, simulator)
         else:
-            simulator.get_mutable_integrator().set_maximum_step_size(
-                self.max_step if max_step is None else max_step)
+            integrator = simulator.get_mutable_integrator()
+            integrator.set_maximum_step_size(self.max_step if max_step is None else max_step)
+            integrator.set_target_accuracy(INTEGRATOR_ACCURACY)
         return simulator
 
     def simulate(self, duration: float, *, accuracy: float | None = None,
@@ -151,8 +162,8 @@ class ClosedLoop:
 
         Args:
             duration: simulated time [s], > 0.
-            accuracy: the error-controlled integrator's target accuracy (Drake default 1e-3
-                when None).
+            accuracy: the error-controlled integrator's target accuracy
+                (:data:`INTEGRATOR_ACCURACY` when None).
             max_step: integrator step cap [s]; ``self.max_step`` when None.
             context: start from this context instead of :meth:`create_context`.
             on_progress: called with the simulated time [s] after each of
