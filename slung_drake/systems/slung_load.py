@@ -205,7 +205,7 @@ class SlungLoad(LeafSystem):
         self._gravity = np.array([0.0, 0.0, env.gravity])
         self._drag_gain = drag_gain(load.drag_coeff, load.drag_area, env.air_density)
 
-        self.DeclareContinuousState(NUM_LOAD_STATES)
+        state_index = self.DeclareContinuousState(NUM_LOAD_STATES)
         self._record_index = self.DeclareDiscreteState(_INITIAL_RECORD)
         self._plant_state = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self._quad_force = self.DeclareVectorInputPort("quad_force", 3)
@@ -224,8 +224,7 @@ class SlungLoad(LeafSystem):
         self.DeclareVectorOutputPort("cable_tension", 1, self._calc_tension, coupled)
         self.DeclareVectorOutputPort("load_position", 3, self._calc_load_position, kinematic)
         self.DeclareVectorOutputPort("load_velocity", 3, self._calc_load_velocity, kinematic)
-        self.DeclareVectorOutputPort("load_state", NUM_LOAD_STATES, self._calc_load_state,
-                                     {self.xc_ticket()})
+        self.DeclareStateOutputPort("load_state", state_index)
         self.DeclareVectorOutputPort("slack", 1, self._calc_slack, record)
         self.DeclareVectorOutputPort("slack_events", 1, self._calc_slack_events, record)
         self.DeclareVectorOutputPort("slack_time", 1, self._calc_slack_time, record)
@@ -304,9 +303,6 @@ class SlungLoad(LeafSystem):
     def _calc_load_velocity(self, context: Context, output: BasicVector) -> None:
         _, rho_dot = self._offset(context)
         output.SetFromVector(self._plant_state.Eval(context)[PlantState.VELOCITY] + rho_dot)
-
-    def _calc_load_state(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
     def _calc_slack(self, context: Context, output: BasicVector) -> None:
         output.SetAtIndex(0, self._current_record(context)[_SLACK])
