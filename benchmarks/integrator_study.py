@@ -8,7 +8,7 @@ largest distance over the whole flight of the quad and of the load from the refe
 [mm], QuadrotorPlant derivative evaluations per simulated second and the wall time.
 
 Usage: python benchmarks/integrator_study.py [--scenarios ...] [--controllers ...]
-                                             [--duration S] [--json FILE]
+                                             [--duration S] [--short] [--json FILE]
 """
 
 from __future__ import annotations
@@ -32,10 +32,11 @@ from slung_drake.systems.quadrotor import QuadrotorPlant  # noqa: E402
 from slung_drake.wiring import build_closed_loop  # noqa: E402
 
 REFERENCE = ("rk5, accuracy 1e-9", "runge_kutta5", 1e-9, True, None)
-#: (label, Drake scheme, accuracy, error control, fixed step as a multiple of the step cap);
-#: scheme None = ``ClosedLoop.simulate`` without a config (the code before the study).
+#: (label, Drake scheme, accuracy, error control, fixed step as a multiple of the step cap).
+#: "before": what ``ClosedLoop.simulate`` ran until the study (the Simulator's default RK3
+#: accuracy, 1e-4); "rk3, accuracy 1e-3" is its default now.
 CANDIDATES = (
-    ("before: rk3, Drake's default accuracy", None, None, True, None),
+    ("before: rk3, accuracy 1e-4", "runge_kutta3", 1e-4, True, None),
     ("rk3, accuracy 1e-2", "runge_kutta3", 1e-2, True, None),
     ("rk3, accuracy 1e-3", "runge_kutta3", 1e-3, True, None),
     ("bs3, accuracy 1e-3", "bogacki_shampine3", 1e-3, True, None),
@@ -45,6 +46,9 @@ CANDIDATES = (
     ("rk2, fixed step = cap / 2", "runge_kutta2", None, False, 0.5),
     ("rk5, fixed step = cap", "runge_kutta5", None, False, 1.0),
 )
+#: The candidates that decide the choice (``--short``): the code before, the chosen accuracy
+#: and its neighbours, and the cheapest fixed step.
+SHORT = tuple(CANDIDATES[i] for i in (0, 1, 2, 3, 5))
 
 
 def flight(scenario, controller: str, duration: float | None, spec) -> dict:
@@ -56,9 +60,8 @@ def flight(scenario, controller: str, duration: float | None, spec) -> dict:
         gust=scenario.gust, initial_state=scenario.initial_state(),
         constraints=scenario.constraints, low_level=scenario.low_level)
     step = closed.max_step * (fraction or 1.0)
-    config = None if scheme is None else SimulatorConfig(
-        integration_scheme=scheme, max_step_size=step, accuracy=accuracy or 1e-3,
-        use_error_control=error_control)
+    config = SimulatorConfig(integration_scheme=scheme, max_step_size=step,
+                             accuracy=accuracy or 1e-3, use_error_control=error_control)
     calls = [0]
     original = QuadrotorPlant.DoCalcTimeDerivatives
 
@@ -87,13 +90,16 @@ def main(argv: list[str] | None = None) -> int:
                         choices=["lqr", "nmpc"])
     parser.add_argument("--duration", type=float, default=None)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--short", action="store_true",
+                        help="only the candidates that decide the choice (SHORT)")
     args = parser.parse_args(argv)
+    candidates = SHORT if args.short else CANDIDATES
     rows = []
     for name in args.scenarios:
         scenario = load_scenario(bundled_scenarios()[name])
         for controller in args.controllers:
             ref = flight(scenario, controller, args.duration, REFERENCE)
-            for spec in CANDIDATES:
+            for spec in candidates:
                 got = flight(scenario, controller, args.duration, spec)
                 k = min(len(got["time"]), len(ref["time"]))
                 quad_mm = 1e3 * np.max(np.linalg.norm(got["quad"][:k] - ref["quad"][:k], axis=1))
