@@ -167,8 +167,11 @@ def test_make_docs_redraws_the_pictures_the_readme_shows() -> None:
     readme = (ROOT / "README.md").read_text()
     shown = set(re.findall(r"!\[[^\]]*\]\((docs/[^)]+\.(?:png|svg))\)", readme))
     assert set(README_PICTURES) <= shown
-    # diagram.svg: python -m slung_drake.diagram; the replay frame is a Chromium screenshot.
-    assert shown - set(README_PICTURES) == {"docs/diagram.svg", "docs/replay_waypoint_square.png"}
+    # diagram.svg: python -m slung_drake.diagram; the replay frame is a Chromium screenshot; the
+    # sweep figure is `slung-drake sweep load_robustness` (80 flights, half an hour: the README
+    # names the command and the run).
+    assert shown - set(README_PICTURES) == {"docs/diagram.svg", "docs/replay_waypoint_square.png",
+                                            "docs/sweep_load_robustness_mass.png"}
     makefile = (ROOT / "Makefile").read_text()
     for step in ("slung_drake.docs notebooks", "slung_drake.loop_analysis docs/attitude_loop.md",
                  "slung_drake.diagram", "slung_drake.docs pictures"):
