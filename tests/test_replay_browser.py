@@ -60,7 +60,9 @@ def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
     result = subprocess.run(
         [browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
          f"--screenshot={shot}", page.as_uri()],
-        capture_output=True, text=True, timeout=35)
+        # A hang guard, not a speed check: under load on 2 shared cores a software-rendered
+        # screenshot was measured to take more than 35 s.
+        capture_output=True, text=True, timeout=180)
     assert result.returncode == 0 and shot.exists(), result.stderr[-2000:]
     return image.imread(shot)[:, :, :3]
 
