@@ -31,7 +31,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
-from slung_drake.params import MIXER_MODES, SOLVERS, ControlConstraints, LoadParams, Range
+from slung_drake.params import (
+    MIXER_MODES,
+    SOLVERS,
+    ControlConstraints,
+    EstimatorParams,
+    LoadParams,
+    Range,
+)
+from slung_drake.params.estimation import FEEDBACKS
 from slung_drake.scenario import DURATION, ScenarioError, load_offset_limit, number_problem
 
 __all__ = ["main", "build_parser", "scenario_script_main", "OptionError"]
@@ -154,6 +162,10 @@ def _run(args: argparse.Namespace) -> int:
     if args.mixer is not None:
         scenario = dataclasses.replace(
             scenario, low_level=dataclasses.replace(scenario.low_level, mixer=args.mixer))
+    if args.feedback is not None:
+        estimator = scenario.estimator or EstimatorParams()
+        scenario = dataclasses.replace(
+            scenario, estimator=dataclasses.replace(estimator, feedback=args.feedback))
     controllers = None if args.controller == "both" else (args.controller,)
     out = _make_out_folder(args.out, scenario.name)
     meshcat = None
@@ -218,6 +230,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mixer", choices=MIXER_MODES, default=None,
                      help="mixer desaturation (default: the scenario file's; 'clip' is the "
                           "paper's per-rotor clipping)")
+    run.add_argument("--feedback", choices=FEEDBACKS, default=None,
+                     help="what the controllers see: the true state or the estimator's "
+                          "estimate from noisy sensors (default: the scenario file's)")
     run.add_argument("--out", type=_out_folder, default=None,
                      help="output folder (default: a new runs/<name>-<time>)")
     run.add_argument("--meshcat", action="store_true",

@@ -111,7 +111,8 @@ class ClosedLoop:
         The quad starts with the given position, inertial velocity and (phi, theta), yaw 0 and
         zero body rates; the load at offset (r, s) with rate (r_dot, s_dot)
         (:func:`slung_drake.layouts.plant_and_load_states`); the attitude integrator at the
-        quad's (phi, theta), so the attitude loop starts without error.
+        quad's (phi, theta), so the attitude loop starts without error; an estimator, if
+        the diagram has one, from the same state (``SlungLoadEstimator.set_initial_estimate``).
         """
         x0 = validated_initial_state(state, self.cable_length)
         plant_state, load_state = plant_and_load_states(x0)
@@ -120,6 +121,9 @@ class ClosedLoop:
         load.GetMyMutableContextFromRoot(context).SetContinuousState(load_state)
         attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context),
                                     x0[PredictionState.PHI], x0[PredictionState.THETA])
+        if "estimator" in self.systems:
+            estimator = self.systems["estimator"]
+            estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0)
 
     def create_simulator(self, context: Context | None = None,
                          max_step: float | None = None) -> Simulator:

@@ -17,6 +17,11 @@ State ``x = (x, y, z, vx, vy, vz, phi, theta, r, s, r_dot, s_dot)`` with (vx, vy
 quad's inertial velocity (the paper's u, v, w); input ``u = (phi_dot, theta_dot, T)``. The
 orders are :mod:`slung_drake.layouts`' ``PredictionState`` and ``Input``.
 
+Disturbance (offset-free control, docs/estimation.md): an optional constant external force
+``d = (f_q, f_l)`` [N] in I, ``f_q`` on the quad and ``f_l`` on the load (e.g. wind drag), adds
+``f_q / M`` to ``a_q`` and ``f_l / m`` to ``a_l``; its order is :data:`DISTURBANCE_NAMES`.
+Without it (``None``) the model is the paper's.
+
 Derivation (Newton with a Lagrange multiplier, equivalent to Euler-Lagrange in x, y, z, r, s)
 ------------------------------------------------------------------------------------------
 Let ``a_q = F_q / M`` be the quad's acceleration from every force except the cable (gravity,
@@ -59,7 +64,12 @@ import numpy as np
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
 
-__all__ = ["PredictionModel", "cable_coupling", "thrust_direction", "load_depth", "load_offset",
+#: Disturbance force order: on the quad (f_qx, f_qy, f_qz), then on the load, in I [N].
+DISTURBANCE_NAMES: tuple[str, ...] = ("f_qx", "f_qy", "f_qz", "f_lx", "f_ly", "f_lz")
+NUM_DISTURBANCES = len(DISTURBANCE_NAMES)
+
+__all__ = ["PredictionModel", "DISTURBANCE_NAMES", "NUM_DISTURBANCES", "cable_coupling",
+           "thrust_direction", "load_depth", "load_offset",
            "load_positions"]
 
 
@@ -172,10 +182,13 @@ class PredictionModel:
                              / (self.quad_mass * self.cable_length)))
 
     # Core ----------------------------------------------------------------------------------
-    def rhs_components(self, x: Sequence[Any], u: Sequence[Any]) -> tuple[list[Any], Any]:
+    def rhs_components(self, x: Sequence[Any], u: Sequence[Any],
+                       disturbance: Sequence[Any] | None = None) -> tuple[list[Any], Any]:
         """State derivative as a list of 12 components, and the cable tension.
 
-        ``x[i]``/``u[j]`` may be scalars or equally shaped arrays (one entry per sample).
+        ``x[i]``/``u[j]`` may be scalars or equally shaped arrays (one entry per sample);
+        ``disturbance`` (6, :data:`DISTURBANCE_NAMES`) the constant forces [N] on quad and load
+        in I, or None for none.
         """
         at = PredictionState  # index constants
         vx, vy, vz = x[at.VX], x[at.VY], x[at.VZ]
@@ -189,6 +202,10 @@ class PredictionModel:
                   thrust * e[1] / self.quad_mass,
                   g + thrust * e[2] / self.quad_mass]
         a_load = [0.0, 0.0, g]
+        if disturbance is not None:
+            M, m = self.quad_mass, self.load_mass
+            a_quad = [a_quad[i] + disturbance[i] / M for i in range(3)]
+            a_load = [a_load[i] + disturbance[3 + i] / m for i in range(3)]
         p_ddot, rho_ddot, tension = cable_coupling(
             rho, rho_dot, a_quad, a_load, self.quad_mass, self.load_mass, self.cable_length)
         xdot: list[Any] = [None] * NUM_PREDICTION_STATES
@@ -199,9 +216,11 @@ class PredictionModel:
         xdot[at.R_DOT], xdot[at.S_DOT] = rho_ddot[0], rho_ddot[1]
         return xdot, tension
 
-    def derivatives(self, x: Sequence[Any], u: Sequence[Any]) -> np.ndarray:
-        """``x_dot = f(x, u)`` for one state (12,) and input (3,), any scalar type."""
-        xdot, _ = self.rhs_components(x, u)
+    def derivatives(self, x: Sequence[Any], u: Sequence[Any],
+                    disturbance: Sequence[Any] | None = None) -> np.ndarray:
+        """``x_dot = f(x, u[, d])`` for one state (12,), input (3,) and optional disturbance
+        (6,) [N], any scalar type."""
+        xdot, _ = self.rhs_components(x, u, disturbance)
         return np.array(xdot)
 
     def tension(self, x: Sequence[Any], u: Sequence[Any]) -> Any:
@@ -218,6 +237,36 @@ class PredictionModel:
                              f"got {X.shape} and {U.shape}")
         xdot, tension = self.rhs_components(X.T, U.T)
         return np.stack(np.broadcast_arrays(*xdot), axis=1), np.asarray(tension)
+
+    def equilibrium(self, position: Sequence[float], disturbance: Sequence[float]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The state and input that hold the quad at rest at ``position`` under a constant
+        disturbance ``(f_q, f_l)`` [N] (docs/estimation.md#steady-state-target).
+
+        The load at rest relative to the quad hangs along ``m g e3 + f_l``, so
+        ``rho = l (m g e3 + f_l) / |m g e3 + f_l|`` and the tension is ``|m g e3 + f_l|``; the
+        quad at rest needs the thrust force ``F = -((M + m) g e3 + f_q + f_l)``, hence
+        ``T = -|F|`` (negative lifts), ``phi = asin(F_y / |F|)``,
+        ``theta = atan2(-F_x, -F_z)`` for ``F = T (cphi sth, -sphi, cphi cth)``. Returns
+        ``(x_s (12,), u_s (3,))``; with zero disturbance they are :meth:`hover_state` and
+        :meth:`hover_input`.
+        """
+        d = list(disturbance)  # any scalar type (the LQR is scalar-convertible)
+        M, m, l, g = self.quad_mass, self.load_mass, self.cable_length, self.gravity
+        hang = [d[3], d[4], m * g + d[5]]
+        if isinstance(hang[2], float) and hang[2] <= 0.0:
+            raise ValueError(f"load disturbance {d[3:]} N lifts the load above the quad; no "
+                             f"equilibrium with the load below")
+        hang_norm = np.sqrt(hang[0] * hang[0] + hang[1] * hang[1] + hang[2] * hang[2])
+        force = [-(d[0] + d[3]), -(d[1] + d[4]), -((M + m) * g + d[2] + d[5])]
+        magnitude = np.sqrt(force[0] * force[0] + force[1] * force[1] + force[2] * force[2])
+        numeric = all(isinstance(v, (int, float, np.number)) for v in d)
+        x = np.array(self.hover_state(position), dtype=float if numeric else object)
+        x[PredictionState.PHI] = np.arcsin(force[1] / magnitude)
+        x[PredictionState.THETA] = np.arctan2(-force[0], -force[2])
+        x[PredictionState.R] = l * hang[0] / hang_norm
+        x[PredictionState.S] = l * hang[1] / hang_norm
+        return x, np.array([0.0 * magnitude, 0.0 * magnitude, -magnitude])
 
     def hover_state(self, position: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         """State at rest at ``position`` (in I, z down) with the load straight below."""

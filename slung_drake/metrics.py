@@ -19,8 +19,8 @@ from slung_drake.dynamics import load_positions
 from slung_drake.layouts import PredictionState
 from slung_drake.params import INPUT_NAMES, STATE_NAMES, ControlConstraints
 
-__all__ = ["METRIC_KEYS", "FlightLog", "compute_metrics", "rmsd", "settling_time",
-           "format_table"]
+__all__ = ["METRIC_KEYS", "STEADY_DELAY_S", "FlightLog", "chi2_quantile", "compute_metrics",
+           "rmsd", "settling_time", "format_table"]
 
 #: The keys of every metrics object, in report order.
 METRIC_KEYS: tuple[str, ...] = (
@@ -28,7 +28,12 @@ METRIC_KEYS: tuple[str, ...] = (
     "motor_clipping_s", "constraint_violations", "ground_contact_s", "min_cable_tension_n",
     "slack_events", "load_settling_s", "max_swing_m", "solve_ms_median", "solve_ms_p95",
     "solve_ms_max", "solver_failures", "solver_suboptimal", "wall_s", "realtime_factor",
+    "estimation_rmse_position_m", "estimation_rmse_attitude_rad", "estimation_rmse_swing_m",
+    "steady_offset_m",
 )
+
+#: steady_offset_m is measured this long after a gust has fully risen [s] (issue 12's target).
+STEADY_DELAY_S = 4.0
 
 SWING_SETTLED_M = 0.05  #: load_settling_s threshold: swing error under 5 cm
 _S = {name: i for i, name in enumerate(STATE_NAMES)}
@@ -53,6 +58,9 @@ class FlightLog:
         solver_failures: NMPC solves whose plan was not flown (failed, or limited and
             infeasible).
         solver_suboptimal: NMPC solves stopped at a limit whose feasible plan was flown.
+        estimate: (K, 12) the estimator's state estimate, or None with perfect feedback.
+        steady_time: when to measure the steady position offset [s] (a gust's full rise
+            plus :data:`STEADY_DELAY_S`), or None without a gust.
     """
 
     time: np.ndarray
@@ -67,6 +75,8 @@ class FlightLog:
     solve_times: np.ndarray
     solver_failures: int
     solver_suboptimal: int = 0
+    estimate: np.ndarray | None = None
+    steady_time: float | None = None
 
 
 def rmsd(actual: np.ndarray, reference: np.ndarray) -> float:
@@ -143,7 +153,26 @@ def compute_metrics(log: FlightLog, limits: ControlConstraints, cable_length: fl
         "wall_s": float(wall_s),
         "realtime_factor": simulated / wall_s if wall_s > 0 else math.inf,
     }
+    metrics.update(_estimation_errors(log))
+    metrics["steady_offset_m"] = None
+    if log.steady_time is not None and log.time.size and log.steady_time <= log.time[-1]:
+        k = int(np.searchsorted(log.time, log.steady_time - 1e-9))
+        metrics["steady_offset_m"] = float(np.linalg.norm(
+            quad[k] - log.reference[k, PredictionState.POSITION]))
     return metrics
+
+
+def _estimation_errors(log: FlightLog) -> dict[str, float | None]:
+    """RMS estimation errors: position [m], attitude (roll, pitch) [rad], swing (r, s) [m],
+    each the root mean square of the Euclidean norm of the error over the flight."""
+    keys = ("estimation_rmse_position_m", "estimation_rmse_attitude_rad",
+            "estimation_rmse_swing_m")
+    if log.estimate is None:
+        return dict.fromkeys(keys)
+    error = log.estimate - log.state
+    parts = (PredictionState.POSITION, PredictionState.ANGLES, PredictionState.LOAD_OFFSET)
+    return {key: float(np.sqrt(np.mean(np.sum(error[:, part] ** 2, axis=1))))
+            for key, part in zip(keys, parts)}
 
 
 def format_table(rows: dict[str, dict[str, Any]], keys: Sequence[str] = METRIC_KEYS) -> str:
@@ -164,3 +193,28 @@ def format_table(rows: dict[str, dict[str, Any]], keys: Sequence[str] = METRIC_K
     for key in keys:
         lines.append(f"{key:<{width}}  " + "  ".join(f"{cell(rows[n][key]):>{col}}" for n in names))
     return "\n".join(lines)
+
+
+def chi2_quantile(probability: float, dof: int) -> float:
+    """The chi-square quantile of ``probability`` for an even number of degrees of freedom.
+
+    For even ``dof = 2 n`` the CDF has the closed form
+    ``1 - exp(-x / 2) sum_{i < n} (x / 2)^i / i!``; the quantile is found by bisection to
+    1e-10 relative.
+    """
+    if dof <= 0 or dof % 2 or not 0.0 < probability < 1.0:
+        raise ValueError(f"need an even dof > 0 and 0 < probability < 1; got {dof}, "
+                         f"{probability}")
+
+    def cdf(x: float) -> float:
+        half, term, total = x / 2.0, 1.0, 1.0
+        for i in range(1, dof // 2):
+            term *= half / i
+            total += term
+        return 1.0 - math.exp(-half) * total
+
+    lo, hi = 0.0, 10.0 * dof + 100.0
+    while hi - lo > 1e-10 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < probability else (lo, mid)
+    return 0.5 * (lo + hi)

@@ -34,7 +34,7 @@ from slung_drake.dynamics import load_positions
 from slung_drake.envelope import StopReason
 from slung_drake.feasibility import feasibility_warnings
 from slung_drake.layouts import NUM_PREDICTION_STATES, PlantState, PredictionState
-from slung_drake.metrics import FlightLog, compute_metrics, format_table
+from slung_drake.metrics import STEADY_DELAY_S, FlightLog, compute_metrics, format_table
 from slung_drake.record import FlightRecord, reference_record
 from slung_drake.reference import (
     ConstantReference,
@@ -90,11 +90,12 @@ def build_controller(name: str, scenario: Scenario, solver: str | None = None) -
     Neither holds the reference: the diagram feeds it to them (:func:`build_closed_loop`)."""
     if name == "lqr":
         return LqrController(design_lqr(scenario.vehicle, scenario.load, scenario.environment,
-                                        scenario.weights))
+                                        scenario.weights), scenario.offset_free)
     if name == "nmpc":
         settings = scenario.nmpc if solver is None else replace(scenario.nmpc, solver=solver)
         return NmpcController(scenario.vehicle, scenario.load, scenario.environment, settings,
-                              weights=scenario.weights, constraints=scenario.constraints)
+                              weights=scenario.weights, constraints=scenario.constraints,
+                              offset_free=scenario.offset_free)
     raise ValueError(f"controller {name!r} is unknown; allowed: 'nmpc', 'lqr'")
 
 
@@ -136,7 +137,10 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
         euler=result["quad_state"][:, PlantState.EULER], load_position=result["load_position"],
         clipped_count=result["clipped_count"][:, 0], cable_tension=result["cable_tension"][:, 0],
         slack_events=result["slack_events"][:, 0], solve_times=solve_times,
-        solver_failures=failures, solver_suboptimal=suboptimal)
+        solver_failures=failures, solver_suboptimal=suboptimal,
+        estimate=result["estimate"] if scenario.feedback == "estimated" else None,
+        steady_time=(None if scenario.gust is None else scenario.gust.start_time
+                     + scenario.gust.rise_duration + STEADY_DELAY_S))
 
 
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
@@ -154,7 +158,8 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         gust=scenario.gust, initial_state=scenario.initial_state(),
         constraints=scenario.constraints, low_level=scenario.low_level,
         controller_logs=controller_name == "nmpc",
-        meshcat=live_meshcat)
+        meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
+        estimator=scenario.estimator)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
     result = closed.simulate(duration, on_progress=None if bar is None else bar.update,
                              stop_on_model_error=True)

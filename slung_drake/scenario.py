@@ -26,6 +26,9 @@ File layout (all sections but ``[reference]`` optional; see ``scenarios/*.toml``
     [nmpc]      solver, horizon, step, control_period, ... (NmpcSettings)
     [low_level] preset = "autopilot" | "paper", then mixer = "priority" | "airmode" | "clip"
                 and the attitude loop's keys (LowLevelSettings)
+    [sensors]   rates, noise densities, biases, latencies, cable_encoder (SensorParams)
+    [estimator] feedback = "estimated" | "perfect", offset_free, the filter's noise
+                (EstimatorParams); without it the controllers see the true state (y = x)
 
 Every table but ``[reference]`` is read into its parameter set of :mod:`slung_drake.params`
 (``VehicleParams``, ``LoadParams``, ``EnvironmentParams``, ``ControlConstraints``,
@@ -55,6 +58,7 @@ from slung_drake.params import (
     ControlConstraints,
     CostWeights,
     EnvironmentParams,
+    EstimatorParams,
     GustParams,
     InitialCondition,
     LoadParams,
@@ -63,6 +67,7 @@ from slung_drake.params import (
     ParameterError,
     ParamSet,
     Range,
+    SensorParams,
     VehicleParams,
     ranged,
 )
@@ -172,6 +177,18 @@ class Scenario:
     nmpc: NmpcSettings
     low_level: LowLevelSettings
     gust: GustParams | None = None
+    sensors: SensorParams = SensorParams()
+    estimator: EstimatorParams | None = None  #: None: perfect feedback, no offset-free control
+
+    @property
+    def feedback(self) -> str:
+        """``"perfect"`` (the true state) or ``"estimated"`` (docs/estimation.md)."""
+        return "perfect" if self.estimator is None else self.estimator.feedback
+
+    @property
+    def offset_free(self) -> bool:
+        """Whether the controllers use the estimated disturbance (docs/estimation.md)."""
+        return self.estimator is not None and self.estimator.offset_free
 
     def initial_state(self) -> np.ndarray:
         return self.initial.state()
@@ -179,7 +196,7 @@ class Scenario:
 
 _TOP_KEYS = {"name", "description", "duration", "controllers", "vehicle", "load",
              "environment", "constraints", "weights", "initial", "reference", "gust", "nmpc",
-             "low_level"}
+             "low_level", "sensors", "estimator"}
 _PARAM_SECTIONS: dict[str, type[ParamSet]] = {
     "vehicle": VehicleParams, "load": LoadParams, "environment": EnvironmentParams,
     "weights": CostWeights, "initial": InitialCondition,
@@ -362,13 +379,16 @@ def load_scenario(path: Path | str) -> Scenario:
         gust = reader.params("gust", GustParams)
     nmpc = reader.params("nmpc", NmpcSettings)
     low_level = _read_low_level(reader, vehicle)
+    sensors = reader.params("sensors", SensorParams)
+    estimator = reader.params("estimator", EstimatorParams) if "estimator" in data else None
     return Scenario(
         name=name,
         description=reader.string(data, "description", "", default=""),
         path=path, duration=duration, controllers=tuple(controllers),
         vehicle=vehicle, load=load, environment=env, constraints=constraints,
         weights=sections["weights"], initial=initial,
-        reference=_read_reference(reader, load), gust=gust, nmpc=nmpc, low_level=low_level)
+        reference=_read_reference(reader, load), gust=gust, nmpc=nmpc, low_level=low_level,
+        sensors=sensors, estimator=estimator)
 
 
 def bundled_scenarios() -> dict[str, Path]:

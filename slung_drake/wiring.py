@@ -42,6 +42,21 @@ Block layout (named subsystems) and connections
   preview grid when it has one.
 * ``"measurement"``: :class:`~slung_drake.systems.measurement.StateMeasurement` (y = x).
 
+Estimated feedback and offset-free control (docs/estimation.md), only when asked for::
+
+    plant.plant_state, load.load_state -> sensors.plant_state, .load_state
+    sensors.position, .attitude, .rates[, .cable] -> estimator.(same names)
+    controller.u                       -> estimator.u
+    estimator.prediction_state         -> controller.prediction_state   (instead of measurement)
+    estimator.disturbance              -> controller.disturbance        (if it has the input)
+
+* ``"sensors"``: :class:`~slung_drake.systems.sensors.Sensors`; ``"estimator"``:
+  :class:`~slung_drake.systems.estimator.SlungLoadEstimator`. With ``feedback="perfect"``
+  and a controller that reads ``"disturbance"`` they are a disturbance observer: noise-free
+  sensors with the cable encoder (:meth:`~slung_drake.params.SensorParams.perfect`), the
+  controller still fed by ``"measurement"``. The estimator's output is a discrete state, so
+  ``controller.u -> estimator.u`` closes no algebraic loop.
+
 Feedthrough: the only loop through direct-feedthrough ports would be
 ``plant.non_cable_force -> load.cable_force -> plant.external_force``, and the plant's
 ``external_force`` reaches no output directly; every other loop passes through the plant's,
@@ -63,6 +78,7 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, Sys
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from slung_drake.closed_loop import ClosedLoop, integration_step_cap, validated_initial_state
+from slung_drake.dynamics import DISTURBANCE_NAMES
 from slung_drake.layouts import (
     INPUT_NAMES,
     PLANT_STATE_NAMES,
@@ -75,16 +91,26 @@ from slung_drake.layouts import (
     require_same_layout,
 )
 from slung_drake.live_view import add_live_view
-from slung_drake.params import ControlConstraints, EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.params import (
+    ControlConstraints,
+    EnvironmentParams,
+    EstimatorParams,
+    LoadParams,
+    SensorParams,
+    VehicleParams,
+)
+from slung_drake.params.estimation import FEEDBACKS
 from slung_drake.reference import PreviewGrid, Reference, ReferenceSource
 from slung_drake.systems.attitude import AttitudeController, LowLevelSettings
+from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
 from slung_drake.systems.measurement import StateMeasurement
 from slung_drake.systems.mixer import ControlMixer
 from slung_drake.systems.quadrotor import QuadrotorPlant
+from slung_drake.systems.sensors import Sensors
 from slung_drake.systems.slung_load import SlungLoad
 from slung_drake.systems.wind_gust import GustParams, WindGust
 
-__all__ = ["LOGGED_SIGNALS", "LOG_PREFIX", "build_closed_loop"]
+__all__ = ["LOGGED_SIGNALS", "ESTIMATOR_SIGNALS", "LOG_PREFIX", "build_closed_loop"]
 
 LOG_PREFIX = "log_"  #: logger system names, e.g. "log_state"
 _XYZ = ("x", "y", "z")
@@ -123,6 +149,16 @@ LOGGED_SIGNALS: Mapping[str, tuple[str, str, tuple[str, ...], str]] = {
                         "force on the quad except the cable's: thrust + weight + drag [N]"),
 }
 
+
+#: Logged when the diagram has an estimator: name -> (estimator output, columns, description).
+ESTIMATOR_SIGNALS: Mapping[str, tuple[str, tuple[str, ...], str]] = {
+    "estimate": (PredictionState.PORT, PREDICTION_STATE_NAMES,
+                 "estimated state, prediction-model layout [m, m/s, rad]"),
+    "disturbance": ("disturbance", DISTURBANCE_NAMES,
+                    "estimated disturbance forces on quad and load in I [N]"),
+    "covariance": ("covariance", tuple(f"P[{i}]" for i in range(NUM_ESTIMATED**2)),
+                   "estimate covariance (x, d), row-major [SI units squared]"),
+}
 
 _REFERENCE_PORTS = ("reference", "reference_preview")
 
@@ -174,7 +210,9 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                       constraints: ControlConstraints | None = None,
                       flapping: bool = True, body_drag: bool = True, load_drag: bool = True,
                       log_period: float = 0.01, controller_logs: bool = False,
-                      meshcat: Meshcat | None = None) -> ClosedLoop:
+                      meshcat: Meshcat | None = None, feedback: str = "perfect",
+                      sensors: SensorParams | None = None,
+                      estimator: EstimatorParams | None = None) -> ClosedLoop:
     """Wire the detailed closed loop (module docstring) and its loggers.
 
     Args:
@@ -201,7 +239,15 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
         meshcat: if given, a live view: a ``SlungLoadMeshcatPublisher`` (subsystem
             ``"meshcat"``) draws quad, cable and load at 30 Hz while simulating, with the
             reference path over the first minute.
+        feedback: ``"perfect"`` (the true state, the paper's y = x) or ``"estimated"`` (the
+            estimator's estimate from ``sensors``); see the module docstring.
+        sensors, estimator: the sensors and the filter (defaults ``SensorParams()``,
+            ``EstimatorParams()``); used with ``feedback="estimated"`` or a controller that
+            reads ``"disturbance"``.
     """
+    if feedback not in FEEDBACKS:
+        raise ValueError(f"feedback = {feedback!r} is invalid; allowed: "
+                         f"{', '.join(map(repr, FEEDBACKS))}")
     if not (math.isfinite(log_period) and log_period > 0.0):
         raise ValueError(f"log_period = {log_period!r} s is invalid; allowed: a finite number > 0")
     preview = require_controller_ports(controller)
@@ -238,8 +284,6 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     connect(wind_port, load_block.GetInputPort("wind"))
     connect(plant_state, measurement.GetInputPort(PlantState.PORT))
     connect(load_block.GetOutputPort("load_state"), measurement.GetInputPort("load_state"))
-    connect(measurement.GetOutputPort(PredictionState.PORT),
-            controller.GetInputPort(PredictionState.PORT))
     connect_reference(builder, reference_source, controller)
     connect(controller.GetOutputPort("u"), attitude.GetInputPort("command"))
     connect(plant_state, attitude.GetInputPort(PlantState.PORT))
@@ -250,12 +294,36 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     systems = {"plant": plant, "load": load_block, "mixer": mixer, "attitude": attitude,
                "gust": wind, "controller": controller, "reference": reference_source,
                "measurement": measurement}
+    offset_free = controller.HasInputPort("disturbance")
+    if feedback == "estimated" or offset_free:
+        estimated = feedback == "estimated"
+        sensor_params = (sensors or SensorParams()) if estimated else SensorParams.perfect()
+        sensor_block = add("sensors", Sensors(sensor_params, load.cable_length))
+        filter_block = add("estimator", SlungLoadEstimator(
+            vehicle, load, env, sensor_params, estimator or EstimatorParams(),
+            initial_load_known=not estimated))
+        connect(plant_state, sensor_block.GetInputPort(PlantState.PORT))
+        connect(load_block.GetOutputPort("load_state"), sensor_block.GetInputPort("load_state"))
+        for channel in sensor_block.channels:
+            connect(sensor_block.GetOutputPort(channel), filter_block.GetInputPort(channel))
+        connect(controller.GetOutputPort("u"), filter_block.GetInputPort("u"))
+        if offset_free:
+            connect(filter_block.GetOutputPort("disturbance"),
+                    controller.GetInputPort("disturbance"))
+        systems.update(sensors=sensor_block, estimator=filter_block)
+    feedback_source = systems["estimator" if feedback == "estimated" else "measurement"]
+    connect(feedback_source.GetOutputPort(PredictionState.PORT),
+            controller.GetInputPort(PredictionState.PORT))
     if meshcat is not None:
         systems["meshcat"] = add_live_view(builder, meshcat, vehicle, load, reference,
                                            plant, load_block)
     sources = {name: wind_port if name == "wind" else systems[system].GetOutputPort(port)
                for name, (system, port, _, _) in LOGGED_SIGNALS.items()}
     columns = {name: spec[2] for name, spec in LOGGED_SIGNALS.items()}
+    if "estimator" in systems:
+        for name, (port, names, _) in ESTIMATOR_SIGNALS.items():
+            sources[name] = systems["estimator"].GetOutputPort(port)
+            columns[name] = names
     if controller_logs:
         for k in range(controller.num_output_ports()):
             port = controller.get_output_port(k)

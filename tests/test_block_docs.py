@@ -13,7 +13,9 @@ from slung_drake.params import (
     EnvironmentParams,
     GustParams,
     LoadParams,
+    EstimatorParams,
     NmpcSettings,
+    SensorParams,
     VehicleParams,
 )
 from slung_drake.reference import ConstantReference, PreviewGrid, ReferenceSource
@@ -23,7 +25,9 @@ from slung_drake.systems import (
     LqrController,
     NmpcController,
     QuadrotorPlant,
+    Sensors,
     SlungLoad,
+    SlungLoadEstimator,
     SlungLoadPredictionPlant,
     StateMeasurement,
     WindGust,
@@ -42,8 +46,13 @@ BLOCKS = {
     "WindGust": lambda: WindGust(GustParams()),
     "StateMeasurement": StateMeasurement,
     "SlungLoadPredictionPlant": SlungLoadPredictionPlant,
-    "LqrController": lambda: LqrController(design_lqr(VEHICLE, LOAD, ENV, CostWeights())),
-    "NmpcController": lambda: NmpcController(VEHICLE, LOAD, ENV, NmpcSettings(horizon=3)),
+    # Optional ports declared (offset-free control, the cable encoder), so all are documented.
+    "LqrController": lambda: LqrController(design_lqr(VEHICLE, LOAD, ENV, CostWeights()), True),
+    "NmpcController": lambda: NmpcController(VEHICLE, LOAD, ENV, NmpcSettings(horizon=3),
+                                             offset_free=True),
+    "Sensors": lambda: Sensors(SensorParams(cable_encoder=True), LOAD.cable_length),
+    "SlungLoadEstimator": lambda: SlungLoadEstimator(
+        VEHICLE, LOAD, ENV, SensorParams(cable_encoder=True), EstimatorParams()),
     # With a preview grid, so that both of its documented outputs are declared.
     "ReferenceSource": lambda: ReferenceSource(HOVER, PreviewGrid(0.1, 4)),
     "SlungLoadMeshcatPublisher": lambda: SlungLoadMeshcatPublisher(

@@ -12,6 +12,9 @@ each. Frames, units and signs are the prediction model's (inertial z down, SI, T
   2, 4, 6). The stage equations ``K_i = f(x + h sum_j a_ij K_j, u)`` are solved by Newton's
   method (exact Jacobian, batched linear solves); sensitivities follow from the implicit
   function theorem, ``dK = (I - h A (x) J)^-1 (J S + [0 | B])``, exact for the converged stages.
+
+Both integrate the model under the constant disturbance force :attr:`Integrator.disturbance`
+(None: none; docs/estimation.md#offset-free-control), which the NMPC sets before each solve.
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ class Integrator(ABC):
         self.step = float(step)
         self.substeps = int(substeps)
         self.h = self.step / self.substeps
+        #: constant disturbance forces (f_q, f_l) (6,) [N] in I held over every interval, or None
+        self.disturbance: np.ndarray | None = None
 
     def integrate(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """End states (N, 12) of the intervals starting at X (N, 12) with inputs U (N, 3)."""
@@ -86,13 +91,13 @@ class Rk4Integrator(Integrator):
 
     def _substep(self, x, S, U):
         h = self.h
-        f1, A1, B1 = model_jacobians(self.model, x, U)
+        f1, A1, B1 = model_jacobians(self.model, x, U, self.disturbance)
         d1 = _stage_gradient(A1, B1, S)
-        f2, A2, B2 = model_jacobians(self.model, x + 0.5 * h * f1, U)
+        f2, A2, B2 = model_jacobians(self.model, x + 0.5 * h * f1, U, self.disturbance)
         d2 = _stage_gradient(A2, B2, S + 0.5 * h * d1)
-        f3, A3, B3 = model_jacobians(self.model, x + 0.5 * h * f2, U)
+        f3, A3, B3 = model_jacobians(self.model, x + 0.5 * h * f2, U, self.disturbance)
         d3 = _stage_gradient(A3, B3, S + 0.5 * h * d2)
-        f4, A4, B4 = model_jacobians(self.model, x + h * f3, U)
+        f4, A4, B4 = model_jacobians(self.model, x + h * f3, U, self.disturbance)
         d4 = _stage_gradient(A4, B4, S + h * d3)
         x_new = x + (h / 6.0) * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
         S_new = S + (h / 6.0) * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
@@ -140,7 +145,8 @@ class GaussLegendreIntegrator(Integrator):
 
     def _evaluate(self, Y: np.ndarray, U: np.ndarray):
         n, s = Y.shape[0], self.stages
-        f, A, B = model_jacobians(self.model, Y.reshape(n * s, _NX), np.repeat(U, s, axis=0))
+        f, A, B = model_jacobians(self.model, Y.reshape(n * s, _NX), np.repeat(U, s, axis=0),
+                                  self.disturbance)
         return (f.reshape(n, s, _NX), A.reshape(n, s, _NX, _NX),
                 B.reshape(n, s, _NX, NUM_INPUTS))
 
@@ -154,7 +160,7 @@ class GaussLegendreIntegrator(Integrator):
 
     def _substep(self, x, S, U):
         n, s = x.shape[0], self.stages
-        f0 = self.model.derivatives_batch(x, U)[0]
+        f0 = self.model.derivatives_batch(x, U)[0]  # Newton's start; the disturbance is in f
         K = np.repeat(f0[:, None, :], s, axis=1)
         for _ in range(self.max_newton + 1):
             f, A, B = self._evaluate(self._stage_points(x, K), U)

@@ -13,6 +13,13 @@ written out by hand, so one call evaluates f and both Jacobians for K samples at
 The equations mirror ``PredictionModel.rhs_components`` / ``cable_coupling``; the tests check
 values against ``derivatives_batch`` and Jacobians against Drake's AutoDiffXd.
 
+An optional constant disturbance ``d = (f_q, f_l)`` [N] in I (forces on quad and load,
+:data:`slung_drake.dynamics.DISTURBANCE_NAMES`) enters through one substitution, derived in
+docs/estimation.md#the-disturbance-in-the-prediction-model: the undisturbed equations with the
+thrust force F replaced by ``G = F + f_q - (M / m) f_l``, plus ``f_l / m`` on the quad's
+acceleration. So ``df/df_q = df/dG`` and ``df/df_l = -(M / m) df/dG + [p_ddot rows: I / m]``;
+``df/dG`` is three more columns of ``q``, computed only when asked for.
+
 One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
 ``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
 and a prediction from a fast-swinging measured state (or an RK4 stage of one) can cross it;
@@ -29,7 +36,7 @@ import numpy as np
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
-__all__ = ["model_jacobians", "ZETA_FLOOR"]
+__all__ = ["model_jacobians", "disturbance_jacobians", "ZETA_FLOOR"]
 
 #: Floor of zeta / l in the NMPC's predictions (module docstring).
 ZETA_FLOOR = 0.05
@@ -39,6 +46,7 @@ _IX = PredictionState        # index constants of a state x
 # Columns of q in the (x, u) stack: phi, theta, r, s, r_dot, s_dot (states) and T.
 _Q_COLUMNS = np.array([_IX.PHI, _IX.THETA, _IX.R, _IX.S, _IX.R_DOT, _IX.S_DOT, _NX + Input.THRUST])
 _PHI, _THETA, _R, _S, _RD, _SD, _T = range(len(_Q_COLUMNS))  # positions in q
+_GX = len(_Q_COLUMNS)  # first of G's columns, when the disturbance Jacobian is asked for
 # Constant unit entries of d(x_dot)/d(x, u): position <- velocity, angles <- rates,
 # (r, s) <- (r_dot, s_dot).
 _UNIT_ROWS = np.array([_IX.X, _IX.Y, _IX.Z, _IX.PHI, _IX.THETA, _IX.R, _IX.S])
@@ -46,32 +54,55 @@ _UNIT_COLS = np.array([_IX.VX, _IX.VY, _IX.VZ, _NX + Input.PHI_DOT, _NX + Input.
                        _IX.R_DOT, _IX.S_DOT])
 
 
-def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
+def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                    disturbance: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``f``, ``df/dx`` and ``df/du`` at K samples.
 
     Args:
         model: the prediction model (masses [kg], cable length [m], gravity [m/s^2]).
         X: states (K, 12); U: inputs (K, 3).
+        disturbance: constant forces ``(f_q, f_l)`` (6,) or (K, 6) [N] in I, or None.
 
     Returns:
         ``(F, A, B)``: F (K, 12) state derivatives, A (K, 12, 12) = df/dx, B (K, 12, 3) = df/du.
     """
+    f, A, B, _ = _jacobians(model, X, U, disturbance, False)
+    return f, A, B
+
+
+def disturbance_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                          disturbance: np.ndarray | None = None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`model_jacobians` and also ``df/dd`` (K, 12, 6), d the disturbance forces [N]."""
+    return _jacobians(model, X, U, disturbance, True)
+
+
+def _jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+               disturbance: np.ndarray | None, with_d: bool
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     K = X.shape[0]
+    nq = len(_Q_COLUMNS) + (3 if with_d else 0)  # q, then G's three components if asked
     M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
     phi, theta = X[:, _IX.PHI], X[:, _IX.THETA]
     r, s, rd, sd = X[:, _IX.R], X[:, _IX.S], X[:, _IX.R_DOT], X[:, _IX.S_DOT]
     T = U[:, Input.THRUST]
     cphi, sphi, cth, sth = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
 
-    # Vectors in I are stacked (3, K); their gradients with respect to q are (3, K, 7).
-    # Thrust force F = T e, e = (cphi sth, -sphi, cphi cth).
+    # Vectors in I are stacked (3, K); their gradients with respect to q are (3, K, nq).
+    # Thrust force F = T e, e = (cphi sth, -sphi, cphi cth); with a disturbance, F stands for
+    # G = F + f_q - (M / m) f_l (module docstring).
     e = np.stack([cphi * sth, -sphi, cphi * cth])
     F = T * e
-    dF = np.zeros((3, K, 7))
+    if disturbance is not None:
+        d = np.broadcast_to(np.asarray(disturbance, dtype=float), (K, 6)).T
+        F = F + d[:3] - (M / m) * d[3:]
+    dF = np.zeros((3, K, nq))
     dF[0, :, _PHI], dF[1, :, _PHI], dF[2, :, _PHI] = -T * sphi * sth, -T * cphi, -T * sphi * cth
     dF[0, :, _THETA], dF[2, :, _THETA] = T * cphi * cth, -T * cphi * sth
     dF[:, :, _T] = e
+    if with_d:
+        dF[0, :, _GX] = dF[1, :, _GX + 1] = dF[2, :, _GX + 2] = 1.0
 
     # Load offset rho = (r, s, zeta) and its rate (zeta_dot = -num / zeta).
     # zeta is floored at ZETA_FLOOR l (see module docstring): beyond it zeta is a constant.
@@ -81,14 +112,14 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
     dzeta_r = np.where(inside, -r / zeta, 0.0)
     dzeta_s = np.where(inside, -s / zeta, 0.0)
     rho = np.stack([r, s, zeta])
-    drho = np.zeros((3, K, 7))
+    drho = np.zeros((3, K, nq))
     drho[0, :, _R] = 1.0
     drho[1, :, _S] = 1.0
     drho[2, :, _R] = dzeta_r
     drho[2, :, _S] = dzeta_s
     num = r * rd + s * sd
     zeta_dot = -num / zeta
-    dzeta_dot = np.zeros((K, 7))
+    dzeta_dot = np.zeros((K, nq))
     dzeta_dot[:, _R] = -rd / zeta + num * dzeta_r / zeta**2
     dzeta_dot[:, _S] = -sd / zeta + num * dzeta_s / zeta**2
     dzeta_dot[:, _RD] = -r / zeta
@@ -110,6 +141,8 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
     dw = dv2 - drho_f / M
     p_ddot = F / M + tension * rho / (M * l)
     p_ddot[2] += g
+    if disturbance is not None:
+        p_ddot = p_ddot + d[3:] / m
     dp_ddot = dF / M + (dtension[None] * rho[:, :, None] + tension[None, :, None] * drho) / (M * l)
     rho_ddot = -F[:2] / M - rho[:2] * w / (l * l)
     drho_ddot = -dF[:2] / M - (drho[:2] * w[None, :, None] + rho[:2, :, None] * dw[None]) / (l * l)
@@ -121,8 +154,16 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
     f[:, _IX.LOAD_OFFSET] = X[:, _IX.LOAD_RATE]
     f[:, _IX.LOAD_RATE] = rho_ddot.T
 
+    nqx = len(_Q_COLUMNS)
     J = np.zeros((K, _NX, _NX + NUM_INPUTS))
     J[:, _UNIT_ROWS, _UNIT_COLS] = 1.0
-    J[:, _IX.VELOCITY, _Q_COLUMNS] = dp_ddot.transpose(1, 0, 2)
-    J[:, _IX.LOAD_RATE, _Q_COLUMNS] = drho_ddot.transpose(1, 0, 2)
-    return f, J[:, :, :_NX], J[:, :, _NX:]
+    J[:, _IX.VELOCITY, _Q_COLUMNS] = dp_ddot[:, :, :nqx].transpose(1, 0, 2)
+    J[:, _IX.LOAD_RATE, _Q_COLUMNS] = drho_ddot[:, :, :nqx].transpose(1, 0, 2)
+    Jd = None
+    if with_d:
+        dG = np.zeros((K, _NX, 3))  # df/dG
+        dG[:, _IX.VELOCITY] = dp_ddot[:, :, nqx:].transpose(1, 0, 2)
+        dG[:, _IX.LOAD_RATE] = drho_ddot[:, :, nqx:].transpose(1, 0, 2)
+        Jd = np.concatenate([dG, -(M / m) * dG], axis=2)
+        Jd[:, _IX.VELOCITY, 3:] += np.eye(3) / m
+    return f, J[:, :, :_NX], J[:, :, _NX:], Jd

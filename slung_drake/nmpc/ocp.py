@@ -35,6 +35,7 @@ import numpy as np
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc.integrators import Integrator, make_integrator
+from slung_drake.offset_free import target_correction
 from slung_drake.params import ControlConstraints, CostWeights, NmpcSettings
 
 __all__ = ["SlungLoadOcp", "DIVERGENCE_LIMIT"]
@@ -73,6 +74,16 @@ class SlungLoadOcp:
         self.u_ub = np.array([c.roll_rate_max, c.pitch_rate_max, c.thrust_max])
         self.swing_c2 = c.swing_ratio_max**2
         self.swing_limit = self.swing_c2 * model.cable_length**2
+
+    def set_disturbance(self, disturbance: np.ndarray | None) -> None:
+        """Predict with the constant disturbance forces ``(f_q, f_l)`` (6,) [N] in I, and
+        weigh the inputs against the input that holds hover under it (``u_ref``); None
+        restores the paper's model and the hover input (docs/estimation.md#offset-free-control).
+        """
+        self.integrator.disturbance = None if disturbance is None else np.array(
+            disturbance, dtype=float)
+        self.u_ref = (self.model.hover_input() if disturbance is None
+                      else target_correction(self.model, disturbance)[1])
 
     @classmethod
     def from_settings(cls, model: PredictionModel, weights: CostWeights,

@@ -21,6 +21,8 @@ needs to know which module holds which set:
 * :mod:`.control` -- the controllers: :data:`STATE_NAMES` / :data:`INPUT_NAMES`,
   :class:`ControlConstraints` (Table 1), :class:`CostWeights` (Table 4),
   :class:`LowLevelSettings` (attitude loop and mixer) and :class:`NmpcSettings`.
+* :mod:`.estimation` -- what the vehicle measures and how it is estimated:
+  :class:`SensorParams`, :class:`EstimatorParams` (docs/estimation.md).
 * :mod:`.display` -- :class:`SceneStyle`, the Meshcat scene's sizes.
 
 Units are SI throughout (m, kg, s, N, rad). The inertial frame has z pointing down
@@ -56,6 +58,7 @@ from slung_drake.params.control import (
     NmpcSettings,
 )
 from slung_drake.params.display import SceneStyle
+from slung_drake.params.estimation import EstimatorParams, SensorParams
 from slung_drake.params.physical import (
     COORDINATE,
     DEFAULT_NOMINAL_AIRSPEED,
@@ -78,6 +81,8 @@ __all__ = [
     # the controllers
     "STATE_NAMES", "INPUT_NAMES", "ControlConstraints", "CostWeights", "MIXER_MODES",
     "LowLevelSettings", "SOLVERS", "INTEGRATORS", "QP_SOLVERS", "NmpcSettings",
+    # sensors and estimator
+    "SensorParams", "EstimatorParams",
     # the Meshcat scene
     "SceneStyle",
 ]

@@ -4,12 +4,14 @@ Physical blocks: :class:`QuadrotorPlant` (detailed X-4 Flyer), :class:`SlungLoad
 coupled by the cable force), :class:`WindGust` (MIL-F-8785C discrete gust) and the
 controllers' model :class:`SlungLoadPredictionPlant`. Control blocks: :class:`LqrController`,
 :class:`NmpcController`, :class:`AttitudeController`, :class:`ControlMixer`, and
-:class:`StateMeasurement` (perfect state feedback). Wiring: :mod:`slung_drake.diagram`.
+:class:`StateMeasurement` (perfect state feedback). Estimation: :class:`Sensors` (noisy
+sampled measurements) and :class:`SlungLoadEstimator` (EKF with a disturbance estimate). Wiring: :mod:`slung_drake.diagram`.
 Their parameter sets (``VehicleParams``, ``GustParams``, ``LowLevelSettings``, ...) are in
 :mod:`slung_drake.params`.
 """
 
 from slung_drake.systems.attitude import AttitudeController
+from slung_drake.systems.estimator import SlungLoadEstimator
 from slung_drake.systems.lqr import LqrController, LqrController_, LqrDesign, design_lqr
 from slung_drake.systems.measurement import StateMeasurement
 from slung_drake.systems.mixer import ControlMixer
@@ -19,6 +21,7 @@ from slung_drake.systems.prediction_plant import (
     SlungLoadPredictionPlant_,
 )
 from slung_drake.systems.quadrotor import QuadrotorPlant
+from slung_drake.systems.sensors import Sensors
 from slung_drake.systems.slung_load import CableGeometryError, SlungLoad
 from slung_drake.systems.wind_gust import WindGust, gust_wind
 
@@ -31,7 +34,9 @@ __all__ = [
     "LqrDesign",
     "NmpcController",
     "QuadrotorPlant",
+    "Sensors",
     "SlungLoad",
+    "SlungLoadEstimator",
     "SlungLoadPredictionPlant",
     "SlungLoadPredictionPlant_",
     "StateMeasurement",

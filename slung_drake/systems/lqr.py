@@ -7,7 +7,12 @@ algebraic Riccati equation with ``LinearQuadraticRegulator(A, B, Q, R)``.
 Ports: inputs ``"prediction_state"`` (12, the measured state) and ``"reference"`` (12), both
 in the prediction-model layout :class:`slung_drake.layouts.PredictionState`; output ``"u"``
 (3, :class:`slung_drake.layouts.Input`) ``= u_hover - K (prediction_state - reference)`` with
-``u_hover = (0, 0, -(M + m) g)``. There is no
+``u_hover = (0, 0, -(M + m) g)``. Built with ``offset_free=True`` it also reads the input
+``"disturbance"`` (6, forces ``(f_q, f_l)`` [N] in I on quad and load) and regulates towards
+the equilibrium that disturbance asks for instead,
+``u = u_s - K (prediction_state - reference - dx)`` with ``(dx, u_s)`` from
+:func:`slung_drake.offset_free.target_correction` (docs/estimation.md#offset-free-control):
+the steady-state target correction that leaves no steady position offset. There is no
 saturation here, on purpose: the paper's point is that the LQR ignores the limits and the
 mixer has to clip what it asks for.
 """
@@ -22,7 +27,9 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.primitives import Linearize
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
+from slung_drake.offset_free import target_correction
 from slung_drake.params import CostWeights, EnvironmentParams, LoadParams, VehicleParams
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
 from slung_drake.systems.scalar_types import fp_warning_guard
@@ -37,6 +44,7 @@ class LqrDesign:
     K: np.ndarray        #: (3, 12) state-feedback gain
     S: np.ndarray        #: (12, 12) Riccati solution (cost-to-go x' S x)
     u_hover: np.ndarray  #: (3,) input at the operating point
+    model: PredictionModel  #: the prediction model it was designed on
 
 
 def design_lqr(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
@@ -49,7 +57,7 @@ def design_lqr(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
     plant.get_input_port(0).FixValue(context, u_hover)
     linear = Linearize(plant, context)
     K, S = LinearQuadraticRegulator(linear.A(), linear.B(), weights.Q, weights.R)
-    return LqrDesign(K=np.asarray(K), S=np.asarray(S), u_hover=u_hover)
+    return LqrDesign(K=np.asarray(K), S=np.asarray(S), u_hover=u_hover, model=plant.model)
 
 
 @TemplateSystem.define("LqrController_")
@@ -64,11 +72,13 @@ def LqrController_(T):
             input_ports:
             - prediction_state
             - reference
+            - disturbance
             output_ports:
             - u
         """
 
-        def _construct(self, design: LqrDesign, converter=None) -> None:
+        def _construct(self, design: LqrDesign, offset_free: bool = False,
+                       converter=None) -> None:
             LeafSystem_[T].__init__(self, converter=converter)
             if design.K.shape != (NUM_INPUTS, NUM_PREDICTION_STATES):
                 raise ValueError(f"LQR gain must be {NUM_INPUTS}x{NUM_PREDICTION_STATES}, "
@@ -77,16 +87,24 @@ def LqrController_(T):
             self._fp_guard = fp_warning_guard(T)
             self._state = self.DeclareVectorInputPort(PredictionState.PORT, NUM_PREDICTION_STATES)
             self._reference = self.DeclareVectorInputPort("reference", NUM_PREDICTION_STATES)
+            self.offset_free = offset_free
+            self._disturbance = (self.DeclareVectorInputPort("disturbance", NUM_DISTURBANCES)
+                                 if offset_free else None)
             self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u)
 
         def _construct_copy(self, other, converter=None) -> None:
-            Impl._construct(self, other.design, converter=converter)
+            Impl._construct(self, other.design, other.offset_free, converter=converter)
 
         def _calc_u(self, context, output: BasicVector_[T]) -> None:
             x = self._state.Eval(context)
             x_ref = self._reference.Eval(context)
+            u_target = self.design.u_hover
+            if self._disturbance is not None:
+                dx, u_target = target_correction(self.design.model,
+                                                 self._disturbance.Eval(context))
+                x_ref = x_ref + dx
             with self._fp_guard():
-                u = self.design.u_hover - self.design.K @ (x - x_ref)
+                u = u_target - self.design.K @ (x - x_ref)
             output.SetFromVector(u)
 
     return Impl

@@ -10,6 +10,11 @@ reference over its horizon instead of the reference now):
   :class:`slung_drake.reference.ReferenceSource` built with that grid; read at each update;
 * output ``"u"`` (3): (phi_dot [rad/s], theta_dot [rad/s], T [N], negative = up), held
   constant between updates (zero-order hold);
+* input ``"disturbance"`` (6, only when built with ``offset_free=True``): the estimated
+  constant forces ``(f_q, f_l)`` [N] in I on quad and load
+  (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`), read at each update: the plan predicts
+  with them held constant over the horizon and regulates towards the disturbed equilibrium
+  (:func:`slung_drake.offset_free.target_correction`; docs/estimation.md#offset-free-control);
 * diagnostics: ``"solve_time"`` (1, wall-clock s of the last update), ``"status"`` (1; 0 ok,
   codes in :mod:`slung_drake.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
   cumulative count), ``"suboptimal"`` (1, cumulative count of limited solves flown),
@@ -40,7 +45,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from slung_drake.allocation import MotorEnvelope
-from slung_drake.dynamics import PredictionModel
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc import SlungLoadOcp, make_solver
 from slung_drake.nmpc.integrators import IntegrationError
@@ -51,6 +56,7 @@ from slung_drake.nmpc.result import (
     STATUS_TIME_LIMIT,
     SolveResult,
 )
+from slung_drake.offset_free import target_correction
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -98,6 +104,7 @@ class NmpcController(LeafSystem):
         input_ports:
         - prediction_state
         - reference_preview
+        - disturbance
         output_ports:
         - u
         - solve_time
@@ -108,14 +115,16 @@ class NmpcController(LeafSystem):
         - predicted_states
 
     ``prediction_state`` (12, prediction-model layout); ``reference_preview`` ((N + 1) * 12,
-    the reference at the plan's nodes). ``u`` (3) [rad/s, rad/s, N]; ``solve_time`` [s],
+    the reference at the plan's nodes); ``disturbance`` (6) [N], only with ``offset_free``.
+    ``u`` (3) [rad/s, rad/s, N]; ``solve_time`` [s],
     ``status``, ``iterations``, ``failures``, ``suboptimal`` (1 each);
     ``predicted_states`` ((N + 1) * 12).
     """
 
     def __init__(self, vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
                  settings: NmpcSettings, weights: CostWeights | None = None,
-                 constraints: ControlConstraints | None = None) -> None:
+                 constraints: ControlConstraints | None = None,
+                 offset_free: bool = False) -> None:
         super().__init__()
         if not isinstance(settings, NmpcSettings):
             raise TypeError(f"settings must be NmpcSettings, got {type(settings).__name__}")
@@ -144,6 +153,8 @@ class NmpcController(LeafSystem):
 
         self._state = self.DeclareVectorInputPort(PredictionState.PORT, NUM_PREDICTION_STATES)
         self._preview = self.DeclareVectorInputPort("reference_preview", self.preview.size)
+        self._disturbance = (self.DeclareVectorInputPort("disturbance", NUM_DISTURBANCES)
+                             if offset_free else None)
         ticket = {self.discrete_state_ticket(self._group)}
         for name, start, size in (("u", _U, NUM_INPUTS), ("solve_time", _SOLVE_TIME, 1),
                                   ("status", _STATUS, 1), ("iterations", _ITERATIONS, 1),
@@ -187,6 +198,10 @@ class NmpcController(LeafSystem):
         t = context.get_time()
         x = self._state.Eval(context)
         Xref = self._preview.Eval(context).reshape(self.preview.count, NUM_PREDICTION_STATES)
+        if self._disturbance is not None:
+            disturbance = self._disturbance.Eval(context)
+            self.ocp.set_disturbance(disturbance)
+            Xref = Xref + target_correction(self.model, disturbance)[0]
         d = context.get_discrete_state(self._group).value().copy()
         has_plan = d[_HAS_PLAN] > 0.5
         if has_plan:

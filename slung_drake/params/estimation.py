@@ -1,0 +1,133 @@
+"""What the vehicle measures and how the state estimator weighs it (docs/estimation.md).
+
+* :class:`SensorParams` -- the sensors of :class:`slung_drake.systems.sensors.Sensors`: a
+  GNSS-like position fix, an IMU/AHRS-like attitude and body-rate measurement, and optionally an
+  encoder at the hitch measuring the cable's angles in the body frame. Each channel has a rate
+  [Hz], a white-noise density, a constant bias and a latency [s]. The per-sample standard
+  deviation of a channel sampled at ``rate`` is ``noise_density * sqrt(rate)`` (the discrete
+  equivalent of continuous white noise of that density, as IMU data sheets and Kalibr state it).
+* :class:`EstimatorParams` -- the process noise, initial uncertainty and rate of the extended
+  Kalman filter :class:`slung_drake.systems.estimator.SlungLoadEstimator`, and whether the
+  controllers use its disturbance estimate (offset-free control).
+
+Units are SI (m, s, rad, N); the inertial frame has z down; positions, forces and the
+position bias are along the inertial axes, body rates and their bias about the body axes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from slung_drake.params.base import (
+    NON_NEGATIVE,
+    POSITIVE,
+    ParamSet,
+    Range,
+    choice_field,
+    flag_field,
+    integer_field,
+    ranged,
+)
+
+__all__ = ["SensorParams", "EstimatorParams", "SENSOR_CHANNELS", "FEEDBACKS"]
+
+#: How the controllers learn the state: the true state (y = x, the paper's) or the estimate.
+FEEDBACKS = ("perfect", "estimated")
+
+_RATE = Range(0.0, 10_000.0, lo_open=True)  # Hz
+_BIAS = Range(-1.0, 1.0)                     # SI units of the channel
+_DENSITY = Range(0.0, 1.0)                   # SI units of the channel per sqrt(Hz)
+_WALK = Range(0.0, 1e3)
+
+#: The sensor channels: name -> its size.
+SENSOR_CHANNELS: dict[str, int] = {"position": 3, "attitude": 2, "rates": 3, "cable": 2}
+
+
+@dataclass(frozen=True)
+class SensorParams(ParamSet):
+    """Rates, noise, biases and latencies of the vehicle's sensors (module docstring).
+
+    Defaults: a 10 Hz GNSS fix with ~2 cm noise (RTK-class), a 200 Hz IMU/AHRS attitude with
+    ~0.25 degree noise and 200 Hz gyro rates with ~1.4 degree/s noise and a bias of a few
+    tenths of a degree per second, no cable-angle encoder (its defaults apply when it is
+    switched on), zero latencies. ``seed`` makes a flight reproducible.
+    """
+
+    seed: int = integer_field(0, Range(0, 2**32 - 1), "seed of the measurement noise")
+    position_rate: float = ranged(10.0, _RATE, "GNSS fix rate [Hz]")
+    position_noise_density: float = ranged(
+        0.006, _DENSITY, "GNSS position noise density [m/sqrt(Hz)] (sigma = 1.9 cm at 10 Hz)")
+    position_bias: tuple[float, float, float] = ranged(
+        (0.0, 0.0, 0.0), _BIAS, "constant GNSS position bias in I [m]")
+    position_latency: float = ranged(0.0, NON_NEGATIVE, "GNSS latency [s], < 1 / rate")
+    attitude_rate: float = ranged(200.0, _RATE, "attitude (roll, pitch) rate [Hz]")
+    attitude_noise_density: float = ranged(
+        3e-4, _DENSITY, "attitude noise density [rad/sqrt(Hz)] (sigma = 0.24 deg at 200 Hz)")
+    attitude_bias: tuple[float, float] = ranged((0.0, 0.0), _BIAS,
+                                                "constant roll, pitch bias [rad]")
+    attitude_latency: float = ranged(0.0, NON_NEGATIVE, "attitude latency [s], < 1 / rate")
+    rates_rate: float = ranged(200.0, _RATE, "gyro rate [Hz]")
+    rates_noise_density: float = ranged(
+        1.7e-3, _DENSITY, "gyro noise density [rad/s/sqrt(Hz)] (sigma = 1.4 deg/s at 200 Hz)")
+    rates_bias: tuple[float, float, float] = ranged(
+        (0.005, -0.004, 0.003), _BIAS, "constant gyro bias about body x, y, z [rad/s]")
+    rates_latency: float = ranged(0.0, NON_NEGATIVE, "gyro latency [s], < 1 / rate")
+    cable_encoder: bool = flag_field(False, "whether an encoder measures the cable's angles")
+    cable_rate: float = ranged(100.0, _RATE, "cable encoder rate [Hz]")
+    cable_noise_density: float = ranged(
+        5e-4, _DENSITY, "cable encoder noise density [rad/sqrt(Hz)] (sigma = 0.29 deg at 100 Hz)")
+    cable_bias: tuple[float, float] = ranged((0.0, 0.0), _BIAS, "constant cable-angle bias [rad]")
+    cable_latency: float = ranged(0.0, NON_NEGATIVE, "cable encoder latency [s], < 1 / rate")
+
+    def _check_relations(self) -> None:
+        for channel in SENSOR_CHANNELS:
+            rate = getattr(self, f"{channel}_rate")
+            latency = getattr(self, f"{channel}_latency")
+            if latency >= 1.0 / rate:
+                self._fail(f"{channel}_latency", latency,
+                           f"a finite number in [0, {1.0 / rate:g}) (below one sample period)")
+
+    def sigma(self, channel: str) -> float:
+        """Per-sample noise standard deviation of ``channel`` [its unit]:
+        ``noise_density * sqrt(rate)``."""
+        return getattr(self, f"{channel}_noise_density") * math.sqrt(
+            getattr(self, f"{channel}_rate"))
+
+    @classmethod
+    def perfect(cls) -> SensorParams:
+        """Noise-free, bias-free sensors with the cable encoder on: the measurements a
+        disturbance observer fed with the true state would have."""
+        zero = {f"{c}_noise_density": 0.0 for c in SENSOR_CHANNELS}
+        return cls(**zero, rates_bias=(0.0, 0.0, 0.0), cable_encoder=True)
+
+
+@dataclass(frozen=True)
+class EstimatorParams(ParamSet):
+    """The EKF's rate, process noise and initial uncertainty (docs/estimation.md).
+
+    Process noise densities are those of continuous white noise driving the named state's
+    derivative: an unmodelled acceleration on the quad and on the load's offset, an attitude
+    rate error, and the random walk of each disturbance force. The defaults were tuned on the
+    bundled scenarios (docs/estimation.md#tuning).
+    """
+
+    feedback: str = choice_field("estimated", FEEDBACKS,
+                                 "what the controllers see: the estimate or the true state")
+    offset_free: bool = flag_field(
+        False, "whether the controllers use the disturbance estimate (offset-free control)")
+    rate: float = ranged(200.0, _RATE, "estimator update rate [Hz]")
+    acceleration_noise: float = ranged(
+        0.1, _WALK, "unmodelled acceleration of the quad [m/s^2/sqrt(Hz)]")
+    load_acceleration_noise: float = ranged(
+        0.05, _WALK, "unmodelled acceleration of the load's offset [m/s^2/sqrt(Hz)]")
+    attitude_noise: float = ranged(0.02, _WALK, "roll and pitch rate error [rad/s/sqrt(Hz)]")
+    quad_force_walk: float = ranged(5.0, _WALK, "random walk of the force on the quad [N/sqrt(s)]")
+    load_force_walk: float = ranged(0.2, _WALK, "random walk of the force on the load [N/sqrt(s)]")
+    initial_position_sigma: float = ranged(0.05, POSITIVE, "initial position uncertainty [m]")
+    initial_velocity_sigma: float = ranged(0.1, POSITIVE, "initial velocity uncertainty [m/s]")
+    initial_attitude_sigma: float = ranged(0.02, POSITIVE, "initial roll, pitch uncertainty [rad]")
+    initial_load_sigma: float = ranged(
+        0.5, POSITIVE, "initial load offset uncertainty [m] (the swing is not measured)")
+    initial_load_rate_sigma: float = ranged(0.5, POSITIVE, "initial load rate uncertainty [m/s]")
+    initial_force_sigma: float = ranged(2.0, POSITIVE, "initial disturbance uncertainty [N]")

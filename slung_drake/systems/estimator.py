@@ -1,0 +1,267 @@
+"""``SlungLoadEstimator``: an extended Kalman filter on the prediction model, with disturbances.
+
+It estimates the controllers' 12-state (prediction-model layout
+:class:`~slung_drake.layouts.PredictionState`: inertial frame z down, SI units) and a constant
+disturbance ``d = (f_q, f_l)`` [N] in I on quad and load
+(:data:`slung_drake.dynamics.DISTURBANCE_NAMES`), from the measurements of
+:class:`~slung_drake.systems.sensors.Sensors`; the design is docs/estimation.md.
+
+Model (the augmented state ``z = (x, d)``, 18):
+
+* ``x_dot = f(x, (phi_dot, theta_dot, T), d)``, the prediction model with the disturbance
+  (:meth:`slung_drake.dynamics.PredictionModel.derivatives`): the thrust T is the controller's
+  command, the roll and pitch rates are the gyros' body rates turned into Euler rates
+  (:func:`slung_drake.systems.quadrotor.euler_rates`), which follows the vehicle's attitude
+  better than the commanded rates the attitude loop lags behind;
+* ``d_dot = w``: a random walk (white ``w`` of density ``quad_force_walk``,
+  ``load_force_walk``). Without the cable encoder the force on the load is not observable
+  apart from the one on the quad (a steady load force, the load's offset it holds and an
+  opposite force on the quad leave every vehicle measurement unchanged), so ``f_l`` is held
+  at zero with zero variance and ``f_q`` carries their sum, which is what the quad's
+  position depends on;
+* white process noise on the accelerations and on the attitude rates
+  (:class:`~slung_drake.params.EstimatorParams`; the gyros' noise density is added to the
+  latter).
+
+Discretisation: every ``1 / rate`` seconds the mean is integrated by one RK4 step
+(:class:`slung_drake.nmpc.integrators.Rk4Integrator`) and the covariance by
+``Phi = I + A dt + (A dt)^2 / 2`` with ``A = dz_dot/dz`` from the analytic Jacobians of
+:func:`slung_drake.nmpc.jacobians.disturbance_jacobians`; ``Q_d = diag(q) dt``.
+
+Measurements (Joseph-form updates, each when its sample time changes):
+
+* position ``p - age v`` (``age`` = the estimate's time minus the sample time: a first-order
+  latency compensation), noise ``sigma_position``;
+* roll and pitch ``(phi, theta) - age (phi_dot, theta_dot)``, noise ``sigma_attitude``;
+* the cable's body-frame angles :func:`slung_drake.systems.sensors.cable_angles` at yaw 0,
+  when the encoder is fitted; Jacobian by Drake's AutoDiffXd.
+
+A numerical floor ``MIN_SIGMA`` keeps the innovation covariance invertible for noise-free
+sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
+
+Ports:
+
+* inputs ``"u"`` (3, :class:`~slung_drake.layouts.Input`: the command the controller sends),
+  ``"position"`` (4), ``"attitude"`` (3), ``"rates"`` (4) and, with the encoder,
+  ``"cable"`` (3): the :class:`Sensors` outputs, each the value then its sample time;
+* outputs ``"prediction_state"`` (12, the state estimate), ``"disturbance"`` (6, [N]) and
+  ``"covariance"`` (18 x 18, row-major; states then disturbances, SI units squared).
+
+The estimate is the prediction to the latest update time (a zero-order hold between updates,
+so it lags the true state by at most one period ``1 / rate``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
+from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
+from slung_drake.nmpc.integrators import Rk4Integrator
+from slung_drake.nmpc.jacobians import disturbance_jacobians
+from slung_drake.params import (
+    EnvironmentParams,
+    EstimatorParams,
+    LoadParams,
+    SensorParams,
+    VehicleParams,
+)
+from slung_drake.params.estimation import SENSOR_CHANNELS
+from slung_drake.systems.quadrotor import euler_rates
+from slung_drake.systems.sensors import cable_angles
+
+__all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
+
+#: Numerical floor of every measurement's standard deviation [its SI unit]: 1 um, 1 urad.
+MIN_SIGMA = 1e-6
+_NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
+NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
+_AT = PredictionState
+_ANGLES = np.array([_AT.PHI, _AT.THETA])
+_CABLE_STATES = np.array([_AT.PHI, _AT.THETA, _AT.R, _AT.S])
+# Discrete-state layout: z (18), P (18 x 18), estimate time, last sample time per channel.
+_P = NUM_ESTIMATED
+_TIME = _P + NUM_ESTIMATED**2
+_STAMPS = _TIME + 1
+
+
+def _cable_measurement(z: np.ndarray, cable_length: float) -> tuple[np.ndarray, np.ndarray]:
+    """The encoder's predicted angles (2,) and their Jacobian (2, 18) at the estimate z."""
+    q = InitializeAutoDiff(z[_CABLE_STATES]).reshape(-1)
+    phi, theta, r, s = q
+    angles = cable_angles((phi, theta, 0.0 * phi), (r, s, load_depth(r, s, cable_length)))
+    H = np.zeros((2, NUM_ESTIMATED))
+    H[:, _CABLE_STATES] = ExtractGradient(angles)
+    return np.array([a.value() for a in angles]), H
+
+
+class SlungLoadEstimator(LeafSystem):
+    """EKF on the prediction model with a random-walk disturbance (module docstring).
+
+    .. pydrake_system::
+
+        name: SlungLoadEstimator
+        input_ports:
+        - u
+        - position
+        - attitude
+        - rates
+        - cable
+        output_ports:
+        - prediction_state
+        - disturbance
+        - covariance
+
+    The ``cable`` input exists only when ``sensors.cable_encoder`` is true.
+    """
+
+    def __init__(self, vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
+                 sensors: SensorParams, params: EstimatorParams,
+                 initial_load_known: bool = False) -> None:
+        super().__init__()
+        #: whether :meth:`set_initial_estimate` takes the load's offset and rate as given
+        self.initial_load_known = initial_load_known
+        self.model = PredictionModel.from_params(vehicle, load, env)
+        self.sensors, self.params = sensors, params
+        self.period = 1.0 / params.rate
+        self._integrator = Rk4Integrator(self.model, self.period, 1)
+        self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
+        self._q = self._process_noise()
+        self._sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
+
+        initial = np.full(_STAMPS + len(SENSOR_CHANNELS), math.nan)
+        initial[:_P] = 0.0
+        initial[_P:_TIME] = np.diag(self._initial_variance()).reshape(-1)
+        initial[_TIME] = 0.0
+        self._group = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+        self._u = self.DeclareVectorInputPort("u", NUM_INPUTS)
+        self._inputs = {c: self.DeclareVectorInputPort(c, SENSOR_CHANNELS[c] + 1)
+                        for c in self.channels}
+        ticket = {self.discrete_state_ticket(self._group)}
+        for name, start, size in ((PredictionState.PORT, 0, _NX), ("disturbance", _NX, _ND),
+                                  ("covariance", _P, NUM_ESTIMATED**2)):
+            self.DeclareVectorOutputPort(name, size, self._slice(start, size), ticket)
+
+    def set_initial_estimate(self, context: Context, state: np.ndarray) -> None:
+        """Start the filter at the true initial state (12,) the flight starts from: position,
+        velocity and attitude as given (the vehicle knows where it is before it flies), the
+        load at rest straight below unless ``initial_load_known``, no disturbance, the
+        initial covariance of :class:`EstimatorParams`."""
+        x = np.asarray(state, dtype=float).copy()
+        if not self.initial_load_known:
+            x[_AT.LOAD_OFFSET] = 0.0
+            x[_AT.LOAD_RATE] = 0.0
+        data = context.get_discrete_state(self._group).value().copy()
+        data[:_NX], data[_NX:_P] = x, 0.0
+        context.SetDiscreteState(self._group, data)
+
+    def _slice(self, start: int, size: int):
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(
+                context.get_discrete_state(self._group).value()[start:start + size])
+        return calc
+
+    def _process_noise(self) -> np.ndarray:
+        """Continuous process-noise densities squared (18,), per state (class docstring)."""
+        p, s = self.params, self.sensors
+        q = np.zeros(NUM_ESTIMATED)
+        q[_AT.VELOCITY] = p.acceleration_noise**2
+        q[_AT.LOAD_RATE] = p.load_acceleration_noise**2
+        q[_AT.ANGLES] = p.attitude_noise**2 + s.rates_noise_density**2
+        q[_NX:_NX + 3] = p.quad_force_walk**2
+        q[_NX + 3:] = p.load_force_walk**2 if self.sensors.cable_encoder else 0.0
+        return q
+
+    def _initial_variance(self) -> np.ndarray:
+        p = self.params
+        sigma = np.empty(NUM_ESTIMATED)
+        sigma[_AT.POSITION] = p.initial_position_sigma
+        sigma[_AT.VELOCITY] = p.initial_velocity_sigma
+        sigma[_AT.ANGLES] = p.initial_attitude_sigma
+        sigma[_AT.LOAD_OFFSET] = p.initial_load_sigma
+        sigma[_AT.LOAD_RATE] = p.initial_load_rate_sigma
+        sigma[_NX:] = p.initial_force_sigma
+        if not self.sensors.cable_encoder:
+            sigma[_NX + 3:] = 0.0  # f_l unobservable: held at 0 (docs/estimation.md)
+        return sigma**2
+
+    # The filter ----------------------------------------------------------------------------
+    def _correct(self, z: np.ndarray, P: np.ndarray, residual: np.ndarray, H: np.ndarray,
+                 sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        """One Joseph-form update with innovation ``residual`` and Jacobian ``H``."""
+        R = np.eye(H.shape[0]) * sigma**2
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T
+        IKH = np.eye(NUM_ESTIMATED) - K @ H
+        return z + K @ residual, IKH @ P @ IKH.T + K @ R @ K.T
+
+    def _measurement(self, channel: str, z: np.ndarray, value: np.ndarray, age: float,
+                     rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Innovation and Jacobian (m, 18) of one channel's measurement ``value``."""
+        if channel == "position":
+            H = np.zeros((3, NUM_ESTIMATED))
+            H[:, _AT.POSITION] = np.eye(3)
+            H[:, _AT.VELOCITY] = -age * np.eye(3)
+            return value - H @ z, H
+        if channel == "attitude":
+            H = np.zeros((2, NUM_ESTIMATED))
+            H[[0, 1], _ANGLES] = 1.0
+            return value - (z[_ANGLES] - age * rates), H
+        predicted, H = _cable_measurement(z, self.model.cable_length)
+        return value - predicted, H
+
+    def _attitude_rates(self, z: np.ndarray, gyro: np.ndarray, command: np.ndarray
+                        ) -> np.ndarray:
+        """Roll and pitch rates [rad/s] that drive the angles: the gyros' (Euler rates at the
+        estimated attitude, yaw 0) once there is a gyro sample, else the command's."""
+        if not np.all(np.isfinite(gyro)):
+            return command[Input.RATES]
+        return euler_rates(np.array([z[_AT.PHI], z[_AT.THETA], 0.0]), gyro[:3])[:2]
+
+    def _predict(self, z: np.ndarray, P: np.ndarray, u: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and covariance one period ahead under input ``u`` and the estimated d."""
+        x, d = z[:_NX], z[_NX:]
+        _, A, _, Ad = disturbance_jacobians(self.model, x[None], u[None], d)
+        Ac = np.zeros((NUM_ESTIMATED, NUM_ESTIMATED))
+        Ac[:_NX, :_NX], Ac[:_NX, _NX:] = A[0], Ad[0]
+        step = Ac * self.period
+        Phi = np.eye(NUM_ESTIMATED) + step + 0.5 * step @ step
+        self._integrator.disturbance = d
+        z_next = z.copy()
+        z_next[:_NX] = self._integrator.integrate(x[None], u[None])[0]
+        P_next = Phi @ P @ Phi.T + np.diag(self._q * self.period)
+        return z_next, 0.5 * (P_next + P_next.T)
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        data = context.get_discrete_state(self._group).value().copy()
+        z, P = data[:_P], data[_P:_TIME].reshape(NUM_ESTIMATED, NUM_ESTIMATED)
+        estimate_time = data[_TIME]
+        gyro = self._inputs["rates"].Eval(context)
+        command = self._u.Eval(context)
+        rates = self._attitude_rates(z, gyro, command)
+        for index, channel in enumerate(SENSOR_CHANNELS):
+            if channel not in self.channels or channel == "rates":
+                continue
+            sample = self._inputs[channel].Eval(context)
+            stamp = sample[-1]
+            if not math.isfinite(stamp) or stamp == data[_STAMPS + index]:
+                continue
+            data[_STAMPS + index] = stamp
+            residual, H = self._measurement(channel, z, sample[:-1], estimate_time - stamp,
+                                            rates)
+            z, P = self._correct(z, P, residual, H, self._sigma[channel])
+        t = context.get_time()
+        if t > estimate_time:
+            u = command.copy()
+            u[Input.RATES] = self._attitude_rates(z, gyro, command)
+            z, P = self._predict(z, P, u)
+            data[_TIME] = t
+        data[:_P], data[_P:_TIME] = z, P.reshape(-1)
+        discrete_state.set_value(self._group, data)
