@@ -45,7 +45,8 @@ Block layout (named subsystems) and connections
 Estimated feedback and offset-free control (docs/estimation.md), only when asked for::
 
     plant.plant_state, load.load_state -> sensors.plant_state, .load_state
-    sensors.position, .attitude, .rates[, .cable] -> estimator.(same names)
+    plant.non_cable_force, load.cable_force -> sensors.non_cable_force, .cable_force
+    sensors.position, .attitude, .rates, .acceleration[, .cable] -> estimator.(same names)
     controller.u                       -> estimator.u
     estimator.prediction_state         -> controller.prediction_state   (instead of measurement)
     estimator.disturbance              -> controller.disturbance        (if it has the input)
@@ -298,12 +299,15 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     if feedback == "estimated" or offset_free:
         estimated = feedback == "estimated"
         sensor_params = (sensors or SensorParams()) if estimated else SensorParams.perfect()
-        sensor_block = add("sensors", Sensors(sensor_params, load.cable_length))
+        sensor_block = add("sensors", Sensors(sensor_params, vehicle, load, env))
         filter_block = add("estimator", SlungLoadEstimator(
             vehicle, load, env, sensor_params, estimator or EstimatorParams(),
             initial_load_known=not estimated))
         connect(plant_state, sensor_block.GetInputPort(PlantState.PORT))
         connect(load_block.GetOutputPort("load_state"), sensor_block.GetInputPort("load_state"))
+        for force in ("non_cable_force", "cable_force"):
+            source = (plant if force == "non_cable_force" else load_block).GetOutputPort(force)
+            connect(source, sensor_block.GetInputPort(force))
         for channel in sensor_block.channels:
             connect(sensor_block.GetOutputPort(channel), filter_block.GetInputPort(channel))
         connect(controller.GetOutputPort("u"), filter_block.GetInputPort("u"))

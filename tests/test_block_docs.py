@@ -11,9 +11,9 @@ import pytest
 from slung_drake.params import (
     CostWeights,
     EnvironmentParams,
+    EstimatorParams,
     GustParams,
     LoadParams,
-    EstimatorParams,
     NmpcSettings,
     SensorParams,
     VehicleParams,
@@ -50,7 +50,7 @@ BLOCKS = {
     "LqrController": lambda: LqrController(design_lqr(VEHICLE, LOAD, ENV, CostWeights()), True),
     "NmpcController": lambda: NmpcController(VEHICLE, LOAD, ENV, NmpcSettings(horizon=3),
                                              offset_free=True),
-    "Sensors": lambda: Sensors(SensorParams(cable_encoder=True), LOAD.cable_length),
+    "Sensors": lambda: Sensors(SensorParams(cable_encoder=True), VEHICLE, LOAD, ENV),
     "SlungLoadEstimator": lambda: SlungLoadEstimator(
         VEHICLE, LOAD, ENV, SensorParams(cable_encoder=True), EstimatorParams()),
     # With a preview grid, so that both of its documented outputs are declared.

@@ -1,8 +1,9 @@
 """What the vehicle measures and how the state estimator weighs it (docs/estimation.md).
 
 * :class:`SensorParams` -- the sensors of :class:`slung_drake.systems.sensors.Sensors`: a
-  GNSS-like position fix, an IMU/AHRS-like attitude and body-rate measurement, and optionally an
-  encoder at the hitch measuring the cable's angles in the body frame. Each channel has a rate
+  GNSS-like position fix, an IMU/AHRS-like attitude, body-rate and specific-force
+  (accelerometer) measurement, and optionally an encoder at the hitch measuring the cable's
+  angles in the body frame. Each channel has a rate
   [Hz], a white-noise density, a constant bias and a latency [s]. The per-sample standard
   deviation of a channel sampled at ``rate`` is ``noise_density * sqrt(rate)`` (the discrete
   equivalent of continuous white noise of that density, as IMU data sheets and Kalibr state it).
@@ -41,7 +42,8 @@ _DENSITY = Range(0.0, 1.0)                   # SI units of the channel per sqrt(
 _WALK = Range(0.0, 1e3)
 
 #: The sensor channels: name -> its size.
-SENSOR_CHANNELS: dict[str, int] = {"position": 3, "attitude": 2, "rates": 3, "cable": 2}
+SENSOR_CHANNELS: dict[str, int] = {"position": 3, "attitude": 2, "rates": 3, "acceleration": 3,
+                                   "cable": 2}
 
 
 @dataclass(frozen=True)
@@ -49,9 +51,10 @@ class SensorParams(ParamSet):
     """Rates, noise, biases and latencies of the vehicle's sensors (module docstring).
 
     Defaults: a 10 Hz GNSS fix with ~2 cm noise (RTK-class), a 200 Hz IMU/AHRS attitude with
-    ~0.25 degree noise and 200 Hz gyro rates with ~1.4 degree/s noise and a bias of a few
-    tenths of a degree per second, no cable-angle encoder (its defaults apply when it is
-    switched on), zero latencies. ``seed`` makes a flight reproducible.
+    ~0.25 degree noise, 200 Hz gyro rates with ~1.4 degree/s noise and a bias of a few
+    tenths of a degree per second, a 200 Hz accelerometer with 200 ug/sqrt(Hz) (a mid-range
+    MEMS part), no cable-angle encoder (its defaults apply when it is switched on), zero
+    latencies. ``seed`` makes a flight reproducible.
     """
 
     seed: int = integer_field(0, Range(0, 2**32 - 1), "seed of the measurement noise")
@@ -73,6 +76,14 @@ class SensorParams(ParamSet):
     rates_bias: tuple[float, float, float] = ranged(
         (0.005, -0.004, 0.003), _BIAS, "constant gyro bias about body x, y, z [rad/s]")
     rates_latency: float = ranged(0.0, NON_NEGATIVE, "gyro latency [s], < 1 / rate")
+    acceleration_rate: float = ranged(200.0, _RATE, "accelerometer rate [Hz]")
+    acceleration_noise_density: float = ranged(
+        2e-3, _DENSITY, "accelerometer noise density [m/s^2/sqrt(Hz)] (sigma = 0.028 m/s^2 at "
+        "200 Hz)")
+    acceleration_bias: tuple[float, float, float] = ranged(
+        (0.0, 0.0, 0.0), _BIAS, "constant accelerometer bias along body x, y, z [m/s^2]")
+    acceleration_latency: float = ranged(0.0, NON_NEGATIVE,
+                                         "accelerometer latency [s], < 1 / rate")
     cable_encoder: bool = flag_field(False, "whether an encoder measures the cable's angles")
     cable_rate: float = ranged(100.0, _RATE, "cable encoder rate [Hz]")
     cable_noise_density: float = ranged(
@@ -120,10 +131,13 @@ class EstimatorParams(ParamSet):
     acceleration_noise: float = ranged(
         0.1, _WALK, "unmodelled acceleration of the quad [m/s^2/sqrt(Hz)]")
     load_acceleration_noise: float = ranged(
-        0.05, _WALK, "unmodelled acceleration of the load's offset [m/s^2/sqrt(Hz)]")
-    attitude_noise: float = ranged(0.02, _WALK, "roll and pitch rate error [rad/s/sqrt(Hz)]")
-    quad_force_walk: float = ranged(5.0, _WALK, "random walk of the force on the quad [N/sqrt(s)]")
+        0.3, _WALK, "unmodelled acceleration of the load's offset [m/s^2/sqrt(Hz)]")
+    attitude_noise: float = ranged(0.05, _WALK, "roll and pitch rate error [rad/s/sqrt(Hz)]")
+    quad_force_walk: float = ranged(1.0, _WALK, "random walk of the force on the quad [N/sqrt(s)]")
     load_force_walk: float = ranged(0.2, _WALK, "random walk of the force on the load [N/sqrt(s)]")
+    specific_force_sigma: float = ranged(
+        1.0, _WALK, "model error of the predicted body x, y specific force (blade flapping and "
+        "rotor drag the prediction model lacks) [m/s^2]")
     initial_position_sigma: float = ranged(0.05, POSITIVE, "initial position uncertainty [m]")
     initial_velocity_sigma: float = ranged(0.1, POSITIVE, "initial velocity uncertainty [m/s]")
     initial_attitude_sigma: float = ranged(0.02, POSITIVE, "initial roll, pitch uncertainty [rad]")

@@ -5,7 +5,8 @@ coupled by the cable force), :class:`WindGust` (MIL-F-8785C discrete gust) and t
 controllers' model :class:`SlungLoadPredictionPlant`. Control blocks: :class:`LqrController`,
 :class:`NmpcController`, :class:`AttitudeController`, :class:`ControlMixer`, and
 :class:`StateMeasurement` (perfect state feedback). Estimation: :class:`Sensors` (noisy
-sampled measurements) and :class:`SlungLoadEstimator` (EKF with a disturbance estimate). Wiring: :mod:`slung_drake.diagram`.
+sampled measurements) and :class:`SlungLoadEstimator` (EKF with a disturbance estimate).
+Wiring: :mod:`slung_drake.diagram`.
 Their parameter sets (``VehicleParams``, ``GustParams``, ``LowLevelSettings``, ...) are in
 :mod:`slung_drake.params`.
 """

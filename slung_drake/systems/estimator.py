@@ -33,8 +33,16 @@ Measurements (Joseph-form updates, each when its sample time changes):
 * position ``p - age v`` (``age`` = the estimate's time minus the sample time: a first-order
   latency compensation), noise ``sigma_position``;
 * roll and pitch ``(phi, theta) - age (phi_dot, theta_dot)``, noise ``sigma_attitude``;
+* the specific force along body x and y,
+  :func:`slung_drake.systems.sensors.specific_force` of ``M p_ddot`` from the model at yaw 0:
+  thrust acts along body z, so these components are the cable's (and the disturbance's)
+  pull alone, which is what makes the swing observable from the vehicle. The body z
+  component is the thrust the rotors actually give, which the command does not tell (the
+  mixer clips, the rotors' thrust changes with airspeed): it is not used;
 * the cable's body-frame angles :func:`slung_drake.systems.sensors.cable_angles` at yaw 0,
-  when the encoder is fitted; Jacobian by Drake's AutoDiffXd.
+  when the encoder is fitted.
+
+The last two Jacobians come from Drake's AutoDiffXd through the same model code.
 
 A numerical floor ``MIN_SIGMA`` keeps the innovation covariance invertible for noise-free
 sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
@@ -42,8 +50,8 @@ sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
 Ports:
 
 * inputs ``"u"`` (3, :class:`~slung_drake.layouts.Input`: the command the controller sends),
-  ``"position"`` (4), ``"attitude"`` (3), ``"rates"`` (4) and, with the encoder,
-  ``"cable"`` (3): the :class:`Sensors` outputs, each the value then its sample time;
+  ``"position"`` (4), ``"attitude"`` (3), ``"rates"`` (4), ``"acceleration"`` (4) and, with
+  the encoder, ``"cable"`` (3): the :class:`Sensors` outputs, each the value then its sample time;
 * outputs ``"prediction_state"`` (12, the state estimate), ``"disturbance"`` (6, [N]) and
   ``"covariance"`` (18 x 18, row-major; states then disturbances, SI units squared).
 
@@ -54,6 +62,7 @@ so it lags the true state by at most one period ``1 / rate``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
@@ -72,7 +81,7 @@ from slung_drake.params import (
 )
 from slung_drake.params.estimation import SENSOR_CHANNELS
 from slung_drake.systems.quadrotor import euler_rates
-from slung_drake.systems.sensors import cable_angles
+from slung_drake.systems.sensors import cable_angles, specific_force
 
 __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
 
@@ -82,21 +91,17 @@ _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
 NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
 _AT = PredictionState
 _ANGLES = np.array([_AT.PHI, _AT.THETA])
-_CABLE_STATES = np.array([_AT.PHI, _AT.THETA, _AT.R, _AT.S])
 # Discrete-state layout: z (18), P (18 x 18), estimate time, last sample time per channel.
 _P = NUM_ESTIMATED
 _TIME = _P + NUM_ESTIMATED**2
 _STAMPS = _TIME + 1
 
 
-def _cable_measurement(z: np.ndarray, cable_length: float) -> tuple[np.ndarray, np.ndarray]:
-    """The encoder's predicted angles (2,) and their Jacobian (2, 18) at the estimate z."""
-    q = InitializeAutoDiff(z[_CABLE_STATES]).reshape(-1)
-    phi, theta, r, s = q
-    angles = cable_angles((phi, theta, 0.0 * phi), (r, s, load_depth(r, s, cable_length)))
-    H = np.zeros((2, NUM_ESTIMATED))
-    H[:, _CABLE_STATES] = ExtractGradient(angles)
-    return np.array([a.value() for a in angles]), H
+def _autodiff_measurement(function: Callable[[np.ndarray], np.ndarray], z: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """``function(z)`` and its Jacobian (m, 18), by Drake's AutoDiffXd."""
+    values = function(InitializeAutoDiff(z).reshape(-1))
+    return np.array([v.value() for v in values]), ExtractGradient(values)
 
 
 class SlungLoadEstimator(LeafSystem):
@@ -110,6 +115,7 @@ class SlungLoadEstimator(LeafSystem):
         - position
         - attitude
         - rates
+        - acceleration
         - cable
         output_ports:
         - prediction_state
@@ -132,6 +138,8 @@ class SlungLoadEstimator(LeafSystem):
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
         self._q = self._process_noise()
         self._sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
+        self._sigma["acceleration"] = math.hypot(self._sigma["acceleration"],
+                                                 params.specific_force_sigma)
 
         initial = np.full(_STAMPS + len(SENSOR_CHANNELS), math.nan)
         initial[:_P] = 0.0
@@ -202,8 +210,10 @@ class SlungLoadEstimator(LeafSystem):
         return z + K @ residual, IKH @ P @ IKH.T + K @ R @ K.T
 
     def _measurement(self, channel: str, z: np.ndarray, value: np.ndarray, age: float,
-                     rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Innovation and Jacobian (m, 18) of one channel's measurement ``value``."""
+                     u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Innovation and Jacobian (m, 18) of one channel's measurement ``value``, ``u`` the
+        input driving the model (the gyros' attitude rates and the commanded thrust)."""
+        rates = u[Input.RATES]
         if channel == "position":
             H = np.zeros((3, NUM_ESTIMATED))
             H[:, _AT.POSITION] = np.eye(3)
@@ -213,7 +223,20 @@ class SlungLoadEstimator(LeafSystem):
             H = np.zeros((2, NUM_ESTIMATED))
             H[[0, 1], _ANGLES] = 1.0
             return value - (z[_ANGLES] - age * rates), H
-        predicted, H = _cable_measurement(z, self.model.cable_length)
+        model = self.model
+        if channel == "acceleration":
+            def predict(q: np.ndarray) -> np.ndarray:
+                xdot = model.derivatives(q[:_NX], u, q[_NX:])
+                return specific_force((q[_AT.PHI], q[_AT.THETA], 0.0 * q[_AT.PHI]),
+                                      model.quad_mass * xdot[_AT.VELOCITY], model.quad_mass,
+                                      model.gravity)[:2]
+            value = value[:2]
+        else:
+            def predict(q: np.ndarray) -> np.ndarray:
+                r, s = q[_AT.R], q[_AT.S]
+                return cable_angles((q[_AT.PHI], q[_AT.THETA], 0.0 * r),
+                                    (r, s, load_depth(r, s, model.cable_length)))
+        predicted, H = _autodiff_measurement(predict, z)
         return value - predicted, H
 
     def _attitude_rates(self, z: np.ndarray, gyro: np.ndarray, command: np.ndarray
@@ -245,7 +268,8 @@ class SlungLoadEstimator(LeafSystem):
         estimate_time = data[_TIME]
         gyro = self._inputs["rates"].Eval(context)
         command = self._u.Eval(context)
-        rates = self._attitude_rates(z, gyro, command)
+        u = command.copy()
+        u[Input.RATES] = self._attitude_rates(z, gyro, command)
         for index, channel in enumerate(SENSOR_CHANNELS):
             if channel not in self.channels or channel == "rates":
                 continue
@@ -254,12 +278,10 @@ class SlungLoadEstimator(LeafSystem):
             if not math.isfinite(stamp) or stamp == data[_STAMPS + index]:
                 continue
             data[_STAMPS + index] = stamp
-            residual, H = self._measurement(channel, z, sample[:-1], estimate_time - stamp,
-                                            rates)
+            residual, H = self._measurement(channel, z, sample[:-1], estimate_time - stamp, u)
             z, P = self._correct(z, P, residual, H, self._sigma[channel])
         t = context.get_time()
         if t > estimate_time:
-            u = command.copy()
             u[Input.RATES] = self._attitude_rates(z, gyro, command)
             z, P = self._predict(z, P, u)
             data[_TIME] = t

@@ -7,18 +7,26 @@ latency (:class:`~slung_drake.params.SensorParams`; docs/estimation.md#sensors):
 * ``"position"`` (3): the quad's CoG position in I (z down) [m] -- a GNSS fix;
 * ``"attitude"`` (2): roll and pitch [rad] -- an IMU/AHRS attitude;
 * ``"rates"`` (3): body rates (p, q, r) about the body axes [rad/s] -- the gyros;
+* ``"acceleration"`` (3): the specific force along the body axes,
+  ``R' (F_nc + F_c - M g e3) / M`` [m/s^2] with ``F_nc`` the plant's non-cable force (thrust,
+  weight, drag) and ``F_c`` the cable's -- the accelerometers (at hover ``(0, 0, -g)``);
 * ``"cable"`` (2, only with ``cable_encoder``): the cable's direction in the body frame
   (:func:`cable_angles`) [rad] -- an encoder at the hitch.
 
 Ports: inputs ``"plant_state"`` (12, detailed-plant layout
 :class:`~slung_drake.layouts.PlantState`) and ``"load_state"`` (4,
-:class:`~slung_drake.layouts.LoadState`); one output per channel, ``"<channel>"``, of the
-channel's size plus one: the latest published measurement, then the time it was *sampled* [s]
-(a consumer sees a new measurement when that time changes; before the first one it is NaN).
+:class:`~slung_drake.layouts.LoadState`), ``"non_cable_force"`` and ``"cable_force"`` (3
+each, [N] in I: the plant's and the load block's outputs of those names); one output per
+channel, ``"<channel>"``, of the channel's size plus one: the latest published measurement,
+then the time it was *sampled* [s] (a consumer sees a new measurement when that time
+changes; before the first one it is NaN).
 
-Timing: channel samples are taken at ``k / rate`` (k = 0, 1, ...) and published ``latency``
-seconds later, by periodic discrete updates. Noise is a pure function of (seed, channel,
-sample index), so a flight is reproducible and contexts are independent.
+Timing: channel samples are taken at ``k / rate`` (k = 0, 1, ...) by periodic discrete
+updates that keep the two latest; an output shows the latest once it is ``latency`` seconds
+old, the one before until then (``latency < 1 / rate``, so no more are in flight). (Two
+periodic events per channel, sampling and publishing, would be simpler, but Drake drops a
+periodic event that falls within rounding of another system event.) Noise is a pure function
+of (seed, channel, sample index), so a flight is reproducible and contexts are independent.
 """
 
 from __future__ import annotations
@@ -36,11 +44,15 @@ from slung_drake.layouts import (
     LoadState,
     PlantState,
 )
-from slung_drake.params import SensorParams
+from slung_drake.params import EnvironmentParams, LoadParams, SensorParams, VehicleParams
 from slung_drake.params.estimation import SENSOR_CHANNELS
 from slung_drake.systems.quadrotor import rotation_matrix
 
-__all__ = ["Sensors", "cable_angles", "channel_truth"]
+__all__ = ["Sensors", "cable_angles", "specific_force", "channel_truth"]
+
+#: A sample ``latency`` seconds old counts as published this much early [s]: event times are
+#: sums of floating-point periods.
+_TIME_TOLERANCE = 1e-9
 
 
 def cable_angles(euler: Any, rho: Any) -> np.ndarray:
@@ -55,15 +67,28 @@ def cable_angles(euler: Any, rho: Any) -> np.ndarray:
     return np.array([np.arctan(rho_b[0] / rho_b[2]), np.arctan(rho_b[1] / rho_b[2])])
 
 
+def specific_force(euler: Any, force: Any, mass: float, gravity: float) -> np.ndarray:
+    """What an accelerometer at the CoG reads [m/s^2], along the body axes, any scalar type:
+    ``R(phi, theta, psi)' (force / mass - g e3)`` for the total force on the vehicle in I [N]
+    (gravity included)."""
+    acceleration = np.asarray(force) / mass
+    acceleration[2] = acceleration[2] - gravity
+    return rotation_matrix(euler[0], euler[1], euler[2]).T @ acceleration
+
+
 def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray,
+                  force: np.ndarray, vehicle_mass: float, gravity: float,
                   cable_length: float) -> np.ndarray:
-    """The noise-free value of ``channel`` for a plant state (12,) and load state (4,)."""
+    """The noise-free value of ``channel`` for a plant state (12,), load state (4,) and the
+    total force on the vehicle in I (3,) [N]."""
     if channel == "position":
         return plant_state[PlantState.POSITION]
     if channel == "attitude":
         return plant_state[[PlantState.PHI, PlantState.THETA]]
     if channel == "rates":
         return plant_state[PlantState.BODY_RATES]
+    if channel == "acceleration":
+        return specific_force(plant_state[PlantState.EULER], force, vehicle_mass, gravity)
     if channel == "cable":
         rho, _ = load_offset(load_state[LoadState.R], load_state[LoadState.S],
                              load_state[LoadState.R_DOT], load_state[LoadState.S_DOT],
@@ -81,22 +106,29 @@ class Sensors(LeafSystem):
         input_ports:
         - plant_state
         - load_state
+        - non_cable_force
+        - cable_force
         output_ports:
         - position
         - attitude
         - rates
+        - acceleration
         - cable
 
     The ``cable`` output exists only when ``params.cable_encoder`` is true.
     """
 
-    def __init__(self, params: SensorParams, cable_length: float) -> None:
+    def __init__(self, params: SensorParams, vehicle: VehicleParams, load: LoadParams,
+                 env: EnvironmentParams) -> None:
         super().__init__()
         self.params = params
-        self.cable_length = float(cable_length)
+        self.vehicle_mass, self.gravity = vehicle.mass, env.gravity
+        self.cable_length = load.cable_length
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or params.cable_encoder)
         self._plant = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self._load = self.DeclareVectorInputPort("load_state", NUM_LOAD_STATES)
+        self._non_cable = self.DeclareVectorInputPort("non_cable_force", 3)
+        self._cable = self.DeclareVectorInputPort("cable_force", 3)
         for index, channel in enumerate(SENSOR_CHANNELS):
             if channel in self.channels:
                 self._declare_channel(index, channel)
@@ -105,28 +137,22 @@ class Sensors(LeafSystem):
         size = SENSOR_CHANNELS[channel] + 1  # value, sample time
         period = 1.0 / getattr(self.params, f"{channel}_rate")
         latency = getattr(self.params, f"{channel}_latency")
-        blank = np.full(size, math.nan)
-        published = self.DeclareDiscreteState(blank)
+        # The two latest samples, older first; latency < period, so one of them is out.
+        samples = self.DeclareDiscreteState(np.full(2 * size, math.nan))
         sample = self._sampler(index, channel, period)
-        if latency == 0.0:
-            def publish_now(context: Context, state: DiscreteValues) -> None:
-                state.set_value(published, sample(context))
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, publish_now)
-        else:
-            pending = self.DeclareDiscreteState(blank)
 
-            def take(context: Context, state: DiscreteValues) -> None:
-                state.set_value(pending, sample(context))
-
-            def publish(context: Context, state: DiscreteValues) -> None:
-                state.set_value(published, context.get_discrete_state(pending).value())
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, take)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, latency, publish)
+        def take(context: Context, state: DiscreteValues) -> None:
+            latest = context.get_discrete_state(samples).value()[size:]
+            state.set_value(samples, np.concatenate([latest, sample(context)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, take)
 
         def calc(context: Context, output: BasicVector) -> None:
-            output.SetFromVector(context.get_discrete_state(published).value())
+            both = context.get_discrete_state(samples).value()
+            latest = both[size:]
+            out = latest[-1] + latency <= context.get_time() + _TIME_TOLERANCE
+            output.SetFromVector(latest if out else both[:size])
         self.DeclareVectorOutputPort(channel, size, calc,
-                                     {self.discrete_state_ticket(published)})
+                                     {self.discrete_state_ticket(samples), self.time_ticket()})
 
     def _sampler(self, index: int, channel: str, period: float):
         sigma = self.params.sigma(channel)
@@ -137,7 +163,8 @@ class Sensors(LeafSystem):
             k = int(round(t / period))
             noise = np.random.default_rng((self.params.seed, index, k)).standard_normal(
                 SENSOR_CHANNELS[channel])
+            force = self._non_cable.Eval(context) + self._cable.Eval(context)
             truth = channel_truth(channel, self._plant.Eval(context), self._load.Eval(context),
-                                  self.cable_length)
+                                  force, self.vehicle_mass, self.gravity, self.cable_length)
             return np.append(truth + bias + sigma * noise, t)
         return sample

@@ -1,0 +1,254 @@
+"""Sensors, the EKF and offset-free control: the disturbance in the model, the disturbed
+equilibrium, the sensors' statistics and timing, and the filter's convergence on an exact model.
+
+The flights on the detailed plant (NEES, swing, steady offset) are in
+tests/test_estimation_flights.py."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
+from slung_drake.layouts import PlantState, PredictionState
+from slung_drake.metrics import chi2_quantile
+from slung_drake.nmpc.integrators import Rk4Integrator
+from slung_drake.nmpc.jacobians import disturbance_jacobians, model_jacobians
+from slung_drake.offset_free import target_correction
+from slung_drake.params import EstimatorParams, ParameterError, SensorParams
+from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
+from slung_drake.systems.sensors import Sensors, cable_angles, specific_force
+
+AT = PredictionState
+DISTURBANCE = np.array([1.2, -0.6, 0.4, 0.5, 0.3, -0.2])  # N, wind-like magnitudes
+
+
+def _samples(model: PredictionModel, count: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(count, AT.SIZE)) * 0.3
+    U = np.tile(model.hover_input(), (count, 1)) + rng.normal(size=(count, 3)) * [0.3, 0.3, 3]
+    return X, U
+
+
+def test_disturbance_jacobians_match_the_model_and_drake_autodiff(model) -> None:
+    X, U = _samples(model, 6, 0)
+    f, A, B, Ad = disturbance_jacobians(model, X, U, DISTURBANCE)
+    f_plain, A_plain, B_plain = model_jacobians(model, X, U, DISTURBANCE)
+    # The extra columns for d change nothing else: same arithmetic, bit for bit.
+    np.testing.assert_array_equal(f, f_plain)
+    np.testing.assert_array_equal(A, A_plain)
+    for x, u, f_k, A_k, Ad_k in zip(X, U, f, A, Ad):
+        z = InitializeAutoDiff(np.concatenate([x, u, DISTURBANCE])).reshape(-1)
+        xdot = model.derivatives(z[:AT.SIZE], z[AT.SIZE:AT.SIZE + 3], z[AT.SIZE + 3:])
+        gradient = ExtractGradient(xdot)
+        # Same closed form two ways (substitution vs the model's own code): rounding only.
+        np.testing.assert_allclose(f_k, ExtractValue(xdot).reshape(-1), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(A_k, gradient[:, :AT.SIZE], rtol=0, atol=1e-11)
+        np.testing.assert_allclose(Ad_k, gradient[:, AT.SIZE + 3:], rtol=0, atol=1e-12)
+
+
+def test_a_force_on_the_quad_alone_accelerates_the_quad_alone_at_first(model) -> None:
+    # At hover with the load at rest straight below, the cable is vertical: a horizontal
+    # force f on the quad accelerates the quad alone, f / M, and the load is left behind.
+    x, u = model.hover_state((0.0, 0.0, -2.0)), model.hover_input()
+    d = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    xdot = model.derivatives(x, u, d)
+    assert xdot[AT.VX] == pytest.approx(1.0 / model.quad_mass, rel=1e-12)
+    # The load lags behind the quad: its offset accelerates backwards by the same amount.
+    assert xdot[AT.R_DOT] == pytest.approx(-1.0 / model.quad_mass, rel=1e-12)
+
+
+def test_disturbed_equilibrium_is_an_equilibrium(model) -> None:
+    x_s, u_s = model.equilibrium((1.0, -2.0, -3.0), DISTURBANCE)
+    np.testing.assert_allclose(model.derivatives(x_s, u_s, DISTURBANCE), 0.0, atol=1e-12)
+    # The thrust carries weight and the disturbance: |T| = |(M + m) g e3 + f_q + f_l|.
+    total = np.array([0.0, 0.0, -model.hover_thrust]) + DISTURBANCE[:3] + DISTURBANCE[3:]
+    assert u_s[2] == pytest.approx(-np.linalg.norm(total), rel=1e-12)
+    assert model.tension(x_s, u_s) > 0.0
+    # Pushed in +x, the load trails in +x (r > 0) and the quad leans into the wind, nose up
+    # (theta > 0: the thrust force T (cphi sth, ..) with T < 0 then points to -x).
+    x_plus, _ = model.equilibrium((0.0, 0.0, 0.0), [2.0, 0.0, 0.0, 0.5, 0.0, 0.0])
+    assert x_plus[AT.R] > 0.0 and x_plus[AT.THETA] > 0.0
+
+
+def test_no_disturbance_no_correction(model) -> None:
+    dx, u_s = target_correction(model, np.zeros(NUM_DISTURBANCES))
+    np.testing.assert_array_equal(dx, 0.0)
+    np.testing.assert_array_equal(u_s, model.hover_input())
+
+
+def test_latency_of_a_sample_period_or_more_is_refused() -> None:
+    with pytest.raises(ParameterError, match=r"^SensorParams.position_latency = 0.1 is invalid; "
+                       r"allowed: a finite number in \[0, 0.1\)"):
+        SensorParams(position_latency=0.1)
+    with pytest.raises(ParameterError, match="SensorParams.rates_rate"):
+        SensorParams(rates_rate=0.0)
+
+
+def _sensor_log(params: SensorParams, vehicle, load, env, plant_state: np.ndarray,
+                duration: float) -> dict[str, np.ndarray]:
+    builder = DiagramBuilder()
+    sensors = builder.AddSystem(Sensors(params, vehicle, load, env))
+    for port, value in ((PlantState.PORT, plant_state), ("load_state", np.zeros(4)),
+                        ("non_cable_force", np.zeros(3)), ("cable_force", np.zeros(3))):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), sensors.GetInputPort(port))
+    logs = {c: LogVectorOutput(sensors.GetOutputPort(c), builder, 1e-3)
+            for c in sensors.channels}
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(duration)
+    context = simulator.get_context()
+    return {c: log.FindLog(context).data().T for c, log in logs.items()}
+
+
+def test_sensor_noise_has_the_stated_sigma_and_is_reproducible(vehicle, load, env) -> None:
+    truth = np.zeros(PlantState.SIZE)
+    truth[PlantState.POSITION] = (1.0, 2.0, -3.0)
+    params = SensorParams(attitude_bias=(0.01, -0.02), rates_bias=(0.0, 0.0, 0.0))
+    data = _sensor_log(params, vehicle, load, env, truth, 5.0)
+    attitude = np.unique(data["attitude"], axis=0)  # one row per sample (1000 at 200 Hz)
+    attitude = attitude[np.isfinite(attitude[:, -1])]
+    assert attitude.shape[0] == pytest.approx(1000, abs=2)
+    error = attitude[:, :2] - np.array(params.attitude_bias)
+    # Sample std of n = 1000 normal samples: relative standard error 1 / sqrt(2 n) = 2.2 %;
+    # 10 % is 4.5 standard errors.
+    np.testing.assert_allclose(np.std(error, axis=0), params.sigma("attitude"), rtol=0.10)
+    # The bias is the mean: standard error sigma / sqrt(n) = 1.3e-4 rad; 5e-4 is ~4 of them.
+    np.testing.assert_allclose(np.mean(error, axis=0), 0.0, atol=5e-4)
+    again = _sensor_log(params, vehicle, load, env, truth, 5.0)
+    np.testing.assert_array_equal(again["attitude"], data["attitude"])  # same seed, same noise
+    other = _sensor_log(SensorParams(seed=1, attitude_bias=(0.01, -0.02)), vehicle, load, env,
+                        truth, 5.0)
+    assert not np.array_equal(other["attitude"], data["attitude"])
+
+
+def test_sensor_rate_and_latency(vehicle, load, env) -> None:
+    params = dict.fromkeys(("position_noise_density", "attitude_noise_density",
+                            "rates_noise_density", "acceleration_noise_density"), 0.0)
+    truth = np.zeros(PlantState.SIZE)
+    truth[PlantState.POSITION] = (1.0, 2.0, -3.0)
+    data = _sensor_log(SensorParams(**params, position_latency=0.03), vehicle, load, env,
+                       truth, 0.5)
+    stamps = data["position"][:, -1]
+    # 10 Hz fixes sampled at k / 10 s; with 30 ms latency the one sampled at 0 appears at 0.03 s.
+    published = np.unique(stamps[np.isfinite(stamps)])
+    np.testing.assert_allclose(published, [0.0, 0.1, 0.2, 0.3, 0.4], atol=1e-12)
+    first = int(np.argmax(np.isfinite(stamps)))
+    assert first * 1e-3 == pytest.approx(0.03, abs=1.5e-3)
+    np.testing.assert_allclose(data["position"][first, :3], truth[PlantState.POSITION])
+    # A total force of zero (not even weight: something holds the vehicle) reads -g on the
+    # accelerometer's body z, level attitude, z down.
+    np.testing.assert_allclose(data["acceleration"][-1, :3], [0.0, 0.0, -env.gravity],
+                               atol=1e-12)
+
+
+def test_specific_force_at_hover_reads_minus_g(model) -> None:
+    # Hovering, the total force is zero: an accelerometer reads -g along body z (z down).
+    np.testing.assert_allclose(specific_force((0.0, 0.0, 0.0), np.zeros(3), 4.0, 9.81),
+                               [0.0, 0.0, -9.81])
+
+
+def _run_filter(model: PredictionModel, estimator: SlungLoadEstimator, x0: np.ndarray,
+                disturbance: np.ndarray, duration: float, cable: bool
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fly the exact prediction model (RK4 at the filter's period, the filter's own
+    discretisation) with a pitch manoeuvre and feed the filter its noise-free measurements with
+    the Sensors' timing: the sample taken at one tick is seen at the next. Returns the final
+    truth, the final estimate (x, d) and covariance."""
+    period = estimator.period
+    truth = Rk4Integrator(model, period, 1)
+    truth.disturbance = disturbance
+    context = estimator.CreateDefaultContext()
+    estimator.set_initial_estimate(context, x0)
+    x = x0.copy()
+    x_prev, u_prev = x0.copy(), model.hover_input()
+    stamps: dict[str, np.ndarray] = {}
+    steps = int(round(duration / period))
+    for k in range(steps + 1):
+        t = k * period
+        context.SetTime(t)
+        u = model.hover_input() + [0.0, 0.4 * math.sin(3.0 * t), 0.5 * math.cos(2.0 * t)]
+        for channel, rate in (("position", 10.0), ("attitude", 200.0), ("acceleration", 200.0),
+                              ("cable", 100.0)):
+            if channel == "cable" and not cable:
+                continue
+            if k > 0 and round((k - 1) * period * rate, 9) % 1 == 0:  # sampled last tick
+                stamps[channel] = np.append(
+                    _measure(model, channel, x_prev, u_prev, disturbance), t - period)
+            value = stamps.get(channel, np.full(estimator.GetInputPort(channel).size(), np.nan))
+            estimator.GetInputPort(channel).FixValue(context, value)
+        estimator.GetInputPort("rates").FixValue(context, np.full(4, np.nan))  # no gyros
+        estimator.GetInputPort("u").FixValue(context, u_prev)  # flown since the last tick
+        update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(update)
+        if k == steps:
+            break
+        x_prev, u_prev = x.copy(), u
+        x = truth.integrate(x[None], u[None])[0]
+    estimate = np.concatenate([estimator.GetOutputPort(AT.PORT).Eval(context),
+                               estimator.GetOutputPort("disturbance").Eval(context)])
+    P = estimator.GetOutputPort("covariance").Eval(context).reshape(NUM_ESTIMATED, -1)
+    return x, estimate, P
+
+
+def _measure(model: PredictionModel, channel: str, x: np.ndarray, u: np.ndarray,
+             disturbance: np.ndarray) -> np.ndarray:
+    """The noise-free measurement of ``channel`` for the prediction model's state x."""
+    if channel == "position":
+        return x[AT.POSITION]
+    if channel == "attitude":
+        return x[AT.ANGLES]
+    if channel == "cable":
+        r, s = x[AT.R], x[AT.S]
+        return cable_angles((x[AT.PHI], x[AT.THETA], 0.0),
+                            (r, s, load_depth(r, s, model.cable_length)))
+    xdot = model.derivatives(x, u, disturbance)
+    return specific_force((x[AT.PHI], x[AT.THETA], 0.0), model.quad_mass * xdot[AT.VELOCITY],
+                          model.quad_mass, model.gravity)
+
+
+@pytest.mark.parametrize("cable", [False, True], ids=["no encoder", "cable encoder"])
+def test_noise_free_filter_converges_to_the_true_state_and_disturbance(
+        vehicle, load, env, model, cable) -> None:
+    sensors = SensorParams.perfect() if cable else SensorParams(
+        **dict.fromkeys(("position_noise_density", "attitude_noise_density",
+                         "rates_noise_density", "acceleration_noise_density"), 0.0))
+    estimator = SlungLoadEstimator(vehicle, load, env, sensors,
+                                   EstimatorParams(specific_force_sigma=0.0))
+    # Truth: the load 0.4 m out and swinging, which the filter does not know (it starts with
+    # the load straight below), and a constant disturbance on quad and load.
+    x0 = model.hover_state((0.0, 0.0, -2.0))
+    x0[AT.R], x0[AT.S_DOT] = 0.4, -0.3
+    disturbance = DISTURBANCE if cable else np.array([1.2, -0.6, 0.4, 0.0, 0.0, 0.0])
+    x, estimate, P = _run_filter(model, estimator, x0, disturbance, 8.0, cable)
+    # Exact model, noise-free measurements: what is left is the filter's numerical floor
+    # (MIN_SIGMA = 1e-6 m, rad) amplified by the slow disturbance states; 1 mm, 1 mrad,
+    # 1 mm/s bound it with margin (measured below 1e-4).
+    np.testing.assert_allclose(estimate[:AT.SIZE], x, atol=1e-3)
+    # The disturbance: what the quad's motion can tell apart. Vertically only the sum of the
+    # forces on quad and load matters (the cable angles say nothing of the tension), so that
+    # sum is what converges; horizontally quad and load forces separate with the encoder
+    # through the swing's dynamics, more slowly: 0.05 N (1/300 of the load's weight) after 8 s.
+    # With the encoder the vertical load force also changes the pendulum's frequency, which
+    # couples the vertical sum to the slow horizontal split: 0.1 N there (measured 0.06).
+    d_hat = estimate[AT.SIZE:]
+    assert d_hat[2] + d_hat[5] == pytest.approx(disturbance[2] + disturbance[5],
+                                                abs=0.1 if cable else 2e-2)
+    horizontal = [0, 1, 3, 4] if cable else [0, 1]
+    np.testing.assert_allclose(d_hat[horizontal], disturbance[horizontal], atol=5e-2)
+    # ... and its covariance covers what error there is (the process noise keeps it open).
+    sigma = np.sqrt(np.diag(P))
+    assert np.all(np.abs(estimate[:AT.SIZE] - x) <= 3.0 * sigma[:AT.SIZE])
+
+
+def test_chi2_quantile_matches_tables() -> None:
+    # Standard tables: chi2(0.95, 2) = 5.991, chi2(0.99, 10) = 23.209.
+    assert chi2_quantile(0.95, 2) == pytest.approx(5.991, abs=5e-4)
+    assert chi2_quantile(0.99, 10) == pytest.approx(23.209, abs=5e-4)
