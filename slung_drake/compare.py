@@ -17,7 +17,8 @@ from slung_drake.runner import fly, run_scenario, stop_record, write_json
 from slung_drake.scenario import bundled_scenarios, load_scenario
 from slung_drake.systems.attitude import LowLevelSettings
 
-__all__ = ["PAPER", "compare_with_paper", "comparison_table", "publish_table", "README_MARKERS"]
+__all__ = ["PAPER", "compare_with_paper", "comparison_table", "paper_scenarios", "publish_table",
+           "README_MARKERS"]
 
 #: The README's results table lives between these lines, copied from docs/compare.md by
 #: :func:`publish_table` (``slung-drake compare --publish``), never edited by hand.
@@ -96,14 +97,22 @@ def comparison_table(results: dict[str, dict[str, dict[str, Any]]],
     return "\n".join(lines)
 
 
+def paper_scenarios() -> dict[str, Path]:
+    """The bundled scenarios the paper flew: those with its perfect state feedback (no
+    ``[estimator]``; the estimated-feedback ones go beyond it, docs/estimation.md)."""
+    return {name: path for name, path in bundled_scenarios().items()
+            if load_scenario(path).estimator is None}
+
+
 def compare_with_paper(out_dir: Path, duration: float | None = None, solver: str | None = None,
                        stream: TextIO | None = None) -> str:
-    """Run every bundled scenario with both controllers (and the paper-era loop's rows of
+    """Run every :func:`paper_scenarios` scenario with both controllers (and the paper-era
+    loop's rows of
     :data:`PAPER_ERA_ROWS`); write and print the comparison; returns the Markdown table."""
     stream = sys.stdout if stream is None else stream
     results: dict[str, dict[str, dict[str, Any]]] = {}
     stopped: dict[str, dict[str, StopReason | None]] = {}
-    for name, path in bundled_scenarios().items():
+    for name, path in paper_scenarios().items():
         scenario = load_scenario(path)
         runs = run_scenario(scenario, ("nmpc", "lqr"), solver, duration, out_dir / name,
                             stream=stream)

@@ -17,7 +17,7 @@ import pytest
 
 from slung_drake import cli, compare, runner
 from slung_drake.cli import main
-from slung_drake.compare import PAPER_ERA_ROWS
+from slung_drake.compare import PAPER_ERA_ROWS, paper_scenarios
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.scenario import bundled_scenarios, load_scenario
 
@@ -109,11 +109,12 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
     assert main(["compare", "--duration", "0.3", "--out", str(tmp_path)]) == 0
     table = (tmp_path / "compare.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| ") and "scenario" not in line]
-    assert len(rows) == 2 * len(bundled_scenarios()) + len(PAPER_ERA_ROWS)
+    assert len(rows) == 2 * len(paper_scenarios()) + len(PAPER_ERA_ROWS)
     assert "lqr, paper-era loop" in table
     assert "(0.064)" in table and "Ours (paper)" in capsys.readouterr().out
     data = json.loads((tmp_path / "compare.json").read_text())
-    assert set(data["metrics"]) == set(bundled_scenarios())
+    assert set(data["metrics"]) == set(paper_scenarios())
+    assert "wind_gust_estimated" not in paper_scenarios()  # beyond the paper
 
 
 def test_a_flight_that_leaves_the_model_envelope_is_stopped_and_reported(tmp_path: Path,

@@ -24,7 +24,7 @@ def code_cells(path: Path) -> list[str]:
 
 
 def test_both_walkthroughs_exist() -> None:
-    assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr"}
+    assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr", "estimation"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -68,4 +68,14 @@ def _check_compare(ns: dict) -> None:
     assert all(p.stat().st_size > 10_000 for p in ns["paths"])
 
 
-CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare}
+def _check_estimation(ns: dict) -> None:
+    assert {case for case, _ in ns["runs"]} == {"perfect", "perfect, offset-free",
+                                               "estimated, offset-free"}
+    for (case, _), run in ns["runs"].items():
+        # Only estimated feedback has an estimate to compare with the true state.
+        has_estimate = run.metrics["estimation_rmse_swing_m"] is not None
+        assert has_estimate == (case == "estimated, offset-free")
+
+
+CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare,
+          "estimation": _check_estimation}
