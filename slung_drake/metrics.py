@@ -19,8 +19,8 @@ from slung_drake.dynamics import load_positions
 from slung_drake.layouts import PredictionState
 from slung_drake.params import INPUT_NAMES, STATE_NAMES, ControlConstraints
 
-__all__ = ["METRIC_KEYS", "STEADY_DELAY_S", "FlightLog", "chi2_quantile", "compute_metrics",
-           "rmsd", "settling_time", "format_table"]
+__all__ = ["METRIC_KEYS", "STEADY_DELAY_S", "STEADY_WINDOW_S", "FlightLog", "chi2_quantile",
+           "compute_metrics", "rmsd", "settling_time", "format_table"]
 
 #: The keys of every metrics object, in report order.
 METRIC_KEYS: tuple[str, ...] = (
@@ -32,8 +32,11 @@ METRIC_KEYS: tuple[str, ...] = (
     "steady_offset_m",
 )
 
-#: steady_offset_m is measured this long after a gust has fully risen [s] (issue 12's target).
+#: steady_offset_m is measured this long after a gust has fully risen [s] (issue 12's target)...
 STEADY_DELAY_S = 4.0
+#: ... as the mean position error over the window of this length ending then [s]: the steady
+#: offset, not the sensor noise an estimated-feedback flight jitters with.
+STEADY_WINDOW_S = 1.0
 
 SWING_SETTLED_M = 0.05  #: load_settling_s threshold: swing error under 5 cm
 _S = {name: i for i, name in enumerate(STATE_NAMES)}
@@ -60,7 +63,8 @@ class FlightLog:
         solver_suboptimal: NMPC solves stopped at a limit whose feasible plan was flown.
         estimate: (K, 12) the estimator's state estimate, or None with perfect feedback.
         steady_time: when to measure the steady position offset [s] (a gust's full rise
-            plus :data:`STEADY_DELAY_S`), or None without a gust.
+            plus :data:`STEADY_DELAY_S`; the mean error over the :data:`STEADY_WINDOW_S`
+            before it), or None without a gust.
     """
 
     time: np.ndarray
@@ -156,9 +160,10 @@ def compute_metrics(log: FlightLog, limits: ControlConstraints, cable_length: fl
     metrics.update(_estimation_errors(log))
     metrics["steady_offset_m"] = None
     if log.steady_time is not None and log.time.size and log.steady_time <= log.time[-1]:
-        k = int(np.searchsorted(log.time, log.steady_time - 1e-9))
-        metrics["steady_offset_m"] = float(np.linalg.norm(
-            quad[k] - log.reference[k, PredictionState.POSITION]))
+        window = (log.time > log.steady_time - STEADY_WINDOW_S - 1e-9) & (
+            log.time <= log.steady_time + 1e-9)
+        error = quad[window] - log.reference[window][:, PredictionState.POSITION]
+        metrics["steady_offset_m"] = float(np.linalg.norm(np.mean(error, axis=0)))
     return metrics
 
 

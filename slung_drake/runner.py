@@ -201,8 +201,9 @@ def write_json(data: Any, path: Path) -> Path:
 
 
 def write_signals_csv(result: SimulationResult, path: Path) -> Path:
-    """Every logged signal as CSV: ``time`` then ``<signal>.<column>`` columns."""
-    names = [n for n in result.signals if n != "predicted_states"]
+    """Every logged signal as CSV: ``time`` then ``<signal>.<column>`` columns, except the
+    NMPC's plans and the estimator's covariance (hundreds of columns; in ``result``)."""
+    names = [n for n in result.signals if n not in ("predicted_states", "covariance")]
     header = ["time"] + [f"{n}.{c}" for n in names for c in result.columns[n]]
     table = np.column_stack([result.time] + [result[n] for n in names])
     with path.open("w", newline="") as stream:

@@ -97,6 +97,18 @@ def test_scenario_script_uses_the_same_runner(tmp_path: Path) -> None:
     assert tuple(json.loads((tmp_path / "metrics.json").read_text())["lqr"]) == METRIC_KEYS
 
 
+@pytest.mark.parametrize("feedback", ["perfect", "estimated"])
+def test_feedback_option_chooses_what_the_controller_sees(tmp_path: Path, feedback: str,
+                                                          capsys) -> None:
+    # load_displacement has no [estimator]: --feedback estimated adds the default filter.
+    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "0.3",
+                 "--feedback", feedback, "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())["lqr"]
+    assert (metrics["estimation_rmse_position_m"] is not None) == (feedback == "estimated")
+    header = (tmp_path / "signals_lqr.csv").read_text().splitlines()[0]
+    assert ("estimate.x" in header) == (feedback == "estimated")
+
+
 def test_lqr_demo_prints_a_table_and_writes_a_plot(tmp_path: Path, capsys) -> None:
     assert main(["lqr-demo", "--duration", "3", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,26 @@ def test_table_lists_every_metric() -> None:
     m = compute_metrics(synthetic_log(), ControlConstraints(), L, wall_s=2.0)
     table = format_table({"nmpc": m, "lqr": m})
     assert all(key in table for key in METRIC_KEYS) and "nmpc" in table
+
+
+def test_estimation_errors_and_steady_offset() -> None:
+    log = synthetic_log()
+    plain = compute_metrics(log, ControlConstraints(), L, wall_s=1.0)
+    assert plain["estimation_rmse_swing_m"] is None and plain["steady_offset_m"] is None
+    # An estimate off by a constant 3 cm in x and y (|e| = 4.24 cm), 0.01 rad in roll and a
+    # (3, 4) cm swing error (|e| = 5 cm): the RMS of a constant norm is that norm.
+    estimate = log.state.copy()
+    estimate[:, :2] += 0.03
+    estimate[:, 6] += 0.01
+    estimate[:, 8:10] += (0.03, 0.04)
+    offset_time = float(log.time[len(log.time) // 2])
+    m = compute_metrics(dataclasses.replace(log, estimate=estimate, steady_time=offset_time),
+                        ControlConstraints(), L, wall_s=1.0)
+    assert m["estimation_rmse_position_m"] == pytest.approx(0.03 * np.sqrt(2), rel=1e-12)
+    assert m["estimation_rmse_attitude_rad"] == pytest.approx(0.01, rel=1e-12)
+    assert m["estimation_rmse_swing_m"] == pytest.approx(0.05, rel=1e-12)
+    # The synthetic quad sits 0.3 m from its reference throughout: that is the steady offset.
+    assert m["steady_offset_m"] == pytest.approx(0.3, rel=1e-12)
+    late = compute_metrics(dataclasses.replace(log, steady_time=float(log.time[-1]) + 1.0),
+                           ControlConstraints(), L, wall_s=1.0)
+    assert late["steady_offset_m"] is None  # the flight ended before it could be measured

@@ -42,16 +42,44 @@ def write(tmp_path: Path, text: str) -> Path:
 
 def test_bundled_scenarios_load() -> None:
     names = bundled_scenarios()
-    assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle"}
+    assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
+                          "wind_gust_estimated"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
-                     "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec}
+                     "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
+                     "wind_gust_estimated": HoverSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])
     assert one.initial_state()[PredictionState.R] == 1.0
     assert one.constraints.thrust_min == pytest.approx(
         -1.6 * one.vehicle.mass * one.environment.gravity)
+
+
+def test_estimator_section_chooses_feedback_and_offset_free(tmp_path: Path) -> None:
+    # Absent: the paper's perfect feedback, no offset-free control, default sensors.
+    plain = load_scenario(write(tmp_path, VALID))
+    assert (plain.feedback, plain.offset_free, plain.estimator) == ("perfect", False, None)
+    chosen = load_scenario(write(tmp_path, VALID + "[estimator]\noffset_free = true\n"
+                                 "[sensors]\ncable_encoder = true\nposition_rate = 5.0\n"))
+    assert (chosen.feedback, chosen.offset_free) == ("estimated", True)
+    assert chosen.sensors.cable_encoder and chosen.sensors.position_rate == 5.0
+    bundled = load_scenario(bundled_scenarios()["wind_gust_estimated"])
+    assert (bundled.feedback, bundled.offset_free) == ("estimated", True)
+
+
+@pytest.mark.parametrize(("extra", "key", "allowed"), [
+    ("[estimator]\nfeedback = \"ideal\"\n", "estimator.feedback", "one of 'perfect', 'estimated'"),
+    ("[estimator]\nrate = -1.0\n", "estimator.rate", "a finite number in (0, 10000]"),
+    ("[sensors]\nposition_latency = 0.5\n", "sensors.position_latency", "[0, 0.1)"),
+    ("[sensors]\ngnss = 1\n", "sensors.gnss", "unknown key"),
+])
+def test_bad_sensor_or_estimator_keys_fail_in_one_line(tmp_path: Path, extra: str, key: str,
+                                                       allowed: str) -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(write(tmp_path, VALID + extra))
+    message = str(info.value)
+    assert "\n" not in message and f": {key}:" in message and allowed in message
 
 
 def test_the_valid_template_loads(tmp_path: Path) -> None:

@@ -133,8 +133,13 @@ class EstimatorParams(ParamSet):
     load_acceleration_noise: float = ranged(
         0.3, _WALK, "unmodelled acceleration of the load's offset [m/s^2/sqrt(Hz)]")
     attitude_noise: float = ranged(0.05, _WALK, "roll and pitch rate error [rad/s/sqrt(Hz)]")
-    quad_force_walk: float = ranged(1.0, _WALK, "random walk of the force on the quad [N/sqrt(s)]")
-    load_force_walk: float = ranged(0.2, _WALK, "random walk of the force on the load [N/sqrt(s)]")
+    quad_force_walk: float = ranged(
+        1.0, _WALK, "random walk of the horizontal force on the quad [N/sqrt(s)]")
+    load_force_walk: float = ranged(
+        0.2, _WALK, "random walk of the horizontal force on the load [N/sqrt(s)]")
+    vertical_force_walk: float = ranged(
+        1.0, _WALK, "random walk of the vertical forces on quad and load [N/sqrt(s)] (thrust "
+        "model error; wind is mostly horizontal)")
     specific_force_sigma: float = ranged(
         1.0, _WALK, "model error of the predicted body x, y specific force (blade flapping and "
         "rotor drag the prediction model lacks) [m/s^2]")

@@ -14,11 +14,11 @@ Model (the augmented state ``z = (x, d)``, 18):
   (:func:`slung_drake.systems.quadrotor.euler_rates`), which follows the vehicle's attitude
   better than the commanded rates the attitude loop lags behind;
 * ``d_dot = w``: a random walk (white ``w`` of density ``quad_force_walk``,
-  ``load_force_walk``). Without the cable encoder the force on the load is not observable
-  apart from the one on the quad (a steady load force, the load's offset it holds and an
-  opposite force on the quad leave every vehicle measurement unchanged), so ``f_l`` is held
-  at zero with zero variance and ``f_q`` carries their sum, which is what the quad's
-  position depends on;
+  ``load_force_walk`` horizontally, ``vertical_force_walk`` vertically). Without the cable
+  encoder the force on the load is not observable apart from the one on the quad (a steady
+  load force, the load's offset it holds and an opposite force on the quad leave every
+  vehicle measurement unchanged), so ``f_l`` is held at zero with zero variance and ``f_q``
+  carries their sum, which is what the quad's position depends on;
 * white process noise on the accelerations and on the attitude rates
   (:class:`~slung_drake.params.EstimatorParams`; the gyros' noise density is added to the
   latter).
@@ -182,8 +182,11 @@ class SlungLoadEstimator(LeafSystem):
         q[_AT.VELOCITY] = p.acceleration_noise**2
         q[_AT.LOAD_RATE] = p.load_acceleration_noise**2
         q[_AT.ANGLES] = p.attitude_noise**2 + s.rates_noise_density**2
-        q[_NX:_NX + 3] = p.quad_force_walk**2
-        q[_NX + 3:] = p.load_force_walk**2 if self.sensors.cable_encoder else 0.0
+        q[_NX:_NX + 2] = p.quad_force_walk**2
+        q[_NX + 2] = p.vertical_force_walk**2
+        if self.sensors.cable_encoder:
+            q[_NX + 3:_NX + 5] = p.load_force_walk**2
+            q[_NX + 5] = p.vertical_force_walk**2
         return q
 
     def _initial_variance(self) -> np.ndarray:
