@@ -92,3 +92,20 @@ def test_damps_a_displaced_load_within_ten_seconds() -> None:
     position = PredictionState.POSITION
     assert np.abs(result.state[-1, position] - x0[position]).max() < 0.05
     assert result.tension.min() > 0.0
+
+
+def test_offset_free_lqr_holds_the_disturbed_equilibrium(vehicle, load, env, weights) -> None:
+    # At the equilibrium a disturbance asks for, the offset-free LQR commands exactly its
+    # input: no rate, the thrust that carries weight and disturbance.
+    design = design_lqr(vehicle, load, env, weights)
+    controller = LqrController(design, True)
+    disturbance = np.array([1.2, -0.4, 0.3, 0.4, 0.1, -0.2])
+    x_s, u_s = design.model.equilibrium((0.0, 0.0, -2.0), disturbance)
+    context = controller.CreateDefaultContext()
+    reference = design.model.hover_state((0.0, 0.0, -2.0))
+    for port, value in (("prediction_state", x_s), ("reference", reference),
+                        ("disturbance", disturbance)):
+        controller.GetInputPort(port).FixValue(context, value)
+    np.testing.assert_allclose(controller.GetOutputPort("u").Eval(context), u_s, atol=1e-12)
+    # It converts to symbolic form (Drake's feedthrough analysis does so at Build).
+    assert controller.ToSymbolic().HasDirectFeedthrough(2, 0)

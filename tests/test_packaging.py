@@ -64,7 +64,7 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_wheel_holds_every_package_and_the_scenario_files(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert len(SCENARIO_FILES) == 4
+    assert len(SCENARIO_FILES) == 5  # the paper's four and wind_gust_estimated
     assert {f"slung_drake/scenarios/{name}" for name in SCENARIO_FILES} <= names
     packages = {p.relative_to(ROOT).as_posix() for p in (ROOT / "slung_drake").rglob("__init__.py")}
     assert packages <= names  # pyproject.toml lists the packages: none may be forgotten

@@ -99,11 +99,11 @@ def LqrController_(T):
             x = self._state.Eval(context)
             x_ref = self._reference.Eval(context)
             u_target = self.design.u_hover
-            if self._disturbance is not None:
-                dx, u_target = target_correction(self.design.model,
-                                                 self._disturbance.Eval(context))
-                x_ref = x_ref + dx
             with self._fp_guard():
+                if self._disturbance is not None:
+                    dx, u_target = target_correction(self.design.model,
+                                                     self._disturbance.Eval(context))
+                    x_ref = x_ref + dx
                 u = u_target - self.design.K @ (x - x_ref)
             output.SetFromVector(u)
 
