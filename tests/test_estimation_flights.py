@@ -7,7 +7,9 @@
 * Scenario 2 (the gust) with offset-free control: the steady position offset is gone, with the
   true state (and a disturbance observer) and with the estimate.
 
-The LQR flies these (the NMPC's flights take ~5x longer); docs/estimation.md has the design.
+The LQR flies these: the NMPC's flights take several times longer. The NMPC's numbers (it
+returns more slowly after the gust and misses the 2 cm at 8 s) are measured in
+docs/estimation.md#measured-issue-12s-targets, as is the design.
 """
 
 from __future__ import annotations
