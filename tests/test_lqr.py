@@ -75,7 +75,8 @@ def test_controller_output_is_hover_minus_gain_times_error(vehicle, load, env, w
     np.testing.assert_allclose(u, design.u_hover - design.K @ (x - x_ref), rtol=1e-14)
     assert np.abs(u[Input.RATES]).max() > np.pi  # beyond Table 1's rate limit: no clipping
     with pytest.raises(ValueError, match="3x12"):
-        LqrController(type(design)(K=np.zeros((3, 11)), S=design.S, u_hover=design.u_hover))
+        LqrController(type(design)(K=np.zeros((3, 11)), S=design.S, u_hover=design.u_hover,
+                                   model=design.model))
 
 
 def test_damps_a_displaced_load_within_ten_seconds() -> None:
