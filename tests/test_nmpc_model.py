@@ -1,4 +1,4 @@
-"""NMPC building blocks: analytic Jacobians, integrators, settings validation."""
+"""NMPC building blocks: complex-step Jacobians, integrators, settings validation."""
 
 from __future__ import annotations
 
@@ -10,9 +10,12 @@ from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS as NU
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input
+from slung_drake.nmpc import SlungLoadOcp
 from slung_drake.nmpc.integrators import GaussLegendreIntegrator, Rk4Integrator
 from slung_drake.nmpc.jacobians import model_jacobians
 from slung_drake.params import (
+    ControlConstraints,
+    CostWeights,
     EnvironmentParams,
     LoadParams,
     NmpcSettings,
@@ -43,6 +46,32 @@ def test_jacobians_match_model_and_autodiff():
         # Both are exact derivatives; only rounding differs (entries are O(10)).
         np.testing.assert_allclose(A[k], G[:, :NX], rtol=0, atol=1e-12)
         np.testing.assert_allclose(B[k], G[:, NX:], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_rk4_sensitivities_equal_autodiff_through_the_scheme(substeps):
+    """The complex step through whole RK4 intervals against Drake's AutoDiffXd pushed through
+    the same RK4 steps of ``PredictionModel.derivatives``: both exact derivatives of the
+    discrete map, so they agree to rounding (entries O(1); measured ~1e-15)."""
+    X, U = _samples(5, seed=4)
+    integrator = Rk4Integrator(MODEL, 0.1, substeps)
+    Xn, A, B = integrator.integrate_with_sensitivities(X, U)
+    # The value-only path runs in real arithmetic: equal up to an ulp of the O(1) states.
+    np.testing.assert_allclose(Xn, integrator.integrate(X, U), rtol=0, atol=1e-14)
+    h = integrator.h
+    for k in range(X.shape[0]):
+        z = InitializeAutoDiff(np.concatenate([X[k], U[k]]))[:, 0]
+        x, u = z[:NX], z[NX:]
+        for _ in range(substeps):
+            k1 = MODEL.derivatives(x, u)
+            k2 = MODEL.derivatives(x + 0.5 * h * k1, u)
+            k3 = MODEL.derivatives(x + 0.5 * h * k2, u)
+            k4 = MODEL.derivatives(x + h * k3, u)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        np.testing.assert_allclose(Xn[k], [v.value() for v in x], rtol=0, atol=1e-13)
+        gradient = ExtractGradient(x)
+        np.testing.assert_allclose(A[k], gradient[:, :NX], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(B[k], gradient[:, NX:], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("integrator", [
@@ -100,3 +129,16 @@ def test_settings_reject_bad_values_naming_field_and_range(field, value, allowed
         NmpcSettings(**{field: value})
     message = str(info.value)
     assert f"NmpcSettings.{field}" in message and allowed in message
+
+
+def test_linearised_swing_rows_are_the_swing_constraint_plus_its_gradient():
+    """``SlungLoadOcp.swing_linearised`` (the RTI's quick feasibility check) equals
+    ``swing`` plus its gradient times the step: the same polynomial, to rounding."""
+    settings = NmpcSettings(horizon=5)
+    ocp = SlungLoadOcp.from_settings(MODEL, CostWeights(), ControlConstraints.for_vehicle(
+        VehicleParams(), EnvironmentParams()), settings)
+    rng = np.random.default_rng(6)
+    R, S, dR, dS = rng.normal(scale=0.5, size=(4, 20))
+    g, G = ocp.swing(R, S)
+    expected = g + np.einsum("kij,kj->ki", G, np.stack([dR, dS], axis=1))
+    np.testing.assert_allclose(ocp.swing_linearised(R, S, dR, dS), expected, rtol=0, atol=1e-14)

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
-from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp, weighted_gram
+from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
 from slung_drake.nmpc.ocp import SlungLoadOcp
 
 __all__ = ["CondensedQp"]
@@ -45,13 +45,98 @@ class CondensedQp:
         self._W = ocp.state_weights()                         # (N+1, 12)
         self._Rdiag = np.tile(ocp.r, N)                       # (3N,)
         self._Sdiag = np.tile(ocp.s, N)                       # (3N,)
-        self._E = {with_prev: ocp.change_operator(with_prev) for with_prev in (False, True)}
-        self._ESE = {key: E.T @ (self._Sdiag[:, None] * E) for key, E in self._E.items()}
+        self._ESE = {with_prev: E.T @ (self._Sdiag[:, None] * E) for with_prev, E in
+                     ((key, ocp.change_operator(key)) for key in (False, True))}
         self._lm = float(levenberg_marquardt)
+        #: The constant input part of H, 2 ((1 + mu) R + E' S E), with and without u_prev.
+        self._H_inputs = {key: 2.0 * (np.diag((1.0 + self._lm) * self._Rdiag) + ESE)
+                          for key, ESE in self._ESE.items()}
         self._bounded = np.flatnonzero(np.isfinite(ocp.x_lb) | np.isfinite(ocp.x_ub))
         n = N * NUM_INPUTS
         self._at_lower = np.zeros(n, bool)
         self._at_upper = np.zeros(n, bool)
+        # Scratch arrays and index sets of :meth:`condense`.
+        nx, nu = NUM_PREDICTION_STATES, NUM_INPUTS
+        eye = np.eye(nx)
+        self._GI = np.zeros((N + 1, 2 * nx, n + 1))
+        self._AI = np.zeros((N, nx, 2 * nx))
+        self._AI[:, :, nx:] = eye
+        self._k_index = np.repeat(np.arange(N), nu)
+        self._b_cols = np.arange(n)
+        self._T = np.zeros((N, nx + 1, nx + 1 + nu))
+        self._T[:, nx, nx] = 1.0
+        self._XD = np.zeros((N, 2 * nx, nx + 1 + nu))
+        self._XD[:, nx + np.arange(nx), np.arange(nx)] = self._W[:N]      # D_k = [W_k | .]
+        self._ABE = np.zeros((N, nx + nu, 2 * nx))
+        self._ABE[:, :nx, nx:] = eye
+        self._Y = np.empty((N, nx + nu, nx + 1 + nu))
+        self._M_N = np.zeros((nx, nx + 1))
+        self._M_N[:, :nx] = np.diag(self._W[N])
+        block = np.arange(n) // nu
+        self._strict_upper = block[:, None] < block[None, :]   # above the diagonal blocks
+
+    def condense(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
+                 Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
+                 u_prev: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The condensed QP about (Xbar, Ubar): ``(H (3N, 3N), g (3N,), w (N+1, 12),
+        G (N+1, 12, 3N))`` with ``dX = w + G dU`` (see module docstring). ``w`` and ``G``
+        are views of scratch arrays, valid until the next call.
+
+        Forward pass: ``[G_{k+1} | w_{k+1}] = A_k [G_k | w_k] + [B_k in column block k | c_k]``.
+        ``G' W G`` is not formed as a product of the (12 (N+1), 3N) matrix G: with
+        ``P_k = W_k + A_k' P_{k+1} A_k`` (``P_N = W_N``) and the adjoint
+        ``lam_k = W_k e_k + A_k' lam_{k+1}`` (``e = w - ex``) of one backward pass, block
+        column j of its upper triangle is ``G_{j+1}' P_{j+1} B_j`` (G_{j+1}: the block row of
+        node j + 1, zero right of column block j) and ``(G' W e)_j = B_j' lam_{j+1}``.
+        Both passes are N steps of one or two numpy calls (numpy's per-call cost, not the
+        flops, dominates at these sizes): the additive terms ride in the products as extra
+        identity columns, ``[G_{k+1} | w_{k+1}] = [A_k | I] [[G_k | w_k]; [B_k | c_k]]`` and
+        ``[[A_k' I]; [B_k' 0]] [[P A | lam | P B]; [W_k | W_k e_k | 0]]`` (top-left block:
+        the new ``[P_k | lam_k]``; bottom row: ``B_k' lam_{k+1}``), with
+        ``[P A | lam | P B] = [P | lam] [[A_k 0 B_k], [0 1 0]]``.
+        """
+        ocp, N, nu, nx = self.ocp, self.ocp.N, NUM_INPUTS, NUM_PREDICTION_STATES
+        n = N * nu
+        # Forward: GI[k] = [[G_k | w_k]; [B_k in block k | c_k]], AI[k] = [A_k | I].
+        GI, AI = self._GI, self._AI
+        AI[:, :, :nx] = A
+        GI[self._k_index, nx:, self._b_cols] = B.transpose(0, 2, 1).reshape(N * nu, nx)
+        GI[:N, nx:, n] = Fbar - Xbar[1:]
+        GI[0, :nx, n] = x0 - Xbar[0]
+        for k in range(N):
+            np.dot(AI[k], GI[k], out=GI[k + 1, :nx])
+        G, w = GI[:, :nx, :n], GI[:, :nx, n]
+        # Backward: XD[k] = [[M_{k+1} T_k]; [D_k | 0]], Y[k] = ABE_k XD[k], whose top-left
+        # (12, 13) block is M_k; T_k = [[A_k 0 B_k], [0 1 0]], ABE_k = [[A_k' I]; [B_k' 0]].
+        T, XD, ABE, Y, M_N = self._T, self._XD, self._ABE, self._Y, self._M_N
+        T[:, :nx, :nx] = A
+        T[:, :nx, nx + 1:] = B
+        ABE[:, :nx, :nx] = A.transpose(0, 2, 1)
+        ABE[:, nx:, :nx] = B.transpose(0, 2, 1)
+        We = self._W * (w - (Xref - Xbar))
+        XD[:, nx:, nx] = We[:N]
+        M_N[:, nx] = We[N]
+        M = M_N
+        for k in range(N - 1, -1, -1):  # M holds [P_{k+1} | lam_{k+1}]
+            np.dot(M, T[k], out=XD[k, :nx])
+            np.dot(ABE[k], XD[k], out=Y[k])
+            M = Y[k, :nx, :nx + 1]
+        PB = XD[:, :nx, nx + 1:]                # P_{k+1} B_k
+        BtLam = Y[:, nx:, nx]                   # B_k' lam_{k+1}
+        # Block column j of the upper triangle: G_{j+1}' (P_{j+1} B_j), zero below block j.
+        H = np.matmul(G[1:].transpose(0, 2, 1), PB).transpose(1, 0, 2).reshape(n, n)
+        H += (H * self._strict_upper).T
+        H *= 2.0
+        with_prev = u_prev is not None
+        H += self._H_inputs[with_prev]          # 2 ((1 + mu) R + E' S E)
+        # g's input terms: -2 R eu + 2 E' S (E ubar - c), c = (u_prev, 0, ..).
+        g = 2.0 * (BtLam.reshape(-1) - self._Rdiag * (ocp.u_ref - Ubar).reshape(-1)
+                   + self._ESE[with_prev] @ Ubar.reshape(-1))
+        if with_prev:
+            # E' S c = (S u_prev, 0, ..): E's first block row is I.
+            g[:nu] -= 2.0 * self._Sdiag[:nu] * u_prev
+        return H, g, w, G
 
     def solve(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
               Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
@@ -59,35 +144,12 @@ class CondensedQp:
               ) -> tuple[np.ndarray, np.ndarray, bool, str]:
         """QP step ``(dX (N+1, 12), dU (N, 3), ok, message)`` about (Xbar, Ubar)."""
         ocp, N, nu = self.ocp, self.ocp.N, NUM_INPUTS
-        n = N * nu
-        G = np.zeros((N + 1, NUM_PREDICTION_STATES, n))
-        w = np.empty((N + 1, NUM_PREDICTION_STATES))
-        w[0] = x0 - Xbar[0]
-        c = Fbar - Xbar[1:]
-        for k in range(N):
-            cols = k * nu
-            if cols:
-                G[k + 1, :, :cols] = A[k] @ G[k, :, :cols]
-            G[k + 1, :, cols:cols + nu] = B[k]
-            w[k + 1] = A[k] @ w[k] + c[k]
-        Gf = G.reshape(-1, n)
-        Wf = self._W.reshape(-1)
-        eu = (ocp.u_ref - Ubar).reshape(-1)
-        H = 2.0 * weighted_gram(Gf, Wf)
-        H[np.diag_indices(n)] += 2.0 * (1.0 + self._lm) * self._Rdiag  # R and mu R (LM)
-        g = 2.0 * (Gf.T @ (Wf * (w - (Xref - Xbar)).reshape(-1)) - self._Rdiag * eu)
-        with_prev = u_prev is not None
-        E = self._E[with_prev]
-        H += 2.0 * self._ESE[with_prev]
-        change = E @ Ubar.reshape(-1)
-        if with_prev:
-            change[:nu] -= u_prev
-        g += 2.0 * E.T @ (self._Sdiag * change)
+        H, g, w, G = self.condense(x0, Xref, Xbar, Ubar, Fbar, A, B, u_prev)
         lb = (ocp.u_lb - Ubar).reshape(-1)
         ub = (ocp.u_ub - Ubar).reshape(-1)
         box = solve_box_qp(H, g, lb, ub, self._at_lower, self._at_upper, tol=self.tol)
         if box.converged:
-            dX = w + (Gf @ box.z).reshape(N + 1, NUM_PREDICTION_STATES)
+            dX = w + G @ box.z
             if self._rows_satisfied(Xbar, dX):
                 self._at_lower, self._at_upper = box.at_lower, box.at_upper
                 return dX, box.z.reshape(N, nu), True, f"box active set, {box.iterations} it"
@@ -99,7 +161,7 @@ class CondensedQp:
         du = full.z
         self._at_lower = np.isclose(du, lb, rtol=0, atol=1e-9)
         self._at_upper = np.isclose(du, ub, rtol=0, atol=1e-9)
-        dX = w + (Gf @ du).reshape(N + 1, NUM_PREDICTION_STATES)
+        dX = w + G @ du
         return dX, du.reshape(N, nu), True, f"interior point, {full.iterations} it"
 
     def _rows_satisfied(self, Xbar: np.ndarray, dX: np.ndarray, slack: float = 1e-9) -> bool:
@@ -108,8 +170,8 @@ class CondensedQp:
         x = Xbar[1:, b] + dX[1:, b]
         if np.any(x > ocp.x_ub[b] + slack) or np.any(x < ocp.x_lb[b] - slack):
             return False
-        g_sw, J = ocp.swing_of_states(Xbar[1:])
-        lin = g_sw + np.einsum("kij,kj->ki", J, dX[1:, PredictionState.LOAD_OFFSET])
+        lin = ocp.swing_linearised(Xbar[1:, PredictionState.R], Xbar[1:, PredictionState.S],
+                                   dX[1:, PredictionState.R], dX[1:, PredictionState.S])
         return bool(np.all(lin <= ocp.swing_limit + slack))
 
     def _general_rows(self, Xbar: np.ndarray, w: np.ndarray, G: np.ndarray

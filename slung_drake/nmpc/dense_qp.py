@@ -145,6 +145,12 @@ def solve_box_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
     max_iterations = max_iterations or 4 * n + 10
     lower = np.zeros(n, bool) if at_lower is None else at_lower & np.isfinite(lb)
     upper = np.zeros(n, bool) if at_upper is None else at_upper & np.isfinite(ub) & ~lower
+    if not (np.any(lower) or np.any(upper)):
+        # Empty working set: the unconstrained minimiser, if it is inside the box, is the
+        # solution (what the iteration below reaches in two passes, without its bookkeeping).
+        z = np.linalg.solve(H, -g)
+        if np.all(z >= lb) and np.all(z <= ub):
+            return BoxQpResult(z, lower, upper, True, 1)
     z = np.clip(np.zeros(n), lb, ub)
     z[lower], z[upper] = lb[lower], ub[upper]
     stationary = False  # z minimises the QP on the current working set
@@ -160,8 +166,11 @@ def solve_box_qp(H: np.ndarray, g: np.ndarray, lb: np.ndarray, ub: np.ndarray,
             free[worst] = True
         # Minimiser on the working set: z_F solves H_FF z_F = -(g_F + H_FA z_A).
         fixed = ~free
-        target = np.linalg.solve(H[np.ix_(free, free)],
-                                 -(g[free] + H[np.ix_(free, fixed)] @ z[fixed]))
+        if not np.any(fixed):  # no bound in the working set: the unconstrained minimiser
+            target = np.linalg.solve(H, -g)
+        else:
+            target = np.linalg.solve(H[np.ix_(free, free)],
+                                     -(g[free] + H[np.ix_(free, fixed)] @ z[fixed]))
         p = np.zeros(n)
         p[free] = target - z[free]
         # Largest step in [0, 1] keeping the free variables inside their bounds.
