@@ -113,15 +113,16 @@ def test_sensor_noise_has_the_stated_sigma_and_is_reproducible(vehicle, load, en
     truth[PlantState.POSITION] = (1.0, 2.0, -3.0)
     params = SensorParams(attitude_bias=(0.01, -0.02), rates_bias=(0.0, 0.0, 0.0))
     data = _sensor_log(params, vehicle, load, env, truth, 5.0)
-    attitude = np.unique(data["attitude"], axis=0)  # one row per sample (1000 at 200 Hz)
+    attitude = np.unique(data["attitude"], axis=0)  # one row per sample
     attitude = attitude[np.isfinite(attitude[:, -1])]
-    assert attitude.shape[0] == pytest.approx(1000, abs=2)
+    count = 5.0 * params.attitude_rate  # samples in 5 s
+    assert attitude.shape[0] == pytest.approx(count, abs=2)
     error = attitude[:, :2] - np.array(params.attitude_bias)
-    # Sample std of n = 1000 normal samples: relative standard error 1 / sqrt(2 n) = 2.2 %;
-    # 10 % is 4.5 standard errors.
-    np.testing.assert_allclose(np.std(error, axis=0), params.sigma("attitude"), rtol=0.10)
-    # The bias is the mean: standard error sigma / sqrt(n) = 1.3e-4 rad; 5e-4 is ~4 of them.
-    np.testing.assert_allclose(np.mean(error, axis=0), 0.0, atol=5e-4)
+    # Sample std of n normal samples: relative standard error 1 / sqrt(2 n) (3.2 % for
+    # n = 500); 15 % is more than 4.5 of them.
+    np.testing.assert_allclose(np.std(error, axis=0), params.sigma("attitude"), rtol=0.15)
+    # The bias is the mean: standard error sigma / sqrt(n) = 1.3e-4 rad; 6e-4 is ~4.5 of them.
+    np.testing.assert_allclose(np.mean(error, axis=0), 0.0, atol=6e-4)
     again = _sensor_log(params, vehicle, load, env, truth, 5.0)
     np.testing.assert_array_equal(again["attitude"], data["attitude"])  # same seed, same noise
     other = _sensor_log(SensorParams(seed=1, attitude_bias=(0.01, -0.02)), vehicle, load, env,

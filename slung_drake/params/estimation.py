@@ -50,11 +50,13 @@ SENSOR_CHANNELS: dict[str, int] = {"position": 3, "attitude": 2, "rates": 3, "ac
 class SensorParams(ParamSet):
     """Rates, noise, biases and latencies of the vehicle's sensors (module docstring).
 
-    Defaults: a 10 Hz GNSS fix with ~2 cm noise (RTK-class), a 200 Hz IMU/AHRS attitude with
-    ~0.25 degree noise, 200 Hz gyro rates with ~1.4 degree/s noise and a bias of a few
-    tenths of a degree per second, a 200 Hz accelerometer with 200 ug/sqrt(Hz) (a mid-range
-    MEMS part), no cable-angle encoder (its defaults apply when it is switched on), zero
-    latencies. ``seed`` makes a flight reproducible.
+    Defaults: a 10 Hz GNSS fix with ~2 cm noise (RTK-class), IMU/AHRS attitude, gyro rates and
+    accelerometers at 100 Hz (the logging rate: faster samples would cut the plant's
+    integration steps, and cost the flight a third more time, for no better estimate; see
+    docs/estimation.md#measured-issue-12s-targets) with noise densities of 3e-4 rad/sqrt(Hz),
+    0.1 degree/s/sqrt(Hz) with a bias of a few tenths of a degree per second, and
+    200 ug/sqrt(Hz) (a mid-range MEMS part), no cable-angle encoder (its defaults apply when it
+    is switched on), zero latencies. ``seed`` makes a flight reproducible.
     """
 
     seed: int = integer_field(0, Range(0, 2**32 - 1), "seed of the measurement noise")
@@ -64,22 +66,22 @@ class SensorParams(ParamSet):
     position_bias: tuple[float, float, float] = ranged(
         (0.0, 0.0, 0.0), _BIAS, "constant GNSS position bias in I [m]")
     position_latency: float = ranged(0.0, NON_NEGATIVE, "GNSS latency [s], < 1 / rate")
-    attitude_rate: float = ranged(200.0, _RATE, "attitude (roll, pitch) rate [Hz]")
+    attitude_rate: float = ranged(100.0, _RATE, "attitude (roll, pitch) rate [Hz]")
     attitude_noise_density: float = ranged(
-        3e-4, _DENSITY, "attitude noise density [rad/sqrt(Hz)] (sigma = 0.24 deg at 200 Hz)")
+        3e-4, _DENSITY, "attitude noise density [rad/sqrt(Hz)] (sigma = 0.17 deg at 100 Hz)")
     attitude_bias: tuple[float, float] = ranged((0.0, 0.0), _BIAS,
                                                 "constant roll, pitch bias [rad]")
     attitude_latency: float = ranged(0.0, NON_NEGATIVE, "attitude latency [s], < 1 / rate")
-    rates_rate: float = ranged(200.0, _RATE, "gyro rate [Hz]")
+    rates_rate: float = ranged(100.0, _RATE, "gyro rate [Hz]")
     rates_noise_density: float = ranged(
-        1.7e-3, _DENSITY, "gyro noise density [rad/s/sqrt(Hz)] (sigma = 1.4 deg/s at 200 Hz)")
+        1.7e-3, _DENSITY, "gyro noise density [rad/s/sqrt(Hz)] (sigma = 1.0 deg/s at 100 Hz)")
     rates_bias: tuple[float, float, float] = ranged(
         (0.005, -0.004, 0.003), _BIAS, "constant gyro bias about body x, y, z [rad/s]")
     rates_latency: float = ranged(0.0, NON_NEGATIVE, "gyro latency [s], < 1 / rate")
-    acceleration_rate: float = ranged(200.0, _RATE, "accelerometer rate [Hz]")
+    acceleration_rate: float = ranged(100.0, _RATE, "accelerometer rate [Hz]")
     acceleration_noise_density: float = ranged(
-        2e-3, _DENSITY, "accelerometer noise density [m/s^2/sqrt(Hz)] (sigma = 0.028 m/s^2 at "
-        "200 Hz)")
+        2e-3, _DENSITY, "accelerometer noise density [m/s^2/sqrt(Hz)] (sigma = 0.02 m/s^2 at "
+        "100 Hz)")
     acceleration_bias: tuple[float, float, float] = ranged(
         (0.0, 0.0, 0.0), _BIAS, "constant accelerometer bias along body x, y, z [m/s^2]")
     acceleration_latency: float = ranged(0.0, NON_NEGATIVE,
@@ -127,7 +129,7 @@ class EstimatorParams(ParamSet):
                                  "what the controllers see: the estimate or the true state")
     offset_free: bool = flag_field(
         False, "whether the controllers use the disturbance estimate (offset-free control)")
-    rate: float = ranged(200.0, _RATE, "estimator update rate [Hz]")
+    rate: float = ranged(100.0, _RATE, "estimator update rate [Hz]")
     acceleration_noise: float = ranged(
         0.1, _WALK, "unmodelled acceleration of the quad [m/s^2/sqrt(Hz)]")
     load_acceleration_noise: float = ranged(
