@@ -50,9 +50,9 @@ def test_swing_is_estimated_from_the_vehicle_alone(released_load) -> None:
     after = result.time >= 2.0
     error = (result["estimate"] - result["state"])[after][:, AT.LOAD_OFFSET]
     rmse = float(np.sqrt(np.mean(np.sum(error**2, axis=1))))
-    # The swing itself is tens of centimetres then: the estimate is not trivially zero.
+    # The swing itself is larger than the bound then, so an estimate of zero would fail.
     swing = float(np.sqrt(np.mean(np.sum(result["state"][after][:, AT.LOAD_OFFSET] ** 2, axis=1))))
-    assert swing > 0.03
+    assert swing > 0.02
     assert rmse < 0.02, f"swing RMSE after 2 s {rmse * 100:.1f} cm"
     assert released_load.metrics["estimation_rmse_swing_m"] is not None
 
