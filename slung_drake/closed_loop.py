@@ -6,12 +6,16 @@ y right, **z down**), SI units.
 
 Integration
 -----------
-:meth:`ClosedLoop.simulate` uses Drake's default error-controlled Runge-Kutta 3 integrator
-with its step capped at ``max_step = 2 / |fastest attitude-loop pole|`` (1.6 ms for the
-paper-era gains, docs/model.md#paper-era-attitude-gains; :func:`integration_step_cap`). RK3 is
-stable on a real pole ``lambda`` only for ``h |lambda| <= 2.51``; error control alone lets the
-stiff attitude modes chatter near equilibrium (measured at hover: +-1.8 rad/s of rotor speed
-from a numerically unstable yaw mode with 10 ms steps), the cap removes that.
+:meth:`ClosedLoop.simulate` uses Drake's error-controlled Runge-Kutta 3 integrator at
+:data:`INTEGRATOR_ACCURACY` (1e-3) with its step capped at
+``max_step = 2 / |fastest attitude-loop pole|`` (1.6 ms for the paper-era gains,
+docs/model.md#paper-era-attitude-gains; :func:`integration_step_cap`). RK3 is stable on a
+real pole ``lambda`` only for ``h |lambda| <= 2.51``; error control alone lets the stiff
+attitude modes chatter near equilibrium (measured at hover: +-1.8 rad/s of rotor speed from a
+numerically unstable yaw mode with 10 ms steps), the cap removes that. The accuracy was
+chosen by ``benchmarks/integrator_study.py`` (docs/integration.md): on every bundled flight
+the quad and the load stay within 1 mm of a Runge-Kutta 5 reference at accuracy 1e-9, with
+fewer derivative evaluations than any fixed-step or other error-controlled scheme that does.
 
 Logging
 -------
@@ -30,7 +34,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Context, Diagram, System
 from pydrake.systems.primitives import VectorLogSink
 
@@ -42,10 +46,14 @@ from slung_drake.layouts import (
     plant_and_load_states,
 )
 
-__all__ = ["ClosedLoop", "SimulationResult", "integration_step_cap", "validated_initial_state"]
+__all__ = ["ClosedLoop", "INTEGRATOR_ACCURACY", "SimulationResult", "integration_step_cap",
+           "validated_initial_state"]
 
 #: ``h |lambda|`` kept by the step cap, inside RK3's real-axis stability limit of 2.51.
 _RK3_STABLE_STEP = 2.0
+#: The RK3 integrator's target accuracy (Drake's Simulator would use 1e-4): see
+#: docs/integration.md for the evidence.
+INTEGRATOR_ACCURACY = 1e-3
 
 
 def integration_step_cap(log_period: float, fastest_rate: float) -> float:
@@ -126,30 +134,40 @@ class ClosedLoop:
             estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0)
 
     def create_simulator(self, context: Context | None = None,
-                         max_step: float | None = None) -> Simulator:
-        """A ``Simulator`` on ``context`` (default :meth:`create_context`) with the step cap.
+                         max_step: float | None = None,
+                         config: SimulatorConfig | None = None) -> Simulator:
+        """A ``Simulator`` on ``context`` (default :meth:`create_context`) with the step cap
+        and :data:`INTEGRATOR_ACCURACY`.
 
         Use this (not a bare ``Simulator``) when stepping the loop yourself: without the cap
         the stiff attitude modes chatter (module docstring). ``max_step`` [s] overrides
-        ``self.max_step``.
+        ``self.max_step``; a context accuracy (``Context.SetAccuracy``) overrides the
+        integrator's. ``config`` replaces the integrator wholesale (scheme, step,
+        accuracy, error control: Drake's ``SimulatorConfig``); its ``max_step_size`` is used
+        as given.
         """
         simulator = Simulator(self.diagram, context if context is not None
                               else self.create_context())
-        simulator.get_mutable_integrator().set_maximum_step_size(
-            self.max_step if max_step is None else max_step)
+        if config is not None:
+            ApplySimulatorConfig(config, simulator)
+        else:
+            integrator = simulator.get_mutable_integrator()
+            integrator.set_maximum_step_size(self.max_step if max_step is None else max_step)
+            integrator.set_target_accuracy(INTEGRATOR_ACCURACY)
         return simulator
 
     def simulate(self, duration: float, *, accuracy: float | None = None,
                  max_step: float | None = None, context: Context | None = None,
                  on_progress: Callable[[float], None] | None = None,
                  progress_chunks: int = 100,
-                 stop_on_model_error: bool = False) -> SimulationResult:
+                 stop_on_model_error: bool = False,
+                 config: SimulatorConfig | None = None) -> SimulationResult:
         """Simulate from the initial condition (or ``context``) for ``duration`` [s].
 
         Args:
             duration: simulated time [s], > 0.
-            accuracy: the error-controlled integrator's target accuracy (Drake default 1e-3
-                when None).
+            accuracy: the error-controlled integrator's target accuracy
+                (:data:`INTEGRATOR_ACCURACY` when None).
             max_step: integrator step cap [s]; ``self.max_step`` when None.
             context: start from this context instead of :meth:`create_context`.
             on_progress: called with the simulated time [s] after each of
@@ -160,13 +178,14 @@ class ClosedLoop:
                 that instant are returned with a :class:`~slung_drake.envelope.StopReason` in
                 ``SimulationResult.stopped``. Every other exception propagates: it is a bug,
                 not a flight event.
+            config: the integrator as a Drake ``SimulatorConfig`` (:meth:`create_simulator`).
         """
         if not (math.isfinite(duration) and duration > 0.0):
             raise ValueError(f"duration = {duration!r} s is invalid; allowed: a finite number > 0")
         context = context if context is not None else self.create_context()
         if accuracy is not None:
             context.SetAccuracy(accuracy)
-        simulator = self.create_simulator(context, max_step)
+        simulator = self.create_simulator(context, max_step, config)
         start_wall = time.perf_counter()
         start = context.get_time()
         chunks = progress_chunks if on_progress is not None else 1

@@ -20,7 +20,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
@@ -145,10 +145,13 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
 
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         duration: float | None = None, progress: bool = True,
-        live_meshcat: Any = None) -> ControllerRun:
+        live_meshcat: Any = None,
+        on_progress: Callable[[float], None] | None = None) -> ControllerRun:
     """Fly one controller through ``scenario`` on the detailed closed loop.
 
     ``live_meshcat`` (a ``pydrake.geometry.Meshcat``) shows the flight while it simulates.
+    ``on_progress``, when there is no progress bar, is called with the simulated time [s]
+    after each hundredth of the flight; an exception it raises ends the flight.
     """
     duration = scenario.duration if duration is None else duration
     reference = build_reference(scenario)
@@ -161,7 +164,7 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
         estimator=scenario.estimator)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
-    result = closed.simulate(duration, on_progress=None if bar is None else bar.update,
+    result = closed.simulate(duration, on_progress=on_progress if bar is None else bar.update,
                              stop_on_model_error=True)
     if bar is not None:
         bar.close()
@@ -290,10 +293,12 @@ def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pa
 def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
                  solver: str | None = None, duration: float | None = None,
                  out_dir: Path | None = None, meshcat: Any = None, progress: bool = True,
-                 stream: TextIO | None = None) -> dict[str, ControllerRun]:
+                 stream: TextIO | None = None, plots: bool = True,
+                 replay: bool = True) -> dict[str, ControllerRun]:
     """Fly ``controllers`` (default: the scenario's), print the table, write the outputs.
 
-    ``meshcat``: a Meshcat server for a live view of each flight as it simulates. Before
+    ``meshcat``: a Meshcat server for a live view of each flight as it simulates. ``plots``
+    / ``replay``: write the PNG plots / ``replay.html`` (off for batch runs). Before
     flying, every steady thrust the scenario needs beyond what the vehicle (or the NMPC's
     plan) allows is reported on stderr, one line each (:mod:`slung_drake.feasibility`).
     """
@@ -320,7 +325,9 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
         write_json(info, out_dir / "run_info.json")
         for name, run in runs.items():
             write_signals_csv(run.result, out_dir / f"signals_{name}.csv")
-        write_plots(scenario, runs, out_dir)
-        write_replay(scenario, runs, out_dir)
+        if plots:
+            write_plots(scenario, runs, out_dir)
+        if replay:
+            write_replay(scenario, runs, out_dir)
         stream.write(f"outputs written to {out_dir}\n")
     return runs

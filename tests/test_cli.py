@@ -61,6 +61,18 @@ def test_scenario_specific_plots(tmp_path: Path) -> None:
         assert (tmp_path / name / plot).stat().st_size > 10_000
 
 
+@pytest.mark.parametrize("flags, png, html", [(["--no-plots"], False, True),
+                                              (["--no-replay"], True, False),
+                                              (["--no-plots", "--no-replay"], False, False)])
+def test_no_plots_and_no_replay_skip_only_those_outputs(flags: list[str], png: bool,
+                                                         html: bool, tmp_path: Path) -> None:
+    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "0.2",
+                 "--out", str(tmp_path), *flags]) == 0
+    assert (tmp_path / "metrics.json").is_file() and (tmp_path / "signals_lqr.csv").is_file()
+    assert bool(list(tmp_path.glob("*.png"))) == png
+    assert (tmp_path / "replay.html").is_file() == html
+
+
 def test_same_scenario_twice_gives_identical_metrics(tmp_path: Path) -> None:
     runs = []
     for k in range(2):
@@ -184,6 +196,8 @@ NUMERIC_OPTIONS = {
     ("compare", "--duration"): (["compare"], DURATIONS),
     ("lqr-demo", "--duration"): (["lqr-demo"], DURATIONS),
     ("lqr-demo", "--r0"): (["lqr-demo"], ("2.0", "-2.0", "1.5", "nan", "inf", "-inf", "abc", "")),
+    ("sweep", "--duration"): (["sweep", "load_robustness"], DURATIONS),
+    ("sweep", "--workers"): (["sweep", "load_robustness"], ("0", "-1", "1.5", "abc", "", "1025")),
 }
 
 # Every case: (setup, argv with {tmp} for the test's folder, what the line must name).

@@ -90,7 +90,10 @@ def LqrController_(T):
             self.offset_free = offset_free
             self._disturbance = (self.DeclareVectorInputPort("disturbance", NUM_DISTURBANCES)
                                  if offset_free else None)
-            self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u)
+            inputs = [self._state, self._reference] + (
+                [self._disturbance] if offset_free else [])
+            self.DeclareVectorOutputPort("u", NUM_INPUTS, self._calc_u,
+                                         {port.ticket() for port in inputs})
 
         def _construct_copy(self, other, converter=None) -> None:
             Impl._construct(self, other.design, other.offset_free, converter=converter)

@@ -35,6 +35,8 @@ import math
 from typing import Any
 
 import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.math import RollPitchYaw_
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from slung_drake.dynamics import load_offset
@@ -46,13 +48,24 @@ from slung_drake.layouts import (
 )
 from slung_drake.params import EnvironmentParams, LoadParams, SensorParams, VehicleParams
 from slung_drake.params.estimation import SENSOR_CHANNELS
-from slung_drake.systems.quadrotor import rotation_matrix
 
-__all__ = ["Sensors", "cable_angles", "specific_force", "channel_truth"]
+__all__ = ["Sensors", "to_body", "cable_angles", "specific_force", "channel_truth"]
 
 #: A sample ``latency`` seconds old counts as published this much early [s]: event times are
 #: sums of floating-point periods.
 _TIME_TOLERANCE = 1e-9
+
+
+def to_body(euler: Any, vector: Any) -> np.ndarray:
+    """``R(phi, theta, psi)' v``: a vector in I along the body axes, float or AutoDiffXd.
+
+    Drake's ``RollPitchYaw`` is this project's ZYX convention, ``R = Rz(psi) Ry(theta)
+    Rx(phi)`` (docs/model.md#frames-units-and-signs), for either scalar type.
+    """
+    values = [*euler, *vector]
+    T = AutoDiffXd if any(isinstance(v, AutoDiffXd) for v in values) else float
+    R = RollPitchYaw_[T](*(T(a) if T is float else a for a in euler)).ToRotationMatrix()
+    return R.matrix().T @ np.asarray(vector)
 
 
 def cable_angles(euler: Any, rho: Any) -> np.ndarray:
@@ -63,7 +76,7 @@ def cable_angles(euler: Any, rho: Any) -> np.ndarray:
     a rotation about body y) and ``beta = atan(rho_b_y / rho_b_z)`` (swung right, about body
     x). Hanging straight below a level quad both are 0.
     """
-    rho_b = rotation_matrix(euler[0], euler[1], euler[2]).T @ np.asarray(rho)
+    rho_b = to_body(euler, rho)
     return np.array([np.arctan(rho_b[0] / rho_b[2]), np.arctan(rho_b[1] / rho_b[2])])
 
 
@@ -73,7 +86,7 @@ def specific_force(euler: Any, force: Any, mass: float, gravity: float) -> np.nd
     (gravity included)."""
     acceleration = np.asarray(force) / mass
     acceleration[2] = acceleration[2] - gravity
-    return rotation_matrix(euler[0], euler[1], euler[2]).T @ acceleration
+    return to_body(euler, acceleration)
 
 
 def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray,
