@@ -12,6 +12,9 @@ each. Frames, units and signs are the prediction model's (inertial z down, SI, T
   2, 4, 6). The stage equations ``K_i = f(x + h sum_j a_ij K_j, u)`` are solved by Newton's
   method (exact Jacobian, batched linear solves); sensitivities follow from the implicit
   function theorem, ``dK = (I - h A (x) J)^-1 (J S + [0 | B])``, exact for the converged stages.
+
+Both integrate the model under the constant disturbance force :attr:`Integrator.disturbance`
+(None: none; docs/estimation.md#offset-free-control), which the NMPC sets before each solve.
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ class Integrator(ABC):
         self.step = float(step)
         self.substeps = int(substeps)
         self.h = self.step / self.substeps
+        #: constant disturbance forces (f_q, f_l) (6,) [N] in I held over every interval, or None
+        self.disturbance: np.ndarray | None = None
 
     def integrate(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """End states (N, 12) of the intervals starting at X (N, 12) with inputs U (N, 3)."""
@@ -95,12 +100,12 @@ class Rk4Integrator(Integrator):
 
     def _steps(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
         """``substeps`` RK4 steps of h from x (12, n) under U (3, n), component-major."""
-        h, model = self.h, self.model
+        h, model, d = self.h, self.model, self.disturbance
         for _ in range(self.substeps):
-            k1 = prediction_rates(model, x, U)
-            k2 = prediction_rates(model, x + 0.5 * h * k1, U)
-            k3 = prediction_rates(model, x + 0.5 * h * k2, U)
-            k4 = prediction_rates(model, x + h * k3, U)
+            k1 = prediction_rates(model, x, U, d)
+            k2 = prediction_rates(model, x + 0.5 * h * k1, U, d)
+            k3 = prediction_rates(model, x + 0.5 * h * k2, U, d)
+            k4 = prediction_rates(model, x + h * k3, U, d)
             x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return x
 
@@ -160,7 +165,8 @@ class GaussLegendreIntegrator(Integrator):
 
     def _evaluate(self, Y: np.ndarray, U: np.ndarray):
         n, s = Y.shape[0], self.stages
-        f, A, B = model_jacobians(self.model, Y.reshape(n * s, _NX), np.repeat(U, s, axis=0))
+        f, A, B = model_jacobians(self.model, Y.reshape(n * s, _NX), np.repeat(U, s, axis=0),
+                                  self.disturbance)
         return (f.reshape(n, s, _NX), A.reshape(n, s, _NX, _NX),
                 B.reshape(n, s, _NX, NUM_INPUTS))
 

@@ -15,6 +15,13 @@ the velocity, so only the nine columns of :data:`SEEDED_COLUMNS` are seeded
 batch of 9 K complex samples (the NMPC's integrators seed whole RK4 steps the same way).
 The tests check values against ``derivatives_batch`` and Jacobians against Drake's AutoDiffXd.
 
+An optional constant disturbance ``d = (f_q, f_l)`` [N] in I (forces on quad and load,
+:data:`slung_drake.dynamics.DISTURBANCE_NAMES`) enters through one substitution, derived in
+docs/estimation.md#the-disturbance-in-the-prediction-model: the undisturbed equations with the
+thrust force F replaced by ``G = F + f_q - (M / m) f_l``, plus ``f_l / m`` on the quad's
+acceleration. f is therefore affine in d, so ``df/dd`` (:func:`disturbance_jacobians`, for the
+state estimator) is the difference of f at unit disturbances, exact to rounding.
+
 One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
 ``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
 and a prediction from a fast-swinging measured state (or an RK4 stage of one) can cross it;
@@ -31,8 +38,8 @@ import numpy as np
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
-__all__ = ["model_jacobians", "prediction_rates", "seeded", "unseed", "SEEDED_COLUMNS",
-           "ZETA_FLOOR"]
+__all__ = ["model_jacobians", "disturbance_jacobians", "prediction_rates", "seeded", "unseed",
+           "SEEDED_COLUMNS", "ZETA_FLOOR"]
 
 #: Floor of zeta / l in the NMPC's predictions (module docstring).
 ZETA_FLOOR = 0.05
@@ -51,18 +58,25 @@ _SEED = np.zeros((_NX + NUM_INPUTS, _NSEED))
 _SEED[SEEDED_COLUMNS, np.arange(_NSEED)] = _STEP
 
 
-def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-    """f at the columns of X (12, K) and U (3, K), real or complex: x_dot (12, K) in SI units.
+def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                     disturbance: np.ndarray | None = None) -> np.ndarray:
+    """f at the columns of X (12, K) and U (3, K), real or complex: x_dot (12, K) in SI units,
+    under the constant disturbance forces ``disturbance`` (6,) [N] in I, or none.
 
     Component-major, so that each component is one contiguous row; only complex-analytic
     operations (and the floor's branch, taken on the real part).
     """
     M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
     r, s, rd, sd = X[_IX.R], X[_IX.S], X[_IX.R_DOT], X[_IX.S_DOT]
-    # Thrust acceleration a = F / M = (T / M) (cphi sth, -sphi, cphi cth).
+    # Thrust acceleration a = F / M = (T / M) (cphi sth, -sphi, cphi cth); with a disturbance
+    # it stands for G / M, G = F + f_q - (M / m) f_l (module docstring).
     T_M = U[Input.THRUST] * (1.0 / M)
     tc = T_M * np.cos(X[_IX.PHI])
     ax, ay, az = tc * np.sin(X[_IX.THETA]), -T_M * np.sin(X[_IX.PHI]), tc * np.cos(X[_IX.THETA])
+    if disturbance is not None:
+        f_q, f_l = np.asarray(disturbance[:3]), np.asarray(disturbance[3:])
+        G_M = f_q / M - f_l / m
+        ax, ay, az = ax + G_M[0], ay + G_M[1], az + G_M[2]
     # zeta = sqrt(l^2 - r^2 - s^2), floored; zeta_dot = -(r r_dot + s s_dot) / zeta.
     zeta_sq = l * l - (r * r + s * s)
     zeta_sq = np.where(zeta_sq.real > (ZETA_FLOOR * l) ** 2, zeta_sq, (ZETA_FLOOR * l) ** 2)
@@ -84,6 +98,8 @@ def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray) -> np
     out[_IX.LOAD_OFFSET] = X[_IX.LOAD_RATE]
     out[_IX.R_DOT] = -(ax + w * r)
     out[_IX.S_DOT] = -(ay + w * s)
+    if disturbance is not None:
+        out[_IX.VELOCITY] += (f_l / m)[:, None]
     return out
 
 
@@ -106,19 +122,34 @@ def unseed(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return Y[:, :, 0].real.T, Y.imag.transpose(1, 0, 2) / _STEP
 
 
-def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray
+def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                    disturbance: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``f``, ``df/dx`` and ``df/du`` at K samples, by the complex step (module docstring).
 
     Args:
         model: the prediction model (masses [kg], cable length [m], gravity [m/s^2]).
         X: states (K, 12); U: inputs (K, 3).
+        disturbance: constant forces ``(f_q, f_l)`` (6,) [N] in I, or None.
 
     Returns:
         ``(F, A, B)``: F (K, 12) state derivatives, A (K, 12, 12) = df/dx, B (K, 12, 3) = df/du.
     """
-    f, D = unseed(prediction_rates(model, *seeded(X, U)))
+    f, D = unseed(prediction_rates(model, *seeded(X, U), disturbance))
     J = np.zeros((X.shape[0], _NX, _NX + NUM_INPUTS))
     J[:, :, SEEDED_COLUMNS] = D
     J[:, _POS_ROWS, _VEL_COLS] = 1.0  # position rows <- velocity
     return f, J[:, :, :_NX], J[:, :, _NX:]
+
+
+def disturbance_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                          disturbance: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`model_jacobians` and also ``df/dd`` (K, 12, 6), d the disturbance forces [N]:
+    f is affine in d, so column j is f at ``d + e_j`` minus f at d (module docstring)."""
+    d = np.asarray(disturbance, dtype=float)
+    f, A, B = model_jacobians(model, X, U, d)
+    Xc, Uc = np.asarray(X, dtype=float).T, np.asarray(U, dtype=float).T
+    Ad = np.stack([(prediction_rates(model, Xc, Uc, d + unit) - f.T).T
+                   for unit in np.eye(d.size)], axis=2)
+    return f, A, B, Ad
