@@ -47,7 +47,7 @@ Estimated feedback and offset-free control (docs/estimation.md), only when asked
     plant.plant_state, load.load_state -> sensors.plant_state, .load_state
     plant.non_cable_force, load.cable_force -> sensors.non_cable_force, .cable_force
     sensors.position, .attitude, .rates, .acceleration[, .cable] -> estimator.(same names)
-    controller.u                       -> estimator.u
+    controller.u (rates), mixer.applied_thrust -> estimator.u (what the vehicle receives)
     estimator.prediction_state         -> controller.prediction_state   (instead of measurement)
     estimator.disturbance              -> controller.disturbance        (if it has the input)
 
@@ -76,7 +76,12 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, System
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    LogVectorOutput,
+    Multiplexer,
+)
 
 from slung_drake.closed_loop import ClosedLoop, integration_step_cap, validated_initial_state
 from slung_drake.dynamics import DISTURBANCE_NAMES
@@ -84,6 +89,7 @@ from slung_drake.layouts import (
     INPUT_NAMES,
     PLANT_STATE_NAMES,
     PREDICTION_STATE_NAMES,
+    Input,
     LayoutMismatchError,
     PlantState,
     PredictionState,
@@ -310,7 +316,15 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
             connect(source, sensor_block.GetInputPort(force))
         for channel in sensor_block.channels:
             connect(sensor_block.GetOutputPort(channel), filter_block.GetInputPort(channel))
-        connect(controller.GetOutputPort("u"), filter_block.GetInputPort("u"))
+        # The filter predicts with what the vehicle receives: the commanded rates, and the
+        # thrust the rotors deliver (less than the command whenever the mixer saturates; with
+        # the command, a saturating LQR's missing lift reads as a disturbance and runs away).
+        split = builder.AddSystem(Demultiplexer([Input.THRUST, Input.SIZE - Input.THRUST]))
+        received = builder.AddSystem(Multiplexer([Input.THRUST, Input.SIZE - Input.THRUST]))
+        connect(controller.GetOutputPort("u"), split.get_input_port(0))
+        connect(split.get_output_port(0), received.get_input_port(0))
+        connect(mixer.GetOutputPort("applied_thrust"), received.get_input_port(1))
+        connect(received.get_output_port(0), filter_block.GetInputPort("u"))
         if offset_free:
             connect(filter_block.GetOutputPort("disturbance"),
                     controller.GetInputPort("disturbance"))

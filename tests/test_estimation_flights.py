@@ -57,6 +57,16 @@ def test_swing_is_estimated_from_the_vehicle_alone(released_load) -> None:
     assert released_load.metrics["estimation_rmse_swing_m"] is not None
 
 
+def test_the_filter_predicts_with_the_thrust_the_rotors_deliver(released_load) -> None:
+    """The LQR asks for more lift than the motors give for ~1.4 s here. The filter predicts with
+    the mixer's applied thrust, not the command: its vertical-speed error stays below 0.25 m/s
+    (measured 0.20 m/s; predicting with the command it was 0.30 m/s, and on the waypoint circuit
+    the missing lift read as a disturbance and ran the estimate away)."""
+    result = released_load.result
+    error = (result["estimate"] - result["state"])[:, AT.VZ]
+    assert np.max(np.abs(error)) < 0.25
+
+
 @pytest.fixture(scope="module")
 def gust_runs() -> dict[str, ControllerRun]:
     scenario = load_scenario(resolve_scenario("wind_gust_estimated"))

@@ -49,7 +49,8 @@ sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
 
 Ports:
 
-* inputs ``"u"`` (3, :class:`~slung_drake.layouts.Input`: the command the controller sends),
+* inputs ``"u"`` (3, :class:`~slung_drake.layouts.Input`: what the vehicle receives — the
+  diagram feeds the controller's commanded rates and the mixer's ``applied_thrust``),
   ``"position"`` (4), ``"attitude"`` (3), ``"rates"`` (4), ``"acceleration"`` (4) and, with
   the encoder, ``"cable"`` (3): the :class:`Sensors` outputs, each the value then its sample time;
 * outputs ``"prediction_state"`` (12, the state estimate), ``"disturbance"`` (6, [N]) and

@@ -70,10 +70,13 @@ class ControlMixer(LeafSystem):
         - clipping
         - clipped_count
         - unmet_demand
+        - applied_thrust
 
     ``thrust`` (1) [N, negative = up], ``torques`` (3) [N m] in body axes; ``rotor_speeds``
     (4) signed [rad/s], ``clipping`` (4) [rad^2/s^2], ``clipped_count`` (1),
-    ``unmet_demand`` (4) [N, N m].
+    ``unmet_demand`` (4) [N, N m], ``applied_thrust`` (1) [N, negative = up]: the collective
+    thrust the allocated rotor speeds give (hover-model ``-b sum w^2``), what a state estimator
+    should predict with when the mixer saturates.
     """
 
     def __init__(self, vehicle: VehicleParams, env: EnvironmentParams,
@@ -107,6 +110,7 @@ class ControlMixer(LeafSystem):
         self.DeclareVectorOutputPort("clipping", NUM_ROTORS, self._calc_clipping, allocated)
         self.DeclareVectorOutputPort("clipped_count", 1, self._calc_clipped_count, allocated)
         self.DeclareVectorOutputPort("unmet_demand", 4, self._calc_unmet, allocated)
+        self.DeclareVectorOutputPort("applied_thrust", 1, self._calc_applied_thrust, allocated)
 
     def mix(self, thrust: float, torques: np.ndarray) -> Allocation:
         """Mix one demand: ``thrust`` [N] (negative = up), ``torques`` (3,) [N m]."""
@@ -130,3 +134,6 @@ class ControlMixer(LeafSystem):
 
     def _calc_unmet(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._evaluate(context).unmet)
+
+    def _calc_applied_thrust(self, context: Context, output: BasicVector) -> None:
+        output.SetAtIndex(0, self._evaluate(context).applied[0])
