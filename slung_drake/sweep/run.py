@@ -38,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import datetime
+import gc
 import importlib.metadata
 import math
 import os
@@ -243,6 +244,10 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
     """A new LocalCluster of ``workers`` (default: one per core) worker processes, one thread
     and single-threaded BLAS each; its scheduler's HTTP server (always started; the dashboard
     with bokeh) on a free port, so that many clusters can run on one machine."""
+    # Collect this process's garbage here, on the calling thread: Dask's event-loop thread
+    # would otherwise meet it, and a Drake object that must die on the thread that made it
+    # (a Meshcat server of an earlier replay) aborts the interpreter there (seen in the suite).
+    gc.collect()
     return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                         processes=True, dashboard_address=":0", env=SINGLE_THREADED_BLAS)
 
