@@ -77,7 +77,7 @@ from slung_drake.reference import WAYPOINT_PROFILES
 __all__ = [
     "ScenarioError", "Scenario", "HoverSpec", "WaypointSpec",
     "LoadCircleSpec", "FigureEightSpec", "load_scenario", "read_toml", "scenario_from_data",
-    "bundled_scenarios", "TableReader", "read_name",
+    "bundled_scenarios", "bundled_files", "resolve_bundled", "TableReader", "read_name",
     "resolve_scenario", "CONTROLLERS", "DURATION", "number_problem", "load_offset_limit",
 ]
 
@@ -415,24 +415,35 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
         sensors=sensors, estimator=estimator)
 
 
-def bundled_scenarios() -> dict[str, Path]:
-    """Bundled scenario names and their files (``scenarios/*.toml``, in the installed package).
+def bundled_files(package: str) -> dict[str, Path]:
+    """Names and files of the TOML files shipped in ``package`` (``slung_drake.scenarios``,
+    ``slung_drake.sweeps``).
 
     Found through the import system, so a wheel install and an editable one both work; an
     installed package is a folder of files (pip unpacks wheels), hence real paths.
     """
-    folder = Path(str(importlib.resources.files(SCENARIO_PACKAGE)))
+    folder = Path(str(importlib.resources.files(package)))
     return {p.stem: p for p in sorted(folder.glob("*.toml"))}
 
 
-def resolve_scenario(name_or_path: str) -> Path:
-    """A bundled scenario name or a path to a TOML file."""
-    bundled = bundled_scenarios()
+def resolve_bundled(name_or_path: str, bundled: Mapping[str, Path], kind: str) -> Path:
+    """The file of a bundled ``kind`` ("scenario", "sweep") named ``name_or_path``, or that
+    path itself if it names a TOML file; otherwise a one-line :class:`ScenarioError`."""
     if name_or_path in bundled:
         return bundled[name_or_path]
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         return path
-    raise ScenarioError(name_or_path, "scenario",
-                        f"not a bundled scenario or a file; bundled: {', '.join(bundled)}")
+    raise ScenarioError(name_or_path, kind,
+                        f"not a bundled {kind} or a file; bundled: {', '.join(bundled)}")
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """Bundled scenario names and their files (``scenarios/*.toml``, in the installed package)."""
+    return bundled_files(SCENARIO_PACKAGE)
+
+
+def resolve_scenario(name_or_path: str) -> Path:
+    """A bundled scenario name or a path to a TOML file."""
+    return resolve_bundled(name_or_path, bundled_scenarios(), "scenario")
 

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import importlib.resources
 import itertools
 import json
 import math
@@ -63,9 +62,11 @@ from slung_drake.scenario import (
     Scenario,
     ScenarioError,
     TableReader,
+    bundled_files,
     bundled_scenarios,
     read_name,
     read_toml,
+    resolve_bundled,
     scenario_from_data,
 )
 
@@ -365,17 +366,9 @@ def _check_overlaps(reader: TableReader, paths: list[_Path]) -> None:
 
 def bundled_sweeps() -> dict[str, Path]:
     """Bundled sweep names and their files (``sweeps/*.toml``, in the installed package)."""
-    folder = Path(str(importlib.resources.files(SWEEP_PACKAGE)))
-    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+    return bundled_files(SWEEP_PACKAGE)
 
 
 def resolve_sweep(name_or_path: str) -> Path:
     """A bundled sweep name or a path to a sweep file."""
-    bundled = bundled_sweeps()
-    if name_or_path in bundled:
-        return bundled[name_or_path]
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        return path
-    raise ScenarioError(name_or_path, "sweep",
-                        f"not a bundled sweep or a file; bundled: {', '.join(bundled)}")
+    return resolve_bundled(name_or_path, bundled_sweeps(), "sweep")
