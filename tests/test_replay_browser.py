@@ -57,12 +57,15 @@ def _chromium() -> str:
 def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
     """RGB floats in [0, 1], shape (HEIGHT, WIDTH, 3), of ``page`` rendered headless."""
     shot = tmp_path / f"{page.stem}.png"
-    result = subprocess.run(
-        [browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
-         f"--screenshot={shot}", page.as_uri()],
-        # A hang guard, not a speed check: under load on 2 shared cores a software-rendered
-        # screenshot was measured to take more than 35 s.
-        capture_output=True, text=True, timeout=180)
+    command = [browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
+               f"--screenshot={shot}", page.as_uri()]
+    # A hang guard, not a speed check: under load on 2 shared cores a software-rendered
+    # screenshot took more than 35 s, and headless Chromium was seen to hang outright once in
+    # a fresh clone on a quiet machine; a hung browser is started once more.
+    try:
+        result = subprocess.run(command, capture_output=True, text=True, timeout=180)
+    except subprocess.TimeoutExpired:
+        result = subprocess.run(command, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0 and shot.exists(), result.stderr[-2000:]
     return image.imread(shot)[:, :, :3]
 
