@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -39,6 +40,8 @@ CHROMIUM_FLAGS = (
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
     f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=8000",
 )
+ATTEMPTS = 3
+ATTEMPT_TIMEOUT_S = 90
 # Enough pixels to be a drawn object rather than anti-aliasing noise: the load sphere
 # (radius 0.2 m at ~4 m) and the four rotor discs cover hundreds of pixels each at 800x600.
 MIN_OBJECT_PIXELS = 30
@@ -55,19 +58,34 @@ def _chromium() -> str:
 
 
 def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
-    """RGB floats in [0, 1], shape (HEIGHT, WIDTH, 3), of ``page`` rendered headless."""
+    """RGB floats in [0, 1], shape (HEIGHT, WIDTH, 3), of ``page`` rendered headless.
+
+    Headless Chromium's ``--virtual-time-budget`` is known to stall now and then (virtual time
+    stops advancing and the browser never exits; seen here about once in a few fresh-clone CI
+    runs, on a quiet machine too, while the next start rendered in seconds). So each attempt
+    runs in its own process group with its own profile, a stalled one is killed with all its
+    children, and the browser is started again, up to ``ATTEMPTS`` times. The timeout is a
+    hang guard, not a speed check: under load on 2 shared cores one screenshot took > 35 s.
+    """
     shot = tmp_path / f"{page.stem}.png"
-    command = [browser, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
-               f"--screenshot={shot}", page.as_uri()]
-    # A hang guard, not a speed check: under load on 2 shared cores a software-rendered
-    # screenshot took more than 35 s, and headless Chromium was seen to hang outright once in
-    # a fresh clone on a quiet machine; a hung browser is started once more.
-    try:
-        result = subprocess.run(command, capture_output=True, text=True, timeout=180)
-    except subprocess.TimeoutExpired:
-        result = subprocess.run(command, capture_output=True, text=True, timeout=180)
-    assert result.returncode == 0 and shot.exists(), result.stderr[-2000:]
-    return image.imread(shot)[:, :, :3]
+    errors = []
+    for attempt in range(ATTEMPTS):
+        command = [browser, *CHROMIUM_FLAGS,
+                   f"--user-data-dir={tmp_path / f'profile-{page.stem}-{attempt}'}",
+                   f"--screenshot={shot}", page.as_uri()]
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                   text=True, start_new_session=True)
+        try:
+            _, stderr = process.communicate(timeout=ATTEMPT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+            errors.append(f"attempt {attempt + 1}: no exit within {ATTEMPT_TIMEOUT_S} s")
+            continue
+        if process.returncode == 0 and shot.exists():
+            return image.imread(shot)[:, :, :3]
+        errors.append(f"attempt {attempt + 1}: exit {process.returncode}: {stderr[-1000:]}")
+    pytest.fail("headless Chromium gave no screenshot: " + "; ".join(errors))
 
 
 def _distinct_colours(rgb: np.ndarray) -> int:
