@@ -114,8 +114,10 @@ class CasadiPeer:
         X = [ca.SX.sym(f"x{k}", nxl) for k in range(N + 1)]
         U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
         Xref = ca.SX.sym("Xref", nx, N + 1)
-        W = ocp.state_weights()
-        cost = sum(ca.sum1(W[k] * (X[k][:nx] - Xref[:, k]) ** 2) for k in range(N + 1))
+        W = ocp.stage_weights()
+        cost = sum(ca.sum1(W[k] * (X[k][:nx] - Xref[:, k]) ** 2) for k in range(N))
+        eN = X[N][:nx] - Xref[:, N]
+        cost += ca.dot(eN, ca.mtimes(ca.DM(ocp.P), eN))
         cost += sum(ca.sum1(ocp.r * (U[k] - ocp.u_ref) ** 2)
                     + ca.sum1(ocp.s[lift] * (U[k][lift] - X[k][nx:]) ** 2) for k in range(N))
         cost = settings.nlp_cost_scale * cost

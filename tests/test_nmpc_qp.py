@@ -152,17 +152,57 @@ def test_recursive_condensing_equals_the_dense_products(with_prev):
             for m in range(j + 1, k):
                 block = A[m] @ block
             G_ref[k, :, j * nu:(j + 1) * nu] = block
-    Gf, Wf = G_ref.reshape(-1, N * nu), ocp.state_weights().reshape(-1)
+    Gf = G_ref.reshape(-1, N * nu)
+    W = np.zeros(((N + 1) * nx, (N + 1) * nx))       # block diagonal: Q per node, then P
+    W[:N * nx, :N * nx] = np.diag(ocp.stage_weights().reshape(-1))
+    W[N * nx:, N * nx:] = ocp.P
     R, S = np.diag(np.tile(ocp.r, N)), np.diag(np.tile(ocp.s, N))
     E = ocp.change_operator(with_prev)
-    H_ref = 2.0 * (Gf.T @ (Wf[:, None] * Gf) + (1.0 + settings.levenberg_marquardt) * R
+    H_ref = 2.0 * (Gf.T @ W @ Gf + (1.0 + settings.levenberg_marquardt) * R
                    + E.T @ S @ E)
     change = E @ Ubar.reshape(-1)
     if with_prev:
         change[:nu] -= u_prev
-    g_ref = 2.0 * (Gf.T @ (Wf * (w_ref - (Xref - Xbar)).reshape(-1))
+    g_ref = 2.0 * (Gf.T @ (W @ (w_ref - (Xref - Xbar)).reshape(-1))
                    - R @ (ocp.u_ref - Ubar).reshape(-1) + E.T @ S @ change)
     np.testing.assert_allclose(G, G_ref, rtol=0, atol=1e-10 * np.max(np.abs(G_ref)))
     np.testing.assert_allclose(w, w_ref, rtol=0, atol=1e-10 * np.max(np.abs(w_ref)))
     np.testing.assert_allclose(H, H_ref, rtol=0, atol=1e-10 * np.max(np.abs(H_ref)))
     np.testing.assert_allclose(g, g_ref, rtol=0, atol=1e-10 * np.max(np.abs(g_ref)))
+
+
+@pytest.mark.parametrize("horizon", [3, 30])
+def test_riccati_terminal_cost_makes_any_horizon_the_discrete_lqr(horizon):
+    """With ``terminal_cost = "riccati"`` the terminal weight is the discrete algebraic Riccati
+    solution of the OCP's own one-interval map at hover, so the Gauss-Newton QP about hover
+    (exactly the linear-quadratic problem: the dynamics linearised there, no change penalty,
+    no LM damping, no active bound) returns the infinite-horizon discrete LQR's first input,
+    ``du_0 = -K (x0 - x_hover)``, whatever the horizon. Both are the same Riccati arithmetic
+    in another order: 1e-8 relative (a DARE solved to ~1e-12). With the paper's P = Q the
+    3-interval horizon's first input is a different law: checked to differ by > 10 %."""
+    from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
+
+    vehicle, load, env = VehicleParams(), LoadParams(), EnvironmentParams()
+    model = PredictionModel.from_params(vehicle, load, env)
+    constraints = ControlConstraints.for_vehicle(vehicle, env)
+    hover = model.hover_state((0.0, 0.0, -2.0))
+    delta = 1e-3 * np.random.default_rng(5).normal(size=hover.size)
+    steps = {}
+    for terminal in ("riccati", "weights"):
+        settings = NmpcSettings(solver="rti", horizon=horizon, rate_change_weight=0.0,
+                                levenberg_marquardt=0.0, terminal_cost=terminal)
+        ocp = SlungLoadOcp.from_settings(model, CostWeights(), constraints, settings)
+        Xbar = np.tile(hover, (horizon + 1, 1))
+        Ubar = np.tile(model.hover_input(), (horizon, 1))
+        Fbar, A, B = ocp.integrator.integrate_with_sensitivities(Xbar[:-1], Ubar)
+        qp = make_solver(ocp, settings).condensed
+        H, g, _, _ = qp.condense(hover + delta, Xbar, Xbar, Ubar, Fbar, A, B)
+        steps[terminal] = np.linalg.solve(H, -g)[:3]
+        if terminal == "riccati":
+            K, P = DiscreteTimeLinearQuadraticRegulator(A[0], B[0], CostWeights().Q,
+                                                        CostWeights().R)
+            np.testing.assert_allclose(ocp.P, P, rtol=1e-12, atol=0)
+            lqr = -K @ delta
+    np.testing.assert_allclose(steps["riccati"], lqr, rtol=1e-8, atol=1e-8 * np.abs(lqr).max())
+    if horizon == 3:
+        assert np.linalg.norm(steps["weights"] - lqr) > 0.1 * np.linalg.norm(lqr)

@@ -11,8 +11,8 @@ fixed ``dx_0 = x0 - xbar_0``, the state deltas are affine in the input deltas,
     s.t. input bounds (a box on dU) and general rows C dU <= d for the angle bounds and the
     linearised sphere-surface constraints at nodes 1..N,
 
-where W holds the node weights, ``ex = xref - xbar``, ``eu = u_ref - ubar``, ``E`` the
-input-change operator with ``c = (u_prev, 0, ..)`` (the OCP's change penalty S), and
+where W holds the node weights (block diagonal: Q per node, the full terminal P last),
+``ex = xref - xbar``, ``eu = u_ref - ubar``, ``E`` the input-change operator with ``c = (u_prev, 0, ..)`` (the OCP's change penalty S), and
 ``mu dU' R dU`` is a Levenberg-Marquardt term (``NmpcSettings.levenberg_marquardt``): it damps
 the step without moving the fixed point (at convergence dU = 0), and it keeps the iteration from
 diverging when the plan is far from the plant's motion (measured on the detailed X-4 plant with
@@ -42,7 +42,8 @@ class CondensedQp:
         self.ocp = ocp
         self.tol = tol
         N = ocp.N
-        self._W = ocp.state_weights()                         # (N+1, 12)
+        self._W = ocp.stage_weights()                         # (N, 12), diagonal Q
+        self._P = ocp.P                                       # (12, 12), terminal
         self._Rdiag = np.tile(ocp.r, N)                       # (3N,)
         self._Sdiag = np.tile(ocp.s, N)                       # (3N,)
         self._ESE = {with_prev: E.T @ (self._Sdiag[:, None] * E) for with_prev, E in
@@ -71,7 +72,7 @@ class CondensedQp:
         self._ABE[:, :nx, nx:] = eye
         self._Y = np.empty((N, nx + nu, nx + 1 + nu))
         self._M_N = np.zeros((nx, nx + 1))
-        self._M_N[:, :nx] = np.diag(self._W[N])
+        self._M_N[:, :nx] = self._P
         block = np.arange(n) // nu
         self._strict_upper = block[:, None] < block[None, :]   # above the diagonal blocks
 
@@ -85,7 +86,7 @@ class CondensedQp:
 
         Forward pass: ``[G_{k+1} | w_{k+1}] = A_k [G_k | w_k] + [B_k in column block k | c_k]``.
         ``G' W G`` is not formed as a product of the (12 (N+1), 3N) matrix G: with
-        ``P_k = W_k + A_k' P_{k+1} A_k`` (``P_N = W_N``) and the adjoint
+        ``P_k = W_k + A_k' P_{k+1} A_k`` (``P_N``: the terminal weight) and the adjoint
         ``lam_k = W_k e_k + A_k' lam_{k+1}`` (``e = w - ex``) of one backward pass, block
         column j of its upper triangle is ``G_{j+1}' P_{j+1} B_j`` (G_{j+1}: the block row of
         node j + 1, zero right of column block j) and ``(G' W e)_j = B_j' lam_{j+1}``.
@@ -114,9 +115,9 @@ class CondensedQp:
         T[:, :nx, nx + 1:] = B
         ABE[:, :nx, :nx] = A.transpose(0, 2, 1)
         ABE[:, nx:, :nx] = B.transpose(0, 2, 1)
-        We = self._W * (w - (Xref - Xbar))
-        XD[:, nx:, nx] = We[:N]
-        M_N[:, nx] = We[N]
+        e = w - (Xref - Xbar)
+        XD[:, nx:, nx] = self._W * e[:N]
+        M_N[:, nx] = self._P @ e[N]
         M = M_N
         for k in range(N - 1, -1, -1):  # M holds [P_{k+1} | lam_{k+1}]
             np.dot(M, T[k], out=XD[k, :nx])

@@ -48,13 +48,15 @@ _SNOPT_TIME = {34}
 
 
 def set_quadratic_error_cost(binding, weights: np.ndarray, target: np.ndarray) -> None:
-    """Make a Drake QuadraticCost equal to ``(z - target)' diag(weights) (z - target)``.
+    """Make a Drake QuadraticCost equal to ``(z - target)' W (z - target)``, with
+    ``W = diag(weights)`` for a vector of weights or ``W = weights`` for a (symmetric) matrix.
 
     Drake's form is ``0.5 z' Q z + b' z + c``, so Q = 2 W, b = -2 W target, c = target' W target.
     """
     w = np.asarray(weights, dtype=float)
-    binding.evaluator().UpdateCoefficients(
-        np.diag(2.0 * w), -2.0 * w * target, float(target @ (w * target)), True)
+    W = np.diag(w) if w.ndim == 1 else w
+    Wt = W @ target
+    binding.evaluator().UpdateCoefficients(2.0 * W, -2.0 * Wt, float(target @ Wt), True)
 
 
 def _autodiff_output(value: np.ndarray, jac: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -221,7 +223,7 @@ class DrakeNlpSolver:
         for k, binding in enumerate(self._stage_costs):
             set_quadratic_error_cost(binding, stage_weights,
                                      np.concatenate([Xref[k], ocp.u_ref]))
-        set_quadratic_error_cost(self._terminal_cost, scale * ocp.p, Xref[-1])
+        set_quadratic_error_cost(self._terminal_cost, scale * ocp.P, Xref[-1])
         first = np.zeros(NUM_INPUTS) if u_prev is None else scale * ocp.s
         set_quadratic_error_cost(self._first_change, first,
                                  np.zeros(NUM_INPUTS) if u_prev is None else u_prev)

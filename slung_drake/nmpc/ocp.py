@@ -5,7 +5,7 @@ Decision variables: states ``X = (x_0 .. x_N)`` (N+1, 12) and inputs ``U = (u_0 
 (N, 3), inputs held constant over each interval of ``step`` seconds. Frames, units, signs:
 the prediction model's (inertial z down, SI units, T < 0 lifts).
 
-    min  sum_{k<N} dx_k' Q dx_k + du_k' R du_k  +  dx_N' P dx_N
+    min  sum_{k<N} dx_k' Q dx_k + du_k' R du_k  +  dx_N' P dx_N    (P: see terminal_cost)
          + sum_{k<N} (u_k - u_{k-1})' S (u_k - u_{k-1})          (input-change penalty)
          dx_k = x_k - xref_k,  du_k = u_k - u_ref  (u_ref = hover input (0, 0, -(M+m) g)),
          u_{-1} = the input applied now (the term for k = 0 is dropped when it is not given)
@@ -31,6 +31,7 @@ angle bounds does not make the problem infeasible by itself.
 from __future__ import annotations
 
 import numpy as np
+from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
@@ -51,7 +52,8 @@ class SlungLoadOcp:
 
     def __init__(self, model: PredictionModel, weights: CostWeights,
                  constraints: ControlConstraints, horizon: int, step: float,
-                 integrator: Integrator, rate_change_weight: float = 0.0) -> None:
+                 integrator: Integrator, rate_change_weight: float = 0.0,
+                 terminal_cost: str = "weights") -> None:
         if abs(integrator.step - step) > 1e-12:
             raise ValueError(f"integrator interval {integrator.step} s != OCP step {step} s")
         self.model = model
@@ -62,8 +64,10 @@ class SlungLoadOcp:
         self.integrator = integrator
         self.q = np.asarray(weights.state_diag, dtype=float)
         self.r = np.asarray(weights.input_diag, dtype=float)
-        self.p = np.asarray(weights.terminal_diag, dtype=float)
         self.u_ref = model.hover_input()
+        #: Terminal weight P (12, 12): ``weights.P`` or the Riccati cost-to-go
+        #: (:meth:`riccati_terminal_weight`), chosen by ``terminal_cost``.
+        self.P = self._terminal_weight(terminal_cost)
         self.s = np.array([rate_change_weight, rate_change_weight, 0.0])  #: S diagonal
         c = constraints
         self.x_lb = np.full(NUM_PREDICTION_STATES, -np.inf)
@@ -91,7 +95,37 @@ class SlungLoadOcp:
         integrator = make_integrator(model, settings.integrator, settings.step,
                                      settings.substeps, settings.gl_stages)
         return cls(model, weights, constraints, settings.horizon, settings.step, integrator,
-                   settings.rate_change_weight)
+                   settings.rate_change_weight, settings.terminal_cost)
+
+    def _terminal_weight(self, terminal_cost: str) -> np.ndarray:
+        if terminal_cost == "weights":
+            return self.weights.P
+        if terminal_cost == "riccati":
+            return self.riccati_terminal_weight()
+        raise ValueError(f"terminal_cost must be 'weights' or 'riccati'; got {terminal_cost!r}")
+
+    def riccati_terminal_weight(self) -> np.ndarray:
+        """The infinite-horizon cost-to-go of this OCP's own discretisation at hover (12, 12).
+
+        ``A, B``: the integrator's one-interval sensitivities at the hover state and input
+        (still air); ``P`` solves the discrete algebraic Riccati equation in Q and R (Drake's
+        ``DiscreteTimeLinearQuadraticRegulator``). With it as terminal weight, the
+        unconstrained linear OCP's first input is the discrete LQR's for any horizon, so the
+        horizon no longer decides how hard the slow position modes are pulled in
+        (docs/nmpc.md#terminal-cost). The input-change penalty is not in it (it would need
+        the previous input as a state); P = Q, the paper's, is ``terminal_cost = "weights"``.
+        """
+        hover = self.model.hover_state()[None, :]
+        disturbance, self.integrator.disturbance = self.integrator.disturbance, None
+        try:
+            _, A, B = self.integrator.integrate_with_sensitivities(
+                hover, self.model.hover_input()[None, :])
+        finally:
+            self.integrator.disturbance = disturbance
+        _, P = DiscreteTimeLinearQuadraticRegulator(A[0], B[0], self.weights.Q,
+                                                    self.weights.R)
+        P = np.asarray(P)
+        return 0.5 * (P + P.T)
 
     # Cost --------------------------------------------------------------------------------
     def cost(self, X: np.ndarray, U: np.ndarray, Xref: np.ndarray,
@@ -102,7 +136,7 @@ class SlungLoadOcp:
         du = U - self.u_ref
         change = self.input_changes(U, u_prev)
         return float(np.sum(dx[:-1] ** 2 * self.q) + np.sum(du**2 * self.r)
-                     + np.sum(dx[-1] ** 2 * self.p) + np.sum(change**2 * self.s))
+                     + dx[-1] @ self.P @ dx[-1] + np.sum(change**2 * self.s))
 
     @staticmethod
     def input_changes(U: np.ndarray, u_prev: np.ndarray | None) -> np.ndarray:
@@ -119,11 +153,9 @@ class SlungLoadOcp:
             E[:NUM_INPUTS] = 0.0
         return E
 
-    def state_weights(self) -> np.ndarray:
-        """Diagonal state weights per node (N+1, 12): Q for k < N, P for k = N."""
-        W = np.tile(self.q, (self.N + 1, 1))
-        W[-1] = self.p
-        return W
+    def stage_weights(self) -> np.ndarray:
+        """Diagonal state weights Q of the nodes k < N, (N, 12); node N's is :attr:`P`."""
+        return np.tile(self.q, (self.N, 1))
 
     # Constraints -------------------------------------------------------------------------
     def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:

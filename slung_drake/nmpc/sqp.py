@@ -175,7 +175,7 @@ class GaussNewtonSqp:
             block[:, :_NX] = A[k]
             block[:, _NX:_NZ] = B[k]
             self._dynamics[k].evaluator().UpdateCoefficients(block, Xbar[k + 1] - Fbar[k])
-        set_quadratic_error_cost(self._terminal_cost, ocp.p, Xref[N] - Xbar[N])
+        set_quadratic_error_cost(self._terminal_cost, ocp.P, Xref[N] - Xbar[N])
         if u_prev is None:
             set_quadratic_error_cost(self._first_change, np.zeros(NUM_INPUTS), np.zeros(NUM_INPUTS))
         else:

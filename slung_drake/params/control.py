@@ -193,6 +193,8 @@ class LowLevelSettings(ParamSet):
 SOLVERS: tuple[str, ...] = ("ipopt", "snopt", "rti", "sqp")
 INTEGRATORS: tuple[str, ...] = ("rk4", "gl")
 QP_SOLVERS: tuple[str, ...] = ("dense", "osqp", "clarabel")
+#: Terminal weights of the NMPC: the CostWeights' P, or the discrete Riccati cost-to-go at hover.
+TERMINAL_COSTS: tuple[str, ...] = ("weights", "riccati")
 
 
 @dataclass(frozen=True)
@@ -257,6 +259,9 @@ class NmpcSettings(ParamSet):
                                    "roll/pitch torque kept free of the thrust bound [N m]")
     reserve_share: float = ranged(0.5, Range(0.0, 1.0),
                                   "most of the thrust margin above hover the reserve may take")
+    terminal_cost: str = choice_field(
+        "weights", TERMINAL_COSTS,
+        "terminal weight P: the weights' P (paper: P = Q) or the Riccati cost-to-go at hover")
 
     def _check_relations(self) -> None:
         if not math.isfinite(self.time_budget):
