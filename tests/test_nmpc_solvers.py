@@ -47,7 +47,11 @@ def _problem(**overrides):
 def solutions():
     out = {}
     for solver in ("sqp", "snopt", "ipopt"):
-        settings, ocp, x0, Xref = _problem(solver=solver)
+        # SNOPT at 1e-7 ends with info 3 ("requested accuracy could not be achieved") once the
+        # Riccati terminal weight (up to 6.4e3) is in the cost, at a point whose cost equals
+        # the SQP's to 1e-12 (relative, measured); 1e-6 is its attainable tolerance here.
+        tolerance = {"snopt": 1e-6}.get(solver, TIGHT["tolerance"])
+        settings, ocp, x0, Xref = _problem(solver=solver, tolerance=tolerance)
         result = make_solver(ocp, settings).solve(x0, Xref, *ocp.initial_guess(x0), U_PREV)
         out[solver] = (result, ocp.cost(result.X, result.U, Xref, U_PREV))
     return out

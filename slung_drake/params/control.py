@@ -107,7 +107,8 @@ class CostWeights(ParamSet):
     both controllers out of the flight envelope in scenario 1 on the detailed plant (the LQR's
     first pitch-rate demand is 26 rad/s; the load reaches the quad's horizontal plane), which
     contradicts the paper's results; with 1e2 the paper's scenario-1 findings reappear
-    (README, "Results"). ``terminal_diag`` P defaults to Q, as in the paper.
+    (README, "Results"). ``terminal_diag`` P defaults to Q, as in the paper; the NMPC uses it
+    with ``NmpcSettings.terminal_cost = "weights"`` (its default is the Riccati cost-to-go).
     State order is :data:`STATE_NAMES`, input order :data:`INPUT_NAMES`.
     """
 
@@ -225,6 +226,11 @@ class NmpcSettings(ParamSet):
       Ipopt in Drake needed 12 instead of 47 iterations per warm step (measured with
       Q(r) = 1e3) for a cost within ~1e-5 (relative) of the converged optimum.
     * ``nlp_chunk`` 10: intervals per Drake dynamics constraint (see :mod:`slung_drake.nmpc.nlp`).
+    * ``terminal_cost`` "riccati": the last node is weighed with the discrete Riccati
+      cost-to-go of the OCP's own one-interval map at hover, not the paper's P = Q, so the
+      3 s horizon does not cut off the slow position modes (docs/nmpc.md#terminal-cost:
+      scenario 1's quad RMSD 0.614 -> 0.533 m, the gust's 0.461 -> 0.429 m, scenarios 3-4
+      unchanged within 1 mm). "weights" is the paper's.
     * ``control_period`` 0.02 s (50 Hz; the paper ran its RTI at ~200 Hz), ``time_budget`` 1 s
       (simulation use; set it to the control period for real-time use).
     """
@@ -260,8 +266,8 @@ class NmpcSettings(ParamSet):
     reserve_share: float = ranged(0.5, Range(0.0, 1.0),
                                   "most of the thrust margin above hover the reserve may take")
     terminal_cost: str = choice_field(
-        "weights", TERMINAL_COSTS,
-        "terminal weight P: the weights' P (paper: P = Q) or the Riccati cost-to-go at hover")
+        "riccati", TERMINAL_COSTS,
+        "terminal weight P: the Riccati cost-to-go at hover, or the weights' P (paper: P = Q)")
 
     def _check_relations(self) -> None:
         if not math.isfinite(self.time_budget):
