@@ -21,7 +21,14 @@ from slung_drake.metrics import chi2_quantile
 from slung_drake.nmpc.integrators import Rk4Integrator
 from slung_drake.nmpc.jacobians import disturbance_jacobians, model_jacobians
 from slung_drake.offset_free import target_correction
-from slung_drake.params import EstimatorParams, ParameterError, SensorParams
+from slung_drake.params import (
+    EnvironmentParams,
+    EstimatorParams,
+    LoadParams,
+    ParameterError,
+    SensorParams,
+    VehicleParams,
+)
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
 from slung_drake.systems.sensors import Sensors, cable_angles, specific_force
 
@@ -51,6 +58,49 @@ def test_disturbance_jacobians_match_the_model_and_drake_autodiff(model) -> None
         np.testing.assert_allclose(f_k, ExtractValue(xdot).reshape(-1), rtol=0, atol=1e-12)
         np.testing.assert_allclose(A_k, gradient[:, :AT.SIZE], rtol=0, atol=1e-11)
         np.testing.assert_allclose(Ad_k, gradient[:, AT.SIZE + 3:], rtol=0, atol=1e-12)
+
+
+def test_to_body_is_the_transpose_of_drakes_roll_pitch_yaw_rotation() -> None:
+    """``to_body`` (numpy, any scalar type) against Drake's ``RollPitchYaw`` (the project's
+    ZYX convention): the same rotation, so rounding only; for AutoDiffXd angles its
+    derivative is the complex step's."""
+    from pydrake.math import RollPitchYaw
+
+    from slung_drake.systems.sensors import to_body
+
+    rng = np.random.default_rng(4)
+    for euler, v in zip(rng.uniform(-1.2, 1.2, (20, 3)), rng.normal(size=(20, 3))):
+        R = RollPitchYaw(*euler).ToRotationMatrix().matrix()
+        np.testing.assert_allclose(to_body(euler, v), R.T @ v, rtol=0, atol=1e-14)
+        angles = InitializeAutoDiff(euler).reshape(-1)
+        step = 1e-20
+        for j in range(3):
+            seeded = euler.astype(complex)
+            seeded[j] += 1j * step
+            np.testing.assert_allclose(
+                ExtractGradient(to_body(angles, v))[:, j], to_body(seeded, v).imag / step,
+                rtol=0, atol=1e-14)
+
+
+def test_accelerometer_jacobian_matches_drake_autodiff_through_the_model(model) -> None:
+    """The EKF's accelerometer prediction and Jacobian (complex step through the batched
+    model) against Drake's AutoDiffXd through ``PredictionModel.derivatives`` and
+    ``specific_force``: two codings of the same closed form, rounding only."""
+    sensors, params = SensorParams(), EstimatorParams()
+    estimator = SlungLoadEstimator(VehicleParams(), LoadParams(), EnvironmentParams(), sensors,
+                                   params)
+    X, U = _samples(model, 5, 7)
+    for x, u in zip(X, U):
+        z = np.concatenate([x, DISTURBANCE])
+        value, H = estimator._specific_force(z, u)
+        q = InitializeAutoDiff(z).reshape(-1)
+        xdot = model.derivatives(q[:AT.SIZE], u, q[AT.SIZE:])
+        reference = specific_force((q[AT.PHI], q[AT.THETA], 0.0 * q[AT.PHI]),
+                                   model.quad_mass * xdot[AT.VELOCITY], model.quad_mass,
+                                   model.gravity)[:2]
+        np.testing.assert_allclose(value, ExtractValue(reference).reshape(-1), rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(H, ExtractGradient(reference), rtol=0, atol=1e-11)
 
 
 def test_a_force_on_the_quad_alone_accelerates_the_quad_alone_at_first(model) -> None:

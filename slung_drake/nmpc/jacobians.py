@@ -19,8 +19,8 @@ An optional constant disturbance ``d = (f_q, f_l)`` [N] in I (forces on quad and
 :data:`slung_drake.dynamics.DISTURBANCE_NAMES`) enters through one substitution, derived in
 docs/estimation.md#the-disturbance-in-the-prediction-model: the undisturbed equations with the
 thrust force F replaced by ``G = F + f_q - (M / m) f_l``, plus ``f_l / m`` on the quad's
-acceleration. f is therefore affine in d, so ``df/dd`` (:func:`disturbance_jacobians`, for the
-state estimator) is the difference of f at unit disturbances, exact to rounding.
+acceleration. ``df/dd`` (:func:`disturbance_jacobians`, for the state estimator) comes from the
+same complex step, the forces seeded like the states.
 
 One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
 ``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
@@ -61,7 +61,8 @@ _SEED[SEEDED_COLUMNS, np.arange(_NSEED)] = _STEP
 def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
                      disturbance: np.ndarray | None = None) -> np.ndarray:
     """f at the columns of X (12, K) and U (3, K), real or complex: x_dot (12, K) in SI units,
-    under the constant disturbance forces ``disturbance`` (6,) [N] in I, or none.
+    under the constant disturbance forces ``disturbance`` [N] in I: (6,) for every column,
+    (6, K) one per column, or None.
 
     Component-major, so that each component is one contiguous row; only complex-analytic
     operations (and the floor's branch, taken on the real part).
@@ -75,7 +76,7 @@ def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
     ax, ay, az = tc * np.sin(X[_IX.THETA]), -T_M * np.sin(X[_IX.PHI]), tc * np.cos(X[_IX.THETA])
     if disturbance is not None:
         f_q, f_l = np.asarray(disturbance[:3]), np.asarray(disturbance[3:])
-        G_M = f_q / M - f_l / m
+        G_M = f_q / M - f_l / m                            # (3,) or (3, K)
         ax, ay, az = ax + G_M[0], ay + G_M[1], az + G_M[2]
     # zeta = sqrt(l^2 - r^2 - s^2), floored; zeta_dot = -(r r_dot + s s_dot) / zeta.
     zeta_sq = l * l - (r * r + s * s)
@@ -99,7 +100,7 @@ def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
     out[_IX.R_DOT] = -(ax + w * r)
     out[_IX.S_DOT] = -(ay + w * s)
     if disturbance is not None:
-        out[_IX.VELOCITY] += (f_l / m)[:, None]
+        out[_IX.VELOCITY] += (f_l / m).reshape(3, -1)
     return out
 
 
@@ -136,20 +137,36 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
         ``(F, A, B)``: F (K, 12) state derivatives, A (K, 12, 12) = df/dx, B (K, 12, 3) = df/du.
     """
     f, D = unseed(prediction_rates(model, *seeded(X, U), disturbance))
-    J = np.zeros((X.shape[0], _NX, _NX + NUM_INPUTS))
+    return (f, *_state_input_jacobians(D))
+
+
+def _state_input_jacobians(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``df/dx`` (K, 12, 12) and ``df/du`` (K, 12, 3) from the derivatives D (K, 12, 9) along
+    :data:`SEEDED_COLUMNS`, with the positions' unit dependence on the velocities."""
+    J = np.zeros((D.shape[0], _NX, _NX + NUM_INPUTS))
     J[:, :, SEEDED_COLUMNS] = D
-    J[:, _POS_ROWS, _VEL_COLS] = 1.0  # position rows <- velocity
-    return f, J[:, :, :_NX], J[:, :, _NX:]
+    J[:, _POS_ROWS, _VEL_COLS] = 1.0
+    return J[:, :, :_NX], J[:, :, _NX:]
 
 
 def disturbance_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
                           disturbance: np.ndarray
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`model_jacobians` and also ``df/dd`` (K, 12, 6), d the disturbance forces [N]:
-    f is affine in d, so column j is f at ``d + e_j`` minus f at d (module docstring)."""
+    """:func:`model_jacobians` and also ``df/dd`` (K, 12, 6), d the disturbance forces [N],
+    from one batched call: the six forces are seeded by the complex step beside the nine
+    :data:`SEEDED_COLUMNS` of every sample (column ``6 k + j``: sample k, force j)."""
     d = np.asarray(disturbance, dtype=float)
-    f, A, B = model_jacobians(model, X, U, d)
-    Xc, Uc = np.asarray(X, dtype=float).T, np.asarray(U, dtype=float).T
-    Ad = np.stack([(prediction_rates(model, Xc, Uc, d + unit) - f.T).T
-                   for unit in np.eye(d.size)], axis=2)
-    return f, A, B, Ad
+    K, nd = X.shape[0], d.size
+    Xs, Us = seeded(X, U)                                    # (12, 9 K), (3, 9 K)
+    Dd = np.empty((nd, K, nd), complex)
+    Dd.real = d[:, None, None]
+    Dd.imag = _STEP * np.eye(nd)[:, None, :]
+    Y = prediction_rates(
+        model,
+        np.concatenate([Xs, np.repeat(np.asarray(X, dtype=float).T, nd, axis=1)], axis=1),
+        np.concatenate([Us, np.repeat(np.asarray(U, dtype=float).T, nd, axis=1)], axis=1),
+        np.concatenate([np.broadcast_to(d[:, None], (nd, Xs.shape[1])),
+                        Dd.reshape(nd, K * nd)], axis=1))
+    f, D = unseed(Y[:, :Xs.shape[1]])
+    Ad = Y[:, Xs.shape[1]:].imag.reshape(_NX, K, nd).transpose(1, 0, 2) / _STEP
+    return (f, *_state_input_jacobians(D), Ad)

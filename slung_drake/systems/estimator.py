@@ -25,8 +25,11 @@ Model (the augmented state ``z = (x, d)``, 18):
 
 Discretisation: every ``1 / rate`` seconds the mean is integrated by one RK4 step
 (:class:`slung_drake.nmpc.integrators.Rk4Integrator`) and the covariance by
-``Phi = I + A dt + (A dt)^2 / 2`` with ``A = dz_dot/dz`` from the analytic Jacobians of
-:func:`slung_drake.nmpc.jacobians.disturbance_jacobians`; ``Q_d = diag(q) dt``.
+``Phi = I + A dt + (A dt)^2 / 2`` with ``A = dz_dot/dz`` from one complex-step call of
+:func:`slung_drake.nmpc.jacobians.disturbance_jacobians`; ``Q_d = diag(q) dt``. (A
+second-order Taylor step of the mean with the same A would save the RK4's four model calls,
+but its 1e-5 m local error per 10 ms step, with the load 1 m out, leaves a 1 mm/s bias in the
+noise-free filter: measured, not taken.)
 
 Measurements (Joseph-form updates, each when its sample time changes):
 
@@ -42,7 +45,9 @@ Measurements (Joseph-form updates, each when its sample time changes):
 * the cable's body-frame angles :func:`slung_drake.systems.sensors.cable_angles` at yaw 0,
   when the encoder is fitted.
 
-The last two Jacobians come from Drake's AutoDiffXd through the same model code.
+The accelerometer's Jacobian comes from the complex step through the NMPC's batched model
+(:func:`slung_drake.nmpc.jacobians.prediction_rates`, one call for all 18 directions), the
+cable encoder's from Drake's AutoDiffXd.
 
 A numerical floor ``MIN_SIGMA`` keeps the innovation covariance invertible for noise-free
 sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
@@ -72,7 +77,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import disturbance_jacobians
+from slung_drake.nmpc.jacobians import disturbance_jacobians, prediction_rates
 from slung_drake.params import (
     EnvironmentParams,
     EstimatorParams,
@@ -88,6 +93,8 @@ __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
 
 #: Numerical floor of every measurement's standard deviation [its SI unit]: 1 um, 1 urad.
 MIN_SIGMA = 1e-6
+#: The complex step of the accelerometer's Jacobian: far below any rounding of SI values.
+_COMPLEX_STEP = 1e-20
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
 NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
 _AT = PredictionState
@@ -227,21 +234,35 @@ class SlungLoadEstimator(LeafSystem):
             H = np.zeros((2, NUM_ESTIMATED))
             H[[0, 1], _ANGLES] = 1.0
             return value - (z[_ANGLES] - age * rates), H
-        model = self.model
         if channel == "acceleration":
-            def predict(q: np.ndarray) -> np.ndarray:
-                xdot = model.derivatives(q[:_NX], u, q[_NX:])
-                return specific_force((q[_AT.PHI], q[_AT.THETA], 0.0 * q[_AT.PHI]),
-                                      model.quad_mass * xdot[_AT.VELOCITY], model.quad_mass,
-                                      model.gravity)[:2]
-            value = value[:2]
-        else:
-            def predict(q: np.ndarray) -> np.ndarray:
-                r, s = q[_AT.R], q[_AT.S]
-                return cable_angles((q[_AT.PHI], q[_AT.THETA], 0.0 * r),
-                                    (r, s, load_depth(r, s, model.cable_length)))
+            predicted, H = self._specific_force(z, u)
+            return value[:2] - predicted, H
+        model = self.model
+
+        def predict(q: np.ndarray) -> np.ndarray:
+            r, s = q[_AT.R], q[_AT.S]
+            return cable_angles((q[_AT.PHI], q[_AT.THETA], 0.0 * r),
+                                (r, s, load_depth(r, s, model.cable_length)))
         predicted, H = _autodiff_measurement(predict, z)
         return value - predicted, H
+
+    def _specific_force(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u at yaw 0,
+        and its Jacobian (2, 18): the model's ``M p_ddot`` through
+        :func:`~slung_drake.systems.sensors.specific_force`, all 18 directions seeded by the
+        complex step in one batched call of :func:`~slung_drake.nmpc.jacobians.prediction_rates`
+        (exact to rounding; the model's zeta floor is far outside any flight it estimates)."""
+        model = self.model
+        Z = np.empty((NUM_ESTIMATED, NUM_ESTIMATED + 1), complex)
+        Z.real = z[:, None]
+        Z.imag = 0.0
+        Z.imag[:, 1:] = _COMPLEX_STEP * np.eye(NUM_ESTIMATED)
+        U = np.broadcast_to(np.asarray(u, dtype=float)[:, None], (NUM_INPUTS, Z.shape[1]))
+        xdot = prediction_rates(model, Z[:_NX], U, Z[_NX:])
+        force = specific_force((Z[_AT.PHI], Z[_AT.THETA], 0.0 * Z[_AT.PHI]),
+                               model.quad_mass * xdot[_AT.VELOCITY], model.quad_mass,
+                               model.gravity)[:2]
+        return force[:, 0].real, force[:, 1:].imag / _COMPLEX_STEP
 
     def _attitude_rates(self, z: np.ndarray, gyro: np.ndarray, command: np.ndarray
                         ) -> np.ndarray:

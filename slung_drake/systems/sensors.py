@@ -35,8 +35,6 @@ import math
 from typing import Any
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
-from pydrake.math import RollPitchYaw_
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from slung_drake.dynamics import load_offset
@@ -57,15 +55,21 @@ _TIME_TOLERANCE = 1e-9
 
 
 def to_body(euler: Any, vector: Any) -> np.ndarray:
-    """``R(phi, theta, psi)' v``: a vector in I along the body axes, float or AutoDiffXd.
+    """``R(phi, theta, psi)' v``: a vector in I along the body axes (3, ...).
 
-    Drake's ``RollPitchYaw`` is this project's ZYX convention, ``R = Rz(psi) Ry(theta)
-    Rx(phi)`` (docs/model.md#frames-units-and-signs), for either scalar type.
+    ``R = Rz(psi) Ry(theta) Rx(phi)`` (docs/model.md#frames-units-and-signs), so
+    ``R' = Rx(phi)' Ry(theta)' Rz(psi)'``, applied as three plane rotations. Element-wise in
+    numpy, so the angles and components may be floats, complex numbers (the estimator's
+    complex-step Jacobians) or Drake AutoDiffXd, and arrays of them (one column per sample).
     """
-    values = [*euler, *vector]
-    T = AutoDiffXd if any(isinstance(v, AutoDiffXd) for v in values) else float
-    R = RollPitchYaw_[T](*(T(a) if T is float else a for a in euler)).ToRotationMatrix()
-    return R.matrix().T @ np.asarray(vector)
+    phi, theta, psi = euler
+    vx, vy, vz = vector
+    cp, sp = np.cos(psi), np.sin(psi)
+    x1, y1 = cp * vx + sp * vy, cp * vy - sp * vx            # Rz(psi)'
+    ct, st = np.cos(theta), np.sin(theta)
+    x2, z2 = ct * x1 - st * vz, st * x1 + ct * vz            # Ry(theta)'
+    cf, sf = np.cos(phi), np.sin(phi)
+    return np.array([x2, cf * y1 + sf * z2, cf * z2 - sf * y1])  # Rx(phi)'
 
 
 def cable_angles(euler: Any, rho: Any) -> np.ndarray:
