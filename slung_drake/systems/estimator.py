@@ -31,7 +31,9 @@ second-order Taylor step of the mean with the same A would save the RK4's four m
 but its 1e-5 m local error per 10 ms step, with the load 1 m out, leaves a 1 mm/s bias in the
 noise-free filter: measured, not taken.)
 
-Measurements (Joseph-form updates, each when its sample time changes):
+Measurements, each used once when its sample time changes; all those new at an update are
+stacked into one Joseph-form correction, linearised at the same prior (independent noises, so
+for the linear channels it equals correcting them one by one):
 
 * position ``p - age v`` (``age`` = the estimate's time minus the sample time: a first-order
   latency compensation), noise ``sigma_position``;
@@ -211,14 +213,17 @@ class SlungLoadEstimator(LeafSystem):
         return sigma**2
 
     # The filter ----------------------------------------------------------------------------
-    def _correct(self, z: np.ndarray, P: np.ndarray, residual: np.ndarray, H: np.ndarray,
-                 sigma: float) -> tuple[np.ndarray, np.ndarray]:
-        """One Joseph-form update with innovation ``residual`` and Jacobian ``H``."""
-        R = np.eye(H.shape[0]) * sigma**2
-        S = H @ P @ H.T + R
-        K = np.linalg.solve(S, H @ P).T
+    @staticmethod
+    def _correct(z: np.ndarray, P: np.ndarray, residual: np.ndarray, H: np.ndarray,
+                 sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One Joseph-form update with innovation ``residual`` (m,), Jacobian ``H`` (m, 18)
+        and independent measurement noises of standard deviations ``sigma`` (m,)."""
+        variance = sigma**2
+        HP = H @ P
+        S = HP @ H.T + np.diag(variance)
+        K = np.linalg.solve(S, HP).T
         IKH = np.eye(NUM_ESTIMATED) - K @ H
-        return z + K @ residual, IKH @ P @ IKH.T + K @ R @ K.T
+        return z + K @ residual, IKH @ P @ IKH.T + (K * variance) @ K.T
 
     def _measurement(self, channel: str, z: np.ndarray, value: np.ndarray, age: float,
                      u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -295,6 +300,7 @@ class SlungLoadEstimator(LeafSystem):
         command = self._u.Eval(context)
         u = command.copy()
         u[Input.RATES] = self._attitude_rates(z, gyro, command)
+        residuals, jacobians, sigmas = [], [], []
         for index, channel in enumerate(SENSOR_CHANNELS):
             if channel not in self.channels or channel == "rates":
                 continue
@@ -304,7 +310,12 @@ class SlungLoadEstimator(LeafSystem):
                 continue
             data[_STAMPS + index] = stamp
             residual, H = self._measurement(channel, z, sample[:-1], estimate_time - stamp, u)
-            z, P = self._correct(z, P, residual, H, self._sigma[channel])
+            residuals.append(residual)
+            jacobians.append(H)
+            sigmas.append(np.full(residual.size, self._sigma[channel]))
+        if residuals:
+            z, P = self._correct(z, P, np.concatenate(residuals), np.concatenate(jacobians),
+                                 np.concatenate(sigmas))
         t = context.get_time()
         if t > estimate_time:
             u[Input.RATES] = self._attitude_rates(z, gyro, command)

@@ -93,11 +93,12 @@ def specific_force(euler: Any, force: Any, mass: float, gravity: float) -> np.nd
     return to_body(euler, acceleration)
 
 
-def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray,
-                  force: np.ndarray, vehicle_mass: float, gravity: float,
+def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray | None,
+                  force: np.ndarray | None, vehicle_mass: float, gravity: float,
                   cable_length: float) -> np.ndarray:
     """The noise-free value of ``channel`` for a plant state (12,), load state (4,) and the
-    total force on the vehicle in I (3,) [N]."""
+    total force on the vehicle in I (3,) [N]; the load state is read by ``"cable"`` only, the
+    force by ``"acceleration"`` only (either may be None for the other channels)."""
     if channel == "position":
         return plant_state[PlantState.POSITION]
     if channel == "attitude":
@@ -180,8 +181,11 @@ class Sensors(LeafSystem):
             k = int(round(t / period))
             noise = np.random.default_rng((self.params.seed, index, k)).standard_normal(
                 SENSOR_CHANNELS[channel])
-            force = self._non_cable.Eval(context) + self._cable.Eval(context)
-            truth = channel_truth(channel, self._plant.Eval(context), self._load.Eval(context),
-                                  force, self.vehicle_mass, self.gravity, self.cable_length)
+            # Only the inputs this channel reads are evaluated (the forces cost a rotor model).
+            force = (self._non_cable.Eval(context) + self._cable.Eval(context)
+                     if channel == "acceleration" else None)
+            load = self._load.Eval(context) if channel == "cable" else None
+            truth = channel_truth(channel, self._plant.Eval(context), load, force,
+                                  self.vehicle_mass, self.gravity, self.cable_length)
             return np.append(truth + bias + sigma * noise, t)
         return sample
