@@ -60,6 +60,29 @@ def test_disturbance_jacobians_match_the_model_and_drake_autodiff(model) -> None
         np.testing.assert_allclose(Ad_k, gradient[:, AT.SIZE + 3:], rtol=0, atol=1e-12)
 
 
+def test_rk4_disturbance_sensitivities_match_the_plain_ones_and_differences(model) -> None:
+    """The EKF's transition Jacobian: one RK4 step with the forces seeded beside the states
+    and inputs. Its A and B are the plain sensitivities' (same arithmetic per column: rounding
+    only), its d x_next / d d the central difference of the step (h = 1e-3 N; the step is
+    smooth in d, the difference's error is O(h^2), measured < 1e-12; 1e-9 bounds it)."""
+    rk4 = Rk4Integrator(model, 0.01, 1)
+    rk4.disturbance = DISTURBANCE
+    X, U = _samples(model, 4, 2)
+    x, A, B, Ad = rk4.integrate_with_disturbance_sensitivities(X, U)
+    x_plain, A_plain, B_plain = rk4.integrate_with_sensitivities(X, U)
+    np.testing.assert_allclose(x, x_plain, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(A, A_plain, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(B, B_plain, rtol=0, atol=1e-13)
+    h = 1e-3
+    for j in range(NUM_DISTURBANCES):
+        step = h * np.eye(NUM_DISTURBANCES)[j]
+        rk4.disturbance = DISTURBANCE + step
+        up = rk4.integrate(X, U)
+        rk4.disturbance = DISTURBANCE - step
+        down = rk4.integrate(X, U)
+        np.testing.assert_allclose(Ad[:, :, j], (up - down) / (2 * h), rtol=0, atol=1e-9)
+
+
 def test_to_body_is_the_transpose_of_drakes_roll_pitch_yaw_rotation() -> None:
     """``to_body`` (numpy, any scalar type) against Drake's ``RollPitchYaw`` (the project's
     ZYX convention): the same rotation, so rounding only; for AutoDiffXd angles its

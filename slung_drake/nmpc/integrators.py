@@ -28,6 +28,8 @@ from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc.jacobians import (
     SEEDED_COLUMNS,
+    disturbance_seeded,
+    disturbance_unseed,
     model_jacobians,
     prediction_rates,
     seeded,
@@ -98,9 +100,11 @@ class Rk4Integrator(Integrator):
         self._fixed[rows[_IX.POSITION], np.searchsorted(free, rows[_IX.VELOCITY])] = self.step
         self._free = free
 
-    def _steps(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``substeps`` RK4 steps of h from x (12, n) under U (3, n), component-major."""
-        h, model, d = self.h, self.model, self.disturbance
+    def _steps(self, x: np.ndarray, U: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
+        """``substeps`` RK4 steps of h from x (12, n) under U (3, n), component-major, under
+        the disturbance forces d ((6,) or (6, n); default :attr:`disturbance`)."""
+        h, model = self.h, self.model
+        d = self.disturbance if d is None else d
         for _ in range(self.substeps):
             k1 = prediction_rates(model, x, U, d)
             k2 = prediction_rates(model, x + 0.5 * h * k1, U, d)
@@ -115,14 +119,33 @@ class Rk4Integrator(Integrator):
 
     def integrate_with_sensitivities(self, X: np.ndarray, U: np.ndarray
                                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n = X.shape[0]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             x, D = unseed(self._steps(*seeded(np.asarray(X, dtype=float),
                                                np.asarray(U, dtype=float))))
-        A = np.empty((n, _NX, _NX))
+        return (x, *self._state_input_sensitivities(D))
+
+    def _state_input_sensitivities(self, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A (n, 12, 12), B (n, 12, 3) from the end state's derivatives D (n, 12, 9) along
+        :data:`SEEDED_COLUMNS` (class docstring)."""
+        A = np.empty((D.shape[0], _NX, _NX))
         A[:, :, self._free] = self._fixed
         A[:, :, self._a_columns] = D[:, :, self._a_seeds]
-        return x, A, D[:, :, self._b_seeds]
+        return A, D[:, :, self._b_seeds]
+
+    def integrate_with_disturbance_sensitivities(
+            self, X: np.ndarray, U: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """End states (n, 12), A (n, 12, 12), B (n, 12, 3) and ``d x_{k+1} / d d`` (n, 12, 6)
+        under :attr:`disturbance` (which must be set): the six forces are seeded beside the
+        states and inputs (:func:`slung_drake.nmpc.jacobians.disturbance_seeded`), one batch."""
+        if self.disturbance is None:
+            raise ValueError("integrate_with_disturbance_sensitivities needs a disturbance")
+        nd = self.disturbance.size
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            Y = self._steps(*disturbance_seeded(np.asarray(X, dtype=float),
+                                                np.asarray(U, dtype=float), self.disturbance))
+        x, D, Dd = disturbance_unseed(Y, nd)
+        return (x, *self._state_input_sensitivities(D), Dd)
 
 def _gauss_legendre_tableau(stages: int) -> tuple[np.ndarray, np.ndarray]:
     """Butcher matrix a (s, s) and weights b (s,) of the s-stage Gauss-Legendre method."""

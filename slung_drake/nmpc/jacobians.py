@@ -39,6 +39,7 @@ from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
 __all__ = ["model_jacobians", "disturbance_jacobians", "prediction_rates", "seeded", "unseed",
+           "disturbance_seeded", "disturbance_unseed", "state_input_jacobians",
            "SEEDED_COLUMNS", "ZETA_FLOOR"]
 
 #: Floor of zeta / l in the NMPC's predictions (module docstring).
@@ -137,10 +138,10 @@ def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
         ``(F, A, B)``: F (K, 12) state derivatives, A (K, 12, 12) = df/dx, B (K, 12, 3) = df/du.
     """
     f, D = unseed(prediction_rates(model, *seeded(X, U), disturbance))
-    return (f, *_state_input_jacobians(D))
+    return (f, *state_input_jacobians(D))
 
 
-def _state_input_jacobians(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def state_input_jacobians(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``df/dx`` (K, 12, 12) and ``df/du`` (K, 12, 3) from the derivatives D (K, 12, 9) along
     :data:`SEEDED_COLUMNS`, with the positions' unit dependence on the velocities."""
     J = np.zeros((D.shape[0], _NX, _NX + NUM_INPUTS))
@@ -149,24 +150,38 @@ def _state_input_jacobians(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return J[:, :, :_NX], J[:, :, _NX:]
 
 
+def disturbance_seeded(X: np.ndarray, U: np.ndarray, disturbance: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Complex-step seeds of K samples X (K, 12), U (K, 3) and of the disturbance forces
+    (6,): states (12, 15 K), inputs (3, 15 K), forces (6, 15 K); the first 9 K columns are
+    :func:`seeded`'s, then column ``9 K + 6 k + j`` is sample k with the step in force j."""
+    d = np.asarray(disturbance, dtype=float)
+    K, nd = X.shape[0], d.size
+    Xs, Us = seeded(X, U)
+    Dd = np.empty((nd, K, nd), complex)
+    Dd.real = d[:, None, None]
+    Dd.imag = _STEP * np.eye(nd)[:, None, :]
+    return (np.concatenate([Xs, np.repeat(np.asarray(X, dtype=float).T, nd, axis=1)], axis=1),
+            np.concatenate([Us, np.repeat(np.asarray(U, dtype=float).T, nd, axis=1)], axis=1),
+            np.concatenate([np.broadcast_to(d[:, None], (nd, Xs.shape[1])),
+                            Dd.reshape(nd, K * nd)], axis=1))
+
+
+def disturbance_unseed(Y: np.ndarray, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Values (K, n), derivatives along :data:`SEEDED_COLUMNS` (K, n, 9) and along the nd
+    forces (K, n, nd) of a result Y (n, (9 + nd) K) seeded by :func:`disturbance_seeded`."""
+    n, K = Y.shape[0], Y.shape[1] // (_NSEED + nd)
+    values, D = unseed(Y[:, :_NSEED * K])
+    Dd = Y[:, _NSEED * K:].imag.reshape(n, K, nd).transpose(1, 0, 2) / _STEP
+    return values, D, Dd
+
+
 def disturbance_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
                           disturbance: np.ndarray
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`model_jacobians` and also ``df/dd`` (K, 12, 6), d the disturbance forces [N],
-    from one batched call: the six forces are seeded by the complex step beside the nine
-    :data:`SEEDED_COLUMNS` of every sample (column ``6 k + j``: sample k, force j)."""
-    d = np.asarray(disturbance, dtype=float)
-    K, nd = X.shape[0], d.size
-    Xs, Us = seeded(X, U)                                    # (12, 9 K), (3, 9 K)
-    Dd = np.empty((nd, K, nd), complex)
-    Dd.real = d[:, None, None]
-    Dd.imag = _STEP * np.eye(nd)[:, None, :]
-    Y = prediction_rates(
-        model,
-        np.concatenate([Xs, np.repeat(np.asarray(X, dtype=float).T, nd, axis=1)], axis=1),
-        np.concatenate([Us, np.repeat(np.asarray(U, dtype=float).T, nd, axis=1)], axis=1),
-        np.concatenate([np.broadcast_to(d[:, None], (nd, Xs.shape[1])),
-                        Dd.reshape(nd, K * nd)], axis=1))
-    f, D = unseed(Y[:, :Xs.shape[1]])
-    Ad = Y[:, Xs.shape[1]:].imag.reshape(_NX, K, nd).transpose(1, 0, 2) / _STEP
-    return (f, *_state_input_jacobians(D), Ad)
+    from one batched call: the six forces seeded by the complex step beside the nine
+    :data:`SEEDED_COLUMNS` of every sample (:func:`disturbance_seeded`)."""
+    Y = prediction_rates(model, *disturbance_seeded(X, U, disturbance))
+    f, D, Dd = disturbance_unseed(Y, np.size(disturbance))
+    return (f, *state_input_jacobians(D), Dd)

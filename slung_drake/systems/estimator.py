@@ -24,12 +24,9 @@ Model (the augmented state ``z = (x, d)``, 18):
   latter).
 
 Discretisation: every ``1 / rate`` seconds the mean is integrated by one RK4 step
-(:class:`slung_drake.nmpc.integrators.Rk4Integrator`) and the covariance by
-``Phi = I + A dt + (A dt)^2 / 2`` with ``A = dz_dot/dz`` from one complex-step call of
-:func:`slung_drake.nmpc.jacobians.disturbance_jacobians`; ``Q_d = diag(q) dt``. (A
-second-order Taylor step of the mean with the same A would save the RK4's four model calls,
-but its 1e-5 m local error per 10 ms step, with the load 1 m out, leaves a 1 mm/s bias in the
-noise-free filter: measured, not taken.)
+(:class:`slung_drake.nmpc.integrators.Rk4Integrator`) and the covariance with that step's own
+Jacobian ``Phi = d z_next / d z`` (states and disturbances seeded by the complex step through
+the RK4 step, one batch: exact for the scheme); ``Q_d = diag(q) dt``.
 
 Measurements, each used once when its sample time changes; all those new at an update are
 stacked into one Joseph-form correction, linearised at the same prior (independent noises, so
@@ -79,7 +76,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import disturbance_jacobians, prediction_rates
+from slung_drake.nmpc.jacobians import prediction_rates
 from slung_drake.params import (
     EnvironmentParams,
     EstimatorParams,
@@ -281,14 +278,13 @@ class SlungLoadEstimator(LeafSystem):
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Mean and covariance one period ahead under input ``u`` and the estimated d."""
         x, d = z[:_NX], z[_NX:]
-        _, A, _, Ad = disturbance_jacobians(self.model, x[None], u[None], d)
-        Ac = np.zeros((NUM_ESTIMATED, NUM_ESTIMATED))
-        Ac[:_NX, :_NX], Ac[:_NX, _NX:] = A[0], Ad[0]
-        step = Ac * self.period
-        Phi = np.eye(NUM_ESTIMATED) + step + 0.5 * step @ step
         self._integrator.disturbance = d
+        x_next, A, _, Ad = self._integrator.integrate_with_disturbance_sensitivities(
+            x[None], u[None])
+        Phi = np.eye(NUM_ESTIMATED)
+        Phi[:_NX, :_NX], Phi[:_NX, _NX:] = A[0], Ad[0]
         z_next = z.copy()
-        z_next[:_NX] = self._integrator.integrate(x[None], u[None])[0]
+        z_next[:_NX] = x_next[0]
         P_next = Phi @ P @ Phi.T + np.diag(self._q * self.period)
         return z_next, 0.5 * (P_next + P_next.T)
 

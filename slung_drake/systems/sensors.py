@@ -26,7 +26,8 @@ updates that keep the two latest; an output shows the latest once it is ``latenc
 old, the one before until then (``latency < 1 / rate``, so no more are in flight). (Two
 periodic events per channel, sampling and publishing, would be simpler, but Drake drops a
 periodic event that falls within rounding of another system event.) Noise is a pure function
-of (seed, channel, sample index), so a flight is reproducible and contexts are independent.
+of (seed, channel, sample index), drawn in blocks of samples, so a flight is reproducible and
+contexts are independent.
 """
 
 from __future__ import annotations
@@ -49,6 +50,8 @@ from slung_drake.params.estimation import SENSOR_CHANNELS
 
 __all__ = ["Sensors", "to_body", "cable_angles", "specific_force", "channel_truth"]
 
+#: Samples per block of noise drawn at once for a channel (:meth:`Sensors._noise`).
+NOISE_BLOCK = 256
 #: A sample ``latency`` seconds old counts as published this much early [s]: event times are
 #: sums of floating-point periods.
 _TIME_TOLERANCE = 1e-9
@@ -143,6 +146,7 @@ class Sensors(LeafSystem):
         self.vehicle_mass, self.gravity = vehicle.mass, env.gravity
         self.cable_length = load.cable_length
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or params.cable_encoder)
+        self._noise_blocks: dict[int, tuple[int, np.ndarray]] = {}
         self._plant = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self._load = self.DeclareVectorInputPort("load_state", NUM_LOAD_STATES)
         self._non_cable = self.DeclareVectorInputPort("non_cable_force", 3)
@@ -172,15 +176,26 @@ class Sensors(LeafSystem):
         self.DeclareVectorOutputPort(channel, size, calc,
                                      {self.discrete_state_ticket(samples), self.time_ticket()})
 
+    def _noise(self, index: int, k: int, size: int) -> np.ndarray:
+        """Standard normal noise (size,) of sample k of channel ``index``: row ``k % B`` of the
+        block ``k // B`` drawn from the generator seeded ``(seed, index, k // B)``
+        (B = :data:`NOISE_BLOCK`), so a pure function of (seed, channel, k); the channel's
+        latest block is kept (one generator per B samples instead of one per sample)."""
+        block, row = divmod(k, NOISE_BLOCK)
+        cached = self._noise_blocks.get(index)
+        if cached is None or cached[0] != block:
+            draws = np.random.default_rng((self.params.seed, index, block)).standard_normal(
+                (NOISE_BLOCK, size))
+            self._noise_blocks[index] = cached = (block, draws)
+        return cached[1][row]
+
     def _sampler(self, index: int, channel: str, period: float):
         sigma = self.params.sigma(channel)
         bias = np.asarray(getattr(self.params, f"{channel}_bias"), dtype=float)
 
         def sample(context: Context) -> np.ndarray:
             t = context.get_time()
-            k = int(round(t / period))
-            noise = np.random.default_rng((self.params.seed, index, k)).standard_normal(
-                SENSOR_CHANNELS[channel])
+            noise = self._noise(index, int(round(t / period)), SENSOR_CHANNELS[channel])
             # Only the inputs this channel reads are evaluated (the forces cost a rotor model).
             force = (self._non_cable.Eval(context) + self._cable.Eval(context)
                      if channel == "acceleration" else None)
