@@ -19,7 +19,13 @@ from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.layouts import PlantState, PredictionState
 from slung_drake.metrics import chi2_quantile
 from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import disturbance_jacobians, model_jacobians
+from slung_drake.nmpc.jacobians import (
+    disturbance_seeded,
+    disturbance_unseed,
+    model_jacobians,
+    prediction_rates,
+    state_input_jacobians,
+)
 from slung_drake.offset_free import target_correction
 from slung_drake.params import (
     EnvironmentParams,
@@ -43,9 +49,13 @@ def _samples(model: PredictionModel, count: int, seed: int) -> tuple[np.ndarray,
     return X, U
 
 
-def test_disturbance_jacobians_match_the_model_and_drake_autodiff(model) -> None:
+def test_disturbance_seeded_derivatives_match_the_model_and_drake_autodiff(model) -> None:
+    """The forces seeded by the complex step beside the states and inputs (what the EKF's RK4
+    step carries) give the model's df/dd; the state columns are unchanged by them."""
     X, U = _samples(model, 6, 0)
-    f, A, B, Ad = disturbance_jacobians(model, X, U, DISTURBANCE)
+    f, D, Ad = disturbance_unseed(
+        prediction_rates(model, *disturbance_seeded(X, U, DISTURBANCE)), DISTURBANCE.size)
+    A, B = state_input_jacobians(D)
     f_plain, A_plain, B_plain = model_jacobians(model, X, U, DISTURBANCE)
     # The extra columns for d change nothing else: same arithmetic, bit for bit.
     np.testing.assert_array_equal(f, f_plain)

@@ -19,8 +19,8 @@ An optional constant disturbance ``d = (f_q, f_l)`` [N] in I (forces on quad and
 :data:`slung_drake.dynamics.DISTURBANCE_NAMES`) enters through one substitution, derived in
 docs/estimation.md#the-disturbance-in-the-prediction-model: the undisturbed equations with the
 thrust force F replaced by ``G = F + f_q - (M / m) f_l``, plus ``f_l / m`` on the quad's
-acceleration. ``df/dd`` (:func:`disturbance_jacobians`, for the state estimator) comes from the
-same complex step, the forces seeded like the states.
+acceleration. Derivatives with respect to d (for the state estimator) come from the same
+complex step, the forces seeded beside the states and inputs (:func:`disturbance_seeded`).
 
 One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
 ``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
@@ -38,7 +38,7 @@ import numpy as np
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
-__all__ = ["model_jacobians", "disturbance_jacobians", "prediction_rates", "seeded", "unseed",
+__all__ = ["model_jacobians", "prediction_rates", "seeded", "unseed",
            "disturbance_seeded", "disturbance_unseed", "state_input_jacobians",
            "SEEDED_COLUMNS", "ZETA_FLOOR"]
 
@@ -174,14 +174,3 @@ def disturbance_unseed(Y: np.ndarray, nd: int) -> tuple[np.ndarray, np.ndarray, 
     values, D = unseed(Y[:, :_NSEED * K])
     Dd = Y[:, _NSEED * K:].imag.reshape(n, K, nd).transpose(1, 0, 2) / _STEP
     return values, D, Dd
-
-
-def disturbance_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
-                          disturbance: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`model_jacobians` and also ``df/dd`` (K, 12, 6), d the disturbance forces [N],
-    from one batched call: the six forces seeded by the complex step beside the nine
-    :data:`SEEDED_COLUMNS` of every sample (:func:`disturbance_seeded`)."""
-    Y = prediction_rates(model, *disturbance_seeded(X, U, disturbance))
-    f, D, Dd = disturbance_unseed(Y, np.size(disturbance))
-    return (f, *state_input_jacobians(D), Dd)
