@@ -12,7 +12,8 @@ fixed ``dx_0 = x0 - xbar_0``, the state deltas are affine in the input deltas,
     linearised sphere-surface constraints at nodes 1..N,
 
 where W holds the node weights (block diagonal: Q per node, the full terminal P last),
-``ex = xref - xbar``, ``eu = u_ref - ubar``, ``E`` the input-change operator with ``c = (u_prev, 0, ..)`` (the OCP's change penalty S), and
+``ex = xref - xbar``, ``eu = u_ref - ubar``, ``E`` the input-change operator with
+``c = (u_prev, 0, ..)`` (the OCP's change penalty S), and
 ``mu dU' R dU`` is a Levenberg-Marquardt term (``NmpcSettings.levenberg_marquardt``): it damps
 the step without moving the fixed point (at convergence dU = 0), and it keeps the iteration from
 diverging when the plan is far from the plant's motion (measured on the detailed X-4 plant with
