@@ -54,6 +54,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from slung_drake.dynamics import PredictionModel
+from slung_drake.nmpc import SlungLoadOcp
 from slung_drake.params import (
     COORDINATE,
     ControlConstraints,
@@ -73,6 +75,7 @@ from slung_drake.params import (
     ranged,
 )
 from slung_drake.reference import WAYPOINT_PROFILES
+from slung_drake.systems.lqr import design_lqr
 
 __all__ = [
     "ScenarioError", "Scenario", "HoverSpec", "WaypointSpec",
@@ -405,6 +408,10 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
     low_level = _read_low_level(reader, vehicle)
     sensors = reader.params("sensors", SensorParams)
     estimator = reader.params("estimator", EstimatorParams) if "estimator" in data else None
+    problem = riccati_problem(vehicle, load, env, sections["weights"], constraints, nmpc,
+                              tuple(controllers))
+    if problem is not None:
+        raise reader.fail("weights.state_diag", problem)
     return Scenario(
         name=name,
         description=reader.string(data, "description", "", default=""),
@@ -413,6 +420,23 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
         weights=sections["weights"], initial=initial,
         reference=reference, gust=gust, nmpc=nmpc, low_level=low_level,
         sensors=sensors, estimator=estimator)
+
+
+def riccati_problem(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
+                    weights: CostWeights, constraints: ControlConstraints,
+                    nmpc: NmpcSettings, controllers: tuple[str, ...]) -> str | None:
+    """Why the weights give a controller the scenario flies no Riccati solution (the LQR's
+    gain, the NMPC's Riccati terminal weight), or None: found when the file is read, not when
+    the flight starts. The designs themselves are run (tens of ms)."""
+    try:
+        if "lqr" in controllers:
+            design_lqr(vehicle, load, env, weights)
+        if "nmpc" in controllers and nmpc.terminal_cost == "riccati":
+            SlungLoadOcp.from_settings(PredictionModel.from_params(vehicle, load, env), weights,
+                                       constraints, nmpc)
+    except ValueError as error:
+        return str(error)
+    return None
 
 
 def bundled_files(package: str) -> dict[str, Path]:

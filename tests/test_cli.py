@@ -216,6 +216,14 @@ MALFORMED: dict[str, tuple[Callable[[Path], Any], list[str], str]] = {
     "default runs/ is a file": (_write("runs", b""), ["lqr-demo"], "--out"),
     "unknown controller": (_nothing, ["run", "load_displacement", "--controller", "pid"],
                            "--controller"),
+    # Weights no Riccati equation can be solved with (nothing weighted): refused when the file
+    # is read, for the LQR's gain and for the NMPC's terminal weight alike.
+    **{f"weights without a Riccati solution ({controller})": (
+        _write(f"zero_q_{controller}.toml",
+               f'controllers = ["{controller}"]\n'.encode() + SCENARIO
+               + b"[weights]\nstate_diag = [" + b", ".join([b"0.0"] * 12) + b"]\n"),
+        ["run", f"{{tmp}}/zero_q_{controller}.toml"], "weights.state_diag")
+       for controller in ("lqr", "nmpc")},
 }
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import dask
 import pytest
-from dask.distributed import Client
+from dask.distributed import Client, LocalCluster
 
 from slung_drake.cli import main
 from slung_drake.metrics import METRIC_KEYS
@@ -126,24 +126,57 @@ def test_two_workers_give_the_rows_of_one_worker(tmp_path: Path) -> None:
     assert list(runs[2][0])[-len(METRIC_KEYS):] == list(METRIC_KEYS)  # every metrics.json key
 
 
-def test_a_flight_that_fails_at_run_time_is_a_row_with_its_reason(tmp_path: Path,
-                                                                   capsys) -> None:
-    # A zero state weight is a valid file (weights are >= 0) but no LQR exists for it: the
-    # Riccati solver raises at design time, in the flight of variant 1 only.
+def test_weights_no_controller_can_be_designed_with_are_refused_before_any_flight(
+        tmp_path: Path, capsys) -> None:
+    # A zero state weight is a number in range (weights are >= 0), but no LQR exists for it:
+    # the variant is refused when the sweep is read, in one line, and nothing is flown.
     zero = [0.0] * len(CostWeights().state_diag)
     sweep_file = write(tmp_path, f"""
 scenario = "load_displacement"
 controllers = ["lqr"]
 duration = 0.5
-signals = true
 [grid]
 "weights.state_diag" = [{list(CostWeights().state_diag)}, {zero}]
 """)
     out = tmp_path / "out"
-    assert main(["sweep", str(sweep_file), "--workers", "2", "--out", str(out)]) == 0
+    assert main(["sweep", str(sweep_file), "--out", str(out)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and "weights.state_diag" in lines[0] and "allowed" in lines[0]
+    assert not out.exists()
+
+
+def test_a_flight_that_fails_at_run_time_is_a_row_with_its_reason(tmp_path: Path,
+                                                                   monkeypatch, capsys) -> None:
+    # Valid input no longer fails at run time, so the failure is injected: the workers are
+    # threads of this process (an in-process cluster, reached with --scheduler), where the
+    # runner's `fly` is replaced by one that raises for the 1 kg variant.
+    from slung_drake.sweep import run as sweep_run
+
+    real_fly = sweep_run.fly
+
+    def failing_fly(scenario, *args, **kwargs):
+        if scenario.load.mass == 1.0:
+            raise RuntimeError("injected failure in the 1 kg flight")
+        return real_fly(scenario, *args, **kwargs)
+
+    monkeypatch.setattr(sweep_run, "fly", failing_fly)
+    sweep_file = write(tmp_path, """
+scenario = "load_displacement"
+controllers = ["lqr"]
+duration = 0.5
+signals = true
+[grid]
+"load.mass" = [1.5, 1.0]
+""")
+    out = tmp_path / "out"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster:
+        assert main(["sweep", str(sweep_file), "--scheduler", cluster.scheduler_address,
+                     "--out", str(out)]) == 0
     good, bad = read_results(out / "results.csv").values()
     assert (good["status"], good["reason"]) == ("ok", "")
-    assert bad["status"] == "error" and "ContinuousAlgebraicRiccatiEquation" in bad["reason"]
+    assert bad["status"] == "error" and "injected failure" in bad["reason"]
+    assert bad["reason"].startswith("RuntimeError")
     assert all(bad[k] == "" for k in METRIC_KEYS)
     assert sorted(p.name for p in (out / "signals").iterdir()) == [f"{good['flight']}.csv"]
     header = (out / "signals" / f"{good['flight']}.csv").read_text().splitlines()[0]
@@ -151,7 +184,7 @@ signals = true
     assert "1 failed" in capsys.readouterr().err
     summary = (out / "summary.md").read_text()
     assert "| lqr | 2 | 50% | 1 / 0 / 0 / 1 |" in summary and "RuntimeError" in summary
-    assert (out / "sweep_weights.state_diag.png").stat().st_size > 10_000
+    assert (out / "sweep_load.mass.png").stat().st_size > 10_000
 
 
 def test_a_flight_past_its_wall_clock_limit_is_a_timeout_row(tmp_path: Path) -> None:

@@ -122,8 +122,15 @@ class SlungLoadOcp:
                 hover, self.model.hover_input()[None, :])
         finally:
             self.integrator.disturbance = disturbance
-        _, P = DiscreteTimeLinearQuadraticRegulator(A[0], B[0], self.weights.Q,
-                                                    self.weights.R)
+        try:
+            _, P = DiscreteTimeLinearQuadraticRegulator(A[0], B[0], self.weights.Q,
+                                                        self.weights.R)
+        except (RuntimeError, SystemExit) as exc:  # Drake reports an undetectable pair so
+            raise ValueError(                      # (its check fails: SystemExit)
+                "terminal_cost = 'riccati': the discrete Riccati equation at hover has no "
+                "stabilising solution for these weights (Q leaves a mode that does not "
+                "decay by itself unweighted); allowed: positive weights on the states "
+                "(CostWeights.state_diag) or terminal_cost = 'weights'") from exc
         P = np.asarray(P)
         return 0.5 * (P + P.T)
 

@@ -56,7 +56,13 @@ def design_lqr(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
     u_hover = plant.model.hover_input()
     plant.get_input_port(0).FixValue(context, u_hover)
     linear = Linearize(plant, context)
-    K, S = LinearQuadraticRegulator(linear.A(), linear.B(), weights.Q, weights.R)
+    try:
+        K, S = LinearQuadraticRegulator(linear.A(), linear.B(), weights.Q, weights.R)
+    except (RuntimeError, SystemExit) as exc:
+        raise ValueError(
+            "LQR: the continuous Riccati equation at hover has no stabilising solution for "
+            "these weights (Q leaves a mode that does not decay by itself unweighted); "
+            "allowed: positive weights on the states (CostWeights.state_diag)") from exc
     return LqrDesign(K=np.asarray(K), S=np.asarray(S), u_hover=u_hover, model=plant.model)
 
 
