@@ -7,6 +7,7 @@ the sweep machinery, not the controllers (their flights are tested elsewhere).
 from __future__ import annotations
 
 import csv
+import gc
 import os
 import signal
 import subprocess
@@ -169,10 +170,18 @@ signals = true
 "load.mass" = [1.5, 1.0]
 """)
     out = tmp_path / "out"
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                      dashboard_address=":0") as cluster:
-        assert main(["sweep", str(sweep_file), "--scheduler", cluster.scheduler_address,
-                     "--out", str(out)]) == 0
+    # No garbage collection on Dask's threads: a Drake Meshcat left in a reference cycle by an
+    # earlier test in this process must die on the thread that made it (slung_drake.sweep.run
+    # local_cluster's note); collected here, and the collector paused while threads fly.
+    gc.collect()
+    gc.disable()
+    try:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                          dashboard_address=":0") as cluster:
+            assert main(["sweep", str(sweep_file), "--scheduler", cluster.scheduler_address,
+                         "--out", str(out)]) == 0
+    finally:
+        gc.enable()
     good, bad = read_results(out / "results.csv").values()
     assert (good["status"], good["reason"]) == ("ok", "")
     assert bad["status"] == "error" and "injected failure" in bad["reason"]
