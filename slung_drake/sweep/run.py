@@ -246,7 +246,9 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
     with bokeh) on a free port, so that many clusters can run on one machine."""
     # Collect this process's garbage here, on the calling thread: Dask's event-loop thread
     # would otherwise meet it, and a Drake object that must die on the thread that made it
-    # (a Meshcat server of an earlier replay) aborts the interpreter there (seen in the suite).
+    # (a Meshcat server left in collectable garbage, e.g. an exception's frames) aborts the
+    # interpreter there (seen in the suite). A replay's own Meshcat is freed as soon as the
+    # page is written (checked with a weak reference).
     gc.collect()
     return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                         processes=True, dashboard_address=":0", env=SINGLE_THREADED_BLAS)
