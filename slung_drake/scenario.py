@@ -408,8 +408,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
     low_level = _read_low_level(reader, vehicle)
     sensors = reader.params("sensors", SensorParams)
     estimator = reader.params("estimator", EstimatorParams) if "estimator" in data else None
-    problem = riccati_problem(vehicle, load, env, sections["weights"], constraints, nmpc,
-                              tuple(controllers))
+    problem = riccati_problem(vehicle, load, env, sections["weights"], constraints, nmpc)
     if problem is not None:
         raise reader.fail("weights.state_diag", problem)
     return Scenario(
@@ -424,14 +423,14 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
 
 def riccati_problem(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
                     weights: CostWeights, constraints: ControlConstraints,
-                    nmpc: NmpcSettings, controllers: tuple[str, ...]) -> str | None:
-    """Why the weights give a controller the scenario flies no Riccati solution (the LQR's
-    gain, the NMPC's Riccati terminal weight), or None: found when the file is read, not when
-    the flight starts. The designs themselves are run (tens of ms)."""
+                    nmpc: NmpcSettings) -> str | None:
+    """Why the weights give the LQR's gain or the NMPC's Riccati terminal weight no Riccati
+    solution, or None: found when the file is read, not when a flight starts. Both
+    controllers are checked whatever the file lists (``--controller`` may choose either);
+    the designs themselves are run (tens of ms)."""
     try:
-        if "lqr" in controllers:
-            design_lqr(vehicle, load, env, weights)
-        if "nmpc" in controllers and nmpc.terminal_cost == "riccati":
+        design_lqr(vehicle, load, env, weights)
+        if nmpc.terminal_cost == "riccati":
             SlungLoadOcp.from_settings(PredictionModel.from_params(vehicle, load, env), weights,
                                        constraints, nmpc)
     except ValueError as error:

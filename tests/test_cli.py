@@ -217,7 +217,7 @@ MALFORMED: dict[str, tuple[Callable[[Path], Any], list[str], str]] = {
     "unknown controller": (_nothing, ["run", "load_displacement", "--controller", "pid"],
                            "--controller"),
     # Weights no Riccati equation can be solved with (nothing weighted): refused when the file
-    # is read, for the LQR's gain and for the NMPC's terminal weight alike.
+    # is read, whichever controller the file lists (--controller may choose the other).
     **{f"weights without a Riccati solution ({controller})": (
         _write(f"zero_q_{controller}.toml",
                f'controllers = ["{controller}"]\n'.encode() + SCENARIO
