@@ -40,7 +40,7 @@ from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, Predic
 
 __all__ = ["model_jacobians", "prediction_rates", "seeded", "unseed",
            "disturbance_seeded", "disturbance_unseed", "state_input_jacobians",
-           "SEEDED_COLUMNS", "ZETA_FLOOR"]
+           "SEEDED_COLUMNS", "COMPLEX_STEP", "ZETA_FLOOR"]
 
 #: Floor of zeta / l in the NMPC's predictions (module docstring).
 ZETA_FLOOR = 0.05
@@ -54,9 +54,9 @@ _NSEED = SEEDED_COLUMNS.size
 _POS_ROWS = np.arange(_NX)[_IX.POSITION]
 _VEL_COLS = np.arange(_NX)[_IX.VELOCITY]
 #: The complex step (module docstring): far below any rounding of the O(1e-3..1e2) SI values.
-_STEP = 1e-20
+COMPLEX_STEP = 1e-20
 _SEED = np.zeros((_NX + NUM_INPUTS, _NSEED))
-_SEED[SEEDED_COLUMNS, np.arange(_NSEED)] = _STEP
+_SEED[SEEDED_COLUMNS, np.arange(_NSEED)] = COMPLEX_STEP
 
 
 def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
@@ -121,7 +121,7 @@ def unseed(Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     result Y (n, 9 K) (see :func:`seeded`)."""
     n = Y.shape[0]
     Y = Y.reshape(n, -1, _NSEED)
-    return Y[:, :, 0].real.T, Y.imag.transpose(1, 0, 2) / _STEP
+    return Y[:, :, 0].real.T, Y.imag.transpose(1, 0, 2) / COMPLEX_STEP
 
 
 def model_jacobians(model: PredictionModel, X: np.ndarray, U: np.ndarray,
@@ -160,7 +160,7 @@ def disturbance_seeded(X: np.ndarray, U: np.ndarray, disturbance: np.ndarray
     Xs, Us = seeded(X, U)
     Dd = np.empty((nd, K, nd), complex)
     Dd.real = d[:, None, None]
-    Dd.imag = _STEP * np.eye(nd)[:, None, :]
+    Dd.imag = COMPLEX_STEP * np.eye(nd)[:, None, :]
     return (np.concatenate([Xs, np.repeat(np.asarray(X, dtype=float).T, nd, axis=1)], axis=1),
             np.concatenate([Us, np.repeat(np.asarray(U, dtype=float).T, nd, axis=1)], axis=1),
             np.concatenate([np.broadcast_to(d[:, None], (nd, Xs.shape[1])),
@@ -172,5 +172,5 @@ def disturbance_unseed(Y: np.ndarray, nd: int) -> tuple[np.ndarray, np.ndarray, 
     forces (K, n, nd) of a result Y (n, (9 + nd) K) seeded by :func:`disturbance_seeded`."""
     n, K = Y.shape[0], Y.shape[1] // (_NSEED + nd)
     values, D = unseed(Y[:, :_NSEED * K])
-    Dd = Y[:, _NSEED * K:].imag.reshape(n, K, nd).transpose(1, 0, 2) / _STEP
+    Dd = Y[:, _NSEED * K:].imag.reshape(n, K, nd).transpose(1, 0, 2) / COMPLEX_STEP
     return values, D, Dd

@@ -76,7 +76,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import prediction_rates
+from slung_drake.nmpc.jacobians import COMPLEX_STEP, prediction_rates
 from slung_drake.params import (
     EnvironmentParams,
     EstimatorParams,
@@ -92,8 +92,6 @@ __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
 
 #: Numerical floor of every measurement's standard deviation [its SI unit]: 1 um, 1 urad.
 MIN_SIGMA = 1e-6
-#: The complex step of the accelerometer's Jacobian: far below any rounding of SI values.
-_COMPLEX_STEP = 1e-20
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
 NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
 _AT = PredictionState
@@ -258,13 +256,13 @@ class SlungLoadEstimator(LeafSystem):
         Z = np.empty((NUM_ESTIMATED, NUM_ESTIMATED + 1), complex)
         Z.real = z[:, None]
         Z.imag = 0.0
-        Z.imag[:, 1:] = _COMPLEX_STEP * np.eye(NUM_ESTIMATED)
+        Z.imag[:, 1:] = COMPLEX_STEP * np.eye(NUM_ESTIMATED)
         U = np.broadcast_to(np.asarray(u, dtype=float)[:, None], (NUM_INPUTS, Z.shape[1]))
         xdot = prediction_rates(model, Z[:_NX], U, Z[_NX:])
         force = specific_force((Z[_AT.PHI], Z[_AT.THETA], 0.0 * Z[_AT.PHI]),
                                model.quad_mass * xdot[_AT.VELOCITY], model.quad_mass,
                                model.gravity)[:2]
-        return force[:, 0].real, force[:, 1:].imag / _COMPLEX_STEP
+        return force[:, 0].real, force[:, 1:].imag / COMPLEX_STEP
 
     def _attitude_rates(self, z: np.ndarray, gyro: np.ndarray, command: np.ndarray
                         ) -> np.ndarray:
