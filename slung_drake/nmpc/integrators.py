@@ -31,7 +31,7 @@ from slung_drake.nmpc.jacobians import (
     disturbance_seeded,
     disturbance_unseed,
     model_jacobians,
-    prediction_rates,
+    rk4_steps,
     seeded,
     unseed,
 )
@@ -102,16 +102,10 @@ class Rk4Integrator(Integrator):
 
     def _steps(self, x: np.ndarray, U: np.ndarray, d: np.ndarray | None = None) -> np.ndarray:
         """``substeps`` RK4 steps of h from x (12, n) under U (3, n), component-major, under
-        the disturbance forces d ((6,) or (6, n); default :attr:`disturbance`)."""
-        h, model = self.h, self.model
-        d = self.disturbance if d is None else d
-        for _ in range(self.substeps):
-            k1 = prediction_rates(model, x, U, d)
-            k2 = prediction_rates(model, x + 0.5 * h * k1, U, d)
-            k3 = prediction_rates(model, x + 0.5 * h * k2, U, d)
-            k4 = prediction_rates(model, x + h * k3, U, d)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x
+        the disturbance forces d ((6,) or (6, n); default :attr:`disturbance`): one compiled
+        loop (:func:`slung_drake.nmpc.jacobians.rk4_steps`)."""
+        return rk4_steps(self.model, x, U, self.h, self.substeps,
+                         self.disturbance if d is None else d)
 
     def integrate(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):

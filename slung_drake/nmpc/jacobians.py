@@ -33,12 +33,16 @@ zero; everywhere else the model is exact.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit, types
+from numba.extending import overload
 
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
-__all__ = ["model_jacobians", "prediction_rates", "seeded", "unseed",
+__all__ = ["model_jacobians", "prediction_rates", "rk4_steps", "seeded", "unseed",
            "disturbance_seeded", "disturbance_unseed", "state_input_jacobians",
            "SEEDED_COLUMNS", "COMPLEX_STEP", "ZETA_FLOOR"]
 
@@ -59,50 +63,160 @@ _SEED = np.zeros((_NX + NUM_INPUTS, _NSEED))
 _SEED[SEEDED_COLUMNS, np.arange(_NSEED)] = COMPLEX_STEP
 
 
-def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
-                     disturbance: np.ndarray | None = None) -> np.ndarray:
-    """f at the columns of X (12, K) and U (3, K), real or complex: x_dot (12, K) in SI units,
-    under the constant disturbance forces ``disturbance`` [N] in I: (6,) for every column,
-    (6, K) one per column, or None.
+# Layout indices as plain ints: the compiled kernels read them as constants.
+_X, _Y, _Z = (int(i) for i in (_IX.X, _IX.Y, _IX.Z))
+_VX, _VY, _VZ = (int(i) for i in (_IX.VX, _IX.VY, _IX.VZ))
+_PHI, _THETA = int(_IX.PHI), int(_IX.THETA)
+_R, _S, _RD, _SD = int(_IX.R), int(_IX.S), int(_IX.R_DOT), int(_IX.S_DOT)
+_PHI_DOT, _THETA_DOT, _THRUST = int(Input.PHI_DOT), int(Input.THETA_DOT), int(Input.THRUST)
 
-    Component-major, so that each component is one contiguous row; only complex-analytic
-    operations (and the floor's branch, taken on the real part).
-    """
-    M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
-    r, s, rd, sd = X[_IX.R], X[_IX.S], X[_IX.R_DOT], X[_IX.S_DOT]
+
+def _seed_cos(z):  # pragma: no cover - replaced by the overloads below inside kernels
+    return np.cos(z)
+
+
+def _seed_sin(z):  # pragma: no cover
+    return np.sin(z)
+
+
+def _seed_sqrt(z):  # pragma: no cover
+    return np.sqrt(z)
+
+
+@overload(_seed_cos)
+def _seed_cos_impl(z):
+    """cos of a real number, or of a complex-step seed ``a + i b`` to first order in b:
+    ``cos a - i b sin a`` (exact to rounding for steps like :data:`COMPLEX_STEP`, where
+    cosh b = 1 and sinh b = b; the full complex cosine costs 3x as much)."""
+    if isinstance(z, types.Complex):
+        return lambda z: complex(math.cos(z.real), -math.sin(z.real) * z.imag)
+    return lambda z: math.cos(z)
+
+
+@overload(_seed_sin)
+def _seed_sin_impl(z):
+    """sin, as :func:`_seed_cos_impl`: ``sin a + i b cos a``."""
+    if isinstance(z, types.Complex):
+        return lambda z: complex(math.sin(z.real), math.cos(z.real) * z.imag)
+    return lambda z: math.sin(z)
+
+
+@overload(_seed_sqrt)
+def _seed_sqrt_impl(z):
+    """sqrt of a positive real or of a seed with positive real part: ``sqrt a + i b / (2
+    sqrt a)``."""
+    if isinstance(z, types.Complex):
+        def seed_sqrt(z):
+            q = math.sqrt(z.real)
+            return complex(q, 0.5 * z.imag / q)
+        return seed_sqrt
+    return lambda z: math.sqrt(z)
+
+
+@njit(cache=True)
+def _column_rates(x, u, d, M, m, l, g, floor_sq, out):  # pragma: no cover - compiled
+    """f at one sample: state x (12,), input u (3,), disturbance forces d (6,) -> out (12,).
+    The equations of :func:`prediction_rates` (its docstring), one sample at a time."""
+    r, s, rd, sd = x[_R], x[_S], x[_RD], x[_SD]
     # Thrust acceleration a = F / M = (T / M) (cphi sth, -sphi, cphi cth); with a disturbance
     # it stands for G / M, G = F + f_q - (M / m) f_l (module docstring).
-    T_M = U[Input.THRUST] * (1.0 / M)
-    tc = T_M * np.cos(X[_IX.PHI])
-    ax, ay, az = tc * np.sin(X[_IX.THETA]), -T_M * np.sin(X[_IX.PHI]), tc * np.cos(X[_IX.THETA])
-    if disturbance is not None:
-        f_q, f_l = np.asarray(disturbance[:3]), np.asarray(disturbance[3:])
-        G_M = f_q / M - f_l / m                            # (3,) or (3, K)
-        ax, ay, az = ax + G_M[0], ay + G_M[1], az + G_M[2]
-    # zeta = sqrt(l^2 - r^2 - s^2), floored; zeta_dot = -(r r_dot + s s_dot) / zeta.
+    T_M = u[_THRUST] * (1.0 / M)
+    tc = T_M * _seed_cos(x[_PHI])
+    ax = tc * _seed_sin(x[_THETA]) + (d[0] / M - d[3] / m)
+    ay = -T_M * _seed_sin(x[_PHI]) + (d[1] / M - d[4] / m)
+    az = tc * _seed_cos(x[_THETA]) + (d[2] / M - d[5] / m)
+    # zeta = sqrt(l^2 - r^2 - s^2), floored (its gradient is then zero).
     zeta_sq = l * l - (r * r + s * s)
-    zeta_sq = np.where(zeta_sq.real > (ZETA_FLOOR * l) ** 2, zeta_sq, (ZETA_FLOOR * l) ** 2)
-    zeta = np.sqrt(zeta_sq)
+    if zeta_sq.real <= floor_sq:
+        zeta_sq = zeta_sq * 0.0 + floor_sq
+    zeta = _seed_sqrt(zeta_sq)
     num = r * rd + s * sd
     v2 = rd * rd + sd * sd + num * num / zeta_sq          # |rho_dot|^2
-    rho_a = r * ax + s * ay + zeta * az                    # rho . F / M
     # Tension t = m (M v2 - rho.F) / ((M + m) l); the quad gets pull rho, pull = t / (M l),
     # and rho_ddot = -a - w rho with w = (v2 - rho.F / M) / l^2.
-    d = v2 - rho_a
-    pull = (m / ((M + m) * l * l)) * d
-    w = (1.0 / (l * l)) * d
-    out = np.empty_like(X, dtype=np.result_type(X, U))
-    out[_IX.POSITION] = X[_IX.VELOCITY]
-    out[_IX.VX] = ax + pull * r
-    out[_IX.VY] = ay + pull * s
-    out[_IX.VZ] = az + pull * zeta + g
-    out[_IX.ANGLES] = U[Input.RATES]
-    out[_IX.LOAD_OFFSET] = X[_IX.LOAD_RATE]
-    out[_IX.R_DOT] = -(ax + w * r)
-    out[_IX.S_DOT] = -(ay + w * s)
-    if disturbance is not None:
-        out[_IX.VELOCITY] += (f_l / m).reshape(3, -1)
+    dd = v2 - (r * ax + s * ay + zeta * az)
+    pull = (m / ((M + m) * l * l)) * dd
+    w = (1.0 / (l * l)) * dd
+    out[_X], out[_Y], out[_Z] = x[_VX], x[_VY], x[_VZ]
+    out[_VX] = ax + pull * r + d[3] / m
+    out[_VY] = ay + pull * s + d[4] / m
+    out[_VZ] = az + pull * zeta + g + d[5] / m
+    out[_PHI], out[_THETA] = u[_PHI_DOT], u[_THETA_DOT]
+    out[_R], out[_S] = rd, sd
+    out[_RD] = -(ax + w * r)
+    out[_SD] = -(ay + w * s)
+
+
+@njit(cache=True)
+def _rates_kernel(X, U, D, M, m, l, g, floor_sq):  # pragma: no cover - compiled
+    """f at every column of X (12, K), U (3, K), D (6, 1 or K) [component-major]."""
+    out = np.empty_like(X)
+    x, u, d, f = (np.empty(X.shape[0], X.dtype), np.empty(U.shape[0], X.dtype),
+                  np.empty(D.shape[0], X.dtype), np.empty(X.shape[0], X.dtype))
+    for c in range(X.shape[1]):
+        x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
+        _column_rates(x, u, d, M, m, l, g, floor_sq, f)
+        out[:, c] = f
     return out
+
+
+@njit(cache=True)
+def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):  # pragma: no cover - compiled
+    """``substeps`` RK4 steps of h [s] from every column of X (12, K) under U (3, K) and the
+    forces D (6, 1 or K): the end states (12, K)."""
+    n = X.shape[0]
+    out = np.empty_like(X)
+    x, t = np.empty(n, X.dtype), np.empty(n, X.dtype)
+    k1, k2, k3, k4 = (np.empty(n, X.dtype), np.empty(n, X.dtype), np.empty(n, X.dtype),
+                      np.empty(n, X.dtype))
+    u, d = np.empty(U.shape[0], X.dtype), np.empty(D.shape[0], X.dtype)
+    for c in range(X.shape[1]):
+        x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
+        for _ in range(substeps):
+            _column_rates(x, u, d, M, m, l, g, floor_sq, k1)
+            t[:] = x + (0.5 * h) * k1
+            _column_rates(t, u, d, M, m, l, g, floor_sq, k2)
+            t[:] = x + (0.5 * h) * k2
+            _column_rates(t, u, d, M, m, l, g, floor_sq, k3)
+            t[:] = x + h * k3
+            _column_rates(t, u, d, M, m, l, g, floor_sq, k4)
+            x[:] = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        out[:, c] = x
+    return out
+
+
+def _kernel_arguments(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                      disturbance: np.ndarray | None) -> tuple:
+    """X, U, D as contiguous arrays of one dtype (float or complex: one compiled kernel
+    each) and the model's constants, for the kernels above."""
+    D = np.zeros((6, 1)) if disturbance is None else np.asarray(disturbance)
+    D = D.reshape(6, -1)
+    dtype = np.result_type(X, U, D)
+    cast = (np.ascontiguousarray(a, dtype=dtype) for a in (X, U, D))
+    return (*cast, model.quad_mass, model.load_mass, model.cable_length, model.gravity,
+            (ZETA_FLOOR * model.cable_length) ** 2)
+
+
+def prediction_rates(model: PredictionModel, X: np.ndarray, U: np.ndarray,
+                     disturbance: np.ndarray | None = None) -> np.ndarray:
+    """f at the columns of X (12, K) and U (3, K), real or complex-step seeds: x_dot (12, K)
+    in SI units, under the constant disturbance forces ``disturbance`` [N] in I: (6,) for
+    every column, (6, K) one per column, or None.
+
+    Component-major, one compiled loop over the columns (:func:`_column_rates`, numba): a
+    complex argument is a complex-step seed, its imaginary part taken to first order.
+    """
+    X_, U_, D, *constants = _kernel_arguments(model, X, U, disturbance)
+    return _rates_kernel(X_, U_, D, *constants)
+
+
+def rk4_steps(model: PredictionModel, X: np.ndarray, U: np.ndarray, h: float, substeps: int,
+              disturbance: np.ndarray | None = None) -> np.ndarray:
+    """``substeps`` classical RK4 steps of ``h`` [s] of :func:`prediction_rates` from the
+    columns of X (12, K) under U (3, K) held constant (and the forces as there): the end
+    states (12, K), real or complex-step seeds, in one compiled loop."""
+    X_, U_, D, *constants = _kernel_arguments(model, X, U, disturbance)
+    return _rk4_kernel(X_, U_, D, float(h), int(substeps), *constants)
 
 
 def seeded(X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
