@@ -26,13 +26,92 @@ dense interior-point method (:func:`solve_dense_qp`).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
+from slung_drake.layouts import NUM_INPUTS, PredictionState
 from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
 from slung_drake.nmpc.ocp import SlungLoadOcp
 
 __all__ = ["CondensedQp"]
 
+
+@njit(cache=True)
+def _condense_passes(A, B, c, w0, W, P, ex):  # pragma: no cover - compiled
+    """The forward and backward passes of :meth:`CondensedQp.condense` as loops: A (N, 12, 12),
+    B (N, 12, 3), c (N, 12), w0 (12,), node weights W (N, 12), terminal P (12, 12),
+    ex (N+1, 12) -> the upper block triangle of ``G' W G`` mirrored (3N, 3N), ``B_k' lam_{k+1}``
+    (N, 3), w (N+1, 12), G (N+1, 12, 3N). Products skip the structural zeros of G."""
+    N, nx, nu = B.shape
+    n = N * nu
+    G = np.zeros((N + 1, nx, n))
+    w = np.empty((N + 1, nx))
+    w[0] = w0
+    for k in range(N):
+        for i in range(nx):
+            acc = c[k, i]
+            for l in range(nx):
+                a = A[k, i, l]
+                acc += a * w[k, l]
+                if a != 0.0:
+                    for j in range(k * nu):
+                        G[k + 1, i, j] += a * G[k, l, j]
+            w[k + 1, i] = acc
+            for j in range(nu):
+                G[k + 1, i, k * nu + j] = B[k, i, j]
+    e = w - ex
+    Pk = P.copy()
+    lam = np.zeros(nx)
+    for i in range(nx):
+        for l in range(nx):
+            lam[i] += P[i, l] * e[N, l]
+    H = np.zeros((n, n))
+    BtLam = np.zeros((N, nu))
+    PB = np.empty((nx, nu))
+    PA = np.empty((nx, nx))
+    for k in range(N - 1, -1, -1):
+        for i in range(nx):
+            for j in range(nu):
+                acc = 0.0
+                for l in range(nx):
+                    acc += Pk[i, l] * B[k, l, j]
+                PB[i, j] = acc
+        for j in range(nu):
+            acc = 0.0
+            for l in range(nx):
+                acc += B[k, l, j] * lam[l]
+            BtLam[k, j] = acc
+        # block column k, rows of blocks 0..k: G_{k+1}' (P_{k+1} B_k)
+        for r in range((k + 1) * nu):
+            for j in range(nu):
+                acc = 0.0
+                for l in range(nx):
+                    acc += G[k + 1, l, r] * PB[l, j]
+                H[r, k * nu + j] = acc
+        if k > 0:
+            for i in range(nx):
+                for j in range(nx):
+                    acc = 0.0
+                    for l in range(nx):
+                        acc += Pk[i, l] * A[k, l, j]
+                    PA[i, j] = acc
+            newlam = np.empty(nx)
+            for i in range(nx):
+                acc = W[k, i] * e[k, i]
+                for l in range(nx):
+                    acc += A[k, l, i] * lam[l]
+                newlam[i] = acc
+            lam = newlam
+            for i in range(nx):
+                for j in range(nx):
+                    acc = 0.0
+                    for l in range(nx):
+                        acc += A[k, l, i] * PA[l, j]
+                    Pk[i, j] = acc
+                Pk[i, i] += W[k, i]
+    for r in range(n):
+        for q in range(r // nu * nu + nu, n):
+            H[q, r] = H[r, q]
+    return H, BtLam, w, G
 
 
 class CondensedQp:
@@ -57,78 +136,25 @@ class CondensedQp:
         n = N * NUM_INPUTS
         self._at_lower = np.zeros(n, bool)
         self._at_upper = np.zeros(n, bool)
-        # Scratch arrays and index sets of :meth:`condense`.
-        nx, nu = NUM_PREDICTION_STATES, NUM_INPUTS
-        eye = np.eye(nx)
-        self._GI = np.zeros((N + 1, 2 * nx, n + 1))
-        self._AI = np.zeros((N, nx, 2 * nx))
-        self._AI[:, :, nx:] = eye
-        self._k_index = np.repeat(np.arange(N), nu)
-        self._b_cols = np.arange(n)
-        self._T = np.zeros((N, nx + 1, nx + 1 + nu))
-        self._T[:, nx, nx] = 1.0
-        self._XD = np.zeros((N, 2 * nx, nx + 1 + nu))
-        self._XD[:, nx + np.arange(nx), np.arange(nx)] = self._W[:N]      # D_k = [W_k | .]
-        self._ABE = np.zeros((N, nx + nu, 2 * nx))
-        self._ABE[:, :nx, nx:] = eye
-        self._Y = np.empty((N, nx + nu, nx + 1 + nu))
-        self._M_N = np.zeros((nx, nx + 1))
-        self._M_N[:, :nx] = self._P
-        block = np.arange(n) // nu
-        self._strict_upper = block[:, None] < block[None, :]   # above the diagonal blocks
 
     def condense(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
                  Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
                  u_prev: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The condensed QP about (Xbar, Ubar): ``(H (3N, 3N), g (3N,), w (N+1, 12),
-        G (N+1, 12, 3N))`` with ``dX = w + G dU`` (see module docstring). ``w`` and ``G``
-        are views of scratch arrays, valid until the next call.
+        G (N+1, 12, 3N))`` with ``dX = w + G dU`` (see module docstring).
 
-        Forward pass: ``[G_{k+1} | w_{k+1}] = A_k [G_k | w_k] + [B_k in column block k | c_k]``.
-        ``G' W G`` is not formed as a product of the (12 (N+1), 3N) matrix G: with
+        One compiled pass each way (:func:`_condense_passes`). Forward:
+        ``w_{k+1} = A_k w_k + c_k``, ``G_{k+1} = A_k G_k`` with B_k in column block k. ``G' W G``
+        is not formed as a product of the (12 (N+1), 3N) matrix G: with
         ``P_k = W_k + A_k' P_{k+1} A_k`` (``P_N``: the terminal weight) and the adjoint
         ``lam_k = W_k e_k + A_k' lam_{k+1}`` (``e = w - ex``) of one backward pass, block
         column j of its upper triangle is ``G_{j+1}' P_{j+1} B_j`` (G_{j+1}: the block row of
         node j + 1, zero right of column block j) and ``(G' W e)_j = B_j' lam_{j+1}``.
-        Both passes are N steps of one or two numpy calls (numpy's per-call cost, not the
-        flops, dominates at these sizes): the additive terms ride in the products as extra
-        identity columns, ``[G_{k+1} | w_{k+1}] = [A_k | I] [[G_k | w_k]; [B_k | c_k]]`` and
-        ``[[A_k' I]; [B_k' 0]] [[P A | lam | P B]; [W_k | W_k e_k | 0]]`` (top-left block:
-        the new ``[P_k | lam_k]``; bottom row: ``B_k' lam_{k+1}``), with
-        ``[P A | lam | P B] = [P | lam] [[A_k 0 B_k], [0 1 0]]``.
         """
-        ocp, N, nu, nx = self.ocp, self.ocp.N, NUM_INPUTS, NUM_PREDICTION_STATES
-        n = N * nu
-        # Forward: GI[k] = [[G_k | w_k]; [B_k in block k | c_k]], AI[k] = [A_k | I].
-        GI, AI = self._GI, self._AI
-        AI[:, :, :nx] = A
-        GI[self._k_index, nx:, self._b_cols] = B.transpose(0, 2, 1).reshape(N * nu, nx)
-        GI[:N, nx:, n] = Fbar - Xbar[1:]
-        GI[0, :nx, n] = x0 - Xbar[0]
-        for k in range(N):
-            np.dot(AI[k], GI[k], out=GI[k + 1, :nx])
-        G, w = GI[:, :nx, :n], GI[:, :nx, n]
-        # Backward: XD[k] = [[M_{k+1} T_k]; [D_k | 0]], Y[k] = ABE_k XD[k], whose top-left
-        # (12, 13) block is M_k; T_k = [[A_k 0 B_k], [0 1 0]], ABE_k = [[A_k' I]; [B_k' 0]].
-        T, XD, ABE, Y, M_N = self._T, self._XD, self._ABE, self._Y, self._M_N
-        T[:, :nx, :nx] = A
-        T[:, :nx, nx + 1:] = B
-        ABE[:, :nx, :nx] = A.transpose(0, 2, 1)
-        ABE[:, nx:, :nx] = B.transpose(0, 2, 1)
-        e = w - (Xref - Xbar)
-        XD[:, nx:, nx] = self._W * e[:N]
-        M_N[:, nx] = self._P @ e[N]
-        M = M_N
-        for k in range(N - 1, -1, -1):  # M holds [P_{k+1} | lam_{k+1}]
-            np.dot(M, T[k], out=XD[k, :nx])
-            np.dot(ABE[k], XD[k], out=Y[k])
-            M = Y[k, :nx, :nx + 1]
-        PB = XD[:, :nx, nx + 1:]                # P_{k+1} B_k
-        BtLam = Y[:, nx:, nx]                   # B_k' lam_{k+1}
-        # Block column j of the upper triangle: G_{j+1}' (P_{j+1} B_j), zero below block j.
-        H = np.matmul(G[1:].transpose(0, 2, 1), PB).transpose(1, 0, 2).reshape(n, n)
-        H += (H * self._strict_upper).T
+        ocp, nu = self.ocp, NUM_INPUTS
+        H, BtLam, w, G = _condense_passes(A, B, Fbar - Xbar[1:], x0 - Xbar[0], self._W,
+                                          self._P, Xref - Xbar)
         H *= 2.0
         with_prev = u_prev is not None
         H += self._H_inputs[with_prev]          # 2 ((1 + mu) R + E' S E)
