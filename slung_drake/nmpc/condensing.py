@@ -36,6 +36,17 @@ __all__ = ["CondensedQp"]
 
 
 @njit(cache=True)
+def _product(X, Y, out):  # pragma: no cover - compiled
+    """``out = X Y`` for small 2-D arrays (views allowed), by plain loops."""
+    for i in range(X.shape[0]):
+        for j in range(Y.shape[1]):
+            acc = 0.0
+            for l in range(X.shape[1]):
+                acc += X[i, l] * Y[l, j]
+            out[i, j] = acc
+
+
+@njit(cache=True)
 def _condense_passes(A, B, c, w0, W, P, ex):  # pragma: no cover - compiled
     """The forward and backward passes of :meth:`CondensedQp.condense` as loops: A (N, 12, 12),
     B (N, 12, 3), c (N, 12), w0 (12,), node weights W (N, 12), terminal P (12, 12),
@@ -69,31 +80,16 @@ def _condense_passes(A, B, c, w0, W, P, ex):  # pragma: no cover - compiled
     PB = np.empty((nx, nu))
     PA = np.empty((nx, nx))
     for k in range(N - 1, -1, -1):
-        for i in range(nx):
-            for j in range(nu):
-                acc = 0.0
-                for l in range(nx):
-                    acc += Pk[i, l] * B[k, l, j]
-                PB[i, j] = acc
+        _product(Pk, B[k], PB)
         for j in range(nu):
             acc = 0.0
             for l in range(nx):
                 acc += B[k, l, j] * lam[l]
             BtLam[k, j] = acc
         # block column k, rows of blocks 0..k: G_{k+1}' (P_{k+1} B_k)
-        for r in range((k + 1) * nu):
-            for j in range(nu):
-                acc = 0.0
-                for l in range(nx):
-                    acc += G[k + 1, l, r] * PB[l, j]
-                H[r, k * nu + j] = acc
+        _product(G[k + 1, :, :(k + 1) * nu].T, PB, H[:(k + 1) * nu, k * nu:(k + 1) * nu])
         if k > 0:
-            for i in range(nx):
-                for j in range(nx):
-                    acc = 0.0
-                    for l in range(nx):
-                        acc += Pk[i, l] * A[k, l, j]
-                    PA[i, j] = acc
+            _product(Pk, A[k], PA)
             newlam = np.empty(nx)
             for i in range(nx):
                 acc = W[k, i] * e[k, i]
@@ -101,12 +97,8 @@ def _condense_passes(A, B, c, w0, W, P, ex):  # pragma: no cover - compiled
                     acc += A[k, l, i] * lam[l]
                 newlam[i] = acc
             lam = newlam
+            _product(A[k].T, PA, Pk)
             for i in range(nx):
-                for j in range(nx):
-                    acc = 0.0
-                    for l in range(nx):
-                        acc += A[k, l, i] * PA[l, j]
-                    Pk[i, j] = acc
                 Pk[i, i] += W[k, i]
     for r in range(n):
         for q in range(r // nu * nu + nu, n):
