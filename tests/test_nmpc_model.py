@@ -10,7 +10,7 @@ from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS as NU
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input
-from slung_drake.nmpc import SlungLoadOcp
+from slung_drake.nmpc import SlungLoadOcp, condensing, jacobians
 from slung_drake.nmpc.integrators import GaussLegendreIntegrator, Rk4Integrator
 from slung_drake.nmpc.jacobians import model_jacobians
 from slung_drake.params import (
@@ -22,6 +22,8 @@ from slung_drake.params import (
     ParameterError,
     VehicleParams,
 )
+from slung_drake.runner import fly
+from slung_drake.scenario import load_scenario, resolve_scenario
 
 MODEL = PredictionModel.from_params(VehicleParams(), LoadParams(), EnvironmentParams())
 
@@ -142,3 +144,16 @@ def test_linearised_swing_rows_are_the_swing_constraint_plus_its_gradient():
     g, G = ocp.swing(R, S)
     expected = g + np.einsum("kij,kj->ki", G, np.stack([dR, dS], axis=1))
     np.testing.assert_allclose(ocp.swing_linearised(R, S, dR, dS), expected, rtol=0, atol=1e-14)
+
+
+def test_a_flight_calls_only_the_kernel_specialisations_compiled_up_front() -> None:
+    """Integrators and the condensed QP compile the numba kernels when they are built; a
+    flight (NMPC with the EKF and offset-free control) must call no other specialisation,
+    which would be compiled inside a timed solve and could push it past its time budget."""
+    fly(load_scenario(resolve_scenario("wind_gust_estimated")), "nmpc", duration=0.2,
+        progress=False)
+    declared = {**jacobians.KERNEL_SIGNATURES,
+                condensing._condense_passes: [condensing.CONDENSE_SIGNATURE]}
+    for kernel, signatures in declared.items():
+        assert kernel.signatures, kernel
+        assert set(kernel.signatures) <= set(signatures), kernel

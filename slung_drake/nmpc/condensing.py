@@ -26,7 +26,7 @@ dense interior-point method (:func:`solve_dense_qp`).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from slung_drake.layouts import NUM_INPUTS, PredictionState
 from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
@@ -35,8 +35,8 @@ from slung_drake.nmpc.ocp import SlungLoadOcp
 __all__ = ["CondensedQp"]
 
 
-@njit(cache=True)
-def _product(X, Y, out):  # pragma: no cover - compiled
+@njit(cache=True, error_model="numpy")
+def _product(X, Y, out):
     """``out = X Y`` for small 2-D arrays (views allowed), by plain loops."""
     for i in range(X.shape[0]):
         for j in range(Y.shape[1]):
@@ -46,8 +46,8 @@ def _product(X, Y, out):  # pragma: no cover - compiled
             out[i, j] = acc
 
 
-@njit(cache=True)
-def _condense_passes(A, B, c, w0, W, P, ex):  # pragma: no cover - compiled
+@njit(cache=True, error_model="numpy")
+def _condense_passes(A, B, c, w0, W, P, ex):
     """The forward and backward passes of :meth:`CondensedQp.condense` as loops: A (N, 12, 12),
     B (N, 12, 3), c (N, 12), w0 (12,), node weights W (N, 12), terminal P (12, 12),
     ex (N+1, 12) -> the upper block triangle of ``G' W G`` mirrored (3N, 3N), ``B_k' lam_{k+1}``
@@ -106,6 +106,12 @@ def _condense_passes(A, B, c, w0, W, P, ex):  # pragma: no cover - compiled
     return H, BtLam, w, G
 
 
+_F8 = types.float64
+#: The one specialisation :func:`_condense_passes` is called with (C-contiguous arrays).
+CONDENSE_SIGNATURE = (_F8[:, :, ::1], _F8[:, :, ::1], _F8[:, ::1], _F8[::1], _F8[:, ::1],
+                      _F8[:, ::1], _F8[:, ::1])
+
+
 class CondensedQp:
     """Builds and solves the condensed QP; keeps the last working set as a warm start."""
 
@@ -115,7 +121,7 @@ class CondensedQp:
         self.tol = tol
         N = ocp.N
         self._W = ocp.stage_weights()                         # (N, 12), diagonal Q
-        self._P = ocp.P                                       # (12, 12), terminal
+        self._P = np.ascontiguousarray(ocp.P)                 # (12, 12), terminal
         self._Rdiag = np.tile(ocp.r, N)                       # (3N,)
         self._Sdiag = np.tile(ocp.s, N)                       # (3N,)
         self._ESE = {with_prev: E.T @ (self._Sdiag[:, None] * E) for with_prev, E in
@@ -128,6 +134,7 @@ class CondensedQp:
         n = N * NUM_INPUTS
         self._at_lower = np.zeros(n, bool)
         self._at_upper = np.zeros(n, bool)
+        _condense_passes.compile(CONDENSE_SIGNATURE)  # now, not in the first timed solve
 
     def condense(self, x0: np.ndarray, Xref: np.ndarray, Xbar: np.ndarray, Ubar: np.ndarray,
                  Fbar: np.ndarray, A: np.ndarray, B: np.ndarray,
@@ -145,8 +152,9 @@ class CondensedQp:
         node j + 1, zero right of column block j) and ``(G' W e)_j = B_j' lam_{j+1}``.
         """
         ocp, nu = self.ocp, NUM_INPUTS
-        H, BtLam, w, G = _condense_passes(A, B, Fbar - Xbar[1:], x0 - Xbar[0], self._W,
-                                          self._P, Xref - Xbar)
+        H, BtLam, w, G = _condense_passes(
+            np.ascontiguousarray(A), np.ascontiguousarray(B), Fbar - Xbar[1:], x0 - Xbar[0],
+            self._W, self._P, Xref - Xbar)
         H *= 2.0
         with_prev = u_prev is not None
         H += self._H_inputs[with_prev]          # 2 ((1 + mu) R + E' S E)

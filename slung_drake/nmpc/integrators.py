@@ -28,6 +28,7 @@ from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc.jacobians import (
     SEEDED_COLUMNS,
+    compile_kernels,
     disturbance_seeded,
     disturbance_unseed,
     model_jacobians,
@@ -61,6 +62,7 @@ class Integrator(ABC):
         self.h = self.step / self.substeps
         #: constant disturbance forces (f_q, f_l) (6,) [N] in I held over every interval, or None
         self.disturbance: np.ndarray | None = None
+        compile_kernels()
 
     def integrate(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """End states (N, 12) of the intervals starting at X (N, 12) with inputs U (N, 3)."""

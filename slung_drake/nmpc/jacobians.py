@@ -39,10 +39,11 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from slung_drake.dynamics import PredictionModel
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
-__all__ = ["model_jacobians", "prediction_rates", "rk4_steps", "seeded", "unseed",
+__all__ = ["model_jacobians", "prediction_rates", "rk4_steps", "compile_kernels",
+           "KERNEL_SIGNATURES", "seeded", "unseed",
            "disturbance_seeded", "disturbance_unseed", "state_input_jacobians",
            "SEEDED_COLUMNS", "COMPLEX_STEP", "ZETA_FLOOR"]
 
@@ -71,15 +72,16 @@ _R, _S, _RD, _SD = int(_IX.R), int(_IX.S), int(_IX.R_DOT), int(_IX.S_DOT)
 _PHI_DOT, _THETA_DOT, _THRUST = int(Input.PHI_DOT), int(Input.THETA_DOT), int(Input.THRUST)
 
 
-def _seed_cos(z):  # pragma: no cover - replaced by the overloads below inside kernels
+# Targets of the overloads below, which the kernels call; from Python they are numpy's own.
+def _seed_cos(z):
     return np.cos(z)
 
 
-def _seed_sin(z):  # pragma: no cover
+def _seed_sin(z):
     return np.sin(z)
 
 
-def _seed_sqrt(z):  # pragma: no cover
+def _seed_sqrt(z):
     return np.sqrt(z)
 
 
@@ -113,10 +115,10 @@ def _seed_sqrt_impl(z):
     return lambda z: math.sqrt(z)
 
 
-@njit(cache=True)
-def _column_rates(x, u, d, M, m, l, g, floor_sq, out):  # pragma: no cover - compiled
+@njit(cache=True, error_model="numpy")
+def _column_rates(x, u, d, M, m, l, g, floor_sq, out):
     """f at one sample: state x (12,), input u (3,), disturbance forces d (6,) -> out (12,).
-    The equations of :func:`prediction_rates` (its docstring), one sample at a time."""
+    The equations of the module docstring, one sample at a time."""
     r, s, rd, sd = x[_R], x[_S], x[_RD], x[_SD]
     # Thrust acceleration a = F / M = (T / M) (cphi sth, -sphi, cphi cth); with a disturbance
     # it stands for G / M, G = F + f_q - (M / m) f_l (module docstring).
@@ -147,8 +149,8 @@ def _column_rates(x, u, d, M, m, l, g, floor_sq, out):  # pragma: no cover - com
     out[_SD] = -(ay + w * s)
 
 
-@njit(cache=True)
-def _rates_kernel(X, U, D, M, m, l, g, floor_sq):  # pragma: no cover - compiled
+@njit(cache=True, error_model="numpy")
+def _rates_kernel(X, U, D, M, m, l, g, floor_sq):
     """f at every column of X (12, K), U (3, K), D (6, 1 or K) [component-major]."""
     out = np.empty_like(X)
     x, u, d, f = (np.empty(X.shape[0], X.dtype), np.empty(U.shape[0], X.dtype),
@@ -160,8 +162,8 @@ def _rates_kernel(X, U, D, M, m, l, g, floor_sq):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True)
-def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):  # pragma: no cover - compiled
+@njit(cache=True, error_model="numpy")
+def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):
     """``substeps`` RK4 steps of h [s] from every column of X (12, K) under U (3, K) and the
     forces D (6, 1 or K): the end states (12, K)."""
     n = X.shape[0]
@@ -185,12 +187,36 @@ def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):  # pragma: no cover
     return out
 
 
+def _signatures(*scalars: types.Type) -> list[tuple[types.Type, ...]]:
+    """A kernel's argument types for real and for complex-step arrays: three C-contiguous
+    (rows, columns) arrays of one dtype, then ``scalars``."""
+    return [(array,) * 3 + scalars for array in (types.float64[:, ::1], types.complex128[:, ::1])]
+
+
+_CONSTANTS = (types.float64,) * 5  # M, m, l, g, floor_sq
+#: Every specialisation the kernels are called with (:func:`_kernel_arguments` casts to them).
+KERNEL_SIGNATURES = {
+    _rates_kernel: _signatures(*_CONSTANTS),
+    _rk4_kernel: _signatures(types.float64, types.int64, *_CONSTANTS),
+}
+
+
+def compile_kernels() -> None:
+    """Compile the kernels for :data:`KERNEL_SIGNATURES` now (or load them from numba's disk
+    cache; a no-op once done in this process). Integrators call it when they are built, so
+    that no NMPC solve, whose wall time counts against its budget, pays for a compile
+    (seconds per specialisation on a cold cache)."""
+    for kernel, signatures in KERNEL_SIGNATURES.items():
+        for signature in signatures:
+            kernel.compile(signature)
+
+
 def _kernel_arguments(model: PredictionModel, X: np.ndarray, U: np.ndarray,
                       disturbance: np.ndarray | None) -> tuple:
     """X, U, D as contiguous arrays of one dtype (float or complex: one compiled kernel
-    each) and the model's constants, for the kernels above."""
-    D = np.zeros((6, 1)) if disturbance is None else np.asarray(disturbance)
-    D = D.reshape(6, -1)
+    each, :data:`KERNEL_SIGNATURES`) and the model's constants, for the kernels above."""
+    D = np.zeros((NUM_DISTURBANCES, 1)) if disturbance is None else np.asarray(disturbance)
+    D = D.reshape(NUM_DISTURBANCES, -1)
     dtype = np.result_type(X, U, D)
     cast = (np.ascontiguousarray(a, dtype=dtype) for a in (X, U, D))
     return (*cast, model.quad_mass, model.load_mass, model.cable_length, model.gravity,
