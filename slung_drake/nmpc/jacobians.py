@@ -5,8 +5,10 @@ inertial frame z down, SI units, state ``(x, y, z, vx, vy, vz, phi, theta, r, s,
 (:class:`slung_drake.layouts.PredictionState`), input ``(phi_dot, theta_dot, T)``
 (:class:`slung_drake.layouts.Input`) with T < 0 lifting. :func:`prediction_rates` evaluates f
 for many samples at once in a component-major layout (rows = components, columns = samples);
-its equations mirror ``PredictionModel.rhs_components`` / ``cable_coupling`` and use only
-complex-analytic operations, so that derivatives come from the complex step: for a real
+its equations mirror ``PredictionModel.rhs_components`` / ``cable_coupling``, one compiled
+(numba) loop over the samples, and use only complex-analytic operations (cos, sin and sqrt
+of a complex argument taken to first order in its imaginary part, which is exact to rounding
+for the step used here), so that derivatives come from the complex step: for a real
 point z and a tiny real step t, ``f(z + i t e_j) = f(z) + i t df/dz_j + O(t^2)``, so
 ``Im f / t`` is ``df/dz_j`` to rounding (no cancellation, unlike finite differences) and
 ``Re f`` is f itself. f does not depend on the position and only its position rows depend on
