@@ -15,17 +15,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from slung_drake import kalman
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.layouts import PlantState, PredictionState
 from slung_drake.metrics import chi2_quantile
 from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import (
-    disturbance_seeded,
-    disturbance_unseed,
-    model_jacobians,
-    prediction_rates,
-    state_input_jacobians,
-)
+from slung_drake.nmpc.jacobians import kernel_constants
 from slung_drake.offset_free import target_correction
 from slung_drake.params import (
     EnvironmentParams,
@@ -49,48 +44,63 @@ def _samples(model: PredictionModel, count: int, seed: int) -> tuple[np.ndarray,
     return X, U
 
 
-def test_disturbance_seeded_derivatives_match_the_model_and_drake_autodiff(model) -> None:
-    """The forces seeded by the complex step beside the states and inputs (what the EKF's RK4
-    step carries) give the model's df/dd; the state columns are unchanged by them."""
-    X, U = _samples(model, 6, 0)
-    f, D, Ad = disturbance_unseed(
-        prediction_rates(model, *disturbance_seeded(X, U, DISTURBANCE)), DISTURBANCE.size)
-    A, B = state_input_jacobians(D)
-    f_plain, A_plain, B_plain = model_jacobians(model, X, U, DISTURBANCE)
-    # The extra columns for d change nothing else: same arithmetic, bit for bit.
-    np.testing.assert_array_equal(f, f_plain)
-    np.testing.assert_array_equal(A, A_plain)
-    for x, u, f_k, A_k, Ad_k in zip(X, U, f, A, Ad):
-        z = InitializeAutoDiff(np.concatenate([x, u, DISTURBANCE])).reshape(-1)
-        xdot = model.derivatives(z[:AT.SIZE], z[AT.SIZE:AT.SIZE + 3], z[AT.SIZE + 3:])
-        gradient = ExtractGradient(xdot)
-        # Same closed form two ways (substitution vs the model's own code): rounding only.
-        np.testing.assert_allclose(f_k, ExtractValue(xdot).reshape(-1), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(A_k, gradient[:, :AT.SIZE], rtol=0, atol=1e-11)
-        np.testing.assert_allclose(Ad_k, gradient[:, AT.SIZE + 3:], rtol=0, atol=1e-12)
+def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
+    """A random symmetric positive definite (n, n) matrix, eigenvalues in [0.1, 2.1]."""
+    Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    return (Q * rng.uniform(0.1, 2.1, n)) @ Q.T
 
 
-def test_rk4_disturbance_sensitivities_match_the_plain_ones_and_differences(model) -> None:
-    """The EKF's transition Jacobian: one RK4 step with the forces seeded beside the states
-    and inputs. Its A and B are the plain sensitivities' (same arithmetic per column: rounding
-    only), its d x_next / d d the central difference of the step (h = 1e-3 N; the step is
-    smooth in d, the difference's error is O(h^2), measured < 1e-12; 1e-9 bounds it)."""
-    rk4 = Rk4Integrator(model, 0.01, 1)
-    rk4.disturbance = DISTURBANCE
+def test_filter_propagation_is_the_rk4_step_and_its_transition_jacobian(model) -> None:
+    """The EKF's compiled propagation against independent codings: the mean is the NMPC's RK4
+    step under the disturbance (same arithmetic: rounding only), the covariance is
+    ``Phi P Phi' + diag(q dt)`` with Phi's state block the integrator's own complex-step A
+    (rounding only) and its disturbance block the central difference of the step in d
+    (h = 1e-3 N: the step is smooth in d, the O(h^2) error measured < 1e-12; 1e-9 bounds it),
+    and the disturbance rows the identity (a random walk)."""
+    rng = np.random.default_rng(2)
+    step = 0.005
+    rk4 = Rk4Integrator(model, step, 1)
     X, U = _samples(model, 4, 2)
-    x, A, B, Ad = rk4.integrate_with_disturbance_sensitivities(X, U)
-    x_plain, A_plain, B_plain = rk4.integrate_with_sensitivities(X, U)
-    np.testing.assert_allclose(x, x_plain, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(A, A_plain, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(B, B_plain, rtol=0, atol=1e-13)
-    h = 1e-3
-    for j in range(NUM_DISTURBANCES):
-        step = h * np.eye(NUM_DISTURBANCES)[j]
-        rk4.disturbance = DISTURBANCE + step
-        up = rk4.integrate(X, U)
-        rk4.disturbance = DISTURBANCE - step
-        down = rk4.integrate(X, U)
-        np.testing.assert_allclose(Ad[:, :, j], (up - down) / (2 * h), rtol=0, atol=1e-9)
+    for x, u in zip(X, U):
+        z = np.concatenate([x, DISTURBANCE])
+        P, q_dt = _spd(rng, NUM_ESTIMATED), rng.uniform(0.0, 1e-3, NUM_ESTIMATED)
+        z_next, P_next = kalman.propagate(z, P, u, q_dt, step, *kernel_constants(model))
+        rk4.disturbance = DISTURBANCE
+        x_plain, A, _ = rk4.integrate_with_sensitivities(x[None], u[None])
+        np.testing.assert_allclose(z_next[:AT.SIZE], x_plain[0], rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(z_next[AT.SIZE:], DISTURBANCE)
+        Phi = np.eye(NUM_ESTIMATED)
+        Phi[:AT.SIZE, :AT.SIZE] = A[0]
+        h = 1e-3
+        for j in range(NUM_DISTURBANCES):
+            force = h * np.eye(NUM_DISTURBANCES)[j]
+            rk4.disturbance = DISTURBANCE + force
+            up = rk4.integrate(x[None], u[None])[0]
+            rk4.disturbance = DISTURBANCE - force
+            down = rk4.integrate(x[None], u[None])[0]
+            Phi[:AT.SIZE, AT.SIZE + j] = (up - down) / (2 * h)
+        np.testing.assert_allclose(P_next, Phi @ P @ Phi.T + np.diag(q_dt), rtol=0, atol=1e-8)
+        np.testing.assert_array_equal(P_next, P_next.T)
+
+
+def test_joseph_correction_equals_the_textbook_formula() -> None:
+    """The compiled Joseph-form correction (Cholesky of the innovation covariance) against
+    the formula written with numpy's LU solve: two factorisations of one SPD system, so
+    rounding only (1e-10 on O(1) entries); and it is a correction: the covariance shrinks
+    along the measured directions (trace down)."""
+    rng = np.random.default_rng(5)
+    for rows in (1, 3, 7):
+        z, P = rng.normal(size=NUM_ESTIMATED), _spd(rng, NUM_ESTIMATED)
+        H = rng.normal(size=(rows, NUM_ESTIMATED))
+        residual, variance = rng.normal(size=rows), rng.uniform(1e-4, 1.0, rows)
+        S = H @ P @ H.T + np.diag(variance)
+        K = np.linalg.solve(S, H @ P).T
+        IKH = np.eye(NUM_ESTIMATED) - K @ H
+        z_new, P_new = kalman.joseph_update(z, P, residual, H, variance)
+        np.testing.assert_allclose(z_new, z + K @ residual, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(P_new, IKH @ P @ IKH.T + (K * variance) @ K.T, rtol=0,
+                                   atol=1e-10)
+        assert np.trace(P_new) < np.trace(P)
 
 
 def test_to_body_is_the_transpose_of_drakes_roll_pitch_yaw_rotation() -> None:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
+from slung_drake import kalman
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS as NU
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
@@ -147,12 +148,12 @@ def test_linearised_swing_rows_are_the_swing_constraint_plus_its_gradient():
 
 
 def test_a_flight_calls_only_the_kernel_specialisations_compiled_up_front() -> None:
-    """Integrators and the condensed QP compile the numba kernels when they are built; a
+    """Integrators, the condensed QP and the EKF compile the numba kernels when they are built; a
     flight (NMPC with the EKF and offset-free control) must call no other specialisation,
     which would be compiled inside a timed solve and could push it past its time budget."""
     fly(load_scenario(resolve_scenario("wind_gust_estimated")), "nmpc", duration=0.2,
         progress=False)
-    declared = {**jacobians.KERNEL_SIGNATURES,
+    declared = {**jacobians.KERNEL_SIGNATURES, **kalman.KERNEL_SIGNATURES,
                 condensing._condense_passes: [condensing.CONDENSE_SIGNATURE]}
     for kernel, signatures in declared.items():
         assert kernel.signatures, kernel

@@ -29,8 +29,6 @@ from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionSta
 from slung_drake.nmpc.jacobians import (
     SEEDED_COLUMNS,
     compile_kernels,
-    disturbance_seeded,
-    disturbance_unseed,
     model_jacobians,
     rk4_steps,
     seeded,
@@ -128,20 +126,6 @@ class Rk4Integrator(Integrator):
         A[:, :, self._a_columns] = D[:, :, self._a_seeds]
         return A, D[:, :, self._b_seeds]
 
-    def integrate_with_disturbance_sensitivities(
-            self, X: np.ndarray, U: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """End states (n, 12), A (n, 12, 12), B (n, 12, 3) and ``d x_{k+1} / d d`` (n, 12, 6)
-        under :attr:`disturbance` (which must be set): the six forces are seeded beside the
-        states and inputs (:func:`slung_drake.nmpc.jacobians.disturbance_seeded`), one batch."""
-        if self.disturbance is None:
-            raise ValueError("integrate_with_disturbance_sensitivities needs a disturbance")
-        nd = self.disturbance.size
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            Y = self._steps(*disturbance_seeded(np.asarray(X, dtype=float),
-                                                np.asarray(U, dtype=float), self.disturbance))
-        x, D, Dd = disturbance_unseed(Y, nd)
-        return (x, *self._state_input_sensitivities(D), Dd)
 
 def _gauss_legendre_tableau(stages: int) -> tuple[np.ndarray, np.ndarray]:
     """Butcher matrix a (s, s) and weights b (s,) of the s-stage Gauss-Legendre method."""

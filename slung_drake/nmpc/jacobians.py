@@ -22,7 +22,7 @@ An optional constant disturbance ``d = (f_q, f_l)`` [N] in I (forces on quad and
 docs/estimation.md#the-disturbance-in-the-prediction-model: the undisturbed equations with the
 thrust force F replaced by ``G = F + f_q - (M / m) f_l``, plus ``f_l / m`` on the quad's
 acceleration. Derivatives with respect to d (for the state estimator) come from the same
-complex step, the forces seeded beside the states and inputs (:func:`disturbance_seeded`).
+complex step, the forces seeded beside the states (:mod:`slung_drake.kalman`).
 
 One regularisation, for the NMPC only: ``zeta = sqrt(l^2 - r^2 - s^2)`` is floored at
 ``ZETA_FLOOR * l``. The model is singular where the load reaches the quad's horizontal plane,
@@ -45,8 +45,9 @@ from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 
 __all__ = ["model_jacobians", "prediction_rates", "rk4_steps", "compile_kernels",
+           "kernel_constants",
            "KERNEL_SIGNATURES", "seeded", "unseed",
-           "disturbance_seeded", "disturbance_unseed", "state_input_jacobians",
+           "state_input_jacobians",
            "SEEDED_COLUMNS", "COMPLEX_STEP", "ZETA_FLOOR"]
 
 #: Floor of zeta / l in the NMPC's predictions (module docstring).
@@ -221,7 +222,13 @@ def _kernel_arguments(model: PredictionModel, X: np.ndarray, U: np.ndarray,
     D = D.reshape(NUM_DISTURBANCES, -1)
     dtype = np.result_type(X, U, D)
     cast = (np.ascontiguousarray(a, dtype=dtype) for a in (X, U, D))
-    return (*cast, model.quad_mass, model.load_mass, model.cable_length, model.gravity,
+    return (*cast, *kernel_constants(model))
+
+
+def kernel_constants(model: PredictionModel) -> tuple[float, float, float, float, float]:
+    """The model's constants as the kernels take them: ``M, m`` [kg], ``l`` [m], ``g``
+    [m/s^2] and the squared zeta floor ``(ZETA_FLOOR l)^2`` [m^2]."""
+    return (model.quad_mass, model.load_mass, model.cable_length, model.gravity,
             (ZETA_FLOOR * model.cable_length) ** 2)
 
 
@@ -290,29 +297,3 @@ def state_input_jacobians(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     J[:, :, SEEDED_COLUMNS] = D
     J[:, _POS_ROWS, _VEL_COLS] = 1.0
     return J[:, :, :_NX], J[:, :, _NX:]
-
-
-def disturbance_seeded(X: np.ndarray, U: np.ndarray, disturbance: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Complex-step seeds of K samples X (K, 12), U (K, 3) and of the disturbance forces
-    (6,): states (12, 15 K), inputs (3, 15 K), forces (6, 15 K); the first 9 K columns are
-    :func:`seeded`'s, then column ``9 K + 6 k + j`` is sample k with the step in force j."""
-    d = np.asarray(disturbance, dtype=float)
-    K, nd = X.shape[0], d.size
-    Xs, Us = seeded(X, U)
-    Dd = np.empty((nd, K, nd), complex)
-    Dd.real = d[:, None, None]
-    Dd.imag = COMPLEX_STEP * np.eye(nd)[:, None, :]
-    return (np.concatenate([Xs, np.repeat(np.asarray(X, dtype=float).T, nd, axis=1)], axis=1),
-            np.concatenate([Us, np.repeat(np.asarray(U, dtype=float).T, nd, axis=1)], axis=1),
-            np.concatenate([np.broadcast_to(d[:, None], (nd, Xs.shape[1])),
-                            Dd.reshape(nd, K * nd)], axis=1))
-
-
-def disturbance_unseed(Y: np.ndarray, nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Values (K, n), derivatives along :data:`SEEDED_COLUMNS` (K, n, 9) and along the nd
-    forces (K, n, nd) of a result Y (n, (9 + nd) K) seeded by :func:`disturbance_seeded`."""
-    n, K = Y.shape[0], Y.shape[1] // (_NSEED + nd)
-    values, D = unseed(Y[:, :_NSEED * K])
-    Dd = Y[:, _NSEED * K:].imag.reshape(n, K, nd).transpose(1, 0, 2) / COMPLEX_STEP
-    return values, D, Dd

@@ -23,10 +23,10 @@ Model (the augmented state ``z = (x, d)``, 18):
   (:class:`~slung_drake.params.EstimatorParams`; the gyros' noise density is added to the
   latter).
 
-Discretisation: every ``1 / rate`` seconds the mean is integrated by one RK4 step
-(:class:`slung_drake.nmpc.integrators.Rk4Integrator`) and the covariance with that step's own
-Jacobian ``Phi = d z_next / d z`` (states and disturbances seeded by the complex step through
-the RK4 step, one batch: exact for the scheme); ``Q_d = diag(q) dt``.
+Discretisation: every ``1 / rate`` seconds the mean is integrated by one RK4 step (the NMPC's
+compiled model and step) and the covariance with that step's own Jacobian
+``Phi = d z_next / d z`` (states and disturbances seeded by the complex step through the RK4
+step: exact for the scheme); ``Q_d = diag(q) dt``.
 
 Measurements, each used once when its sample time changes; all those new at an update are
 stacked into one Joseph-form correction, linearised at the same prior (independent noises, so
@@ -44,9 +44,10 @@ for the linear channels it equals correcting them one by one):
 * the cable's body-frame angles :func:`slung_drake.systems.sensors.cable_angles` at yaw 0,
   when the encoder is fitted.
 
-The accelerometer's Jacobian comes from the complex step through the NMPC's batched model
-(:func:`slung_drake.nmpc.jacobians.prediction_rates`, one call for all 18 directions), the
-cable encoder's from Drake's AutoDiffXd.
+The accelerometer's Jacobian comes from the complex step through the NMPC's compiled model
+(all 18 directions at once), the cable encoder's from Drake's AutoDiffXd. The propagation, the
+accelerometer and the correction are compiled kernels (:mod:`slung_drake.kalman`); this block
+gathers the samples, builds the linear channels' rows and keeps the filter's state.
 
 A numerical floor ``MIN_SIGMA`` keeps the innovation covariance invertible for noise-free
 sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
@@ -73,10 +74,11 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from slung_drake import kalman
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
+from slung_drake.kalman import NUM_ESTIMATED
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
-from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import COMPLEX_STEP, prediction_rates
+from slung_drake.nmpc.jacobians import kernel_constants
 from slung_drake.params import (
     EnvironmentParams,
     EstimatorParams,
@@ -86,16 +88,18 @@ from slung_drake.params import (
 )
 from slung_drake.params.estimation import SENSOR_CHANNELS
 from slung_drake.systems.quadrotor import euler_rates
-from slung_drake.systems.sensors import cable_angles, specific_force
+from slung_drake.systems.sensors import cable_angles
 
 __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
 
 #: Numerical floor of every measurement's standard deviation [its SI unit]: 1 um, 1 urad.
 MIN_SIGMA = 1e-6
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
-NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
 _AT = PredictionState
 _ANGLES = np.array([_AT.PHI, _AT.THETA])
+#: The components of each channel the correction uses (the gyros drive the model instead; the
+#: accelerometer's body z is not used: module docstring).
+_MEASURED = {"position": 3, "attitude": 2, "acceleration": 2, "cable": 2}
 # Discrete-state layout: z (18), P (18 x 18), estimate time, last sample time per channel.
 _P = NUM_ESTIMATED
 _TIME = _P + NUM_ESTIMATED**2
@@ -139,12 +143,20 @@ class SlungLoadEstimator(LeafSystem):
         self.model = PredictionModel.from_params(vehicle, load, env)
         self.sensors, self.params = sensors, params
         self.period = 1.0 / params.rate
-        self._integrator = Rk4Integrator(self.model, self.period, 1)
+        self._constants = kernel_constants(self.model)
+        kalman.compile_kernels()
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
         self._q = self._process_noise()
-        self._sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
-        self._sigma["acceleration"] = math.hypot(self._sigma["acceleration"],
-                                                 params.specific_force_sigma)
+        sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
+        sigma["acceleration"] = math.hypot(sigma["acceleration"], params.specific_force_sigma)
+        #: per channel, the noise variance of each measured component [its SI unit squared]
+        self._variance = {c: np.full(size, sigma[c] ** 2) for c, size in _MEASURED.items()
+                          if c in self.channels}
+        # The linear channels' Jacobians (the position's velocity block is set per sample).
+        self._H_position = np.zeros((3, NUM_ESTIMATED))
+        self._H_position[:, _AT.POSITION] = np.eye(3)
+        self._H_attitude = np.zeros((2, NUM_ESTIMATED))
+        self._H_attitude[[0, 1], _ANGLES] = 1.0
 
         initial = np.full(_STAMPS + len(SENSOR_CHANNELS), math.nan)
         initial[:_P] = 0.0
@@ -210,30 +222,21 @@ class SlungLoadEstimator(LeafSystem):
     # The filter ----------------------------------------------------------------------------
     @staticmethod
     def _correct(z: np.ndarray, P: np.ndarray, residual: np.ndarray, H: np.ndarray,
-                 sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 variance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One Joseph-form update with innovation ``residual`` (m,), Jacobian ``H`` (m, 18)
-        and independent measurement noises of standard deviations ``sigma`` (m,)."""
-        variance = sigma**2
-        HP = H @ P
-        S = HP @ H.T + np.diag(variance)
-        K = np.linalg.solve(S, HP).T
-        IKH = np.eye(NUM_ESTIMATED) - K @ H
-        return z + K @ residual, IKH @ P @ IKH.T + (K * variance) @ K.T
+        and independent measurement noises of variances ``variance`` (m,)."""
+        return kalman.joseph_update(z, P, residual, np.ascontiguousarray(H), variance)
 
     def _measurement(self, channel: str, z: np.ndarray, value: np.ndarray, age: float,
                      u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Innovation and Jacobian (m, 18) of one channel's measurement ``value``, ``u`` the
         input driving the model (the gyros' attitude rates and the commanded thrust)."""
-        rates = u[Input.RATES]
         if channel == "position":
-            H = np.zeros((3, NUM_ESTIMATED))
-            H[:, _AT.POSITION] = np.eye(3)
+            H = self._H_position.copy()
             H[:, _AT.VELOCITY] = -age * np.eye(3)
-            return value - H @ z, H
+            return value - (z[_AT.POSITION] - age * z[_AT.VELOCITY]), H
         if channel == "attitude":
-            H = np.zeros((2, NUM_ESTIMATED))
-            H[[0, 1], _ANGLES] = 1.0
-            return value - (z[_ANGLES] - age * rates), H
+            return value - (z[_AT.ANGLES] - age * u[Input.RATES]), self._H_attitude
         if channel == "acceleration":
             predicted, H = self._specific_force(z, u)
             return value[:2] - predicted, H
@@ -248,53 +251,34 @@ class SlungLoadEstimator(LeafSystem):
 
     def _specific_force(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u at yaw 0,
-        and its Jacobian (2, 18): the model's ``M p_ddot`` through
-        :func:`~slung_drake.systems.sensors.specific_force`, all 18 directions seeded by the
-        complex step in one batched call of :func:`~slung_drake.nmpc.jacobians.prediction_rates`
-        (exact to rounding; the model's zeta floor is far outside any flight it estimates)."""
-        model = self.model
-        Z = np.empty((NUM_ESTIMATED, NUM_ESTIMATED + 1), complex)
-        Z.real = z[:, None]
-        Z.imag = 0.0
-        Z.imag[:, 1:] = COMPLEX_STEP * np.eye(NUM_ESTIMATED)
-        U = np.broadcast_to(np.asarray(u, dtype=float)[:, None], (NUM_INPUTS, Z.shape[1]))
-        xdot = prediction_rates(model, Z[:_NX], U, Z[_NX:])
-        force = specific_force((Z[_AT.PHI], Z[_AT.THETA], 0.0 * Z[_AT.PHI]),
-                               model.quad_mass * xdot[_AT.VELOCITY], model.quad_mass,
-                               model.gravity)[:2]
-        return force[:, 0].real, force[:, 1:].imag / COMPLEX_STEP
+        and its Jacobian (2, 18): :func:`slung_drake.kalman.accelerometer` (exact to
+        rounding; the model's zeta floor is far outside any flight it estimates)."""
+        return kalman.accelerometer(z, np.asarray(u, dtype=float), *self._constants)
 
     def _attitude_rates(self, z: np.ndarray, gyro: np.ndarray, command: np.ndarray
                         ) -> np.ndarray:
         """Roll and pitch rates [rad/s] that drive the angles: the gyros' (Euler rates at the
         estimated attitude, yaw 0) once there is a gyro sample, else the command's."""
-        if not np.all(np.isfinite(gyro)):
+        if not math.isfinite(gyro[-1]):  # its sample time: NaN before the first sample
             return command[Input.RATES]
-        return euler_rates(np.array([z[_AT.PHI], z[_AT.THETA], 0.0]), gyro[:3])[:2]
+        return euler_rates((float(z[_AT.PHI]), float(z[_AT.THETA]), 0.0),
+                           gyro[:3].tolist())[:2]
 
     def _predict(self, z: np.ndarray, P: np.ndarray, u: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Mean and covariance one period ahead under input ``u`` and the estimated d."""
-        x, d = z[:_NX], z[_NX:]
-        self._integrator.disturbance = d
-        x_next, A, _, Ad = self._integrator.integrate_with_disturbance_sensitivities(
-            x[None], u[None])
-        Phi = np.eye(NUM_ESTIMATED)
-        Phi[:_NX, :_NX], Phi[:_NX, _NX:] = A[0], Ad[0]
-        z_next = z.copy()
-        z_next[:_NX] = x_next[0]
-        P_next = Phi @ P @ Phi.T + np.diag(self._q * self.period)
-        return z_next, 0.5 * (P_next + P_next.T)
+        return kalman.propagate(z, P, u, self._q * self.period, self.period,
+                                *self._constants)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         data = context.get_discrete_state(self._group).value().copy()
-        z, P = data[:_P], data[_P:_TIME].reshape(NUM_ESTIMATED, NUM_ESTIMATED)
+        z, P = data[:_P].copy(), data[_P:_TIME].reshape(NUM_ESTIMATED, NUM_ESTIMATED).copy()
         estimate_time = data[_TIME]
         gyro = self._inputs["rates"].Eval(context)
         command = self._u.Eval(context)
         u = command.copy()
         u[Input.RATES] = self._attitude_rates(z, gyro, command)
-        residuals, jacobians, sigmas = [], [], []
+        residuals, jacobians, variances = [], [], []
         for index, channel in enumerate(SENSOR_CHANNELS):
             if channel not in self.channels or channel == "rates":
                 continue
@@ -306,10 +290,10 @@ class SlungLoadEstimator(LeafSystem):
             residual, H = self._measurement(channel, z, sample[:-1], estimate_time - stamp, u)
             residuals.append(residual)
             jacobians.append(H)
-            sigmas.append(np.full(residual.size, self._sigma[channel]))
+            variances.append(self._variance[channel])
         if residuals:
             z, P = self._correct(z, P, np.concatenate(residuals), np.concatenate(jacobians),
-                                 np.concatenate(sigmas))
+                                 np.concatenate(variances))
         t = context.get_time()
         if t > estimate_time:
             u[Input.RATES] = self._attitude_rates(z, gyro, command)

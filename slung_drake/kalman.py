@@ -1,0 +1,208 @@
+"""The extended Kalman filter's arithmetic as compiled kernels (numba), for
+:class:`slung_drake.systems.estimator.SlungLoadEstimator` (docs/estimation.md).
+
+The filter's augmented state is ``z = (x, d)`` (18): the prediction model's 12-state
+(:class:`~slung_drake.layouts.PredictionState`: inertial frame z down, SI units) and the
+disturbance forces ``d = (f_q, f_l)`` [N] in I (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`).
+Three kernels, each one call per filter update:
+
+* :func:`propagate`: mean and covariance one RK4 step ahead (``x_next = F(x, u, d)``,
+  ``d_next = d``), ``P_next = Phi P Phi' + diag(q_dt)`` with ``Phi = dz_next / dz`` from the
+  complex step through the step itself (all 18 directions seeded beside the real point: exact
+  for the scheme to rounding), symmetrised;
+* :func:`accelerometer`: the accelerometer's body x and y [m/s^2] at yaw 0 predicted from z
+  under u, ``R(phi, theta, 0)' (p_ddot - g e3)`` (what
+  :func:`slung_drake.systems.sensors.specific_force` gives for ``M p_ddot``), and its
+  Jacobian (2, 18), by the same complex step through the model;
+* :func:`joseph_update`: one Joseph-form correction with independent measurement noises
+  (innovation covariance by Cholesky: it is symmetric positive definite).
+
+The model and the RK4 step are the NMPC's compiled ones (:mod:`slung_drake.nmpc.jacobians`), so
+the filter and the controller predict with the same code. Every argument is a C-contiguous
+float64 array or a float; :func:`compile_kernels` compiles exactly those specialisations.
+Numba's matrix products need SciPy's BLAS, which this project does not depend on, so the
+products are loops (18 x 18: microseconds).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+
+from slung_drake.dynamics import NUM_DISTURBANCES
+from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
+from slung_drake.nmpc.jacobians import COMPLEX_STEP, _rates_kernel, _rk4_kernel
+
+__all__ = ["propagate", "accelerometer", "joseph_update", "compile_kernels",
+           "KERNEL_SIGNATURES", "NUM_ESTIMATED"]
+
+_NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
+NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
+_PHI, _THETA = int(PredictionState.PHI), int(PredictionState.THETA)
+_VX, _VY, _VZ = (int(i) for i in (PredictionState.VX, PredictionState.VY, PredictionState.VZ))
+
+
+@njit(cache=True, error_model="numpy")
+def _seeded(z, u):
+    """Complex-step seeds of the point (z, u): states (12, 19), inputs (3, 19) and forces
+    (6, 19), column 0 the real point, column ``1 + j`` the point stepped in ``z_j``."""
+    n = z.size + 1
+    X = np.empty((_NX, n), np.complex128)
+    U = np.empty((NUM_INPUTS, n), np.complex128)
+    D = np.empty((_ND, n), np.complex128)
+    for c in range(n):
+        for i in range(_NX):
+            X[i, c] = z[i]
+        for i in range(NUM_INPUTS):
+            U[i, c] = u[i]
+        for i in range(_ND):
+            D[i, c] = z[_NX + i]
+    for j in range(z.size):
+        if j < _NX:
+            X[j, j + 1] += 1j * COMPLEX_STEP
+        else:
+            D[j - _NX, j + 1] += 1j * COMPLEX_STEP
+    return X, U, D
+
+
+@njit(cache=True, error_model="numpy")
+def _sandwich(A, P):
+    """``A P A'`` for square A and P (loops: see the module docstring)."""
+    n = P.shape[0]
+    AP = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(n):
+                    AP[i, j] += a * P[k, j]
+    out = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            total = 0.0
+            for k in range(n):
+                total += AP[i, k] * A[j, k]
+            out[i, j] = total
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq):
+    """Mean z (18,) and covariance P (18, 18) one RK4 step of h [s] ahead under the input u
+    (3,) held constant and the disturbance z[12:] (a random walk: its mean is kept), with the
+    process-noise variances ``q_dt`` (18,) added: ``(z_next, P_next)``. ``M, m, l, g,
+    floor_sq``: :func:`slung_drake.nmpc.jacobians.kernel_constants`."""
+    X, U, D = _seeded(z, u)
+    Y = _rk4_kernel(X, U, D, h, 1, M, m, l, g, floor_sq)
+    n = z.size
+    z_next = z.copy()
+    Phi = np.eye(n)
+    for i in range(_NX):
+        z_next[i] = Y[i, 0].real
+        for j in range(n):
+            Phi[i, j] = Y[i, j + 1].imag / COMPLEX_STEP
+    P_next = _sandwich(Phi, P)
+    for i in range(n):
+        P_next[i, i] += q_dt[i]
+        for j in range(i):
+            mean = 0.5 * (P_next[i, j] + P_next[j, i])
+            P_next[i, j] = mean
+            P_next[j, i] = mean
+    return z_next, P_next
+
+
+@njit(cache=True, error_model="numpy")
+def accelerometer(z, u, M, m, l, g, floor_sq):
+    """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u (3,) at yaw 0,
+    and its Jacobian (2, 18): ``(value, H)``. Constants as :func:`propagate`'s."""
+    X, U, D = _seeded(z, u)
+    F = _rates_kernel(X, U, D, M, m, l, g, floor_sq)
+    n = z.size
+    value = np.empty(2)
+    H = np.empty((2, n))
+    for c in range(n + 1):
+        # R(phi, theta, 0)' a, a = p_ddot - g e3: Ry(theta)' then Rx(phi)' (sensors.to_body).
+        ct, st = np.cos(X[_THETA, c]), np.sin(X[_THETA, c])
+        cf, sf = np.cos(X[_PHI, c]), np.sin(X[_PHI, c])
+        ax, ay, az = F[_VX, c], F[_VY, c], F[_VZ, c] - g
+        body_x = ct * ax - st * az
+        body_y = cf * ay + sf * (st * ax + ct * az)
+        if c == 0:
+            value[0], value[1] = body_x.real, body_y.real
+        else:
+            H[0, c - 1] = body_x.imag / COMPLEX_STEP
+            H[1, c - 1] = body_y.imag / COMPLEX_STEP
+    return value, H
+
+
+@njit(cache=True, error_model="numpy")
+def joseph_update(z, P, residual, H, variance):
+    """One Joseph-form correction of z (18,), P (18, 18) by the innovation ``residual`` (k,)
+    with Jacobian H (k, 18) and independent noise variances ``variance`` (k,):
+    ``K = P H' S^-1``, ``S = H P H' + diag(variance)``; ``z + K residual`` and
+    ``(I - K H) P (I - K H)' + K diag(variance) K'``."""
+    k, n = H.shape
+    HP = np.zeros((k, n))
+    for a in range(k):
+        for b in range(n):
+            h = H[a, b]
+            if h != 0.0:
+                for j in range(n):
+                    HP[a, j] += h * P[b, j]
+    # S = HP H' + diag(variance), factored S = L L' (Cholesky).
+    L = np.zeros((k, k))
+    for a in range(k):
+        for c in range(a + 1):
+            total = variance[a] if a == c else 0.0
+            for b in range(n):
+                total += HP[a, b] * H[c, b]
+            for j in range(c):
+                total -= L[a, j] * L[c, j]
+            L[a, c] = np.sqrt(total) if a == c else total / L[c, c]
+    # K' = S^-1 HP (k, n): forward then back substitution, column by column.
+    KT = HP.copy()
+    for j in range(n):
+        for a in range(k):
+            total = KT[a, j]
+            for c in range(a):
+                total -= L[a, c] * KT[c, j]
+            KT[a, j] = total / L[a, a]
+        for a in range(k - 1, -1, -1):
+            total = KT[a, j]
+            for c in range(a + 1, k):
+                total -= L[c, a] * KT[c, j]
+            KT[a, j] = total / L[a, a]
+    z_new = z.copy()
+    IKH = np.eye(n)
+    for i in range(n):
+        for a in range(k):
+            z_new[i] += KT[a, i] * residual[a]
+            for j in range(n):
+                IKH[i, j] -= KT[a, i] * H[a, j]
+    P_new = _sandwich(IKH, P)
+    for i in range(n):
+        for j in range(n):
+            total = 0.0
+            for a in range(k):
+                total += KT[a, i] * variance[a] * KT[a, j]
+            P_new[i, j] += total
+    return z_new, P_new
+
+
+_VECTOR, _MATRIX, _FLOAT = types.float64[::1], types.float64[:, ::1], types.float64
+_CONSTANTS = (_FLOAT,) * 5  # M, m, l, g, floor_sq
+#: Every specialisation the kernels are called with (the estimator passes exactly these).
+KERNEL_SIGNATURES = {
+    propagate: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, _FLOAT, *_CONSTANTS)],
+    accelerometer: [(_VECTOR, _VECTOR, *_CONSTANTS)],
+    joseph_update: [(_VECTOR, _MATRIX, _VECTOR, _MATRIX, _VECTOR)],
+}
+
+
+def compile_kernels() -> None:
+    """Compile the kernels for :data:`KERNEL_SIGNATURES` now (or load them from numba's disk
+    cache; a no-op once done in this process): the estimator calls it when it is built, so
+    no filter update pays for a compile."""
+    for kernel, signatures in KERNEL_SIGNATURES.items():
+        for signature in signatures:
+            kernel.compile(signature)
