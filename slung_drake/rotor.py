@@ -1,4 +1,4 @@
-"""Rotor aerodynamics and blade flapping of the X-4 Flyer Mk II, in numpy.
+"""Rotor aerodynamics and blade flapping of the X-4 Flyer Mk II, compiled (numba).
 
 The model and its sources: docs/model.md#rotor-layout-and-spin-directions and
 docs/model.md#rotor-thrust-and-blade-flapping.
@@ -43,15 +43,19 @@ tip speed is about 167 m/s, so ``mu < 0.1`` below 16 m/s airspeed, and the rate 
 about 0.006 rad of flapping per rad/s of body rate. A stopped rotor (``w_i = 0``)
 gives no thrust, no torque and zero flapping angles.
 
-Every function here is vectorised over the four rotors; the Drake block
-:class:`slung_drake.systems.quadrotor.QuadrotorPlant` calls :meth:`RotorModel.evaluate`.
+The four rotors are evaluated by one compiled kernel, :func:`rotor_wrench` (a loop over the
+rotors in machine code: on arrays of four, numpy's per-call cost was the floor);
+:meth:`RotorModel.evaluate` wraps it, and the Drake block
+:class:`slung_drake.systems.quadrotor.QuadrotorPlant` calls the kernel from its own.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
 
@@ -61,6 +65,7 @@ __all__ = [
     "RotorModel",
     "RotorWrench",
     "rotor_positions",
+    "rotor_wrench",
 ]
 
 NUM_ROTORS = 4
@@ -76,11 +81,6 @@ def rotor_positions(vehicle: VehicleParams) -> np.ndarray:
     """Rotor hub positions ``D_i`` in the body frame, rows 1..4, "+" layout (4, 3) [m]."""
     d, h = vehicle.arm_length, vehicle.rotor_height
     return np.array([[d, 0.0, h], [0.0, d, h], [-d, 0.0, h], [0.0, -d, h]])
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    """``[v]x`` with ``[v]x u = v x u`` (3, 3)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,12 +108,7 @@ class RotorModel:
     limits: FlappingLimits
 
     def __post_init__(self) -> None:
-        # Fixed lever-arm matrices (np.cross costs more than the rest of the model):
-        # rows of (lever_rates @ omega).reshape(4, 3) are omega x D_i, and
-        # lever_moment @ thrust.ravel() is sum_i D_i x T_i.
-        skews = [_skew(position) for position in self.positions]
-        object.__setattr__(self, "_lever_rates", -np.vstack(skews))
-        object.__setattr__(self, "_lever_moment", np.hstack(skews))
+        object.__setattr__(self, "_positions", np.ascontiguousarray(self.positions, dtype=float))
         # Constant factors of the flapping law: beta = (_beta_gain mu - 2 lambda_c mu) / ...,
         # the rate terms' 16 / (gamma |w|) = _rate_gain / |w|.
         object.__setattr__(self, "_beta_gain", (8.0 / 3.0) * self.root_angle + 2.0 * self.twist)
@@ -133,35 +128,6 @@ class RotorModel:
             limits=limits if limits is not None else FlappingLimits(),
         )
 
-    def flapping_angles(self, rotor_speeds: np.ndarray, air_velocity: np.ndarray,
-                        body_rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(a1s, b1s)`` of each rotor [rad] (module docstring); zero for a stopped rotor.
-
-        Args:
-            rotor_speeds: (4,) signed rotor speeds [rad/s].
-            air_velocity: (3,) vehicle velocity relative to the air, in A [m/s].
-            body_rates: (3,) body angular velocity (p, q, r) [rad/s].
-        """
-        w_abs = np.abs(rotor_speeds)
-        turning = w_abs > 0.0
-        all_turning = bool(turning.all())  # the usual case: no masking needed
-        w_safe = w_abs if all_turning else np.where(turning, w_abs, 1.0)
-        tip_speed = w_safe * self.radius
-        v_rotor = (self._lever_rates @ body_rates).reshape(NUM_ROTORS, 3) + air_velocity
-        vx, vy = v_rotor[:, 0], v_rotor[:, 1]
-        mu = np.minimum(np.hypot(vx, vy) / tip_speed, self.limits.max_advance_ratio)
-        lambda_c = v_rotor[:, 2] / tip_speed
-        j = np.arctan2(vy, vx)
-        beta = (self._beta_gain * mu - 2.0 * lambda_c * mu) / (1.0 - 0.5 * mu**2)
-        rate_gain = self._rate_gain / w_safe
-        limit = self.limits.max_flapping_angle
-        a1s = np.minimum(np.maximum(beta * np.cos(j) - rate_gain * body_rates[1], -limit), limit)
-        b1s = np.minimum(np.maximum(-beta * np.sin(j) - rate_gain * body_rates[0], -limit),
-                         limit)
-        if all_turning:
-            return a1s, b1s
-        return np.where(turning, a1s, 0.0), np.where(turning, b1s, 0.0)
-
     def evaluate(self, rotor_speeds: np.ndarray, air_velocity: np.ndarray,
                  body_rates: np.ndarray, flapping: bool = True) -> RotorWrench:
         """Thrust vectors, flapping angles and the total body force and moment.
@@ -172,19 +138,62 @@ class RotorModel:
             body_rates: (3,) body angular velocity (p, q, r) [rad/s].
             flapping: if False, ``a1s = b1s = 0`` (thrust along -z of A).
         """
-        w = np.asarray(rotor_speeds, dtype=float)
-        if flapping:
-            a1s, b1s = self.flapping_angles(w, np.asarray(air_velocity, dtype=float),
-                                            np.asarray(body_rates, dtype=float))
-        else:
-            a1s = b1s = np.zeros(NUM_ROTORS)
-        magnitude = self.thrust_constant * w**2
-        cos_b1s = np.cos(b1s)
-        thrust = np.empty((NUM_ROTORS, 3))
-        thrust[:, 0] = -magnitude * cos_b1s * np.sin(a1s)
-        thrust[:, 1] = magnitude * np.sin(b1s)
-        thrust[:, 2] = -magnitude * np.cos(a1s) * cos_b1s
-        moment = self._lever_moment @ thrust.ravel()
-        moment[2] -= self.torque_constant * np.dot(w, np.abs(w))
-        return RotorWrench(thrust=thrust, a1s=a1s, b1s=b1s, force=thrust.sum(axis=0),
-                           moment=moment)
+        thrust, a1s, b1s, force, moment = rotor_wrench(
+            *(np.ascontiguousarray(a, dtype=float)
+              for a in (rotor_speeds, air_velocity, body_rates)),
+            flapping, *self.kernel_constants())
+        return RotorWrench(thrust=thrust, a1s=a1s, b1s=b1s, force=force, moment=moment)
+
+    def kernel_constants(self) -> tuple:
+        """The arguments of :func:`rotor_wrench` after ``flapping``, from this model."""
+        return (self._positions, self.thrust_constant, self.torque_constant, self.radius,
+                self._beta_gain, self._rate_gain, self.limits.max_advance_ratio,
+                self.limits.max_flapping_angle)
+
+
+@njit(cache=True, error_model="numpy")
+def rotor_wrench(w, v_air, omega, flapping, positions, b, k, radius, beta_gain, rate_gain,
+                 max_mu, max_angle):
+    """The four rotors at one instant, one rotor at a time in machine code (numba): thrust
+    vectors (4, 3) [N], flapping angles ``a1s``, ``b1s`` (4,) [rad], total force (3,) [N] and
+    moment about the CoG (3,) [N m], all in A (module docstring's formulas).
+
+    ``w`` (4,) signed speeds [rad/s], ``v_air`` (3,) the vehicle's air velocity in A [m/s],
+    ``omega`` (3,) body rates [rad/s]; ``positions`` (4, 3) the hubs D_i [m], ``b`` and ``k``
+    the thrust and torque constants, ``radius`` [m], ``beta_gain = 8/3 theta0 + 2 theta1``,
+    ``rate_gain = 16 / gamma``, ``max_mu`` and ``max_angle`` the caps
+    (:class:`~slung_drake.params.FlappingLimits`)."""
+    thrust = np.zeros((NUM_ROTORS, 3))
+    a1s, b1s = np.zeros(NUM_ROTORS), np.zeros(NUM_ROTORS)
+    force, moment = np.zeros(3), np.zeros(3)
+    p, q, r = omega[0], omega[1], omega[2]
+    for i in range(NUM_ROTORS):
+        dx, dy, dz = positions[i, 0], positions[i, 1], positions[i, 2]
+        w_abs = abs(w[i])
+        if flapping and w_abs > 0.0:  # a stopped rotor does not flap
+            tip_speed = w_abs * radius
+            # V_r = omega x D_i + v_air
+            vx = q * dz - r * dy + v_air[0]
+            vy = r * dx - p * dz + v_air[1]
+            vz = p * dy - q * dx + v_air[2]
+            mu = min(math.hypot(vx, vy) / tip_speed, max_mu)
+            lambda_c = vz / tip_speed
+            j = math.atan2(vy, vx)
+            beta = (beta_gain * mu - 2.0 * lambda_c * mu) / (1.0 - 0.5 * mu * mu)
+            rate_term = rate_gain / w_abs
+            a1s[i] = min(max(beta * math.cos(j) - rate_term * q, -max_angle), max_angle)
+            b1s[i] = min(max(-beta * math.sin(j) - rate_term * p, -max_angle), max_angle)
+        magnitude = b * w[i] * w[i]
+        cos_b1s = math.cos(b1s[i])
+        tx = -magnitude * cos_b1s * math.sin(a1s[i])
+        ty = magnitude * math.sin(b1s[i])
+        tz = -magnitude * math.cos(a1s[i]) * cos_b1s
+        thrust[i, 0], thrust[i, 1], thrust[i, 2] = tx, ty, tz
+        force[0] += tx
+        force[1] += ty
+        force[2] += tz
+        # D_i x T_i, and the reaction torque -k w |w| about z
+        moment[0] += dy * tz - dz * ty
+        moment[1] += dz * tx - dx * tz
+        moment[2] += dx * ty - dy * tx - k * w[i] * w_abs
+    return thrust, a1s, b1s, force, moment

@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
@@ -64,7 +65,7 @@ from slung_drake.aero import STILL_AIR, drag_gain
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
-from slung_drake.rotor import NUM_ROTORS, RotorModel, RotorWrench
+from slung_drake.rotor import NUM_ROTORS, RotorModel, RotorWrench, rotor_wrench
 
 __all__ = [
     "QuadrotorPlant",
@@ -75,8 +76,12 @@ __all__ = [
 
 #: ``|cos theta|`` below which the Euler-angle kinematics are refused (|theta| > 89.94 deg).
 GIMBAL_LOCK_COS = 1e-3
+# Layout indices as plain ints, for the compiled kernel.
+_PHI, _THETA, _PSI = (int(i) for i in (PlantState.PHI, PlantState.THETA, PlantState.PSI))
+_VX, _P = int(PlantState.VX), int(PlantState.OMEGA_X)
 
 
+@njit(cache=True)
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """``R = Rz(psi) Ry(theta) Rx(phi)``, body A to inertial I (3, 3)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -109,6 +114,30 @@ def euler_rates(euler: np.ndarray, body_rates: np.ndarray) -> np.ndarray:
     return np.array([p + yaw_part * math.sin(theta) / cos_theta,
                      q * cos_phi - r * sin_phi,
                      yaw_part / cos_theta])
+
+
+@njit(cache=True, error_model="numpy")
+def _wrench(x, w, wind, weight, drag, flapping, *rotor_constants):
+    """The rotors' wrench and the non-cable force at state x (12,), signed rotor speeds w (4,)
+    [rad/s] and wind (3,) in I [m/s], in machine code (numba): the rotors' thrusts (4, 3),
+    ``a1s``, ``b1s`` (4,), body force and moment (3,) in A (:func:`slung_drake.rotor.rotor_wrench`
+    at the airspeed ``R' (v - wind)``) and ``R F + weight + drag |wind - v| (wind - v)`` (3,) in
+    I [N] (``drag`` = :func:`slung_drake.aero.drag_gain`, 0 for none)."""
+    R = rotation_matrix(x[_PHI], x[_THETA], x[_PSI])
+    relative = np.empty(3)  # wind - v, in I
+    v_air = np.empty(3)     # R' (v - wind), in A
+    for i in range(3):
+        relative[i] = wind[i] - x[_VX + i]
+    for i in range(3):
+        v_air[i] = -(R[0, i] * relative[0] + R[1, i] * relative[1] + R[2, i] * relative[2])
+    thrust, a1s, b1s, body_force, moment = rotor_wrench(
+        w, v_air, x[_P:_P + 3].copy(), flapping, *rotor_constants)
+    speed = math.sqrt(relative[0] ** 2 + relative[1] ** 2 + relative[2] ** 2)
+    force = np.empty(3)
+    for i in range(3):
+        force[i] = (R[i, 0] * body_force[0] + R[i, 1] * body_force[1] + R[i, 2] * body_force[2]
+                    + weight[i] + drag * speed * relative[i])
+    return thrust, a1s, b1s, body_force, moment, force
 
 
 class QuadrotorPlant(LeafSystem):
@@ -180,15 +209,12 @@ class QuadrotorPlant(LeafSystem):
     def _calc_wrench(self, context: Context, value: AbstractValue) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
         wind = self._wind.Eval(context) if self._wind.HasValue(context) else STILL_AIR
-        velocity = x[PlantState.VELOCITY]
-        R = rotation_matrix(*x[PlantState.EULER])
-        wrench = self.rotors.evaluate(self._rotor_speeds.Eval(context), R.T @ (velocity - wind),
-                                      x[PlantState.BODY_RATES], flapping=self.flapping)
-        force = R @ wrench.force + self._weight
-        if self.body_drag:
-            relative = wind - velocity  # slung_drake.aero.drag_force for one body
-            force += self._drag_gain * math.sqrt(relative @ relative) * relative
-        value.set_value((wrench, force))
+        thrust, a1s, b1s, body_force, moment, force = _wrench(
+            x, self._rotor_speeds.Eval(context), wind, self._weight,
+            self._drag_gain if self.body_drag else 0.0, self.flapping,
+            *self.rotors.kernel_constants())
+        value.set_value((RotorWrench(thrust=thrust, a1s=a1s, b1s=b1s, force=body_force,
+                                     moment=moment), force))
 
     def rotor_wrench(self, context: Context) -> tuple[RotorWrench, np.ndarray]:
         """``(wrench, non_cable_force)`` at this context (cached: computed once per state,
