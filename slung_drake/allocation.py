@@ -36,14 +36,18 @@ Every strategy returns the squared speeds and the wrench they realise, so the de
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from slung_drake.params import MIXER_MODES
 from slung_drake.rotor import SPIN_DIRECTIONS, RotorModel
 
 __all__ = ["allocation_matrix", "Allocation", "MotorEnvelope"]
+
+_CLIP, _AIRMODE = MIXER_MODES.index("clip"), MIXER_MODES.index("airmode")
 
 
 def allocation_matrix(rotors: RotorModel) -> np.ndarray:
@@ -108,32 +112,18 @@ class MotorEnvelope:
         self.lo, self.hi = min_speed**2, max_speed**2
         # Collective-thrust range: every rotor at the same squared speed (the thrust column
         # of B^-1 is the same for all rotors in a symmetric layout; taken generally here).
-        thrust_column = self.inverse[:, 0]
+        thrust_column = np.ascontiguousarray(self.inverse[:, 0])
         bounds = np.sort(np.stack([self.lo / thrust_column, self.hi / thrust_column]), axis=0)
         self.thrust_range = (float(np.max(bounds[0])), float(np.min(bounds[1])))
         # Per rotor, the box edge that bounds the collective thrust from below / above
-        # (which one depends on the sign of the thrust column), for _shift_range.
+        # (which one depends on the sign of the thrust column), for the desaturation.
         self._thrust_column = thrust_column
         self._shift_low = np.where(thrust_column > 0.0, self.lo, self.hi)
         self._shift_high = np.where(thrust_column > 0.0, self.hi, self.lo)
 
-    # Primitives --------------------------------------------------------------------------
     def _reach(self, base: np.ndarray, direction: np.ndarray) -> float:
         """Largest ``k >= 0`` with ``base + k direction`` inside the box (``base`` inside)."""
-        edge = np.where(direction > 0.0, self.hi, self.lo)  # the edge each rotor moves to
-        ratios = np.divide(edge - base, direction, out=np.full(direction.shape, np.inf),
-                           where=direction != 0.0)
-        return max(float(ratios.min()), 0.0)
-
-    def _scale_into_box(self, base: np.ndarray, part: np.ndarray) -> float:
-        """Largest ``k`` in [0, 1] with ``base + k part`` inside the box (``base`` inside)."""
-        return min(1.0, self._reach(base, part))
-
-    def _shift_range(self, part: np.ndarray) -> tuple[float, float]:
-        """Thrusts ``t`` with ``column_T t + part`` inside the box (empty if lo > hi)."""
-        column = self._thrust_column
-        return (float(((self._shift_low - part) / column).max()),
-                float(((self._shift_high - part) / column).min()))
+        return _reach(base, direction, self.lo, self.hi)
 
     def torque_limits(self, thrust: float) -> np.ndarray:
         """(3,) largest |tau_x|, |tau_y|, |tau_z| [N m] each axis alone gets at ``thrust``.
@@ -177,36 +167,68 @@ class MotorEnvelope:
         if mode not in MIXER_MODES:
             raise ValueError(f"mixer mode {mode!r} is unknown; allowed: "
                              + ", ".join(map(repr, MIXER_MODES)))
-        wrench = np.asarray(wrench, dtype=float)
-        requested_sq = self.inverse @ wrench
-        if self.lo <= requested_sq.min() and requested_sq.max() <= self.hi:
-            applied_sq = requested_sq  # it fits: every strategy applies it unchanged
-        elif mode == "clip":
-            applied_sq = np.minimum(np.maximum(requested_sq, self.lo), self.hi)
-        else:
-            applied_sq = self._desaturate(wrench, add_lift=mode == "airmode")
-        return Allocation(wrench, self.matrix @ applied_sq, requested_sq, applied_sq)
+        wrench = np.ascontiguousarray(wrench, dtype=float)
+        requested_sq, applied_sq, applied = _allocate(
+            wrench, MIXER_MODES.index(mode), self.matrix, self.inverse, self.lo, self.hi,
+            self._thrust_column, self._shift_low, self._shift_high, *self.thrust_range)
+        return Allocation(wrench, applied, requested_sq, applied_sq)
 
-    def _desaturate(self, wrench: np.ndarray, add_lift: bool) -> np.ndarray:
-        """Roll/pitch fitted by moving the collective thrust (less lift at the top of the
-        envelope, as PX4 and ArduPilot do; more lift at the bottom only if ``add_lift``),
-        then scaled if they still do not fit; yaw scaled into what is left."""
-        thrust_part = self._thrust_column
-        roll_pitch = self.inverse[:, 1:3] @ wrench[1:3]
-        yaw = self.inverse[:, 3] * wrench[3]
-        strongest, weakest = self.thrust_range
-        thrust = min(max(float(wrench[0]), strongest), weakest)  # negative = lift
-        most_lift, least_lift = self._shift_range(roll_pitch)
+
+@njit(cache=True, error_model="numpy")
+def _reach(base, direction, lo, hi):
+    """Largest ``k >= 0`` with ``base + k direction`` inside the box ``[lo, hi]^4`` (``base``
+    inside): the nearest edge each rotor moves to."""
+    k = math.inf
+    for i in range(base.size):
+        if direction[i] > 0.0:
+            k = min(k, (hi - base[i]) / direction[i])
+        elif direction[i] < 0.0:
+            k = min(k, (lo - base[i]) / direction[i])
+    return max(k, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _allocate(wrench, mode, matrix, inverse, lo, hi, thrust_column, shift_low, shift_high,
+              strongest, weakest):
+    """The strategies of the module docstring in machine code (numba), for the demand
+    ``wrench`` (4,) and ``mode`` the index of a :data:`~slung_drake.params.MIXER_MODES` entry:
+    ``(requested_sq, applied_sq, applied)``, each (4,)."""
+    requested_sq = _product(inverse, wrench)
+    if lo <= requested_sq.min() and requested_sq.max() <= hi:
+        applied_sq = requested_sq.copy()  # it fits: every strategy applies it unchanged
+    elif mode == _CLIP:
+        applied_sq = np.minimum(np.maximum(requested_sq, lo), hi)
+    else:
+        # Roll/pitch fitted by moving the collective thrust (less lift at the top of the
+        # envelope, as PX4 and ArduPilot do; more lift at the bottom only in airmode), then
+        # scaled if they still do not fit; yaw scaled into what is left.
+        roll_pitch = inverse[:, 1] * wrench[1] + inverse[:, 2] * wrench[2]
+        yaw = inverse[:, 3] * wrench[3]
+        thrust = min(max(wrench[0], strongest), weakest)  # negative = lift
+        # The thrusts t with thrust_column t + roll_pitch inside the box.
+        most_lift = ((shift_low - roll_pitch) / thrust_column).max()
+        least_lift = ((shift_high - roll_pitch) / thrust_column).min()
         if most_lift > least_lift:
             # It fits at no thrust: aim for the thrust where the scaled demand fits best,
             # midway (continuous with the single thrust where it just fits).
             most_lift = least_lift = 0.5 * (most_lift + least_lift)
         if thrust < most_lift:  # top of the envelope: give up lift for attitude
             thrust = most_lift
-        elif thrust > least_lift and add_lift:  # bottom: add lift (airmode)
+        elif thrust > least_lift and mode == _AIRMODE:  # bottom: add lift
             thrust = least_lift
-        base = thrust_part * thrust
-        base = base + self._scale_into_box(base, roll_pitch) * roll_pitch
-        applied = base + self._scale_into_box(base, yaw) * yaw
+        base = thrust_column * thrust
+        base = base + min(1.0, _reach(base, roll_pitch, lo, hi)) * roll_pitch
+        applied_sq = base + min(1.0, _reach(base, yaw, lo, hi)) * yaw
         # round-off only: every part fits by design
-        return np.minimum(np.maximum(applied, self.lo), self.hi)
+        applied_sq = np.minimum(np.maximum(applied_sq, lo), hi)
+    return requested_sq, applied_sq, _product(matrix, applied_sq)
+
+
+@njit(cache=True)
+def _product(A, x):
+    """``A x`` as a loop (numba's matrix product needs SciPy's BLAS, not a dependency here)."""
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            out[i] += A[i, j] * x[j]
+    return out
