@@ -60,6 +60,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba.extending import register_jitable
 
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
@@ -79,6 +80,7 @@ def thrust_direction(phi: Any, theta: Any) -> tuple[Any, Any, Any]:
     return cphi * np.sin(theta), -np.sin(phi), cphi * np.cos(theta)
 
 
+@register_jitable  # also compiled where a numba kernel calls it
 def load_depth(r: Any, s: Any, cable_length: float) -> Any:
     """How far the load hangs below the quad's CoG: ``zeta = +sqrt(l^2 - r^2 - s^2)`` [m].
 
@@ -97,6 +99,7 @@ def load_depth(r: Any, s: Any, cable_length: float) -> Any:
     return np.sqrt(cable_length**2 - r * r - s * s)
 
 
+@register_jitable  # also compiled where a numba kernel calls it
 def load_offset(r: Any, s: Any, r_dot: Any, s_dot: Any, cable_length: float
                 ) -> tuple[tuple[Any, Any, Any], tuple[Any, Any, Any]]:
     """``rho = (r, s, zeta)`` and its rate [m, m/s], zeta from :func:`load_depth`.
@@ -120,6 +123,7 @@ def load_positions(states: np.ndarray, cable_length: float) -> np.ndarray:
         [r, s, load_depth(r, s, cable_length)])
 
 
+@register_jitable  # also compiled where a numba kernel calls it
 def cable_coupling(rho: Sequence[Any], rho_dot: Sequence[Any],
                    a_quad: Sequence[Any], a_load: Sequence[Any],
                    quad_mass: float, load_mass: float, cable_length: float

@@ -99,6 +99,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
@@ -160,6 +161,34 @@ def _advance_record(record: np.ndarray, time: float, tension: float) -> np.ndarr
     new[_LAST_TIME] = time
     new[_LAST_TENSION] = tension
     return new
+
+
+@njit(cache=True, error_model="numpy")
+def _coupling(load_state, quad_force, velocity, wind, gravity, drag, M, m, l):
+    """The coupled solution in machine code (numba) for the load state (4,), the quad's
+    non-cable force (3,) [N], its velocity (3,) and the wind (3,) in I [m/s]:
+    ``(t*, t, cable force on the quad (3,) [N], rho_ddot (3,) [m/s^2])`` (module docstring:
+    :func:`slung_drake.dynamics.cable_coupling`, load drag of gain ``drag``, slack handling)."""
+    rho, rho_dot = load_offset(load_state[0], load_state[1], load_state[2],
+                                    load_state[3], l)
+    a_quad = quad_force / M
+    a_load = gravity.copy()
+    relative = np.empty(3)  # wind minus the load's absolute velocity
+    for i in range(3):
+        relative[i] = wind[i] - (velocity[i] + rho_dot[i])
+    speed = math.sqrt(relative[0] ** 2 + relative[1] ** 2 + relative[2] ** 2)
+    for i in range(3):
+        a_load[i] += drag * speed * relative[i] / m
+    _, coupled, constraint_tension = cable_coupling(rho, rho_dot, a_quad, a_load, M, m, l)
+    cable_force = np.empty(3)
+    rho_ddot = np.empty(3)
+    taut = constraint_tension > 0.0
+    tension = constraint_tension if taut else 0.0
+    for i in range(3):
+        cable_force[i] = tension * rho[i] / l
+        # slack: the cable carries nothing, the offset moves freely
+        rho_ddot[i] = coupled[i] if taut else a_load[i] - a_quad[i]
+    return constraint_tension, tension, cable_force, rho_ddot
 
 
 class SlungLoad(LeafSystem):
@@ -231,9 +260,9 @@ class SlungLoad(LeafSystem):
         self.DeclarePerStepDiscreteUpdateEvent(self._update_record)
 
     # Geometry -----------------------------------------------------------------------------
-    def _offset(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        """``rho`` and ``rho_dot`` in I [m, m/s]; raises outside ``r^2 + s^2 < l^2``."""
-        r, s, r_dot, s_dot = context.get_continuous_state_vector().CopyToVector().tolist()
+    def _check_geometry(self, context: Context, load_state: np.ndarray) -> None:
+        """Raises :class:`CableGeometryError` outside ``r^2 + s^2 < l^2`` (module docstring)."""
+        r, s = float(load_state[LoadState.R]), float(load_state[LoadState.S])
         l = self.load.cable_length
         if not r * r + s * s < l * l:
             raise CableGeometryError(
@@ -242,31 +271,27 @@ class SlungLoad(LeafSystem):
                 f"{l * l:.6g} m^2 (load at or above the quad's horizontal plane, where "
                 f"zeta = sqrt(l^2 - r^2 - s^2) is not valid); allowed: r^2 + s^2 < l^2",
                 block=self.get_name())
-        rho, rho_dot = load_offset(r, s, r_dot, s_dot, l)
+
+    def _offset(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """``rho`` and ``rho_dot`` in I [m, m/s]; raises outside ``r^2 + s^2 < l^2``."""
+        load_state = context.get_continuous_state_vector().CopyToVector()
+        self._check_geometry(context, load_state)
+        r, s, r_dot, s_dot = load_state.tolist()
+        rho, rho_dot = load_offset(r, s, r_dot, s_dot, self.load.cable_length)
         return np.array(rho), np.array(rho_dot)
 
     # Coupled solution ---------------------------------------------------------------------
     def _calc_coupling(self, context: Context, value: AbstractValue) -> None:
-        rho, rho_dot = self._offset(context)
-        a_quad = self._quad_force.Eval(context) / self.vehicle.mass
-        a_load = self._gravity.copy()
-        if self.load_drag:
-            wind = self._wind.Eval(context) if self._wind.HasValue(context) else STILL_AIR
-            # slung_drake.aero.drag_force on the load's absolute velocity
-            relative = wind - (self._plant_state.Eval(context)[PlantState.VELOCITY] + rho_dot)
-            a_load += self._drag_gain * math.sqrt(relative @ relative) * relative \
-                / self.load.mass
-        _, rho_ddot, constraint_tension = cable_coupling(
-            rho.tolist(), rho_dot.tolist(), a_quad.tolist(), a_load.tolist(), self.vehicle.mass,
-            self.load.mass, self.load.cable_length)
-        constraint_tension = float(constraint_tension)
-        if constraint_tension > 0.0:
-            tension, rho_ddot = constraint_tension, np.array(rho_ddot, dtype=float)
-        else:  # slack: the cable carries nothing, the offset moves freely (docstring)
-            tension, rho_ddot = 0.0, a_load - a_quad
-        value.set_value(_Coupling(
-            constraint_tension=constraint_tension, tension=tension,
-            cable_force=tension * rho / self.load.cable_length, rho_ddot=rho_ddot))
+        load_state = context.get_continuous_state_vector().CopyToVector()
+        self._check_geometry(context, load_state)
+        wind = self._wind.Eval(context) if self._wind.HasValue(context) else STILL_AIR
+        constraint_tension, tension, cable_force, rho_ddot = _coupling(
+            load_state, self._quad_force.Eval(context),
+            self._plant_state.Eval(context)[PlantState.VELOCITY], wind, self._gravity,
+            self._drag_gain if self.load_drag else 0.0, self.vehicle.mass, self.load.mass,
+            self.load.cable_length)
+        value.set_value(_Coupling(constraint_tension=constraint_tension, tension=tension,
+                                  cable_force=cable_force, rho_ddot=rho_ddot))
 
     def _coupled(self, context: Context) -> _Coupling:
         return self._coupling.Eval(context)
