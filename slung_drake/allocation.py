@@ -45,7 +45,7 @@ from numba import njit
 from slung_drake.params import MIXER_MODES
 from slung_drake.rotor import SPIN_DIRECTIONS, RotorModel
 
-__all__ = ["allocation_matrix", "Allocation", "MotorEnvelope"]
+__all__ = ["allocation_matrix", "Allocation", "MotorEnvelope", "allocate_kernel"]
 
 _CLIP, _AIRMODE = MIXER_MODES.index("clip"), MIXER_MODES.index("airmode")
 
@@ -168,10 +168,14 @@ class MotorEnvelope:
             raise ValueError(f"mixer mode {mode!r} is unknown; allowed: "
                              + ", ".join(map(repr, MIXER_MODES)))
         wrench = np.ascontiguousarray(wrench, dtype=float)
-        requested_sq, applied_sq, applied = _allocate(
-            wrench, MIXER_MODES.index(mode), self.matrix, self.inverse, self.lo, self.hi,
-            self._thrust_column, self._shift_low, self._shift_high, *self.thrust_range)
+        requested_sq, applied_sq, applied = allocate_kernel(
+            wrench, MIXER_MODES.index(mode), *self.kernel_arguments())
         return Allocation(wrench, applied, requested_sq, applied_sq)
+
+    def kernel_arguments(self) -> tuple:
+        """This envelope as :func:`allocate_kernel` takes it, after ``wrench`` and ``mode``."""
+        return (self.matrix, self.inverse, self.lo, self.hi, self._thrust_column,
+                self._shift_low, self._shift_high, *self.thrust_range)
 
 
 @njit(cache=True, error_model="numpy")
@@ -188,7 +192,7 @@ def _reach(base, direction, lo, hi):
 
 
 @njit(cache=True, error_model="numpy")
-def _allocate(wrench, mode, matrix, inverse, lo, hi, thrust_column, shift_low, shift_high,
+def allocate_kernel(wrench, mode, matrix, inverse, lo, hi, thrust_column, shift_low, shift_high,
               strongest, weakest):
     """The strategies of the module docstring in machine code (numba), for the demand
     ``wrench`` (4,) and ``mode`` the index of a :data:`~slung_drake.params.MIXER_MODES` entry:

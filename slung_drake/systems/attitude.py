@@ -66,6 +66,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numba import njit
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (
     BasicVector,
@@ -75,9 +76,10 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from slung_drake.allocation import MotorEnvelope
+from slung_drake.allocation import MotorEnvelope, allocate_kernel
 from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PlantState
 from slung_drake.params import (
+    MIXER_MODES,
     ControlConstraints,
     EnvironmentParams,
     LowLevelSettings,
@@ -87,6 +89,12 @@ from slung_drake.rotor import RotorModel
 
 __all__ = ["AttitudeController", "euler_to_body_rates"]
 
+# Layout indices as plain ints, for the compiled kernels.
+_PHI, _THETA, _PSI = (int(i) for i in (PlantState.PHI, PlantState.THETA, PlantState.PSI))
+_P = int(PlantState.OMEGA_X)
+_PHI_DOT, _THETA_DOT, _THRUST = (int(i) for i in (Input.PHI_DOT, Input.THETA_DOT, Input.THRUST))
+
+@njit(cache=True)
 def euler_to_body_rates(phi: float, theta: float,
                         euler_rates: Sequence[float] | np.ndarray) -> np.ndarray:
     """Body rates (p, q, r) [rad/s] for Euler-angle rates (phi_dot, theta_dot, psi_dot)."""
@@ -98,6 +106,67 @@ def euler_to_body_rates(phi: float, theta: float,
         cphi * theta_dot + sphi * ctheta * psi_dot,
         -sphi * theta_dot + cphi * ctheta * psi_dot,
     ])
+
+
+@njit(cache=True)
+def _wrap(angle):
+    """``angle`` wrapped into [-pi, pi] [rad] (``math.remainder(angle, 2 pi)``, which numba
+    lacks; equal to it within rounding, exactly for |angle| < pi)."""
+    return angle - 2.0 * math.pi * np.round(angle / (2.0 * math.pi))
+
+
+@njit(cache=True, error_model="numpy")
+def _axis(stored, rate, measured, limit, anti_windup, angle_error_max, windup_time):
+    """One of roll / pitch: ``(desired angle, its rate, fed-forward rate)`` [rad, rad/s] from
+    the stored integrator value, the commanded rate and the measured angle (module docstring:
+    Table 1's bound, conditional integration, back-calculation)."""
+    desired = min(max(stored, -limit), limit)
+    # Table 1: a desired angle at its bound is not pushed further out.
+    if (stored >= limit and rate > 0.0) or (stored <= -limit and rate < 0.0):
+        rate = 0.0
+    derivative = feedforward = rate
+    if anti_windup:
+        lead = desired - measured  # desired minus measured [rad]
+        excess = math.copysign(max(abs(lead) - angle_error_max, 0.0), lead)
+        derivative = rate - excess / windup_time
+        # Outside the band, a commanded rate pushing further out is neither integrated (the
+        # pull-back cancels it) nor fed forward: the vehicle is not asked to outrun its limit.
+        if excess * rate > 0.0:
+            feedforward = 0.0
+        # Table 1 again: the pull-back must not push a bounded angle outwards either.
+        if (stored >= limit and derivative > 0.0) or (stored <= -limit and derivative < 0.0):
+            derivative = 0.0
+    return desired, derivative, feedforward
+
+
+@njit(cache=True, error_model="numpy")
+def _law(x, stored, command, angle_max, proportional, derivative, anti_windup,
+         angle_error_max, windup_time, limit_torque, mixer, envelope):
+    """The law of the module docstring in machine code (numba): ``(desired-angle rates (2,),
+    torques (3,), torque_scale)`` for the plant state x (12,), the integrated desired angles
+    (2,) and the command (3,); ``mixer`` indexes :data:`~slung_drake.params.MIXER_MODES`,
+    ``envelope`` is :meth:`MotorEnvelope.kernel_arguments`."""
+    phi, theta, psi = x[_PHI], x[_THETA], x[_PSI]
+    phi_d, rate_phi, ff_phi = _axis(stored[0], command[_PHI_DOT], phi, angle_max[0],
+                                    anti_windup, angle_error_max, windup_time)
+    theta_d, rate_theta, ff_theta = _axis(stored[1], command[_THETA_DOT], theta, angle_max[1],
+                                          anti_windup, angle_error_max, windup_time)
+    error = euler_to_body_rates(phi, theta, (phi_d - phi, theta_d - theta,
+                                             _wrap(-psi)))
+    omega_d = euler_to_body_rates(phi, theta, (ff_phi, ff_theta, 0.0))
+    demand = np.empty(3)
+    for i in range(3):
+        demand[i] = proportional[i] * (error[i] + derivative[i] * (omega_d[i] - x[_P + i]))
+    rates = np.array([rate_phi, rate_theta])
+    if not limit_torque:
+        return rates, demand, 1.0
+    # The torques the mixer can give for the demand at the commanded thrust.
+    wrench = np.array([command[_THRUST], demand[0], demand[1], demand[2]])
+    applied = allocate_kernel(wrench, mixer, *envelope)[2]
+    wanted = math.hypot(demand[0], demand[1])
+    got = math.hypot(applied[1], applied[2])
+    scale = 1.0 if wanted <= 1e-12 else min(1.0, got / wanted)
+    return rates, applied[1:].copy(), scale
 
 
 class AttitudeController(LeafSystem):
@@ -146,7 +215,6 @@ class AttitudeController(LeafSystem):
                                       vehicle.min_rotor_speed, vehicle.max_rotor_speed)
         constraints = constraints or ControlConstraints()
         self._angle_max = np.array([constraints.roll_max, constraints.pitch_max])
-        self._angle_limits = (float(constraints.roll_max), float(constraints.pitch_max))
         self._command = self.DeclareVectorInputPort("command", NUM_INPUTS)
         self._plant_state = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self.DeclareContinuousState(2)
@@ -198,54 +266,13 @@ class AttitudeController(LeafSystem):
         return self._law_cache.Eval(context)
 
     def _calc_law(self, context: Context, value: AbstractValue) -> None:
-        x = self._plant_state.Eval(context)
-        command = self._command.Eval(context)
-        phi, theta, psi = x[PlantState.EULER].tolist()
-        stored = context.get_continuous_state_vector().CopyToVector().tolist()
-        commanded = command[Input.RATES].tolist()
-        (phi_d, rate_phi, ff_phi), (theta_d, rate_theta, ff_theta) = (
-            self._axis(stored[k], commanded[k], measured, self._angle_limits[k])
-            for k, measured in ((0, phi), (1, theta)))
-        error = euler_to_body_rates(phi, theta, (phi_d - phi, theta_d - theta,
-                                                 math.remainder(-psi, 2 * math.pi)))
-        omega_d = euler_to_body_rates(phi, theta, (ff_phi, ff_theta, 0.0))
-        demand = self.proportional * (error + self.derivative
-                                      * (omega_d - x[PlantState.BODY_RATES]))
-        torques, scale = self._limited(float(command[Input.THRUST]), demand)
-        value.set_value((np.array([rate_phi, rate_theta]), torques, scale))
-
-    def _axis(self, stored: float, rate: float, measured: float,
-              limit: float) -> tuple[float, float, float]:
-        """One of roll / pitch: ``(desired angle, its rate, fed-forward rate)`` [rad, rad/s]
-        from the stored integrator value, the commanded rate and the measured angle."""
-        desired = min(max(stored, -limit), limit)
-        # Table 1: a desired angle at its bound is not pushed further out.
-        if (stored >= limit and rate > 0.0) or (stored <= -limit and rate < 0.0):
-            rate = 0.0
-        derivative = feedforward = rate
-        if self.settings.anti_windup:
-            lead = desired - measured  # desired minus measured [rad]
-            excess = math.copysign(max(abs(lead) - self.settings.angle_error_max, 0.0), lead)
-            derivative = rate - excess / self.settings.windup_time
-            # Outside the band, a commanded rate pushing further out is neither integrated
-            # (the pull-back cancels it) nor fed forward: the vehicle is not asked to outrun
-            # its limit.
-            if excess * rate > 0.0:
-                feedforward = 0.0
-            # Table 1 again: the pull-back must not push a bounded angle outwards either.
-            if (stored >= limit and derivative > 0.0) or (stored <= -limit and derivative < 0.0):
-                derivative = 0.0
-        return desired, derivative, feedforward
-
-    def _limited(self, thrust: float, demand: np.ndarray) -> tuple[np.ndarray, float]:
-        """Torques the mixer can give for ``demand`` at ``thrust``, and the roll/pitch scale."""
-        if not self.settings.limit_torque:
-            return demand, 1.0
-        applied = self.envelope.allocate(np.array([thrust, *demand]), self.settings.mixer).applied
-        wanted = math.hypot(demand[0], demand[1])
-        got = math.hypot(applied[1], applied[2])
-        scale = 1.0 if wanted <= 1e-12 else min(1.0, got / wanted)
-        return applied[1:], scale
+        settings = self.settings
+        value.set_value(_law(
+            self._plant_state.Eval(context), context.get_continuous_state_vector().CopyToVector(),
+            self._command.Eval(context), self._angle_max, self.proportional, self.derivative,
+            settings.anti_windup, settings.angle_error_max, settings.windup_time,
+            settings.limit_torque, MIXER_MODES.index(settings.mixer),
+            self.envelope.kernel_arguments()))
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         derivatives.get_mutable_vector().SetFromVector(self._law(context)[0])
