@@ -145,14 +145,23 @@ def _figure_legend(fig: Figure, axes: np.ndarray, load_style: bool) -> None:
             entries.setdefault(label, handle)
     if load_style:
         entries["load (dash-dot)"] = Line2D([], [], color="black", linestyle=_LOAD_LINESTYLE)
-    fig.legend(list(entries.values()), list(entries), loc="outside lower center",
+    fig.legend(list(entries.values()), list(entries), loc="lower center",
                ncols=min(len(entries), 6))
 
 
 def _time_figure(size: tuple[float, float], rows: int, cols: int, title: str
                  ) -> tuple[Figure, np.ndarray]:
-    """A figure of time panels sharing the time axis (labelled on the bottom row only)."""
-    fig = Figure(figsize=size, layout="constrained")
+    """A figure of time panels sharing the time axis (labelled on the bottom row only).
+
+    Fixed margins in inches (room for the title, the tick and axis labels and the legend
+    below), not matplotlib's constrained layout: these panels all look alike, and the
+    layout engine's text measuring doubled the time to write the figure.
+    """
+    width, height = size
+    fig = Figure(figsize=size)
+    fig.subplots_adjust(left=0.85 / width, right=1.0 - 0.25 / width, top=1.0 - 0.7 / height,
+                        bottom=1.0 / height, wspace=1.0 * cols / width,
+                        hspace=0.6 * rows / height)
     fig.suptitle(title)
     axes = np.atleast_2d(fig.subplots(rows, cols, sharex=True, squeeze=False))
     return fig, axes
