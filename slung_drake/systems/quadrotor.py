@@ -78,7 +78,7 @@ __all__ = [
 GIMBAL_LOCK_COS = 1e-3
 # Layout indices as plain ints, for the compiled kernel.
 _PHI, _THETA, _PSI = (int(i) for i in (PlantState.PHI, PlantState.THETA, PlantState.PSI))
-_VX, _P = int(PlantState.VX), int(PlantState.OMEGA_X)
+_X, _VX, _P = int(PlantState.X), int(PlantState.VX), int(PlantState.OMEGA_X)
 
 
 @njit(cache=True)
@@ -101,19 +101,46 @@ def euler_rates(euler: np.ndarray, body_rates: np.ndarray) -> np.ndarray:
         GimbalLockError: at gimbal lock, ``|cos theta| < GIMBAL_LOCK_COS`` (its ``block`` is
             None: the caller's system sets it).
     """
-    phi, theta = euler[0], euler[1]
+    _check_gimbal(euler[1])
     p, q, r = body_rates
+    return np.array(_kinematics(euler[0], euler[1], p, q, r))
+
+
+def _check_gimbal(theta: float) -> None:
+    """Raises :class:`GimbalLockError` where ``|cos theta| < GIMBAL_LOCK_COS``."""
     cos_theta = math.cos(theta)
     if abs(cos_theta) < GIMBAL_LOCK_COS:
         raise GimbalLockError(
             f"QuadrotorPlant: pitch theta = {theta:.6f} rad is at the Euler-angle singularity "
             f"(|cos theta| = {abs(cos_theta):.2e} < {GIMBAL_LOCK_COS:g}); the ZYX "
             "kinematics are undefined at |theta| = pi/2")
+
+
+@njit(cache=True, error_model="numpy")
+def _kinematics(phi, theta, p, q, r):
+    """The ZYX kinematics (module docstring) away from gimbal lock: the Euler rates [rad/s]."""
+    cos_theta = math.cos(theta)
     sin_phi, cos_phi = math.sin(phi), math.cos(phi)
     yaw_part = q * sin_phi + r * cos_phi
-    return np.array([p + yaw_part * math.sin(theta) / cos_theta,
-                     q * cos_phi - r * sin_phi,
-                     yaw_part / cos_theta])
+    return (p + yaw_part * math.sin(theta) / cos_theta, q * cos_phi - r * sin_phi,
+            yaw_part / cos_theta)
+
+
+@njit(cache=True, error_model="numpy")
+def _derivatives(x, force, moment, gyro, inertia, mass):
+    """The state's derivative (12,) [SI] of x (12,) under the total force in I (3,) [N] and
+    the rotors' moment in A (3,) [N m] (module docstring's equations; ``gyro`` the inertia
+    differences of ``-omega x J omega``)."""
+    p, q, r = x[_P], x[_P + 1], x[_P + 2]
+    xdot = np.empty(12)
+    phi_dot, theta_dot, psi_dot = _kinematics(x[_PHI], x[_THETA], p, q, r)
+    xdot[_PHI], xdot[_THETA], xdot[_PSI] = phi_dot, theta_dot, psi_dot
+    products = (q * r, r * p, p * q)
+    for i in range(3):
+        xdot[_X + i] = x[_VX + i]
+        xdot[_VX + i] = force[i] / mass
+        xdot[_P + i] = (gyro[i] * products[i] + moment[i]) / inertia[i]
+    return xdot
 
 
 @njit(cache=True, error_model="numpy")
@@ -228,22 +255,15 @@ class QuadrotorPlant(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
-        omega = x[PlantState.BODY_RATES]
         wrench, non_cable = self._wrench_cache.Eval(context)
         force = (non_cable + self._external_force.Eval(context)
                  if self._external_force.HasValue(context) else non_cable)
-        p, q, r = omega
-        omega_dot = (self._gyro * np.array([q * r, r * p, p * q]) + wrench.moment) / self._inertia
         try:
-            euler_dot = euler_rates(x[PlantState.EULER], omega)
+            _check_gimbal(x[PlantState.THETA])
         except GimbalLockError as error:
             raise error.in_block(self.get_name()) from None
-        xdot = np.empty(NUM_PLANT_STATES)
-        xdot[PlantState.POSITION] = x[PlantState.VELOCITY]
-        xdot[PlantState.EULER] = euler_dot
-        xdot[PlantState.VELOCITY] = force / self.vehicle.mass
-        xdot[PlantState.BODY_RATES] = omega_dot
-        derivatives.get_mutable_vector().SetFromVector(xdot)
+        derivatives.get_mutable_vector().SetFromVector(_derivatives(
+            x, force, wrench.moment, self._gyro, self._inertia, self.vehicle.mass))
 
     def _calc_non_cable_force(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._wrench_cache.Eval(context)[1])
