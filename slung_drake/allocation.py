@@ -47,7 +47,8 @@ from slung_drake.rotor import SPIN_DIRECTIONS, RotorModel
 
 __all__ = ["allocation_matrix", "Allocation", "MotorEnvelope", "allocate_kernel"]
 
-_CLIP, _AIRMODE = MIXER_MODES.index("clip"), MIXER_MODES.index("airmode")
+_MODE_INDEX = {mode: index for index, mode in enumerate(MIXER_MODES)}
+_CLIP, _AIRMODE = _MODE_INDEX["clip"], _MODE_INDEX["airmode"]
 
 
 def allocation_matrix(rotors: RotorModel) -> np.ndarray:
@@ -120,6 +121,8 @@ class MotorEnvelope:
         self._thrust_column = thrust_column
         self._shift_low = np.where(thrust_column > 0.0, self.lo, self.hi)
         self._shift_high = np.where(thrust_column > 0.0, self.hi, self.lo)
+        self._arguments = (self.matrix, self.inverse, self.lo, self.hi, thrust_column,
+                           self._shift_low, self._shift_high, *self.thrust_range)
 
     def _reach(self, base: np.ndarray, direction: np.ndarray) -> float:
         """Largest ``k >= 0`` with ``base + k direction`` inside the box (``base`` inside)."""
@@ -164,18 +167,17 @@ class MotorEnvelope:
 
         ``mode`` is one of :data:`slung_drake.params.MIXER_MODES`.
         """
-        if mode not in MIXER_MODES:
+        index = _MODE_INDEX.get(mode)
+        if index is None:
             raise ValueError(f"mixer mode {mode!r} is unknown; allowed: "
                              + ", ".join(map(repr, MIXER_MODES)))
         wrench = np.ascontiguousarray(wrench, dtype=float)
-        requested_sq, applied_sq, applied = allocate_kernel(
-            wrench, MIXER_MODES.index(mode), *self.kernel_arguments())
+        requested_sq, applied_sq, applied = allocate_kernel(wrench, index, *self._arguments)
         return Allocation(wrench, applied, requested_sq, applied_sq)
 
     def kernel_arguments(self) -> tuple:
         """This envelope as :func:`allocate_kernel` takes it, after ``wrench`` and ``mode``."""
-        return (self.matrix, self.inverse, self.lo, self.hi, self._thrust_column,
-                self._shift_low, self._shift_high, *self.thrust_range)
+        return self._arguments
 
 
 @njit(cache=True, error_model="numpy")

@@ -114,8 +114,7 @@ class ControlMixer(LeafSystem):
 
     def mix(self, thrust: float, torques: np.ndarray) -> Allocation:
         """Mix one demand: ``thrust`` [N] (negative = up), ``torques`` (3,) [N m]."""
-        return self.envelope.allocate(np.concatenate([[thrust], np.asarray(torques, float)]),
-                                      self.mode)
+        return self.envelope.allocate(np.array([thrust, *torques], dtype=float), self.mode)
 
     def _calc_allocation(self, context: Context, value: AbstractValue) -> None:
         value.set_value(self.mix(self._thrust.Eval(context)[0], self._torques.Eval(context)))
