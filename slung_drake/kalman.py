@@ -66,16 +66,23 @@ def _seeded(z, u):
 
 
 @njit(cache=True, error_model="numpy")
-def _sandwich(A, P):
-    """``A P A'`` for square A and P (loops: see the module docstring)."""
-    n = P.shape[0]
-    AP = np.zeros((n, n))
-    for i in range(n):
-        for k in range(n):
+def _product(A, P):
+    """``A P`` (loops: see the module docstring), skipping A's zeros (the Jacobians' many)."""
+    AP = np.zeros((A.shape[0], P.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
             a = A[i, k]
             if a != 0.0:
-                for j in range(n):
+                for j in range(P.shape[1]):
                     AP[i, j] += a * P[k, j]
+    return AP
+
+
+@njit(cache=True, error_model="numpy")
+def _sandwich(A, P):
+    """``A P A'`` for square A and P."""
+    n = P.shape[0]
+    AP = _product(A, P)
     out = np.zeros((n, n))
     for i in range(n):
         for j in range(n):
@@ -93,7 +100,8 @@ def propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq):
     process-noise variances ``q_dt`` (18,) added: ``(z_next, P_next)``. ``M, m, l, g,
     floor_sq``: :func:`slung_drake.nmpc.jacobians.kernel_constants`."""
     X, U, D = _seeded(z, u)
-    Y = _rk4_kernel(X, U, D, h, 1, M, m, l, g, floor_sq)
+    # one step; a typed int, not the literal 1, which would compile another _rk4_kernel
+    Y = _rk4_kernel(X, U, D, h, np.int64(1), M, m, l, g, floor_sq)
     n = z.size
     z_next = z.copy()
     Phi = np.eye(n)
@@ -142,13 +150,7 @@ def joseph_update(z, P, residual, H, variance):
     ``K = P H' S^-1``, ``S = H P H' + diag(variance)``; ``z + K residual`` and
     ``(I - K H) P (I - K H)' + K diag(variance) K'``."""
     k, n = H.shape
-    HP = np.zeros((k, n))
-    for a in range(k):
-        for b in range(n):
-            h = H[a, b]
-            if h != 0.0:
-                for j in range(n):
-                    HP[a, j] += h * P[b, j]
+    HP = _product(H, P)
     # S = HP H' + diag(variance), factored S = L L' (Cholesky).
     L = np.zeros((k, k))
     for a in range(k):
