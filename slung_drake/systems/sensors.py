@@ -47,6 +47,7 @@ from slung_drake.layouts import (
 )
 from slung_drake.params import EnvironmentParams, LoadParams, SensorParams, VehicleParams
 from slung_drake.params.estimation import SENSOR_CHANNELS
+from slung_drake.systems.quadrotor import rotation_matrix
 
 __all__ = ["Sensors", "to_body", "cable_angles", "specific_force", "channel_truth"]
 
@@ -105,11 +106,15 @@ def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray 
     if channel == "position":
         return plant_state[PlantState.POSITION]
     if channel == "attitude":
-        return plant_state[[PlantState.PHI, PlantState.THETA]]
+        return plant_state[PlantState.PHI:PlantState.THETA + 1]
     if channel == "rates":
         return plant_state[PlantState.BODY_RATES]
     if channel == "acceleration":
-        return specific_force(plant_state[PlantState.EULER], force, vehicle_mass, gravity)
+        # specific_force for floats, through the plant's own compiled rotation (faster than
+        # the any-scalar-type to_body on the three angles)
+        acceleration = np.asarray(force) / vehicle_mass
+        acceleration[2] -= gravity
+        return rotation_matrix(*plant_state[PlantState.EULER]).T @ acceleration
     if channel == "cable":
         rho, _ = load_offset(load_state[LoadState.R], load_state[LoadState.S],
                              load_state[LoadState.R_DOT], load_state[LoadState.S_DOT],
@@ -202,5 +207,9 @@ class Sensors(LeafSystem):
             load = self._load.Eval(context) if channel == "cable" else None
             truth = channel_truth(channel, self._plant.Eval(context), load, force,
                                   self.vehicle_mass, self.gravity, self.cable_length)
-            return np.append(truth + bias + sigma * noise, t)
+            out = np.empty(truth.size + 1)  # the value, then its sample time
+            np.multiply(noise, sigma, out=out[:-1])
+            out[:-1] += truth + bias
+            out[-1] = t
+            return out
         return sample
