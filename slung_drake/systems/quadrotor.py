@@ -79,6 +79,7 @@ GIMBAL_LOCK_COS = 1e-3
 # Layout indices as plain ints, for the compiled kernel.
 _PHI, _THETA, _PSI = (int(i) for i in (PlantState.PHI, PlantState.THETA, PlantState.PSI))
 _X, _VX, _P = int(PlantState.X), int(PlantState.VX), int(PlantState.OMEGA_X)
+_N = int(NUM_PLANT_STATES)
 
 
 @njit(cache=True)
@@ -132,7 +133,7 @@ def _derivatives(x, force, moment, gyro, inertia, mass):
     the rotors' moment in A (3,) [N m] (module docstring's equations; ``gyro`` the inertia
     differences of ``-omega x J omega``)."""
     p, q, r = x[_P], x[_P + 1], x[_P + 2]
-    xdot = np.empty(12)
+    xdot = np.empty(_N)
     phi_dot, theta_dot, psi_dot = _kinematics(x[_PHI], x[_THETA], p, q, r)
     xdot[_PHI], xdot[_THETA], xdot[_PSI] = phi_dot, theta_dot, psi_dot
     products = (q * r, r * p, p * q)
