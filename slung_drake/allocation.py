@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from slung_drake.loop_linalg import apply
 from slung_drake.params import MIXER_MODES
 from slung_drake.rotor import SPIN_DIRECTIONS, RotorModel
 
@@ -199,7 +200,7 @@ def allocate_kernel(wrench, mode, matrix, inverse, lo, hi, thrust_column, shift_
     """The strategies of the module docstring in machine code (numba), for the demand
     ``wrench`` (4,) and ``mode`` the index of a :data:`~slung_drake.params.MIXER_MODES` entry:
     ``(requested_sq, applied_sq, applied)``, each (4,)."""
-    requested_sq = _product(inverse, wrench)
+    requested_sq = apply(inverse, wrench)
     if lo <= requested_sq.min() and requested_sq.max() <= hi:
         applied_sq = requested_sq.copy()  # it fits: every strategy applies it unchanged
     elif mode == _CLIP:
@@ -227,14 +228,5 @@ def allocate_kernel(wrench, mode, matrix, inverse, lo, hi, thrust_column, shift_
         applied_sq = base + min(1.0, _reach(base, yaw, lo, hi)) * yaw
         # round-off only: every part fits by design
         applied_sq = np.minimum(np.maximum(applied_sq, lo), hi)
-    return requested_sq, applied_sq, _product(matrix, applied_sq)
+    return requested_sq, applied_sq, apply(matrix, applied_sq)
 
-
-@njit(cache=True)
-def _product(A, x):
-    """``A x`` as a loop (numba's matrix product needs SciPy's BLAS, not a dependency here)."""
-    out = np.zeros(A.shape[0])
-    for i in range(A.shape[0]):
-        for j in range(A.shape[1]):
-            out[i] += A[i, j] * x[j]
-    return out

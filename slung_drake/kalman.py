@@ -20,8 +20,7 @@ Three kernels, each one call per filter update:
 The model and the RK4 step are the NMPC's compiled ones (:mod:`slung_drake.nmpc.jacobians`), so
 the filter and the controller predict with the same code. Every argument is a C-contiguous
 float64 array or a float; :func:`compile_kernels` compiles exactly those specialisations.
-Numba's matrix products need SciPy's BLAS, which this project does not depend on, so the
-products are loops (18 x 18: microseconds).
+The products are loops (:mod:`slung_drake.loop_linalg`).
 """
 
 from __future__ import annotations
@@ -31,6 +30,7 @@ from numba import njit, types
 
 from slung_drake.dynamics import NUM_DISTURBANCES
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
+from slung_drake.loop_linalg import product
 from slung_drake.nmpc.jacobians import COMPLEX_STEP, _rates_kernel, _rk4_kernel
 
 __all__ = ["propagate", "accelerometer", "joseph_update", "compile_kernels",
@@ -66,23 +66,10 @@ def _seeded(z, u):
 
 
 @njit(cache=True, error_model="numpy")
-def _product(A, P):
-    """``A P`` (loops: see the module docstring), skipping A's zeros (the Jacobians' many)."""
-    AP = np.zeros((A.shape[0], P.shape[1]))
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            if a != 0.0:
-                for j in range(P.shape[1]):
-                    AP[i, j] += a * P[k, j]
-    return AP
-
-
-@njit(cache=True, error_model="numpy")
 def _sandwich(A, P):
-    """``A P A'`` for square A and P."""
+    """``A P A'`` for square A and P (loops, as :mod:`slung_drake.loop_linalg`)."""
     n = P.shape[0]
-    AP = _product(A, P)
+    AP = product(A, P)
     out = np.zeros((n, n))
     for i in range(n):
         for j in range(n):
@@ -150,7 +137,7 @@ def joseph_update(z, P, residual, H, variance):
     ``K = P H' S^-1``, ``S = H P H' + diag(variance)``; ``z + K residual`` and
     ``(I - K H) P (I - K H)' + K diag(variance) K'``."""
     k, n = H.shape
-    HP = _product(H, P)
+    HP = product(H, P)
     # S = HP H' + diag(variance), factored S = L L' (Cholesky).
     L = np.zeros((k, k))
     for a in range(k):

@@ -29,21 +29,11 @@ import numpy as np
 from numba import njit, types
 
 from slung_drake.layouts import NUM_INPUTS, PredictionState
+from slung_drake.loop_linalg import product_into
 from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
 from slung_drake.nmpc.ocp import SlungLoadOcp
 
 __all__ = ["CondensedQp"]
-
-
-@njit(cache=True, error_model="numpy")
-def _product(X, Y, out):
-    """``out = X Y`` for small 2-D arrays (views allowed), by plain loops."""
-    for i in range(X.shape[0]):
-        for j in range(Y.shape[1]):
-            acc = 0.0
-            for l in range(X.shape[1]):
-                acc += X[i, l] * Y[l, j]
-            out[i, j] = acc
 
 
 @njit(cache=True, error_model="numpy")
@@ -80,16 +70,16 @@ def _condense_passes(A, B, c, w0, W, P, ex):
     PB = np.empty((nx, nu))
     PA = np.empty((nx, nx))
     for k in range(N - 1, -1, -1):
-        _product(Pk, B[k], PB)
+        product_into(Pk, B[k], PB)
         for j in range(nu):
             acc = 0.0
             for l in range(nx):
                 acc += B[k, l, j] * lam[l]
             BtLam[k, j] = acc
         # block column k, rows of blocks 0..k: G_{k+1}' (P_{k+1} B_k)
-        _product(G[k + 1, :, :(k + 1) * nu].T, PB, H[:(k + 1) * nu, k * nu:(k + 1) * nu])
+        product_into(G[k + 1, :, :(k + 1) * nu].T, PB, H[:(k + 1) * nu, k * nu:(k + 1) * nu])
         if k > 0:
-            _product(Pk, A[k], PA)
+            product_into(Pk, A[k], PA)
             newlam = np.empty(nx)
             for i in range(nx):
                 acc = W[k, i] * e[k, i]
@@ -97,7 +87,7 @@ def _condense_passes(A, B, c, w0, W, P, ex):
                     acc += A[k, l, i] * lam[l]
                 newlam[i] = acc
             lam = newlam
-            _product(A[k].T, PA, Pk)
+            product_into(A[k].T, PA, Pk)
             for i in range(nx):
                 Pk[i, i] += W[k, i]
     for r in range(n):

@@ -215,6 +215,7 @@ class AttitudeController(LeafSystem):
                                       vehicle.min_rotor_speed, vehicle.max_rotor_speed)
         constraints = constraints or ControlConstraints()
         self._angle_max = np.array([constraints.roll_max, constraints.pitch_max])
+        self._mixer_mode = MIXER_MODES.index(self.settings.mixer)  # the kernel's mode index
         self._command = self.DeclareVectorInputPort("command", NUM_INPUTS)
         self._plant_state = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self.DeclareContinuousState(2)
@@ -271,8 +272,7 @@ class AttitudeController(LeafSystem):
             self._plant_state.Eval(context), context.get_continuous_state_vector().CopyToVector(),
             self._command.Eval(context), self._angle_max, self.proportional, self.derivative,
             settings.anti_windup, settings.angle_error_max, settings.windup_time,
-            settings.limit_torque, MIXER_MODES.index(settings.mixer),
-            self.envelope.kernel_arguments()))
+            settings.limit_torque, self._mixer_mode, self.envelope.kernel_arguments()))
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         derivatives.get_mutable_vector().SetFromVector(self._law(context)[0])

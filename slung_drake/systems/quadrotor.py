@@ -61,7 +61,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from slung_drake.aero import STILL_AIR, drag_gain
+from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
@@ -150,7 +150,8 @@ def _wrench(x, w, wind, weight, drag, flapping, *rotor_constants):
     [rad/s] and wind (3,) in I [m/s], in machine code (numba): the rotors' thrusts (4, 3),
     ``a1s``, ``b1s`` (4,), body force and moment (3,) in A (:func:`slung_drake.rotor.rotor_wrench`
     at the airspeed ``R' (v - wind)``) and ``R F + weight + drag |wind - v| (wind - v)`` (3,) in
-    I [N] (``drag`` = :func:`slung_drake.aero.drag_gain`, 0 for none)."""
+    I [N] (``drag`` = :func:`slung_drake.aero.drag_gain`, 0 for none: the drag is
+    :func:`slung_drake.aero.gained_drag`)."""
     R = rotation_matrix(x[_PHI], x[_THETA], x[_PSI])
     relative = np.empty(3)  # wind - v, in I
     v_air = np.empty(3)     # R' (v - wind), in A
@@ -160,11 +161,11 @@ def _wrench(x, w, wind, weight, drag, flapping, *rotor_constants):
         v_air[i] = -(R[0, i] * relative[0] + R[1, i] * relative[1] + R[2, i] * relative[2])
     thrust, a1s, b1s, body_force, moment = rotor_wrench(
         w, v_air, x[_P:_P + 3].copy(), flapping, *rotor_constants)
-    speed = math.sqrt(relative[0] ** 2 + relative[1] ** 2 + relative[2] ** 2)
+    body_drag = gained_drag(drag, relative)
     force = np.empty(3)
     for i in range(3):
         force[i] = (R[i, 0] * body_force[0] + R[i, 1] * body_force[1] + R[i, 2] * body_force[2]
-                    + weight[i] + drag * speed * relative[i])
+                    + weight[i] + body_drag[i])
     return thrust, a1s, b1s, body_force, moment, force
 
 

@@ -47,7 +47,6 @@ from slung_drake.layouts import (
 )
 from slung_drake.params import EnvironmentParams, LoadParams, SensorParams, VehicleParams
 from slung_drake.params.estimation import SENSOR_CHANNELS
-from slung_drake.systems.quadrotor import rotation_matrix
 
 __all__ = ["Sensors", "to_body", "cable_angles", "specific_force", "channel_truth"]
 
@@ -110,11 +109,7 @@ def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray 
     if channel == "rates":
         return plant_state[PlantState.BODY_RATES]
     if channel == "acceleration":
-        # specific_force for floats, through the plant's own compiled rotation (faster than
-        # the any-scalar-type to_body on the three angles)
-        acceleration = np.asarray(force) / vehicle_mass
-        acceleration[2] -= gravity
-        return rotation_matrix(*plant_state[PlantState.EULER]).T @ acceleration
+        return specific_force(plant_state[PlantState.EULER], force, vehicle_mass, gravity)
     if channel == "cable":
         rho, _ = load_offset(load_state[LoadState.R], load_state[LoadState.S],
                              load_state[LoadState.R_DOT], load_state[LoadState.S_DOT],

@@ -110,7 +110,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from slung_drake.aero import STILL_AIR, drag_gain
+from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
 from slung_drake.dynamics import cable_coupling, load_offset
 from slung_drake.envelope import CableGeometryError
 from slung_drake.layouts import NUM_LOAD_STATES, NUM_PLANT_STATES, LoadState, PlantState
@@ -169,16 +169,12 @@ def _coupling(load_state, quad_force, velocity, wind, gravity, drag, M, m, l):
     non-cable force (3,) [N], its velocity (3,) and the wind (3,) in I [m/s]:
     ``(t*, t, cable force on the quad (3,) [N], rho_ddot (3,) [m/s^2])`` (module docstring:
     :func:`slung_drake.dynamics.cable_coupling`, load drag of gain ``drag``, slack handling)."""
-    rho, rho_dot = load_offset(load_state[0], load_state[1], load_state[2],
-                                    load_state[3], l)
+    rho, rho_dot = load_offset(load_state[0], load_state[1], load_state[2], load_state[3], l)
     a_quad = quad_force / M
-    a_load = gravity.copy()
     relative = np.empty(3)  # wind minus the load's absolute velocity
     for i in range(3):
         relative[i] = wind[i] - (velocity[i] + rho_dot[i])
-    speed = math.sqrt(relative[0] ** 2 + relative[1] ** 2 + relative[2] ** 2)
-    for i in range(3):
-        a_load[i] += drag * speed * relative[i] / m
+    a_load = gravity + gained_drag(drag, relative) / m
     _, coupled, constraint_tension = cable_coupling(rho, rho_dot, a_quad, a_load, M, m, l)
     cable_force = np.empty(3)
     rho_ddot = np.empty(3)
