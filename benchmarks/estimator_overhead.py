@@ -1,15 +1,18 @@
 """What the sensors and the EKF add to a flight's wall time (issue 12: < 20 %).
 
-Flies one bundled scenario with one controller twice on the detailed closed loop, with
+Simulates one bundled scenario with one controller on the detailed closed loop twice, with
 perfect feedback (the paper's y = x) and with estimated feedback (``Sensors`` +
-``SlungLoadEstimator`` at 200 Hz; offset-free control off in both, so the controller does the
-same work), alternating ``--rounds`` times, and reports the median wall time of each flight's
-simulation and the overhead, and the same for the process's CPU time over the whole ``fly``,
-which other jobs on a shared machine disturb less than the wall clock (the issue's target is
-on wall time; on an idle machine the two agree).
+``SlungLoadEstimator`` with their defaults; offset-free control off in both, so the controller
+does the same work), in lockstep: the two simulators advance in turns by ``--chunk`` seconds
+of simulated time (the order swapped every turn) and each turn is timed. Shared machines
+drift (measured here: the same 4 s flight in 0.6 s one minute and 1.2 s the next); turns of
+a few tens of milliseconds see the same machine, which whole flights run one after the other
+do not. Reports per round the two simulations' wall and thread CPU times and their ratio,
+and the overhead: the median over ``--rounds`` rounds of that ratio, minus one (after an
+untimed short round that takes the process's one-time costs).
 
 Usage: python benchmarks/estimator_overhead.py [--scenario load_displacement]
-           [--controller nmpc|lqr] [--duration 4] [--rounds 3] [--json FILE]
+           [--controller nmpc|lqr] [--duration 4] [--chunk 0.1] [--rounds 5] [--json FILE]
 """
 
 from __future__ import annotations
@@ -26,8 +29,31 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from slung_drake.params import EstimatorParams  # noqa: E402
-from slung_drake.runner import fly  # noqa: E402
+from slung_drake.runner import scenario_closed_loop  # noqa: E402
 from slung_drake.scenario import load_scenario, resolve_scenario  # noqa: E402
+
+
+def lockstep_round(scenarios: dict, controller: str, duration: float, chunk: float
+                   ) -> tuple[dict[str, float], dict[str, float]]:
+    """Simulate every scenario of ``scenarios`` for ``duration`` [s] in turns of ``chunk``
+    [s]: per scenario the summed wall and thread CPU times [s] of its turns."""
+    simulators = {}
+    for name, scenario in scenarios.items():
+        closed = scenario_closed_loop(scenario, controller)
+        simulators[name] = closed.create_simulator()
+    wall = dict.fromkeys(scenarios, 0.0)
+    cpu = dict.fromkeys(scenarios, 0.0)
+    turns = max(1, round(duration / chunk))
+    for turn in range(turns + 1):
+        for name in sorted(simulators, reverse=bool(turn % 2)):
+            start_wall, start_cpu = time.perf_counter(), time.thread_time()
+            if turn == 0:
+                simulators[name].Initialize()
+            else:
+                simulators[name].AdvanceTo(duration * turn / turns)
+            wall[name] += time.perf_counter() - start_wall
+            cpu[name] += time.thread_time() - start_cpu
+    return wall, cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="load_displacement")
     parser.add_argument("--controller", choices=("nmpc", "lqr"), default="nmpc")
     parser.add_argument("--duration", type=float, default=4.0, help="simulated seconds")
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--chunk", type=float, default=0.1, help="simulated seconds per turn")
+    parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = parser.parse_args(argv)
     base = load_scenario(resolve_scenario(args.scenario))
@@ -46,25 +73,30 @@ def main(argv: list[str] | None = None) -> int:
     }
     walls: dict[str, list[float]] = {name: [] for name in scenarios}
     cpus: dict[str, list[float]] = {name: [] for name in scenarios}
+    # An untimed short round first: the first flight in a process pays one-time costs
+    # (numba's dispatch, first allocations) that are not the estimator's.
+    lockstep_round(scenarios, args.controller, min(args.duration, 0.5), args.chunk)
     for _ in range(args.rounds):
-        for name, scenario in scenarios.items():
-            start = time.process_time()
-            run = fly(scenario, args.controller, duration=args.duration, progress=False)
-            cpus[name].append(time.process_time() - start)
-            walls[name].append(run.result.wall_time)
-    median = {name: float(np.median(times)) for name, times in walls.items()}
-    median_cpu = {name: float(np.median(times)) for name, times in cpus.items()}
-    overhead = median["estimated"] / median["perfect"] - 1.0
-    overhead_cpu = median_cpu["estimated"] / median_cpu["perfect"] - 1.0
+        wall, cpu = lockstep_round(scenarios, args.controller, args.duration, args.chunk)
+        for name in scenarios:
+            walls[name].append(wall[name])
+            cpus[name].append(cpu[name])
+        print(f"  round: perfect {wall['perfect']:.3f} s, estimated {wall['estimated']:.3f} s "
+              f"wall ({wall['estimated'] / wall['perfect'] - 1:+.1%}); CPU "
+              f"{cpu['estimated'] / cpu['perfect'] - 1:+.1%}", flush=True)
+    ratios = np.divide(walls["estimated"], walls["perfect"])
+    ratios_cpu = np.divide(cpus["estimated"], cpus["perfect"])
+    overhead = float(np.median(ratios)) - 1.0
+    overhead_cpu = float(np.median(ratios_cpu)) - 1.0
     result = {"scenario": base.name, "controller": args.controller,
-              "duration_s": args.duration, "rounds": args.rounds, "wall_s": walls,
-              "cpu_s": cpus, "median_wall_s": median, "median_cpu_s": median_cpu,
-              "overhead": overhead, "overhead_cpu": overhead_cpu}
-    print(f"{base.name}/{args.controller}, {args.duration:g} s simulated, median of "
-          f"{args.rounds}: perfect {median['perfect']:.2f} s, estimated "
-          f"{median['estimated']:.2f} s wall: estimator overhead {overhead * 100:+.1f} %; "
-          f"CPU of the whole fly {median_cpu['perfect']:.2f} / {median_cpu['estimated']:.2f} s:"
-          f" {overhead_cpu * 100:+.1f} %")
+              "duration_s": args.duration, "chunk_s": args.chunk, "rounds": args.rounds,
+              "wall_s": walls, "cpu_s": cpus, "overhead": overhead,
+              "overhead_cpu": overhead_cpu,
+              "overhead_range": [float(ratios.min()) - 1.0, float(ratios.max()) - 1.0]}
+    print(f"{base.name}/{args.controller}, {args.duration:g} s simulated in turns of "
+          f"{args.chunk:g} s, {args.rounds} rounds: estimator overhead {overhead:+.1%} wall "
+          f"(median; rounds {ratios.min() - 1:+.1%} to {ratios.max() - 1:+.1%}), "
+          f"{overhead_cpu:+.1%} CPU")
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
     return 0

@@ -28,17 +28,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, types
 
-from slung_drake.dynamics import NUM_DISTURBANCES
+from slung_drake.dynamics import NUM_DISTURBANCES, load_depth
+from slung_drake.euler import euler_rates_kernel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.loop_linalg import product
 from slung_drake.nmpc.jacobians import COMPLEX_STEP, _rates_kernel, _rk4_kernel
 
-__all__ = ["propagate", "accelerometer", "joseph_update", "compile_kernels",
-           "KERNEL_SIGNATURES", "NUM_ESTIMATED"]
+__all__ = ["propagate", "accelerometer", "cable_encoder", "joseph_update", "filter_update",
+           "compile_kernels", "KERNEL_SIGNATURES", "NUM_ESTIMATED", "MEASURED_LAYOUT",
+           "NUM_MEASURED"]
 
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
 NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
 _PHI, _THETA = int(PredictionState.PHI), int(PredictionState.THETA)
+_R, _S = int(PredictionState.R), int(PredictionState.S)
 _VX, _VY, _VZ = (int(i) for i in (PredictionState.VX, PredictionState.VY, PredictionState.VZ))
 
 
@@ -107,6 +110,16 @@ def propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq):
 
 
 @njit(cache=True, error_model="numpy")
+def _to_level_body(phi, theta, vx, vy, vz):
+    """``R(phi, theta, 0)' v``: a vector in I along the body axes at yaw 0, any numba scalar
+    (real or complex-step seed): Ry(theta)' then Rx(phi)' (as :func:`sensors.to_body`)."""
+    ct, st = np.cos(theta), np.sin(theta)
+    cf, sf = np.cos(phi), np.sin(phi)
+    x2, z2 = ct * vx - st * vz, st * vx + ct * vz
+    return x2, cf * vy + sf * z2, cf * z2 - sf * vy
+
+
+@njit(cache=True, error_model="numpy")
 def accelerometer(z, u, M, m, l, g, floor_sq):
     """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u (3,) at yaw 0,
     and its Jacobian (2, 18): ``(value, H)``. Constants as :func:`propagate`'s."""
@@ -116,17 +129,45 @@ def accelerometer(z, u, M, m, l, g, floor_sq):
     value = np.empty(2)
     H = np.empty((2, n))
     for c in range(n + 1):
-        # R(phi, theta, 0)' a, a = p_ddot - g e3: Ry(theta)' then Rx(phi)' (sensors.to_body).
-        ct, st = np.cos(X[_THETA, c]), np.sin(X[_THETA, c])
-        cf, sf = np.cos(X[_PHI, c]), np.sin(X[_PHI, c])
-        ax, ay, az = F[_VX, c], F[_VY, c], F[_VZ, c] - g
-        body_x = ct * ax - st * az
-        body_y = cf * ay + sf * (st * ax + ct * az)
+        # R(phi, theta, 0)' a with a = p_ddot - g e3
+        body_x, body_y, _ = _to_level_body(X[_PHI, c], X[_THETA, c], F[_VX, c], F[_VY, c],
+                                           F[_VZ, c] - g)
         if c == 0:
             value[0], value[1] = body_x.real, body_y.real
         else:
             H[0, c - 1] = body_x.imag / COMPLEX_STEP
             H[1, c - 1] = body_y.imag / COMPLEX_STEP
+    return value, H
+
+
+@njit(cache=True, error_model="numpy")
+def cable_encoder(z, l):
+    """The cable's body-frame angles (alpha, beta) [rad] at yaw 0 predicted from z (18,)
+    (:func:`slung_drake.systems.sensors.cable_angles` of ``rho = (r, s, zeta)``), and their
+    Jacobian (2, 18), by the complex step in phi, theta, r and s (the angles depend on no
+    other state): ``(value, H)``."""
+    n = z.size
+    value = np.empty(2)
+    H = np.zeros((2, n))
+    for c in range(5):  # the real point, then one seed per dependency
+        phi, theta = z[_PHI] + 0j, z[_THETA] + 0j
+        r, s = z[_R] + 0j, z[_S] + 0j
+        if c == 1:
+            phi += 1j * COMPLEX_STEP
+        elif c == 2:
+            theta += 1j * COMPLEX_STEP
+        elif c == 3:
+            r += 1j * COMPLEX_STEP
+        elif c == 4:
+            s += 1j * COMPLEX_STEP
+        bx, by, bz = _to_level_body(phi, theta, r, s, load_depth(r, s, l))
+        alpha, beta = np.arctan(bx / bz), np.arctan(by / bz)
+        if c == 0:
+            value[0], value[1] = alpha.real, beta.real
+        else:
+            column = (_PHI, _THETA, _R, _S)[c - 1]
+            H[0, column] = alpha.imag / COMPLEX_STEP
+            H[1, column] = beta.imag / COMPLEX_STEP
     return value, H
 
 
@@ -178,6 +219,89 @@ def joseph_update(z, P, residual, H, variance):
     return z_new, P_new
 
 
+#: The fused update's measurement layout: channel -> (start, size) in its ``measured``,
+#: ``variance`` vectors; its ``ages`` and ``new`` have one entry per channel in this order.
+MEASURED_LAYOUT = {"position": (0, 3), "attitude": (3, 2), "acceleration": (5, 2),
+                   "cable": (7, 2)}
+NUM_MEASURED = 9
+_POSITION, _ATTITUDE, _ACCELERATION, _CABLE = 0, 1, 2, 3
+
+
+@njit(cache=True, error_model="numpy")
+def _driving_input(z, command, gyro, use_gyro):
+    """The model's input: the commanded thrust, and roll and pitch rates from the gyros' body
+    rates (Euler rates at the estimated attitude, yaw 0) once there is a gyro sample
+    (``use_gyro``), else the commanded ones."""
+    u = command.copy()
+    if use_gyro:
+        phi_dot, theta_dot, _ = euler_rates_kernel(z[_PHI], z[_THETA], gyro[0], gyro[1], gyro[2])
+        u[0], u[1] = phi_dot, theta_dot
+    return u
+
+
+@njit(cache=True, error_model="numpy")
+def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, q_dt, h,
+                  predict, M, m, l, g, floor_sq):
+    """One whole filter update: correct z (18,), P (18, 18) with the channels flagged in
+    ``new`` (4,), stacked into one :func:`joseph_update` linearised at the prior, then, if
+    ``predict``, :func:`propagate` them ``h`` [s] ahead: ``(z, P)``.
+
+    ``measured`` (9,) and ``variance`` (9,) hold each channel's used components and their
+    noise variances in :data:`MEASURED_LAYOUT`; ``ages`` (4,) [s] is how much older each
+    sample is than the prior. Measurement models (docs/estimation.md): position
+    ``p - age v``, roll and pitch ``(phi, theta) - age (phi_dot, theta_dot)``, the
+    accelerometer's body x and y (:func:`accelerometer`), the cable encoder's angles
+    (:func:`cable_encoder`). ``command`` (3,) is what the vehicle receives, ``gyro`` (3,)
+    the latest body rates; the model is driven by :func:`_driving_input`, re-evaluated at
+    the corrected attitude for the prediction.
+    """
+    n = z.size
+    u = _driving_input(z, command, gyro, use_gyro)
+    rows = 0
+    for channel in range(4):
+        if new[channel]:
+            rows += (3 if channel == _POSITION else 2)
+    if rows > 0:
+        residual = np.empty(rows)
+        H = np.zeros((rows, n))
+        var = np.empty(rows)
+        row = 0
+        for channel in range(4):
+            if not new[channel]:
+                continue
+            age = ages[channel]
+            if channel == _POSITION:
+                for i in range(3):
+                    residual[row + i] = measured[i] - (z[i] - age * z[_VX + i])
+                    H[row + i, i] = 1.0
+                    H[row + i, _VX + i] = -age
+                    var[row + i] = variance[i]
+                row += 3
+                continue
+            start = 3 + 2 * (channel - 1)
+            if channel == _ATTITUDE:
+                predicted = np.empty(2)
+                predicted[0] = z[_PHI] - age * u[0]
+                predicted[1] = z[_THETA] - age * u[1]
+                H[row, _PHI] = 1.0
+                H[row + 1, _THETA] = 1.0
+            else:
+                if channel == _ACCELERATION:
+                    predicted, Hc = accelerometer(z, u, M, m, l, g, floor_sq)
+                else:
+                    predicted, Hc = cable_encoder(z, l)
+                H[row:row + 2, :] = Hc
+            for i in range(2):
+                residual[row + i] = measured[start + i] - predicted[i]
+                var[row + i] = variance[start + i]
+            row += 2
+        z, P = joseph_update(z, P, residual, H, var)
+    if predict:
+        u = _driving_input(z, command, gyro, use_gyro)
+        z, P = propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq)
+    return z, P
+
+
 _VECTOR, _MATRIX, _FLOAT = types.float64[::1], types.float64[:, ::1], types.float64
 _CONSTANTS = (_FLOAT,) * 5  # M, m, l, g, floor_sq
 #: Every specialisation the kernels are called with (the estimator passes exactly these).
@@ -185,6 +309,10 @@ KERNEL_SIGNATURES = {
     propagate: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, _FLOAT, *_CONSTANTS)],
     accelerometer: [(_VECTOR, _VECTOR, *_CONSTANTS)],
     joseph_update: [(_VECTOR, _MATRIX, _VECTOR, _MATRIX, _VECTOR)],
+    cable_encoder: [(_VECTOR, _FLOAT)],
+    filter_update: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, types.boolean, _VECTOR, _VECTOR,
+                     types.boolean[::1], _VECTOR, _VECTOR, _FLOAT, types.boolean,
+                     *_CONSTANTS)],
 }
 
 

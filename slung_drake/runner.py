@@ -29,7 +29,7 @@ import numpy as np
 from pydrake.systems.framework import System
 
 from slung_drake.aero import drag_force
-from slung_drake.diagram import SimulationResult, build_closed_loop
+from slung_drake.diagram import ClosedLoop, SimulationResult, build_closed_loop
 from slung_drake.dynamics import load_positions
 from slung_drake.envelope import StopReason
 from slung_drake.feasibility import feasibility_warnings
@@ -48,6 +48,7 @@ from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.nmpc import NmpcController
 
 __all__ = ["ControllerRun", "build_reference", "build_controller", "flight_record", "fly",
+           "scenario_closed_loop",
            "run_scenario", "stop_record", "write_json"]
 
 
@@ -143,6 +144,20 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
                      + scenario.gust.rise_duration + STEADY_DELAY_S))
 
 
+def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str | None = None,
+                         live_meshcat: Any = None) -> ClosedLoop:
+    """The detailed closed loop ``fly`` simulates: ``scenario``'s vehicle, load, gust, low-level
+    loop and feedback around the controller ``controller_name`` ("nmpc" or "lqr")."""
+    return build_closed_loop(
+        scenario.vehicle, scenario.load, scenario.environment,
+        build_controller(controller_name, scenario, solver), build_reference(scenario),
+        gust=scenario.gust, initial_state=scenario.initial_state(),
+        constraints=scenario.constraints, low_level=scenario.low_level,
+        controller_logs=controller_name == "nmpc",
+        meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
+        estimator=scenario.estimator)
+
+
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
         duration: float | None = None, progress: bool = True,
         live_meshcat: Any = None,
@@ -154,15 +169,7 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
     after each hundredth of the flight; an exception it raises ends the flight.
     """
     duration = scenario.duration if duration is None else duration
-    reference = build_reference(scenario)
-    controller = build_controller(controller_name, scenario, solver)
-    closed = build_closed_loop(
-        scenario.vehicle, scenario.load, scenario.environment, controller, reference,
-        gust=scenario.gust, initial_state=scenario.initial_state(),
-        constraints=scenario.constraints, low_level=scenario.low_level,
-        controller_logs=controller_name == "nmpc",
-        meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
-        estimator=scenario.estimator)
+    closed = scenario_closed_loop(scenario, controller_name, solver, live_meshcat)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
     result = closed.simulate(duration, on_progress=on_progress if bar is None else bar.update,
                              stop_on_model_error=True)

@@ -126,16 +126,13 @@ def test_to_body_is_the_transpose_of_drakes_roll_pitch_yaw_rotation() -> None:
 
 
 def test_accelerometer_jacobian_matches_drake_autodiff_through_the_model(model) -> None:
-    """The EKF's accelerometer prediction and Jacobian (complex step through the batched
+    """The EKF's accelerometer prediction and Jacobian (complex step through the compiled
     model) against Drake's AutoDiffXd through ``PredictionModel.derivatives`` and
     ``specific_force``: two codings of the same closed form, rounding only."""
-    sensors, params = SensorParams(), EstimatorParams()
-    estimator = SlungLoadEstimator(VehicleParams(), LoadParams(), EnvironmentParams(), sensors,
-                                   params)
     X, U = _samples(model, 5, 7)
     for x, u in zip(X, U):
         z = np.concatenate([x, DISTURBANCE])
-        value, H = estimator._specific_force(z, u)
+        value, H = kalman.accelerometer(z, u, *kernel_constants(model))
         q = InitializeAutoDiff(z).reshape(-1)
         xdot = model.derivatives(q[:AT.SIZE], u, q[AT.SIZE:])
         reference = specific_force((q[AT.PHI], q[AT.THETA], 0.0 * q[AT.PHI]),
@@ -144,6 +141,84 @@ def test_accelerometer_jacobian_matches_drake_autodiff_through_the_model(model) 
         np.testing.assert_allclose(value, ExtractValue(reference).reshape(-1), rtol=0,
                                    atol=1e-12)
         np.testing.assert_allclose(H, ExtractGradient(reference), rtol=0, atol=1e-11)
+
+
+def test_cable_encoder_prediction_matches_drake_autodiff_through_cable_angles(model) -> None:
+    """The EKF's cable-angle prediction and Jacobian (compiled, complex step in phi, theta,
+    r, s) against Drake's AutoDiffXd through the sensors' own ``cable_angles`` at yaw 0: the
+    same closed form, rounding only; no other state moves the angles (zero columns)."""
+    l = model.cable_length
+    rng = np.random.default_rng(8)
+    for x in rng.normal(size=(6, AT.SIZE)) * 0.3:
+        z = np.concatenate([x, DISTURBANCE])
+        value, H = kalman.cable_encoder(z, l)
+        q = InitializeAutoDiff(z).reshape(-1)
+        r, s = q[AT.R], q[AT.S]
+        reference = cable_angles((q[AT.PHI], q[AT.THETA], 0.0 * r), (r, s, load_depth(r, s, l)))
+        np.testing.assert_allclose(value, ExtractValue(reference).reshape(-1), rtol=0,
+                                   atol=1e-14)
+        np.testing.assert_allclose(H, ExtractGradient(reference), rtol=0, atol=1e-13)
+
+
+def test_fused_filter_update_is_the_stacked_correction_then_the_prediction(model) -> None:
+    """The compiled whole update against the same EKF assembled here from its parts, each
+    tested above: the new channels' rows stacked in one Joseph correction at the prior
+    (position ``p - age v``, roll and pitch ``- age`` times the gyro-driven Euler rates, the
+    accelerometer, the encoder), then one RK4 propagation driven by the gyros' Euler rates at
+    the corrected attitude. Same arithmetic in another order: rounding only. Channels not
+    flagged new leave no trace, and with no channel new and no prediction nothing changes."""
+    from slung_drake.systems.quadrotor import euler_rates
+
+    constants = kernel_constants(model)
+    rng = np.random.default_rng(9)
+    X, U = _samples(model, 4, 11)
+    q_dt, h = rng.uniform(0.0, 1e-3, NUM_ESTIMATED), 0.01
+    variance = rng.uniform(1e-4, 1e-2, kalman.NUM_MEASURED)
+    layout = kalman.MEASURED_LAYOUT
+    for case, (x, command) in enumerate(zip(X, U)):
+        z, P = np.concatenate([x, DISTURBANCE]), _spd(rng, NUM_ESTIMATED) * 1e-2
+        gyro = rng.normal(size=3) * 0.2
+        measured, ages = rng.normal(size=kalman.NUM_MEASURED) * 0.1, rng.uniform(0, 0.02, 4)
+        new = np.array([case % 2 == 0, True, case != 1, case >= 2])
+
+        def driving(state: np.ndarray) -> np.ndarray:
+            u = command.copy()
+            u[:2] = euler_rates(np.array([state[AT.PHI], state[AT.THETA], 0.0]), gyro)[:2]
+            return u
+
+        u = driving(z)
+        rows, jacobians = [], []
+        for k, (channel, (start, size)) in enumerate(layout.items()):
+            if not new[k]:
+                continue
+            H = np.zeros((size, NUM_ESTIMATED))
+            if channel == "position":
+                H[:, AT.POSITION], H[:, AT.VELOCITY] = np.eye(3), -ages[k] * np.eye(3)
+                predicted = H @ z
+            elif channel == "attitude":
+                H[[0, 1], [AT.PHI, AT.THETA]] = 1.0
+                predicted = z[AT.ANGLES] - ages[k] * u[:2]
+            elif channel == "acceleration":
+                predicted, H = kalman.accelerometer(z, u, *constants)
+            else:
+                predicted, H = kalman.cable_encoder(z, model.cable_length)
+            rows.append(measured[start:start + size] - predicted)
+            jacobians.append(H)
+        used = np.concatenate([np.arange(start, start + size)
+                               for k, (start, size) in enumerate(layout.values()) if new[k]])
+        z_ref, P_ref = kalman.joseph_update(z, P, np.concatenate(rows),
+                                            np.ascontiguousarray(np.vstack(jacobians)),
+                                            variance[used])
+        z_ref, P_ref = kalman.propagate(z_ref, P_ref, driving(z_ref), q_dt, h, *constants)
+        z_new, P_new = kalman.filter_update(z, P, command, gyro, True, measured, ages, new,
+                                            variance, q_dt, h, True, *constants)
+        np.testing.assert_allclose(z_new, z_ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(P_new, P_ref, rtol=0, atol=1e-12)
+    nothing = np.zeros(4, dtype=bool)
+    z_same, P_same = kalman.filter_update(z, P, command, gyro, True, measured, ages, nothing,
+                                          variance, q_dt, h, False, *constants)
+    np.testing.assert_array_equal(z_same, z)
+    np.testing.assert_array_equal(P_same, P)
 
 
 def test_a_force_on_the_quad_alone_accelerates_the_quad_alone_at_first(model) -> None:

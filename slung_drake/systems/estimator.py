@@ -68,16 +68,14 @@ so it lags the true state by at most one period ``1 / rate``).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
-from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from slung_drake import kalman
-from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.kalman import NUM_ESTIMATED
-from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
+from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc.jacobians import kernel_constants
 from slung_drake.params import (
     EnvironmentParams,
@@ -87,8 +85,7 @@ from slung_drake.params import (
     VehicleParams,
 )
 from slung_drake.params.estimation import SENSOR_CHANNELS
-from slung_drake.systems.quadrotor import euler_rates
-from slung_drake.systems.sensors import cable_angles
+from slung_drake.systems.quadrotor import check_gimbal
 
 __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
 
@@ -96,21 +93,8 @@ __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
 MIN_SIGMA = 1e-6
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
 _AT = PredictionState
-_ANGLES = np.array([_AT.PHI, _AT.THETA])
-#: The components of each channel the correction uses (the gyros drive the model instead; the
-#: accelerometer's body z is not used: module docstring).
-_MEASURED = {"position": 3, "attitude": 2, "acceleration": 2, "cable": 2}
-# Discrete-state layout: z (18), P (18 x 18), estimate time, last sample time per channel.
-_P = NUM_ESTIMATED
-_TIME = _P + NUM_ESTIMATED**2
-_STAMPS = _TIME + 1
-
-
-def _autodiff_measurement(function: Callable[[np.ndarray], np.ndarray], z: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray]:
-    """``function(z)`` and its Jacobian (m, 18), by Drake's AutoDiffXd."""
-    values = function(InitializeAutoDiff(z).reshape(-1))
-    return np.array([v.value() for v in values]), ExtractGradient(values)
+# The clock's discrete state: the estimate's time, then the last sample time per channel.
+_TIME, _STAMPS = 0, 1
 
 
 class SlungLoadEstimator(LeafSystem):
@@ -146,32 +130,44 @@ class SlungLoadEstimator(LeafSystem):
         self._constants = kernel_constants(self.model)
         kalman.compile_kernels()
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
-        self._q = self._process_noise()
+        self._q_dt = self._process_noise() * self.period
         sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
         sigma["acceleration"] = math.hypot(sigma["acceleration"], params.specific_force_sigma)
-        #: per channel, the noise variance of each measured component [its SI unit squared]
-        self._variance = {c: np.full(size, sigma[c] ** 2) for c, size in _MEASURED.items()
-                          if c in self.channels}
-        # The linear channels' Jacobians (the position's velocity block is set per sample).
-        self._H_position = np.zeros((3, NUM_ESTIMATED))
-        self._H_position[:, _AT.POSITION] = np.eye(3)
-        self._H_attitude = np.zeros((2, NUM_ESTIMATED))
-        self._H_attitude[[0, 1], _ANGLES] = 1.0
+        #: the noise variance of each measured component [its SI unit squared], in the
+        #: kernel's layout (:data:`slung_drake.kalman.MEASURED_LAYOUT`)
+        self._variance = np.ones(kalman.NUM_MEASURED)
+        for channel, (start, size) in kalman.MEASURED_LAYOUT.items():
+            if channel in self.channels:
+                self._variance[start:start + size] = sigma[channel] ** 2
+        # The kernel's per-update arguments, filled in place by every update.
+        self._measured = np.zeros(kalman.NUM_MEASURED)
+        self._ages = np.zeros(len(kalman.MEASURED_LAYOUT))
+        self._new = np.zeros(len(kalman.MEASURED_LAYOUT), dtype=bool)
 
-        initial = np.full(_STAMPS + len(SENSOR_CHANNELS), math.nan)
-        initial[:_P] = 0.0
-        initial[_P:_TIME] = np.diag(self._initial_variance()).reshape(-1)
-        initial[_TIME] = 0.0
-        self._group = self.DeclareDiscreteState(initial)
+        # Discrete state: the estimate, the disturbance and the covariance (each the output
+        # port of its name, read without a computation), and the filter's clock.
+        self._estimate = self.DeclareDiscreteState(_NX)
+        self._disturbance = self.DeclareDiscreteState(_ND)
+        self._covariance = self.DeclareDiscreteState(
+            np.diag(self._initial_variance()).reshape(-1))
+        clock = np.full(_STAMPS + len(SENSOR_CHANNELS), math.nan)
+        clock[_TIME] = 0.0
+        self._clock = self.DeclareDiscreteState(clock)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
         self._u = self.DeclareVectorInputPort("u", NUM_INPUTS)
         self._inputs = {c: self.DeclareVectorInputPort(c, SENSOR_CHANNELS[c] + 1)
                         for c in self.channels}
-        ticket = {self.discrete_state_ticket(self._group)}
-        for name, start, size in ((PredictionState.PORT, 0, _NX), ("disturbance", _NX, _ND),
-                                  ("covariance", _P, NUM_ESTIMATED**2)):
-            self.DeclareVectorOutputPort(name, size, self._slice(start, size), ticket)
+        self.DeclareStateOutputPort(PredictionState.PORT, self._estimate)
+        self.DeclareStateOutputPort("disturbance", self._disturbance)
+        self.DeclareStateOutputPort("covariance", self._covariance)
+        #: the fitted channels the correction uses: (position in the kernel's ``new``, index
+        #: in SENSOR_CHANNELS (its stamp's place in the state), input port, start and size in
+        #: the kernel's layout)
+        self._corrections = tuple(
+            (k, list(SENSOR_CHANNELS).index(c), self._inputs[c], start, size)
+            for k, (c, (start, size)) in enumerate(kalman.MEASURED_LAYOUT.items())
+            if c in self.channels)
 
     def set_initial_estimate(self, context: Context, state: np.ndarray) -> None:
         """Start the filter at the true initial state (12,) the flight starts from: position,
@@ -182,15 +178,8 @@ class SlungLoadEstimator(LeafSystem):
         if not self.initial_load_known:
             x[_AT.LOAD_OFFSET] = 0.0
             x[_AT.LOAD_RATE] = 0.0
-        data = context.get_discrete_state(self._group).value().copy()
-        data[:_NX], data[_NX:_P] = x, 0.0
-        context.SetDiscreteState(self._group, data)
-
-    def _slice(self, start: int, size: int):
-        def calc(context: Context, output: BasicVector) -> None:
-            output.SetFromVector(
-                context.get_discrete_state(self._group).value()[start:start + size])
-        return calc
+        context.SetDiscreteState(self._estimate, x)
+        context.SetDiscreteState(self._disturbance, np.zeros(_ND))
 
     def _process_noise(self) -> np.ndarray:
         """Continuous process-noise densities squared (18,), per state (class docstring)."""
@@ -220,84 +209,33 @@ class SlungLoadEstimator(LeafSystem):
         return sigma**2
 
     # The filter ----------------------------------------------------------------------------
-    @staticmethod
-    def _correct(z: np.ndarray, P: np.ndarray, residual: np.ndarray, H: np.ndarray,
-                 variance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One Joseph-form update with innovation ``residual`` (m,), Jacobian ``H`` (m, 18)
-        and independent measurement noises of variances ``variance`` (m,)."""
-        return kalman.joseph_update(z, P, residual, np.ascontiguousarray(H), variance)
-
-    def _measurement(self, channel: str, z: np.ndarray, value: np.ndarray, age: float,
-                     u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Innovation and Jacobian (m, 18) of one channel's measurement ``value``, ``u`` the
-        input driving the model (the gyros' attitude rates and the commanded thrust)."""
-        if channel == "position":
-            H = self._H_position.copy()
-            H[:, _AT.VELOCITY] = -age * np.eye(3)
-            return value - (z[_AT.POSITION] - age * z[_AT.VELOCITY]), H
-        if channel == "attitude":
-            return value - (z[_AT.ANGLES] - age * u[Input.RATES]), self._H_attitude
-        if channel == "acceleration":
-            predicted, H = self._specific_force(z, u)
-            return value[:2] - predicted, H
-        model = self.model
-
-        def predict(q: np.ndarray) -> np.ndarray:
-            r, s = q[_AT.R], q[_AT.S]
-            return cable_angles((q[_AT.PHI], q[_AT.THETA], 0.0 * r),
-                                (r, s, load_depth(r, s, model.cable_length)))
-        predicted, H = _autodiff_measurement(predict, z)
-        return value - predicted, H
-
-    def _specific_force(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u at yaw 0,
-        and its Jacobian (2, 18): :func:`slung_drake.kalman.accelerometer` (exact to
-        rounding; the model's zeta floor is far outside any flight it estimates)."""
-        return kalman.accelerometer(z, np.asarray(u, dtype=float), *self._constants)
-
-    def _attitude_rates(self, z: np.ndarray, gyro: np.ndarray, command: np.ndarray
-                        ) -> np.ndarray:
-        """Roll and pitch rates [rad/s] that drive the angles: the gyros' (Euler rates at the
-        estimated attitude, yaw 0) once there is a gyro sample, else the command's."""
-        if not math.isfinite(gyro[-1]):  # its sample time: NaN before the first sample
-            return command[Input.RATES]
-        return euler_rates((float(z[_AT.PHI]), float(z[_AT.THETA]), 0.0),
-                           gyro[:3].tolist())[:2]
-
-    def _predict(self, z: np.ndarray, P: np.ndarray, u: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and covariance one period ahead under input ``u`` and the estimated d."""
-        return kalman.propagate(z, P, u, self._q * self.period, self.period,
-                                *self._constants)
-
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        data = context.get_discrete_state(self._group).value().copy()
-        z, P = data[:_P].copy(), data[_P:_TIME].reshape(NUM_ESTIMATED, NUM_ESTIMATED).copy()
-        estimate_time = data[_TIME]
+        """Gather the samples new since the last update and run the compiled update
+        (:func:`slung_drake.kalman.filter_update`: correct with them, predict one period)."""
+        clock = context.get_discrete_state(self._clock).value().copy()
+        estimate_time = clock[_TIME]
         gyro = self._inputs["rates"].Eval(context)
-        command = self._u.Eval(context)
-        u = command.copy()
-        u[Input.RATES] = self._attitude_rates(z, gyro, command)
-        residuals, jacobians, variances = [], [], []
-        for index, channel in enumerate(SENSOR_CHANNELS):
-            if channel not in self.channels or channel == "rates":
-                continue
-            sample = self._inputs[channel].Eval(context)
+        measured, ages, new = self._measured, self._ages, self._new
+        for k, index, port, start, size in self._corrections:
+            sample = port.Eval(context)
             stamp = sample[-1]
-            if not math.isfinite(stamp) or stamp == data[_STAMPS + index]:
-                continue
-            data[_STAMPS + index] = stamp
-            residual, H = self._measurement(channel, z, sample[:-1], estimate_time - stamp, u)
-            residuals.append(residual)
-            jacobians.append(H)
-            variances.append(self._variance[channel])
-        if residuals:
-            z, P = self._correct(z, P, np.concatenate(residuals), np.concatenate(jacobians),
-                                 np.concatenate(variances))
+            new[k] = math.isfinite(stamp) and stamp != clock[_STAMPS + index]
+            if new[k]:
+                clock[_STAMPS + index] = stamp
+                ages[k] = estimate_time - stamp
+                measured[start:start + size] = sample[:size]
+        x = context.get_discrete_state(self._estimate).value()
+        check_gimbal(x[_AT.THETA])
         t = context.get_time()
+        z, P = kalman.filter_update(
+            np.concatenate([x, context.get_discrete_state(self._disturbance).value()]),
+            context.get_discrete_state(self._covariance).value().reshape(
+                NUM_ESTIMATED, NUM_ESTIMATED),
+            self._u.Eval(context), gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
+            self._variance, self._q_dt, self.period, t > estimate_time, *self._constants)
         if t > estimate_time:
-            u[Input.RATES] = self._attitude_rates(z, gyro, command)
-            z, P = self._predict(z, P, u)
-            data[_TIME] = t
-        data[:_P], data[_P:_TIME] = z, P.reshape(-1)
-        discrete_state.set_value(self._group, data)
+            clock[_TIME] = t
+        discrete_state.set_value(self._estimate, z[:_NX])
+        discrete_state.set_value(self._disturbance, z[_NX:])
+        discrete_state.set_value(self._covariance, P.reshape(-1))
+        discrete_state.set_value(self._clock, clock)

@@ -63,6 +63,7 @@ from pydrake.systems.framework import (
 
 from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
 from slung_drake.envelope import GimbalLockError
+from slung_drake.euler import euler_rates_kernel
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
 from slung_drake.rotor import NUM_ROTORS, RotorModel, RotorWrench, rotor_wrench
@@ -72,6 +73,7 @@ __all__ = [
     "GIMBAL_LOCK_COS",
     "rotation_matrix",
     "euler_rates",
+    "check_gimbal",
 ]
 
 #: ``|cos theta|`` below which the Euler-angle kinematics are refused (|theta| > 89.94 deg).
@@ -102,12 +104,12 @@ def euler_rates(euler: np.ndarray, body_rates: np.ndarray) -> np.ndarray:
         GimbalLockError: at gimbal lock, ``|cos theta| < GIMBAL_LOCK_COS`` (its ``block`` is
             None: the caller's system sets it).
     """
-    _check_gimbal(euler[1])
+    check_gimbal(euler[1])
     p, q, r = body_rates
-    return np.array(_kinematics(euler[0], euler[1], p, q, r))
+    return np.array(euler_rates_kernel(euler[0], euler[1], p, q, r))
 
 
-def _check_gimbal(theta: float) -> None:
+def check_gimbal(theta: float) -> None:
     """Raises :class:`GimbalLockError` where ``|cos theta| < GIMBAL_LOCK_COS``."""
     cos_theta = math.cos(theta)
     if abs(cos_theta) < GIMBAL_LOCK_COS:
@@ -118,23 +120,13 @@ def _check_gimbal(theta: float) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _kinematics(phi, theta, p, q, r):
-    """The ZYX kinematics (module docstring) away from gimbal lock: the Euler rates [rad/s]."""
-    cos_theta = math.cos(theta)
-    sin_phi, cos_phi = math.sin(phi), math.cos(phi)
-    yaw_part = q * sin_phi + r * cos_phi
-    return (p + yaw_part * math.sin(theta) / cos_theta, q * cos_phi - r * sin_phi,
-            yaw_part / cos_theta)
-
-
-@njit(cache=True, error_model="numpy")
 def _derivatives(x, force, moment, gyro, inertia, mass):
     """The state's derivative (12,) [SI] of x (12,) under the total force in I (3,) [N] and
     the rotors' moment in A (3,) [N m] (module docstring's equations; ``gyro`` the inertia
     differences of ``-omega x J omega``)."""
     p, q, r = x[_P], x[_P + 1], x[_P + 2]
     xdot = np.empty(_N)
-    phi_dot, theta_dot, psi_dot = _kinematics(x[_PHI], x[_THETA], p, q, r)
+    phi_dot, theta_dot, psi_dot = euler_rates_kernel(x[_PHI], x[_THETA], p, q, r)
     xdot[_PHI], xdot[_THETA], xdot[_PSI] = phi_dot, theta_dot, psi_dot
     products = (q * r, r * p, p * q)
     for i in range(3):
@@ -261,7 +253,7 @@ class QuadrotorPlant(LeafSystem):
         force = (non_cable + self._external_force.Eval(context)
                  if self._external_force.HasValue(context) else non_cable)
         try:
-            _check_gimbal(x[PlantState.THETA])
+            check_gimbal(x[PlantState.THETA])
         except GimbalLockError as error:
             raise error.in_block(self.get_name()) from None
         derivatives.get_mutable_vector().SetFromVector(_derivatives(

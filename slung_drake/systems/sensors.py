@@ -22,8 +22,10 @@ then the time it was *sampled* [s] (a consumer sees a new measurement when that 
 changes; before the first one it is NaN).
 
 Timing: channel samples are taken at ``k / rate`` (k = 0, 1, ...) by periodic discrete
-updates that keep the two latest; an output shows the latest once it is ``latency`` seconds
-old, the one before until then (``latency < 1 / rate``, so no more are in flight). (Two
+updates, one per distinct rate for all the channels of that rate. A channel without latency
+keeps its latest sample as its state, and its output is that state. A channel with latency
+keeps the two latest; its output shows the latest once it is ``latency`` seconds old, the one
+before until then (``latency < 1 / rate``, so no more are in flight). (Two
 periodic events per channel, sampling and publishing, would be simpler, but Drake drops a
 periodic event that falls within rounding of another system event.) Noise is a pure function
 of (seed, channel, sample index), drawn in blocks of samples, so a flight is reproducible and
@@ -147,26 +149,40 @@ class Sensors(LeafSystem):
         self.cable_length = load.cable_length
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or params.cable_encoder)
         self._noise_blocks: dict[int, tuple[int, np.ndarray]] = {}
+        #: per channel index: the noise's standard deviation and the bias [the channel's unit]
+        self._sigma = {i: params.sigma(c) for i, c in enumerate(SENSOR_CHANNELS)
+                       if c in self.channels}
+        self._bias = {i: np.asarray(getattr(params, f"{c}_bias"), dtype=float)
+                      for i, c in enumerate(SENSOR_CHANNELS) if c in self.channels}
         self._plant = self.DeclareVectorInputPort(PlantState.PORT, NUM_PLANT_STATES)
         self._load = self.DeclareVectorInputPort("load_state", NUM_LOAD_STATES)
         self._non_cable = self.DeclareVectorInputPort("non_cable_force", 3)
         self._cable = self.DeclareVectorInputPort("cable_force", 3)
+        # One periodic event per distinct rate samples every channel of that rate: the
+        # plant's outputs are read once per instant, not once per channel.
+        by_rate: dict[float, list] = {}
         for index, channel in enumerate(SENSOR_CHANNELS):
             if channel in self.channels:
-                self._declare_channel(index, channel)
+                rate = getattr(params, f"{channel}_rate")
+                by_rate.setdefault(rate, []).append(self._declare_channel(index, channel))
+        for rate, members in by_rate.items():
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._taker(members))
 
-    def _declare_channel(self, index: int, channel: str) -> None:
+    def _declare_channel(self, index: int, channel: str) -> tuple:
+        """The channel's state and output port; returns what its periodic event needs:
+        ``(state index, channel, index, size, period, delayed)``.
+
+        Without latency the state is the latest sample and the output is that state (no
+        computation when it is read); with latency it is the two latest samples, older first
+        (latency < period, so one of them is out), and the output picks the published one."""
         size = SENSOR_CHANNELS[channel] + 1  # value, sample time
-        period = 1.0 / getattr(self.params, f"{channel}_rate")
         latency = getattr(self.params, f"{channel}_latency")
-        # The two latest samples, older first; latency < period, so one of them is out.
-        samples = self.DeclareDiscreteState(np.full(2 * size, math.nan))
-        sample = self._sampler(index, channel, period)
-
-        def take(context: Context, state: DiscreteValues) -> None:
-            latest = context.get_discrete_state(samples).value()[size:]
-            state.set_value(samples, np.concatenate([latest, sample(context)]))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, take)
+        period = 1.0 / getattr(self.params, f"{channel}_rate")
+        delayed = latency > 0.0
+        samples = self.DeclareDiscreteState(np.full((2 if delayed else 1) * size, math.nan))
+        if not delayed:
+            self.DeclareStateOutputPort(channel, samples)
+            return samples, channel, index, size, period, delayed
 
         def calc(context: Context, output: BasicVector) -> None:
             both = context.get_discrete_state(samples).value()
@@ -175,6 +191,35 @@ class Sensors(LeafSystem):
             output.SetFromVector(latest if out else both[:size])
         self.DeclareVectorOutputPort(channel, size, calc,
                                      {self.discrete_state_ticket(samples), self.time_ticket()})
+        return samples, channel, index, size, period, delayed
+
+    def _taker(self, members: list):
+        """The periodic update that samples the channels ``members`` (all of one rate)."""
+        reads_force = any(channel == "acceleration" for _, channel, *_ in members)
+        reads_load = any(channel == "cable" for _, channel, *_ in members)
+
+        def take(context: Context, state: DiscreteValues) -> None:
+            t = context.get_time()
+            plant = self._plant.Eval(context)
+            # Only the inputs these channels read are evaluated (the forces cost a rotor model).
+            force = (self._non_cable.Eval(context) + self._cable.Eval(context)
+                     if reads_force else None)
+            load = self._load.Eval(context) if reads_load else None
+            for samples, channel, index, size, period, delayed in members:
+                truth = channel_truth(channel, plant, load, force, self.vehicle_mass,
+                                      self.gravity, self.cable_length)
+                if delayed:
+                    value = context.get_discrete_state(samples).value().copy()
+                    value[:size] = value[size:]  # the latest becomes the older
+                    latest = value[size:]
+                else:
+                    value = latest = np.empty(size)
+                noise = self._noise(index, int(round(t / period)), size - 1)
+                np.multiply(noise, self._sigma[index], out=latest[:-1])
+                latest[:-1] += truth + self._bias[index]
+                latest[-1] = t
+                state.set_value(samples, value)
+        return take
 
     def _noise(self, index: int, k: int, size: int) -> np.ndarray:
         """Standard normal noise (size,) of sample k of channel ``index``: row ``k % B`` of the
@@ -188,23 +233,3 @@ class Sensors(LeafSystem):
                 (NOISE_BLOCK, size))
             self._noise_blocks[index] = cached = (block, draws)
         return cached[1][row]
-
-    def _sampler(self, index: int, channel: str, period: float):
-        sigma = self.params.sigma(channel)
-        bias = np.asarray(getattr(self.params, f"{channel}_bias"), dtype=float)
-
-        def sample(context: Context) -> np.ndarray:
-            t = context.get_time()
-            noise = self._noise(index, int(round(t / period)), SENSOR_CHANNELS[channel])
-            # Only the inputs this channel reads are evaluated (the forces cost a rotor model).
-            force = (self._non_cable.Eval(context) + self._cable.Eval(context)
-                     if channel == "acceleration" else None)
-            load = self._load.Eval(context) if channel == "cable" else None
-            truth = channel_truth(channel, self._plant.Eval(context), load, force,
-                                  self.vehicle_mass, self.gravity, self.cable_length)
-            out = np.empty(truth.size + 1)  # the value, then its sample time
-            np.multiply(noise, sigma, out=out[:-1])
-            out[:-1] += truth + bias
-            out[-1] = t
-            return out
-        return sample
