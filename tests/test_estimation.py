@@ -23,12 +23,9 @@ from slung_drake.nmpc.integrators import Rk4Integrator
 from slung_drake.nmpc.jacobians import kernel_constants
 from slung_drake.offset_free import target_correction
 from slung_drake.params import (
-    EnvironmentParams,
     EstimatorParams,
-    LoadParams,
     ParameterError,
     SensorParams,
-    VehicleParams,
 )
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
 from slung_drake.systems.sensors import Sensors, cable_angles, specific_force
@@ -181,7 +178,8 @@ def test_fused_filter_update_is_the_stacked_correction_then_the_prediction(model
         measured, ages = rng.normal(size=kalman.NUM_MEASURED) * 0.1, rng.uniform(0, 0.02, 4)
         new = np.array([case % 2 == 0, True, case != 1, case >= 2])
 
-        def driving(state: np.ndarray) -> np.ndarray:
+        def driving(state: np.ndarray, command: np.ndarray = command,
+                    gyro: np.ndarray = gyro) -> np.ndarray:
             u = command.copy()
             u[:2] = euler_rates(np.array([state[AT.PHI], state[AT.THETA], 0.0]), gyro)[:2]
             return u

@@ -229,8 +229,9 @@ class SlungLoadEstimator(LeafSystem):
         t = context.get_time()
         z, P = kalman.filter_update(
             np.concatenate([x, context.get_discrete_state(self._disturbance).value()]),
+            # a writable copy: the kernel is compiled for writable arrays only
             context.get_discrete_state(self._covariance).value().reshape(
-                NUM_ESTIMATED, NUM_ESTIMATED),
+                NUM_ESTIMATED, NUM_ESTIMATED).copy(),
             self._u.Eval(context), gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
             self._variance, self._q_dt, self.period, t > estimate_time, *self._constants)
         if t > estimate_time:
