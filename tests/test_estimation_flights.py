@@ -68,19 +68,27 @@ def test_the_filter_predicts_with_the_thrust_the_rotors_deliver(released_load) -
 
 
 @pytest.fixture(scope="module")
-def gust_runs() -> dict[str, ControllerRun]:
+def gust_runs() -> dict[tuple[str, str], ControllerRun]:
     scenario = load_scenario(resolve_scenario("wind_gust_estimated"))
     runs = {}
     for feedback in ("perfect", "estimated"):
         flown = dataclasses.replace(
             scenario, estimator=dataclasses.replace(scenario.estimator, feedback=feedback))
-        runs[feedback] = fly(flown, "lqr", progress=False)
+        for controller in ("lqr", "nmpc"):
+            runs[controller, feedback] = fly(flown, controller, progress=False)
     return runs
 
 
+@pytest.mark.parametrize("controller", ["lqr", "nmpc"])
 @pytest.mark.parametrize("feedback", ["perfect", "estimated"])
-def test_offset_free_lqr_leaves_no_steady_offset(gust_runs, feedback) -> None:
-    run = gust_runs[feedback]
+def test_offset_free_control_leaves_no_steady_offset(gust_runs, controller, feedback) -> None:
+    """Issue 12's target on the bundled scenario (sensor seed 0): < 2 cm 4 s after the gust
+    has risen, both controllers, true state or estimate (measured 0.14 / 0.19 cm perfect and
+    1.60 / 1.84 cm estimated, LQR / NMPC; over sensor seeds 0-19 the estimate's GNSS noise
+    leaves up to 2.5 cm on one seed of twenty: docs/estimation.md); the NMPC within Table 1."""
+    run = gust_runs[controller, feedback]
     assert run.stopped is None
+    if controller == "nmpc":
+        assert run.metrics["constraint_violations"] == 0
     offset = run.metrics["steady_offset_m"]  # 4 s after the gust has fully risen
     assert offset < 0.02, f"steady offset {offset * 100:.1f} cm"
