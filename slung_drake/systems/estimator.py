@@ -45,9 +45,10 @@ for the linear channels it equals correcting them one by one):
   when the encoder is fitted.
 
 The accelerometer's Jacobian comes from the complex step through the NMPC's compiled model
-(all 18 directions at once), the cable encoder's from Drake's AutoDiffXd. The propagation, the
-accelerometer and the correction are compiled kernels (:mod:`slung_drake.kalman`); this block
-gathers the samples, builds the linear channels' rows and keeps the filter's state.
+(all 18 directions at once), the cable encoder's from the complex step through the angles.
+One update (stack the new channels' rows, correct, predict) is one compiled call,
+:func:`slung_drake.kalman.filter_update`; this block gathers the new samples and keeps the
+filter's state.
 
 A numerical floor ``MIN_SIGMA`` keeps the innovation covariance invertible for noise-free
 sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
