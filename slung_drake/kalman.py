@@ -4,7 +4,9 @@
 The filter's augmented state is ``z = (x, d)`` (18): the prediction model's 12-state
 (:class:`~slung_drake.layouts.PredictionState`: inertial frame z down, SI units) and the
 disturbance forces ``d = (f_q, f_l)`` [N] in I (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`).
-Three kernels, each one call per filter update:
+One call per filter update, :func:`filter_update`: the channels new since the last update
+stacked into one correction linearised at the prior, then one propagation. Its parts, each a
+kernel of its own (and tested on its own):
 
 * :func:`propagate`: mean and covariance one RK4 step ahead (``x_next = F(x, u, d)``,
   ``d_next = d``), ``P_next = Phi P Phi' + diag(q_dt)`` with ``Phi = dz_next / dz`` from the
@@ -14,12 +16,15 @@ Three kernels, each one call per filter update:
   under u, ``R(phi, theta, 0)' (p_ddot - g e3)`` (what
   :func:`slung_drake.systems.sensors.specific_force` gives for ``M p_ddot``), and its
   Jacobian (2, 18), by the same complex step through the model;
+* :func:`cable_encoder`: the cable's body-frame angles at yaw 0 predicted from z and their
+  Jacobian, by the complex step in the four states they depend on;
 * :func:`joseph_update`: one Joseph-form correction with independent measurement noises
   (innovation covariance by Cholesky: it is symmetric positive definite).
 
 The model and the RK4 step are the NMPC's compiled ones (:mod:`slung_drake.nmpc.jacobians`), so
 the filter and the controller predict with the same code. Every argument is a C-contiguous
-float64 array or a float; :func:`compile_kernels` compiles exactly those specialisations.
+float64 array, a bool array, a bool or a float; :func:`compile_kernels` compiles exactly those
+specialisations.
 The products are loops (:mod:`slung_drake.loop_linalg`).
 """
 
