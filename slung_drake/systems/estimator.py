@@ -140,10 +140,6 @@ class SlungLoadEstimator(LeafSystem):
         for channel, (start, size) in kalman.MEASURED_LAYOUT.items():
             if channel in self.channels:
                 self._variance[start:start + size] = sigma[channel] ** 2
-        # The kernel's per-update arguments, filled in place by every update.
-        self._measured = np.zeros(kalman.NUM_MEASURED)
-        self._ages = np.zeros(len(kalman.MEASURED_LAYOUT))
-        self._new = np.zeros(len(kalman.MEASURED_LAYOUT), dtype=bool)
 
         # Discrete state: the estimate, the disturbance and the covariance (each the output
         # port of its name, read without a computation), and the filter's clock.
@@ -216,7 +212,10 @@ class SlungLoadEstimator(LeafSystem):
         clock = context.get_discrete_state(self._clock).value().copy()
         estimate_time = clock[_TIME]
         gyro = self._inputs["rates"].Eval(context)
-        measured, ages, new = self._measured, self._ages, self._new
+        # The kernel's per-update arguments (fresh per update: contexts share this system).
+        measured = np.zeros(kalman.NUM_MEASURED)
+        ages = np.zeros(len(kalman.MEASURED_LAYOUT))
+        new = np.zeros(len(kalman.MEASURED_LAYOUT), dtype=bool)
         for k, index, port, start, size in self._corrections:
             sample = port.Eval(context)
             stamp = sample[-1]
