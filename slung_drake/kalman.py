@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit, types
 
 from slung_drake.dynamics import NUM_DISTURBANCES, load_depth
-from slung_drake.euler import euler_rates_kernel
+from slung_drake.euler import euler_rates_kernel, to_body
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.loop_linalg import product
 from slung_drake.nmpc.jacobians import COMPLEX_STEP, _rates_kernel, _rk4_kernel
@@ -115,16 +115,6 @@ def propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq):
 
 
 @njit(cache=True, error_model="numpy")
-def _to_level_body(phi, theta, vx, vy, vz):
-    """``R(phi, theta, 0)' v``: a vector in I along the body axes at yaw 0, any numba scalar
-    (real or complex-step seed): Ry(theta)' then Rx(phi)' (as :func:`sensors.to_body`)."""
-    ct, st = np.cos(theta), np.sin(theta)
-    cf, sf = np.cos(phi), np.sin(phi)
-    x2, z2 = ct * vx - st * vz, st * vx + ct * vz
-    return x2, cf * vy + sf * z2, cf * z2 - sf * vy
-
-
-@njit(cache=True, error_model="numpy")
 def accelerometer(z, u, M, m, l, g, floor_sq):
     """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u (3,) at yaw 0,
     and its Jacobian (2, 18): ``(value, H)``. Constants as :func:`propagate`'s."""
@@ -135,13 +125,13 @@ def accelerometer(z, u, M, m, l, g, floor_sq):
     H = np.empty((2, n))
     for c in range(n + 1):
         # R(phi, theta, 0)' a with a = p_ddot - g e3
-        body_x, body_y, _ = _to_level_body(X[_PHI, c], X[_THETA, c], F[_VX, c], F[_VY, c],
-                                           F[_VZ, c] - g)
+        phi = X[_PHI, c]
+        body = to_body((phi, X[_THETA, c], 0.0 * phi), (F[_VX, c], F[_VY, c], F[_VZ, c] - g))
         if c == 0:
-            value[0], value[1] = body_x.real, body_y.real
+            value[0], value[1] = body[0].real, body[1].real
         else:
-            H[0, c - 1] = body_x.imag / COMPLEX_STEP
-            H[1, c - 1] = body_y.imag / COMPLEX_STEP
+            H[0, c - 1] = body[0].imag / COMPLEX_STEP
+            H[1, c - 1] = body[1].imag / COMPLEX_STEP
     return value, H
 
 
@@ -165,7 +155,7 @@ def cable_encoder(z, l):
             r += 1j * COMPLEX_STEP
         elif c == 4:
             s += 1j * COMPLEX_STEP
-        bx, by, bz = _to_level_body(phi, theta, r, s, load_depth(r, s, l))
+        bx, by, bz = to_body((phi, theta, 0.0 * phi), (r, s, load_depth(r, s, l)))
         alpha, beta = np.arctan(bx / bz), np.arctan(by / bz)
         if c == 0:
             value[0], value[1] = alpha.real, beta.real
@@ -228,8 +218,11 @@ def joseph_update(z, P, residual, H, variance):
 #: ``variance`` vectors; its ``ages`` and ``new`` have one entry per channel in this order.
 MEASURED_LAYOUT = {"position": (0, 3), "attitude": (3, 2), "acceleration": (5, 2),
                    "cable": (7, 2)}
-NUM_MEASURED = 9
-_POSITION, _ATTITUDE, _ACCELERATION, _CABLE = 0, 1, 2, 3
+NUM_MEASURED = sum(size for _, size in MEASURED_LAYOUT.values())
+_STARTS = tuple(start for start, _ in MEASURED_LAYOUT.values())
+_SIZES = tuple(size for _, size in MEASURED_LAYOUT.values())
+_POSITION, _ATTITUDE, _ACCELERATION, _CABLE = (
+    list(MEASURED_LAYOUT).index(c) for c in ("position", "attitude", "acceleration", "cable"))
 
 
 @njit(cache=True, error_model="numpy")
@@ -263,27 +256,26 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
     n = z.size
     u = _driving_input(z, command, gyro, use_gyro)
     rows = 0
-    for channel in range(4):
+    for channel in range(len(_SIZES)):
         if new[channel]:
-            rows += (3 if channel == _POSITION else 2)
+            rows += _SIZES[channel]
     if rows > 0:
         residual = np.empty(rows)
         H = np.zeros((rows, n))
         var = np.empty(rows)
         row = 0
-        for channel in range(4):
+        for channel in range(len(_SIZES)):
             if not new[channel]:
                 continue
-            age = ages[channel]
+            age, start = ages[channel], _STARTS[channel]
             if channel == _POSITION:
                 for i in range(3):
-                    residual[row + i] = measured[i] - (z[i] - age * z[_VX + i])
+                    residual[row + i] = measured[start + i] - (z[i] - age * z[_VX + i])
                     H[row + i, i] = 1.0
                     H[row + i, _VX + i] = -age
-                    var[row + i] = variance[i]
+                    var[row + i] = variance[start + i]
                 row += 3
                 continue
-            start = 3 + 2 * (channel - 1)
             if channel == _ATTITUDE:
                 predicted = np.empty(2)
                 predicted[0] = z[_PHI] - age * u[0]

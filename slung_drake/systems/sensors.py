@@ -41,6 +41,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from slung_drake.dynamics import load_offset
+from slung_drake.euler import to_body
 from slung_drake.layouts import (
     NUM_LOAD_STATES,
     NUM_PLANT_STATES,
@@ -57,24 +58,6 @@ NOISE_BLOCK = 256
 #: A sample ``latency`` seconds old counts as published this much early [s]: event times are
 #: sums of floating-point periods.
 _TIME_TOLERANCE = 1e-9
-
-
-def to_body(euler: Any, vector: Any) -> np.ndarray:
-    """``R(phi, theta, psi)' v``: a vector in I along the body axes (3, ...).
-
-    ``R = Rz(psi) Ry(theta) Rx(phi)`` (docs/model.md#frames-units-and-signs), so
-    ``R' = Rx(phi)' Ry(theta)' Rz(psi)'``, applied as three plane rotations. Element-wise in
-    numpy, so the angles and components may be floats, complex numbers (the estimator's
-    complex-step Jacobians) or Drake AutoDiffXd, and arrays of them (one column per sample).
-    """
-    phi, theta, psi = euler
-    vx, vy, vz = vector
-    cp, sp = np.cos(psi), np.sin(psi)
-    x1, y1 = cp * vx + sp * vy, cp * vy - sp * vx            # Rz(psi)'
-    ct, st = np.cos(theta), np.sin(theta)
-    x2, z2 = ct * x1 - st * vz, st * x1 + ct * vz            # Ry(theta)'
-    cf, sf = np.cos(phi), np.sin(phi)
-    return np.array([x2, cf * y1 + sf * z2, cf * z2 - sf * y1])  # Rx(phi)'
 
 
 def cable_angles(euler: Any, rho: Any) -> np.ndarray:
