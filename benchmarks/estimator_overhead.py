@@ -28,9 +28,20 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from slung_drake.params import EstimatorParams  # noqa: E402
+from slung_drake.cli import integer_argument, number_argument  # noqa: E402
+from slung_drake.params import EstimatorParams, Range  # noqa: E402
 from slung_drake.runner import scenario_closed_loop  # noqa: E402
-from slung_drake.scenario import load_scenario, resolve_scenario  # noqa: E402
+from slung_drake.scenario import (  # noqa: E402
+    DURATION,
+    ScenarioError,
+    load_scenario,
+    resolve_scenario,
+)
+
+#: --chunk: the simulated seconds of one turn [s]
+CHUNK = Range(0.0, 10.0, lo_open=True)
+#: --rounds
+ROUNDS = Range(1, 1000)
 
 
 def lockstep_round(scenarios: dict, controller: str, duration: float, chunk: float
@@ -60,12 +71,17 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="load_displacement")
     parser.add_argument("--controller", choices=("nmpc", "lqr"), default="nmpc")
-    parser.add_argument("--duration", type=float, default=4.0, help="simulated seconds")
-    parser.add_argument("--chunk", type=float, default=0.1, help="simulated seconds per turn")
-    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--duration", type=number_argument(DURATION), default=4.0,
+                        help="simulated seconds")
+    parser.add_argument("--chunk", type=number_argument(CHUNK), default=0.1,
+                        help="simulated seconds per turn")
+    parser.add_argument("--rounds", type=integer_argument(ROUNDS), default=5)
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = parser.parse_args(argv)
-    base = load_scenario(resolve_scenario(args.scenario))
+    try:
+        base = load_scenario(resolve_scenario(args.scenario))
+    except ScenarioError as error:
+        parser.error(f"argument --scenario: {error}")
     scenarios = {
         "perfect": dataclasses.replace(base, estimator=None),
         "estimated": dataclasses.replace(

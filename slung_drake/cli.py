@@ -44,7 +44,8 @@ from slung_drake.params import (
 from slung_drake.params.estimation import FEEDBACKS
 from slung_drake.scenario import DURATION, ScenarioError, load_offset_limit, number_problem
 
-__all__ = ["main", "build_parser", "scenario_script_main", "OptionError"]
+__all__ = ["main", "build_parser", "scenario_script_main", "OptionError", "number_argument",
+           "integer_argument"]
 
 #: Where default output folders are made.
 RUNS = Path("runs")
@@ -70,7 +71,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"slung-drake: error: {message}\n")
 
 
-def _number(allowed: Range) -> Callable[[str], float]:
+def number_argument(allowed: Range) -> Callable[[str], float]:
     """An argparse type: a number in ``allowed``, refused in the scenario files' words."""
 
     def parse(text: str) -> float:
@@ -218,12 +219,15 @@ def _lqr_demo(args: argparse.Namespace) -> int:
 WORKERS = Range(1, 1024)
 
 
-def _workers(text: str) -> int:
-    """An argparse type: a whole number of worker processes in :data:`WORKERS`."""
-    if not text.isdigit() or not WORKERS.contains(int(text)):
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: an integer in "
-                                         f"{WORKERS}")
-    return int(text)
+def integer_argument(allowed: Range) -> Callable[[str], int]:
+    """An argparse type: a whole number in ``allowed``."""
+
+    def parse(text: str) -> int:
+        if not text.isdigit() or not allowed.contains(int(text)):
+            raise argparse.ArgumentTypeError(f"{text!r} is not allowed; allowed: an integer "
+                                             f"in {allowed}")
+        return int(text)
+    return parse
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -262,7 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", choices=("nmpc", "lqr", "both"), default="both")
     run.add_argument("--solver", choices=SOLVERS, default=None,
                      help="NMPC solver (default: the scenario file's)")
-    run.add_argument("--duration", type=_number(DURATION), default=None,
+    run.add_argument("--duration", type=number_argument(DURATION), default=None,
                      help=f"simulated time [s] in {DURATION} (default: the scenario file's)")
     run.add_argument("--mixer", choices=MIXER_MODES, default=None,
                      help="mixer desaturation (default: the scenario file's; 'clip' is the "
@@ -280,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = commands.add_parser("compare", help="all four scenarios, both controllers, "
                                                   "next to the paper's figures")
-    compare.add_argument("--duration", type=_number(DURATION), default=None,
+    compare.add_argument("--duration", type=number_argument(DURATION), default=None,
                          help=f"fly every scenario for this many seconds, in {DURATION}")
     compare.add_argument("--solver", choices=SOLVERS, default=None, help="NMPC solver")
     compare.add_argument("--out", type=_out_folder, default=None,
@@ -292,9 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser("lqr-demo", help="LQR damping a displaced load on the "
                                                 "prediction plant; table + PNG")
-    demo.add_argument("--r0", type=_number(R0_RANGE), default=0.3,
+    demo.add_argument("--r0", type=number_argument(R0_RANGE), default=0.3,
                       help=f"initial load offset r [m] in {R0_RANGE} (inside the cable's reach)")
-    demo.add_argument("--duration", type=_number(DURATION), default=10.0,
+    demo.add_argument("--duration", type=number_argument(DURATION), default=10.0,
                       help=f"simulated time [s] in {DURATION}")
     demo.add_argument("--out", type=_out_folder, default=None,
                       help="output folder (default: a new runs/lqr-demo-<time>)")
@@ -303,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep = commands.add_parser("sweep", help="a grid / Monte-Carlo sweep of flights on a Dask "
                                               "cluster: results.csv, figures, summary.md")
     sweep.add_argument("sweep", help="a bundled sweep name (sweeps/) or a sweep TOML file")
-    sweep.add_argument("--workers", type=_workers, default=None,
+    sweep.add_argument("--workers", type=integer_argument(WORKERS), default=None,
                        help="local worker processes (default: one per core)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
@@ -312,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="output folder (default: a new runs/<name>-<time>)")
     sweep.add_argument("--resume", action="store_true",
                        help="fly only the flights not yet in --out's results.csv")
-    sweep.add_argument("--duration", type=_number(DURATION), default=None,
+    sweep.add_argument("--duration", type=number_argument(DURATION), default=None,
                        help=f"fly every variant for this many seconds, in {DURATION}")
     sweep.set_defaults(func=_sweep)
     return parser
