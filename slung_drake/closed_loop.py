@@ -131,7 +131,8 @@ class ClosedLoop:
                                     x0[PredictionState.PHI], x0[PredictionState.THETA])
         if "estimator" in self.systems:
             estimator = self.systems["estimator"]
-            estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0)
+            estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0,
+                                           self.cable_length)
 
     def create_simulator(self, context: Context | None = None,
                          max_step: float | None = None,

@@ -71,7 +71,7 @@ NUM_DISTURBANCES = len(DISTURBANCE_NAMES)
 
 __all__ = ["PredictionModel", "DISTURBANCE_NAMES", "NUM_DISTURBANCES", "cable_coupling",
            "thrust_direction", "load_depth", "load_offset",
-           "load_positions"]
+           "load_positions", "rescaled_cable"]
 
 
 def thrust_direction(phi: Any, theta: Any) -> tuple[Any, Any, Any]:
@@ -121,6 +121,18 @@ def load_positions(states: np.ndarray, cable_length: float) -> np.ndarray:
     r, s = states[:, PredictionState.R], states[:, PredictionState.S]
     return states[:, PredictionState.POSITION] + np.column_stack(
         [r, s, load_depth(r, s, cable_length)])
+
+
+def rescaled_cable(state: np.ndarray, from_length: float, to_length: float) -> np.ndarray:
+    """A prediction-model state (12,) whose load offset lies on a cable of ``from_length``
+    [m], seen on a cable of ``to_length`` [m]: the cable's direction and angular rate kept,
+    so (r, s, r_dot, s_dot) scale by ``to_length / from_length`` (the measured cable angles on
+    the believed length, docs/estimation.md#wrong-models). Any offset the first cable holds
+    maps inside the second's sphere, so a belief never refuses a measurement."""
+    x = np.array(state, dtype=float)
+    x[PredictionState.LOAD_OFFSET] *= to_length / from_length
+    x[PredictionState.LOAD_RATE] *= to_length / from_length
+    return x
 
 
 @register_jitable  # also compiled where a numba kernel calls it

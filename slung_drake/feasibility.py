@@ -17,7 +17,11 @@ Steady thrusts (frames: inertial z down; thrust magnitudes in N):
   thrust is ``sqrt(((M + m) g)^2 + (w^2 (M R_q + m R_L))^2)``.
 
 :func:`feasibility_warnings` returns one line per shortfall; the runner prints them before it
-flies (``docs/model.md`` has the equations' derivation context).
+flies. With a wrong model (``[model]``) the needs are the truth's (the plant carries the true
+load) but the NMPC's planned bound is computed, as the NMPC computes it, on the believed load;
+and one more line says when belief and truth disagree on whether the motors can hold the load
+in a hover (the controllers then plan for a vehicle that is not there). ``docs/model.md`` has
+the equations' derivation context.
 """
 
 from __future__ import annotations
@@ -33,7 +37,8 @@ from slung_drake.rotor import RotorModel
 from slung_drake.scenario import LoadCircleSpec, Scenario
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
-__all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "load_circle_thrust"]
+__all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "belief_disagreement",
+           "load_circle_thrust"]
 
 
 @dataclass(frozen=True)
@@ -69,7 +74,7 @@ def thrust_needs(scenario: Scenario) -> list[ThrustNeed]:
                              vehicle.max_rotor_speed)
     motors = -envelope.thrust_range[0]
     planned = -max(scenario.constraints.thrust_min,
-                   reserved_thrust_bound(vehicle, load, env, scenario.nmpc))
+                   reserved_thrust_bound(vehicle, scenario.believed_load, env, scenario.nmpc))
     weight = (vehicle.mass + load.mass) * env.gravity
 
     def need(what: str, thrust: float) -> ThrustNeed:
@@ -91,9 +96,30 @@ def thrust_needs(scenario: Scenario) -> list[ThrustNeed]:
     return needs
 
 
+def belief_disagreement(scenario: Scenario) -> str | None:
+    """A line when the believed load and the true one disagree on whether the motors can
+    hold them in a hover, else None."""
+    vehicle, env = scenario.vehicle, scenario.environment
+    envelope = MotorEnvelope(RotorModel.from_params(vehicle, env), vehicle.min_rotor_speed,
+                             vehicle.max_rotor_speed)
+    motors = -envelope.thrust_range[0]
+    true_need = (vehicle.mass + scenario.load.mass) * env.gravity
+    believed_need = (vehicle.mass + scenario.believed_load.mass) * env.gravity
+    if (true_need > motors) == (believed_need > motors):
+        return None
+    can = "cannot" if true_need > motors else "can"
+    thinks = "can" if believed_need <= motors else "cannot"
+    return (f"{scenario.name}: the motors' {motors:.1f} N {can} hold the true "
+            f"{scenario.load.mass:g} kg load in a hover ({true_need:.1f} N), but the "
+            f"controllers believe they {thinks} (their {scenario.believed_load.mass:g} kg "
+            f"needs {believed_need:.1f} N)")
+
+
 def feasibility_warnings(scenario: Scenario) -> list[str]:
-    """One line per steady thrust beyond the NMPC's planned bound or the motors."""
-    lines = []
+    """One line per steady thrust beyond the NMPC's planned bound or the motors, and one
+    where belief and truth disagree on holding the load (:func:`belief_disagreement`)."""
+    disagreement = belief_disagreement(scenario)
+    lines = [] if disagreement is None else [disagreement]
     for n in thrust_needs(scenario):
         if n.needed > n.motors:
             lines.append(f"{scenario.name}: {n.what} needs {n.needed:.1f} N of thrust, more "

@@ -37,14 +37,24 @@ from slung_drake.dynamics import NUM_DISTURBANCES, load_depth
 from slung_drake.euler import euler_rates_kernel, to_body
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.loop_linalg import product
-from slung_drake.nmpc.jacobians import COMPLEX_STEP, _rates_kernel, _rk4_kernel
+from slung_drake.nmpc.jacobians import (
+    COMPLEX_STEP,
+    _rates_kernel,
+    _rates_load_kernel,
+    _rk4_kernel,
+    _rk4_load_kernel,
+)
 
 __all__ = ["propagate", "accelerometer", "cable_encoder", "joseph_update", "filter_update",
            "compile_kernels", "KERNEL_SIGNATURES", "NUM_ESTIMATED", "MEASURED_LAYOUT",
-           "NUM_MEASURED"]
+           "NUM_MEASURED", "NO_LOAD_PARAMETERS", "LOAD_PARAMETER_KINDS"]
 
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
-NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d)
+NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d), before any identified load parameter
+#: The code of each identifiable load parameter in a kernel's ``kinds`` (:func:`_seeded_load`).
+LOAD_PARAMETER_KINDS = {"load_mass": 0, "cable_length": 1}
+#: ``kinds`` of a filter that identifies no load parameter.
+NO_LOAD_PARAMETERS = np.zeros(0, dtype=np.int64)
 _PHI, _THETA = int(PredictionState.PHI), int(PredictionState.THETA)
 _R, _S = int(PredictionState.R), int(PredictionState.S)
 _VX, _VY, _VZ = (int(i) for i in (PredictionState.VX, PredictionState.VY, PredictionState.VZ))
@@ -68,9 +78,26 @@ def _seeded(z, u):
     for j in range(z.size):
         if j < _NX:
             X[j, j + 1] += 1j * COMPLEX_STEP
-        else:
+        elif j < _NX + _ND:
             D[j - _NX, j + 1] += 1j * COMPLEX_STEP
     return X, U, D
+
+
+@njit(cache=True, error_model="numpy")
+def _seeded_load(z, kinds, m, l):
+    """The load mass and cable length of every seed column of :func:`_seeded` (n + 1,)
+    complex: the constants ``m, l``, or, for each identified parameter (``kinds[i]`` 0: the
+    mass, 1: the cable length, at ``z[18 + i]``), its estimate, stepped in its own column."""
+    n = z.size
+    ms = np.full(n + 1, m + 0j)
+    ls = np.full(n + 1, l + 0j)
+    for i in range(kinds.size):
+        j = _NX + _ND + i
+        target = ms if kinds[i] == 0 else ls
+        for c in range(n + 1):
+            target[c] = z[j]
+        target[j + 1] += 1j * COMPLEX_STEP
+    return ms, ls
 
 
 @njit(cache=True, error_model="numpy")
@@ -89,14 +116,19 @@ def _sandwich(A, P):
 
 
 @njit(cache=True, error_model="numpy")
-def propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq):
-    """Mean z (18,) and covariance P (18, 18) one RK4 step of h [s] ahead under the input u
-    (3,) held constant and the disturbance z[12:] (a random walk: its mean is kept), with the
-    process-noise variances ``q_dt`` (18,) added: ``(z_next, P_next)``. ``M, m, l, g,
+def propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq):
+    """Mean z (n,) and covariance P (n, n) one RK4 step of h [s] ahead under the input u
+    (3,) held constant, the disturbance z[12:18] and the identified load parameters z[18:]
+    (``kinds``: :func:`_seeded_load`; random walks: their means are kept), with the
+    process-noise variances ``q_dt`` (n,) added: ``(z_next, P_next)``. ``M, m, l, g,
     floor_sq``: :func:`slung_drake.nmpc.jacobians.kernel_constants`."""
     X, U, D = _seeded(z, u)
     # one step; a typed int, not the literal 1, which would compile another _rk4_kernel
-    Y = _rk4_kernel(X, U, D, h, np.int64(1), M, m, l, g, floor_sq)
+    if kinds.size == 0:
+        Y = _rk4_kernel(X, U, D, h, np.int64(1), M, m, l, g, floor_sq)
+    else:
+        ms, ls = _seeded_load(z, kinds, m, l)
+        Y = _rk4_load_kernel(X, U, D, ms, ls, h, np.int64(1), M, g)
     n = z.size
     z_next = z.copy()
     Phi = np.eye(n)
@@ -115,11 +147,15 @@ def propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq):
 
 
 @njit(cache=True, error_model="numpy")
-def accelerometer(z, u, M, m, l, g, floor_sq):
-    """The accelerometer's body x and y [m/s^2] predicted from z (18,) under u (3,) at yaw 0,
-    and its Jacobian (2, 18): ``(value, H)``. Constants as :func:`propagate`'s."""
+def accelerometer(z, u, kinds, M, m, l, g, floor_sq):
+    """The accelerometer's body x and y [m/s^2] predicted from z (n,) under u (3,) at yaw 0,
+    and its Jacobian (2, n): ``(value, H)``. ``kinds`` and constants as :func:`propagate`'s."""
     X, U, D = _seeded(z, u)
-    F = _rates_kernel(X, U, D, M, m, l, g, floor_sq)
+    if kinds.size == 0:
+        F = _rates_kernel(X, U, D, M, m, l, g, floor_sq)
+    else:
+        ms, ls = _seeded_load(z, kinds, m, l)
+        F = _rates_load_kernel(X, U, D, ms, ls, M, g)
     n = z.size
     value = np.empty(2)
     H = np.empty((2, n))
@@ -136,18 +172,22 @@ def accelerometer(z, u, M, m, l, g, floor_sq):
 
 
 @njit(cache=True, error_model="numpy")
-def cable_encoder(z, l):
-    """The cable's body-frame angles (alpha, beta) [rad] at yaw 0 predicted from z (18,)
+def cable_encoder(z, l, l_at):
+    """The cable's body-frame angles (alpha, beta) [rad] at yaw 0 predicted from z (n,)
     (:func:`slung_drake.systems.sensors.cable_angles` of ``rho = (r, s, zeta)``), and their
-    Jacobian (2, 18), by the complex step in phi, theta, r and s (the angles depend on no
-    other state): ``(value, H)``."""
+    Jacobian (2, n), by the complex step in phi, theta, r, s and, when it is identified
+    (``l_at`` its index in z, else -1 and the cable is ``l``), the cable length (the angles
+    depend on no other state): ``(value, H)``."""
     n = z.size
     value = np.empty(2)
     H = np.zeros((2, n))
-    for c in range(5):  # the real point, then one seed per dependency
+    for c in range(5 if l_at < 0 else 6):  # the real point, then one seed per dependency
         phi, theta = z[_PHI] + 0j, z[_THETA] + 0j
         r, s = z[_R] + 0j, z[_S] + 0j
-        if c == 1:
+        length = (l if l_at < 0 else z[l_at]) + 0j
+        if c == 5:
+            length += 1j * COMPLEX_STEP
+        elif c == 1:
             phi += 1j * COMPLEX_STEP
         elif c == 2:
             theta += 1j * COMPLEX_STEP
@@ -155,12 +195,12 @@ def cable_encoder(z, l):
             r += 1j * COMPLEX_STEP
         elif c == 4:
             s += 1j * COMPLEX_STEP
-        bx, by, bz = to_body((phi, theta, 0.0 * phi), (r, s, load_depth(r, s, l)))
+        bx, by, bz = to_body((phi, theta, 0.0 * phi), (r, s, load_depth(r, s, length)))
         alpha, beta = np.arctan(bx / bz), np.arctan(by / bz)
         if c == 0:
             value[0], value[1] = alpha.real, beta.real
         else:
-            column = (_PHI, _THETA, _R, _S)[c - 1]
+            column = (_PHI, _THETA, _R, _S, l_at)[c - 1]
             H[0, column] = alpha.imag / COMPLEX_STEP
             H[1, column] = beta.imag / COMPLEX_STEP
     return value, H
@@ -239,8 +279,8 @@ def _driving_input(z, command, gyro, use_gyro):
 
 @njit(cache=True, error_model="numpy")
 def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, q_dt, h,
-                  predict, M, m, l, g, floor_sq):
-    """One whole filter update: correct z (18,), P (18, 18) with the channels flagged in
+                  predict, kinds, M, m, l, g, floor_sq):
+    """One whole filter update: correct z (n,), P (n, n) with the channels flagged in
     ``new`` (4,), stacked into one :func:`joseph_update` linearised at the prior, then, if
     ``predict``, :func:`propagate` them ``h`` [s] ahead: ``(z, P)``.
 
@@ -251,9 +291,14 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
     accelerometer's body x and y (:func:`accelerometer`), the cable encoder's angles
     (:func:`cable_encoder`). ``command`` (3,) is what the vehicle receives, ``gyro`` (3,)
     the latest body rates; the model is driven by :func:`_driving_input`, re-evaluated at
-    the corrected attitude for the prediction.
+    the corrected attitude for the prediction. ``kinds``: the identified load parameters
+    appended to z (:func:`_seeded_load`; empty: none).
     """
     n = z.size
+    l_at = -1
+    for i in range(kinds.size):
+        if kinds[i] == 1:
+            l_at = _NX + _ND + i
     u = _driving_input(z, command, gyro, use_gyro)
     rows = 0
     for channel in range(len(_SIZES)):
@@ -284,9 +329,9 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
                 H[row + 1, _THETA] = 1.0
             else:
                 if channel == _ACCELERATION:
-                    predicted, Hc = accelerometer(z, u, M, m, l, g, floor_sq)
+                    predicted, Hc = accelerometer(z, u, kinds, M, m, l, g, floor_sq)
                 else:
-                    predicted, Hc = cable_encoder(z, l)
+                    predicted, Hc = cable_encoder(z, l, l_at)
                 H[row:row + 2, :] = Hc
             for i in range(2):
                 residual[row + i] = measured[start + i] - predicted[i]
@@ -295,20 +340,21 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
         z, P = joseph_update(z, P, residual, H, var)
     if predict:
         u = _driving_input(z, command, gyro, use_gyro)
-        z, P = propagate(z, P, u, q_dt, h, M, m, l, g, floor_sq)
+        z, P = propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq)
     return z, P
 
 
 _VECTOR, _MATRIX, _FLOAT = types.float64[::1], types.float64[:, ::1], types.float64
+_KINDS = types.int64[::1]
 _CONSTANTS = (_FLOAT,) * 5  # M, m, l, g, floor_sq
 #: Every specialisation the kernels are called with (the estimator passes exactly these).
 KERNEL_SIGNATURES = {
-    propagate: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, _FLOAT, *_CONSTANTS)],
-    accelerometer: [(_VECTOR, _VECTOR, *_CONSTANTS)],
+    propagate: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, _FLOAT, _KINDS, *_CONSTANTS)],
+    accelerometer: [(_VECTOR, _VECTOR, _KINDS, *_CONSTANTS)],
     joseph_update: [(_VECTOR, _MATRIX, _VECTOR, _MATRIX, _VECTOR)],
-    cable_encoder: [(_VECTOR, _FLOAT)],
+    cable_encoder: [(_VECTOR, _FLOAT, types.int64)],
     filter_update: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, types.boolean, _VECTOR, _VECTOR,
-                     types.boolean[::1], _VECTOR, _VECTOR, _FLOAT, types.boolean,
+                     types.boolean[::1], _VECTOR, _VECTOR, _FLOAT, types.boolean, _KINDS,
                      *_CONSTANTS)],
 }
 

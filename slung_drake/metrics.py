@@ -29,7 +29,7 @@ METRIC_KEYS: tuple[str, ...] = (
     "slack_events", "load_settling_s", "max_swing_m", "solve_ms_median", "solve_ms_p95",
     "solve_ms_max", "solver_failures", "solver_suboptimal", "wall_s", "realtime_factor",
     "estimation_rmse_position_m", "estimation_rmse_attitude_rad", "estimation_rmse_swing_m",
-    "steady_offset_m",
+    "steady_offset_m", "estimated_load_mass_kg", "estimated_cable_length_m",
 )
 
 #: steady_offset_m is measured this long after a gust has fully risen [s] (issue 12's target)...
@@ -65,6 +65,9 @@ class FlightLog:
         steady_time: when to measure the steady position offset [s] (a gust's full rise
             plus :data:`STEADY_DELAY_S`; the mean error over the :data:`STEADY_WINDOW_S`
             before it), or None without a gust.
+        load_parameters: (K, 2) the estimator's load mass [kg] and cable length [m], or None
+            when it identifies neither.
+        identified: which of ``"load_mass"``, ``"cable_length"`` it identifies.
     """
 
     time: np.ndarray
@@ -81,6 +84,8 @@ class FlightLog:
     solver_suboptimal: int = 0
     estimate: np.ndarray | None = None
     steady_time: float | None = None
+    load_parameters: np.ndarray | None = None
+    identified: tuple[str, ...] = ()
 
 
 def rmsd(actual: np.ndarray, reference: np.ndarray) -> float:
@@ -164,6 +169,10 @@ def compute_metrics(log: FlightLog, limits: ControlConstraints, cable_length: fl
             log.time <= log.steady_time + 1e-9)
         error = quad[window] - log.reference[window][:, PredictionState.POSITION]
         metrics["steady_offset_m"] = float(np.linalg.norm(np.mean(error, axis=0)))
+    for column, (name, key) in enumerate((("load_mass", "estimated_load_mass_kg"),
+                                          ("cable_length", "estimated_cable_length_m"))):
+        identified = name in log.identified and log.load_parameters is not None
+        metrics[key] = float(log.load_parameters[-1, column]) if identified else None
     return metrics
 
 

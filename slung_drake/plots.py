@@ -42,6 +42,8 @@ __all__ = [
     "plot_wind_and_drag",
     "plot_waypoint_circuit",
     "plot_load_circle",
+    "plot_identification",
+    "identification_figure",
     "time_histories_figure",
     "wind_and_drag_figure",
     "waypoint_circuit_figure",
@@ -400,4 +402,44 @@ def load_circle_figure(runs: Mapping[str, FlightRecord | Mapping[str, Any]],
         points.append(reference.load_position)
     _space_axes(space, "3-D view", points)
     fig.suptitle(title)
+    return fig
+
+
+def plot_identification(runs: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                        path: str | Path, truth: tuple[float, float],
+                        identified: tuple[str, ...],
+                        title: str = "Load identified in flight") -> Path:
+    """:func:`identification_figure` as a PNG at ``path``; returns the path."""
+    return _save(identification_figure(runs, truth, identified, title), path)
+
+
+def identification_figure(runs: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                          truth: tuple[float, float], identified: tuple[str, ...],
+                          title: str = "Load identified in flight") -> Figure:
+    """Each identified load parameter against time: the estimate of every run (its
+    controller's colour) inside its 3-sigma band, and the truth (dashed black).
+
+    ``runs``: name -> ``(t (K,) [s], estimates (K, 2), sigmas (K, 2))`` with columns load
+    mass [kg], cable length [m] (the estimator's ``load_parameters`` and
+    ``load_parameter_sigma``); ``truth``: the plant's (m, l); ``identified``: which of
+    ``"load_mass"``, ``"cable_length"`` to draw (one panel each).
+    """
+    panels = [(0, "load_mass", "load mass [kg]", "Load mass m"),
+              (1, "cable_length", "cable length [m]", "Cable length l")]
+    panels = [p for p in panels if p[1] in identified]
+    if not runs or not panels:
+        raise ParameterError("identification_figure: allowed: at least one run and one "
+                             "identified parameter")
+    colours = controller_colours(list(runs))
+    fig, axes = _time_figure((10.0, 3.2 * len(panels) + 0.8), len(panels), 1, title)
+    for ax, (column, _, ylabel, name) in zip(axes[:, 0], panels):
+        for run, (t, values, sigma) in runs.items():
+            ax.fill_between(t, values[:, column] - 3.0 * sigma[:, column],
+                            values[:, column] + 3.0 * sigma[:, column],
+                            color=colours[run], alpha=0.15, linewidth=0)
+            ax.plot(t, values[:, column], color=colours[run], label=f"{run} (3-sigma band)")
+        ax.axhline(truth[column], label="truth", **_REFERENCE_STYLE)
+        _decorate(ax, "t [s]", ylabel, f"{name}: estimate and 3-sigma band against the truth")
+        ax.legend(loc="upper right", fontsize="small")
+    _only_bottom_time_labels(axes)
     return fig

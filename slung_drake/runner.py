@@ -28,6 +28,7 @@ from typing import Any, TextIO
 import numpy as np
 from pydrake.systems.framework import System
 
+from slung_drake.adaptation import AdaptationRule
 from slung_drake.aero import drag_force
 from slung_drake.diagram import ClosedLoop, SimulationResult, build_closed_loop
 from slung_drake.dynamics import load_positions
@@ -44,7 +45,7 @@ from slung_drake.reference import (
     WaypointReference,
 )
 from slung_drake.scenario import FigureEightSpec, HoverSpec, LoadCircleSpec, Scenario, WaypointSpec
-from slung_drake.systems.lqr import LqrController, design_lqr
+from slung_drake.systems.lqr import AdaptiveLqrController, LqrController, design_lqr
 from slung_drake.systems.nmpc import NmpcController
 
 __all__ = ["ControllerRun", "build_reference", "build_controller", "flight_record", "fly",
@@ -86,17 +87,24 @@ def build_reference(scenario: Scenario) -> Reference:
 
 
 def build_controller(name: str, scenario: Scenario, solver: str | None = None) -> System:
-    """The LQR or the NMPC of ``scenario`` (``solver`` overrides the file's NMPC solver).
+    """The LQR or the NMPC of ``scenario`` (``solver`` overrides the file's NMPC solver),
+    designed on the load the scenario's ``[model]`` believes in; with ``[estimator] adaptive``
+    both adapt to the identified load (docs/estimation.md#adaptive-control).
 
     Neither holds the reference: the diagram feeds it to them (:func:`build_closed_loop`)."""
+    load = scenario.believed_load
+    adaptation = AdaptationRule.of(scenario.estimator) if scenario.adaptive else None
     if name == "lqr":
-        return LqrController(design_lqr(scenario.vehicle, scenario.load, scenario.environment,
+        if adaptation is not None:
+            return AdaptiveLqrController(scenario.vehicle, load, scenario.environment,
+                                         scenario.weights, adaptation, scenario.offset_free)
+        return LqrController(design_lqr(scenario.vehicle, load, scenario.environment,
                                         scenario.weights), scenario.offset_free)
     if name == "nmpc":
         settings = scenario.nmpc if solver is None else replace(scenario.nmpc, solver=solver)
-        return NmpcController(scenario.vehicle, scenario.load, scenario.environment, settings,
+        return NmpcController(scenario.vehicle, load, scenario.environment, settings,
                               weights=scenario.weights, constraints=scenario.constraints,
-                              offset_free=scenario.offset_free)
+                              offset_free=scenario.offset_free, adaptation=adaptation)
     raise ValueError(f"controller {name!r} is unknown; allowed: 'nmpc', 'lqr'")
 
 
@@ -141,7 +149,9 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
         solver_failures=failures, solver_suboptimal=suboptimal,
         estimate=result["estimate"] if scenario.feedback == "estimated" else None,
         steady_time=(None if scenario.gust is None else scenario.gust.start_time
-                     + scenario.gust.rise_duration + STEADY_DELAY_S))
+                     + scenario.gust.rise_duration + STEADY_DELAY_S),
+        load_parameters=result["load_parameters"] if scenario.identify else None,
+        identified=scenario.identify)
 
 
 def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str | None = None,
@@ -155,7 +165,7 @@ def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str |
         constraints=scenario.constraints, low_level=scenario.low_level,
         controller_logs=controller_name == "nmpc",
         meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
-        estimator=scenario.estimator)
+        estimator=scenario.estimator, belief=scenario.believed_load)
 
 
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
@@ -279,6 +289,12 @@ def write_plots(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pat
             waypoints=np.array(scenario.reference.waypoints), reference=reference))
     if isinstance(scenario.reference, LoadCircleSpec):
         paths.append(plots.plot_load_circle(records, out_dir / "load_circle.png", reference))
+    if scenario.identify:
+        histories = {name: (run.result.time, run.result["load_parameters"],
+                            run.result["load_parameter_sigma"]) for name, run in runs.items()}
+        paths.append(plots.plot_identification(
+            histories, out_dir / "identification.png",
+            (scenario.load.mass, scenario.load.cable_length), scenario.identify))
     return paths
 
 

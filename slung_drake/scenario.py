@@ -19,6 +19,8 @@ File layout (all sections but ``[reference]`` optional; see ``scenarios/*.toml``
     duration = 10.0                     # simulated time [s], required
     controllers = ["nmpc", "lqr"]       # any of "nmpc", "lqr"
     [vehicle] / [load] / [environment] / [constraints] / [weights]   # parameter overrides
+    [model]     load_mass, cable_length: what the controllers and the estimator believe
+                about the load (ModelBelief; each defaults to [load]'s value)
     [initial]   position = [x, y, z] (z down), velocity, attitude = [phi, theta],
                 load_offset = [r, s], load_rate = [r_dot, s_dot]
     [reference] kind = "hover" | "waypoints" | "load_circle" | "figure_eight" and its keys
@@ -27,7 +29,8 @@ File layout (all sections but ``[reference]`` optional; see ``scenarios/*.toml``
     [low_level] preset = "autopilot" | "paper", then mixer = "priority" | "airmode" | "clip"
                 and the attitude loop's keys (LowLevelSettings)
     [sensors]   rates, noise densities, biases, latencies, cable_encoder (SensorParams)
-    [estimator] feedback = "estimated" | "perfect", offset_free, the filter's noise
+    [estimator] feedback = "estimated" | "perfect", offset_free, the filter's noise,
+                identify = ["load_mass", "cable_length"] (any non-empty subset), adaptive
                 (EstimatorParams); without it the controllers see the true state (y = x)
 
 Every table but ``[reference]`` is read into its parameter set of :mod:`slung_drake.params`
@@ -66,6 +69,7 @@ from slung_drake.params import (
     InitialCondition,
     LoadParams,
     LowLevelSettings,
+    ModelBelief,
     NmpcSettings,
     ParameterError,
     ParamSet,
@@ -191,6 +195,24 @@ class Scenario:
     gust: GustParams | None = None
     sensors: SensorParams = SensorParams()
     estimator: EstimatorParams | None = None  #: None: perfect feedback, no offset-free control
+    #: what the controllers and the estimator believe about the load; None: the truth, [load]
+    model: ModelBelief | None = None
+
+    @property
+    def believed_load(self) -> LoadParams:
+        """The load the controllers and the estimator are designed on: ``[load]`` with the
+        ``[model]`` belief's mass and cable length (the truth without ``[model]``)."""
+        return self.load if self.model is None else self.model.believed_load(self.load)
+
+    @property
+    def identify(self) -> tuple[str, ...]:
+        """The load parameters the estimator identifies in flight (empty: none)."""
+        return () if self.estimator is None else self.estimator.identify
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether the controllers use the identified load parameters."""
+        return self.estimator is not None and self.estimator.adaptive
 
     @property
     def feedback(self) -> str:
@@ -208,7 +230,7 @@ class Scenario:
 
 _TOP_KEYS = {"name", "description", "duration", "controllers", "vehicle", "load",
              "environment", "constraints", "weights", "initial", "reference", "gust", "nmpc",
-             "low_level", "sensors", "estimator"}
+             "low_level", "sensors", "estimator", "model"}
 _PARAM_SECTIONS: dict[str, type[ParamSet]] = {
     "vehicle": VehicleParams, "load": LoadParams, "environment": EnvironmentParams,
     "weights": CostWeights, "initial": InitialCondition,
@@ -408,7 +430,10 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
     low_level = _read_low_level(reader, vehicle)
     sensors = reader.params("sensors", SensorParams)
     estimator = reader.params("estimator", EstimatorParams) if "estimator" in data else None
-    problem = riccati_problem(vehicle, load, env, sections["weights"], constraints, nmpc)
+    model = (reader.params("model", ModelBelief, **ModelBelief.of(load).to_dict())
+             if "model" in data else None)
+    believed = load if model is None else model.believed_load(load)
+    problem = riccati_problem(vehicle, believed, env, sections["weights"], constraints, nmpc)
     if problem is not None:
         raise reader.fail("weights.state_diag", problem)
     return Scenario(
@@ -418,7 +443,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
         vehicle=vehicle, load=load, environment=env, constraints=constraints,
         weights=sections["weights"], initial=initial,
         reference=reference, gust=gust, nmpc=nmpc, low_level=low_level,
-        sensors=sensors, estimator=estimator)
+        sensors=sensors, estimator=estimator, model=model)
 
 
 def riccati_problem(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,

@@ -51,6 +51,21 @@ Estimated feedback and offset-free control (docs/estimation.md), only when asked
     estimator.prediction_state         -> controller.prediction_state   (instead of measurement)
     estimator.disturbance              -> controller.disturbance        (if it has the input)
 
+A wrong model (docs/estimation.md#wrong-models): with ``belief`` (the load the controllers
+and the estimator believe in) the controllers and the estimator are built on it by the caller
+and the plant, the load block and the sensors keep the truth. The controllers get the state
+with the load on the cable they believe in through ``"cable_belief"``
+(:class:`~slung_drake.systems.cable_belief.CableBelief`: the measured cable direction kept,
+the offset rescaled), added only where source and target cables can differ::
+
+    measurement or estimator .prediction_state -> cable_belief -> controller.prediction_state
+    estimator.load_parameters -> cable_belief.source_parameters (estimated, l identified, not
+                                 adaptive) or .target_parameters (perfect, adaptive)
+    estimator.load_parameters -> controller.load_parameters   (an adaptive controller)
+
+With ``estimator.identify`` the estimator runs even with perfect feedback: on noise-free
+sensors, as a parameter observer.
+
 * ``"sensors"``: :class:`~slung_drake.systems.sensors.Sensors`; ``"estimator"``:
   :class:`~slung_drake.systems.estimator.SlungLoadEstimator`. With ``feedback="perfect"``
   and a controller that reads ``"disturbance"`` they are a disturbance observer: noise-free
@@ -109,6 +124,7 @@ from slung_drake.params import (
 from slung_drake.params.estimation import FEEDBACKS
 from slung_drake.reference import PreviewGrid, Reference, ReferenceSource
 from slung_drake.systems.attitude import AttitudeController, LowLevelSettings
+from slung_drake.systems.cable_belief import CableBelief
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
 from slung_drake.systems.measurement import StateMeasurement
 from slung_drake.systems.mixer import ControlMixer
@@ -117,7 +133,8 @@ from slung_drake.systems.sensors import Sensors
 from slung_drake.systems.slung_load import SlungLoad
 from slung_drake.systems.wind_gust import GustParams, WindGust
 
-__all__ = ["LOGGED_SIGNALS", "ESTIMATOR_SIGNALS", "LOG_PREFIX", "build_closed_loop"]
+__all__ = ["LOGGED_SIGNALS", "ESTIMATOR_SIGNALS", "IDENTIFICATION_SIGNALS", "LOG_PREFIX",
+           "build_closed_loop"]
 
 LOG_PREFIX = "log_"  #: logger system names, e.g. "log_state"
 _XYZ = ("x", "y", "z")
@@ -164,7 +181,16 @@ ESTIMATOR_SIGNALS: Mapping[str, tuple[str, tuple[str, ...], str]] = {
     "disturbance": ("disturbance", DISTURBANCE_NAMES,
                     "estimated disturbance forces on quad and load in I [N]"),
     "covariance": ("covariance", tuple(f"P[{i}]" for i in range(NUM_ESTIMATED**2)),
-                   "estimate covariance (x, d), row-major [SI units squared]"),
+                   "estimate covariance (x, d[, identified m, l]), row-major [SI units "
+                   "squared]"),
+}
+#: Logged when the estimator identifies load parameters (same form as ESTIMATOR_SIGNALS).
+IDENTIFICATION_SIGNALS: Mapping[str, tuple[str, tuple[str, ...], str]] = {
+    "load_parameters": ("load_parameters", ("load_mass", "cable_length"),
+                        "identified load mass [kg] and cable length [m] (the belief where "
+                        "not identified)"),
+    "load_parameter_sigma": ("load_parameter_sigma", ("load_mass", "cable_length"),
+                             "their standard deviations [kg, m] (0 where not identified)"),
 }
 
 _REFERENCE_PORTS = ("reference", "reference_preview")
@@ -209,6 +235,24 @@ def require_controller_ports(controller: System) -> PreviewGrid | None:
     return preview
 
 
+def _cable_belief(feedback: str, load: LoadParams, belief: LoadParams,
+                  identify: tuple[str, ...], adaptive: bool) -> CableBelief | None:
+    """The block that puts the fed-back load on the controllers' cable, or None where the two
+    cables are the same (module docstring). The source is the truth (perfect feedback) or
+    the estimator's cable (the belief, or identified); the target the belief, or the
+    identified length for an adaptive controller."""
+    identified = "cable_length" in identify
+    if feedback == "estimated":
+        source = None if identified else belief.cable_length
+        if adaptive or not identified:
+            return None  # the controller believes the estimator's own cable
+        return CableBelief(source, belief.cable_length)
+    target = None if adaptive and identified else belief.cable_length
+    if target == load.cable_length:
+        return None
+    return CableBelief(load.cable_length, target)
+
+
 def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
                       controller: System, reference: Reference,
                       gust: GustParams | System | None = None,
@@ -219,7 +263,8 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                       log_period: float = 0.01, controller_logs: bool = False,
                       meshcat: Meshcat | None = None, feedback: str = "perfect",
                       sensors: SensorParams | None = None,
-                      estimator: EstimatorParams | None = None) -> ClosedLoop:
+                      estimator: EstimatorParams | None = None,
+                      belief: LoadParams | None = None) -> ClosedLoop:
     """Wire the detailed closed loop (module docstring) and its loggers.
 
     Args:
@@ -249,8 +294,10 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
         feedback: ``"perfect"`` (the true state, the paper's y = x) or ``"estimated"`` (the
             estimator's estimate from ``sensors``); see the module docstring.
         sensors, estimator: the sensors and the filter (defaults ``SensorParams()``,
-            ``EstimatorParams()``); used with ``feedback="estimated"`` or a controller that
-            reads ``"disturbance"``.
+            ``EstimatorParams()``); used with ``feedback="estimated"``, a controller that
+            reads ``"disturbance"`` or ``"load_parameters"``, or ``estimator.identify``.
+        belief: the load the controller (built by the caller) and the estimator believe in;
+            ``load`` (the truth) if None. See the module docstring.
     """
     if feedback not in FEEDBACKS:
         raise ValueError(f"feedback = {feedback!r} is invalid; allowed: "
@@ -301,13 +348,19 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     systems = {"plant": plant, "load": load_block, "mixer": mixer, "attitude": attitude,
                "gust": wind, "controller": controller, "reference": reference_source,
                "measurement": measurement}
+    belief = load if belief is None else belief
     offset_free = controller.HasInputPort("disturbance")
-    if feedback == "estimated" or offset_free:
+    adaptive = controller.HasInputPort("load_parameters")
+    identify = () if estimator is None else estimator.identify
+    if adaptive and not identify:
+        raise ValueError(f"controller {controller.get_name()!r} reads 'load_parameters' but "
+                         "the estimator identifies nothing; allowed: estimator.identify set")
+    if feedback == "estimated" or offset_free or identify:
         estimated = feedback == "estimated"
         sensor_params = (sensors or SensorParams()) if estimated else SensorParams.perfect()
         sensor_block = add("sensors", Sensors(sensor_params, vehicle, load, env))
         filter_block = add("estimator", SlungLoadEstimator(
-            vehicle, load, env, sensor_params, estimator or EstimatorParams(),
+            vehicle, belief, env, sensor_params, estimator or EstimatorParams(),
             initial_load_known=not estimated))
         connect(plant_state, sensor_block.GetInputPort(PlantState.PORT))
         connect(load_block.GetOutputPort("load_state"), sensor_block.GetInputPort("load_state"))
@@ -328,10 +381,23 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
         if offset_free:
             connect(filter_block.GetOutputPort("disturbance"),
                     controller.GetInputPort("disturbance"))
+        if adaptive:
+            connect(filter_block.GetOutputPort("load_parameters"),
+                    controller.GetInputPort("load_parameters"))
         systems.update(sensors=sensor_block, estimator=filter_block)
     feedback_source = systems["estimator" if feedback == "estimated" else "measurement"]
-    connect(feedback_source.GetOutputPort(PredictionState.PORT),
-            controller.GetInputPort(PredictionState.PORT))
+    feedback_port = feedback_source.GetOutputPort(PredictionState.PORT)
+    view = _cable_belief(feedback, load, belief, identify, adaptive)
+    if view is not None:
+        add("cable_belief", view)
+        connect(feedback_port, view.GetInputPort(PredictionState.PORT))
+        for side in ("source", "target"):
+            if view.HasInputPort(f"{side}_parameters"):
+                connect(systems["estimator"].GetOutputPort("load_parameters"),
+                        view.GetInputPort(f"{side}_parameters"))
+        feedback_port = view.GetOutputPort(PredictionState.PORT)
+        systems["cable_belief"] = view
+    connect(feedback_port, controller.GetInputPort(PredictionState.PORT))
     if meshcat is not None:
         systems["meshcat"] = add_live_view(builder, meshcat, vehicle, load, reference,
                                            plant, load_block)
@@ -339,9 +405,15 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                for name, (system, port, _, _) in LOGGED_SIGNALS.items()}
     columns = {name: spec[2] for name, spec in LOGGED_SIGNALS.items()}
     if "estimator" in systems:
-        for name, (port, names, _) in ESTIMATOR_SIGNALS.items():
-            sources[name] = systems["estimator"].GetOutputPort(port)
+        estimator_block = systems["estimator"]
+        signals = dict(ESTIMATOR_SIGNALS)
+        if identify:
+            signals.update(IDENTIFICATION_SIGNALS)
+        for name, (port, names, _) in signals.items():
+            sources[name] = estimator_block.GetOutputPort(port)
             columns[name] = names
+        if estimator_block.size != NUM_ESTIMATED:
+            columns["covariance"] = tuple(f"P[{i}]" for i in range(estimator_block.size**2))
     if controller_logs:
         for k in range(controller.num_output_ports()):
             port = controller.get_output_port(k)

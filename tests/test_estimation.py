@@ -6,10 +6,9 @@ tests/test_estimation_flights.py."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from filter_harness import run_filter
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -17,6 +16,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from slung_drake import kalman
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
+from slung_drake.kalman import NO_LOAD_PARAMETERS
 from slung_drake.layouts import PlantState, PredictionState
 from slung_drake.metrics import chi2_quantile
 from slung_drake.nmpc.integrators import Rk4Integrator
@@ -61,7 +61,8 @@ def test_filter_propagation_is_the_rk4_step_and_its_transition_jacobian(model) -
     for x, u in zip(X, U):
         z = np.concatenate([x, DISTURBANCE])
         P, q_dt = _spd(rng, NUM_ESTIMATED), rng.uniform(0.0, 1e-3, NUM_ESTIMATED)
-        z_next, P_next = kalman.propagate(z, P, u, q_dt, step, *kernel_constants(model))
+        z_next, P_next = kalman.propagate(z, P, u, q_dt, step, NO_LOAD_PARAMETERS,
+                                           *kernel_constants(model))
         rk4.disturbance = DISTURBANCE
         x_plain, A, _ = rk4.integrate_with_sensitivities(x[None], u[None])
         np.testing.assert_allclose(z_next[:AT.SIZE], x_plain[0], rtol=0, atol=1e-14)
@@ -129,7 +130,7 @@ def test_accelerometer_jacobian_matches_drake_autodiff_through_the_model(model) 
     X, U = _samples(model, 5, 7)
     for x, u in zip(X, U):
         z = np.concatenate([x, DISTURBANCE])
-        value, H = kalman.accelerometer(z, u, *kernel_constants(model))
+        value, H = kalman.accelerometer(z, u, NO_LOAD_PARAMETERS, *kernel_constants(model))
         q = InitializeAutoDiff(z).reshape(-1)
         xdot = model.derivatives(q[:AT.SIZE], u, q[AT.SIZE:])
         reference = specific_force((q[AT.PHI], q[AT.THETA], 0.0 * q[AT.PHI]),
@@ -148,7 +149,7 @@ def test_cable_encoder_prediction_matches_drake_autodiff_through_cable_angles(mo
     rng = np.random.default_rng(8)
     for x in rng.normal(size=(6, AT.SIZE)) * 0.3:
         z = np.concatenate([x, DISTURBANCE])
-        value, H = kalman.cable_encoder(z, l)
+        value, H = kalman.cable_encoder(z, l, -1)
         q = InitializeAutoDiff(z).reshape(-1)
         r, s = q[AT.R], q[AT.S]
         reference = cable_angles((q[AT.PHI], q[AT.THETA], 0.0 * r), (r, s, load_depth(r, s, l)))
@@ -197,9 +198,9 @@ def test_fused_filter_update_is_the_stacked_correction_then_the_prediction(model
                 H[[0, 1], [AT.PHI, AT.THETA]] = 1.0
                 predicted = z[AT.ANGLES] - ages[k] * u[:2]
             elif channel == "acceleration":
-                predicted, H = kalman.accelerometer(z, u, *constants)
+                predicted, H = kalman.accelerometer(z, u, NO_LOAD_PARAMETERS, *constants)
             else:
-                predicted, H = kalman.cable_encoder(z, model.cable_length)
+                predicted, H = kalman.cable_encoder(z, model.cable_length, -1)
             rows.append(measured[start:start + size] - predicted)
             jacobians.append(H)
         used = np.concatenate([np.arange(start, start + size)
@@ -207,14 +208,17 @@ def test_fused_filter_update_is_the_stacked_correction_then_the_prediction(model
         z_ref, P_ref = kalman.joseph_update(z, P, np.concatenate(rows),
                                             np.ascontiguousarray(np.vstack(jacobians)),
                                             variance[used])
-        z_ref, P_ref = kalman.propagate(z_ref, P_ref, driving(z_ref), q_dt, h, *constants)
+        z_ref, P_ref = kalman.propagate(z_ref, P_ref, driving(z_ref), q_dt, h,
+                                         NO_LOAD_PARAMETERS, *constants)
         z_new, P_new = kalman.filter_update(z, P, command, gyro, True, measured, ages, new,
-                                            variance, q_dt, h, True, *constants)
+                                            variance, q_dt, h, True, NO_LOAD_PARAMETERS,
+                                            *constants)
         np.testing.assert_allclose(z_new, z_ref, rtol=0, atol=1e-12)
         np.testing.assert_allclose(P_new, P_ref, rtol=0, atol=1e-12)
     nothing = np.zeros(4, dtype=bool)
     z_same, P_same = kalman.filter_update(z, P, command, gyro, True, measured, ages, nothing,
-                                          variance, q_dt, h, False, *constants)
+                                          variance, q_dt, h, False, NO_LOAD_PARAMETERS,
+                                          *constants)
     np.testing.assert_array_equal(z_same, z)
     np.testing.assert_array_equal(P_same, P)
 
@@ -322,65 +326,6 @@ def test_specific_force_at_hover_reads_minus_g(model) -> None:
                                [0.0, 0.0, -9.81])
 
 
-def _run_filter(model: PredictionModel, estimator: SlungLoadEstimator, x0: np.ndarray,
-                disturbance: np.ndarray, duration: float, cable: bool
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fly the exact prediction model (RK4 at the filter's period, the filter's own
-    discretisation) with a pitch manoeuvre and feed the filter its noise-free measurements with
-    the Sensors' timing: the sample taken at one tick is seen at the next. Returns the final
-    truth, the final estimate (x, d) and covariance."""
-    period = estimator.period
-    truth = Rk4Integrator(model, period, 1)
-    truth.disturbance = disturbance
-    context = estimator.CreateDefaultContext()
-    estimator.set_initial_estimate(context, x0)
-    x = x0.copy()
-    x_prev, u_prev = x0.copy(), model.hover_input()
-    stamps: dict[str, np.ndarray] = {}
-    steps = int(round(duration / period))
-    for k in range(steps + 1):
-        t = k * period
-        context.SetTime(t)
-        u = model.hover_input() + [0.0, 0.4 * math.sin(3.0 * t), 0.5 * math.cos(2.0 * t)]
-        for channel, rate in (("position", 10.0), ("attitude", 200.0), ("acceleration", 200.0),
-                              ("cable", 100.0)):
-            if channel == "cable" and not cable:
-                continue
-            if k > 0 and round((k - 1) * period * rate, 9) % 1 == 0:  # sampled last tick
-                stamps[channel] = np.append(
-                    _measure(model, channel, x_prev, u_prev, disturbance), t - period)
-            value = stamps.get(channel, np.full(estimator.GetInputPort(channel).size(), np.nan))
-            estimator.GetInputPort(channel).FixValue(context, value)
-        estimator.GetInputPort("rates").FixValue(context, np.full(4, np.nan))  # no gyros
-        estimator.GetInputPort("u").FixValue(context, u_prev)  # flown since the last tick
-        update = estimator.EvalUniquePeriodicDiscreteUpdate(context)
-        context.SetDiscreteState(update)
-        if k == steps:
-            break
-        x_prev, u_prev = x.copy(), u
-        x = truth.integrate(x[None], u[None])[0]
-    estimate = np.concatenate([estimator.GetOutputPort(AT.PORT).Eval(context),
-                               estimator.GetOutputPort("disturbance").Eval(context)])
-    P = estimator.GetOutputPort("covariance").Eval(context).reshape(NUM_ESTIMATED, -1)
-    return x, estimate, P
-
-
-def _measure(model: PredictionModel, channel: str, x: np.ndarray, u: np.ndarray,
-             disturbance: np.ndarray) -> np.ndarray:
-    """The noise-free measurement of ``channel`` for the prediction model's state x."""
-    if channel == "position":
-        return x[AT.POSITION]
-    if channel == "attitude":
-        return x[AT.ANGLES]
-    if channel == "cable":
-        r, s = x[AT.R], x[AT.S]
-        return cable_angles((x[AT.PHI], x[AT.THETA], 0.0),
-                            (r, s, load_depth(r, s, model.cable_length)))
-    xdot = model.derivatives(x, u, disturbance)
-    return specific_force((x[AT.PHI], x[AT.THETA], 0.0), model.quad_mass * xdot[AT.VELOCITY],
-                          model.quad_mass, model.gravity)
-
-
 @pytest.mark.parametrize("cable", [False, True], ids=["no encoder", "cable encoder"])
 def test_noise_free_filter_converges_to_the_true_state_and_disturbance(
         vehicle, load, env, model, cable) -> None:
@@ -394,7 +339,7 @@ def test_noise_free_filter_converges_to_the_true_state_and_disturbance(
     x0 = model.hover_state((0.0, 0.0, -2.0))
     x0[AT.R], x0[AT.S_DOT] = 0.4, -0.3
     disturbance = DISTURBANCE if cable else np.array([1.2, -0.6, 0.4, 0.0, 0.0, 0.0])
-    x, estimate, P = _run_filter(model, estimator, x0, disturbance, 8.0, cable)
+    x, estimate, P = run_filter(model, estimator, x0, disturbance, 8.0, cable)
     # Exact model, noise-free measurements: what is left is the filter's numerical floor
     # (MIN_SIGMA = 1e-6 m, rad) amplified by the slow disturbance states; 1 mm, 1 mrad,
     # 1 mm/s bound it with margin (measured below 1e-4).

@@ -166,6 +166,21 @@ def _rates_kernel(X, U, D, M, m, l, g, floor_sq):
 
 
 @njit(cache=True, error_model="numpy")
+def _rk4_column(x, u, d, h, substeps, M, m, l, g, floor_sq, k1, k2, k3, k4, t):
+    """``substeps`` RK4 steps of h [s] of one sample, x (12,) overwritten by the end state;
+    ``k1 .. k4, t`` (12,) are scratch."""
+    for _ in range(substeps):
+        _column_rates(x, u, d, M, m, l, g, floor_sq, k1)
+        t[:] = x + (0.5 * h) * k1
+        _column_rates(t, u, d, M, m, l, g, floor_sq, k2)
+        t[:] = x + (0.5 * h) * k2
+        _column_rates(t, u, d, M, m, l, g, floor_sq, k3)
+        t[:] = x + h * k3
+        _column_rates(t, u, d, M, m, l, g, floor_sq, k4)
+        x[:] = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@njit(cache=True, error_model="numpy")
 def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):
     """``substeps`` RK4 steps of h [s] from every column of X (12, K) under U (3, K) and the
     forces D (6, 1 or K): the end states (12, K)."""
@@ -177,16 +192,41 @@ def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):
     u, d = np.empty(U.shape[0], X.dtype), np.empty(D.shape[0], X.dtype)
     for c in range(X.shape[1]):
         x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
-        for _ in range(substeps):
-            _column_rates(x, u, d, M, m, l, g, floor_sq, k1)
-            t[:] = x + (0.5 * h) * k1
-            _column_rates(t, u, d, M, m, l, g, floor_sq, k2)
-            t[:] = x + (0.5 * h) * k2
-            _column_rates(t, u, d, M, m, l, g, floor_sq, k3)
-            t[:] = x + h * k3
-            _column_rates(t, u, d, M, m, l, g, floor_sq, k4)
-            x[:] = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        _rk4_column(x, u, d, h, substeps, M, m, l, g, floor_sq, k1, k2, k3, k4, t)
         out[:, c] = x
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _rk4_load_kernel(X, U, D, ms, ls, h, substeps, M, g):
+    """:func:`_rk4_kernel` with a load mass ``ms[c]`` and cable length ``ls[c]`` per column
+    (complex-step seeds too: the estimator's derivatives with respect to the load
+    parameters), the zeta floor :data:`ZETA_FLOOR` of each column's cable."""
+    n = X.shape[0]
+    out = np.empty_like(X)
+    x, t = np.empty(n, X.dtype), np.empty(n, X.dtype)
+    k1, k2, k3, k4 = (np.empty(n, X.dtype), np.empty(n, X.dtype), np.empty(n, X.dtype),
+                      np.empty(n, X.dtype))
+    u, d = np.empty(U.shape[0], X.dtype), np.empty(D.shape[0], X.dtype)
+    for c in range(X.shape[1]):
+        x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
+        floor_sq = (ZETA_FLOOR * ls[c].real) ** 2
+        _rk4_column(x, u, d, h, substeps, M, ms[c], ls[c], g, floor_sq, k1, k2, k3, k4, t)
+        out[:, c] = x
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _rates_load_kernel(X, U, D, ms, ls, M, g):
+    """:func:`_rates_kernel` with a load mass and cable length per column (as
+    :func:`_rk4_load_kernel`)."""
+    out = np.empty_like(X)
+    x, u, d, f = (np.empty(X.shape[0], X.dtype), np.empty(U.shape[0], X.dtype),
+                  np.empty(D.shape[0], X.dtype), np.empty(X.shape[0], X.dtype))
+    for c in range(X.shape[1]):
+        x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
+        _column_rates(x, u, d, M, ms[c], ls[c], g, (ZETA_FLOOR * ls[c].real) ** 2, f)
+        out[:, c] = f
     return out
 
 

@@ -155,8 +155,8 @@ class DrakeNlpSolver:
             np.zeros(_NX), np.zeros(_NX), self.X[0])
         prog.AddBoundingBoxConstraint(np.tile(ocp.x_lb, N), np.tile(ocp.x_ub, N),
                                       self.X[1:].flatten())
-        prog.AddBoundingBoxConstraint(np.tile(ocp.u_lb, N), np.tile(ocp.u_ub, N),
-                                      self.U.flatten())
+        self._u_bounds = prog.AddBoundingBoxConstraint(np.tile(ocp.u_lb, N),
+                                                       np.tile(ocp.u_ub, N), self.U.flatten())
 
         # Position of each (X.flatten(), U.flatten()) entry in Drake's decision-variable
         # vector (Drake orders matrix variables column by column).
@@ -171,6 +171,7 @@ class DrakeNlpSolver:
         swing_vars = np.concatenate([self.X[1:, PredictionState.R], self.X[1:, PredictionState.S]])
         sw = prog.AddConstraint(self._swing, np.full(2 * N, -np.inf),
                                 np.full(2 * N, ocp.swing_limit), swing_vars, "sphere surface")
+        self._swing_binding = sw
         rows, cols = ocp.swing_jacobian_pattern(N)
         sw.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
 
@@ -219,6 +220,11 @@ class DrakeNlpSolver:
         """
         ocp, scale = self.ocp, self.settings.nlp_cost_scale
         self._x0_bounds.evaluator().set_bounds(x0, x0)
+        # the bounds an adaptive controller moves with its model (SlungLoadOcp.set_model)
+        N = ocp.N
+        self._u_bounds.evaluator().set_bounds(np.tile(ocp.u_lb, N), np.tile(ocp.u_ub, N))
+        self._swing_binding.evaluator().set_bounds(np.full(2 * N, -np.inf),
+                                                   np.full(2 * N, ocp.swing_limit))
         stage_weights = scale * np.concatenate([ocp.q, ocp.r])
         for k, binding in enumerate(self._stage_costs):
             set_quadratic_error_cost(binding, stage_weights,

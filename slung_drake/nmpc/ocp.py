@@ -89,6 +89,24 @@ class SlungLoadOcp:
         self.u_ref = (self.model.hover_input() if disturbance is None
                       else target_correction(self.model, disturbance)[1])
 
+    def set_model(self, model: PredictionModel, thrust_min: float,
+                  terminal_weight: np.ndarray | None = None) -> None:
+        """Predict with ``model`` from now on (an adaptive controller's identified load mass
+        and cable length, docs/estimation.md#adaptive-control): the integrator's model, the
+        reference input (the hover input, or the disturbed equilibrium's), the sphere bound
+        on its cable, the strongest planned thrust ``thrust_min`` [N] (negative) and, if
+        given, the terminal weight (12, 12). Nothing is rebuilt or compiled: the kernels take
+        the model's constants as arguments."""
+        self.model = model
+        self.integrator.model = model
+        self.u_lb[2] = thrust_min
+        self.swing_limit = self.swing_c2 * model.cable_length**2
+        disturbance = self.integrator.disturbance
+        self.u_ref = (model.hover_input() if disturbance is None
+                      else target_correction(model, disturbance)[1])
+        if terminal_weight is not None:
+            self.P = terminal_weight
+
     @classmethod
     def from_settings(cls, model: PredictionModel, weights: CostWeights,
                       constraints: ControlConstraints, settings: NmpcSettings) -> SlungLoadOcp:

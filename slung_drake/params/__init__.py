@@ -16,7 +16,8 @@ needs to know which module holds which set:
 * :mod:`.base` -- the machinery: :class:`ParamSet`, :class:`Range`, the field helpers,
   :class:`ParameterError`, :func:`checked_array`, :func:`checked_times`.
 * :mod:`.physical` -- the world: :class:`EnvironmentParams`, :class:`VehicleParams`,
-  :class:`LoadParams`, the rotors' :class:`FlappingLimits`, the wind :class:`GustParams`,
+  :class:`LoadParams` and the controllers' belief about it, :class:`ModelBelief`, the
+  rotors' :class:`FlappingLimits`, the wind :class:`GustParams`,
   and the :class:`InitialCondition` a flight starts from.
 * :mod:`.control` -- the controllers: :data:`STATE_NAMES` / :data:`INPUT_NAMES`,
   :class:`ControlConstraints` (Table 1), :class:`CostWeights` (Table 4),
@@ -68,6 +69,7 @@ from slung_drake.params.physical import (
     GustParams,
     InitialCondition,
     LoadParams,
+    ModelBelief,
     VehicleParams,
 )
 
@@ -76,7 +78,8 @@ __all__ = [
     "ParameterError", "Range", "ParamSet", "POSITIVE", "NON_NEGATIVE", "NEGATIVE",
     "ranged", "choice_field", "integer_field", "flag_field", "checked_array", "checked_times",
     # the physical world
-    "EnvironmentParams", "VehicleParams", "LoadParams", "FlappingLimits", "GustParams",
+    "EnvironmentParams", "VehicleParams", "LoadParams", "ModelBelief", "FlappingLimits",
+    "GustParams",
     "DEFAULT_RISE_LENGTH", "DEFAULT_NOMINAL_AIRSPEED", "InitialCondition", "COORDINATE",
     # the controllers
     "STATE_NAMES", "INPUT_NAMES", "ControlConstraints", "CostWeights", "MIXER_MODES",

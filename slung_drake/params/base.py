@@ -31,6 +31,7 @@ __all__ = [
     "choice_field",
     "integer_field",
     "flag_field",
+    "subset_field",
     "checked_array",
     "checked_times",
 ]
@@ -126,6 +127,12 @@ def flag_field(default: bool, doc: str) -> Any:
     return field(default=default, metadata={"flag": True, "doc": doc})
 
 
+def subset_field(choices: tuple[str, ...], doc: str) -> Any:
+    """A tuple of distinct names from ``choices``; empty (the default) means none. In a file
+    the key, when given, must be a non-empty list (an empty one says nothing and is refused)."""
+    return field(default=(), metadata={"subset": choices, "doc": doc})
+
+
 P = TypeVar("P", bound="ParamSet")
 
 
@@ -141,6 +148,12 @@ class ParamSet:
                 self._fail(f.name, value, "one of " + ", ".join(map(repr, choices)))
             if f.metadata.get("flag") and not isinstance(value, bool):
                 self._fail(f.name, value, "true or false")
+            subset = f.metadata.get("subset")
+            if subset is not None and (
+                    not isinstance(value, tuple) or any(not isinstance(v, str) for v in value)
+                    or len(set(value)) != len(value) or any(v not in subset for v in value)):
+                self._fail(f.name, list(value) if isinstance(value, tuple) else value,
+                           "a list of distinct names from " + ", ".join(map(repr, subset)))
             allowed: Range | None = f.metadata.get("range")
             if allowed is None:
                 continue
@@ -170,6 +183,8 @@ class ParamSet:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if "subset" in f.metadata and not value:
+                continue  # an empty subset is the default; a file never writes it
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 
@@ -185,7 +200,14 @@ class ParamSet:
         kwargs: dict[str, Any] = {}
         for name, value in data.items():
             default = known[name].default
-            if isinstance(default, tuple):
+            subset = known[name].metadata.get("subset")
+            if subset is not None:
+                if not isinstance(value, (list, tuple)) or not value:
+                    raise ParameterError(
+                        f"{cls.__name__}.{name} = {value!r} is invalid; allowed: a non-empty "
+                        f"list of distinct names from {', '.join(map(repr, subset))}", name)
+                value = tuple(value)
+            elif isinstance(default, tuple):
                 if not isinstance(value, (list, tuple)) or len(value) != len(default):
                     raise ParameterError(
                         f"{cls.__name__}.{name} = {value!r} is invalid; "

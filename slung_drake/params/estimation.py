@@ -29,9 +29,11 @@ from slung_drake.params.base import (
     flag_field,
     integer_field,
     ranged,
+    subset_field,
 )
 
-__all__ = ["SensorParams", "EstimatorParams", "SENSOR_CHANNELS", "FEEDBACKS"]
+__all__ = ["SensorParams", "EstimatorParams", "SENSOR_CHANNELS", "FEEDBACKS", "IDENTIFIABLE",
+           "PARAMETER_BOUNDS"]
 
 #: How the controllers learn the state: the true state (y = x, the paper's) or the estimate.
 FEEDBACKS = ("perfect", "estimated")
@@ -40,6 +42,14 @@ _RATE = Range(0.0, 10_000.0, lo_open=True)  # Hz
 _BIAS = Range(-1.0, 1.0)                     # SI units of the channel
 _DENSITY = Range(0.0, 1.0)                   # SI units of the channel per sqrt(Hz)
 _WALK = Range(0.0, 1e3)
+
+#: The load parameters the EKF can identify in flight (``[estimator] identify``), in the order
+#: they are appended to its state.
+IDENTIFIABLE = ("load_mass", "cable_length")
+#: Physical bounds [kg], [m] the identified parameters are kept inside (projected onto after
+#: every update): a load of at least 10 g on a cable of at least 10 cm; at most 20 kg (beyond
+#: any multirotor of this class) on a 10 m cable.
+PARAMETER_BOUNDS = {"load_mass": (0.01, 20.0), "cable_length": (0.1, 10.0)}
 
 #: The sensor channels: name -> its size.
 SENSOR_CHANNELS: dict[str, int] = {"position": 3, "attitude": 2, "rates": 3, "acceleration": 3,
@@ -152,3 +162,39 @@ class EstimatorParams(ParamSet):
         0.5, POSITIVE, "initial load offset uncertainty [m] (the swing is not measured)")
     initial_load_rate_sigma: float = ranged(0.5, POSITIVE, "initial load rate uncertainty [m/s]")
     initial_force_sigma: float = ranged(2.0, POSITIVE, "initial disturbance uncertainty [N]")
+    identify: tuple[str, ...] = subset_field(
+        IDENTIFIABLE, "load parameters the filter identifies in flight, started at the belief")
+    adaptive: bool = flag_field(
+        False, "whether the controllers use the identified parameters (needs identify)")
+    load_mass_sigma: float = ranged(
+        0.5, POSITIVE, "prior uncertainty of the identified load mass [kg]")
+    cable_length_sigma: float = ranged(
+        0.3, POSITIVE, "prior uncertainty of the identified cable length [m] (0.5 m let the "
+        "displaced start of scenario model_mismatch drive the estimate to 0.9 m before the swing "
+        "was known, docs/estimation.md#identifying-the-load)")
+    load_mass_walk: float = ranged(
+        0.01, _WALK, "random walk of the identified load mass [kg/sqrt(s)] (keeps the filter "
+        "listening: the plant is not the prediction model)")
+    cable_length_walk: float = ranged(
+        0.01, _WALK, "random walk of the identified cable length [m/sqrt(s)]")
+    adaptation_period: float = ranged(
+        0.5, Range(0.0, 60.0, lo_open=True),
+        "how often an adaptive controller looks at the identified parameters [s]")
+    adaptation_tolerance: float = ranged(
+        0.01, Range(0.0, 1.0),
+        "relative change of an identified parameter that makes an adaptive controller "
+        "redesign (its gain, terminal weight, hover input) [-]")
+
+    def _check_relations(self) -> None:
+        if self.adaptive and not self.identify:
+            self._fail("adaptive", self.adaptive,
+                       "false unless identify names the parameters to adapt to")
+
+    def prior_sigma(self, name: str) -> float:
+        """The prior standard deviation of the identified parameter ``name`` [kg or m]."""
+        return getattr(self, f"{name}_sigma")
+
+    def walk(self, name: str) -> float:
+        """The random-walk density of the identified parameter ``name`` [kg or m per
+        sqrt(s)]."""
+        return getattr(self, f"{name}_walk")

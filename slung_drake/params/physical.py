@@ -10,6 +10,7 @@ gust (docs/model.md#wind-gust, the profile itself is :mod:`slung_drake.systems.w
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -129,6 +130,29 @@ class LoadParams(ParamSet):
     cable_length: float = ranged(1.5, POSITIVE, "cable length l [m] (Table 3)")
     drag_coeff: float = ranged(1.0, NON_NEGATIVE, "load drag coefficient Cd [-] (estimate)")
     drag_area: float = ranged(0.05, NON_NEGATIVE, "load reference area for drag [m^2] (estimate)")
+
+
+@dataclass(frozen=True)
+class ModelBelief(ParamSet):
+    """What the controllers and the estimator believe about the load (a scenario's ``[model]``).
+
+    The plant, the load block and the sensors carry the true :class:`LoadParams`; the LQR
+    design, the NMPC's OCP, the EKF's prediction model and the feasibility check's planned
+    thrust use this belief (docs/estimation.md#wrong-models). A scenario without ``[model]``
+    believes the truth: each field defaults to its ``[load]`` value there.
+    """
+
+    load_mass: float = ranged(1.5, POSITIVE, "believed load mass m [kg]")
+    cable_length: float = ranged(1.5, POSITIVE, "believed cable length l [m]")
+
+    @classmethod
+    def of(cls, load: LoadParams) -> ModelBelief:
+        """The belief that is the truth ``load``."""
+        return cls(load_mass=load.mass, cable_length=load.cable_length)
+
+    def believed_load(self, load: LoadParams) -> LoadParams:
+        """``load`` with the believed mass and cable length (drag kept: no controller uses it)."""
+        return dataclasses.replace(load, mass=self.load_mass, cable_length=self.cable_length)
 
 
 @dataclass(frozen=True)

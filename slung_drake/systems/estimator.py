@@ -50,6 +50,17 @@ One update (stack the new channels' rows, correct, predict) is one compiled call
 :func:`slung_drake.kalman.filter_update`; this block gathers the new samples and keeps the
 filter's state.
 
+In-flight identification (``EstimatorParams.identify``, docs/estimation.md#identifying-the-
+load): the load mass m [kg] and/or the cable length l [m] are appended to z as random walks
+(``load_mass_walk``, ``cable_length_walk``), started at the belief (the ``load`` this block is
+built with) with the prior sigmas ``load_mass_sigma``, ``cable_length_sigma``; the model's
+derivatives with respect to them come from the same complex step (the kernels take the load
+parameters per seed column). After each update they are projected onto
+:data:`~slung_drake.params.estimation.PARAMETER_BOUNDS`. While the mass is identified the
+vertical disturbance forces are held at zero (zero prior, no walk): in a steady hover only
+``m g + f_z`` shows in the measurements, so the two cannot both be free; the mass then
+carries the thrust model's vertical error too.
+
 A numerical floor ``MIN_SIGMA`` keeps the innovation covariance invertible for noise-free
 sensors. Biases are not estimated (docs/estimation.md#what-is-not-modelled).
 
@@ -59,8 +70,13 @@ Ports:
   diagram feeds the controller's commanded rates and the mixer's ``applied_thrust``),
   ``"position"`` (4), ``"attitude"`` (3), ``"rates"`` (4), ``"acceleration"`` (4) and, with
   the encoder, ``"cable"`` (3): the :class:`Sensors` outputs, each the value then its sample time;
-* outputs ``"prediction_state"`` (12, the state estimate), ``"disturbance"`` (6, [N]) and
-  ``"covariance"`` (18 x 18, row-major; states then disturbances, SI units squared).
+* outputs ``"prediction_state"`` (12, the state estimate; the load offset on the filter's own
+  cable, the believed or the identified one), ``"disturbance"`` (6, [N]) and ``"covariance"``
+  (n x n, row-major; states, disturbances, then the identified parameters, SI units squared;
+  n = 18 + the number identified);
+* with ``identify``: ``"load_parameters"`` (2: m [kg], l [m]; a parameter not identified is
+  the belief) and ``"load_parameter_sigma"`` (2: their standard deviations, 0 when not
+  identified).
 
 The estimate is the prediction to the latest update time (a zero-order hold between updates,
 so it lags the true state by at most one period ``1 / rate``).
@@ -74,7 +90,7 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from slung_drake import kalman
-from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
+from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, rescaled_cable
 from slung_drake.kalman import NUM_ESTIMATED
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc.jacobians import kernel_constants
@@ -85,10 +101,13 @@ from slung_drake.params import (
     SensorParams,
     VehicleParams,
 )
-from slung_drake.params.estimation import SENSOR_CHANNELS
+from slung_drake.params.estimation import IDENTIFIABLE, PARAMETER_BOUNDS, SENSOR_CHANNELS
 from slung_drake.systems.quadrotor import check_gimbal
 
-__all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED"]
+__all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED", "NUM_LOAD_PARAMETERS"]
+
+#: Size of the ``"load_parameters"`` output: (m [kg], l [m]).
+NUM_LOAD_PARAMETERS = len(IDENTIFIABLE)
 
 #: Numerical floor of every measurement's standard deviation [its SI unit]: 1 um, 1 urad.
 MIN_SIGMA = 1e-6
@@ -115,8 +134,11 @@ class SlungLoadEstimator(LeafSystem):
         - prediction_state
         - disturbance
         - covariance
+        - load_parameters
+        - load_parameter_sigma
 
-    The ``cable`` input exists only when ``sensors.cable_encoder`` is true.
+    The ``cable`` input exists only when ``sensors.cable_encoder`` is true, the
+    ``load_parameters`` outputs only when ``params.identify`` names a parameter.
     """
 
     def __init__(self, vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
@@ -129,6 +151,13 @@ class SlungLoadEstimator(LeafSystem):
         self.sensors, self.params = sensors, params
         self.period = 1.0 / params.rate
         self._constants = kernel_constants(self.model)
+        #: the identified parameters, in :data:`IDENTIFIABLE` order, appended to z
+        self.identified = tuple(name for name in IDENTIFIABLE if name in params.identify)
+        self._kinds = np.array([kalman.LOAD_PARAMETER_KINDS[n] for n in self.identified],
+                               dtype=np.int64)
+        self.size = NUM_ESTIMATED + len(self.identified)  #: n, the filter's state size
+        self.belief = np.array([self.model.load_mass, self.model.cable_length])
+        self._bounds = np.array([PARAMETER_BOUNDS[n] for n in self.identified]).reshape(-1, 2)
         kalman.compile_kernels()
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
         self._q_dt = self._process_noise() * self.period
@@ -158,6 +187,14 @@ class SlungLoadEstimator(LeafSystem):
         self.DeclareStateOutputPort(PredictionState.PORT, self._estimate)
         self.DeclareStateOutputPort("disturbance", self._disturbance)
         self.DeclareStateOutputPort("covariance", self._covariance)
+        if self.identified:
+            self._parameters = self.DeclareDiscreteState(self.belief)
+            sigma = np.zeros(NUM_LOAD_PARAMETERS)
+            for name in self.identified:
+                sigma[IDENTIFIABLE.index(name)] = params.prior_sigma(name)
+            self._parameter_sigma = self.DeclareDiscreteState(sigma)
+            self.DeclareStateOutputPort("load_parameters", self._parameters)
+            self.DeclareStateOutputPort("load_parameter_sigma", self._parameter_sigma)
         #: the fitted channels the correction uses: (position in the kernel's ``new``, index
         #: in SENSOR_CHANNELS (its stamp's place in the state), input port, start and size in
         #: the kernel's layout)
@@ -166,15 +203,20 @@ class SlungLoadEstimator(LeafSystem):
             for k, (c, (start, size)) in enumerate(kalman.MEASURED_LAYOUT.items())
             if c in self.channels)
 
-    def set_initial_estimate(self, context: Context, state: np.ndarray) -> None:
+    def set_initial_estimate(self, context: Context, state: np.ndarray,
+                             cable_length: float | None = None) -> None:
         """Start the filter at the true initial state (12,) the flight starts from: position,
         velocity and attitude as given (the vehicle knows where it is before it flies), the
-        load at rest straight below unless ``initial_load_known``, no disturbance, the
-        initial covariance of :class:`EstimatorParams`."""
+        load at rest straight below unless ``initial_load_known`` (then its direction and
+        angular rate on the true cable of ``cable_length`` [m] carried over to the filter's
+        believed cable, :func:`~slung_drake.dynamics.rescaled_cable`), no disturbance, the
+        load parameters at the belief, the initial covariance of :class:`EstimatorParams`."""
         x = np.asarray(state, dtype=float).copy()
         if not self.initial_load_known:
             x[_AT.LOAD_OFFSET] = 0.0
             x[_AT.LOAD_RATE] = 0.0
+        elif cable_length is not None and cable_length != self.model.cable_length:
+            x = rescaled_cable(x, cable_length, self.model.cable_length)
         context.SetDiscreteState(self._estimate, x)
         context.SetDiscreteState(self._disturbance, np.zeros(_ND))
 
@@ -190,7 +232,10 @@ class SlungLoadEstimator(LeafSystem):
         if self.sensors.cable_encoder:
             q[_NX + 3:_NX + 5] = p.load_force_walk**2
             q[_NX + 5] = p.vertical_force_walk**2
-        return q
+        if "load_mass" in self.identified:
+            q[_NX + 2] = q[_NX + 5] = 0.0  # m g + f_z: the mass takes it (class docstring)
+        walks = [p.walk(name) ** 2 for name in self.identified]
+        return np.concatenate([q, walks])
 
     def _initial_variance(self) -> np.ndarray:
         p = self.params
@@ -203,7 +248,10 @@ class SlungLoadEstimator(LeafSystem):
         sigma[_NX:] = p.initial_force_sigma
         if not self.sensors.cable_encoder:
             sigma[_NX + 3:] = 0.0  # f_l unobservable: held at 0 (docs/estimation.md)
-        return sigma**2
+        if "load_mass" in self.identified:
+            sigma[_NX + 2] = sigma[_NX + 5] = 0.0  # held at 0 while m is identified
+        priors = [p.prior_sigma(name) for name in self.identified]
+        return np.concatenate([sigma, priors]) ** 2
 
     # The filter ----------------------------------------------------------------------------
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
@@ -227,16 +275,43 @@ class SlungLoadEstimator(LeafSystem):
         x = context.get_discrete_state(self._estimate).value()
         check_gimbal(x[_AT.THETA])
         t = context.get_time()
+        parts = [x, context.get_discrete_state(self._disturbance).value()]
+        if self.identified:
+            parameters = context.get_discrete_state(self._parameters).value()
+            parts.append(parameters[[IDENTIFIABLE.index(n) for n in self.identified]])
         z, P = kalman.filter_update(
-            np.concatenate([x, context.get_discrete_state(self._disturbance).value()]),
+            np.concatenate(parts),
             # a writable copy: the kernel is compiled for writable arrays only
             context.get_discrete_state(self._covariance).value().reshape(
-                NUM_ESTIMATED, NUM_ESTIMATED).copy(),
+                self.size, self.size).copy(),
             self._u.Eval(context), gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
-            self._variance, self._q_dt, self.period, t > estimate_time, *self._constants)
+            self._variance, self._q_dt, self.period, t > estimate_time, self._kinds,
+            *self._constants)
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(P))):
+            # A diverged update (seen when an identified cable is driven far from the truth
+            # and the load's offset crosses its sphere) is dropped: the estimate and its
+            # covariance stay those of the last good update, the samples are consumed.
+            discrete_state.set_value(self._clock, clock)
+            return
         if t > estimate_time:
             clock[_TIME] = t
         discrete_state.set_value(self._estimate, z[:_NX])
-        discrete_state.set_value(self._disturbance, z[_NX:])
+        discrete_state.set_value(self._disturbance, z[_NX:NUM_ESTIMATED])
+        if self.identified:
+            self._store_parameters(z, P, discrete_state)
         discrete_state.set_value(self._covariance, P.reshape(-1))
         discrete_state.set_value(self._clock, clock)
+
+    def _store_parameters(self, z: np.ndarray, P: np.ndarray,
+                          discrete_state: DiscreteValues) -> None:
+        """The identified parameters of z, projected onto their physical bounds (in place in
+        z), and their sigmas, into the ``load_parameters`` groups."""
+        identified = z[NUM_ESTIMATED:]
+        np.clip(identified, self._bounds[:, 0], self._bounds[:, 1], out=identified)
+        parameters, sigma = self.belief.copy(), np.zeros(NUM_LOAD_PARAMETERS)
+        for k, name in enumerate(self.identified):
+            i = IDENTIFIABLE.index(name)
+            parameters[i] = identified[k]
+            sigma[i] = math.sqrt(max(P[NUM_ESTIMATED + k, NUM_ESTIMATED + k], 0.0))
+        discrete_state.set_value(self._parameters, parameters)
+        discrete_state.set_value(self._parameter_sigma, sigma)

@@ -15,6 +15,12 @@ reference over its horizon instead of the reference now):
   (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`), read at each update: the plan predicts
   with them held constant over the horizon and regulates towards the disturbed equilibrium
   (:func:`slung_drake.offset_free.target_correction`; docs/estimation.md#offset-free-control);
+* input ``"load_parameters"`` (2: m [kg], l [m], only when built with an ``adaptation``
+  rule): the identified load; when it has moved from the adopted one by more than the rule's
+  tolerance (at most once per its period) the OCP is re-pointed at a prediction model with it
+  (:meth:`~slung_drake.nmpc.SlungLoadOcp.set_model`: hover input, sphere bound, planned-thrust
+  bound, Riccati terminal weight, memoised by value), nothing rebuilt or compiled; the adopted
+  values are discrete state (docs/estimation.md#adaptive-control);
 * diagnostics: ``"solve_time"`` (1, wall-clock s of the last update), ``"status"`` (1; 0 ok,
   codes in :mod:`slung_drake.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
   cumulative count), ``"suboptimal"`` (1, cumulative count of limited solves flown),
@@ -44,6 +50,7 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from slung_drake.adaptation import AdaptationRule
 from slung_drake.allocation import MotorEnvelope
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
@@ -105,6 +112,7 @@ class NmpcController(LeafSystem):
         - prediction_state
         - reference_preview
         - disturbance
+        - load_parameters
         output_ports:
         - u
         - solve_time
@@ -115,7 +123,8 @@ class NmpcController(LeafSystem):
         - predicted_states
 
     ``prediction_state`` (12, prediction-model layout); ``reference_preview`` ((N + 1) * 12,
-    the reference at the plan's nodes); ``disturbance`` (6) [N], only with ``offset_free``.
+    the reference at the plan's nodes); ``disturbance`` (6) [N], only with ``offset_free``;
+    ``load_parameters`` (2) [kg, m], only with ``adaptation``.
     ``u`` (3) [rad/s, rad/s, N]; ``solve_time`` [s],
     ``status``, ``iterations``, ``failures``, ``suboptimal`` (1 each);
     ``predicted_states`` ((N + 1) * 12).
@@ -124,7 +133,7 @@ class NmpcController(LeafSystem):
     def __init__(self, vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
                  settings: NmpcSettings, weights: CostWeights | None = None,
                  constraints: ControlConstraints | None = None,
-                 offset_free: bool = False) -> None:
+                 offset_free: bool = False, adaptation: AdaptationRule | None = None) -> None:
         super().__init__()
         if not isinstance(settings, NmpcSettings):
             raise TypeError(f"settings must be NmpcSettings, got {type(settings).__name__}")
@@ -134,19 +143,18 @@ class NmpcController(LeafSystem):
         self.model = PredictionModel.from_params(vehicle, load, env)
         self.weights = weights or CostWeights()
         self.constraints = constraints or ControlConstraints.for_vehicle(vehicle, env)
+        self._vehicle, self._load, self._env = vehicle, load, env
         self.planning_constraints = dataclasses.replace(
-            self.constraints, thrust_min=max(self.constraints.thrust_min,
-                                             reserved_thrust_bound(vehicle, load, env, settings)))
+            self.constraints, thrust_min=self._planned_thrust_min(load))
         self.ocp = SlungLoadOcp.from_settings(self.model, self.weights, self.planning_constraints,
                                               settings)
         self.solver = make_solver(self.ocp, settings)
         N = settings.horizon
         self._nX = (N + 1) * NUM_PREDICTION_STATES
         self._nU = N * NUM_INPUTS
-        self.fallback_input = np.clip(self.model.hover_input(), self.ocp.u_lb, self.ocp.u_ub)
 
         initial = np.zeros(_PLAN + self._nX + self._nU)
-        initial[_U:_U + NUM_INPUTS] = self.fallback_input
+        initial[_U:_U + NUM_INPUTS] = self._fallback_input()
         initial[_PLAN_TIME] = math.nan
         self._group = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(settings.control_period, 0.0, self._update)
@@ -155,12 +163,75 @@ class NmpcController(LeafSystem):
         self._preview = self.DeclareVectorInputPort("reference_preview", self.preview.size)
         self._disturbance = (self.DeclareVectorInputPort("disturbance", NUM_DISTURBANCES)
                              if offset_free else None)
+        #: how the identified load is taken up (None: the belief, fixed)
+        self.adaptation = adaptation
+        if adaptation is not None:
+            self._parameters = self.DeclareVectorInputPort("load_parameters", 2)
+            # adopted m [kg], l [m], when they were adopted [s], redesign count
+            self._adopted = self.DeclareDiscreteState(
+                [self.model.load_mass, self.model.cable_length, -math.inf, 0.0])
+            self._designs = {self._key(self.model): (self.planning_constraints.thrust_min,
+                                                     self.ocp.P)}
         ticket = {self.discrete_state_ticket(self._group)}
         for name, start, size in (("u", _U, NUM_INPUTS), ("solve_time", _SOLVE_TIME, 1),
                                   ("status", _STATUS, 1), ("iterations", _ITERATIONS, 1),
                                   ("failures", _FAILURES, 1), ("suboptimal", _SUBOPTIMAL, 1),
                                   ("predicted_states", _PLAN, self._nX)):
             self.DeclareVectorOutputPort(name, size, self._slice_output(start, size), ticket)
+
+    def _planned_thrust_min(self, load: LoadParams) -> float:
+        """The strongest thrust [N] the plan may use with ``load``: Table 1's bound or the
+        torque reserve's (:func:`reserved_thrust_bound`), whichever is weaker."""
+        return max(self.constraints.thrust_min,
+                   reserved_thrust_bound(self._vehicle, load, self._env, self.settings))
+
+    @staticmethod
+    def _key(model: PredictionModel) -> tuple[float, float]:
+        return (model.load_mass, model.cable_length)
+
+    def _use_load(self, load_mass: float, cable_length: float) -> None:
+        """Point the OCP workspace at the prediction model of this load (a no-op when it
+        already is); the planned-thrust bound and terminal weight are memoised by value."""
+        if (load_mass, cable_length) == self._key(self.model):
+            return
+        load = dataclasses.replace(self._load, mass=load_mass, cable_length=cable_length)
+        model = PredictionModel.from_params(self._vehicle, load, self._env)
+        design = self._designs.get(self._key(model))
+        if design is None:
+            thrust_min = self._planned_thrust_min(load)
+            self.ocp.set_model(model, thrust_min)
+            try:
+                P = (self.ocp.riccati_terminal_weight()
+                     if self.settings.terminal_cost == "riccati" else self.ocp.P)
+            except ValueError:  # back to the model in use, then tell the caller
+                self.ocp.set_model(self.model, *self._designs[self._key(self.model)])
+                raise
+            design = self._designs[self._key(model)] = (thrust_min, P)
+        self.ocp.set_model(model, *design)
+        self.model = model
+
+    def _adapt(self, context: Context, discrete_state: DiscreteValues) -> bool:
+        """Adopt the identified load if :attr:`adaptation` says so, then predict with the
+        adopted one (the workspace may have been left at another context's); whether it
+        was adopted now."""
+        adopted = context.get_discrete_state(self._adopted).value().copy()
+        estimate = self._parameters.Eval(context)
+        t = context.get_time()
+        adopting = bool(np.all(np.isfinite(estimate)) and np.all(estimate > 0.0)
+                        and self.adaptation.should_adopt(adopted[:2], estimate, t - adopted[2]))
+        if adopting:
+            try:
+                self._use_load(float(estimate[0]), float(estimate[1]))
+                adopted[:] = estimate[0], estimate[1], t, adopted[3] + 1.0
+            except ValueError:  # no Riccati solution for this load: keep the adopted one
+                adopting = False
+            discrete_state.set_value(self._adopted, adopted)
+        self._use_load(float(adopted[0]), float(adopted[1]))
+        return adopting
+
+    def _fallback_input(self) -> np.ndarray:
+        """Hover thrust of the model in use, inside Table 1."""
+        return np.clip(self.model.hover_input(), self.ocp.u_lb, self.ocp.u_ub)
 
     def _slice_output(self, start: int, size: int):
         def calc(context: Context, output: BasicVector) -> None:
@@ -196,6 +267,7 @@ class NmpcController(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         t = context.get_time()
+        adopted = self.adaptation is not None and self._adapt(context, discrete_state)
         x = self._state.Eval(context)
         Xref = self._preview.Eval(context).reshape(self.preview.count, NUM_PREDICTION_STATES)
         if self._disturbance is not None:
@@ -214,6 +286,8 @@ class NmpcController(LeafSystem):
         # tends to fail again).
         if has_plan and d[_ACCEPTED] > 0.5:
             X0, U0 = X_shift, U_shift
+            if adopted:  # the plan's states were the old model's: roll its inputs out anew
+                X0 = self.ocp.rollout(x, U0)
         else:
             X0, U0 = self.ocp.initial_guess(x)
         start = time.perf_counter()
@@ -238,7 +312,7 @@ class NmpcController(LeafSystem):
         else:
             # Keep the last good plan and its start time, so that its age keeps counting.
             d[_FAILURES] += 1
-            u = U_shift[0] if has_plan else self.fallback_input
+            u = U_shift[0] if has_plan else self._fallback_input()
         d[_U:_U + NUM_INPUTS] = u
         d[_SOLVE_TIME] = elapsed
         d[_STATUS] = status
