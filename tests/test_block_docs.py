@@ -8,6 +8,7 @@ import inspect
 import numpy as np
 import pytest
 
+from slung_drake.adaptation import AdaptationRule
 from slung_drake.params import (
     CostWeights,
     EnvironmentParams,
@@ -20,7 +21,9 @@ from slung_drake.params import (
 )
 from slung_drake.reference import ConstantReference, PreviewGrid, ReferenceSource
 from slung_drake.systems import (
+    AdaptiveLqrController,
     AttitudeController,
+    CableBelief,
     ControlMixer,
     LqrController,
     NmpcController,
@@ -49,10 +52,15 @@ BLOCKS = {
     # Optional ports declared (offset-free control, the cable encoder), so all are documented.
     "LqrController": lambda: LqrController(design_lqr(VEHICLE, LOAD, ENV, CostWeights()), True),
     "NmpcController": lambda: NmpcController(VEHICLE, LOAD, ENV, NmpcSettings(horizon=3),
-                                             offset_free=True),
+                                             offset_free=True,
+                                             adaptation=AdaptationRule(0.5, 0.01)),
+    "AdaptiveLqrController": lambda: AdaptiveLqrController(
+        VEHICLE, LOAD, ENV, CostWeights(), AdaptationRule(0.5, 0.01), offset_free=True),
+    "CableBelief": lambda: CableBelief(None, None),
     "Sensors": lambda: Sensors(SensorParams(cable_encoder=True), VEHICLE, LOAD, ENV),
     "SlungLoadEstimator": lambda: SlungLoadEstimator(
-        VEHICLE, LOAD, ENV, SensorParams(cable_encoder=True), EstimatorParams()),
+        VEHICLE, LOAD, ENV, SensorParams(cable_encoder=True),
+        EstimatorParams(identify=("load_mass", "cable_length"))),
     # With a preview grid, so that both of its documented outputs are declared.
     "ReferenceSource": lambda: ReferenceSource(HOVER, PreviewGrid(0.1, 4)),
     "SlungLoadMeshcatPublisher": lambda: SlungLoadMeshcatPublisher(

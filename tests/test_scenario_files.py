@@ -43,11 +43,11 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_bundled_scenarios_load() -> None:
     names = bundled_scenarios()
     assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
-                          "wind_gust_estimated"}
+                          "wind_gust_estimated", "model_mismatch"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
                      "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
-                     "wind_gust_estimated": HoverSpec}
+                     "wind_gust_estimated": HoverSpec, "model_mismatch": HoverSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])

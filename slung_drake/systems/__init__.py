@@ -12,8 +12,15 @@ Their parameter sets (``VehicleParams``, ``GustParams``, ``LowLevelSettings``, .
 """
 
 from slung_drake.systems.attitude import AttitudeController
+from slung_drake.systems.cable_belief import CableBelief
 from slung_drake.systems.estimator import SlungLoadEstimator
-from slung_drake.systems.lqr import LqrController, LqrController_, LqrDesign, design_lqr
+from slung_drake.systems.lqr import (
+    AdaptiveLqrController,
+    LqrController,
+    LqrController_,
+    LqrDesign,
+    design_lqr,
+)
 from slung_drake.systems.measurement import StateMeasurement
 from slung_drake.systems.mixer import ControlMixer
 from slung_drake.systems.nmpc import NmpcController
@@ -27,7 +34,9 @@ from slung_drake.systems.slung_load import CableGeometryError, SlungLoad
 from slung_drake.systems.wind_gust import WindGust, gust_wind
 
 __all__ = [
+    "AdaptiveLqrController",
     "AttitudeController",
+    "CableBelief",
     "CableGeometryError",
     "ControlMixer",
     "LqrController",
