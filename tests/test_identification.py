@@ -263,3 +263,24 @@ def test_model_mismatch_scenario_is_a_wrong_model_identified_and_adapted() -> No
     assert (scenario.believed_load.mass, scenario.believed_load.cable_length) == (1.5, 1.5)
     assert scenario.identify == ("load_mass", "cable_length") and scenario.adaptive
     assert scenario.feedback == "estimated" and not scenario.sensors.cable_encoder
+
+
+def test_fisher_information_says_what_a_hover_and_a_swing_can_tell() -> None:
+    """The filter-independent analysis (slung_drake.identifiability, docs/estimation.md): in
+    a hover without swing the cable length is invisible and the mass is not separable from a
+    free vertical force; with the vertical force held the mass is determined; a 0.5 m swing
+    determines both. 5 s of the default sensors, 1.8 kg on 1.2 m."""
+    from slung_drake.identifiability import cramer_rao_sigmas, fisher_information
+
+    def sigmas(swing: float, vertical_free: bool) -> np.ndarray:
+        theta = np.zeros(20)
+        theta[AT.Z], theta[AT.R], theta[-2:] = -2.0, swing, (1.8, 1.2)
+        free = np.zeros(20, dtype=bool)
+        free[-2:], free[AT.SIZE + 2] = True, vertical_free
+        return cramer_rao_sigmas(fisher_information(theta, 5.0), free)
+
+    hover_free, hover_held = sigmas(0.0, True), sigmas(0.0, False)
+    assert np.isinf(hover_free[-1]) and np.isinf(hover_free[-2])
+    assert np.isinf(hover_held[-1]) and hover_held[-2] < 1e-3
+    swing = sigmas(0.5, True)
+    assert swing[-2] < 0.05 and swing[-1] < 0.01
