@@ -73,12 +73,17 @@ def _weights(duration: float, sensors: SensorParams, params: EstimatorParams) ->
     return np.asarray(weights)
 
 
-def fisher_information(theta: np.ndarray, duration: float, vehicle: VehicleParams = VehicleParams(),
-                       gravity: float = 9.81, sensors: SensorParams = SensorParams(),
-                       params: EstimatorParams = EstimatorParams(),
+def fisher_information(theta: np.ndarray, duration: float,
+                       vehicle: VehicleParams | None = None, gravity: float = 9.81,
+                       sensors: SensorParams | None = None,
+                       params: EstimatorParams | None = None,
                        u: np.ndarray | None = None) -> np.ndarray:
     """F (20, 20) of ``theta`` (:data:`PARAMETER_NAMES`) for the flight of
-    :func:`measurements` (``u`` default: the hover input of theta's load)."""
+    :func:`measurements` (defaults: the paper's vehicle, the default sensors and filter
+    settings; ``u``: the hover input of theta's load)."""
+    vehicle = vehicle or VehicleParams()
+    sensors = sensors or SensorParams()
+    params = params or EstimatorParams()
     theta = np.asarray(theta, dtype=float)
     if u is None:
         u = np.array([0.0, 0.0, -(vehicle.mass + theta[-2]) * gravity])
