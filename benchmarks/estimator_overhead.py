@@ -11,8 +11,14 @@ do not. Reports per round the two simulations' wall and thread CPU times and the
 and the overhead: the median over ``--rounds`` rounds of that ratio, minus one (after an
 untimed short round that takes the process's one-time costs).
 
+``--pairing identification`` (issue 20: < 25 %) pairs instead the scenario's estimated-feedback
+flight without identification against the same flight with ``identify = ["load_mass",
+"cable_length"]`` and ``adaptive = true`` (the scenario's own ``[estimator]`` otherwise, or the
+defaults; the belief ``[model]`` the same in both).
+
 Usage: python benchmarks/estimator_overhead.py [--scenario load_displacement]
            [--controller nmpc|lqr] [--duration 4] [--chunk 0.1] [--rounds 5] [--json FILE]
+           [--pairing estimator|identification]
 """
 
 from __future__ import annotations
@@ -77,16 +83,28 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated seconds per turn")
     parser.add_argument("--rounds", type=integer_argument(ROUNDS), default=5)
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
+    parser.add_argument("--pairing", choices=("estimator", "identification"),
+                        default="estimator")
     args = parser.parse_args(argv)
     try:
         base = load_scenario(resolve_scenario(args.scenario))
     except ScenarioError as error:
         parser.error(f"argument --scenario: {error}")
-    scenarios = {
-        "perfect": dataclasses.replace(base, estimator=None),
-        "estimated": dataclasses.replace(
-            base, estimator=EstimatorParams(feedback="estimated", offset_free=False)),
-    }
+    if args.pairing == "estimator":
+        scenarios = {
+            "perfect": dataclasses.replace(base, estimator=None),
+            "estimated": dataclasses.replace(
+                base, estimator=EstimatorParams(feedback="estimated", offset_free=False)),
+        }
+    else:  # the baseline is the estimated flight; "estimated" the one that identifies
+        own = dataclasses.replace(base.estimator or EstimatorParams(), feedback="estimated")
+        scenarios = {
+            "perfect": dataclasses.replace(
+                base, estimator=dataclasses.replace(own, identify=(), adaptive=False)),
+            "estimated": dataclasses.replace(
+                base, estimator=dataclasses.replace(
+                    own, identify=("load_mass", "cable_length"), adaptive=True)),
+        }
     walls: dict[str, list[float]] = {name: [] for name in scenarios}
     cpus: dict[str, list[float]] = {name: [] for name in scenarios}
     # An untimed short round first: the first flight in a process pays one-time costs
@@ -104,13 +122,13 @@ def main(argv: list[str] | None = None) -> int:
     ratios_cpu = np.divide(cpus["estimated"], cpus["perfect"])
     overhead = float(np.median(ratios)) - 1.0
     overhead_cpu = float(np.median(ratios_cpu)) - 1.0
-    result = {"scenario": base.name, "controller": args.controller,
+    result = {"scenario": base.name, "controller": args.controller, "pairing": args.pairing,
               "duration_s": args.duration, "chunk_s": args.chunk, "rounds": args.rounds,
               "wall_s": walls, "cpu_s": cpus, "overhead": overhead,
               "overhead_cpu": overhead_cpu,
               "overhead_range": [float(ratios.min()) - 1.0, float(ratios.max()) - 1.0]}
     print(f"{base.name}/{args.controller}, {args.duration:g} s simulated in turns of "
-          f"{args.chunk:g} s, {args.rounds} rounds: estimator overhead {overhead:+.1%} wall "
+          f"{args.chunk:g} s, {args.rounds} rounds: {args.pairing} overhead {overhead:+.1%} wall "
           f"(median; rounds {ratios.min() - 1:+.1%} to {ratios.max() - 1:+.1%}), "
           f"{overhead_cpu:+.1%} CPU")
     if args.json is not None:
