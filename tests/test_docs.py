@@ -168,10 +168,11 @@ def test_make_docs_redraws_the_pictures_the_readme_shows() -> None:
     shown = set(re.findall(r"!\[[^\]]*\]\((docs/[^)]+\.(?:png|svg))\)", readme))
     assert set(README_PICTURES) <= shown
     # diagram.svg: python -m slung_drake.diagram; the replay frame is a Chromium screenshot; the
-    # sweep figure is `slung-drake sweep load_robustness` (80 flights, half an hour: the README
-    # names the command and the run).
+    # sweep figures are `slung-drake sweep load_robustness` (80 flights, half an hour) and
+    # `slung-drake sweep model_robustness` (36 flights): the README names the commands and runs.
     assert shown - set(README_PICTURES) == {"docs/diagram.svg", "docs/replay_waypoint_square.png",
-                                            "docs/sweep_load_robustness_mass.png"}
+                                            "docs/sweep_load_robustness_mass.png",
+                                            "docs/sweep_model_robustness_adaptive.png"}
     makefile = (ROOT / "Makefile").read_text()
     for step in ("slung_drake.docs notebooks", "slung_drake.loop_analysis docs/attitude_loop.md",
                  "slung_drake.diagram", "slung_drake.docs pictures"):

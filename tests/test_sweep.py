@@ -60,7 +60,7 @@ def flown(rows: list[dict[str, str]]) -> list[dict[str, str]]:
 # --- The file: variants, draws, keys ------------------------------------------------------------
 def test_the_bundled_sweeps_load_with_the_variants_the_issue_asks_for() -> None:
     sweeps = {name: load_sweep(path) for name, path in bundled_sweeps().items()}
-    assert set(sweeps) == {"load_robustness", "gust_robustness"}
+    assert set(sweeps) == {"load_robustness", "gust_robustness", "model_robustness"}
     load = sweeps["load_robustness"]
     masses = {v.scenario.load.mass for v in load.variants}
     cables = {v.scenario.load.cable_length for v in load.variants}
@@ -75,6 +75,16 @@ def test_the_bundled_sweeps_load_with_the_variants_the_issue_asks_for() -> None:
     assert len(amplitudes) == len(gust.variants) == 25
     assert all(a[2] == 0.0 for a in amplitudes)  # the base gust's vertical component is kept
     assert {v.scenario.name for v in gust.variants} == {"wind_gust"}
+    # issue 20: beliefs -40 % .. +40 % of the 1.5 kg, 1.5 m truth, adaptation off and on,
+    # identification on for all, every start held by the true cable
+    model = sweeps["model_robustness"]
+    beliefs = {(v.scenario.believed_load.mass, v.scenario.believed_load.cable_length,
+                v.scenario.adaptive) for v in model.variants}
+    assert beliefs == {(m, l, a) for m in (0.9, 1.5, 2.1) for l in (0.9, 1.5, 2.1)
+                       for a in (False, True)}
+    assert {(v.scenario.load.mass, v.scenario.load.cable_length) for v in model.variants} == {
+        (1.5, 1.5)}
+    assert {v.scenario.identify for v in model.variants} == {("load_mass", "cable_length")}
 
 
 def test_a_grid_is_the_cartesian_product_first_key_slowest(tmp_path: Path) -> None:

@@ -181,15 +181,21 @@ def _rk4_column(x, u, d, h, substeps, M, m, l, g, floor_sq, k1, k2, k3, k4, t):
 
 
 @njit(cache=True, error_model="numpy")
+def _rk4_scratch(X, U, D):
+    """One sample's state, stage and RK4 scratch arrays (12,) and its input and forces, of
+    X's dtype, for the RK4 kernels."""
+    n = X.shape[0]
+    return (np.empty(n, X.dtype), np.empty(n, X.dtype), np.empty(n, X.dtype),
+            np.empty(n, X.dtype), np.empty(n, X.dtype), np.empty(n, X.dtype),
+            np.empty(U.shape[0], X.dtype), np.empty(D.shape[0], X.dtype))
+
+
+@njit(cache=True, error_model="numpy")
 def _rk4_kernel(X, U, D, h, substeps, M, m, l, g, floor_sq):
     """``substeps`` RK4 steps of h [s] from every column of X (12, K) under U (3, K) and the
     forces D (6, 1 or K): the end states (12, K)."""
-    n = X.shape[0]
     out = np.empty_like(X)
-    x, t = np.empty(n, X.dtype), np.empty(n, X.dtype)
-    k1, k2, k3, k4 = (np.empty(n, X.dtype), np.empty(n, X.dtype), np.empty(n, X.dtype),
-                      np.empty(n, X.dtype))
-    u, d = np.empty(U.shape[0], X.dtype), np.empty(D.shape[0], X.dtype)
+    x, t, k1, k2, k3, k4, u, d = _rk4_scratch(X, U, D)
     for c in range(X.shape[1]):
         x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
         _rk4_column(x, u, d, h, substeps, M, m, l, g, floor_sq, k1, k2, k3, k4, t)
@@ -202,12 +208,8 @@ def _rk4_load_kernel(X, U, D, ms, ls, h, substeps, M, g):
     """:func:`_rk4_kernel` with a load mass ``ms[c]`` and cable length ``ls[c]`` per column
     (complex-step seeds too: the estimator's derivatives with respect to the load
     parameters), the zeta floor :data:`ZETA_FLOOR` of each column's cable."""
-    n = X.shape[0]
     out = np.empty_like(X)
-    x, t = np.empty(n, X.dtype), np.empty(n, X.dtype)
-    k1, k2, k3, k4 = (np.empty(n, X.dtype), np.empty(n, X.dtype), np.empty(n, X.dtype),
-                      np.empty(n, X.dtype))
-    u, d = np.empty(U.shape[0], X.dtype), np.empty(D.shape[0], X.dtype)
+    x, t, k1, k2, k3, k4, u, d = _rk4_scratch(X, U, D)
     for c in range(X.shape[1]):
         x[:], u[:], d[:] = X[:, c], U[:, c], D[:, c if D.shape[1] > 1 else 0]
         floor_sq = (ZETA_FLOOR * ls[c].real) ** 2
