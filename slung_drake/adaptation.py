@@ -36,7 +36,7 @@ class AdaptationRule:
 
     def should_adopt(self, adopted: np.ndarray, estimate: np.ndarray, since: float) -> bool:
         """Whether to adopt ``estimate`` (2,) in place of ``adopted`` (2,), ``since`` [s]
-        after the last adoption."""
-        if since < self.period - 1e-9:
+        after the last adoption; never an estimate that is not finite and positive."""
+        if since < self.period - 1e-9 or not np.all(np.isfinite(estimate) & (estimate > 0.0)):
             return False
         return bool(np.any(np.abs(estimate - adopted) > self.tolerance * np.abs(adopted)))

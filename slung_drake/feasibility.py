@@ -67,12 +67,18 @@ def load_circle_thrust(quad_mass: float, load_mass: float, cable_length: float,
     return math.hypot((quad_mass + load_mass) * gravity, horizontal)
 
 
+def _motor_thrust(scenario: Scenario) -> float:
+    """All four rotors at full speed [N], the most any controller can have."""
+    vehicle, env = scenario.vehicle, scenario.environment
+    envelope = MotorEnvelope(RotorModel.from_params(vehicle, env), vehicle.min_rotor_speed,
+                             vehicle.max_rotor_speed)
+    return -envelope.thrust_range[0]
+
+
 def thrust_needs(scenario: Scenario) -> list[ThrustNeed]:
     """The steady thrusts ``scenario`` needs (hover, gust, load circle)."""
     vehicle, load, env = scenario.vehicle, scenario.load, scenario.environment
-    envelope = MotorEnvelope(RotorModel.from_params(vehicle, env), vehicle.min_rotor_speed,
-                             vehicle.max_rotor_speed)
-    motors = -envelope.thrust_range[0]
+    motors = _motor_thrust(scenario)
     planned = -max(scenario.constraints.thrust_min,
                    reserved_thrust_bound(vehicle, scenario.believed_load, env, scenario.nmpc))
     weight = (vehicle.mass + load.mass) * env.gravity
@@ -100,9 +106,7 @@ def belief_disagreement(scenario: Scenario) -> str | None:
     """A line when the believed load and the true one disagree on whether the motors can
     hold them in a hover, else None."""
     vehicle, env = scenario.vehicle, scenario.environment
-    envelope = MotorEnvelope(RotorModel.from_params(vehicle, env), vehicle.min_rotor_speed,
-                             vehicle.max_rotor_speed)
-    motors = -envelope.thrust_range[0]
+    motors = _motor_thrust(scenario)
     true_need = (vehicle.mass + scenario.load.mass) * env.gravity
     believed_need = (vehicle.mass + scenario.believed_load.mass) * env.gravity
     if (true_need > motors) == (believed_need > motors):

@@ -1,7 +1,8 @@
 """The extended Kalman filter's arithmetic as compiled kernels (numba), for
 :class:`slung_drake.systems.estimator.SlungLoadEstimator` (docs/estimation.md).
 
-The filter's augmented state is ``z = (x, d)`` (18): the prediction model's 12-state
+The filter's augmented state is ``z = (x, d[, p])`` (18, or 19-20 with ``p`` the identified
+load mass and/or cable length, :func:`_seeded_load`): the prediction model's 12-state
 (:class:`~slung_drake.layouts.PredictionState`: inertial frame z down, SI units) and the
 disturbance forces ``d = (f_q, f_l)`` [N] in I (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`).
 One call per filter update, :func:`filter_update`: the channels new since the last update

@@ -243,10 +243,9 @@ def _cable_belief(feedback: str, load: LoadParams, belief: LoadParams,
     identified length for an adaptive controller."""
     identified = "cable_length" in identify
     if feedback == "estimated":
-        source = None if identified else belief.cable_length
         if adaptive or not identified:
             return None  # the controller believes the estimator's own cable
-        return CableBelief(source, belief.cable_length)
+        return CableBelief(None, belief.cable_length)  # from the identified cable
     target = None if adaptive and identified else belief.cable_length
     if target == load.cable_length:
         return None

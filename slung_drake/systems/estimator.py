@@ -157,6 +157,9 @@ class SlungLoadEstimator(LeafSystem):
                                dtype=np.int64)
         self.size = NUM_ESTIMATED + len(self.identified)  #: n, the filter's state size
         self.belief = np.array([self.model.load_mass, self.model.cable_length])
+        #: where each identified parameter sits in the (m, l) outputs
+        self._parameter_index = np.array([IDENTIFIABLE.index(n) for n in self.identified],
+                                         dtype=np.int64)
         self._bounds = np.array([PARAMETER_BOUNDS[n] for n in self.identified]).reshape(-1, 2)
         kalman.compile_kernels()
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
@@ -190,8 +193,7 @@ class SlungLoadEstimator(LeafSystem):
         if self.identified:
             self._parameters = self.DeclareDiscreteState(self.belief)
             sigma = np.zeros(NUM_LOAD_PARAMETERS)
-            for name in self.identified:
-                sigma[IDENTIFIABLE.index(name)] = params.prior_sigma(name)
+            sigma[self._parameter_index] = [params.prior_sigma(n) for n in self.identified]
             self._parameter_sigma = self.DeclareDiscreteState(sigma)
             self.DeclareStateOutputPort("load_parameters", self._parameters)
             self.DeclareStateOutputPort("load_parameter_sigma", self._parameter_sigma)
@@ -278,7 +280,7 @@ class SlungLoadEstimator(LeafSystem):
         parts = [x, context.get_discrete_state(self._disturbance).value()]
         if self.identified:
             parameters = context.get_discrete_state(self._parameters).value()
-            parts.append(parameters[[IDENTIFIABLE.index(n) for n in self.identified]])
+            parts.append(parameters[self._parameter_index])
         z, P = kalman.filter_update(
             np.concatenate(parts),
             # a writable copy: the kernel is compiled for writable arrays only
@@ -309,9 +311,8 @@ class SlungLoadEstimator(LeafSystem):
         identified = z[NUM_ESTIMATED:]
         np.clip(identified, self._bounds[:, 0], self._bounds[:, 1], out=identified)
         parameters, sigma = self.belief.copy(), np.zeros(NUM_LOAD_PARAMETERS)
-        for k, name in enumerate(self.identified):
-            i = IDENTIFIABLE.index(name)
-            parameters[i] = identified[k]
-            sigma[i] = math.sqrt(max(P[NUM_ESTIMATED + k, NUM_ESTIMATED + k], 0.0))
+        parameters[self._parameter_index] = identified
+        sigma[self._parameter_index] = np.sqrt(np.maximum(
+            np.diag(P)[NUM_ESTIMATED:], 0.0))
         discrete_state.set_value(self._parameters, parameters)
         discrete_state.set_value(self._parameter_sigma, sigma)

@@ -84,10 +84,10 @@ def design_lqr(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
     return LqrDesign(K=np.asarray(K), S=np.asarray(S), u_hover=u_hover, model=plant.model)
 
 
-def lqr_command(K, u_hover, model: PredictionModel, x, x_ref, disturbance=None):
+def lqr_command(K, u_hover, model: PredictionModel | None, x, x_ref, disturbance=None):
     """The LQR law (module docstring): ``u_hover - K (x - x_ref)``, or with a disturbance
     (6,) [N] ``u_s - K (x - x_ref - dx)`` with ``(dx, u_s)`` its target correction on
-    ``model``. Any scalar type."""
+    ``model`` (needed only then). Any scalar type."""
     u_target = u_hover
     if disturbance is not None:
         dx, u_target = target_correction(model, disturbance)
@@ -203,8 +203,7 @@ class AdaptiveLqrController(LeafSystem):
         d = context.get_discrete_state(self._group).value().copy()
         estimate = self._parameters.Eval(context)
         t = context.get_time()
-        if not (np.all(np.isfinite(estimate)) and np.all(estimate > 0.0)
-                and self.adaptation.should_adopt(d[[_M, _L]], estimate, t - d[_SINCE])):
+        if not self.adaptation.should_adopt(d[[_M, _L]], estimate, t - d[_SINCE]):
             return
         load = dataclasses.replace(self._load, mass=float(estimate[0]),
                                    cable_length=float(estimate[1]))
@@ -219,8 +218,10 @@ class AdaptiveLqrController(LeafSystem):
 
     def _calc_u(self, context: Context, output: BasicVector) -> None:
         d = context.get_discrete_state(self._group).value()
-        disturbance = None if self._disturbance is None else self._disturbance.Eval(context)
-        model = dataclasses.replace(self.design.model, load_mass=d[_M], cable_length=d[_L])
+        disturbance = model = None
+        if self._disturbance is not None:  # the target correction needs the adopted model
+            disturbance = self._disturbance.Eval(context)
+            model = dataclasses.replace(self.design.model, load_mass=d[_M], cable_length=d[_L])
         output.SetFromVector(lqr_command(
             d[_K:].reshape(NUM_INPUTS, NUM_PREDICTION_STATES), d[_U_HOVER:_K], model,
             self._state.Eval(context), self._reference.Eval(context), disturbance))

@@ -217,8 +217,7 @@ class NmpcController(LeafSystem):
         adopted = context.get_discrete_state(self._adopted).value().copy()
         estimate = self._parameters.Eval(context)
         t = context.get_time()
-        adopting = bool(np.all(np.isfinite(estimate)) and np.all(estimate > 0.0)
-                        and self.adaptation.should_adopt(adopted[:2], estimate, t - adopted[2]))
+        adopting = self.adaptation.should_adopt(adopted[:2], estimate, t - adopted[2])
         if adopting:
             try:
                 self._use_load(float(estimate[0]), float(estimate[1]))
