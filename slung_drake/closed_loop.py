@@ -126,7 +126,7 @@ class ClosedLoop:
         plant_state, load_state = plant_and_load_states(x0)
         plant, load, attitude = (self.systems[k] for k in ("plant", "load", "attitude"))
         plant.GetMyMutableContextFromRoot(context).SetContinuousState(plant_state)
-        load.GetMyMutableContextFromRoot(context).SetContinuousState(load_state)
+        load.set_offset(load.GetMyMutableContextFromRoot(context), load_state)
         attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context),
                                     x0[PredictionState.PHI], x0[PredictionState.THETA])
         if "estimator" in self.systems:
@@ -145,10 +145,13 @@ class ClosedLoop:
         ``self.max_step``; a context accuracy (``Context.SetAccuracy``) overrides the
         integrator's. ``config`` replaces the integrator wholesale (scheme, step,
         accuracy, error control: Drake's ``SimulatorConfig``); its ``max_step_size`` is used
-        as given.
+        as given. A context without an accuracy gets the integrator's: the cable's witness
+        functions need one (docs/slung_load.md#the-cable-as-it-is).
         """
-        simulator = Simulator(self.diagram, context if context is not None
-                              else self.create_context())
+        context = context if context is not None else self.create_context()
+        if context.get_accuracy() is None:
+            context.SetAccuracy(config.accuracy if config is not None else INTEGRATOR_ACCURACY)
+        simulator = Simulator(self.diagram, context)
         if config is not None:
             ApplySimulatorConfig(config, simulator)
         else:

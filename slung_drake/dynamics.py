@@ -92,8 +92,9 @@ def load_depth(r: Any, s: Any, cable_length: float) -> Any:
     At the edge of the sphere, ``r^2 + s^2 = l^2`` (the load level with the quad), zeta is 0.
     Beyond it no load position exists and the float result is NaN (numpy warns "invalid value
     in sqrt"): an impossible state is never clamped into one that looks real. Callers that can
-    meet such a state deal with it themselves: ``SlungLoad`` raises ``CableGeometryError``,
-    :func:`slung_drake.record.reference_record` a ``ParameterError``, and
+    meet such a state deal with it themselves: ``SlungLoad`` leaves this chart for the whole
+    offset before it gets there, :func:`slung_drake.record.reference_record` raises a
+    ``ParameterError``, and
     :func:`slung_drake.runner.flight_record` draws a diverged plan's node level with the quad.
     """
     return np.sqrt(cable_length**2 - r * r - s * s)

@@ -1,14 +1,14 @@
 """When a flight leaves the models' envelope: the error the blocks raise, the reason a run stops.
 
 The detailed simulation's models are valid only inside a domain. Leaving it is a physical
-event of the flight (a controller flung the load up, the vehicle pitched to 90 degrees), not a
-bug, and a block that detects it raises a :class:`ModelEnvelopeError` subclass, one per way out:
+event of the flight (the vehicle pitched to 90 degrees), not a bug, and a block that detects it
+raises a :class:`ModelEnvelopeError` subclass, one per way out:
 
-* :class:`CableGeometryError` (kind ``"load_at_quad_plane"``): ``SlungLoad``'s load offset
-  reached ``r^2 + s^2 >= l^2``, the load level with the quad's horizontal plane or above it,
-  where ``zeta = sqrt(l^2 - r^2 - s^2)`` is not real (docs/model.md#assumptions).
 * :class:`GimbalLockError` (kind ``"gimbal_lock"``): ``QuadrotorPlant``'s ZYX Euler kinematics
   at ``|cos theta|`` below ``GIMBAL_LOCK_COS`` (``|theta|`` at pi/2), where they are singular.
+
+The load has no such limit any more: ``SlungLoad`` holds it anywhere on its sphere, above the
+quad's plane too, or slack inside it (docs/slung_load.md#the-cable-as-it-is).
 
 Nothing else raises these, so ``ClosedLoop.simulate(stop_on_model_error=True)`` can catch
 exactly them and let every other exception (a bug) propagate. Drake passes a Python exception
@@ -26,11 +26,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
-__all__ = ["EnvelopeKind", "ModelEnvelopeError", "CableGeometryError", "GimbalLockError",
-           "StopReason"]
+__all__ = ["EnvelopeKind", "ModelEnvelopeError", "GimbalLockError", "StopReason"]
 
 #: The ways a flight can leave the models' envelope (:attr:`ModelEnvelopeError.kind`).
-EnvelopeKind = Literal["load_at_quad_plane", "gimbal_lock"]
+EnvelopeKind = Literal["gimbal_lock"]
 
 
 class ModelEnvelopeError(RuntimeError):
@@ -51,12 +50,6 @@ class ModelEnvelopeError(RuntimeError):
         where a system calls a function that cannot know its caller."""
         self.block = name
         return self
-
-
-class CableGeometryError(ModelEnvelopeError):
-    """The load left the region ``r^2 + s^2 < l^2`` where its parametrisation is valid."""
-
-    kind = "load_at_quad_plane"
 
 
 class GimbalLockError(ModelEnvelopeError):

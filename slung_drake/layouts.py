@@ -22,8 +22,11 @@ here and nowhere else:
 
 A name that appears in both layouts means the same quantity (the quad's position, inertial
 velocity, roll and pitch), which is how :func:`prediction_state` converts one into the other.
-The load block's own state is :class:`LoadState` ``(r, s, r_dot, s_dot)``, the top-level
-command is :class:`Input` ``(phi_dot, theta_dot, T)``.
+The controllers' view of the load is :class:`LoadState` ``(r, s, r_dot, s_dot)`` (the load
+block's ``"load_state"`` output); the load block's own continuous state is :class:`CableState`
+``(r, s, zeta, r_dot, s_dot, zeta_dot)``, the whole offset ``rho`` and its rate
+(docs/slung_load.md#the-cable-as-it-is). The top-level command is :class:`Input`
+``(phi_dot, theta_dot, T)``.
 
 Frames and units: the paper's inertial frame I (x forward, y right, **z down**), SI units.
 
@@ -44,14 +47,17 @@ __all__ = [
     "PREDICTION_STATE_NAMES",
     "PLANT_STATE_NAMES",
     "LOAD_STATE_NAMES",
+    "CABLE_STATE_NAMES",
     "INPUT_NAMES",
     "NUM_PREDICTION_STATES",
     "NUM_PLANT_STATES",
     "NUM_LOAD_STATES",
+    "NUM_CABLE_STATES",
     "NUM_INPUTS",
     "PredictionState",
     "PlantState",
     "LoadState",
+    "CableState",
     "Input",
     "LayoutMismatchError",
     "port_layout",
@@ -67,14 +73,19 @@ PREDICTION_STATE_NAMES: tuple[str, ...] = (
 #: ``QuadrotorPlant`` state order: position, Euler angles, inertial velocity, body rates.
 PLANT_STATE_NAMES: tuple[str, ...] = (
     "x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "omega_x", "omega_y", "omega_z")
-#: ``SlungLoad`` state order: load offset from the quad's CoG along inertial x, y, and its rate.
+#: The controllers' view of the load (``SlungLoad``'s ``"load_state"``): offset from the quad's
+#: CoG along inertial x, y, and its rate.
 LOAD_STATE_NAMES: tuple[str, ...] = ("r", "s", "r_dot", "s_dot")
+#: ``SlungLoad``'s continuous state: the whole offset ``rho = (r, s, zeta)`` in I and its rate
+#: (the first two of each pair are :data:`LOAD_STATE_NAMES`' quantities).
+CABLE_STATE_NAMES: tuple[str, ...] = ("r", "s", "zeta", "r_dot", "s_dot", "zeta_dot")
 #: Top-level command order: roll rate, pitch rate [rad/s], collective thrust [N] (< 0 lifts).
 INPUT_NAMES: tuple[str, ...] = ("phi_dot", "theta_dot", "T")
 
 NUM_PREDICTION_STATES = len(PREDICTION_STATE_NAMES)
 NUM_PLANT_STATES = len(PLANT_STATE_NAMES)
 NUM_LOAD_STATES = len(LOAD_STATE_NAMES)
+NUM_CABLE_STATES = len(CABLE_STATE_NAMES)
 NUM_INPUTS = len(INPUT_NAMES)
 
 
@@ -124,13 +135,24 @@ class PlantState:
 
 
 class LoadState:
-    """Indices of ``SlungLoad``'s state ``(r, s, r_dot, s_dot)``; a namespace."""
+    """Indices of the controllers' view of the load ``(r, s, r_dot, s_dot)``; a namespace."""
 
     NAMES = LOAD_STATE_NAMES
     SIZE = NUM_LOAD_STATES
     R, S, R_DOT, S_DOT = _at(NAMES, "r", "s", "r_dot", "s_dot")
     OFFSET = _span(NAMES, "r", "s")         #: (r, s) [m]
     RATE = _span(NAMES, "r_dot", "s_dot")   #: (r_dot, s_dot) [m/s]
+
+
+class CableState:
+    """Indices of ``SlungLoad``'s continuous state ``(r, s, zeta, r_dot, s_dot, zeta_dot)``."""
+
+    NAMES = CABLE_STATE_NAMES
+    SIZE = NUM_CABLE_STATES
+    R, S, ZETA, R_DOT, S_DOT, ZETA_DOT = _at(NAMES, "r", "s", "zeta", "r_dot", "s_dot",
+                                            "zeta_dot")
+    RHO = _span(NAMES, "r", "zeta")              #: rho = (r, s, zeta) in I [m]
+    RHO_DOT = _span(NAMES, "r_dot", "zeta_dot")  #: its rate in I [m/s]
 
 
 class Input:

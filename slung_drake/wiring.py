@@ -25,6 +25,7 @@ Block layout (named subsystems) and connections
                                     measurement.plant_state
     plant.non_cable_force        -> load.quad_force
     load.cable_force             -> plant.external_force
+    load.cable_snap              -> plant.cable_snap    (the quad's share of a snap's jerk)
     load.load_state              -> measurement.load_state
     gust.wind                    -> plant.wind, load.wind
 
@@ -333,6 +334,7 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     connect(plant_state, load_block.GetInputPort(PlantState.PORT))
     connect(plant.GetOutputPort("non_cable_force"), load_block.GetInputPort("quad_force"))
     connect(load_block.GetOutputPort("cable_force"), plant.GetInputPort("external_force"))
+    connect(load_block.GetOutputPort("cable_snap"), plant.GetInputPort("cable_snap"))
     connect(wind_port, plant.GetInputPort("wind"))
     connect(wind_port, load_block.GetInputPort("wind"))
     connect(plant_state, measurement.GetInputPort(PlantState.PORT))

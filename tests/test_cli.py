@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import os
@@ -143,18 +144,34 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
 
 def test_a_flight_that_leaves_the_model_envelope_is_stopped_and_reported(tmp_path: Path,
                                                                          capsys) -> None:
-    # Scenario 1's LQR through the paper-era per-rotor clipping mixer (with the autopilot's
-    # gains) flings the load up to the quad's horizontal plane at ~2 s: the run must end
-    # there with its logs, metrics and a reason, not with a traceback.
-    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "3",
-                 "--mixer", "clip", "--out", str(tmp_path)]) == 0
+    # Pitched 89.98 degrees at the start: the ZYX Euler kinematics are singular there
+    # (|cos theta| < 1e-3), so the run must end with its logs, metrics and a reason, not with
+    # a traceback.
+    scenario = tmp_path / "pitched.toml"
+    scenario.write_text('duration = 1.0\n[reference]\nkind = "hover"\n'
+                        '[initial]\nattitude = [0.0, 1.5705]\n')
+    assert main(["run", str(scenario), "--controller", "lqr", "--no-replay",
+                 "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
-    assert "lqr: stopped at t = " in out and "r^2 + s^2" in out
-    stopped = json.loads((tmp_path / "run_info.json").read_text())["stopped"]["lqr"]
-    assert (stopped["kind"], stopped["block"]) == ("load_at_quad_plane", "load")
-    assert 1.5 < stopped["time_s"] < 2.5 and "r^2 + s^2" in stopped["message"]
-    metrics = json.loads((tmp_path / "metrics.json").read_text())["lqr"]
-    assert metrics["ground_contact_s"] is not None and metrics["constraint_violations"] > 0
+    assert "lqr: stopped at t = " in out and "gimbal_lock" in out
+    stopped = json.loads((tmp_path / "out" / "run_info.json").read_text())["stopped"]["lqr"]
+    assert (stopped["kind"], stopped["block"]) == ("gimbal_lock", "plant")
+    assert stopped["time_s"] == 0.0 and "singularity" in stopped["message"]
+    assert "lqr" in json.loads((tmp_path / "out" / "metrics.json").read_text())
+
+
+def test_a_load_flung_over_the_quads_plane_flies_on(tmp_path: Path) -> None:
+    # Scenario 1's LQR through the paper-era per-rotor clipping mixer flings the load over the
+    # quad's horizontal plane at ~2 s (where the (r, s) chart ends and runs used to stop):
+    # the cable holds it there, and the flight goes on to its end.
+    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "3",
+                 "--mixer", "clip", "--no-plots", "--no-replay", "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "run_info.json").read_text())["stopped"]["lqr"] is None
+    with (tmp_path / "signals_lqr.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert float(rows[-1]["time"]) == pytest.approx(3.0, abs=0.011)
+    above = [float(r["load_position.z"]) < float(r["quad_state.z"]) for r in rows]
+    assert any(above)  # z down: the load above the quad
 
 
 # --- Input problems: one line on stderr, exit code 2, nothing written --------------------------

@@ -10,7 +10,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from slung_drake.diagram import LOGGED_SIGNALS, ClosedLoop, build_closed_loop
 from slung_drake.dynamics import PredictionModel
-from slung_drake.envelope import CableGeometryError, StopReason
+from slung_drake.envelope import GimbalLockError, StopReason
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import (
     LayoutMismatchError,
@@ -225,22 +225,43 @@ def test_a_bug_mid_flight_propagates_and_is_not_reported_as_a_stop(
 
 def test_leaving_the_envelope_stops_the_run_with_a_structured_reason(
         vehicle, load, env, model, hover) -> None:
-    # The load starts 0.1 m inside the cable's reach, swinging outwards at 3 m/s: it reaches
-    # the quad's horizontal plane (r = l = 1.5 m) within about 0.1 / 3 = 0.033 s.
+    # Pitched 1.5 rad and commanded to pitch up at 2 rad/s: the attitude loop takes theta to
+    # pi/2, where the ZYX kinematics are singular, after about 0.3 s.
+    x0 = hover.copy()
+    x0[IDX["theta"]] = 1.5
+    u = model.hover_input()
+    u[1] = 2.0
+    loop = build_closed_loop(vehicle, load, env, Playback(PiecewisePolynomial(u)),
+                             ConstantReference(hover), initial_state=x0)
+    with pytest.raises(GimbalLockError):  # without stop_on_model_error it is an error
+        loop.simulate(0.5)
+    result = loop.simulate(0.5, stop_on_model_error=True)
+    reason = result.stopped
+    assert isinstance(reason, StopReason)
+    assert (reason.kind, reason.block) == ("gimbal_lock", "plant")
+    assert 0.1 < reason.time < 0.5 and "singularity" in reason.message
+    assert result.time[-1] <= reason.time  # the logs end where the flight left the envelope
+    assert str(reason).startswith(f"stopped at t = {reason.time:.3f} s")
+    assert loop.simulate(0.05, stop_on_model_error=True).stopped is None  # before it: flies
+
+
+def test_a_load_swung_over_the_quads_plane_flies_on(vehicle, load, env, model, hover) -> None:
+    # The load 0.1 m inside the cable's reach, swinging outwards at 3 m/s: it reaches the
+    # quad's horizontal plane within about 0.1 / 3 = 0.033 s, where the (r, s) chart ends;
+    # the cable holds it on the sphere and the flight goes on.
     x0 = _offset(hover, 1.4)
     x0[IDX["r_dot"]] = 3.0
     loop = build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
                              initial_state=x0)
-    with pytest.raises(CableGeometryError):  # without stop_on_model_error it is an error
-        loop.simulate(0.2)
     result = loop.simulate(0.2, stop_on_model_error=True)
-    reason = result.stopped
-    assert isinstance(reason, StopReason)
-    assert (reason.kind, reason.block) == ("load_at_quad_plane", "load")
-    assert 0.0 < reason.time < 0.1 and "r^2 + s^2" in reason.message
-    assert result.time[-1] <= reason.time  # the logs end where the flight left the envelope
-    assert str(reason).startswith(f"stopped at t = {reason.time:.3f} s")
-    assert loop.simulate(0.01, stop_on_model_error=True).stopped is None  # before it: flies
+    assert result.stopped is None
+    depth = result["load_position"][:, 2] - result["quad_state"][:, 2]
+    assert np.min(depth) < 0.0  # over the top (z down)
+    np.testing.assert_allclose(np.linalg.norm(result["load_position"]
+                                              - result["quad_state"][:, :3], axis=1),
+                               load.cable_length, rtol=1e-5)  # taut throughout
+    # (rtol: one step's drift at the default accuracy 1e-3, measured 1.8e-6; every step
+    # starts projected back onto the sphere)
 
 
 # --------------------------------------------------------------------------------------------

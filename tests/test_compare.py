@@ -17,7 +17,7 @@ def _metrics(**values) -> dict:
 def test_table_pairs_our_figures_with_the_papers() -> None:
     results = {"waypoint_square": {"nmpc": _metrics(rmsd_quad_m=0.25, rmsd_load_m=0.2),
                                    "lqr": _metrics(rmsd_quad_m=0.6, ground_contact_s=1.5)}}
-    left = StopReason(kind="load_at_quad_plane", time=1.984, block="load",
+    left = StopReason(kind="gimbal_lock", time=1.984, block="load",
                       message="SlungLoad: load offset (r, s) = (1.5, 0) m ...")
     stopped = {"waypoint_square": {"nmpc": None, "lqr": left}}
     table = comparison_table(results, stopped).splitlines()

@@ -65,7 +65,7 @@ def test_ports_and_state_layout(plant: QuadrotorPlant) -> None:
     assert plant.num_continuous_states() == PlantState.SIZE
     sizes = {plant.get_input_port(i).get_name(): plant.get_input_port(i).size()
              for i in range(plant.num_input_ports())}
-    assert sizes == {"rotor_speeds": 4, "external_force": 3, "wind": 3}
+    assert sizes == {"rotor_speeds": 4, "external_force": 3, "wind": 3, "cable_snap": 4}
     assert plant.GetOutputPort("plant_state").size() == 12
     assert plant.GetOutputPort("non_cable_force").size() == 3
 

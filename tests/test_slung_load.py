@@ -24,13 +24,12 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, Sine
 
 from slung_drake.aero import drag_force
 from slung_drake.dynamics import thrust_direction
-from slung_drake.envelope import ModelEnvelopeError
-from slung_drake.layouts import Input, LoadState, PlantState, prediction_state
+from slung_drake.layouts import CableState, Input, LoadState, PlantState, prediction_state
 from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
 from slung_drake.rotor import SPIN_DIRECTIONS
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
 from slung_drake.systems.quadrotor import QuadrotorPlant
-from slung_drake.systems.slung_load import CableGeometryError, SlungLoad
+from slung_drake.systems.slung_load import CableMode, SlungLoad
 from slung_drake.systems.wind_gust import WindGust
 
 VEHICLE = VehicleParams()
@@ -148,7 +147,7 @@ def _set_initial(simulator, quad, load, prediction=None, quad_x=MOVING_QUAD,
     state, the same motion in the prediction-model layout."""
     context = simulator.get_mutable_context()
     quad.GetMyMutableContextFromRoot(context).SetContinuousState(quad_x)
-    load.GetMyMutableContextFromRoot(context).SetContinuousState(offset)
+    load.set_offset(load.GetMyMutableContextFromRoot(context), np.asarray(offset))
     if prediction is not None:
         prediction.GetMyMutableContextFromRoot(context).SetContinuousState(
             prediction_state(_quad_plant_state(quad, context), np.asarray(offset)))
@@ -188,7 +187,7 @@ def _fixed_load(load_drag: bool, quad_velocity=(0.0, 0.0, 0.0), wind=(0.0, 0.0, 
     load.GetInputPort("plant_state").FixValue(context, plant_state)
     load.GetInputPort("quad_force").FixValue(context, np.asarray(quad_force, float))
     load.GetInputPort("wind").FixValue(context, np.asarray(wind, float))
-    context.SetContinuousState(offset)
+    load.set_offset(context, np.asarray(offset, float))
     return load, context
 
 
@@ -214,8 +213,8 @@ def test_load_drag_uses_absolute_velocity_relative_to_wind():
     # (rho is vertical), so r_ddot = D / m exactly.
     load, context = _fixed_load(load_drag=True, wind=wind)
     xdot = load.EvalTimeDerivatives(context).CopyToVector()
-    assert xdot[LoadState.R_DOT] == pytest.approx(drag / m, rel=1e-13)
-    assert xdot[LoadState.S_DOT] == 0.0
+    assert xdot[CableState.R_DOT] == pytest.approx(drag / m, rel=1e-13)
+    assert xdot[CableState.S_DOT] == 0.0
     assert load.GetOutputPort("cable_tension").Eval(context)[0] == pytest.approx(m * g, rel=1e-14)
     # The same wind with drag switched off, or a quad (and load) moving with the wind: no drag.
     for kwargs in (dict(load_drag=False, wind=wind), dict(load_drag=True, wind=wind,
@@ -225,15 +224,27 @@ def test_load_drag_uses_absolute_velocity_relative_to_wind():
                                    atol=1e-14)
 
 
-def test_load_at_equator_raises_clear_error():
-    load, context = _fixed_load(load_drag=False, offset=(1.2, 0.9, 0.0, 0.0))  # r^2+s^2 = l^2
-    load.set_name("the_load")
-    with pytest.raises(CableGeometryError, match=r"r\^2 \+ s\^2 < l\^2") as raised:
-        load.EvalTimeDerivatives(context)
-    assert isinstance(raised.value, ModelEnvelopeError)  # leaving the envelope, not a bug
-    assert raised.value.kind == "load_at_quad_plane" and raised.value.block == "the_load"
-    with pytest.raises(CableGeometryError, match=r"\(r, s\) = \(1.2, 0.9\)"):
-        load.GetOutputPort("load_position").Eval(context)
+def test_load_at_the_quads_plane_is_on_the_sphere():
+    # r^2 + s^2 = l^2: the chart (r, s) is singular there, the sphere is not.
+    load, context = _fixed_load(load_drag=False)
+    rho = np.array([1.2, 0.9, 0.0])
+    load.set_load_state(context, rho, np.array([0.0, 0.0, -2.0]))
+    assert load.mode(context) == CableMode.SPHERE
+    xdot = load.EvalTimeDerivatives(context).CopyToVector()
+    assert np.all(np.isfinite(xdot))
+    np.testing.assert_array_equal(xdot[CableState.RHO], [0.0, 0.0, -2.0])
+    np.testing.assert_allclose(load.GetOutputPort("load_position").Eval(context),
+                               np.array([1.0, -0.5, -2.0]) + rho, atol=1e-15)
+    # Moving up at 2 m/s on the quad's plane, rho is horizontal and every non-cable force
+    # vertical: the tension is the centripetal mu v^2 / l alone (mu = M m / (M + m)).
+    tension = load.GetOutputPort("cable_tension").Eval(context)[0]
+    mu = M * m / (M + m)
+    assert tension == pytest.approx(mu * 4.0 / l, rel=1e-12)
+    # a load the cable cannot reach is refused
+    with pytest.raises(ValueError, match="outside the cable's reach"):
+        load.set_load_state(context, 1.01 * rho, np.zeros(3))
+    with pytest.raises(ValueError, match="outside the cable's reach"):
+        load.set_offset(context, np.array([1.2, 0.9, 0.0, 0.0]))
 
 
 def test_bad_construction_arguments_name_the_argument():
@@ -269,25 +280,32 @@ def test_feedthrough_and_no_algebraic_loop():
 
 
 # Trajectories --------------------------------------------------------------------------------
-def test_matches_prediction_model_flown_with_same_inputs():
+# The load on the chart, and swung 64 degrees out: on the sphere (all six states integrated),
+# back on the chart once deeper than 0.7 l. Tolerance: the same ODE in one simulator differs
+# only by rounding on the chart (observed ~1e-15); on the sphere the states are others, so
+# the two integrations differ by the integrator's error (observed 3e-9 at accuracy 1e-8).
+@pytest.mark.parametrize("offset, tolerance", [((0.3, -0.2, 0.4, 0.1), 1e-9),
+                                               ((1.35, 0.0, 0.4, 0.1), 1e-7)])
+def test_matches_prediction_model_flown_with_same_inputs(offset, tolerance):
     diagram, quad, load, prediction = _closed_loop(_smooth_u, with_prediction=True)
     simulator = Simulator(diagram)
-    _set_initial(simulator, quad, load, prediction)
+    _set_initial(simulator, quad, load, prediction, offset=offset)
     simulator.get_mutable_integrator().set_target_accuracy(1e-8)
     context = simulator.get_mutable_context()
+    context.SetAccuracy(1e-8)
+    modes = {load.mode(load.GetMyContextFromRoot(context))}
     worst = 0.0
     for t in np.linspace(0.5, 3.0, 6):
         simulator.AdvanceTo(t)
         xq = quad.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
-        xl = load.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
+        xl = load.GetOutputPort("load_state").Eval(load.GetMyContextFromRoot(context))
         xp = prediction.GetMyContextFromRoot(context).get_continuous_state_vector().CopyToVector()
         worst = max(worst, np.max(np.abs(prediction_state(_quad_plant_state(quad, context), xl)
                                           - xp)))
-    # Both blocks integrate the same ODE in one simulator (shared steps), so they differ only
-    # by rounding (different operation order), amplified over 3 s of swinging: observed
-    # ~1e-15. 1e-9 leaves wide margin yet any wiring error (sign, factor 2, port order) gives
-    # errors of cm.
-    assert worst < 1e-9
+        modes.add(load.mode(load.GetMyContextFromRoot(context)))
+    # Any wiring error (sign, factor 2, port order) gives errors of cm.
+    assert worst < tolerance
+    assert CableMode.CHART in modes and (CableMode.SPHERE in modes) == (offset[0] > 1.0)
     # The manoeuvre really swings the load and moves the quad (the test is not vacuous).
     assert (np.max(np.abs(xl[LoadState.OFFSET])) > 0.1
             and np.linalg.norm(xq[_POS] - [0, 0, -2]) > 0.1)
@@ -335,10 +353,11 @@ def test_energy_changes_only_by_thrust_work():
     assert worst < 1e-6
 
 
-def test_slack_is_detected_counted_and_never_pushes():
+@pytest.mark.parametrize("witnessed", [True, False])
+def test_slack_is_detected_counted_and_never_pushes(witnessed):
     # T(t) = -20 + 30 sin(2 pi t) N: T > 0 (thrust pointing down, quad accelerated down faster
     # than g) for sin(2 pi t) > 2/3. With the load straight below at rest the taut-cable
-    # tension is -m T / (M + m), so the cable is slack exactly while T >= 0.
+    # tension is -m T / (M + m), so the cable goes slack exactly when T reaches 0.
     def u(builder):
         return _u_source(builder, [0.0, 0.0, 30.0], [0.0, 0.0, 2 * math.pi], [0.0, 0.0, 0.0],
                          [0.0, 0.0, -20.0])
@@ -348,25 +367,25 @@ def test_slack_is_detected_counted_and_never_pushes():
     _set_initial(simulator, quad, load, quad_x=RESTING_QUAD, offset=(0.0, 0.0, 0.0, 0.0))
     simulator.get_mutable_integrator().set_target_accuracy(1e-6)
     context = simulator.get_mutable_context()
-    names = ["slack", "slack_events", "slack_time", "cable_tension", "cable_force"]
+    if witnessed:
+        context.SetAccuracy(1e-6)
+    names = ["slack", "slack_events", "slack_time", "cable_tension", "cable_force", "snaps"]
     start = math.asin(2.0 / 3.0) / (2 * math.pi)
-    duration = 0.5 - 2.0 * start
 
-    simulator.AdvanceTo(0.25)  # mid-way through the first slack interval
+    simulator.AdvanceTo(0.25)
     mid = _load_ports(load, context, names)
     assert mid["slack"][0] == 1.0 and mid["slack_events"][0] == 1.0
     assert mid["cable_tension"][0] == 0.0
     np.testing.assert_array_equal(mid["cable_force"], 0.0)  # the cable never pushes
-
-    simulator.AdvanceTo(1.9)  # after the second interval, taut again
+    # The witness isolates the crossing within 0.01 accuracy s (1e-8 s); without a context
+    # accuracy the step check places it by linear interpolation of the tension within one
+    # step (measured 3e-6 s at integrator accuracy 1e-6).
+    assert mid["slack_time"][0] == pytest.approx(0.25 - start, abs=1e-6 if witnessed else 1e-4)
+    # Slack, the quad is pushed down past the load; when the thrust lifts it again the cable
+    # snaps taut (the stand-in quad has no snap port: only the load's share of the jerk).
+    simulator.AdvanceTo(1.0)
     end = _load_ports(load, context, names)
-    assert end["slack"][0] == 0.0 and end["slack_events"][0] == 2.0
-    # Crossings are placed by linear interpolation of the tension within one step, so the
-    # error shrinks with the step: measured 6e-4 s at target accuracy 1e-3 and 3e-6 s at 1e-6
-    # (used here); 1e-4 s is ~35x the latter and 0.02 % of the 0.54 s slack time.
-    assert end["slack_time"][0] == pytest.approx(2.0 * duration, abs=1e-4)
-    thrust = -20.0 + 30.0 * math.sin(2 * math.pi * 1.9)
-    assert end["cable_tension"][0] == pytest.approx(-m * thrust / (M + m), rel=1e-9)
+    assert end["snaps"][0] >= 1.0
 
 
 def test_context_starting_slack_counts_one_event():
@@ -394,6 +413,7 @@ def _real_plant_diagram(gust: GustParams | None, flapping: bool = True):
     builder.Connect(quad.GetOutputPort("plant_state"), load.GetInputPort("plant_state"))
     builder.Connect(quad.GetOutputPort("non_cable_force"), load.GetInputPort("quad_force"))
     builder.Connect(load.GetOutputPort("cable_force"), quad.GetInputPort("external_force"))
+    builder.Connect(load.GetOutputPort("cable_snap"), quad.GetInputPort("cable_snap"))
     if gust is not None:
         wind = builder.AddSystem(WindGust(gust))
         builder.Connect(wind.GetOutputPort("wind"), quad.GetInputPort("wind"))

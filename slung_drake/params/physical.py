@@ -130,6 +130,10 @@ class LoadParams(ParamSet):
     cable_length: float = ranged(1.5, POSITIVE, "cable length l [m] (Table 3)")
     drag_coeff: float = ranged(1.0, NON_NEGATIVE, "load drag coefficient Cd [-] (estimate)")
     drag_area: float = ranged(0.05, NON_NEGATIVE, "load reference area for drag [m^2] (estimate)")
+    restitution: float = ranged(
+        0.0, Range(0.0, 1.0),
+        "coefficient of restitution e [-] of the cable snapping taut: the outward relative "
+        "speed v_r becomes -e v_r (0: an inextensible rope; docs/slung_load.md)")
 
 
 @dataclass(frozen=True)

@@ -30,14 +30,14 @@ from slung_drake.systems.prediction_plant import (
 )
 from slung_drake.systems.quadrotor import QuadrotorPlant
 from slung_drake.systems.sensors import Sensors
-from slung_drake.systems.slung_load import CableGeometryError, SlungLoad
+from slung_drake.systems.slung_load import CableMode, SlungLoad
 from slung_drake.systems.wind_gust import WindGust, gust_wind
 
 __all__ = [
     "AdaptiveLqrController",
     "AttitudeController",
     "CableBelief",
-    "CableGeometryError",
+    "CableMode",
     "ControlMixer",
     "LqrController",
     "LqrController_",

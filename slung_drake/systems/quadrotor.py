@@ -20,8 +20,18 @@ State (12, continuous), the detailed-plant layout :class:`slung_drake.layouts.Pl
 Ports
 -----
 Inputs: ``"rotor_speeds"`` (4, signed rad/s); ``"external_force"`` (3, N, in I, applied at the
-CoG -- the cable force); ``"wind"`` (3, m/s, air velocity in I). ``external_force`` and
-``wind`` read as zero when not connected; ``rotor_speeds`` must be connected.
+CoG -- the cable force); ``"wind"`` (3, m/s, air velocity in I); ``"cable_snap"`` (4: a guard
+g [m] and a velocity jump dv (3) [m/s] in I, ``SlungLoad``'s output of that name).
+``external_force`` and ``wind`` read as zero when not connected; ``rotor_speeds`` must be
+connected.
+
+The cable's jerk: when a slack cable snaps taut its impulse on the quad (applied at the CoG)
+changes the quad's velocity at an instant, ``v -> v + dv``. The velocity is this block's state,
+so this block applies it, in an unrestricted update of its own at the instant the load block
+resolves the snap: at the start of every step, and at the witness function ``g`` crossing zero
+upward when the context has an accuracy (the load block's own witness is the same function, so
+Drake isolates both at once and both updates read the same pre-snap context). dv is non-zero
+only at a snap. Unconnected, nothing happens.
 Outputs: ``"plant_state"`` (12, the state above); ``"non_cable_force"`` (3, N, in I) =
 ``R sum T_i + M g e3 + drag``.
 ``non_cable_force`` depends on the state, ``rotor_speeds`` and ``wind`` only, never on
@@ -57,8 +67,12 @@ from pydrake.systems.framework import (
     BasicVector,
     Context,
     ContinuousState,
+    EventStatus,
     LeafSystem,
+    State,
+    UnrestrictedUpdateEvent,
     ValueProducer,
+    WitnessFunctionDirection,
 )
 
 from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
@@ -171,12 +185,14 @@ class QuadrotorPlant(LeafSystem):
         - rotor_speeds
         - external_force
         - wind
+        - cable_snap
         output_ports:
         - plant_state
         - non_cable_force
 
     ``rotor_speeds`` (4) signed [rad/s]; ``external_force`` (3) [N] and ``wind`` (3) [m/s] in
-    I, zero when unconnected. ``plant_state`` (12): position [m], Euler angles [rad],
+    I, zero when unconnected; ``cable_snap`` (4): the cable's guard [m] and the velocity jump
+    (3) [m/s] of a snap (module docstring). ``plant_state`` (12): position [m], Euler angles [rad],
     inertial velocity [m/s], body rates [rad/s]; ``non_cable_force`` (3) [N] in I.
     """
 
@@ -215,7 +231,13 @@ class QuadrotorPlant(LeafSystem):
         self._rotor_speeds = self.DeclareVectorInputPort("rotor_speeds", NUM_ROTORS)
         self._external_force = self.DeclareVectorInputPort("external_force", 3)
         self._wind = self.DeclareVectorInputPort("wind", 3)
+        self._cable_snap = self.DeclareVectorInputPort("cable_snap", 4)
         self.DeclareStateOutputPort(PlantState.PORT, state_index)
+        self.DeclarePerStepUnrestrictedUpdateEvent(self._apply_snap)
+        self._snap_witness = self.MakeWitnessFunction(
+            "slack cable reaches its length", WitnessFunctionDirection.kNegativeThenNonNegative,
+            lambda context: self._cable_snap.Eval(context)[0],
+            UnrestrictedUpdateEvent(self._on_snap))
         # The rotor wrench is needed by the derivatives and by "non_cable_force" at the same
         # context: computed once per (state, rotor speeds, wind) and shared.
         self._wrench_cache = self.DeclareCacheEntry(
@@ -258,6 +280,30 @@ class QuadrotorPlant(LeafSystem):
             raise error.in_block(self.get_name()) from None
         derivatives.get_mutable_vector().SetFromVector(_derivatives(
             x, force, wrench.moment, self._gyro, self._inertia, self.vehicle.mass))
+
+    # The cable's jerk (module docstring) ---------------------------------------------------
+    def _apply_snap(self, context: Context, state: State) -> EventStatus:
+        """``v -> v + dv`` when the cable snaps taut at this instant."""
+        if not self._cable_snap.HasValue(context):
+            return EventStatus.DidNothing()
+        jump = self._cable_snap.Eval(context)[1:]
+        if not np.any(jump):
+            return EventStatus.DidNothing()
+        x = context.get_continuous_state_vector().CopyToVector()
+        x[PlantState.VELOCITY] += jump
+        state.get_mutable_continuous_state().SetFromVector(x)
+        return EventStatus.Succeeded()
+
+    def _on_snap(self, context: Context, event: UnrestrictedUpdateEvent, state: State
+                 ) -> EventStatus:
+        return self._apply_snap(context, state)
+
+    def DoGetWitnessFunctions(self, context: Context) -> list:
+        """The snap's witness when ``cable_snap`` is connected and the context has an
+        accuracy (an error-controlled ``Simulator`` needs one to isolate witnesses)."""
+        if context.get_accuracy() is None or not self._cable_snap.HasValue(context):
+            return []
+        return [self._snap_witness]
 
     def _calc_non_cable_force(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._wrench_cache.Eval(context)[1])
