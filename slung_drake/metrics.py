@@ -26,7 +26,8 @@ __all__ = ["METRIC_KEYS", "STEADY_DELAY_S", "STEADY_WINDOW_S", "FlightLog", "chi
 METRIC_KEYS: tuple[str, ...] = (
     "rmsd_quad_m", "rmsd_load_m", "max_tilt_rad", "thrust_min_n", "thrust_max_n",
     "motor_clipping_s", "constraint_violations", "ground_contact_s", "min_cable_tension_n",
-    "slack_events", "load_settling_s", "max_swing_m", "solve_ms_median", "solve_ms_p95",
+    "max_cable_tension_n", "slack_events", "slack_time_s", "load_settling_s", "max_swing_m",
+    "solve_ms_median", "solve_ms_p95",
     "solve_ms_max", "solver_failures", "solver_suboptimal", "wall_s", "realtime_factor",
     "estimation_rmse_position_m", "estimation_rmse_attitude_rad", "estimation_rmse_swing_m",
     "steady_offset_m", "estimated_load_mass_kg", "estimated_cable_length_m",
@@ -57,6 +58,7 @@ class FlightLog:
         clipped_count: (K,) number of rotors clipped by the mixer.
         cable_tension: (K,) [N].
         slack_events: (K,) cumulative taut-to-slack transitions.
+        slack_time: (K,) cumulative time the cable has been slack [s], or None (no slack).
         solve_times: per-control-step solve times [s] (empty for the LQR).
         solver_failures: NMPC solves whose plan was not flown (failed, or limited and
             infeasible).
@@ -86,6 +88,7 @@ class FlightLog:
     steady_time: float | None = None
     load_parameters: np.ndarray | None = None
     identified: tuple[str, ...] = ()
+    slack_time: np.ndarray | None = None
 
 
 def rmsd(actual: np.ndarray, reference: np.ndarray) -> float:
@@ -151,7 +154,10 @@ def compute_metrics(log: FlightLog, limits: ControlConstraints, cable_length: fl
         "constraint_violations": _violations(log, limits, cable_length),
         "ground_contact_s": float(log.time[ground[0]]) if ground.size else None,
         "min_cable_tension_n": float(np.min(log.cable_tension)),
+        "max_cable_tension_n": float(np.max(log.cable_tension)),
         "slack_events": int(log.slack_events[-1]) if log.slack_events.size else 0,
+        "slack_time_s": (float(log.slack_time[-1]) if log.slack_time is not None
+                         and log.slack_time.size else 0.0),
         "load_settling_s": settling_time(log.time, swing_error, SWING_SETTLED_M),
         "max_swing_m": float(np.max(swing_error)),
         "solve_ms_median": _ms(log.solve_times, 50),

@@ -145,7 +145,8 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
         time=result.time, state=result["state"], reference=result["reference"], u=result["u"],
         euler=result["quad_state"][:, PlantState.EULER], load_position=result["load_position"],
         clipped_count=result["clipped_count"][:, 0], cable_tension=result["cable_tension"][:, 0],
-        slack_events=result["slack_events"][:, 0], solve_times=solve_times,
+        slack_events=result["slack_events"][:, 0], slack_time=result["slack_time"][:, 0],
+        solve_times=solve_times,
         solver_failures=failures, solver_suboptimal=suboptimal,
         estimate=result["estimate"] if scenario.feedback == "estimated" else None,
         steady_time=(None if scenario.gust is None else scenario.gust.start_time

@@ -27,6 +27,8 @@ Block layout (named subsystems) and connections
     load.cable_force             -> plant.external_force
     load.cable_snap              -> plant.cable_snap    (the quad's share of a snap's jerk)
     load.load_state              -> measurement.load_state
+    load.load_modelled           -> controller.load_modelled (if it has the input; perfect
+                                    feedback: the cable's true mode is part of the state)
     gust.wind                    -> plant.wind, load.wind
 
 * ``"plant"``: :class:`~slung_drake.systems.quadrotor.QuadrotorPlant` (detailed X-4).
@@ -169,6 +171,8 @@ LOGGED_SIGNALS: Mapping[str, tuple[str, str, tuple[str, ...], str]] = {
     "cable_tension": ("load", "cable_tension", ("tension",), "cable tension [N]"),
     "slack": ("load", "slack", ("slack",), "1 while the cable is slack"),
     "slack_events": ("load", "slack_events", ("events",), "taut-to-slack transitions so far"),
+    "slack_time": ("load", "slack_time", ("seconds",), "time spent slack so far [s]"),
+    "snaps": ("load", "snaps", ("snaps",), "slack-to-taut snaps (jerks) so far"),
     "wind": ("gust", "wind", _XYZ, "wind velocity in I [m/s]"),
     "non_cable_force": ("plant", "non_cable_force", _XYZ,
                         "force on the quad except the cable's: thrust + weight + drag [N]"),
@@ -386,6 +390,8 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
             connect(filter_block.GetOutputPort("load_parameters"),
                     controller.GetInputPort("load_parameters"))
         systems.update(sensors=sensor_block, estimator=filter_block)
+    if feedback == "perfect" and controller.HasInputPort("load_modelled"):
+        connect(load_block.GetOutputPort("load_modelled"), controller.GetInputPort("load_modelled"))
     feedback_source = systems["estimator" if feedback == "estimated" else "measurement"]
     feedback_port = feedback_source.GetOutputPort(PredictionState.PORT)
     view = _cable_belief(feedback, load, belief, identify, adaptive)

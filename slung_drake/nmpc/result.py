@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["STATUS_OK", "STATUS_ITERATION_LIMIT", "STATUS_TIME_LIMIT", "STATUS_SOLVER_FAILURE",
-           "STATUS_NUMERICAL_ERROR", "STATUS_DIVERGED", "STATUS_NAMES", "SolveResult"]
+           "STATUS_NUMERICAL_ERROR", "STATUS_DIVERGED", "STATUS_BACKUP", "STATUS_NAMES",
+           "SolveResult"]
 
 STATUS_OK = 0               #: converged to the tolerances
 STATUS_ITERATION_LIMIT = 1  #: stopped at max_iterations
@@ -15,10 +16,12 @@ STATUS_TIME_LIMIT = 2       #: stopped at the per-step time budget
 STATUS_SOLVER_FAILURE = 3   #: the solver reported failure (infeasible, restoration failed, ...)
 STATUS_NUMERICAL_ERROR = 4  #: non-finite values, integrator failure or an exception
 STATUS_DIVERGED = 5         #: the linearisation point or the QP data left the model's domain
+STATUS_BACKUP = 6           #: not solved: the load is where the model cannot hold it
 
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_ITERATION_LIMIT: "iteration limit",
                 STATUS_TIME_LIMIT: "time limit", STATUS_SOLVER_FAILURE: "solver failure",
-                STATUS_NUMERICAL_ERROR: "numerical error", STATUS_DIVERGED: "diverged"}
+                STATUS_NUMERICAL_ERROR: "numerical error", STATUS_DIVERGED: "diverged",
+                STATUS_BACKUP: "backup law (load outside the model)"}
 
 
 @dataclass
@@ -35,6 +38,9 @@ class SolveResult:
     status: int
     iterations: int
     message: str = ""
+    #: the largest component of the last Gauss-Newton step (rti, sqp) in SI units; NaN for
+    #: the NLP solvers. An RTI iterate that still moves this much has not converged.
+    step: float = float("nan")
 
     @property
     def ok(self) -> bool:

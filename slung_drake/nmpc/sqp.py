@@ -219,7 +219,8 @@ class GaussNewtonSqp:
             Ubar = Ubar + dU
             step = float(max(np.max(np.abs(dX)), np.max(np.abs(dU))))
             if settings.solver == "rti":
-                return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}, {message}")
+                return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}, {message}",
+                                   step)
             if step < settings.tolerance:
                 return SolveResult(Xbar, Ubar, STATUS_OK, iteration, f"step {step:.3g}")
             if time.perf_counter() - start > settings.time_budget:

@@ -15,6 +15,11 @@ reference over its horizon instead of the reference now):
   (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`), read at each update: the plan predicts
   with them held constant over the horizon and regulates towards the disturbed equilibrium
   (:func:`slung_drake.offset_free.target_correction`; docs/estimation.md#offset-free-control);
+* input ``"load_modelled"`` (1, optional: ``SlungLoad``'s output of that name): 0 while the
+  load is where the prediction model cannot hold it (slack, above the quad's plane, beyond
+  the controllers' view); then the block flies its backup law without solving (status
+  "backup"), and restarts from the backup law's flight when the load is back. Unconnected,
+  the load always counts as modelled;
 * input ``"load_parameters"`` (2: m [kg], l [m], only when built with an ``adaptation``
   rule): the identified load; when it has moved from the adopted one by more than the rule's
   tolerance (at most once per its period) the OCP is re-pointed at a prediction model with it
@@ -34,9 +39,12 @@ A solve that stopped at its iteration or time limit (wall-clock above
 bounds and sphere constraints met, shooting defects below ``settings.usable_defect``) and
 no costlier than the guess it started from, as a real-time NMPC flies its latest iterate; it
 is counted as ``"suboptimal"``. If the solve fails,
-is limited with an infeasible plan, or raises, the block applies the shifted previous plan
-(hover thrust if there is none, or once it is used up after N failed steps), counts a failure
-and reports the status; the simulation never stops for it. The plan, applied
+is limited with an infeasible plan, or raises, the block applies its backup law, counts a
+failure and reports the status; the simulation never stops for it. The backup is the LQR of
+the same model and weights at hover (:func:`~slung_drake.systems.lqr.design_lqr`, clipped to
+Table 1), the feedback controller MPC theory pairs with a Riccati terminal cost: a failure
+means the measured state left what the plan could follow (a load tossed over the top, a slack
+cable's snap), where the previous open-loop plan no longer applies. The plan, applied
 input and counters live in the discrete state, so contexts are independent; the solver's
 ``MathematicalProgram`` is a reusable workspace.
 """
@@ -56,7 +64,9 @@ from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc import SlungLoadOcp, make_solver
 from slung_drake.nmpc.integrators import IntegrationError
+from slung_drake.systems.lqr import design_lqr, lqr_command
 from slung_drake.nmpc.result import (
+    STATUS_BACKUP,
     STATUS_ITERATION_LIMIT,
     STATUS_NUMERICAL_ERROR,
     STATUS_OK,
@@ -79,8 +89,11 @@ __all__ = ["NmpcController", "reserved_thrust_bound"]
 
 # Discrete-state layout (offsets of the scalar entries; the plan follows them).
 _U, _SOLVE_TIME, _STATUS, _ITERATIONS, _FAILURES, _PLAN_TIME, _HAS_PLAN = 0, 3, 4, 5, 6, 7, 8
-_SUBOPTIMAL, _ACCEPTED = 9, 10
-_PLAN = 11
+_SUBOPTIMAL, _ACCEPTED, _BACKUPS, _RECOVERING, _SHADOW = 9, 10, 11, 12, 13
+_PLAN = 14
+#: A recovering RTI's iterate is flown again once its Gauss-Newton step's largest component is
+#: below this (SI units: the thrust's newtons dominate; steady flight takes ~1e-3).
+RECOVERY_STEP = 0.5
 _LIMITED = (STATUS_ITERATION_LIMIT, STATUS_TIME_LIMIT)
 
 
@@ -112,6 +125,7 @@ class NmpcController(LeafSystem):
         - prediction_state
         - reference_preview
         - disturbance
+        - load_modelled
         - load_parameters
         output_ports:
         - u
@@ -149,6 +163,8 @@ class NmpcController(LeafSystem):
         self.ocp = SlungLoadOcp.from_settings(self.model, self.weights, self.planning_constraints,
                                               settings)
         self.solver = make_solver(self.ocp, settings)
+        #: the backup law flown when a solve fails (module docstring)
+        self.backup = design_lqr(vehicle, load, env, self.weights)
         N = settings.horizon
         self._nX = (N + 1) * NUM_PREDICTION_STATES
         self._nU = N * NUM_INPUTS
@@ -163,6 +179,7 @@ class NmpcController(LeafSystem):
         self._preview = self.DeclareVectorInputPort("reference_preview", self.preview.size)
         self._disturbance = (self.DeclareVectorInputPort("disturbance", NUM_DISTURBANCES)
                              if offset_free else None)
+        self._modelled = self.DeclareVectorInputPort("load_modelled", 1)
         #: how the identified load is taken up (None: the belief, fixed)
         self.adaptation = adaptation
         if adaptation is not None:
@@ -228,6 +245,32 @@ class NmpcController(LeafSystem):
         self._use_load(float(adopted[0]), float(adopted[1]))
         return adopting
 
+    def backup_input(self, x: np.ndarray, reference: np.ndarray,
+                      disturbance: np.ndarray | None) -> np.ndarray:
+        """The backup law's command (3,) at state x and reference (12,), inside Table 1."""
+        return np.clip(lqr_command(self.backup.K, self.backup.u_hover, self.backup.model, x,
+                                   reference, disturbance), self.ocp.u_lb, self.ocp.u_ub)
+
+    def _backup_guess(self, x: np.ndarray, reference: np.ndarray,
+                      disturbance: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """States (N+1, 12) and inputs (N, 3) of the backup law flown on the prediction model
+        from x along the reference (N+1, 12): a cold start the first QP can improve on, where
+        hover inputs from a swinging state leave the sphere (measured: an RTI restarted from
+        them after a load's toss commanded the rate bounds, alternately, until the vehicle
+        fell). Hover inputs if the prediction model cannot fly even that."""
+        X = np.empty((self.settings.horizon + 1, NUM_PREDICTION_STATES))
+        U = np.empty((self.settings.horizon, NUM_INPUTS))
+        X[0] = x
+        try:
+            for k in range(self.settings.horizon):
+                U[k] = self.backup_input(X[k], reference[k], disturbance)
+                X[k + 1] = self.ocp.integrator.integrate(X[k:k + 1], U[k:k + 1])[0]
+        except (IntegrationError, ArithmeticError, ValueError):
+            return self.ocp.initial_guess(x)
+        if not np.all(np.isfinite(X)):
+            return self.ocp.initial_guess(x)
+        return X, U
+
     def _fallback_input(self) -> np.ndarray:
         """Hover thrust of the model in use, inside Table 1."""
         return np.clip(self.model.hover_input(), self.ocp.u_lb, self.ocp.u_ub)
@@ -269,6 +312,8 @@ class NmpcController(LeafSystem):
         adopted = self.adaptation is not None and self._adapt(context, discrete_state)
         x = self._state.Eval(context)
         Xref = self._preview.Eval(context).reshape(self.preview.count, NUM_PREDICTION_STATES)
+        raw_reference = Xref.copy()  # the backup law corrects it for the disturbance itself
+        disturbance = None
         if self._disturbance is not None:
             disturbance = self._disturbance.Eval(context)
             self.ocp.set_disturbance(disturbance)
@@ -280,10 +325,25 @@ class NmpcController(LeafSystem):
             has_plan = shift < self.settings.horizon  # an exhausted plan is no plan
         if has_plan:
             X_shift, U_shift = self.ocp.shift(*self._plan(d), shift)
-        # Warm start from the shifted plan after a good step; after a failed one, restart
-        # cold from the measured state (re-linearising along the plan that just failed
-        # tends to fail again).
-        if has_plan and d[_ACCEPTED] > 0.5:
+        if self._modelled.HasValue(context) and self._modelled.Eval(context)[0] < 0.5:
+            # The load is where the prediction model cannot hold it (slack, over the top):
+            # no plan means anything there; the backup law flies (module docstring).
+            d[_BACKUPS] += 1
+            d[_U:_U + NUM_INPUTS] = self.backup_input(x, raw_reference[0], disturbance)
+            d[_SOLVE_TIME], d[_STATUS], d[_ITERATIONS] = 0.0, STATUS_BACKUP, 0
+            d[_HAS_PLAN] = 1.0 if has_plan else 0.0
+            d[_ACCEPTED], d[_RECOVERING], d[_SHADOW] = 0.0, 1.0, 0.0
+            discrete_state.set_value(self._group, d)
+            return
+        recovering = d[_RECOVERING] > 0.5
+        # Warm start from the shifted plan after a good step. Recovering (after a failure or
+        # the backup law), from the last unflown iterate, or the backup law's own flight
+        # (re-linearising along the plan that just failed tends to fail again, and one RTI
+        # step from a cold start overshoots: measured, rate commands at their bounds in turn).
+        if recovering:
+            X0, U0 = (X_shift, U_shift) if has_plan and d[_SHADOW] > 0.5 else (
+                self._backup_guess(x, raw_reference, disturbance))
+        elif has_plan and d[_ACCEPTED] > 0.5:
             X0, U0 = X_shift, U_shift
             if adopted:  # the plan's states were the old model's: roll its inputs out anew
                 X0 = self.ocp.rollout(x, U0)
@@ -300,22 +360,31 @@ class NmpcController(LeafSystem):
             status in _LIMITED and self._feasible(result, x)
             and self.ocp.cost(result.X, result.U, Xref, u_prev)
             <= self.ocp.cost(X0, U0, Xref, u_prev))
+        # Recovering, a plan is flown again only once the RTI has converged on it (NaN: an
+        # NLP solver's solution); until then it is kept as the next step's guess.
+        flown = accepted and not (recovering and result.step > RECOVERY_STEP)
         if accepted:
-            d[_SUBOPTIMAL] += status != STATUS_OK
+            d[_SUBOPTIMAL] += status != STATUS_OK and flown
             d[_PLAN_TIME], has_plan = t, True
             d[_PLAN:_PLAN + self._nX] = result.X.flatten()
             d[_PLAN + self._nX:] = result.U.flatten()
+        if flown:
             # Solvers meet bounds to their tolerance (Ipopt ~1e-8 outside); the command
             # itself is kept exactly inside Table 1.
             u = np.clip(result.U[0], self.ocp.u_lb, self.ocp.u_ub)
+            recovering = False
         else:
-            # Keep the last good plan and its start time, so that its age keeps counting.
-            d[_FAILURES] += 1
-            u = U_shift[0] if has_plan else self._fallback_input()
+            # Not flown: the backup law, the plan kept as the next step's guess (recovering)
+            # or the last good plan kept with its start time (a failure).
+            d[_FAILURES] += not accepted
+            u = self.backup_input(x, raw_reference[0], disturbance)
+            d[_SHADOW] = 1.0 if accepted else 0.0
+            recovering = True
         d[_U:_U + NUM_INPUTS] = u
         d[_SOLVE_TIME] = elapsed
         d[_STATUS] = status
         d[_ITERATIONS] = result.iterations
         d[_HAS_PLAN] = 1.0 if has_plan else 0.0
-        d[_ACCEPTED] = 1.0 if accepted else 0.0
+        d[_ACCEPTED] = 1.0 if accepted and not recovering else 0.0
+        d[_RECOVERING] = 1.0 if recovering else 0.0
         discrete_state.set_value(self._group, d)

@@ -34,6 +34,9 @@ Outputs:
   in I, ``p + rho`` and ``v + rho_dot`` [m, m/s].
 * ``"load_state"`` (4): the controllers' view ``(r, s, r_dot, s_dot)``
   (:func:`slung_drake.cable.controller_view`: exact while taut below the quad's plane).
+* ``"load_modelled"`` (1): 1.0 while the view is exact (taut, below the quad's plane, inside
+  :data:`slung_drake.cable.VIEW_RADIUS` l), else 0.0: whether the controllers' prediction
+  model can hold the load where it is.
 * ``"cable_snap"`` (4): ``(g, dv)``: ``g = |rho| - l`` [m] while slack (-l while taut), and the
   quad's velocity jump dv (3) [m/s] in I when the cable snaps taut at this instant (else 0).
   Connect it to the quad's ``"cable_snap"``: the quad applies its own share of the jerk.
@@ -110,6 +113,7 @@ from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
 from slung_drake.cable import (
     CHART_ENTRY_DEPTH,
     CHART_EXIT_DEPTH,
+    VIEW_RADIUS,
     chart_depth,
     controller_view,
     project_onto_sphere,
@@ -249,6 +253,7 @@ class SlungLoad(LeafSystem):
         - load_position
         - load_velocity
         - load_state
+        - load_modelled
         - cable_snap
         - slack
         - slack_events
@@ -310,6 +315,8 @@ class SlungLoad(LeafSystem):
         self.DeclareVectorOutputPort("load_position", 3, self._calc_load_position, kinematic)
         self.DeclareVectorOutputPort("load_velocity", 3, self._calc_load_velocity, kinematic)
         self.DeclareVectorOutputPort("load_state", NUM_LOAD_STATES, self._calc_view,
+                                     {self.xc_ticket(), self.xd_ticket()})
+        self.DeclareVectorOutputPort("load_modelled", 1, self._calc_modelled,
                                      {self.xc_ticket(), self.xd_ticket()})
         self.DeclareVectorOutputPort("cable_snap", 4, self._calc_snap,
                                      {self._snap_due.ticket()})
@@ -562,6 +569,14 @@ class SlungLoad(LeafSystem):
             view = controller_view(x[CableState.RHO], x[CableState.RHO_DOT],
                                    self.load.cable_length)
         output.SetFromVector(view)
+
+    def _calc_modelled(self, context: Context, output: BasicVector) -> None:
+        x, mode = self._state(context)
+        l = self.load.cable_length
+        exact = mode == CableMode.CHART or (
+            mode == CableMode.SPHERE and x[_ZETA] > 0.0
+            and math.hypot(x[_R], x[_S]) <= VIEW_RADIUS * l)
+        output.SetAtIndex(0, 1.0 if exact else 0.0)
 
     def _calc_snap(self, context: Context, output: BasicVector) -> None:
         jerk = self._snap_due.Eval(context)
