@@ -43,6 +43,7 @@ def add_live_view(builder: DiagramBuilder, meshcat: Meshcat, vehicle: VehiclePar
         builder.Connect(split.GetOutputPort(port), publisher.GetInputPort(port))
     builder.Connect(load_block.GetOutputPort("load_position"),
                     publisher.GetInputPort("load_position"))
+    builder.Connect(load_block.GetOutputPort("slack"), publisher.GetInputPort("slack"))
     return publisher
 
 

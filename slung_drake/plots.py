@@ -190,7 +190,8 @@ def time_histories_figure(runs: Mapping[str, FlightRecord | Mapping[str, Any]],
 
     Left column: x, y [m], altitude of quad (solid) and load (dash-dot) [m] with the ground
     shaded, thrust T [N]. Right column: r, s [m], roll and pitch rate commands [rad/s]. Command
-    panels skip runs without ``inputs`` and show the ``constraints`` bounds when given.
+    panels skip runs without ``inputs`` and show the ``constraints`` bounds when given. A
+    run's slack-cable intervals are shaded in its colour on every panel.
     """
     runs = _runs(runs)
     colours = controller_colours(list(runs))
@@ -225,9 +226,20 @@ def time_histories_figure(runs: Mapping[str, FlightRecord | Mapping[str, Any]],
         _limits(axes[2, 1], -constraints.roll_rate_max, constraints.roll_rate_max)
         _limits(axes[3, 1], -constraints.pitch_rate_max, constraints.pitch_rate_max)
         _limits(axes[3, 0], constraints.thrust_min, constraints.thrust_max)
+    _shade_slack(axes, runs, colours)
     _only_bottom_time_labels(axes)
     _figure_legend(fig, axes, load_style=True)
     return fig
+
+
+def _shade_slack(axes: np.ndarray, runs: dict[str, FlightRecord], colours: dict[str, str]
+                 ) -> None:
+    """Each run's slack-cable intervals shaded in its colour on every panel."""
+    for name, run in runs.items():
+        for k, (start, end) in enumerate(run.slack_intervals()):
+            for ax in np.ravel(axes):
+                ax.axvspan(start, end, color=colours[name], alpha=0.15, zorder=0,
+                           label=f"{name}: cable slack" if k == 0 else None)
 
 
 def plot_wind_and_drag(runs: Mapping[str, FlightRecord | Mapping[str, Any]], path: str | Path,

@@ -39,6 +39,8 @@ class FlightRecord:
         load_drag: optional drag force on the load (K, 3) [N].
         predicted_quad: optional NMPC-predicted quad positions (K, N + 1, 3) [m] per sample.
         predicted_load: optional NMPC-predicted load positions (K, N + 1, 3) [m] per sample.
+        slack: optional (K,) flags, 1 while the cable is slack (the plots shade those
+            intervals, the replay draws the cable differently).
 
     Every array is checked on construction (finite, the shape above); a wrong one raises
     :class:`~slung_drake.params.ParameterError` naming the field and the shape allowed.
@@ -54,6 +56,7 @@ class FlightRecord:
     load_drag: np.ndarray | None = None
     predicted_quad: np.ndarray | None = None
     predicted_load: np.ndarray | None = None
+    slack: np.ndarray | None = None
 
     #: The optional (K, 3) histories.
     HISTORIES = ("quad_euler", "inputs", "wind_velocity", "quad_drag", "load_drag")
@@ -77,8 +80,25 @@ class FlightRecord:
                     raise ParameterError(
                         f"{owner}.{name} has {fixed[name].shape[1]} point(s) per sample; "
                         "allowed: at least 2 (N + 1 with N >= 1)", name)
+        if self.slack is not None:
+            slack = checked_array(owner, "slack", self.slack, (k,))
+            if not np.all((slack == 0.0) | (slack == 1.0)):
+                raise ParameterError(f"{owner}.slack has values other than 0 and 1; allowed: "
+                                     "flags, 1 while the cable is slack", "slack")
+            fixed["slack"] = slack
         for name, value in fixed.items():
             object.__setattr__(self, name, value)
+
+    def slack_intervals(self) -> list[tuple[float, float]]:
+        """The slack intervals ``(start, end)`` [s] on the sample grid (empty without
+        ``slack``): from the first sample slack to the first taut one after it."""
+        if self.slack is None or not np.any(self.slack):
+            return []
+        flags = np.concatenate([[0.0], self.slack, [0.0]])
+        starts = np.nonzero(np.diff(flags) > 0)[0]
+        ends = np.nonzero(np.diff(flags) < 0)[0]
+        t = self.t
+        return [(float(t[a]), float(t[min(b, t.size - 1)])) for a, b in zip(starts, ends)]
 
     @property
     def altitude(self) -> np.ndarray:

@@ -269,7 +269,8 @@ def flight_record(scenario: Scenario, result: SimulationResult,
         load_position=result["load_position"],
         quad_euler=result["quad_state"][:, PlantState.EULER],
         inputs=result["u"], wind_velocity=result["wind"], quad_drag=quad_drag,
-        load_drag=load_drag, predicted_quad=predicted_quad, predicted_load=predicted_load)
+        load_drag=load_drag, predicted_quad=predicted_quad, predicted_load=predicted_load,
+        slack=result["slack"][:, 0])
 
 
 def write_plots(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Path) -> list[Path]:

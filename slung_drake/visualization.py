@@ -19,7 +19,8 @@ Frames, units and signs
 What is drawn (paths relative to ``/<prefix>``)
 -----------------------------------------------
 ``ground`` (plane z = 0), ``reference`` (static line strip), ``quad`` (body, two arms, four rotor
-discs; rotor 1 in red so the nose is visible), ``cable`` (thin cylinder, quad CoG to load),
+discs; rotor 1 in red so the nose is visible), ``cable`` (thin cylinder, quad CoG to load;
+while the cable is slack it is hidden and ``slack_cable``, a thin amber line, is shown),
 ``load`` (sphere), ``prediction/quad`` and ``prediction/load`` (the NMPC's predicted paths).
 The ground is translucent: the simulation has no ground contact, so a vehicle or load that
 flies through it stays visible. Rotor speeds are not drawn.
@@ -87,6 +88,8 @@ ROTOR_RGBA = Rgba(0.1, 0.3, 0.95, 0.85)
 FRONT_ROTOR_RGBA = Rgba(0.9, 0.1, 0.1, 0.85)
 BODY_RGBA = Rgba(0.2, 0.2, 0.2, 1.0)
 CABLE_RGBA = Rgba(0.05, 0.05, 0.05, 1.0)
+#: A slack cable: a thin amber line instead of the taut cable's black cylinder.
+SLACK_CABLE_RGBA = Rgba(0.95, 0.7, 0.0, 1.0)
 GROUND_RGBA = Rgba(0.75, 0.85, 0.7, 0.6)
 REFERENCE_RGBA = Rgba(0.0, 0.6, 0.0, 1.0)
 PREDICTED_QUAD_RGBA = Rgba(0.6, 0.0, 0.8, 1.0)
@@ -196,6 +199,8 @@ class SlungLoadVisualizer:
             mc.SetObject(f"{quad}/rotor_{i}", disc, rgba)
             mc.SetTransform(f"{quad}/rotor_{i}", RigidTransform(offset))
         self._add_unit_piece(f"{root}/cable", Cylinder(st.cable_radius, 1.0), CABLE_RGBA)
+        self._add_unit_piece(f"{root}/slack_cable", None, SLACK_CABLE_RGBA)
+        mc.SetProperty(f"{root}/slack_cable", "visible", False)
         mc.SetObject(f"{root}/load", Sphere(st.load_radius), self.load_rgba)
 
     def _add_unit_piece(self, path: str, cylinder: Cylinder | None, rgba: Rgba) -> None:
@@ -258,7 +263,7 @@ class SlungLoadVisualizer:
     def draw_frame(self, quad_position: Sequence[float], quad_euler: Sequence[float],
                    load_position: Sequence[float], predicted_quad: np.ndarray | None = None,
                    predicted_load: np.ndarray | None = None,
-                   time_in_recording: float | None = None) -> None:
+                   time_in_recording: float | None = None, slack: bool = False) -> None:
         """Pose everything that moves for one instant (all in I, z down).
 
         Args:
@@ -267,6 +272,7 @@ class SlungLoadVisualizer:
             load_position: load (3,) [m].
             predicted_quad, predicted_load: optional predicted paths (N + 1, 3) [m].
             time_in_recording: replay time [s] when Meshcat is recording (ignored otherwise).
+            slack: the cable is slack: drawn as a thin amber line, not the black cylinder.
         """
         quad_position = checked_array("draw_frame", "quad_position", quad_position, (3,))
         load_position = checked_array("draw_frame", "load_position", load_position, (3,))
@@ -274,7 +280,10 @@ class SlungLoadVisualizer:
         mc, root = self.meshcat, self.root
         mc.SetTransform(f"{root}/quad", quad_pose(quad_position, quad_euler), time_in_recording)
         mc.SetTransform(f"{root}/load", RigidTransform(load_position), time_in_recording)
-        self._set_piece(f"{root}/cable", quad_position, load_position, time_in_recording)
+        cable, hidden = ("slack_cable", "cable") if slack else ("cable", "slack_cable")
+        self._set_piece(f"{root}/{cable}", quad_position, load_position, time_in_recording)
+        mc.SetProperty(f"{root}/{cable}", "visible", True, time_in_recording)
+        mc.SetProperty(f"{root}/{hidden}", "visible", False, time_in_recording)
         self._draw_prediction("quad", predicted_quad, PREDICTED_QUAD_RGBA, time_in_recording)
         self._draw_prediction("load", predicted_load, PREDICTED_LOAD_RGBA, time_in_recording)
 
@@ -337,7 +346,8 @@ def record_replay(meshcat: Meshcat,
                 flight.quad_position[k], flight.quad_euler[k], flight.load_position[k],
                 None if flight.predicted_quad is None else flight.predicted_quad[k],
                 None if flight.predicted_load is None else flight.predicted_load[k],
-                time_in_recording=frame / fps)
+                time_in_recording=frame / fps,
+                slack=flight.slack is not None and bool(flight.slack[k]))
     meshcat.StopRecording()
     meshcat.PublishRecording()
     return max(int(indices.size) for _, _, indices in drawn)
@@ -360,9 +370,11 @@ class SlungLoadMeshcatPublisher(LeafSystem):
         - quad_position
         - quad_euler
         - load_position
+        - slack
 
     Input ports (all in I, z down): ``quad_position`` (3) [m], ``quad_euler`` (3)
-    (phi, theta, psi) [rad], ``load_position`` (3) [m]. No outputs, no state. Each publish also
+    (phi, theta, psi) [rad], ``load_position`` (3) [m], ``slack`` (1, optional: 1 while the
+    cable is slack, ``SlungLoad``'s output). No outputs, no state. Each publish also
     reports the simulation time to Meshcat (real-time-rate display) and passes it as
     ``time_in_recording``, which Meshcat ignores unless it is recording.
     """
@@ -378,6 +390,7 @@ class SlungLoadMeshcatPublisher(LeafSystem):
         self._quad_position = self.DeclareVectorInputPort("quad_position", 3)
         self._quad_euler = self.DeclareVectorInputPort("quad_euler", 3)
         self._load_position = self.DeclareVectorInputPort("load_position", 3)
+        self._slack = self.DeclareVectorInputPort("slack", 1)
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._publish)
         self.DeclareForcedPublishEvent(self._publish)
 
@@ -386,5 +399,6 @@ class SlungLoadMeshcatPublisher(LeafSystem):
         self._visualizer.meshcat.SetSimulationTime(time)
         self._visualizer.draw_frame(
             self._quad_position.Eval(context), self._quad_euler.Eval(context),
-            self._load_position.Eval(context), time_in_recording=time)
+            self._load_position.Eval(context), time_in_recording=time,
+            slack=self._slack.HasValue(context) and self._slack.Eval(context)[0] > 0.5)
         return EventStatus.Succeeded()
