@@ -23,7 +23,8 @@ def _result(plans: np.ndarray) -> SimulationResult:
     quad[:, 3:6] = [0.1, -0.2, 0.0]  # Euler angles
     signals = {"quad_state": quad, "load_position": quad[:, :3] + [0.0, 0.0, 1.5],
                "load_velocity": np.zeros((k, 3)), "u": np.tile([0.0, 0.0, -54.0], (k, 1)),
-               "wind": np.zeros((k, 3)), "predicted_states": plans.reshape(k, -1)}
+               "wind": np.zeros((k, 3)), "predicted_states": plans.reshape(k, -1),
+               "slack": np.zeros((k, 1))}
     return SimulationResult(time=np.arange(k) * 0.01, signals=signals, columns={},
                             num_steps=0, wall_time=0.0)
 

@@ -43,17 +43,28 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_bundled_scenarios_load() -> None:
     names = bundled_scenarios()
     assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
-                          "wind_gust_estimated", "model_mismatch"}
+                          "wind_gust_estimated", "model_mismatch", "load_toss"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
                      "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
-                     "wind_gust_estimated": HoverSpec, "model_mismatch": HoverSpec}
+                     "wind_gust_estimated": HoverSpec, "model_mismatch": HoverSpec,
+                     "load_toss": HoverSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])
     assert one.initial_state()[PredictionState.R] == 1.0
     assert one.constraints.thrust_min == pytest.approx(
         -1.6 * one.vehicle.mass * one.environment.gravity)
+    assert one.load.restitution == 0.0  # the default: an inextensible rope
+
+
+def test_restitution_is_validated_at_load_time(tmp_path: Path) -> None:
+    for bad in ("-0.1", "1.5", '"x"'):
+        path = tmp_path / "bad.toml"
+        path.write_text(f'duration = 1.0\n[reference]\nkind = "hover"\n'
+                        f'[load]\nrestitution = {bad}\n')
+        with pytest.raises(ScenarioError, match=r"restitution"):
+            load_scenario(path)
 
 
 def test_estimator_section_chooses_feedback_and_offset_free(tmp_path: Path) -> None:

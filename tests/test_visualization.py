@@ -203,7 +203,7 @@ def test_publisher_draws_its_inputs_during_a_simulation(meshcat):
     for name, value in (("quad_position", quad), ("quad_euler", euler), ("load_position", load)):
         source = builder.AddSystem(ConstantVectorSource(np.array(value)))
         builder.Connect(source.get_output_port(), publisher.GetInputPort(name))
-    assert publisher.num_input_ports() == 3 and publisher.num_output_ports() == 0
+    assert publisher.num_input_ports() == 4 and publisher.num_output_ports() == 0  # slack: optional
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(0.12)
     np.testing.assert_allclose(_sent_pose(meshcat, "/live/load").translation(), load, atol=TOL)

@@ -10,7 +10,9 @@ one of :data:`MAX_GROUPS` equal bins of its range (random draws). Values that ar
 (e.g. a whole vector) are categories, in order of first appearance.
 
 ``summary.md`` holds the summary table (also printed), the definition above and every flight
-that did not fly to the end, with its reason.
+that did not fly to the end, with its reason. The table counts the flights whose cable went
+slack and gives their slack times (``slack_events``, ``slack_time_s``; every flight's own are in
+``results.csv``).
 """
 
 from __future__ import annotations
@@ -58,8 +60,8 @@ def _quantiles(values: Sequence[float]) -> str:
 def summary_table(sweep: Sweep, rows: Sequence[dict[str, str]]) -> str:
     """The per-controller summary as a Markdown table (readable on a terminal too)."""
     lines = ["| controller | flights | success | ok / envelope / timeout / error | "
-             "RMSD quad m | RMSD load m | settled | settling s | clipping s |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "RMSD quad m | RMSD load m | settled | settling s | clipping s | slack | slack s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for controller in sweep.controllers:
         mine = [r for r in rows if r["controller"] == controller]
         if not mine:
@@ -71,11 +73,13 @@ def summary_table(sweep: Sweep, rows: Sequence[dict[str, str]]) -> str:
             return [v for v in (_number(r[key]) for r in group) if v is not None]
 
         settling = values("load_settling_s")
+        slacked = [r for r in mine if (_number(r.get("slack_events", "")) or 0.0) > 0.0]
         lines.append(
             f"| {controller} | {len(mine)} | {success / len(mine):.0%} | {counts} | "
             f"{_quantiles(values('rmsd_quad_m'))} | {_quantiles(values('rmsd_load_m'))} | "
             f"{len(settling)}/{len(mine)} | {_quantiles(settling)} | "
-            f"{_quantiles(values('motor_clipping_s'))} |")
+            f"{_quantiles(values('motor_clipping_s'))} | {len(slacked)}/{len(mine)} | "
+            f"{_quantiles(values('slack_time_s', slacked))} |")
     return "\n".join(lines)
 
 

@@ -64,7 +64,6 @@ from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.nmpc import SlungLoadOcp, make_solver
 from slung_drake.nmpc.integrators import IntegrationError
-from slung_drake.systems.lqr import design_lqr, lqr_command
 from slung_drake.nmpc.result import (
     STATUS_BACKUP,
     STATUS_ITERATION_LIMIT,
@@ -84,6 +83,7 @@ from slung_drake.params import (
 )
 from slung_drake.reference import PreviewGrid
 from slung_drake.rotor import RotorModel
+from slung_drake.systems.lqr import design_lqr, lqr_command
 
 __all__ = ["NmpcController", "reserved_thrust_bound"]
 
@@ -262,10 +262,11 @@ class NmpcController(LeafSystem):
         U = np.empty((self.settings.horizon, NUM_INPUTS))
         X[0] = x
         try:
-            for k in range(self.settings.horizon):
-                U[k] = self.backup_input(X[k], reference[k], disturbance)
-                X[k + 1] = self.ocp.integrator.integrate(X[k:k + 1], U[k:k + 1])[0]
-        except (IntegrationError, ArithmeticError, ValueError):
+            with np.errstate(all="raise"):  # a prediction that leaves the sphere overflows
+                for k in range(self.settings.horizon):
+                    U[k] = self.backup_input(X[k], reference[k], disturbance)
+                    X[k + 1] = self.ocp.integrator.integrate(X[k:k + 1], U[k:k + 1])[0]
+        except (IntegrationError, ArithmeticError, ValueError):  # FloatingPointError too
             return self.ocp.initial_guess(x)
         if not np.all(np.isfinite(X)):
             return self.ocp.initial_guess(x)
