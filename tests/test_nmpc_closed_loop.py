@@ -15,7 +15,12 @@ from slung_drake.diagram import SimulationResult, build_closed_loop
 from slung_drake.dynamics import load_depth
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input, PredictionState
-from slung_drake.nmpc.result import STATUS_ITERATION_LIMIT, STATUS_SOLVER_FAILURE, STATUS_TIME_LIMIT
+from slung_drake.nmpc.result import (
+    STATUS_BACKUP,
+    STATUS_ITERATION_LIMIT,
+    STATUS_SOLVER_FAILURE,
+    STATUS_TIME_LIMIT,
+)
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -93,16 +98,10 @@ def test_nmpc_respects_a_thrust_range_the_lqr_exceeds():
     assert min(T.min() - tight.thrust_min, tight.thrust_max - T.max()) < 1e-3
 
 
-def _backup_flown(ctrl: NmpcController, result: SimulationResult, sample: int) -> np.ndarray:
-    """The backup law's command for the update at ``result.time[sample]`` (each sample is
-    published before that instant's update, so it shows the state the update read)."""
-    return ctrl.backup_input(result["state"][sample], HOVER, None)
-
-
 @pytest.mark.parametrize("solver", ["ipopt", "sqp"])
 def test_iteration_limited_solves_are_handled_and_counted(solver):
-    ctrl = _nmpc(solver=solver, horizon=8, control_period=0.1, max_iterations=1)
-    result = _closed_loop(ctrl, duration=0.35, log_period=0.1)
+    result = _closed_loop(_nmpc(solver=solver, horizon=8, control_period=0.1, max_iterations=1),
+                          duration=0.35, log_period=0.1)
     status, failures = result["status"][:, 0], result["failures"][:, 0]
     # Samples at 0, 0.1, 0.2, 0.3 s; Drake publishes each before that instant's update, so
     # they show the initial state, then the results of the updates at 0, 0.1 and 0.2 s,
@@ -113,9 +112,9 @@ def test_iteration_limited_solves_are_handled_and_counted(solver):
     suboptimal = result["suboptimal"][:, 0]
     np.testing.assert_array_equal(failures + suboptimal, [0, 1, 2, 3])
     if failures[-1] == 3:
-        # A rejected solve: the block flies its backup law (the LQR at hover, in Table 1).
-        np.testing.assert_allclose(result["u"][-1], _backup_flown(ctrl, result, 2),
-                                   rtol=1e-12, atol=1e-12)
+        # Without a previous plan the block holds the hover thrust (and zero rates).
+        np.testing.assert_allclose(result["u"][-1],
+                                   [0.0, 0.0, -(VEHICLE.mass + LOAD.mass) * ENV.gravity])
 
 
 def test_infeasible_problem_is_handled_and_counted():
@@ -126,13 +125,12 @@ def test_infeasible_problem_is_handled_and_counted():
     x0 = HOVER.copy()
     x0[PredictionState.PHI] = 1.0
     # The sample at 0.3 s shows the updates at 0, 0.1 and 0.2 s.
-    ctrl = _nmpc(constraints, solver="rti", horizon=5, control_period=0.1)
-    result = _closed_loop(ctrl, duration=0.35, log_period=0.1, initial_state=x0)
+    result = _closed_loop(_nmpc(constraints, solver="rti", horizon=5, control_period=0.1),
+                          duration=0.35, log_period=0.1, initial_state=x0)
     assert result["status"][-1, 0] == STATUS_SOLVER_FAILURE
     assert result["failures"][-1, 0] == 3
-    np.testing.assert_allclose(result["u"][-1], _backup_flown(ctrl, result, 2),
-                               rtol=1e-12, atol=1e-12)
-    assert abs(result["u"][-1, Input.PHI_DOT]) == pytest.approx(0.5)  # levelling, at its bound
+    np.testing.assert_allclose(result["u"][-1],
+                               [0.0, 0.0, -(VEHICLE.mass + LOAD.mass) * ENV.gravity])
 
 
 def _benchmark():
@@ -254,10 +252,9 @@ def test_nmpc_previews_the_reference_over_its_horizon():
     assert plan[10, PredictionState.X] > 0.05 and plan[-1, PredictionState.X] > 0.3
 
 
-def test_solver_exceptions_fall_back_to_the_backup_law():
-    """After one good solve every solve raises: the block flies its backup law (the LQR of
-    the same model and weights at hover) from the measured state at every update, rather
-    than the stale plan; every failure is counted."""
+def test_solver_exceptions_fall_back_to_the_plan_then_to_hover():
+    """After one good solve every solve raises: the block plays the remaining N - 1 planned
+    inputs, then, with the plan used up, holds hover; every failure is counted."""
     ctrl = _nmpc(solver="rti", horizon=3, control_period=0.1)
     real = ctrl.solver
 
@@ -274,15 +271,16 @@ def test_solver_exceptions_fall_back_to_the_backup_law():
     ctrl.solver = FailsAfterFirst()
     result = _closed_loop(ctrl, duration=0.55, log_period=0.1)
     u, status, failures = result["u"], result["status"][:, 0], result["failures"][:, 0]
+    hover = [0.0, 0.0, -(VEHICLE.mass + LOAD.mass) * ENV.gravity]
     # Samples at 0.1 .. 0.5 s show the updates at 0 .. 0.4 s.
     np.testing.assert_array_equal(status[1:], [0, 4, 4, 4, 4])
     np.testing.assert_array_equal(failures[1:], [0, 1, 2, 3, 4])
-    np.testing.assert_allclose(u[1], FailsAfterFirst.first.U[0], rtol=0, atol=1e-9)
-    for k in range(2, 6):
-        np.testing.assert_allclose(u[k], _backup_flown(ctrl, result, k - 1), rtol=1e-12,
-                                   atol=1e-12)
-    # the backup law is feedback: it differs from the plan's replay
-    assert np.max(np.abs(u[2] - FailsAfterFirst.first.U[1])) > 1e-3
+    # Updates at 0.1 and 0.2 s replay inputs 1 and 2 of the plan made at 0 s exactly;
+    # from 0.3 s (shift = N = 3) the block holds hover.
+    plan_u = FailsAfterFirst.first.U
+    np.testing.assert_allclose(u[1:4], plan_u[0:3], rtol=0, atol=1e-9)
+    assert np.max(np.abs(plan_u[1:3] - hover)) > 1e-3  # the replay differs from hover
+    np.testing.assert_allclose(u[4:6], [hover, hover])
 
 
 def test_a_limited_solve_is_flown_if_its_plan_is_feasible_else_counted_as_failure():
@@ -340,3 +338,41 @@ def test_the_nmpc_plans_from_the_reference_the_diagram_feeds_it():
     # Reference 0.5 m up: the plan climbs within its 1 s horizon (at most ~0.7 m/s^2 of spare
     # thrust after the torque reserve, so ~0.35 m; 0.1 m is a clear margin).
     assert climbing[-1, z] < HOVER[z] - 0.1
+
+
+def test_the_backup_law_flies_while_the_load_is_outside_the_model_then_the_rti_takes_over():
+    """``load_modelled`` 0 (slack, over the top): no solve, the backup law (the hover LQR of
+    the same weights, in Table 1) from the measured state, status 6. Back at 1: the RTI
+    restarts from the backup's own flight and flies its plan again once its step is small."""
+    ctrl = _nmpc(solver="rti", horizon=10, control_period=0.1)
+    simulator = Simulator(ctrl)
+    context = simulator.get_mutable_context()
+    x = HOVER.copy()
+    x[PredictionState.R], x[PredictionState.R_DOT] = 0.4, 0.5
+    ctrl.GetInputPort("prediction_state").FixValue(context, x)
+    ctrl.GetInputPort("reference_preview").FixValue(context, np.tile(HOVER, ctrl.preview.count))
+    modelled = ctrl.GetInputPort("load_modelled").FixValue(context, [0.0])
+    simulator.AdvanceTo(0.25)  # updates at 0, 0.1, 0.2 s
+    u = ctrl.GetOutputPort("u").Eval(context)
+    assert ctrl.GetOutputPort("status").Eval(context)[0] == STATUS_BACKUP
+    assert ctrl.GetOutputPort("failures").Eval(context)[0] == 0  # not a solver failure
+    np.testing.assert_allclose(u, ctrl.backup_input(x, HOVER, None), rtol=1e-12, atol=1e-12)
+    expected = np.clip(ctrl.backup.u_hover - ctrl.backup.K @ (x - HOVER), ctrl.ocp.u_lb,
+                       ctrl.ocp.u_ub)
+    np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12)  # the LQR law itself
+    modelled.GetMutableData().set_value([1.0])
+    # Back in the model, at the same fixed state: the RTI solves (status 0) but its iterate
+    # keeps moving by more than RECOVERY_STEP (the state does not follow its plan), so the
+    # backup flies on.
+    simulator.AdvanceTo(0.55)
+    assert ctrl.GetOutputPort("status").Eval(context)[0] == 0
+    np.testing.assert_allclose(ctrl.GetOutputPort("u").Eval(context),
+                               ctrl.backup_input(x, HOVER, None), rtol=1e-12, atol=1e-12)
+    # Nearly at hover the RTI settles within a step or two, and its plan is flown again.
+    near = HOVER.copy()
+    near[PredictionState.R] = 0.05
+    ctrl.GetInputPort("prediction_state").FixValue(context, near)
+    simulator.AdvanceTo(0.95)
+    u = ctrl.GetOutputPort("u").Eval(context)
+    assert np.max(np.abs(u - ctrl.backup_input(near, HOVER, None))) > 0.1
+    assert ctrl.GetOutputPort("failures").Eval(context)[0] == 0

@@ -38,8 +38,9 @@ class SolveResult:
     status: int
     iterations: int
     message: str = ""
-    #: the largest component of the last Gauss-Newton step (rti, sqp) in SI units; NaN for
-    #: the NLP solvers. An RTI iterate that still moves this much has not converged.
+    #: the largest component of the last Gauss-Newton step (rti) in SI units (the thrust's
+    #: newtons dominate); NaN for the other solvers. An RTI iterate that still moves this much
+    #: has not settled.
     step: float = float("nan")
 
     @property

@@ -39,12 +39,15 @@ A solve that stopped at its iteration or time limit (wall-clock above
 bounds and sphere constraints met, shooting defects below ``settings.usable_defect``) and
 no costlier than the guess it started from, as a real-time NMPC flies its latest iterate; it
 is counted as ``"suboptimal"``. If the solve fails,
-is limited with an infeasible plan, or raises, the block applies its backup law, counts a
-failure and reports the status; the simulation never stops for it. The backup is the LQR of
+is limited with an infeasible plan, or raises, the block applies the shifted previous plan
+(hover thrust if there is none, or once it is used up after N failed steps), counts a failure
+and reports the status; the simulation never stops for it.
+
+While the load is outside the prediction model (``"load_modelled"`` 0: slack, over the top),
+and afterwards until the RTI has converged again, the block flies its backup law: the LQR of
 the same model and weights at hover (:func:`~slung_drake.systems.lqr.design_lqr`, clipped to
-Table 1), the feedback controller MPC theory pairs with a Riccati terminal cost: a failure
-means the measured state left what the plan could follow (a load tossed over the top, a slack
-cable's snap), where the previous open-loop plan no longer applies. The plan, applied
+Table 1), the feedback controller MPC theory pairs with a Riccati terminal cost (docs/nmpc.md,
+"The backup law"). A solve that fails meanwhile is counted and the backup flies on. The plan, applied
 input and counters live in the discrete state, so contexts are independent; the solver's
 ``MathematicalProgram`` is a reusable workspace.
 """
@@ -91,8 +94,8 @@ __all__ = ["NmpcController", "reserved_thrust_bound"]
 _U, _SOLVE_TIME, _STATUS, _ITERATIONS, _FAILURES, _PLAN_TIME, _HAS_PLAN = 0, 3, 4, 5, 6, 7, 8
 _SUBOPTIMAL, _ACCEPTED, _BACKUPS, _RECOVERING, _SHADOW = 9, 10, 11, 12, 13
 _PLAN = 14
-#: A recovering RTI's iterate is flown again once its Gauss-Newton step's largest component is
-#: below this (SI units: the thrust's newtons dominate; steady flight takes ~1e-3).
+#: A recovering RTI's iterate is flown again once its last Gauss-Newton step's largest component
+#: is below this (SI units: the thrust's newtons dominate; 0.5 N is 1 % of the hover thrust).
 RECOVERY_STEP = 0.5
 _LIMITED = (STATUS_ITERATION_LIMIT, STATUS_TIME_LIMIT)
 
@@ -337,10 +340,11 @@ class NmpcController(LeafSystem):
             discrete_state.set_value(self._group, d)
             return
         recovering = d[_RECOVERING] > 0.5
-        # Warm start from the shifted plan after a good step. Recovering (after a failure or
-        # the backup law), from the last unflown iterate, or the backup law's own flight
-        # (re-linearising along the plan that just failed tends to fail again, and one RTI
-        # step from a cold start overshoots: measured, rate commands at their bounds in turn).
+        # Warm start from the shifted plan after a good step; after a failed one, restart cold
+        # from the measured state (re-linearising along the plan that just failed tends to fail
+        # again). Recovering from the backup law: from the last unflown iterate, or the backup
+        # law's own flight (one RTI step from hover inputs overshoots there: measured, rate
+        # commands at their bounds in turn).
         if recovering:
             X0, U0 = (X_shift, U_shift) if has_plan and d[_SHADOW] > 0.5 else (
                 self._backup_guess(x, raw_reference, disturbance))
@@ -374,13 +378,15 @@ class NmpcController(LeafSystem):
             # itself is kept exactly inside Table 1.
             u = np.clip(result.U[0], self.ocp.u_lb, self.ocp.u_ub)
             recovering = False
-        else:
-            # Not flown: the backup law, the plan kept as the next step's guess (recovering)
-            # or the last good plan kept with its start time (a failure).
+        elif recovering:
+            # The backup law flies on; the plan, if any, is the next step's guess.
             d[_FAILURES] += not accepted
             u = self.backup_input(x, raw_reference[0], disturbance)
             d[_SHADOW] = 1.0 if accepted else 0.0
-            recovering = True
+        else:
+            # Keep the last good plan and its start time, so that its age keeps counting.
+            d[_FAILURES] += 1
+            u = U_shift[0] if has_plan else self._fallback_input()
         d[_U:_U + NUM_INPUTS] = u
         d[_SOLVE_TIME] = elapsed
         d[_STATUS] = status
