@@ -47,9 +47,9 @@ While the load is outside the prediction model (``"load_modelled"`` 0: slack, ov
 and afterwards until the RTI has converged again, the block flies its backup law: the LQR of
 the same model and weights at hover (:func:`~slung_drake.systems.lqr.design_lqr`, clipped to
 Table 1), the feedback controller MPC theory pairs with a Riccati terminal cost (docs/nmpc.md,
-"The backup law"). A solve that fails meanwhile is counted and the backup flies on. The plan, applied
-input and counters live in the discrete state, so contexts are independent; the solver's
-``MathematicalProgram`` is a reusable workspace.
+"The backup law"). A solve that fails meanwhile is counted and the backup flies on. The plan,
+applied input and counters live in the discrete state, so contexts are independent; the
+solver's ``MathematicalProgram`` is a reusable workspace.
 """
 
 from __future__ import annotations
