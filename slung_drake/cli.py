@@ -1,7 +1,8 @@
 """The ``slung-drake`` command line.
 
     slung-drake list
-    slung-drake run SCENARIO [--controller nmpc|lqr|both] [--solver rti|sqp|ipopt|snopt]
+    slung-drake controllers
+    slung-drake run SCENARIO [--controller NAME ...] [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--mixer priority|airmode|clip] [--out DIR]
                              [--meshcat] [--no-plots] [--no-replay]
     slung-drake compare [--duration S] [--solver rti|sqp|ipopt|snopt] [--out DIR]
@@ -9,8 +10,14 @@
     slung-drake sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
                             [--duration S]
 
+``--controller`` takes registered names (``slung-drake controllers``; built-in or a plug-in's,
+:mod:`slung_drake.controllers`), several at once or repeated; ``both`` (the default) is the
+scenario's own list.
+
 Every input problem — a scenario file that is missing, unreadable, not UTF-8 or malformed, a
-numeric option out of range, an output folder that cannot be written — is ONE line on stderr,
+numeric option out of range, an unknown controller or one that lacks an input the scenario
+needs, a controller plug-in that cannot be registered, an output folder that cannot be
+written — is ONE line on stderr,
 ``slung-drake: error: <file or option>: <problem>; allowed: ...``, with exit code 2, found before
 anything is simulated or written. Numeric options obey the scenario files' rules in the same
 words: ``--duration`` is the ``duration`` key's range, ``--r0`` the ``initial.load_offset`` rule
@@ -33,6 +40,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NoReturn
 
+from slung_drake.controllers import RegistryError
 from slung_drake.params import (
     MIXER_MODES,
     SOLVERS,
@@ -157,6 +165,34 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _controllers(args: argparse.Namespace) -> int:
+    from slung_drake.controllers import registry
+
+    for name, found in registry().items():
+        print(f"{name:<12} {found.origin:<24} {found.description}")
+    return 0
+
+
+def _chosen_controllers(requested: list[str], scenario: Any) -> tuple[str, ...]:
+    """The ``--controller`` names in order, ``both`` replaced by the scenario's own list,
+    each checked against the registry and the scenario (one-line :class:`OptionError`)."""
+    from slung_drake import controllers
+
+    chosen: list[str] = []
+    for name in requested:
+        for one in scenario.controllers if name in controllers.ALIASES else (name,):
+            if controllers.unknown_problem(one) is not None:
+                raise OptionError("--controller", f"{one!r} is not a registered controller; "
+                                  f"allowed: {', '.join(controllers.names())} (`slung-drake "
+                                  "controllers`), or 'both' (the scenario's own list)")
+            problem = controllers.unsupported_problem(one, scenario)
+            if problem is not None:
+                raise OptionError("--controller", problem)
+            if one not in chosen:
+                chosen.append(one)
+    return tuple(chosen)
+
+
 def _run(args: argparse.Namespace) -> int:
     from slung_drake.runner import run_scenario
     from slung_drake.scenario import load_scenario, resolve_scenario
@@ -169,7 +205,7 @@ def _run(args: argparse.Namespace) -> int:
         estimator = scenario.estimator or EstimatorParams()
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(estimator, feedback=args.feedback))
-    controllers = None if args.controller == "both" else (args.controller,)
+    controllers = _chosen_controllers(args.controller or ["both"], scenario)
     out = _make_out_folder(args.out, scenario.name)
     meshcat = None
     if args.meshcat:
@@ -255,15 +291,20 @@ def _sweep(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="slung-drake",
-        description="Quadrotor with a slung load on Drake: the paper's scenarios, NMPC vs LQR.")
+        description="Quadrotor with a slung load on Drake: the paper's scenarios, NMPC, LQR, "
+                    "geometric control or your own controller.")
     commands = parser.add_subparsers(dest="command", required=True)
 
     commands.add_parser("list", help="the bundled scenarios").set_defaults(func=_list)
+    commands.add_parser("controllers", help="the registered controllers: name, origin, "
+                                            "description").set_defaults(func=_controllers)
 
     run = commands.add_parser("run", help="fly a scenario: table, metrics.json, CSV, plots, "
                                           "replay.html")
     run.add_argument("scenario", help="a bundled scenario name (see `list`) or a TOML file")
-    run.add_argument("--controller", choices=("nmpc", "lqr", "both"), default="both")
+    run.add_argument("--controller", action="extend", nargs="+", default=None, metavar="NAME",
+                     help="registered controllers to fly (`slung-drake controllers`), several "
+                          "allowed; 'both' (default): the scenario's own list")
     run.add_argument("--solver", choices=SOLVERS, default=None,
                      help="NMPC solver (default: the scenario file's)")
     run.add_argument("--duration", type=number_argument(DURATION), default=None,
@@ -282,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-replay", action="store_true", help="write no replay.html")
     run.set_defaults(func=_run)
 
-    compare = commands.add_parser("compare", help="all four scenarios, both controllers, "
+    compare = commands.add_parser("compare", help="all four scenarios, their controllers, "
                                                   "next to the paper's figures")
     compare.add_argument("--duration", type=number_argument(DURATION), default=None,
                          help=f"fly every scenario for this many seconds, in {DURATION}")
@@ -326,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, OptionError) as error:
+    except (ScenarioError, OptionError, RegistryError) as error:
         print(f"slung-drake: error: {error}", file=sys.stderr)
         return 2
 

@@ -2,8 +2,8 @@
 
 Every figure takes ``runs``, a mapping ``controller name ->``
 :class:`~slung_drake.record.FlightRecord` (or a mapping of its field names to arrays), and
-draws all controllers on the same axes with one fixed colour per controller (NMPC blue, LQR
-red, others from a fixed palette in the order given; see :func:`controller_colours`). Each
+draws all controllers on the same axes with one fixed colour per controller (its registry
+colour, :mod:`slung_drake.controllers`; see :func:`controller_colours`). Each
 ``*_figure`` function returns the :class:`matplotlib.figure.Figure` (Agg canvas: no pyplot
 state or GUI backend is touched); its ``plot_*`` counterpart writes it as a PNG of a fixed
 pixel size.
@@ -32,6 +32,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from slung_drake import controllers as registry
 from slung_drake.params import ControlConstraints, ParameterError, checked_array
 from slung_drake.record import FlightRecord
 
@@ -52,23 +53,22 @@ __all__ = [
 
 #: Resolution of every PNG [dots per inch]; a figure of (w, h) inches is (100 w, 100 h) pixels.
 DPI = 100
-_KNOWN_COLOURS = {"nmpc": "#1f77b4", "lqr": "#d62728"}
-_PALETTE = ("#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf")
 _REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
 _LIMIT_STYLE = {"color": "0.35", "linestyle": ":", "linewidth": 1.2}
 _LOAD_LINESTYLE = "-."
 
 
 def controller_colours(names: list[str] | tuple[str, ...]) -> dict[str, str]:
-    """One colour per controller: NMPC blue, LQR red (any case), then a fixed palette in order.
-
-    The same names in the same order always get the same colours, in every figure.
+    """One colour per controller: its registry colour (any case; a palette colour picked by
+    its name if unregistered), or, where two would share one, the first palette colour not
+    yet taken. The same names in the same order always get the same colours, in every figure.
     """
     colours: dict[str, str] = {}
-    spare = iter(_PALETTE)
     for name in names:
-        known = _KNOWN_COLOURS.get(name.lower())
-        colours[name] = known if known is not None else next(spare, "#7f7f7f")
+        wanted = registry.colour(name)
+        if wanted in colours.values():
+            wanted = next((c for c in registry.PALETTE if c not in colours.values()), "#7f7f7f")
+        colours[name] = wanted
     return colours
 
 

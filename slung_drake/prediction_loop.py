@@ -78,7 +78,8 @@ def build_prediction_loop(vehicle: VehicleParams, load: LoadParams, env: Environ
     Args:
         vehicle, load, env: the prediction plant's parameters.
         controller: any system the closed loop accepts (input ``"prediction_state"``, the
-            reference as ``"reference"`` and/or ``"reference_preview"``, output ``"u"``),
+            reference as ``"reference"``, ``"reference_preview"`` and/or
+            ``"flat_reference"``, output ``"u"``),
             e.g. ``LqrController`` or ``NmpcController``.
         reference: the desired state over time.
         initial_state: (12,) prediction-model layout, the load strictly inside the sphere.
@@ -97,7 +98,8 @@ def build_prediction_loop(vehicle: VehicleParams, load: LoadParams, env: Environ
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", SlungLoadPredictionPlant(vehicle, load, env))
     builder.AddNamedSystem("controller", controller)
-    source = builder.AddNamedSystem("reference", ReferenceSource(reference, preview))
+    flat = load.cable_length if controller.HasInputPort("flat_reference") else None
+    source = builder.AddNamedSystem("reference", ReferenceSource(reference, preview, flat))
     builder.Connect(plant.GetOutputPort(PredictionState.PORT),
                     controller.GetInputPort(PredictionState.PORT))
     connect_reference(builder, source, controller)

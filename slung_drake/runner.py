@@ -21,14 +21,14 @@ import math
 import sys
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
 from pydrake.systems.framework import System
 
-from slung_drake.adaptation import AdaptationRule
+from slung_drake import controllers as registry
 from slung_drake.aero import drag_force
 from slung_drake.diagram import ClosedLoop, SimulationResult, build_closed_loop
 from slung_drake.dynamics import load_positions
@@ -45,8 +45,6 @@ from slung_drake.reference import (
     WaypointReference,
 )
 from slung_drake.scenario import FigureEightSpec, HoverSpec, LoadCircleSpec, Scenario, WaypointSpec
-from slung_drake.systems.lqr import AdaptiveLqrController, LqrController, design_lqr
-from slung_drake.systems.nmpc import NmpcController
 
 __all__ = ["ControllerRun", "build_reference", "build_controller", "flight_record", "fly",
            "scenario_closed_loop",
@@ -60,7 +58,7 @@ class ControllerRun:
     controller: str
     result: SimulationResult
     metrics: dict[str, Any]
-    solve_times: np.ndarray       #: per-control-step solve times [s] (empty for the LQR)
+    solve_times: np.ndarray       #: per-control-step solve times [s] (empty if it reports none)
     record: FlightRecord          #: what the plots and the replay draw (:func:`flight_record`)
 
     @property
@@ -86,26 +84,13 @@ def build_reference(scenario: Scenario) -> Reference:
     raise TypeError(f"unknown reference spec {type(spec).__name__}")
 
 
-def build_controller(name: str, scenario: Scenario, solver: str | None = None) -> System:
-    """The LQR or the NMPC of ``scenario`` (``solver`` overrides the file's NMPC solver),
-    designed on the load the scenario's ``[model]`` believes in; with ``[estimator] adaptive``
-    both adapt to the identified load (docs/estimation.md#adaptive-control).
+def build_controller(name: str, scenario: Scenario, **options: Any) -> System:
+    """The registered controller ``name`` (:mod:`slung_drake.controllers`) for ``scenario``,
+    built by its factory with those of ``options`` it takes (e.g. the NMPC's ``solver``;
+    None values are dropped), designed on the load the scenario's ``[model]`` believes in.
 
-    Neither holds the reference: the diagram feeds it to them (:func:`build_closed_loop`)."""
-    load = scenario.believed_load
-    adaptation = AdaptationRule.of(scenario.estimator) if scenario.adaptive else None
-    if name == "lqr":
-        if adaptation is not None:
-            return AdaptiveLqrController(scenario.vehicle, load, scenario.environment,
-                                         scenario.weights, adaptation, scenario.offset_free)
-        return LqrController(design_lqr(scenario.vehicle, load, scenario.environment,
-                                        scenario.weights), scenario.offset_free)
-    if name == "nmpc":
-        settings = scenario.nmpc if solver is None else replace(scenario.nmpc, solver=solver)
-        return NmpcController(scenario.vehicle, load, scenario.environment, settings,
-                              weights=scenario.weights, constraints=scenario.constraints,
-                              offset_free=scenario.offset_free, adaptation=adaptation)
-    raise ValueError(f"controller {name!r} is unknown; allowed: 'nmpc', 'lqr'")
+    It does not hold the reference: the diagram feeds it (:func:`build_closed_loop`)."""
+    return registry.entry(name).factory(scenario, **registry.options_for(name, **options))
 
 
 class ProgressBar:
@@ -157,13 +142,18 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
 def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str | None = None,
                          live_meshcat: Any = None) -> ClosedLoop:
     """The detailed closed loop ``fly`` simulates: ``scenario``'s vehicle, load, gust, low-level
-    loop and feedback around the controller ``controller_name`` ("nmpc" or "lqr")."""
+    loop and feedback around the registered controller ``controller_name`` (``solver``: the
+    option of a controller that takes one). A controller that lacks an input the scenario's
+    ``[estimator]`` needs is refused (``ValueError``, one line)."""
+    problem = registry.unsupported_problem(controller_name, scenario)
+    if problem is not None:
+        raise ValueError(f"{scenario.name}: {problem}")
     return build_closed_loop(
         scenario.vehicle, scenario.load, scenario.environment,
-        build_controller(controller_name, scenario, solver), build_reference(scenario),
+        build_controller(controller_name, scenario, solver=solver), build_reference(scenario),
         gust=scenario.gust, initial_state=scenario.initial_state(),
         constraints=scenario.constraints, low_level=scenario.low_level,
-        controller_logs=controller_name == "nmpc",
+        controller_logs=registry.entry(controller_name).logs,
         meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
         estimator=scenario.estimator, belief=scenario.believed_load)
 
@@ -185,13 +175,13 @@ def fly(scenario: Scenario, controller_name: str, solver: str | None = None,
                              stop_on_model_error=True)
     if bar is not None:
         bar.close()
-    if controller_name == "nmpc":
-        solve_times = closed.controller_solve_times(result)
-        failures = int(result["failures"][-1, 0])
-        suboptimal = int(result["suboptimal"][-1, 0])
-        horizon = scenario.nmpc.horizon
-    else:
-        solve_times, failures, suboptimal, horizon = np.array([]), 0, 0, None
+    found = registry.entry(controller_name)
+    solve_times = (closed.controller_solve_times(result) if found.solve_times
+                   else np.array([]))
+    failures, suboptimal = ((int(result["failures"][-1, 0]), int(result["suboptimal"][-1, 0]))
+                            if found.failures else (0, 0))
+    horizon = (result["predicted_states"].shape[1] // NUM_PREDICTION_STATES - 1
+               if found.plans else None)
     metrics = compute_metrics(_flight_log(scenario, result, solve_times, failures, suboptimal),
                               scenario.constraints, scenario.load.cable_length, result.wall_time)
     return ControllerRun(controller_name, result, metrics, solve_times,
@@ -247,8 +237,9 @@ def flight_record(scenario: Scenario, result: SimulationResult,
                   horizon: int | None = None) -> FlightRecord:
     """The record of one flight: positions, attitude, commands, wind, drags, NMPC plans.
 
-    ``horizon`` N: the NMPC's, whose logged ``"predicted_states"`` ((N + 1) * 12 per sample,
-    node-major) become the predicted quad and load paths (K, N + 1, 3) [m], the load's from
+    ``horizon`` N: a planning controller's (the NMPC's), whose logged
+    ``"predicted_states"`` ((N + 1) * 12 per sample, node-major) become the predicted quad
+    and load paths (K, N + 1, 3) [m], the load's from
     :func:`slung_drake.dynamics.load_positions`; None for a controller without plans. A plan
     node beyond the cable's sphere (seen when the NMPC is losing the vehicle) has no load
     position; its load is drawn on the quad's horizontal plane, level with the quad.
@@ -342,7 +333,8 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
         write_json({n: r.metrics for n, r in runs.items()}, out_dir / "metrics.json")
         info = {"scenario": scenario.name, "file": str(scenario.path),
                 "duration_s": duration or scenario.duration,
-                "nmpc_solver": solver or scenario.nmpc.solver,
+                "controller_options": {n: registry.options_for(n, solver=solver)
+                                       for n in runs},
                 "stopped": {n: stop_record(r.stopped) for n, r in runs.items()},
                 "feasibility_warnings": warnings}
         write_json(info, out_dir / "run_info.json")

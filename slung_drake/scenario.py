@@ -17,7 +17,7 @@ File layout (all sections but ``[reference]`` optional; see ``scenarios/*.toml``
     name = "load_displacement"          # a label (see above); defaults to the file stem
     description = "..."
     duration = 10.0                     # simulated time [s], required
-    controllers = ["nmpc", "lqr"]       # any of "nmpc", "lqr"
+    controllers = ["nmpc", "lqr"]       # registered names (slung_drake.controllers); this default
     [vehicle] / [load] / [environment] / [constraints] / [weights]   # parameter overrides
     [model]     load_mass, cable_length: what the controllers and the estimator believe
                 about the load (ModelBelief; each defaults to [load]'s value)
@@ -57,8 +57,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from slung_drake.dynamics import PredictionModel
-from slung_drake.nmpc import SlungLoadOcp
+from slung_drake import controllers as registry
 from slung_drake.params import (
     COORDINATE,
     ControlConstraints,
@@ -79,16 +78,14 @@ from slung_drake.params import (
     ranged,
 )
 from slung_drake.reference import WAYPOINT_PROFILES
-from slung_drake.systems.lqr import design_lqr
 
 __all__ = [
     "ScenarioError", "Scenario", "HoverSpec", "WaypointSpec",
     "LoadCircleSpec", "FigureEightSpec", "load_scenario", "read_toml", "scenario_from_data",
     "bundled_scenarios", "bundled_files", "resolve_bundled", "TableReader", "read_name",
-    "resolve_scenario", "CONTROLLERS", "DURATION", "number_problem", "load_offset_limit",
+    "resolve_scenario", "controllers_problem", "DURATION", "number_problem", "load_offset_limit",
 ]
 
-CONTROLLERS = ("nmpc", "lqr")
 #: The package holding the bundled ``*.toml`` files: the top-level ``scenarios/`` folder,
 #: mapped into the package at build time (pyproject.toml).
 SCENARIO_PACKAGE = "slung_drake.scenarios"
@@ -399,12 +396,10 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
     name = read_name(reader)
 
     duration = reader.number(data, "duration", "", DURATION)
-    controllers = data.get("controllers", list(CONTROLLERS))
-    if (not isinstance(controllers, list) or not controllers
-            or any(c not in CONTROLLERS for c in controllers)
-            or len(set(controllers)) != len(controllers)):
-        raise reader.fail("controllers", f"{controllers!r} is not allowed; allowed: a non-empty "
-                          f"list of distinct names from {', '.join(map(repr, CONTROLLERS))}")
+    controllers = data.get("controllers", list(registry.DEFAULT_CONTROLLERS))
+    problem = controllers_problem(controllers)
+    if problem is not None:
+        raise reader.fail("controllers", problem)
     sections = {name: reader.params(name, cls) for name, cls in _PARAM_SECTIONS.items()}
     vehicle, env = sections["vehicle"], sections["environment"]
     constraints_data = reader.section("constraints")
@@ -432,11 +427,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
     estimator = reader.params("estimator", EstimatorParams) if "estimator" in data else None
     model = (reader.params("model", ModelBelief, **ModelBelief.of(load).to_dict())
              if "model" in data else None)
-    believed = load if model is None else model.believed_load(load)
-    problem = riccati_problem(vehicle, believed, env, sections["weights"], constraints, nmpc)
-    if problem is not None:
-        raise reader.fail("weights.state_diag", problem)
-    return Scenario(
+    scenario = Scenario(
         name=name,
         description=reader.string(data, "description", "", default=""),
         path=path, duration=duration, controllers=tuple(controllers),
@@ -444,22 +435,37 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
         weights=sections["weights"], initial=initial,
         reference=reference, gust=gust, nmpc=nmpc, low_level=low_level,
         sensors=sensors, estimator=estimator, model=model)
+    problem = design_problem(scenario)
+    if problem is not None:
+        raise reader.fail("weights.state_diag", problem)
+    for controller in controllers:
+        problem = registry.unsupported_problem(controller, scenario)
+        if problem is not None:
+            raise reader.fail("controllers", problem)
+    return scenario
 
 
-def riccati_problem(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
-                    weights: CostWeights, constraints: ControlConstraints,
-                    nmpc: NmpcSettings) -> str | None:
-    """Why the weights give the LQR's gain or the NMPC's Riccati terminal weight no Riccati
-    solution, or None: found when the file is read, not when a flight starts. Both
-    controllers are checked whatever the file lists (``--controller`` may choose either);
-    the designs themselves are run (tens of ms)."""
-    try:
-        design_lqr(vehicle, load, env, weights)
-        if nmpc.terminal_cost == "riccati":
-            SlungLoadOcp.from_settings(PredictionModel.from_params(vehicle, load, env), weights,
-                                       constraints, nmpc)
-    except ValueError as error:
-        return str(error)
+def controllers_problem(controllers: Any) -> str | None:
+    """Why ``controllers`` is not a non-empty list of distinct registered names, or None."""
+    known = registry.names()
+    if (not isinstance(controllers, list) or not controllers
+            or any(c not in known for c in controllers)
+            or len(set(controllers)) != len(controllers)):
+        return (f"{controllers!r} is not allowed; allowed: a non-empty list of distinct names "
+                f"from {', '.join(map(repr, known))}")
+    return None
+
+
+def design_problem(scenario: Scenario) -> str | None:
+    """Why the scenario's settings give a registered controller no design (e.g. weights with
+    no Riccati solution for the LQR's gain or the NMPC's terminal weight), or None: found when
+    the file is read, not when a flight starts. Every registered controller's check runs,
+    whatever the file lists (``--controller`` may choose another); the designs themselves are
+    run (tens of ms)."""
+    for found in registry.registry().values():
+        problem = None if found.design_problem is None else found.design_problem(scenario)
+        if problem is not None:
+            return problem
     return None
 
 

@@ -17,6 +17,7 @@ Block layout (named subsystems) and connections
 
     reference.reference          -> controller.reference            (the LQR)
     reference.reference_preview  -> controller.reference_preview    (the NMPC)
+    reference.flat_reference     -> controller.flat_reference       (the geometric controller)
     measurement.prediction_state -> controller.prediction_state
     controller.u                 -> attitude.command
     attitude.thrust, .torques    -> mixer.thrust, .torques
@@ -37,9 +38,12 @@ Block layout (named subsystems) and connections
   (phi_dot, theta_dot, T), and the reference as input ``"reference"`` (12, the reference now:
   the LQR), ``"reference_preview"`` (the reference over a horizon: the NMPC; the controller's
   attribute ``preview``, a :class:`~slung_drake.reference.PreviewGrid`, says where it is
-  sampled), or both. The reference reaches the controller only through these ports.
+  sampled), ``"flat_reference"`` (the load's position and first five derivatives on the
+  cable the controller believes in, :meth:`~slung_drake.reference.Reference.flat_output`: a
+  flatness-based controller), or several. The reference reaches the controller only through
+  these ports.
 * ``"reference"``: :class:`~slung_drake.reference.ReferenceSource`, with the controller's
-  preview grid when it has one.
+  preview grid when it has one, and its flat output when it reads one.
 * ``"measurement"``: :class:`~slung_drake.systems.measurement.StateMeasurement` (y = x).
 
 Estimated feedback and offset-free control (docs/estimation.md), only when asked for::
@@ -193,7 +197,7 @@ IDENTIFICATION_SIGNALS: Mapping[str, tuple[str, tuple[str, ...], str]] = {
                              "their standard deviations [kg, m] (0 where not identified)"),
 }
 
-_REFERENCE_PORTS = ("reference", "reference_preview")
+_REFERENCE_PORTS = ("reference", "reference_preview", "flat_reference")
 
 
 def connect_reference(builder: DiagramBuilder, source: ReferenceSource,
@@ -218,13 +222,13 @@ def require_controller_ports(controller: System) -> PreviewGrid | None:
     missing = [] if controller.HasInputPort(PredictionState.PORT) else [
         f"input {PredictionState.PORT!r}"]
     if not any(controller.HasInputPort(port) for port in _REFERENCE_PORTS):
-        missing.append("input 'reference' or 'reference_preview'")
+        missing.append("input 'reference', 'reference_preview' or 'flat_reference'")
     missing += [] if controller.HasOutputPort("u") else ["output 'u'"]
     if missing:
         raise ValueError(f"controller {name!r} lacks {', '.join(missing)}; a controller needs "
                          f"input {PredictionState.PORT!r} (12, {describe_layout(PredictionState)})"
-                         ", the reference as 'reference' (12) or 'reference_preview', and "
-                         "output 'u' (3)")
+                         ", the reference as 'reference' (12), 'reference_preview' or "
+                         "'flat_reference' (18), and output 'u' (3)")
     if not controller.HasInputPort("reference_preview"):
         return None
     preview = getattr(controller, "preview", None)
@@ -322,7 +326,9 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
         wind = add("gust", WindGust(gust) if isinstance(gust, GustParams) else gust)
         wind_port = wind.GetOutputPort("wind")
     add("controller", controller)
-    reference_source = add("reference", ReferenceSource(reference, preview))
+    belief = load if belief is None else belief
+    flat = belief.cable_length if controller.HasInputPort("flat_reference") else None
+    reference_source = add("reference", ReferenceSource(reference, preview, flat))
     measurement = add("measurement", StateMeasurement())
 
     def connect(source: OutputPort, sink: InputPort) -> None:
@@ -347,7 +353,6 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     systems = {"plant": plant, "load": load_block, "mixer": mixer, "attitude": attitude,
                "gust": wind, "controller": controller, "reference": reference_source,
                "measurement": measurement}
-    belief = load if belief is None else belief
     offset_free = controller.HasInputPort("disturbance")
     adaptive = controller.HasInputPort("load_parameters")
     identify = () if estimator is None else estimator.identify

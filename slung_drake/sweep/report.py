@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from slung_drake.plots import controller_colours
 from slung_drake.sweep.run import STATUSES
 from slung_drake.sweep.spec import Sweep
 
@@ -34,8 +35,7 @@ MAX_GROUPS = 12
 _PANELS = (("rmsd_quad_m", "RMSD quad [m]"), ("rmsd_load_m", "RMSD load [m]"),
            ("load_settling_s", "load settling [s]\n(settled flights)"),
            ("motor_clipping_s", "motor clipping [s]"))
-_COLOURS = {"nmpc": "tab:blue", "lqr": "tab:orange"}
-_MARKERS = ("o", "s")
+_MARKERS = ("o", "s", "^")
 
 
 def is_success(row: dict[str, str]) -> bool:
@@ -119,11 +119,12 @@ def plot_parameter(sweep: Sweep, rows: Sequence[dict[str, str]], key: str, path:
     figure = Figure(figsize=(7.0, 11.0), layout="constrained")
     panels = figure.subplots(1 + len(_PANELS), 1, sharex=True)
     step = np.min(np.diff(axis.centres)) if axis.centres.size > 1 else 1.0
+    colours = controller_colours(sweep.controllers)
     for k, controller in enumerate(sweep.controllers):
         mine = np.array([r["controller"] == controller for r in rows])
         if not mine.any():
             continue
-        colour = _COLOURS.get(controller)
+        colour = colours[controller]
         offset = (k - 0.5 * (len(sweep.controllers) - 1)) * 0.08 * step  # dots side by side
         success = np.array([is_success(r) for r in rows])
         groups = [g for g in range(axis.centres.size) if (mine & (axis.group == g)).any()]

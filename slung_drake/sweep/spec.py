@@ -55,15 +55,16 @@ from typing import Any
 
 import numpy as np
 
+from slung_drake import controllers as registry
 from slung_drake.params import Range
 from slung_drake.scenario import (
-    CONTROLLERS,
     DURATION,
     Scenario,
     ScenarioError,
     TableReader,
     bundled_files,
     bundled_scenarios,
+    controllers_problem,
     read_name,
     read_toml,
     resolve_bundled,
@@ -301,11 +302,9 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
     base = scenario_from_data(base_data, base_file)
 
     controllers = data.get("controllers", list(base.controllers))
-    if (not isinstance(controllers, list) or not controllers
-            or any(c not in CONTROLLERS for c in controllers)
-            or len(set(controllers)) != len(controllers)):
-        raise reader.fail("controllers", f"{controllers!r} is not allowed; allowed: a non-empty "
-                          f"list of distinct names from {', '.join(map(repr, CONTROLLERS))}")
+    problem = controllers_problem(controllers)
+    if problem is not None:
+        raise reader.fail("controllers", problem)
     if "duration" in data:
         own = reader.number(data, "duration", "", DURATION)
         duration = own if duration is None else duration
@@ -346,6 +345,10 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
         except ScenarioError as error:
             raise reader.fail(f"variant {index} {json.dumps(values)}: {error.key}",
                               error.problem) from None
+        for controller in controllers:
+            problem = registry.unsupported_problem(controller, scenario)
+            if problem is not None:
+                raise reader.fail(f"variant {index} {json.dumps(values)}: controllers", problem)
         variants.append(Variant(index, values, variant_data, scenario))
     return Sweep(name=name, description=reader.string(data, "description", "", default=""),
                  path=path, base=base_file, controllers=tuple(controllers), keys=tuple(paths),
