@@ -40,8 +40,8 @@ if TYPE_CHECKING:
     from slung_drake.scenario import Scenario
 
 __all__ = ["ControllerEntry", "RegistryError", "ENTRY_POINT_GROUP", "ALIASES",
-           "DEFAULT_CONTROLLERS", "BUILTIN", "registry", "entry", "names", "colour",
-           "unknown_problem", "unsupported_problem", "options_for", "PALETTE"]
+           "DEFAULT_CONTROLLERS", "BUILTIN", "registry", "register", "entry", "names", "colour",
+           "unknown_problem", "unsupported_problem", "options_for", "PALETTE", "palette_colour"]
 
 #: The entry-point group third-party controllers register in.
 ENTRY_POINT_GROUP = "slung_drake.controllers"
@@ -224,27 +224,58 @@ def _from_entry_point(point: importlib.metadata.EntryPoint) -> ControllerEntry:
         raise RegistryError(f"controller plug-in {point.name!r} ({point.value}) is a "
                             f"{type(obj).__name__}; allowed: a factory(scenario, **options) or "
                             "a ControllerEntry")
-    doc = (obj.__doc__ or "").strip()
-    return ControllerEntry(point.name, obj, point.name, palette_colour(point.name),
+    return _bare_entry(point.name, obj, origin)
+
+
+def _bare_entry(name: str, factory: Factory, origin: str) -> ControllerEntry:
+    """The entry of a bare factory: label its name, description its docstring's first line."""
+    doc = (factory.__doc__ or "").strip()
+    return ControllerEntry(name, factory, name, palette_colour(name),
                            doc.splitlines()[0] if doc else "(no description)", origin=origin)
+
+
+def _name_problem(name: str, where: str, entries: Mapping[str, ControllerEntry]) -> str | None:
+    """Why a new controller ``name`` (``where`` it comes from) cannot join ``entries``."""
+    if name in entries or name in ALIASES:
+        taken = "an alias" if name in ALIASES else (
+            "a built-in controller" if entries[name].origin == "built-in"
+            else f"a controller of {entries[name].origin}")
+        return (f"controller {name!r} ({where}) collides with {taken}; allowed: a name not "
+                f"in {', '.join([*entries, *ALIASES])}")
+    if not _NAME.fullmatch(name):
+        return f"controller name {name!r} ({where}) is not allowed; allowed: {_NAME_RULE}"
+    return None
 
 
 def _load() -> dict[str, ControllerEntry]:
     entries = {e.name: e for e in BUILTIN}
     for point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
-        name = point.name
-        if name in entries or name in ALIASES:
-            taken = "an alias" if name in ALIASES else (
-                "a built-in controller" if entries[name].origin == "built-in"
-                else f"a controller of {entries[name].origin}")
-            raise RegistryError(f"controller plug-in {name!r} ({point.value}) collides with "
-                                f"{taken}; allowed: a name not in "
-                                f"{', '.join([*entries, *ALIASES])}")
-        if not _NAME.fullmatch(name):
-            raise RegistryError(f"controller plug-in name {name!r} ({point.value}) is not "
-                                f"allowed; allowed: {_NAME_RULE}")
-        entries[name] = _from_entry_point(point)
+        problem = _name_problem(point.name, f"plug-in {point.value}", entries)
+        if problem is not None:
+            raise RegistryError(problem)
+        entries[point.name] = _from_entry_point(point)
     return entries
+
+
+def register(name: str, factory: Factory | ControllerEntry) -> ControllerEntry:
+    """Register a controller in this process (a notebook, a script), as an entry point would:
+    ``factory`` a bare ``factory(scenario, **options)`` (label, colour and description from
+    its name and docstring) or a full :class:`ControllerEntry` named ``name``. Refused with
+    a :class:`RegistryError` (one line) as a plug-in's would be. Returns the entry."""
+    entries = dict(registry())
+    problem = _name_problem(name, "registered in this process", entries)
+    if problem is not None:
+        raise RegistryError(problem)
+    if isinstance(factory, ControllerEntry):
+        if factory.name != name:
+            raise RegistryError(f"controller {name!r}: its ControllerEntry is named "
+                                f"{factory.name!r}; allowed: the name it is registered under")
+        found = dataclasses.replace(factory, origin="this process")
+    else:
+        found = _bare_entry(name, factory, "this process")
+    global _REGISTRY
+    _REGISTRY = {**entries, name: found}
+    return found
 
 
 _REGISTRY: dict[str, ControllerEntry] | None = None

@@ -28,8 +28,11 @@ of the reference:
 3. attitude: the paper commands moments from the attitude error on SO(3); our attitude loop
    (docs/attitude_loop.md) takes rates, so the rate command is the attitude error's kinematic
    part, ``(phi_dot, theta_dot) = (phi_d', theta_d') + k_R ((phi_d, theta_d) - (phi, theta))``
-   with ``(phi_d, theta_d)`` the direction of ``F`` (yaw 0) and ``(phi_d', theta_d')`` the
-   flat feed-forward; the thrust is ``T = F . R e3`` (the paper's ``f = F . R e3``).
+   with ``(phi_d, theta_d)`` the direction of ``F`` (yaw 0) and ``(phi_d', theta_d')`` its
+   rate: the flat feed-forward plus the backward difference over one update of the feedback's
+   part ``(phi_d, theta_d) - (phi_flat, theta_flat)`` (Lee's commanded angular velocity
+   from the derivative of the commanded attitude); the thrust is ``T = F . R e3`` (the
+   paper's ``f = F . R e3``).
 
 With zero errors the law returns the flat map's input exactly. Table 1, as far as a law
 without constraints can honour it: the thrust is clipped to ``[thrust_min, thrust_max]``, the
@@ -51,7 +54,8 @@ from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, Predic
 from slung_drake.params import ControlConstraints
 from slung_drake.reference import FLAT_ORDER, FLAT_REFERENCE_SIZE
 
-__all__ = ["GeometricGains", "GeometricController", "geometric_command", "geometric_controller"]
+__all__ = ["GeometricGains", "GeometricDemand", "GeometricController", "geometric_demand",
+           "rate_command", "geometric_controller", "closed_loop_poles"]
 
 
 @dataclass(frozen=True)
@@ -59,10 +63,10 @@ class GeometricGains:
     """The cascade's gains (docs/controllers.md#gains): each loop a factor of about 3 slower
     than the one inside it, from the attitude loop's 20 rad/s (docs/attitude_loop.md)."""
 
-    attitude_rate: float = 6.0      #: k_R [1/s]: attitude error to rate command
-    cable_frequency: float = 2.5    #: w_q [rad/s] of the cable-direction loop
+    attitude_rate: float = 2.0      #: k_R [1/s]: attitude error to rate command
+    cable_frequency: float = 3.5    #: w_q [rad/s] of the cable-direction loop
     cable_damping: float = 0.7      #: its damping ratio
-    load_frequency: float = 0.5     #: w_x [rad/s] of the load-position loop, horizontally
+    load_frequency: float = 0.8     #: w_x [rad/s] of the load-position loop, horizontally
     load_damping: float = 0.7       #: its damping ratio
     #: w_z [rad/s] of the load-position loop vertically: through the thrust alone (no tilt
     #: in the path), so it needs no separation from the cable and attitude loops
@@ -72,11 +76,21 @@ class GeometricGains:
     control_period: float = 0.01    #: update period [s] (100 Hz, a flight computer's outer loop)
 
 
-def geometric_command(model: PredictionModel, gains: GeometricGains,
-                      constraints: ControlConstraints, x: np.ndarray,
-                      flat: np.ndarray) -> np.ndarray:
-    """The command (3,) of the law (module docstring) at the measured state ``x`` (12,) for
-    the flat reference ``flat`` (6, 3)."""
+@dataclass(frozen=True)
+class GeometricDemand:
+    """What the law asks for at one instant, before the rate command (module docstring)."""
+
+    angles: np.ndarray       #: (phi_d, theta_d) [rad], the direction of F, tilt-limited
+    flat_angles: np.ndarray  #: the flat map's (phi, theta) of the reference [rad]
+    flat_rates: np.ndarray   #: the flat map's (phi', theta') [rad/s]
+    thrust: float            #: T = F . R e3 [N], clipped to Table 1
+
+
+def geometric_demand(model: PredictionModel, gains: GeometricGains,
+                     constraints: ControlConstraints, x: np.ndarray,
+                     flat: np.ndarray) -> GeometricDemand:
+    """Steps 1-3 of the law (module docstring) at the measured state ``x`` (12,) for the flat
+    reference ``flat`` (6, 3)."""
     P = PredictionState
     M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
     rho, rho_dot = (np.array(v) for v in load_offset(x[P.R], x[P.S], x[P.R_DOT], x[P.S_DOT], l))
@@ -87,26 +101,63 @@ def geometric_command(model: PredictionModel, gains: GeometricGains,
     zeta = np.array([gains.load_damping, gains.load_damping, gains.vertical_damping])
     a_c = flat[2] - w**2 * e_x - 2.0 * zeta * w * e_v
     lift = np.array([0.0, 0.0, g]) - a_c
-    pull = math.sqrt(lift @ lift)  # tension per load mass [m/s^2]
     target = flat_point(model, flat)
     q_d, q_d_dot, q_d_ddot = target.cable
     q, q_dot = rho / l, rho_dot / l
-    q_ddot = (q_d_ddot - w_q**2 * (q - lift / pull)
+    q_ddot = (q_d_ddot - w_q**2 * (q - lift / math.sqrt(lift @ lift))
               - 2.0 * gains.cable_damping * w_q * (q_dot - q_d_dot))
     force = ((M * l * (q_dot @ q_dot) - (M + m) * (lift @ q)) * q
              - M * l * (q_ddot - (q @ q_ddot) * q))
     magnitude = math.sqrt(force @ force)
-    tilt = (min(gains.tilt_max, constraints.roll_max), min(gains.tilt_max, constraints.pitch_max))
-    desired = (np.clip(math.asin(force[1] / magnitude), -tilt[0], tilt[0]),
-               np.clip(math.atan2(-force[0], -force[2]), -tilt[1], tilt[1]))
-    rate_max = (constraints.roll_rate_max, constraints.pitch_rate_max)
-    u = np.empty(NUM_INPUTS)
-    for k, (index, angle) in enumerate(((Input.PHI_DOT, P.PHI), (Input.THETA_DOT, P.THETA))):
-        rate = target.input[index] + gains.attitude_rate * (desired[k] - x[angle])
-        u[index] = np.clip(rate, -rate_max[k], rate_max[k])
-    u[Input.THRUST] = np.clip(force @ np.array(thrust_direction(x[P.PHI], x[P.THETA])),
-                              constraints.thrust_min, constraints.thrust_max)
-    return u
+    tilt = np.array([min(gains.tilt_max, constraints.roll_max),
+                     min(gains.tilt_max, constraints.pitch_max)])
+    angles = np.clip([math.asin(force[1] / magnitude), math.atan2(-force[0], -force[2])],
+                     -tilt, tilt)
+    thrust = np.clip(force @ np.array(thrust_direction(x[P.PHI], x[P.THETA])),
+                     constraints.thrust_min, constraints.thrust_max)
+    return GeometricDemand(angles=angles, flat_angles=target.state[[P.PHI, P.THETA]],
+                           flat_rates=target.input[Input.RATES], thrust=float(thrust))
+
+
+def rate_command(gains: GeometricGains, constraints: ControlConstraints, x: np.ndarray,
+                 angles: np.ndarray, angle_rates: np.ndarray) -> np.ndarray:
+    """``(phi', theta') = (phi_d', theta_d') + k_R ((phi_d, theta_d) - (phi, theta))`` [rad/s],
+    clipped to Table 1's rate bounds."""
+    rate_max = np.array([constraints.roll_rate_max, constraints.pitch_rate_max])
+    rates = angle_rates + gains.attitude_rate * (angles - x[[PredictionState.PHI,
+                                                             PredictionState.THETA]])
+    return np.clip(rates, -rate_max, rate_max)
+
+
+def closed_loop_poles(model: PredictionModel, gains: GeometricGains,
+                      constraints: ControlConstraints, attitude_frequency: float = 20.0,
+                      attitude_damping: float = 0.8) -> np.ndarray:
+    """The poles [1/s] of the law on the prediction model linearised at hover, the attitude
+    following its set point through the attitude loop's second-order response
+    (``attitude_frequency`` [rad/s], ``attitude_damping``; docs/attitude_loop.md): the gains'
+    analysis (docs/controllers.md#gains). The set point integrates the rate command
+    ``(phi_d, theta_d)' + k_R ((phi_d, theta_d) - (phi, theta))``, so it is
+    ``(phi_d, theta_d) + eta`` with ``eta' = k_R ((phi_d, theta_d) - (phi, theta))``.
+    16 poles: the 12 states, eta and the attitude rates. Central differences of step 1e-6 on
+    O(1) quantities (error ~1e-9)."""
+    P = PredictionState
+    flat = np.zeros((FLAT_ORDER + 1, 3))
+    flat[0, 2] = model.cable_length
+    angles = [P.PHI, P.THETA]
+    wn, zeta = attitude_frequency, attitude_damping
+
+    def rate(z: np.ndarray) -> np.ndarray:
+        x, eta, omega = z[:P.SIZE], z[P.SIZE:P.SIZE + 2], z[P.SIZE + 2:]
+        demand = geometric_demand(model, gains, constraints, x, flat)
+        applied = np.array([omega[0], omega[1], demand.thrust])
+        attitude = wn**2 * (demand.angles + eta - x[angles]) - 2.0 * zeta * wn * omega
+        return np.concatenate([model.derivatives(x, applied),
+                               gains.attitude_rate * (demand.angles - x[angles]), attitude])
+
+    z0, h = np.concatenate([model.hover_state(), np.zeros(4)]), 1e-6
+    jacobian = np.column_stack([(rate(z0 + h * e) - rate(z0 - h * e)) / (2.0 * h)
+                                for e in np.eye(z0.size)])
+    return np.linalg.eigvals(jacobian)
 
 
 class GeometricController(LeafSystem):
@@ -129,13 +180,25 @@ class GeometricController(LeafSystem):
         self._state = self.DeclareVectorInputPort(PredictionState.PORT, NUM_PREDICTION_STATES)
         self._flat = self.DeclareVectorInputPort("flat_reference", FLAT_REFERENCE_SIZE)
         self._u = self.DeclareDiscreteState(model.hover_input())
+        # the feedback's part of the desired angles at the last update, NaN before the first
+        self._correction = self.DeclareDiscreteState(np.full(2, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(gains.control_period, 0.0, self._update)
         self.DeclareStateOutputPort("u", self._u)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        x = self._state.Eval(context)
         flat = self._flat.Eval(context).reshape(FLAT_ORDER + 1, 3)
-        discrete_state.set_value(self._u, geometric_command(
-            self.model, self.gains, self.constraints, self._state.Eval(context), flat))
+        demand = geometric_demand(self.model, self.gains, self.constraints, x, flat)
+        # (phi_d, theta_d)' = the flat feed-forward + the feedback part's backward difference
+        correction = demand.angles - demand.flat_angles
+        last = context.get_discrete_state(self._correction).value()
+        change = np.zeros(2) if np.isnan(last[0]) else correction - last
+        u = np.empty(NUM_INPUTS)
+        u[Input.RATES] = rate_command(self.gains, self.constraints, x, demand.angles,
+                                      demand.flat_rates + change / self.gains.control_period)
+        u[Input.THRUST] = demand.thrust
+        discrete_state.set_value(self._u, u)
+        discrete_state.set_value(self._correction, correction)
 
 
 def geometric_controller(scenario) -> GeometricController:
