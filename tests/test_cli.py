@@ -19,7 +19,7 @@ from slung_drake import cli, compare, runner
 from slung_drake.cli import main
 from slung_drake.compare import PAPER_ERA_ROWS, paper_scenarios
 from slung_drake.metrics import METRIC_KEYS
-from slung_drake.scenario import bundled_scenarios, load_scenario
+from slung_drake.scenario import bundled_scenarios, load_scenario, resolve_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING_KEYS = {"solve_ms_median", "solve_ms_p95", "solve_ms_max", "wall_s", "realtime_factor"}
@@ -39,8 +39,9 @@ def test_every_scenario_runs_end_to_end_with_both_controllers(name: str, tmp_pat
     out = capsys.readouterr().out
     assert "rmsd_quad_m" in out and "nmpc" in out and "lqr" in out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
-    assert set(metrics) == {"nmpc", "lqr"}
-    for controller in ("nmpc", "lqr"):
+    listed = load_scenario(resolve_scenario(name)).controllers
+    assert set(metrics) == set(listed) >= {"nmpc", "lqr"}  # the file's list (some add geometric)
+    for controller in listed:
         assert tuple(metrics[controller]) == METRIC_KEYS
         header = (tmp_path / f"signals_{controller}.csv").read_text().splitlines()[0]
         assert header.startswith("time,state.x") and "rotor_speeds.w1" in header
@@ -133,7 +134,10 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
     assert main(["compare", "--duration", "0.3", "--out", str(tmp_path)]) == 0
     table = (tmp_path / "compare.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| ") and "scenario" not in line]
-    assert len(rows) == 2 * len(paper_scenarios()) + len(PAPER_ERA_ROWS)
+    flown = sum(len(load_scenario(path).controllers) for path in paper_scenarios().values())
+    assert flown == 3 * len(paper_scenarios())  # nmpc, lqr and geometric each
+    assert len(rows) == flown + len(PAPER_ERA_ROWS)
+    assert "| geometric |" in table
     assert "lqr, paper-era loop" in table
     assert "(0.064)" in table and "Ours (paper)" in capsys.readouterr().out
     data = json.loads((tmp_path / "compare.json").read_text())
