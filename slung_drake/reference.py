@@ -312,6 +312,7 @@ class ReferenceSource(LeafSystem):
         output_ports:
         - reference
         - reference_preview
+        - flat_reference
 
     Outputs ``"reference"`` (12) = ``reference.at(t)`` and, only when built with a ``preview``
     grid, ``"reference_preview"`` (``preview.size``) = ``reference.sample(t, preview.step,

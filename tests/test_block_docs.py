@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from slung_drake.adaptation import AdaptationRule
+from slung_drake.dynamics import PredictionModel
 from slung_drake.params import (
+    ControlConstraints,
     CostWeights,
     EnvironmentParams,
     EstimatorParams,
@@ -25,6 +27,7 @@ from slung_drake.systems import (
     AttitudeController,
     CableBelief,
     ControlMixer,
+    GeometricController,
     LqrController,
     NmpcController,
     QuadrotorPlant,
@@ -61,8 +64,11 @@ BLOCKS = {
     "SlungLoadEstimator": lambda: SlungLoadEstimator(
         VEHICLE, LOAD, ENV, SensorParams(cable_encoder=True),
         EstimatorParams(identify=("load_mass", "cable_length"))),
-    # With a preview grid, so that both of its documented outputs are declared.
-    "ReferenceSource": lambda: ReferenceSource(HOVER, PreviewGrid(0.1, 4)),
+    # With a preview grid and a flat output, so that all its documented outputs are declared.
+    "ReferenceSource": lambda: ReferenceSource(HOVER, PreviewGrid(0.1, 4), 1.5),
+    "GeometricController": lambda: GeometricController(
+        PredictionModel.from_params(VEHICLE, LOAD, ENV),
+        ControlConstraints.for_vehicle(VEHICLE, ENV)),
     "SlungLoadMeshcatPublisher": lambda: SlungLoadMeshcatPublisher(
         SlungLoadVisualizer(start_meshcat(0))),
 }

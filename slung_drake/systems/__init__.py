@@ -3,7 +3,8 @@
 Physical blocks: :class:`QuadrotorPlant` (detailed X-4 Flyer), :class:`SlungLoad` (the load
 coupled by the cable force), :class:`WindGust` (MIL-F-8785C discrete gust) and the
 controllers' model :class:`SlungLoadPredictionPlant`. Control blocks: :class:`LqrController`,
-:class:`NmpcController`, :class:`AttitudeController`, :class:`ControlMixer`, and
+:class:`NmpcController`, :class:`GeometricController`, :class:`AttitudeController`,
+:class:`ControlMixer`, and
 :class:`StateMeasurement` (perfect state feedback). Estimation: :class:`Sensors` (noisy
 sampled measurements) and :class:`SlungLoadEstimator` (EKF with a disturbance estimate).
 Wiring: :mod:`slung_drake.diagram`.
@@ -14,6 +15,7 @@ Their parameter sets (``VehicleParams``, ``GustParams``, ``LowLevelSettings``, .
 from slung_drake.systems.attitude import AttitudeController
 from slung_drake.systems.cable_belief import CableBelief
 from slung_drake.systems.estimator import SlungLoadEstimator
+from slung_drake.systems.geometric import GeometricController
 from slung_drake.systems.lqr import (
     AdaptiveLqrController,
     LqrController,
@@ -38,6 +40,7 @@ __all__ = [
     "AttitudeController",
     "CableBelief",
     "CableGeometryError",
+    "GeometricController",
     "ControlMixer",
     "LqrController",
     "LqrController_",
