@@ -7,8 +7,8 @@
     variable the test suite sets to run them quickly). Needs the ``docs`` extra
     (``pip install -e ".[docs]"``: nbclient, nbformat, ipykernel).
 ``python -m slung_drake.docs pictures``
-    Flies scenarios 1 and 3 with both controllers, as ``slung-drake run`` does, and copies the
-    runner's figures to the README's pictures: :data:`README_PICTURES`.
+    Flies scenarios 1 and 3 with their files' controllers, as ``slung-drake run`` does, and
+    copies the runner's figures to the README's pictures: :data:`README_PICTURES`.
 
 The other generated files have their own entry points, which ``make docs`` also runs:
 ``python -m slung_drake.loop_analysis docs/attitude_loop.md`` and

@@ -230,3 +230,19 @@ def test_several_controllers_and_both(tmp_path: Path, capsys) -> None:
     assert _chosen_controllers(["geometric", "both"], scenario) == (
         "geometric", *[c for c in scenario.controllers if c != "geometric"])
     assert _chosen_controllers(["lqr", "lqr"], scenario) == ("lqr",)
+
+
+def test_a_scenario_file_listing_a_controller_without_the_input_it_needs_is_refused(
+        tmp_path: Path) -> None:
+    from slung_drake.scenario import ScenarioError
+
+    path = tmp_path / "gust.toml"
+    path.write_text('duration = 2.0\ncontrollers = ["geometric"]\n[reference]\nkind = "hover"\n'
+                    "[estimator]\noffset_free = true\n")
+    with pytest.raises(ScenarioError, match=r"controllers: controller 'geometric' has no "
+                                            r"'disturbance' input"):
+        load_scenario(path)
+    path.write_text('duration = 2.0\ncontrollers = ["nmpc", "pid"]\n[reference]\nkind = "hover"\n')
+    with pytest.raises(ScenarioError, match=r"controllers: .* allowed: a non-empty list of "
+                                            r"distinct names from 'nmpc', 'lqr', 'geometric'"):
+        load_scenario(path)
