@@ -111,8 +111,8 @@ def test_bad_arguments_are_rejected(vehicle, load, env, model, hover) -> None:
         build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),
                           initial_state=np.zeros(11))
     not_a_controller = SlungLoadPredictionPlant(vehicle, load, env)  # input "u" only
-    with pytest.raises(ValueError, match="lacks input 'prediction_state', input 'reference' or "
-                                         "'reference_preview', output 'u'"):
+    with pytest.raises(ValueError, match="lacks input 'prediction_state', input 'reference', "
+                                         "'reference_preview' or 'flat_reference', output 'u'"):
         build_closed_loop(vehicle, load, env, not_a_controller, ConstantReference(hover))
     with pytest.raises(ValueError, match="log_period"):
         build_closed_loop(vehicle, load, env, _hold(model), ConstantReference(hover),

@@ -169,22 +169,37 @@ def test_a_third_party_controller_flies_by_its_entry_point_alone(tmp_path: Path)
     assert (out / "signals_swing_pd.csv").is_file()
 
 
-@pytest.mark.parametrize("entry_point, says", [
-    ("lqr = swing_pd:swing_pd", "collides with a built-in controller"),
-    ("both = swing_pd:swing_pd", "collides with an alias"),
-    ("Swing PD = swing_pd:swing_pd", "is not allowed"),
-    ("swing_pd = swing_pd:math", "allowed: a factory(scenario, **options) or a ControllerEntry"),
-    ("swing_pd = no_such_module:f", "cannot be loaded"),
-])
-def test_a_bad_plug_in_is_refused_in_one_line(tmp_path: Path, entry_point: str,
-                                              says: str) -> None:
+def test_a_colliding_plug_in_stops_the_cli_in_one_line(tmp_path: Path) -> None:
     site = tmp_path / "site"
-    _fake_distribution(site, entry_point)
+    _fake_distribution(site, "lqr = swing_pd:swing_pd")
     proc = _cli(site, "run", "load_displacement", "--controller", "lqr", cwd=tmp_path)
     assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("slung-drake: error: ") and says in lines[0]
+    (line,) = proc.stderr.strip().splitlines()
+    assert line.startswith("slung-drake: error: controller 'lqr' (plug-in swing_pd:swing_pd) "
+                           "collides with a built-in controller; allowed: a name not in ")
     assert not (tmp_path / "runs").exists()  # refused before anything was made or flown
+
+
+@pytest.mark.parametrize("entry_point, says", [
+    ("both = swing_pd:swing_pd", "collides with an alias"),
+    ("Swing-PD = swing_pd:swing_pd", "is not allowed; allowed: a label of at most 32"),
+    ("swing_pd = swing_pd:math", "allowed: a factory(scenario, **options) or a ControllerEntry"),
+    ("swing_pd = no_such_module:f", "cannot be loaded: ModuleNotFoundError"),
+])
+def test_a_bad_plug_in_is_refused_in_one_line(tmp_path: Path, monkeypatch, entry_point: str,
+                                              says: str) -> None:
+    """The same distribution, read in this process (the CLI turns the error into exit 2)."""
+    import importlib.metadata
+
+    site = tmp_path / "site"
+    _fake_distribution(site, entry_point)
+    monkeypatch.syspath_prepend(str(site))
+    points = importlib.metadata.distribution("swing-pd").entry_points
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda group: points)
+    with pytest.raises(registry.RegistryError) as refused:
+        registry._load()
+    message = str(refused.value)
+    assert says in message and "\n" not in message
 
 
 def test_register_in_process_checks_like_a_plug_in(worked_example_registered) -> None:

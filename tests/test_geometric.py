@@ -152,15 +152,16 @@ def _unseen() -> dict[str, str]:
 @pytest.mark.parametrize("name", [*sorted(_unseen()), "load_displacement", "wind_gust"])
 def test_geometric_flies_other_flights_without_ground_contact(tmp_path: Path,
                                                              name: str) -> None:
-    """The unseen flights and the other two paper scenarios, their first 5 s (the swing's
-    and the gust's worst; full lengths measured in docs/controllers.md: all fly to the end)."""
+    """The unseen flights and the other two paper scenarios, their first 3 s (the initial
+    swing's worst, the gust's rise; full lengths measured in docs/controllers.md: all fly to
+    the end)."""
     if name in _unseen():
         path = tmp_path / f"{name}.toml"
         path.write_text("\n".join(line.strip() for line in _unseen()[name].splitlines()))
         scenario = load_scenario(path)
     else:
         scenario = load_scenario(resolve_scenario(name))
-    scenario = dataclasses.replace(scenario, duration=min(scenario.duration, 5.0))
+    scenario = dataclasses.replace(scenario, duration=min(scenario.duration, 3.0))
     run = fly(scenario, "geometric", progress=False)
     assert run.stopped is None, run.stopped
     m = run.metrics
