@@ -51,13 +51,14 @@ FLAT_REFERENCE_SIZE = 3 * (FLAT_ORDER + 1)
 FLAT_BLEND = 1.0
 _GAUSS_NODES, _GAUSS_WEIGHTS = np.polynomial.legendre.leggauss(7)  # exact to degree 13
 _KERNEL = np.polynomial.Polynomial([1.0, 0.0, -1.0]) ** 4 * (315.0 / 256.0)  # in u = tau / w
+_KERNEL_DERIVATIVES = tuple(_KERNEL.deriv(k) if k else _KERNEL for k in range(FLAT_ORDER))
 
 
 def blend_kernel(tau: np.ndarray, order: int, blend: float = FLAT_BLEND) -> np.ndarray:
-    """The ``order``-th derivative of the blend kernel k (module docstring) at ``tau`` [s]
-    (0 outside ``|tau| <= blend``) [1/s^(order + 1)]."""
+    """The ``order``-th derivative (0..FLAT_ORDER - 1) of the blend kernel k (module
+    docstring) at ``tau`` [s] (0 outside ``|tau| <= blend``) [1/s^(order + 1)]."""
     u = np.asarray(tau, dtype=float) / blend
-    values = _KERNEL.deriv(order)(u) / blend ** (order + 1) if order else _KERNEL(u) / blend
+    values = _KERNEL_DERIVATIVES[order](u) / blend ** (order + 1)
     return np.where(np.abs(u) <= 1.0, values, 0.0)
 
 
