@@ -32,8 +32,8 @@ def test_list_names_every_bundled_scenario(capsys) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(bundled_scenarios()))
-def test_every_scenario_runs_end_to_end_with_both_controllers(name: str, tmp_path: Path,
-                                                             capsys) -> None:
+def test_every_scenario_runs_end_to_end_with_its_controllers(name: str, tmp_path: Path,
+                                                            capsys) -> None:
     assert main(["run", name, "--controller", "both", "--duration", "0.6",
                  "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
