@@ -310,21 +310,22 @@ def unknown_problem(name: Any) -> str | None:
             f"{', '.join(registry())} (`slung-drake controllers`)")
 
 
+#: What each ``[estimator]`` switch needs: (the Scenario property, the entry's capability,
+#: the input port it reads).
+_NEEDS = (("offset_free", "disturbance", "disturbance"),
+          ("adaptive", "adaptive", "load_parameters"))
+
+
 def unsupported_problem(name: str, scenario: Scenario) -> str | None:
     """Why controller ``name`` cannot fly ``scenario`` (it lacks an input the scenario's
     ``[estimator]`` asks for), or None."""
     found = entry(name)
-    needs = [("offset_free", scenario.offset_free, found.disturbance, "disturbance"),
-             ("adaptive", scenario.adaptive, found.adaptive, "load_parameters")]
-    for key, asked, offered, port in needs:
-        if asked and not offered:
-            capable = [e.name for e in registry().values() if getattr(e, _CAPABILITY[key])]
-            return (f"controller {name!r} has no {port!r} input, which [estimator] {key} = "
-                    f"true needs; allowed: {', '.join(capable)}")
+    for switch, capability, port in _NEEDS:
+        if getattr(scenario, switch) and not getattr(found, capability):
+            capable = [e.name for e in registry().values() if getattr(e, capability)]
+            return (f"controller {name!r} has no {port!r} input, which [estimator] {switch} "
+                    f"= true needs; allowed: {', '.join(capable)}")
     return None
-
-
-_CAPABILITY = {"offset_free": "disturbance", "adaptive": "adaptive"}
 
 
 def options_for(name: str, **options: Any) -> dict[str, Any]:

@@ -30,11 +30,9 @@ import numpy as np
 
 from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
+from slung_drake.reference import FLAT_ORDER
 
 __all__ = ["FlatPoint", "flat_point", "Jet"]
-
-#: Derivatives of the load position the map needs: 0 (position) .. 5.
-LOAD_ORDER = 5
 
 
 class Jet:
@@ -158,9 +156,9 @@ def flat_point(model: PredictionModel, load: np.ndarray) -> FlatPoint:
     """
     M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
     load = np.asarray(load, dtype=float)
-    if load.shape != (LOAD_ORDER + 1, 3):
-        raise ValueError(f"load must be ({LOAD_ORDER + 1}, 3): position and derivatives "
-                         f"1..{LOAD_ORDER}; got {load.shape}")
+    if load.shape != (FLAT_ORDER + 1, 3):
+        raise ValueError(f"load must be ({FLAT_ORDER + 1}, 3): position and derivatives "
+                         f"1..{FLAT_ORDER}; got {load.shape}")
     p_load = [Jet.of_derivatives(load[:, i]) for i in range(3)]
     accel = [p.diff().diff() for p in p_load]                      # order 3
     v = [-accel[0], -accel[1], g - accel[2]]                      # g e3 - p_L''

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
@@ -53,6 +54,9 @@ from slung_drake.flatness import flat_point
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.params import ControlConstraints
 from slung_drake.reference import FLAT_ORDER, FLAT_REFERENCE_SIZE
+
+if TYPE_CHECKING:
+    from slung_drake.scenario import Scenario
 
 __all__ = ["GeometricGains", "GeometricDemand", "GeometricController", "geometric_demand",
            "rate_command", "geometric_controller", "closed_loop_poles"]
@@ -201,7 +205,7 @@ class GeometricController(LeafSystem):
         discrete_state.set_value(self._correction, correction)
 
 
-def geometric_controller(scenario) -> GeometricController:
+def geometric_controller(scenario: Scenario) -> GeometricController:
     """The controller for a :class:`~slung_drake.scenario.Scenario`: designed on the load
     it believes in, bounded by its Table 1."""
     model = PredictionModel.from_params(scenario.vehicle, scenario.believed_load,
