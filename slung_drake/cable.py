@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["CHART_EXIT_DEPTH", "CHART_ENTRY_DEPTH", "VIEW_RADIUS", "REBOUND_SPEED_MIN",
-           "Snap", "chart_depth", "snap", "project_onto_sphere", "controller_view"]
+           "Snap", "snap", "project_onto_sphere", "controller_view"]
 
 #: The taut load leaves the lower-hemisphere chart (r, s) for the whole offset when its depth
 #: falls below this fraction of l (60 degrees from the vertical): far from the chart's
@@ -47,14 +47,6 @@ class Snap:
     radial_speed: float         #: v_r, the outward relative speed before the snap [m/s]
     restitution: float          #: the coefficient applied (0 when the rebound was absorbed)
     impulse: float              #: the cable's impulse on each body [N s], mu (1 + e) v_r
-
-
-def chart_depth(r: float, s: float, cable_length: float) -> float:
-    """The depth the chart (r, s) gives, ``sqrt(l^2 - r^2 - s^2)`` [m], continued beyond the
-    sphere's edge as ``-sqrt(r^2 + s^2 - l^2)`` so that it changes sign there (a witness
-    function's value)."""
-    excess = r * r + s * s - cable_length * cable_length
-    return math.sqrt(-excess) if excess <= 0.0 else -math.sqrt(excess)
 
 
 def snap(rho: np.ndarray, rho_dot: np.ndarray, quad_mass: float, load_mass: float,

@@ -30,8 +30,9 @@ changes the quad's velocity at an instant, ``v -> v + dv``. The velocity is this
 so this block applies it, in an unrestricted update of its own at the instant the load block
 resolves the snap: at the start of every step, and at the witness function ``g`` crossing zero
 upward when the context has an accuracy (the load block's own witness is the same function, so
-Drake isolates both at once and both updates read the same pre-snap context). dv is non-zero
-only at a snap. Unconnected, nothing happens.
+Drake isolates both at once and both updates read the same pre-snap context; g is -inf while
+the cable is taut, and then there is no witness). dv is non-zero only at a snap. Unconnected,
+nothing happens.
 Outputs: ``"plant_state"`` (12, the state above); ``"non_cable_force"`` (3, N, in I) =
 ``R sum T_i + M g e3 + drag``.
 ``non_cable_force`` depends on the state, ``rotor_speeds`` and ``wind`` only, never on
@@ -299,11 +300,13 @@ class QuadrotorPlant(LeafSystem):
         return self._apply_snap(context, state)
 
     def DoGetWitnessFunctions(self, context: Context) -> list:
-        """The snap's witness when ``cable_snap`` is connected and the context has an
-        accuracy (an error-controlled ``Simulator`` needs one to isolate witnesses)."""
+        """The snap's witness while the cable is slack (a finite guard on ``cable_snap``) and
+        the context has an accuracy (an error-controlled ``Simulator`` needs one to isolate
+        witnesses). Drake asks again after every state-changing event, e.g. the cable going
+        slack."""
         if context.get_accuracy() is None or not self._cable_snap.HasValue(context):
             return []
-        return [self._snap_witness]
+        return [self._snap_witness] if math.isfinite(self._cable_snap.Eval(context)[0]) else []
 
     def _calc_non_cable_force(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._wrench_cache.Eval(context)[1])

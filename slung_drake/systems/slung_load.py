@@ -37,8 +37,8 @@ Outputs:
 * ``"load_modelled"`` (1): 1.0 while the view is exact (taut, below the quad's plane, inside
   :data:`slung_drake.cable.VIEW_RADIUS` l), else 0.0: whether the controllers' prediction
   model can hold the load where it is.
-* ``"cable_snap"`` (4): ``(g, dv)``: ``g = |rho| - l`` [m] while slack (-l while taut), and the
-  quad's velocity jump dv (3) [m/s] in I when the cable snaps taut at this instant (else 0).
+* ``"cable_snap"`` (4): ``(g, dv)``: ``g = |rho| - l`` [m] while slack (-inf while taut), and
+  the quad's velocity jump dv (3) [m/s] in I when the cable snaps taut at this instant (else 0).
   Connect it to the quad's ``"cable_snap"``: the quad applies its own share of the jerk.
 * ``"slack"`` (1): 1.0 while the cable is slack, else 0.0.
 * ``"slack_events"`` (1): taut-to-slack transitions so far (a context that starts slack counts
@@ -73,10 +73,11 @@ going down; SLACK -> taut when ``|rho|`` reaches l with the load moving outward:
 (:func:`slung_drake.cable.snap`) removes the outward relative velocity (restitution
 ``LoadParams.restitution``), the block's rate jumps and the quad's velocity jump is published
 on ``"cable_snap"`` for the quad's own update at the same instant (momentum conserved).
-The crossings are located by Drake witness functions when the context has an accuracy
-(``Context.SetAccuracy``; the isolation window is 0.01 accuracy seconds), and checked again at
-the start of every step (what catches a tension made negative by a jump of the controller's
-command, and everything when no accuracy is set: then a transition is late by up to one step).
+The tension's zero and the snap are located by Drake witness functions when the context has an
+accuracy (``Context.SetAccuracy``; the isolation window is 0.01 accuracy seconds), and every
+transition is checked again at the start of every step (what catches a tension made negative
+by a jump of the controller's command, the charts' hand-over, which changes no physics, and
+everything when no accuracy is set: then a transition is late by up to one step).
 
 Why there is no algebraic loop
 ------------------------------
@@ -93,6 +94,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -114,7 +116,6 @@ from slung_drake.cable import (
     CHART_ENTRY_DEPTH,
     CHART_EXIT_DEPTH,
     VIEW_RADIUS,
-    chart_depth,
     controller_view,
     project_onto_sphere,
     snap,
@@ -152,9 +153,9 @@ _INITIAL_RECORD = np.array([CableMode.CHART, 0.0, 0.0, 0.0, math.nan, math.nan, 
 _R, _S, _ZETA = int(CableState.R), int(CableState.S), int(CableState.ZETA)
 _R_DOT, _S_DOT, _ZETA_DOT = (int(i) for i in (CableState.R_DOT, CableState.S_DOT,
                                                CableState.ZETA_DOT))
-#: Where the chart is evaluated beyond its edge (inside an integration stage, before the
-#: chart-exit witness or the step check hands the load to the sphere): the depth is held at
-#: this fraction of l rather than NaN.
+_VIEW = [_R, _S, _R_DOT, _S_DOT]  # the chart's slots in the controllers' view order
+#: Where the chart is evaluated beyond its edge (inside an integration stage, before the step
+#: check hands the load to the sphere): the depth is held at this fraction of l rather than NaN.
 _CHART_FLOOR = 1e-3
 #: A slack load on the sphere moving outward slower than this [m/s] grazes it (what is left of
 #: a projection's rounding after a plastic snap); it does not snap again.
@@ -175,6 +176,16 @@ class _Coupling:
     tension: float             #: the tension applied, max(t*, 0), 0 while slack [N]
     cable_force: np.ndarray    #: force on the quad, tension * rho / l [N]
     rho_ddot: np.ndarray       #: load offset acceleration [m/s^2]
+
+
+class _Cable(NamedTuple):
+    """The cable's state at one context (cached: read by every output and update; a named
+    tuple, cheaper to make than a dataclass: it is made at every state change)."""
+
+    x: np.ndarray        #: continuous state (6,)
+    mode: int            #: CableMode
+    rho: np.ndarray      #: offset in I (3,) [m]
+    rho_dot: np.ndarray  #: its rate (3,) [m/s]
 
 
 @dataclass(frozen=True)
@@ -283,6 +294,7 @@ class SlungLoad(LeafSystem):
         self.load_drag = load_drag
         self._gravity = np.array([0.0, 0.0, env.gravity])
         self._drag_gain = drag_gain(load.drag_coeff, load.drag_area, env.air_density)
+        self._no_snap = np.array([-math.inf, 0.0, 0.0, 0.0])  # cable_snap while taut
 
         self.DeclareContinuousState(NUM_CABLE_STATES)
         self._record_index = self.DeclareDiscreteState(_INITIAL_RECORD)
@@ -291,35 +303,37 @@ class SlungLoad(LeafSystem):
         self._wind = self.DeclareVectorInputPort("wind", 3)
 
         inputs = {self._plant_state.ticket(), self._quad_force.ticket(), self._wind.ticket()}
+        self._cable = self.DeclareCacheEntry(
+            "cable state",
+            ValueProducer(allocate=lambda: AbstractValue.Make(object()), calc=self._calc_cable),
+            {self.xc_ticket(), self.xd_ticket()})
         self._coupling = self.DeclareCacheEntry(
             "cable coupling",
             ValueProducer(allocate=lambda: AbstractValue.Make(object()), calc=self._calc_coupling),
-            {self.xc_ticket(), self.xd_ticket(), *inputs})
+            {self._cable.ticket(), *inputs})
         self._snap_due = self.DeclareCacheEntry(
             "snap due",
             ValueProducer(allocate=lambda: AbstractValue.Make(object()),
                           calc=self._calc_snap_due),
-            {self.xc_ticket(), self.xd_ticket()})
+            {self._cable.ticket()})
         self._resolution = self.DeclareCacheEntry(
             "cable transitions",
             ValueProducer(allocate=lambda: AbstractValue.Make(object()),
                           calc=self._calc_resolution),
-            {self._coupling.ticket(), self._snap_due.ticket(), self.xc_ticket(),
+            {self._coupling.ticket(), self._snap_due.ticket(), self._cable.ticket(),
              self.xd_ticket(), self.time_ticket(), *inputs})
         coupled = {self._coupling.ticket()}
-        kinematic = {self.xc_ticket(), self.xd_ticket(), self._plant_state.ticket()}
+        cable = {self._cable.ticket()}
+        kinematic = {self._cable.ticket(), self._plant_state.ticket()}
         resolved = {self._resolution.ticket()}
 
         self.DeclareVectorOutputPort("cable_force", 3, self._calc_cable_force, coupled)
         self.DeclareVectorOutputPort("cable_tension", 1, self._calc_tension, coupled)
         self.DeclareVectorOutputPort("load_position", 3, self._calc_load_position, kinematic)
         self.DeclareVectorOutputPort("load_velocity", 3, self._calc_load_velocity, kinematic)
-        self.DeclareVectorOutputPort("load_state", NUM_LOAD_STATES, self._calc_view,
-                                     {self.xc_ticket(), self.xd_ticket()})
-        self.DeclareVectorOutputPort("load_modelled", 1, self._calc_modelled,
-                                     {self.xc_ticket(), self.xd_ticket()})
-        self.DeclareVectorOutputPort("cable_snap", 4, self._calc_snap,
-                                     {self._snap_due.ticket()})
+        self.DeclareVectorOutputPort("load_state", NUM_LOAD_STATES, self._calc_view, cable)
+        self.DeclareVectorOutputPort("load_modelled", 1, self._calc_modelled, cable)
+        self.DeclareVectorOutputPort("cable_snap", 4, self._calc_snap, {self._snap_due.ticket()})
         self.DeclareVectorOutputPort("slack", 1, self._calc_slack, resolved)
         self.DeclareVectorOutputPort("slack_events", 1, self._calc_slack_events, resolved)
         self.DeclareVectorOutputPort("slack_time", 1, self._calc_slack_time, resolved)
@@ -331,15 +345,12 @@ class SlungLoad(LeafSystem):
             "tension": self.MakeWitnessFunction(
                 "cable tension reaches zero", WitnessFunctionDirection.kPositiveThenNonPositive,
                 lambda context: self._coupled(context).constraint_tension, transition),
-            "chart": self.MakeWitnessFunction(
-                "load leaves the lower-hemisphere chart",
-                WitnessFunctionDirection.kPositiveThenNonPositive, self._chart_margin, transition),
             "snap": self.MakeWitnessFunction(
                 "slack cable reaches its length", WitnessFunctionDirection.kNegativeThenNonNegative,
                 self._snap_guard, transition),
         }
         self._mode_witnesses = {
-            CableMode.CHART: [self._witnesses["tension"], self._witnesses["chart"]],
+            CableMode.CHART: [self._witnesses["tension"]],
             CableMode.SPHERE: [self._witnesses["tension"]],
             CableMode.SLACK: [self._witnesses["snap"]],
         }
@@ -394,22 +405,20 @@ class SlungLoad(LeafSystem):
 
     def mode(self, context: Context) -> int:
         """The cable's :class:`CableMode` in ``context`` (before any transition due there)."""
-        return int(context.get_discrete_state(self._record_index).GetAtIndex(_MODE))
+        return self._cable.Eval(context).mode
 
-    def _state(self, context: Context) -> tuple[np.ndarray, int]:
-        return (context.get_continuous_state_vector().CopyToVector(), self.mode(context))
-
-    def _rho(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        """``rho`` and ``rho_dot`` in I [m, m/s]."""
-        x, mode = self._state(context)
-        return _offset(x, mode, self.load.cable_length)
+    def _calc_cable(self, context: Context, value: AbstractValue) -> None:
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = int(context.get_discrete_state(self._record_index).GetAtIndex(_MODE))
+        rho, rho_dot = _offset(x, mode, self.load.cable_length)
+        value.set_value(_Cable(x=x, mode=mode, rho=rho, rho_dot=rho_dot))
 
     # Forces -------------------------------------------------------------------------------
     def _calc_coupling(self, context: Context, value: AbstractValue) -> None:
-        x, mode = self._state(context)
+        cable = self._cable.Eval(context)
         wind = self._wind.Eval(context) if self._wind.HasValue(context) else STILL_AIR
         constraint_tension, tension, cable_force, rho_ddot = _coupling(
-            x, mode, self._quad_force.Eval(context),
+            cable.x, cable.mode, self._quad_force.Eval(context),
             self._plant_state.Eval(context)[PlantState.VELOCITY], wind, self._gravity,
             self._drag_gain if self.load_drag else 0.0, self.vehicle.mass, self.load.mass,
             self.load.cable_length)
@@ -420,12 +429,11 @@ class SlungLoad(LeafSystem):
         return self._coupling.Eval(context)
 
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
-        x, mode = self._state(context)
-        rho_ddot = self._coupled(context).rho_ddot
+        cable = self._cable.Eval(context)
         xdot = np.empty(NUM_CABLE_STATES)
-        xdot[CableState.RHO] = x[CableState.RHO_DOT]
-        xdot[CableState.RHO_DOT] = rho_ddot
-        if mode == CableMode.CHART:  # zeta follows from (r, s): its slots are held
+        xdot[CableState.RHO] = cable.x[CableState.RHO_DOT]
+        xdot[CableState.RHO_DOT] = self._coupled(context).rho_ddot
+        if cable.mode == CableMode.CHART:  # zeta follows from (r, s): its slots are held
             xdot[_ZETA] = xdot[_ZETA_DOT] = 0.0
         derivatives.get_mutable_vector().SetFromVector(xdot)
 
@@ -433,10 +441,10 @@ class SlungLoad(LeafSystem):
     def _calc_snap_due(self, context: Context, value: AbstractValue) -> None:
         """The snap due at this context, or None: slack, on the sphere, moving outward. A
         function of the cable's own state (the quad reads it through ``cable_snap``)."""
-        x, mode = self._state(context)
+        cable = self._cable.Eval(context)
         jerk = None
-        if mode == CableMode.SLACK:
-            rho, rho_dot = x[CableState.RHO], x[CableState.RHO_DOT]
+        if cable.mode == CableMode.SLACK:
+            rho, rho_dot = cable.rho, cable.rho_dot
             distance = math.sqrt(float(rho @ rho))
             if distance >= self.load.cable_length and float(rho @ rho_dot) > (
                     _GRAZING_SPEED * distance):
@@ -446,16 +454,22 @@ class SlungLoad(LeafSystem):
 
     def _calc_resolution(self, context: Context, value: AbstractValue) -> None:
         """Every transition due at this context, applied (module docstring, "Modes")."""
-        x, mode = self._state(context)
-        old_record = context.get_discrete_state(self._record_index).CopyToVector()
-        record = old_record.copy()
-        time = context.get_time()
+        cable = self._cable.Eval(context)
+        record = context.get_discrete_state(self._record_index).CopyToVector()
+        l = self.load.cable_length
+        tension = self._coupled(context).constraint_tension
         # With witness functions (a context accuracy) a crossing is isolated where it is, so
         # it is now; without, it is placed between this step's start and the last one's.
         witnessed = context.get_accuracy() is not None
-        l = self.load.cable_length
-        tension = self._coupled(context).constraint_tension
-        rho, rho_dot = _offset(x, mode, l)
+        if (witnessed and cable.mode == CableMode.CHART and tension > 0.0
+                and cable.rho[2] >= CHART_EXIT_DEPTH * l):
+            # Taut, hanging on the chart: the common case, and nothing to do.
+            value.set_value(_Resolution(state=cable.x, record=record, changed=False))
+            return
+        x, mode, rho, rho_dot = cable.x, cable.mode, cable.rho, cable.rho_dot
+        time = context.get_time()
+        old_mode = mode
+        changed = not witnessed  # the record's last sample
         jerk = self._snap_due.Eval(context)
         if jerk is not None:
             rho, rho_dot = project_onto_sphere(rho, jerk.rho_dot, l)
@@ -468,25 +482,23 @@ class SlungLoad(LeafSystem):
                     record[_SLACK_TIME] += time - record[_SLACK_SINCE]
             else:  # the rebound moves it inward: still slack
                 rho_dot = jerk.rho_dot
-            x = np.concatenate([rho, rho_dot])
+            x, changed = np.concatenate([rho, rho_dot]), True
         elif mode == CableMode.SLACK:
             pass
         elif tension <= 0.0:
-            x = np.concatenate([rho, rho_dot])
-            mode = CableMode.SLACK
+            x, mode, changed = np.concatenate([rho, rho_dot]), CableMode.SLACK, True
             record[_EVENTS] += 1.0
             record[_SLACK_SINCE] = (time if witnessed else _crossing_time(
                 record[_LAST_TIME], record[_LAST_TENSION], time, tension))
         elif mode == CableMode.CHART:
             if rho[2] < CHART_EXIT_DEPTH * l:
-                x = np.concatenate([rho, rho_dot])
-                mode = CableMode.SPHERE
+                x, mode, changed = np.concatenate([rho, rho_dot]), CableMode.SPHERE, True
         else:
             rho, rho_dot = project_onto_sphere(rho, rho_dot, l)
-            x = np.concatenate([rho, rho_dot])
+            x, changed = np.concatenate([rho, rho_dot]), True
             if rho[2] > CHART_ENTRY_DEPTH * l:
                 mode = CableMode.CHART
-        if mode == CableMode.SLACK and (old_record[_MODE] != CableMode.SLACK or jerk is not None):
+        if mode == CableMode.SLACK and (old_mode != CableMode.SLACK or jerk is not None):
             inside = (1.0 - _SLACK_INSET) * l
             distance = math.sqrt(float(x[:3] @ x[:3]))
             if distance > inside:
@@ -495,8 +507,6 @@ class SlungLoad(LeafSystem):
         if not witnessed:
             record[_LAST_TIME] = time
             record[_LAST_TENSION] = tension
-        changed = not (np.array_equal(record, old_record, equal_nan=True)
-                       and np.array_equal(x, context.get_continuous_state_vector().CopyToVector()))
         value.set_value(_Resolution(state=x, record=record, changed=changed))
 
     def _tension_at(self, context: Context, x: np.ndarray, quad_velocity_change: np.ndarray
@@ -533,18 +543,12 @@ class SlungLoad(LeafSystem):
             return []
         return self._mode_witnesses[self.mode(context)]
 
-    def _chart_margin(self, context: Context) -> float:
-        """The chart's depth above its exit depth [m] (a witness: positive on the chart)."""
-        x = context.get_continuous_state_vector()
-        l = self.load.cable_length
-        return chart_depth(x[_R], x[_S], l) - CHART_EXIT_DEPTH * l
-
     def _snap_guard(self, context: Context) -> float:
         """``|rho| - l`` [m] while slack, -l while taut (a witness: crosses 0 at the snap)."""
-        if self.mode(context) != CableMode.SLACK:
+        cable = self._cable.Eval(context)
+        if cable.mode != CableMode.SLACK:
             return -self.load.cable_length
-        rho = context.get_continuous_state_vector().CopyToVector()[CableState.RHO]
-        return math.sqrt(float(rho @ rho)) - self.load.cable_length
+        return math.sqrt(float(cable.rho @ cable.rho)) - self.load.cable_length
 
     # Outputs ------------------------------------------------------------------------------
     def _calc_cable_force(self, context: Context, output: BasicVector) -> None:
@@ -554,32 +558,33 @@ class SlungLoad(LeafSystem):
         output.SetAtIndex(0, self._coupled(context).tension)
 
     def _calc_load_position(self, context: Context, output: BasicVector) -> None:
-        rho, _ = self._rho(context)
-        output.SetFromVector(self._plant_state.Eval(context)[PlantState.POSITION] + rho)
+        output.SetFromVector(self._plant_state.Eval(context)[PlantState.POSITION]
+                             + self._cable.Eval(context).rho)
 
     def _calc_load_velocity(self, context: Context, output: BasicVector) -> None:
-        _, rho_dot = self._rho(context)
-        output.SetFromVector(self._plant_state.Eval(context)[PlantState.VELOCITY] + rho_dot)
+        output.SetFromVector(self._plant_state.Eval(context)[PlantState.VELOCITY]
+                             + self._cable.Eval(context).rho_dot)
 
     def _calc_view(self, context: Context, output: BasicVector) -> None:
-        x, mode = self._state(context)
-        if mode == CableMode.CHART:  # the chart is the view
-            view = x[[_R, _S, _R_DOT, _S_DOT]]
+        cable = self._cable.Eval(context)
+        if cable.mode == CableMode.CHART:  # the chart is the view
+            output.SetFromVector(cable.x[_VIEW])
         else:
-            view = controller_view(x[CableState.RHO], x[CableState.RHO_DOT],
-                                   self.load.cable_length)
-        output.SetFromVector(view)
+            output.SetFromVector(controller_view(cable.rho, cable.rho_dot,
+                                                 self.load.cable_length))
 
     def _calc_modelled(self, context: Context, output: BasicVector) -> None:
-        x, mode = self._state(context)
-        l = self.load.cable_length
-        exact = mode == CableMode.CHART or (
-            mode == CableMode.SPHERE and x[_ZETA] > 0.0
-            and math.hypot(x[_R], x[_S]) <= VIEW_RADIUS * l)
+        cable = self._cable.Eval(context)
+        exact = cable.mode == CableMode.CHART or (
+            cable.mode == CableMode.SPHERE and cable.rho[2] > 0.0
+            and math.hypot(cable.rho[0], cable.rho[1]) <= VIEW_RADIUS * self.load.cable_length)
         output.SetAtIndex(0, 1.0 if exact else 0.0)
 
     def _calc_snap(self, context: Context, output: BasicVector) -> None:
         jerk = self._snap_due.Eval(context)
+        if jerk is None and self._cable.Eval(context).mode != CableMode.SLACK:
+            output.SetFromVector(self._no_snap)
+            return
         output.SetFromVector(np.concatenate([
             [self._snap_guard(context)],
             np.zeros(3) if jerk is None else jerk.quad_velocity_change]))
