@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["CHART_EXIT_DEPTH", "CHART_ENTRY_DEPTH", "VIEW_RADIUS", "REBOUND_SPEED_MIN",
-           "Snap", "snap", "project_onto_sphere", "controller_view"]
+           "Snap", "snap", "project_onto_sphere", "controller_view", "inside_view"]
 
 #: The taut load leaves the lower-hemisphere chart (r, s) for the whole offset when its depth
 #: falls below this fraction of l (60 degrees from the vertical): far from the chart's
@@ -88,12 +88,17 @@ def controller_view(rho: np.ndarray, rho_dot: np.ndarray, cable_length: float
     half of the sphere. On the lower half and taut that is exact. Elsewhere (above the quad's
     plane, or slack inside the sphere) the horizontal part is still the measured one, so the
     controllers see the load where it is seen from above: its mirror image below the plane, or
-    the taut load with that horizontal offset. The offset is kept within
-    :data:`VIEW_RADIUS` l (a horizontal offset at the sphere's edge has no chart), and where it
-    is cut there the outward part of its rate is removed.
+    the taut load with that horizontal offset, kept inside the view (:func:`inside_view`).
     """
-    r, s = float(rho[0]), float(rho[1])
-    r_dot, s_dot = float(rho_dot[0]), float(rho_dot[1])
+    return inside_view(float(rho[0]), float(rho[1]), float(rho_dot[0]), float(rho_dot[1]),
+                       cable_length)
+
+
+def inside_view(r: float, s: float, r_dot: float, s_dot: float, cable_length: float
+                ) -> tuple[float, float, float, float]:
+    """``(r, s, r_dot, s_dot)`` [m, m/s] with the horizontal offset kept within
+    :data:`VIEW_RADIUS` l (a horizontal offset at the sphere's edge has no chart) and, where it
+    is cut there, the outward part of its rate removed."""
     radius = math.hypot(r, s)
     limit = VIEW_RADIUS * cable_length
     if radius > limit:

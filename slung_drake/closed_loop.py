@@ -51,6 +51,8 @@ __all__ = ["ClosedLoop", "INTEGRATOR_ACCURACY", "SimulationResult", "integration
 
 #: ``h |lambda|`` kept by the step cap, inside RK3's real-axis stability limit of 2.51.
 _RK3_STABLE_STEP = 2.0
+#: What Drake's error-controlled integrators say when a state runs away (slung_drake.envelope).
+_STEP_UNDERFLOW = "Error control wants to select step smaller than minimum allowed"
 #: The RK3 integrator's target accuracy (Drake's Simulator would use 1e-4): see
 #: docs/integration.md for the evidence.
 INTEGRATOR_ACCURACY = 1e-3
@@ -177,8 +179,8 @@ class ClosedLoop:
             on_progress: called with the simulated time [s] after each of
                 ``progress_chunks`` equal parts of the run (e.g. a progress bar).
             stop_on_model_error: a run that leaves the models' envelope (a block raises a
-                :class:`~slung_drake.envelope.ModelEnvelopeError`: the load reaching the quad's
-                horizontal plane, gimbal lock) ends there instead of raising; the logs up to
+                :class:`~slung_drake.envelope.ModelEnvelopeError`: gimbal lock; or the
+                integrator gives up on a state that runs away) ends there instead of raising; the logs up to
                 that instant are returned with a :class:`~slung_drake.envelope.StopReason` in
                 ``SimulationResult.stopped``. Every other exception propagates: it is a bug,
                 not a flight event.
@@ -204,6 +206,11 @@ class ClosedLoop:
             if not stop_on_model_error:
                 raise
             stopped = StopReason.from_error(error, context.get_time())
+        except RuntimeError as error:
+            if not (stop_on_model_error and _STEP_UNDERFLOW in str(error)):
+                raise
+            stopped = StopReason(kind="integration_failure", time=float(context.get_time()),
+                                 block=None, message=str(error).split("\n")[0])
         return self.result(context, simulator.get_integrator().get_num_steps_taken(),
                            time.perf_counter() - start_wall, stopped)
 

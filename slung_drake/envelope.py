@@ -7,6 +7,11 @@ raises a :class:`ModelEnvelopeError` subclass, one per way out:
 * :class:`GimbalLockError` (kind ``"gimbal_lock"``): ``QuadrotorPlant``'s ZYX Euler kinematics
   at ``|cos theta|`` below ``GIMBAL_LOCK_COS`` (``|theta|`` at pi/2), where they are singular.
 
+A run can also end because the integrator gives up: Drake's error control asks for a step
+below its minimum when some state runs away (kind ``"integration_failure"``; block None, as
+Drake does not say which). ``ClosedLoop.simulate(stop_on_model_error=True)`` reports it as a
+:class:`StopReason` too, so a flight that blows up ends with its logs, never with a traceback.
+
 The load has no such limit any more: ``SlungLoad`` holds it anywhere on its sphere, above the
 quad's plane too, or slack inside it (docs/slung_load.md#the-cable-as-it-is).
 
@@ -29,7 +34,7 @@ from typing import Any, ClassVar, Literal
 __all__ = ["EnvelopeKind", "ModelEnvelopeError", "GimbalLockError", "StopReason"]
 
 #: The ways a flight can leave the models' envelope (:attr:`ModelEnvelopeError.kind`).
-EnvelopeKind = Literal["gimbal_lock"]
+EnvelopeKind = Literal["gimbal_lock", "integration_failure"]
 
 
 class ModelEnvelopeError(RuntimeError):

@@ -266,6 +266,37 @@ _POSITION, _ATTITUDE, _ACCELERATION, _CABLE = (
     list(MEASURED_LAYOUT).index(c) for c in ("position", "attitude", "acceleration", "cable"))
 
 
+#: A model-based channel (accelerometer, cable encoder) whose innovation is beyond this many of
+#: its predicted sigmas is not used in that update (innovation gating, as PX4's EKF2 does).
+#: 10 sigma is never reached by the sensors' own noise (a Gaussian's 1.5e-23); it is by a
+#: measurement the filter's taut-cable model cannot explain (the cable slack, the load over
+#: the top), which would otherwise drive the estimate away (measured: to 1e69 in load_toss).
+GATE_SIGMA = 10.0
+#: The variance a gated measurement is given [its units^2]: it then carries no information.
+_GATED_VARIANCE = 1e12
+
+
+@njit(cache=True, error_model="numpy")
+def _gate(P, residual, H, var, row):
+    """Innovation gating of the two rows from ``row`` of a model-based channel: if either
+    innovation exceeds GATE_SIGMA sigmas of ``H P H' + var``, both get a variance that makes
+    them uninformative (in place in ``var``)."""
+    n = P.shape[0]
+    rejected = False
+    for i in range(row, row + 2):
+        spread = var[i]
+        for a in range(n):
+            if H[i, a] != 0.0:
+                total = 0.0
+                for b in range(n):
+                    total += P[a, b] * H[i, b]
+                spread += H[i, a] * total
+        if residual[i] * residual[i] > GATE_SIGMA * GATE_SIGMA * spread:
+            rejected = True
+    if rejected:
+        var[row] = var[row + 1] = _GATED_VARIANCE
+
+
 @njit(cache=True, error_model="numpy")
 def _driving_input(z, command, gyro, use_gyro):
     """The model's input: the commanded thrust, and roll and pitch rates from the gyros' body
@@ -337,6 +368,8 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
             for i in range(2):
                 residual[row + i] = measured[start + i] - predicted[i]
                 var[row + i] = variance[start + i]
+            if channel != _ATTITUDE:
+                _gate(P, residual, H, var, row)
             row += 2
         z, P = joseph_update(z, P, residual, H, var)
     if predict:

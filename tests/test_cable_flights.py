@@ -142,3 +142,21 @@ def test_flight_record_refuses_slack_flags_that_are_not_flags():
     record = FlightRecord(t, np.zeros((2, 3)), np.ones((2, 3)), slack=np.array([0.0, 1.0]))
     assert record.slack_intervals() == [(0.1, 0.1)]
     assert dataclasses.replace(record, slack=None).slack_intervals() == []
+
+
+def test_estimated_feedback_keeps_the_load_estimate_in_view_and_flies_the_toss():
+    # Without a cable encoder the filter sees the slack phase only through the accelerometer,
+    # which its taut-cable model cannot explain: gated (kalman.GATE_SIGMA), and the load
+    # estimate kept within the view's 0.98 l (it used to be driven past the sphere, the LQR
+    # fed it lost the vehicle and the integrator gave up at 3.6 s).
+    from slung_drake.cable import VIEW_RADIUS
+    from slung_drake.params import EstimatorParams
+    scenario = dataclasses.replace(load_scenario(bundled_scenarios()["load_toss"]),
+                                   estimator=EstimatorParams(feedback="estimated"))
+    run = fly(scenario, "lqr", progress=False)
+    assert run.result.stopped is None
+    estimate = run.result["estimate"]
+    radius = np.hypot(estimate[:, 8], estimate[:, 9])  # r, s
+    assert np.max(radius) <= VIEW_RADIUS * scenario.load.cable_length * (1.0 + 1e-12)
+    horizontal, below = _under_the_quad(run)
+    assert below and horizontal < UNDER

@@ -423,3 +423,28 @@ def test_live_meshcat_view_draws_the_flight(vehicle, load, env, model, hover) ->
     np.testing.assert_allclose(sent_pose(meshcat, "/slung_load/load").translation(),
                                result["load_position"][-1], atol=1e-12)
     assert meshcat.HasPath("/slung_load/cable")
+
+
+class RunawayController(BuggyController):
+    """From ``after`` [s] on, evaluating it fails as Drake's error-controlled integrator does
+    when a state runs away (the message it raises; a real runaway, the estimate of a diverged
+    filter fed to the LQR, was seen in load_toss with estimated feedback)."""
+
+    def __init__(self, model: PredictionModel, after: float) -> None:
+        super().__init__(model, after, RuntimeError(
+            "Error control wants to select step smaller than minimum allowed (1e-14). This "
+            "is typically an indication that some part of your system *with continuous "
+            "state* is going unstable"))
+
+
+def test_an_integration_failure_ends_the_run_with_a_reason(vehicle, load, env, model,
+                                                           hover) -> None:
+    loop = build_closed_loop(vehicle, load, env, RunawayController(model, 0.05),
+                             ConstantReference(hover))
+    with pytest.raises(RuntimeError, match="step smaller than minimum"):
+        loop.simulate(0.2)
+    result = loop.simulate(0.2, stop_on_model_error=True)
+    assert result.stopped is not None and result.stopped.kind == "integration_failure"
+    assert 0.05 <= result.stopped.time < 0.2 and result.stopped.block is None
+    assert result.stopped.message.startswith("Error control wants")
+    assert result.time[-1] <= result.stopped.time

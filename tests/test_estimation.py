@@ -364,3 +364,33 @@ def test_chi2_quantile_matches_tables() -> None:
     # Standard tables: chi2(0.95, 2) = 5.991, chi2(0.99, 10) = 23.209.
     assert chi2_quantile(0.95, 2) == pytest.approx(5.991, abs=5e-4)
     assert chi2_quantile(0.99, 10) == pytest.approx(23.209, abs=5e-4)
+
+
+def test_an_accelerometer_reading_the_model_cannot_explain_is_gated(model) -> None:
+    """Innovation gating (kalman.GATE_SIGMA): an accelerometer reading 1e3 sigmas from the
+    prediction (a slack cable's missing pull, say) leaves the update as if the channel had
+    no new sample; one at 3 sigmas is used."""
+    constants = kernel_constants(model)
+    rng = np.random.default_rng(3)
+    z = np.concatenate([model.hover_state(), DISTURBANCE])
+    P = _spd(rng, NUM_ESTIMATED) * 1e-2
+    variance = np.full(kalman.NUM_MEASURED, 1e-2)
+    command, gyro, ages = model.hover_input(), np.zeros(3), np.zeros(4)
+    start, _ = kalman.MEASURED_LAYOUT["acceleration"]
+    predicted, H = kalman.accelerometer(z, command, NO_LOAD_PARAMETERS, *constants)
+    sigma = np.sqrt(np.diag(H @ P @ H.T) + variance[start:start + 2])
+    only_accelerometer = np.array([False, False, True, False])
+
+    def update(offset_sigmas: float):
+        measured = np.zeros(kalman.NUM_MEASURED)
+        measured[start:start + 2] = predicted + offset_sigmas * sigma
+        return kalman.filter_update(z, P, command, gyro, False, measured, ages,
+                                    only_accelerometer, variance, np.zeros(NUM_ESTIMATED),
+                                    0.01, False, NO_LOAD_PARAMETERS, *constants)
+
+    gated_z, gated_P = update(1e3)
+    # a variance of 1e12 instead of 1e-2: what is left of the reading is ~1e-14 of it
+    np.testing.assert_allclose(gated_z, z, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(gated_P, P, rtol=0, atol=1e-9)
+    used_z, _ = update(3.0)
+    assert np.max(np.abs(used_z - z)) > 1e-4

@@ -90,6 +90,7 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from slung_drake import kalman
+from slung_drake.cable import inside_view
 from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, rescaled_cable
 from slung_drake.kalman import NUM_ESTIMATED
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
@@ -297,12 +298,26 @@ class SlungLoadEstimator(LeafSystem):
             return
         if t > estimate_time:
             clock[_TIME] = t
-        discrete_state.set_value(self._estimate, z[:_NX])
-        discrete_state.set_value(self._disturbance, z[_NX:NUM_ESTIMATED])
         if self.identified:
             self._store_parameters(z, P, discrete_state)
+        self._keep_load_in_view(z)
+        discrete_state.set_value(self._estimate, z[:_NX])
+        discrete_state.set_value(self._disturbance, z[_NX:NUM_ESTIMATED])
         discrete_state.set_value(self._covariance, P.reshape(-1))
         discrete_state.set_value(self._clock, clock)
+
+    def _keep_load_in_view(self, z: np.ndarray) -> None:
+        """The estimated load offset kept where the prediction model can hold it, within
+        :data:`slung_drake.cable.VIEW_RADIUS` of the (identified or believed) cable, in place
+        (:func:`slung_drake.cable.inside_view`): a constraint projection, as for the
+        parameters' bounds. Without it an estimate driven past the sphere's edge (no cable
+        encoder, the cable slack: measured in load_toss) stays there and the controller
+        fed it loses the vehicle."""
+        l = self.model.cable_length
+        if "cable_length" in self.identified:
+            l = float(z[NUM_ESTIMATED + self.identified.index("cable_length")])
+        load = [PredictionState.R, PredictionState.S, PredictionState.R_DOT, PredictionState.S_DOT]
+        z[load] = inside_view(*z[load], l)
 
     def _store_parameters(self, z: np.ndarray, P: np.ndarray,
                           discrete_state: DiscreteValues) -> None:
