@@ -180,9 +180,9 @@ class ClosedLoop:
                 ``progress_chunks`` equal parts of the run (e.g. a progress bar).
             stop_on_model_error: a run that leaves the models' envelope (a block raises a
                 :class:`~slung_drake.envelope.ModelEnvelopeError`: gimbal lock; or the
-                integrator gives up on a state that runs away) ends there instead of raising; the logs up to
-                that instant are returned with a :class:`~slung_drake.envelope.StopReason` in
-                ``SimulationResult.stopped``. Every other exception propagates: it is a bug,
+                integrator gives up on a state that runs away) ends there instead of raising;
+                the logs up to that instant are returned with a
+                :class:`~slung_drake.envelope.StopReason` in ``SimulationResult.stopped``. Every other exception propagates: it is a bug,
                 not a flight event.
             config: the integrator as a Drake ``SimulatorConfig`` (:meth:`create_simulator`).
         """
