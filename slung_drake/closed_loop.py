@@ -182,8 +182,8 @@ class ClosedLoop:
                 :class:`~slung_drake.envelope.ModelEnvelopeError`: gimbal lock; or the
                 integrator gives up on a state that runs away) ends there instead of raising;
                 the logs up to that instant are returned with a
-                :class:`~slung_drake.envelope.StopReason` in ``SimulationResult.stopped``. Every other exception propagates: it is a bug,
-                not a flight event.
+                :class:`~slung_drake.envelope.StopReason` in ``SimulationResult.stopped``.
+                Every other exception propagates: it is a bug, not a flight event.
             config: the integrator as a Drake ``SimulatorConfig`` (:meth:`create_simulator`).
         """
         if not (math.isfinite(duration) and duration > 0.0):
