@@ -120,7 +120,7 @@ from slung_drake.cable import (
     project_onto_sphere,
     snap,
 )
-from slung_drake.dynamics import cable_coupling
+from slung_drake.dynamics import cable_coupling, load_offset
 from slung_drake.layouts import (
     NUM_CABLE_STATES,
     NUM_LOAD_STATES,
@@ -410,7 +410,12 @@ class SlungLoad(LeafSystem):
     def _calc_cable(self, context: Context, value: AbstractValue) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
         mode = int(context.get_discrete_state(self._record_index).GetAtIndex(_MODE))
-        rho, rho_dot = _offset(x, mode, self.load.cable_length)
+        if mode == CableMode.CHART:  # zeta from (r, s): plain floats, as load_offset does
+            (r, s, _, r_dot, s_dot, _) = x.tolist()
+            (rho, rho_dot) = load_offset(r, s, r_dot, s_dot, self.load.cable_length)
+            rho, rho_dot = np.array(rho), np.array(rho_dot)
+        else:
+            rho, rho_dot = x[CableState.RHO], x[CableState.RHO_DOT]
         value.set_value(_Cable(x=x, mode=mode, rho=rho, rho_dot=rho_dot))
 
     # Forces -------------------------------------------------------------------------------
@@ -581,10 +586,10 @@ class SlungLoad(LeafSystem):
         output.SetAtIndex(0, 1.0 if exact else 0.0)
 
     def _calc_snap(self, context: Context, output: BasicVector) -> None:
-        jerk = self._snap_due.Eval(context)
-        if jerk is None and self._cable.Eval(context).mode != CableMode.SLACK:
+        if self._cable.Eval(context).mode != CableMode.SLACK:  # read at every step: cheap
             output.SetFromVector(self._no_snap)
             return
+        jerk = self._snap_due.Eval(context)
         output.SetFromVector(np.concatenate([
             [self._snap_guard(context)],
             np.zeros(3) if jerk is None else jerk.quad_velocity_change]))
