@@ -94,10 +94,12 @@ def comparison_table(results: dict[str, dict[str, dict[str, Any]]],
 
 
 def paper_scenarios() -> dict[str, Path]:
-    """The bundled scenarios the paper flew: those with its perfect state feedback (no
-    ``[estimator]``; the estimated-feedback ones go beyond it, docs/estimation.md)."""
+    """The bundled scenarios the paper flew: those it reports figures for (:data:`PAPER`),
+    with its perfect state feedback (no ``[estimator]``). The others go beyond it
+    (docs/estimation.md, docs/slung_load.md)."""
+    flown = {scenario for scenario, _ in PAPER}
     return {name: path for name, path in bundled_scenarios().items()
-            if load_scenario(path).estimator is None}
+            if name in flown and load_scenario(path).estimator is None}
 
 
 def compare_with_paper(out_dir: Path, duration: float | None = None, solver: str | None = None,
