@@ -302,7 +302,8 @@ def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pa
     """``replay.html``: every controller's flight overlaid on one clock (NMPC plan drawn)."""
     from slung_drake import visualization as vis
 
-    meshcat = vis.start_meshcat(0)  # a private server: the page is all that is kept
+    # A private server, unannounced: the page is all that is kept (no live view asked for).
+    meshcat = vis.start_meshcat(0, announce=False)
     reference = build_reference(scenario)
     end = max(run.result.time[-1] for run in runs.values())
     path = np.stack([reference.at(t)[PredictionState.POSITION]

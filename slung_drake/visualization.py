@@ -46,6 +46,7 @@ Two ways to use it
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -97,17 +98,29 @@ PREDICTED_LOAD_RGBA = Rgba(0.9, 0.4, 0.6, 1.0)
 _MIN_SEGMENT_LENGTH = 1e-6
 
 
-def start_meshcat(port: int | None = None) -> Meshcat:
+def start_meshcat(port: int | None = None, announce: bool = True) -> Meshcat:
     """A Drake Meshcat server on ``port``.
 
     ``None`` takes the first free port from 7000 to 7999, ``0`` an arbitrary free ("ephemeral")
     port (use it in tests so that parallel runs never collide); otherwise 1024..65535.
+    ``announce=False`` keeps Drake's "Meshcat listening for connections at ..." log line quiet:
+    for a private server that only records a replay page, which nobody is meant to open.
     """
     if port is not None and port != 0 and not 1024 <= port <= 65535:
         raise ParameterError(
             f"start_meshcat.port = {port!r} is invalid; allowed: None, 0 or an integer in "
             "[1024, 65535]")
-    return Meshcat(port)
+    if announce:
+        return Meshcat(port)
+    # Drake's C++ log goes to Python's "drake" logger (pydrake.common); the line is an INFO
+    # record, so the logger is raised to WARNING while the server starts, then restored.
+    log = logging.getLogger("drake")
+    level = log.level
+    log.setLevel(max(level, logging.WARNING))
+    try:
+        return Meshcat(port)
+    finally:
+        log.setLevel(level)
 
 
 def quad_pose(position: Sequence[float], euler: Sequence[float]) -> RigidTransform:

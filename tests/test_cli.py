@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import subprocess
@@ -65,9 +66,14 @@ def test_scenario_specific_plots(tmp_path: Path) -> None:
                                               (["--no-replay"], True, False),
                                               (["--no-plots", "--no-replay"], False, False)])
 def test_no_plots_and_no_replay_skip_only_those_outputs(flags: list[str], png: bool,
-                                                         html: bool, tmp_path: Path) -> None:
-    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "0.2",
-                 "--out", str(tmp_path), *flags]) == 0
+                                                         html: bool, tmp_path: Path,
+                                                         caplog) -> None:
+    # Drake's C++ log reaches Python's "drake" logger: listened to at INFO, the level of its
+    # "Meshcat listening for connections" line, which a batch run's replay must not print.
+    with caplog.at_level(logging.INFO, logger="drake"):
+        assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "0.2",
+                     "--out", str(tmp_path), *flags]) == 0
+    assert not [r for r in caplog.records if "listening" in r.getMessage()]
     assert (tmp_path / "metrics.json").is_file() and (tmp_path / "signals_lqr.csv").is_file()
     assert bool(list(tmp_path.glob("*.png"))) == png
     assert (tmp_path / "replay.html").is_file() == html

@@ -9,6 +9,7 @@ operation; 1e-12 leaves a wide margin and still catches any wrong sign or axis.
 
 from __future__ import annotations
 
+import logging
 import re
 
 import numpy as np
@@ -236,3 +237,13 @@ def test_bad_input_is_rejected_with_field_and_range(meshcat):
         start_meshcat(80)
     with pytest.raises(ParameterError, match=r"publish_period = 0 .*\(0, inf\)"):
         SlungLoadMeshcatPublisher(None, publish_period=0)
+
+
+@pytest.mark.parametrize("announce", [True, False])
+def test_a_private_server_starts_without_drakes_listening_line(announce: bool, caplog) -> None:
+    drake_log = logging.getLogger("drake")
+    with caplog.at_level(logging.INFO, logger="drake"):
+        start_meshcat(0, announce=announce)
+        assert drake_log.level == logging.INFO  # restored after the quiet start
+    heard = [r.getMessage() for r in caplog.records if "listening" in r.getMessage()]
+    assert len(heard) == (1 if announce else 0), heard
