@@ -25,6 +25,7 @@ scenario's label or file stem (never a path; see :mod:`slung_drake.scenario`) or
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import os
@@ -232,7 +233,12 @@ def integer_argument(allowed: Range) -> Callable[[str], int]:
 
 def _sweep(args: argparse.Namespace) -> int:
     from slung_drake.sweep.report import write_report
-    from slung_drake.sweep.run import SchedulerUnreachable, run_sweep
+    from slung_drake.sweep.run import (
+        SchedulerUnreachable,
+        check_out_folder,
+        run_sweep,
+        sweep_client,
+    )
     from slung_drake.sweep.spec import load_sweep, resolve_sweep
 
     if args.resume and args.out is None:
@@ -242,11 +248,16 @@ def _sweep(args: argparse.Namespace) -> int:
         raise OptionError("--workers", "not with --scheduler (an existing cluster has its own "
                           "workers); allowed: one of --workers, --scheduler")
     sweep = load_sweep(resolve_sweep(args.sweep), duration=args.duration)
-    out = _make_out_folder(args.out, sweep.name)
-    try:
-        rows = run_sweep(sweep, out, args.workers, args.scheduler, args.resume)
-    except SchedulerUnreachable as error:
-        raise OptionError("--scheduler", str(error)) from None
+    check_out_folder(sweep, args.out, args.resume)  # refusals before anything is created
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.scheduler is not None:
+            try:
+                client = stack.enter_context(sweep_client(None, args.scheduler))
+            except SchedulerUnreachable as error:
+                raise OptionError("--scheduler", str(error)) from None
+        out = _make_out_folder(args.out, sweep.name)
+        rows = run_sweep(sweep, out, args.workers, args.scheduler, args.resume, client=client)
     table = write_report(sweep, rows, out)
     print(f"\n{sweep.name}: {sweep.description}\n{table}\noutputs written to {out}")
     return 0

@@ -17,18 +17,20 @@ from pathlib import Path
 
 import dask
 import pytest
+import sweep_faults
 from dask.distributed import Client, LocalCluster
 
 from slung_drake.cli import main
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.params import CostWeights
+from slung_drake.sweep import flight_process
 from slung_drake.sweep.report import write_report
 from slung_drake.sweep.run import (
     SINGLE_THREADED_BLAS,
     FlightTask,
+    fly_task,
     local_cluster,
     read_results,
-    run_flight,
     run_sweep,
 )
 from slung_drake.sweep.spec import bundled_sweeps, load_sweep
@@ -158,19 +160,12 @@ duration = 0.5
 
 def test_a_flight_that_fails_at_run_time_is_a_row_with_its_reason(tmp_path: Path,
                                                                    monkeypatch, capsys) -> None:
-    # Valid input no longer fails at run time, so the failure is injected: the workers are
-    # threads of this process (an in-process cluster, reached with --scheduler), where the
-    # runner's `fly` is replaced by one that raises for the 1 kg variant.
+    # The failure is injected (tests/sweep_faults.py): the workers are threads of this process
+    # (an in-process cluster, reached with --scheduler), whose flight processes are handed the
+    # replaced fly_task, which raises for the 1 kg variant.
     from slung_drake.sweep import run as sweep_run
 
-    real_fly = sweep_run.fly
-
-    def failing_fly(scenario, *args, **kwargs):
-        if scenario.load.mass == 1.0:
-            raise RuntimeError("injected failure in the 1 kg flight")
-        return real_fly(scenario, *args, **kwargs)
-
-    monkeypatch.setattr(sweep_run, "fly", failing_fly)
+    monkeypatch.setattr(sweep_run, "fly_task", sweep_faults.fail_the_1kg_flight)
     sweep_file = write(tmp_path, """
 scenario = "load_displacement"
 controllers = ["lqr"]
@@ -192,6 +187,7 @@ signals = true
                          "--out", str(out)]) == 0
     finally:
         gc.enable()
+        flight_process.shutdown()
     good, bad = read_results(out / "results.csv").values()
     assert (good["status"], good["reason"]) == ("ok", "")
     assert bad["status"] == "error" and "injected failure" in bad["reason"]
@@ -210,7 +206,7 @@ def test_a_flight_past_its_wall_clock_limit_is_a_timeout_row(tmp_path: Path) -> 
     # The limit is checked after each hundredth of the flight: 1 ns has passed by the first.
     sweep = load_sweep(write(tmp_path, FOUR_FLIGHTS))
     task = FlightTask(sweep.variants[0].data, str(sweep.base), "lqr", 1e-9, None)
-    outcome = run_flight(task)
+    outcome = fly_task(task)
     assert outcome["status"] == "timeout" and "wall-clock limit 1e-09 s" in outcome["reason"]
 
 

@@ -40,6 +40,7 @@ import csv
 import datetime
 import gc
 import importlib.metadata
+import json
 import math
 import os
 import platform
@@ -55,12 +56,14 @@ from dask.distributed import Client, LocalCluster, as_completed
 from slung_drake.feasibility import feasibility_warnings
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.runner import fly, write_json, write_signals_csv
-from slung_drake.scenario import scenario_from_data
+from slung_drake.scenario import ScenarioError, scenario_from_data
+from slung_drake.sweep.flight_process import HANG_GRACE, Died, Hung, call_isolated
 from slung_drake.sweep.spec import Flight, Sweep
 
 __all__ = ["FlightTask", "FlightTimeout", "SchedulerUnreachable", "CONNECT_TIMEOUT", "STATUSES",
-           "SINGLE_THREADED_BLAS", "local_cluster", "run_flight", "run_sweep", "result_fields",
-           "read_results", "Progress"]
+           "SINGLE_THREADED_BLAS", "IDENTITY_FIELDS", "SWEEP_JSON_MATCH", "local_cluster",
+           "sweep_client", "run_flight", "fly_task", "run_sweep", "result_fields", "read_results",
+           "check_out_folder", "Progress"]
 
 #: A flight's outcome (module docstring).
 STATUSES = ("ok", "envelope", "timeout", "error")
@@ -71,6 +74,11 @@ SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
 #: How long to wait for an existing scheduler to answer [s].
 CONNECT_TIMEOUT = 10.0
 _OUTCOME_FIELDS = ("status", "reason", "warnings")
+#: The columns that name a flight in ``results.csv``, before the varied keys' columns.
+IDENTITY_FIELDS = ("index", "flight", "controller")
+#: The ``sweep.json`` fields ``--resume`` requires equal to the sweep's (the rest describe a
+#: run and are rewritten: the file's path, description, flight_timeout_s, signals, variants).
+SWEEP_JSON_MATCH = ("name", "keys")
 _SOFTWARE = ("slung_drake", "drake", "numpy", "matplotlib", "dask", "distributed")
 
 
@@ -105,10 +113,29 @@ def _one_line(text: str) -> str:
 
 
 def run_flight(task: FlightTask) -> dict[str, Any]:
-    """Fly one flight (on a worker); its outcome fields and metrics, whatever happens.
+    """Fly one flight (on a worker) in a flight process; its outcome, whatever happens.
+
+    :func:`fly_task` runs in a child process of the worker
+    (:mod:`slung_drake.sweep.flight_process`), killed when it has not returned
+    :data:`~slung_drake.sweep.flight_process.HANG_GRACE` seconds after ``task.timeout``: a
+    flight stuck inside one call is a ``timeout`` row too, and the worker flies on.
+    """
+    limit = task.timeout + HANG_GRACE
+    try:
+        return call_isolated(fly_task, task, limit)
+    except Hung:
+        return {"status": "timeout", "reason": f"wall-clock limit {task.timeout:g} s exceeded: "
+                f"no return within {limit:g} s (stuck in one call), its process killed"}
+    except (Died, RuntimeError) as error:
+        return {"status": "error", "reason": _one_line(f"{type(error).__name__}: {error}")}
+
+
+def fly_task(task: FlightTask) -> dict[str, Any]:
+    """Fly one flight here; its outcome fields and metrics, whatever happens.
 
     Every exception a flight raises becomes an ``error`` outcome: a sweep is where flights
-    that break are looked for, and one must not stop the others.
+    that break are looked for, and one must not stop the others. The wall-clock limit is
+    checked after each hundredth of the flight (:func:`run_flight` also bounds one call).
     """
     start = time.perf_counter()
 
@@ -160,11 +187,128 @@ def _row(flight: Flight, outcome: Mapping[str, Any]) -> dict[str, str]:
 
 
 def read_results(path: Path) -> dict[str, dict[str, str]]:
-    """The rows of a ``results.csv`` by flight key (empty if there is no file)."""
+    """The rows of a ``results.csv`` (UTF-8) by flight key (empty if there is no file)."""
     if not path.is_file():
         return {}
-    with path.open(newline="") as stream:
+    with path.open(newline="", encoding="utf-8") as stream:
         return {row["flight"]: row for row in csv.DictReader(stream) if row.get("flight")}
+
+
+class ResultsRefused(ScenarioError):
+    """``--out`` holds results this sweep must not touch; one line: the file, what differs."""
+
+
+def _read_table(path: Path) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and rows of a CSV file; ResultsRefused when it is not a readable CSV."""
+    try:
+        with path.open(newline="", encoding="utf-8") as stream:
+            reader = csv.reader(stream, strict=True)
+            header = next(reader, None)
+            table = list(reader)
+    except UnicodeDecodeError as error:
+        raise ResultsRefused(path, "encoding", f"byte {error.start} is not UTF-8; allowed: "
+                             "the UTF-8 results.csv this sweep wrote") from None
+    except csv.Error as error:
+        raise ResultsRefused(path, "format", f"not CSV ({_one_line(str(error))}); allowed: "
+                             "the results.csv this sweep wrote") from None
+    except OSError as error:
+        raise ResultsRefused(path, "file", f"cannot be read ({error.strerror}); allowed: a "
+                             "readable results.csv") from None
+    if not header or len(set(header)) != len(header):
+        problem = "no header" if not header else "a column named twice in the header"
+        raise ResultsRefused(path, "header", f"{problem}; allowed: the header this sweep "
+                             "writes (index, flight, controller, ...)")
+    rows = []
+    for number, cells in enumerate(table, start=2):  # line 1 is the header
+        if len(cells) != len(header):
+            raise ResultsRefused(path, f"line {number}", f"{len(cells)} cells under a header "
+                                 f"of {len(header)}; allowed: one cell per column")
+        rows.append(dict(zip(header, cells)))
+    return header, rows
+
+
+def _check_header(sweep: Sweep, path: Path, header: list[str]) -> None:
+    """Identity columns, then the varied keys, then the outcome: as this sweep writes them;
+    metric columns after those may differ (a newer or older version's metrics)."""
+    mine = [*IDENTITY_FIELDS, *sweep.keys, *_OUTCOME_FIELDS]
+    if header[:len(mine)] != mine:
+        found = ", ".join(header[:len(mine)])
+        raise ResultsRefused(path, "header", f"columns {found} are another sweep's; allowed: "
+                             f"this sweep's {', '.join(mine)}, then metric columns")
+
+
+def _check_rows(sweep: Sweep, path: Path, rows: list[dict[str, str]]
+                ) -> dict[str, dict[str, str]]:
+    """Every row one of this sweep's flights, once, with its identity cells; by flight key."""
+    flights = {flight.key: flight for flight in sweep.flights()}
+    kept: dict[str, dict[str, str]] = {}
+    for number, row in enumerate(rows, start=2):
+        key = row["flight"]
+        flight = flights.get(key)
+        if flight is None:
+            raise ResultsRefused(path, f"line {number}: flight", f"{key!r} is not one of this "
+                                 "sweep's flights (another sweep's results?); allowed: the "
+                                 "flight keys of this sweep's variants and controllers")
+        if key in kept:
+            raise ResultsRefused(path, f"line {number}: flight", f"{key!r} is a second row of "
+                                 "one flight; allowed: one row per flight")
+        expected = {k: v for k, v in _row(flight, {}).items()
+                    if k in (*IDENTITY_FIELDS, *sweep.keys)}
+        for column, value in expected.items():
+            if row[column] != value:
+                raise ResultsRefused(path, f"line {number}: {column}", f"{row[column]!r} "
+                                     f"differs from this sweep's {value!r} for flight {key}; "
+                                     "allowed: the rows this sweep wrote")
+        if row["status"] not in STATUSES:
+            raise ResultsRefused(path, f"line {number}: status", f"{row['status']!r} is not "
+                                 f"allowed; allowed: one of {', '.join(STATUSES)}")
+        kept[key] = row
+    return kept
+
+
+def _check_sweep_json(sweep: Sweep, path: Path) -> None:
+    """The fields :data:`SWEEP_JSON_MATCH` of an earlier run's ``sweep.json`` equal ours."""
+    try:
+        earlier = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ResultsRefused(path, "file", f"unreadable ({_one_line(str(error))}); allowed: "
+                             "the sweep.json this sweep wrote") from None
+    ours = sweep.resolved()
+    for field in SWEEP_JSON_MATCH:
+        theirs = earlier.get(field) if isinstance(earlier, dict) else None
+        if theirs != ours[field]:
+            raise ResultsRefused(path, field, f"{theirs!r} differs from this sweep's "
+                                 f"{ours[field]!r}; allowed: the folder of this sweep")
+
+
+def check_out_folder(sweep: Sweep, out_dir: Path | None, resume: bool
+                     ) -> dict[str, dict[str, str]]:
+    """The rows ``--resume`` keeps, by flight key; ResultsRefused before anything is changed.
+
+    Without ``resume`` a folder that holds a sweep's results (``results.csv`` or
+    ``sweep.json``) is refused, never overwritten. With it, ``results.csv`` must be this
+    sweep's: a UTF-8 CSV whose header starts with the identity, varied-key and outcome columns
+    this sweep writes (metric columns after them may differ), every row one of this sweep's
+    flights, once, with the same identity cells, a known status; and ``sweep.json``'s fields
+    :data:`SWEEP_JSON_MATCH` equal to this sweep's. A missing file is no result yet.
+    """
+    if out_dir is None:
+        return {}
+    results, described = out_dir / "results.csv", out_dir / "sweep.json"
+    if not resume:
+        for path in (results, described):
+            if path.exists():
+                raise ResultsRefused(path, "--out", "already holds a sweep's results; "
+                                     "allowed: --resume to continue that sweep, or a new or "
+                                     "empty folder")
+        return {}
+    if described.exists():
+        _check_sweep_json(sweep, described)
+    if not results.exists():
+        return {}
+    header, rows = _read_table(results)
+    _check_header(sweep, results, header)
+    return _check_rows(sweep, results, rows)
 
 
 def _write_results(path: Path, fields: list[str], rows: list[dict[str, str]]) -> None:
@@ -223,13 +367,14 @@ class Progress:
 
 
 @contextlib.contextmanager
-def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+def sweep_client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on the scheduler at ``scheduler``, else on a new LocalCluster of
-    ``workers`` (default: one per core) single-threaded worker processes, closed on exit."""
+    ``workers`` (default: one per core) single-threaded worker processes, closed on exit.
+    Raises :class:`SchedulerUnreachable` at once when ``scheduler`` does not answer."""
     if scheduler is not None:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, ValueError) as error:  # refused, timed out, not an address
+        except (OSError, ValueError, TypeError) as error:  # refused, timed out, not an address
             raise SchedulerUnreachable(
                 f"cannot connect to {scheduler!r} ({_one_line(str(error))}); allowed: the "
                 "address of a running Dask scheduler, e.g. tcp://host:8786") from None
@@ -256,51 +401,62 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False,
-              stream: TextIO | None = None) -> list[dict[str, str]]:
+              stream: TextIO | None = None, client: Client | None = None
+              ) -> list[dict[str, str]]:
     """Fly every flight of ``sweep`` not already done; the sorted rows of ``results.csv``.
+
+    Every refusal comes before anything is created or changed: ``out_dir`` checked
+    (:func:`check_out_folder`), then the cluster reached, then ``out_dir`` made.
 
     Args:
         sweep: the validated sweep.
         out_dir: the sweep's folder (created if needed).
         workers: LocalCluster worker processes (default: one per core); ignored with
-            ``scheduler``.
-        scheduler: address of an existing Dask scheduler, e.g. ``tcp://host:8786``.
-        resume: keep the rows of ``out_dir/results.csv`` that belong to this sweep.
+            ``scheduler`` or ``client``.
+        scheduler: address of an existing Dask scheduler, e.g. ``tcp://host:8786`` (with
+            ``client``, the address it is connected to, for ``sweep.json``).
+        resume: keep the rows of ``out_dir/results.csv``, which must be this sweep's.
         stream: where the progress line goes (default stderr).
+        client: a Dask client already connected (then ``workers`` and ``scheduler`` unused).
     """
     stream = sys.stderr if stream is None else stream
-    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = check_out_folder(sweep, out_dir, resume)
     results = out_dir / "results.csv"
     flights = sweep.flights()
     order = {flight.key: position for position, flight in enumerate(flights)}
     fields = result_fields(sweep)
-    rows: dict[str, dict[str, str]] = {}
-    if resume:
-        earlier = read_results(results)
-        rows = {flight.key: _row(flight, earlier[flight.key]) for flight in flights
-                if flight.key in earlier}
-        dropped = len(set(earlier) - set(order))
-        stream.write(f"sweep: resuming, {len(rows)} of {len(flights)} flights already in "
-                     f"{results}" + (f" ({dropped} rows of other flights dropped)\n"
-                                     if dropped else "\n"))
-
-    def save() -> list[dict[str, str]]:
-        ordered = [rows[key] for key in sorted(rows, key=order.__getitem__)]
-        _write_results(results, fields, ordered)
-        return ordered
-
+    fields += list(dict.fromkeys(k for row in rows.values() for k in row if k not in fields))
     todo = [flight for flight in flights if flight.key not in rows]
-    with _client(workers, scheduler) if todo else contextlib.nullcontext() as client:
-        threads = client.nthreads() if client is not None else {}
+    if client is not None or not todo:
+        connection: contextlib.AbstractContextManager[Any] = contextlib.nullcontext(client)
+    else:
+        connection = sweep_client(workers, scheduler)
+    with connection as client:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        partial = results.with_suffix(".csv.partial")
+        if partial.exists():
+            partial.unlink()
+            stream.write(f"sweep: removed {partial}, left by an interrupted write "
+                         f"({results.name} holds every finished flight)\n")
+        if resume:
+            stream.write(f"sweep: resuming, {len(rows)} of {len(flights)} flights already in "
+                         f"{results}\n")
+
+        def save() -> list[dict[str, str]]:
+            ordered = [rows[key] for key in sorted(rows, key=order.__getitem__)]
+            _write_results(results, fields, ordered)
+            return ordered
+
+        threads = client.nthreads() if todo else {}
         started = datetime.datetime.now().astimezone().isoformat(timespec="seconds")
         write_json({**sweep.resolved(), "software": _versions(),
                     "run": {"started": started, "scheduler": scheduler or "LocalCluster",
-                            "workers": len(threads) if client else None,  # None: no flight
-                            "threads": sum(threads.values()) if client else None,
+                            "workers": len(threads) if todo else None,  # None: no flight
+                            "threads": sum(threads.values()) if todo else None,
                             "flights": len(flights), "already_done": len(rows)}},
                    out_dir / "sweep.json")
         ordered = save()
-        if client is None:
+        if not todo:
             return ordered
         progress = Progress(len(todo), stream)
         futures = {client.submit(run_flight, FlightTask.of(flight, sweep, out_dir),

@@ -1,0 +1,31 @@
+"""Faults injected into sweep flights by replacing ``slung_drake.sweep.run.fly_task``.
+
+Valid input no longer fails or hangs at run time, so the tests make a flight do so. These run
+in flight processes (:mod:`slung_drake.sweep.flight_process`), which import them by name: this
+folder is on the test process's ``sys.path``, which flight processes inherit.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from slung_drake.sweep.run import FlightTask, fly_task
+
+
+def _one_kilogram(task: FlightTask) -> bool:
+    return task.data.get("load", {}).get("mass") == 1.0
+
+
+def fail_the_1kg_flight(task: FlightTask) -> dict[str, Any]:
+    """Raise in the flight process for the 1 kg variant; fly the others."""
+    if _one_kilogram(task):
+        raise RuntimeError("injected failure in the 1 kg flight")
+    return fly_task(task)
+
+
+def hang_the_1kg_flight(task: FlightTask) -> dict[str, Any]:
+    """Never return for the 1 kg variant (one call that blocks: no cooperative check runs)."""
+    if _one_kilogram(task):
+        threading.Event().wait()
+    return fly_task(task)
