@@ -7,6 +7,8 @@ folder is on the test process's ``sys.path``, which flight processes inherit.
 
 from __future__ import annotations
 
+import math
+import os
 import threading
 from typing import Any
 
@@ -29,3 +31,20 @@ def hang_the_1kg_flight(task: FlightTask) -> dict[str, Any]:
     if _one_kilogram(task):
         threading.Event().wait()
     return fly_task(task)
+
+
+def die_in_the_1kg_flight(task: FlightTask) -> dict[str, Any]:
+    """End the flight process at once (exit code 3) for the 1 kg variant, as a crash would."""
+    if _one_kilogram(task):
+        os._exit(3)
+    return fly_task(task)
+
+
+def block_forever(_: object) -> None:
+    """A call that never returns."""
+    threading.Event().wait()
+
+
+def square_root(x: float) -> float:
+    """math.sqrt: raises ValueError for x < 0 (a call that raises in the flight process)."""
+    return math.sqrt(x)
