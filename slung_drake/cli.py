@@ -16,8 +16,10 @@ anything is simulated or written. Numeric options obey the scenario files' rules
 words: ``--duration`` is the ``duration`` key's range, ``--r0`` the ``initial.load_offset`` rule
 for the default cable.
 
-Outputs go to ``--out`` (an existing folder is reused, its outputs overwritten) or to a new
-folder ``runs/<name>-<YYYYmmdd-HHMMSS>``, created atomically (``-2``, ``-3``, ... appended when a
+Outputs go to ``--out`` (an existing folder is reused, its outputs overwritten — except by
+``sweep``, which refuses a folder holding a sweep's ``results.csv`` or ``sweep.json`` unless
+``--resume`` continues that very sweep) or to a new folder ``runs/<name>-<YYYYmmdd-HHMMSS>``,
+created atomically (``-2``, ``-3``, ... appended when a
 run started in the same second took the name). It stays under ``runs/``: the name is a
 scenario's label or file stem (never a path; see :mod:`slung_drake.scenario`) or the command.
 """
@@ -324,9 +326,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
                             "LocalCluster)")
     sweep.add_argument("--out", type=_out_folder, default=None,
-                       help="output folder (default: a new runs/<name>-<time>)")
+                       help="output folder (default: a new runs/<name>-<time>); one that "
+                            "already holds a sweep's results is refused without --resume")
     sweep.add_argument("--resume", action="store_true",
-                       help="fly only the flights not yet in --out's results.csv")
+                       help="continue the sweep in --out: fly only the flights not yet in its "
+                            "results.csv, which must be this sweep's (its flights, identity "
+                            "columns, sweep.json name and keys), else refused")
     sweep.add_argument("--duration", type=number_argument(DURATION), default=None,
                        help=f"fly every variant for this many seconds, in {DURATION}")
     sweep.set_defaults(func=_sweep)

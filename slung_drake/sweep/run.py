@@ -11,10 +11,12 @@ A flight (:func:`run_flight`, on a worker) never stops the sweep. Its row's ``st
 * ``ok`` — flew the whole duration;
 * ``envelope`` — left the models' envelope (:class:`~slung_drake.envelope.StopReason` in
   ``reason``); its metrics are those of the flight up to that instant;
-* ``timeout`` — exceeded the sweep's ``flight_timeout`` of wall-clock time (checked after each
-  hundredth of the flight; the NMPC's own ``time_budget`` bounds one control step);
-* ``error`` — raised (the exception in ``reason``), or its worker died more often than Dask
-  retries.
+* ``timeout`` — exceeded the sweep's ``flight_timeout`` of wall-clock time: checked after each
+  hundredth of the flight, and pre-emptively, since each flight runs in a child process of its
+  worker (:mod:`~slung_drake.sweep.flight_process`) that is killed when it has not returned
+  one second past the limit (a flight stuck inside one call);
+* ``error`` — raised (the exception in ``reason``), its flight process died, or its worker
+  died more often than Dask retries.
 
 A flight writes its metrics only (and its signals CSV when the sweep asks): no plots, no replay
 page, no Meshcat server. Outputs in the sweep's folder:
@@ -28,9 +30,12 @@ page, no Meshcat server. Outputs in the sweep's folder:
 * ``signals/<flight>.csv`` — when the sweep's ``signals = true`` (the workers write it, so an
   external cluster needs the folder on a file system they share).
 
-``resume=True`` keeps the rows of ``results.csv`` whose flight key (a hash of the variant's
-scenario table and controller, :func:`~slung_drake.sweep.spec.flight_key`) is in the sweep and
-flies only the others.
+``resume=True`` keeps the rows of ``results.csv`` and flies only the other flights, once
+:func:`check_out_folder` has found the folder to be this sweep's: every row's flight key (a hash
+of the variant's scenario table and controller, :func:`~slung_drake.sweep.spec.flight_key`)
+one of the sweep's, its identity cells (index, controller, varied values) the sweep's, and
+``sweep.json``'s ``name`` and ``keys`` equal; anything else is refused before anything is
+changed. Without it, a folder that already holds ``results.csv`` or ``sweep.json`` is refused.
 """
 
 from __future__ import annotations
