@@ -100,12 +100,23 @@ _NAME_RULE = ("a label of at most 64 ASCII letters, digits, '_', '-', '.', not s
 
 
 
+def printable(text: str) -> str:
+    """``text`` with every character that is not printable (a newline, a control character)
+    written as its Python escape, so that a message stays one readable line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class ScenarioError(ValueError):
-    """A scenario file is malformed; the message is one line: file, key, what is allowed."""
+    """A scenario file is malformed; the message is one line: file, key, what is allowed.
+
+    The parts are made :func:`printable`: a key or value from the file may hold a newline.
+    """
 
     def __init__(self, path: Path | str, key: str, problem: str) -> None:
-        super().__init__(f"{path}: {key}: {problem}")
-        self.path, self.key, self.problem = str(path), key, problem
+        self.path, self.key, self.problem = printable(str(path)), printable(key), printable(problem)
+        super().__init__(f"{self.path}: {self.key}: {self.problem}")
 
 
 def number_problem(value: Any, allowed: Range) -> str | None:
@@ -114,7 +125,7 @@ def number_problem(value: Any, allowed: Range) -> str | None:
     The one wording for a number in a scenario file and in a command-line option.
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f"expected a number in {allowed}, got {value!r}"
+        return f"{value!r} is not a number; allowed: a number in {allowed}"
     if not math.isfinite(value) or not allowed.contains(value):
         return f"{value!r} is outside the allowed range {allowed}"
     return None
@@ -252,7 +263,8 @@ class TableReader:
     def section(self, name: str) -> Mapping[str, Any]:
         value = self.data.get(name, {})
         if not isinstance(value, Mapping):
-            raise self.fail(name, f"must be a table ([{name}]), got {type(value).__name__}")
+            raise self.fail(name, f"must be a table ([{name}]), got {type(value).__name__}; "
+                            f"allowed: a table [{name}] of its keys")
         return value
 
     def params(self, name: str, cls: type[ParamSet], data: Mapping[str, Any] | None = None,
@@ -264,7 +276,8 @@ class TableReader:
             key = f"{name}.{error.field}" if error.field else name
             raise self.fail(key, str(error)) from None
         except TypeError as error:  # e.g. a None that from_dict could not place
-            raise self.fail(name, str(error)) from None
+            raise self.fail(name, f"{error}; allowed: the keys of {cls.__name__} with their "
+                            "values") from None
 
     def number(self, data: Mapping[str, Any], key: str, where: str, allowed: Range,
                default: float | None = None) -> float:
@@ -312,14 +325,15 @@ def _read_reference(reader: TableReader, load: LoadParams
     if kind == "load_circle":
         spec = reader.params("reference", LoadCircleSpec, data)
         if spec.radius >= load.cable_length:
-            raise reader.fail("reference.radius", f"{spec.radius:g} must be less than the "
-                              f"cable length {load.cable_length:g} m")
+            raise reader.fail("reference.radius", f"{spec.radius:g} m is not less than the "
+                              f"cable length; allowed: a radius in (0, {load.cable_length:g}) m")
         return spec
     reader.check_keys(data, {"waypoints", "segment_time", "start_time", "profile"},
                       "reference.")
     points = data.get("waypoints")
     if not isinstance(points, list) or not points:
-        raise reader.fail("reference.waypoints", "must be a non-empty list of [x, y, z] points")
+        raise reader.fail("reference.waypoints", f"{points!r} is not allowed; allowed: a "
+                          "non-empty list of [x, y, z] points")
     checked = []
     for i, point in enumerate(points):
         if (not isinstance(point, list) or len(point) != 3
@@ -433,7 +447,14 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
     model = (reader.params("model", ModelBelief, **ModelBelief.of(load).to_dict())
              if "model" in data else None)
     believed = load if model is None else model.believed_load(load)
-    problem = riccati_problem(vehicle, believed, env, sections["weights"], constraints, nmpc)
+    try:  # degenerate numbers in range (a 5e-324 kg mass): no hover, or a division by zero
+        with np.errstate(all="raise"):
+            problem = riccati_problem(vehicle, believed, env, sections["weights"], constraints,
+                                      nmpc)
+    except (RuntimeError, ArithmeticError) as error:
+        raise reader.fail("vehicle", "the controllers cannot be designed around this vehicle "
+                          f"and (believed) load ({' '.join(str(error).split())}); allowed: "
+                          "parameters whose hover the prediction model holds") from None
     if problem is not None:
         raise reader.fail("weights.state_diag", problem)
     return Scenario(
@@ -483,7 +504,8 @@ def resolve_bundled(name_or_path: str, bundled: Mapping[str, Path], kind: str) -
     if path.suffix == ".toml" or path.exists():
         return path
     raise ScenarioError(name_or_path, kind,
-                        f"not a bundled {kind} or a file; bundled: {', '.join(bundled)}")
+                        f"not a bundled {kind} or a file; allowed: a TOML file or a bundled "
+                        f"{kind}: {', '.join(bundled)}")
 
 
 def bundled_scenarios() -> dict[str, Path]:

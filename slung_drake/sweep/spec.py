@@ -135,9 +135,14 @@ class Sweep:
                               "duration_s": v.scenario.duration} for v in self.variants]}
 
 
+def _json(value: Any) -> str:
+    """Canonical JSON of TOML data; a TOML date or time is written as its ISO text."""
+    return json.dumps(value, sort_keys=True, default=str)
+
+
 def flight_key(data: Mapping[str, Any], controller: str) -> str:
     """The flight's identity: a hash of its scenario table (canonical JSON) and controller."""
-    text = json.dumps({"scenario": data, "controller": controller}, sort_keys=True)
+    text = _json({"scenario": data, "controller": controller})
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -261,7 +266,7 @@ def _read_grid(reader: TableReader) -> dict[str, tuple[_Path, list[Any]]]:
         if not isinstance(values, list) or not values:
             raise reader.fail(f"grid.{text}", f"{values!r} is not allowed; allowed: a "
                               "non-empty list of values")
-        if len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
+        if len({_json(v) for v in values}) != len(values):
             raise reader.fail(f"grid.{text}", f"{values!r} repeats a value; allowed: distinct "
                               "values (a repeated one would be the same flight)")
         grid[text] = (parsed, values)
@@ -344,7 +349,7 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
         try:
             scenario = scenario_from_data(variant_data, base_file)
         except ScenarioError as error:
-            raise reader.fail(f"variant {index} {json.dumps(values)}: {error.key}",
+            raise reader.fail(f"variant {index} {_json(values)}: {error.key}",
                               error.problem) from None
         variants.append(Variant(index, values, variant_data, scenario))
     return Sweep(name=name, description=reader.string(data, "description", "", default=""),
