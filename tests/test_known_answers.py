@@ -1,0 +1,377 @@
+"""Known answers for every number the toolbox reports and every force its plant applies.
+
+Each expected value is computed here independently of the code under test: by hand from the
+definition (the arithmetic written out), in closed form, or by a second method (the cable
+coupling from a linear solve of Newton's equations with the constraint, not from its closed
+form). Inputs are chosen so that each term of a formula changes the answer: non-zero wind and
+velocities together, unequal rotor speeds, errors that vary along a flight. Tolerances: the
+arithmetic is a few double-precision operations, exact to ~1e-15 relative; 1e-12 leaves room
+for the reordered sums and still catches any wrong sign, factor or term.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slung_drake.aero import drag_force, drag_gain, gained_drag
+from slung_drake.dynamics import PredictionModel, cable_coupling
+from slung_drake.layouts import Input, LoadState, PlantState
+from slung_drake.metrics import METRIC_KEYS, FlightLog, compute_metrics
+from slung_drake.params import (
+    STATE_NAMES,
+    ControlConstraints,
+    EnvironmentParams,
+    FlappingLimits,
+    LoadParams,
+    VehicleParams,
+)
+from slung_drake.rotor import RotorModel, rotor_positions, rotor_wrench
+from slung_drake.sweep.report import summary_table
+from slung_drake.sweep.spec import Sweep
+
+REL = 1e-12
+VEHICLE, LOAD, ENV = VehicleParams(), LoadParams(), EnvironmentParams()
+
+
+# --- Drag ---------------------------------------------------------------------------------------
+def test_drag_is_half_rho_cd_a_times_speed_times_the_relative_wind() -> None:
+    # v_rel = wind - v = (3, 4, 12), |v_rel| = 13 m/s.
+    velocity, wind = np.array([1.0, -2.0, 0.5]), np.array([4.0, 2.0, 12.5])
+    rho, cd, area = 1.184, 1.2, 0.1
+    expected = 0.5 * rho * cd * area * 13.0 * np.array([3.0, 4.0, 12.0])
+    np.testing.assert_allclose(drag_force(velocity, wind, cd, area, rho), expected, rtol=REL)
+    assert drag_gain(cd, area, rho) == pytest.approx(0.5 * 1.184 * 1.2 * 0.1, rel=REL)
+    np.testing.assert_allclose(gained_drag(0.25, np.array([3.0, 4.0, 12.0])),
+                               0.25 * 13.0 * np.array([3.0, 4.0, 12.0]), rtol=REL)
+    # Rows of a batch: the second row's v_rel = (0, -6, 8), |v_rel| = 10.
+    batch = drag_force(np.array([velocity, [1.0, 6.0, -8.0]]),
+                       np.array([wind, [1.0, 0.0, 0.0]]), cd, area, rho)
+    np.testing.assert_allclose(batch[1], 0.5 * rho * cd * area * 10.0 * np.array([0, -6, 8.0]),
+                               rtol=REL)
+
+
+# --- Rotors -------------------------------------------------------------------------------------
+B = VEHICLE.thrust_coeff * ENV.air_density * math.pi * VEHICLE.rotor_radius**4  # Ct rho A r^2
+K = (VEHICLE.thrust_coeff * math.sqrt(VEHICLE.thrust_coeff / 2.0) * ENV.air_density * math.pi
+     * VEHICLE.rotor_radius**5)                                                   # Cq rho A r^3
+D, H = VEHICLE.arm_length, VEHICLE.rotor_height
+SPEEDS = np.array([-1000.0, 1010.0, -1020.0, 990.0])  # signed: 1 and 3 negative
+
+
+def _rotors(**limits: float) -> RotorModel:
+    return RotorModel.from_params(VEHICLE, ENV, FlappingLimits(**limits) if limits else None)
+
+
+def test_rotor_constants_are_the_blade_element_closed_forms() -> None:
+    rotors = _rotors()
+    assert rotors.thrust_constant == pytest.approx(B, rel=REL)
+    assert rotors.torque_constant == pytest.approx(K, rel=REL)
+    blade_inertia = (VEHICLE.blade_mass * (VEHICLE.rotor_radius - VEHICLE.clamp_offset) ** 2 / 4
+                     + VEHICLE.clamp_mass * VEHICLE.clamp_offset**2 / 4)
+    gamma = (ENV.air_density * VEHICLE.lift_slope * VEHICLE.blade_chord
+             * VEHICLE.rotor_radius**4 / blade_inertia)
+    assert rotors.lock_number == pytest.approx(gamma, rel=REL)
+    np.testing.assert_array_equal(rotor_positions(VEHICLE),
+                                  [[D, 0, H], [0, D, H], [-D, 0, H], [0, -D, H]])
+
+
+def test_thrust_and_moments_without_flapping_are_b_w2_up_and_the_lever_arms() -> None:
+    wrench = _rotors().evaluate(SPEEDS, np.zeros(3), np.zeros(3), flapping=False)
+    thrusts = B * SPEEDS**2
+    np.testing.assert_allclose(wrench.thrust, np.column_stack(
+        [np.zeros(4), np.zeros(4), -thrusts]), rtol=REL)
+    np.testing.assert_allclose(wrench.force, [0.0, 0.0, -thrusts.sum()], rtol=REL)
+    # D_i x T_i with T_i = (0, 0, -t_i): rotor 2 at +y rolls left, 4 at -y rolls right, ...
+    roll = D * (thrusts[3] - thrusts[1])
+    pitch = D * (thrusts[0] - thrusts[2])
+    yaw = -K * np.sum(SPEEDS * np.abs(SPEEDS))  # Q_i = -k w_i |w_i| e3
+    np.testing.assert_allclose(wrench.moment, [roll, pitch, yaw], rtol=1e-10, atol=1e-12)
+    assert yaw == pytest.approx(K * (1000.0**2 - 1010.0**2 + 1020.0**2 - 990.0**2), rel=REL)
+
+
+def _beta(mu: float, lambda_c: float) -> float:
+    """Pounds' coning-free flapping magnitude, written out (rotor.py's module docstring)."""
+    theta0, theta1 = VEHICLE.root_angle, VEHICLE.tip_angle - VEHICLE.root_angle
+    return ((8.0 / 3.0 * theta0 + 2.0 * theta1) * mu - 2.0 * lambda_c * mu) / (1.0 - mu**2 / 2)
+
+
+def _one_rotor(w: float, v_air, omega, **limits: float):
+    """rotor_wrench for one rotor at the CoG (D = 0: no omega x D term) and three stopped."""
+    rotors = _rotors(**limits)
+    constants = list(rotors.kernel_constants())
+    constants[0] = np.zeros((4, 3))
+    return rotor_wrench(np.array([w, 0.0, 0.0, 0.0]), np.asarray(v_air, dtype=float),
+                        np.asarray(omega, dtype=float), True, *constants)
+
+
+def test_forward_and_vertical_airspeed_flap_the_thrust_backwards() -> None:
+    w, vx, vz = 1000.0, 8.0, -1.5
+    thrust, a1s, b1s, _, _ = _one_rotor(w, [vx, 0.0, vz], np.zeros(3))
+    tip = w * VEHICLE.rotor_radius
+    a = _beta(vx / tip, vz / tip)  # j = atan2(0, vx) = 0: all longitudinal
+    assert a1s[0] == pytest.approx(a, rel=REL) and b1s[0] == 0.0
+    assert np.all(a1s[1:] == 0.0) and np.all(thrust[1:] == 0.0)  # stopped rotors
+    np.testing.assert_allclose(thrust[0], B * w**2 * np.array(
+        [-math.sin(a), 0.0, -math.cos(a)]), rtol=REL)
+
+
+def test_sideways_airspeed_flaps_laterally_and_body_rates_add_their_terms() -> None:
+    w, vy, p, q = 1000.0, 6.0, 0.3, -0.2
+    thrust, a1s, b1s, _, _ = _one_rotor(w, [0.0, vy, 0.0], [p, q, 0.0])
+    tip = w * VEHICLE.rotor_radius
+    beta = _beta(vy / tip, 0.0)     # j = atan2(vy, 0) = pi/2
+    rate = 16.0 / (_rotors().lock_number * w)
+    expected_a = beta * math.cos(math.pi / 2) - rate * q
+    expected_b = -beta * math.sin(math.pi / 2) - rate * p
+    assert a1s[0] == pytest.approx(expected_a, rel=1e-9)
+    assert b1s[0] == pytest.approx(expected_b, rel=REL)
+    np.testing.assert_allclose(thrust[0], B * w**2 * np.array(
+        [-math.cos(expected_b) * math.sin(expected_a), math.sin(expected_b),
+         -math.cos(expected_a) * math.cos(expected_b)]), rtol=1e-9)
+
+
+def test_the_flapping_caps_bound_the_advance_ratio_and_the_angles() -> None:
+    w = 200.0
+    tip = w * VEHICLE.rotor_radius
+    _, a1s, _, _, _ = _one_rotor(w, [30.0, 0.0, 0.0], np.zeros(3),
+                                 max_advance_ratio=0.3, max_flapping_angle=1.0)
+    assert 30.0 / tip > 0.3 and a1s[0] == pytest.approx(_beta(0.3, 0.0), rel=REL)
+    _, a1s, _, _, _ = _one_rotor(w, [30.0, 0.0, 0.0], np.zeros(3),
+                                 max_advance_ratio=0.3, max_flapping_angle=0.05)
+    assert a1s[0] == 0.05  # the hinge stop
+
+
+# --- The cable ----------------------------------------------------------------------------------
+def _newton(rho, rho_dot, a_quad, a_load, M: float, m: float, l: float):
+    """The second method: Newton for both bodies plus the constraint's second derivative,
+    ``M p'' - t rho / l = M a_q``, ``m (p'' + rho'') + t rho / l = m a_l``,
+    ``rho . rho'' = -|rho'|^2``, solved as one 7x7 linear system for (p'', rho'', t)."""
+    rho, rho_dot = np.asarray(rho, dtype=float), np.asarray(rho_dot, dtype=float)
+    A = np.zeros((7, 7))
+    b = np.zeros(7)
+    A[0:3, 0:3] = M * np.eye(3)
+    A[0:3, 6] = -rho / l
+    b[0:3] = M * np.asarray(a_quad)
+    A[3:6, 0:3] = m * np.eye(3)
+    A[3:6, 3:6] = m * np.eye(3)
+    A[3:6, 6] = rho / l
+    b[3:6] = m * np.asarray(a_load)
+    A[6, 3:6] = rho
+    b[6] = -rho_dot @ rho_dot
+    solution = np.linalg.solve(A, b)
+    return solution[0:3], solution[3:6], solution[6]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_cable_coupling_solves_newtons_equations_with_the_constraint(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    l = 1.5
+    r, s = rng.uniform(-0.6, 0.6, 2)
+    rho = np.array([r, s, math.sqrt(l**2 - r**2 - s**2)])
+    rho_dot = np.cross(rng.normal(size=3), rho)  # tangent to the sphere
+    a_quad, a_load = rng.normal(0.0, 3.0, 3), np.array([0.0, 0.0, 9.81]) + rng.normal(size=3)
+    M, m = 4.0, rng.uniform(0.5, 2.5)
+    p_ddot, rho_ddot, tension = cable_coupling(rho, rho_dot, a_quad, a_load, M, m, l)
+    expected = _newton(rho, rho_dot, a_quad, a_load, M, m, l)
+    np.testing.assert_allclose(p_ddot, expected[0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(rho_ddot, expected[1], rtol=1e-10, atol=1e-12)
+    assert tension == pytest.approx(expected[2], rel=1e-10)
+
+
+def test_at_hover_the_cable_carries_the_loads_weight_and_nothing_accelerates() -> None:
+    model = PredictionModel.from_params(VEHICLE, LOAD, ENV)
+    xdot, tension = model.rhs_components(model.hover_state(), model.hover_input())
+    assert tension == pytest.approx(LOAD.mass * ENV.gravity, rel=REL)
+    np.testing.assert_allclose(np.array(xdot, dtype=float), 0.0, atol=1e-12)
+
+
+def test_a_load_swinging_at_rest_quad_has_the_centripetal_tension() -> None:
+    # Quad and load in free fall together but the load circling at speed v on the cable: the
+    # tension is the reduced mass times v^2 / l (gravity cancels in the relative motion).
+    M, m, l, v = 4.0, 1.5, 1.5, 2.0
+    gravity = np.array([0.0, 0.0, 9.81])
+    _, rho_ddot, tension = cable_coupling([0.0, 0.0, l], [v, 0.0, 0.0], gravity, gravity,
+                                          M, m, l)
+    assert tension == pytest.approx(M * m / (M + m) * v**2 / l, rel=REL)
+    np.testing.assert_allclose(rho_ddot, [0.0, 0.0, -v**2 / l], atol=1e-12)
+
+
+# --- The plant blocks' forces (their public ports) ---------------------------------------------
+def test_the_quads_non_cable_force_is_thrust_weight_and_drag_from_its_own_velocity() -> None:
+    from slung_drake.systems.quadrotor import QuadrotorPlant
+
+    plant = QuadrotorPlant(VEHICLE, ENV, flapping=False)
+    context = plant.CreateDefaultContext()
+    x = np.zeros(PlantState.SIZE)
+    x[PlantState.VELOCITY] = [1.0, -2.0, 0.5]
+    context.SetContinuousState(x)
+    plant.GetInputPort("rotor_speeds").FixValue(context, SPEEDS)
+    plant.GetInputPort("wind").FixValue(context, [4.0, 2.0, 12.5])  # v_rel = (3, 4, 12)
+    gain = 0.5 * ENV.air_density * VEHICLE.drag_coeff * VEHICLE.drag_area
+    expected = (np.array([0.0, 0.0, -B * np.sum(SPEEDS**2)])
+                + np.array([0.0, 0.0, VEHICLE.mass * ENV.gravity])
+                + gain * 13.0 * np.array([3.0, 4.0, 12.0]))
+    force = plant.GetOutputPort("non_cable_force").Eval(context)
+    np.testing.assert_allclose(force, expected, rtol=REL)
+
+
+def test_the_load_block_drags_the_load_by_its_absolute_velocity_through_the_cable() -> None:
+    from slung_drake.systems.slung_load import SlungLoad
+
+    block = SlungLoad(VEHICLE, LOAD, ENV)
+    context = block.CreateDefaultContext()
+    M, m, l = VEHICLE.mass, LOAD.mass, LOAD.cable_length
+    r, s, r_dot, s_dot = 0.3, -0.2, 0.4, 0.5
+    zeta = math.sqrt(l**2 - r**2 - s**2)
+    rho = np.array([r, s, zeta])
+    rho_dot = np.array([r_dot, s_dot, -(r * r_dot + s * s_dot) / zeta])
+    load_state = np.zeros(LoadState.SIZE)
+    load_state[[LoadState.R, LoadState.S, LoadState.R_DOT, LoadState.S_DOT]] = [r, s, r_dot,
+                                                                               s_dot]
+    context.SetContinuousState(load_state)
+    plant_state = np.zeros(PlantState.SIZE)
+    velocity = np.array([2.0, -1.0, 0.3])
+    plant_state[PlantState.VELOCITY] = velocity
+    quad_force = np.array([1.0, -2.0, -(M + m) * ENV.gravity])
+    wind = np.array([-3.0, 4.0, 1.0])
+    block.GetInputPort(PlantState.PORT).FixValue(context, plant_state)
+    block.GetInputPort("quad_force").FixValue(context, quad_force)
+    block.GetInputPort("wind").FixValue(context, wind)
+    relative = wind - (velocity + rho_dot)  # the load's own velocity, not the quad's
+    drag = 0.5 * ENV.air_density * LOAD.drag_coeff * LOAD.drag_area * np.linalg.norm(
+        relative) * relative
+    _, rho_ddot, tension = _newton(rho, rho_dot, quad_force / M,
+                                   np.array([0.0, 0.0, ENV.gravity]) + drag / m, M, m, l)
+    assert tension > 0.0
+    assert block.GetOutputPort("cable_tension").Eval(context)[0] == pytest.approx(tension,
+                                                                                  rel=1e-10)
+    np.testing.assert_allclose(block.GetOutputPort("cable_force").Eval(context),
+                               tension * rho / l, rtol=1e-10)
+    derivatives = block.EvalTimeDerivatives(context).CopyToVector()
+    np.testing.assert_allclose(derivatives[[LoadState.R_DOT, LoadState.S_DOT]], rho_ddot[:2],
+                               rtol=1e-10)
+    np.testing.assert_allclose(derivatives[[LoadState.R, LoadState.S]], [r_dot, s_dot],
+                               rtol=REL)
+
+
+# --- metrics.json -------------------------------------------------------------------------------
+IDX = {name: i for i, name in enumerate(STATE_NAMES)}
+LOAD_X = (0.0, 0.1, 0.3, 0.1, 0.1)  #: the load's x [m] at each sample of the hand log
+
+
+def _hand_log() -> FlightLog:
+    """Five samples 0.1 s apart, every column chosen so that each metric is computed by hand
+    below (quad errors 0.3, 0.4, 0, 0.5, 0.1 m; swing errors 0.3, 0.04, 0.06, 0.02, 0.01 m)."""
+    t = np.array([0.0, 0.1, 0.2, 0.3, 0.4])
+    reference = np.zeros((5, 12))
+    reference[:, IDX["z"]] = -2.0
+    reference[:, IDX["r"]] = 0.1
+    state = reference.copy()
+    state[:, IDX["x"]] += [0.3, 0.0, 0.0, 0.3, 0.1]
+    state[:, IDX["y"]] += [0.0, 0.4, 0.0, 0.4, 0.0]
+    state[:, IDX["r"]] += [0.3, 0.0, 0.06, 0.0, 0.0]
+    state[:, IDX["s"]] += [0.0, 0.04, 0.0, 0.02, 0.01]
+    load = np.zeros((5, 3))
+    load[:, 0] = LOAD_X
+    load[:, 2] = -0.5
+    u = np.zeros((5, 3))
+    u[:, Input.THRUST] = [-50.0, -52.0, -48.0, -70.0, -51.0]
+    u[1, Input.PHI_DOT] = 10.0  # sample 1 and 3 (thrust) break Table 1's bounds
+    euler = np.zeros((5, 3))
+    euler[:, 0] = [0.0, 0.1, 0.0, 0.0, 0.0]
+    euler[:, 1] = [0.0, 0.2, 0.0, 0.0, 0.0]
+    return FlightLog(time=t, state=state, reference=reference, u=u, euler=euler,
+                     load_position=load, clipped_count=np.array([0, 1, 0, 4, 0]),
+                     cable_tension=np.array([14.7, 12.0, 9.5, 15.0, 14.0]),
+                     slack_events=np.array([0, 0, 1, 1, 2]),
+                     solve_times=np.array([4e-3, 1e-3, 3e-3, 2e-3, 5e-3]), solver_failures=2,
+                     solver_suboptimal=3, estimate=None, steady_time=0.35,
+                     load_parameters=np.array([[1.0, 1.2]] * 4 + [[1.4, 1.6]]),
+                     identified=("cable_length",))
+
+
+def test_every_metric_of_a_hand_computed_flight() -> None:
+    log = _hand_log()
+    l = 1.5
+    m = compute_metrics(log, ControlConstraints(), l, wall_s=0.8)
+    assert set(m) == set(METRIC_KEYS)
+    quad_sq = [0.09, 0.16, 0.0, 0.25, 0.01]
+    assert m["rmsd_quad_m"] == pytest.approx(math.sqrt(sum(quad_sq) / 5), rel=REL)
+    zeta = math.sqrt(l**2 - 0.1**2)  # the reference load: (0.1, 0, zeta) below the reference
+    load_error = [(x - 0.1) ** 2 + 0.0 + (-0.5 - (-2.0 + zeta)) ** 2 for x in LOAD_X]
+    assert m["rmsd_load_m"] == pytest.approx(math.sqrt(sum(load_error) / 5), rel=REL)
+    assert m["max_tilt_rad"] == pytest.approx(math.acos(math.cos(0.1) * math.cos(0.2)), rel=REL)
+    assert (m["thrust_min_n"], m["thrust_max_n"]) == (-70.0, -48.0)
+    assert m["motor_clipping_s"] == pytest.approx(2 * 0.1, rel=REL)
+    assert m["constraint_violations"] == 2  # the 10 rad/s roll rate and the -70 N thrust
+    assert m["ground_contact_s"] is None
+    assert m["min_cable_tension_n"] == 9.5
+    assert m["slack_events"] == 2
+    # swing errors 0.3, 0.04, 0.06, 0.02, 0.01: last >= 5 cm at t = 0.2, settled from 0.3 s
+    assert m["load_settling_s"] == pytest.approx(0.3, rel=REL)
+    assert m["max_swing_m"] == pytest.approx(0.3, rel=REL)
+    # solve times 1..5 ms: median 3, p95 by linear interpolation 4 + 0.8 (5 - 4) = 4.8, max 5
+    assert m["solve_ms_median"] == pytest.approx(3.0, rel=REL)
+    assert m["solve_ms_p95"] == pytest.approx(4.8, rel=REL)
+    assert m["solve_ms_max"] == pytest.approx(5.0, rel=REL)
+    assert (m["solver_failures"], m["solver_suboptimal"]) == (2, 3)
+    assert m["wall_s"] == 0.8
+    assert m["realtime_factor"] == pytest.approx(0.4 / 0.8, rel=REL)
+    assert m["estimation_rmse_position_m"] is None
+    # the window (0.35 - 1, 0.35]: samples 0..3, mean error (0.15, 0.2, 0): |.| = 0.25
+    assert m["steady_offset_m"] == pytest.approx(0.25, rel=REL)
+    assert m["estimated_load_mass_kg"] is None  # not identified
+    assert m["estimated_cable_length_m"] == 1.6  # the last estimate
+
+
+def test_ground_contact_is_the_first_sample_at_or_below_the_ground() -> None:
+    log = _hand_log()
+    log.load_position[3, 2] = 0.0  # z down: z >= 0 is the ground
+    log.state[4, IDX["z"]] = 0.01
+    m = compute_metrics(log, ControlConstraints(), 1.5, wall_s=0.8)
+    assert m["ground_contact_s"] == pytest.approx(0.3, rel=REL)
+
+
+def test_estimation_errors_are_rms_norms_over_the_flight() -> None:
+    log = _hand_log()
+    estimate = log.state.copy()
+    estimate[:, IDX["x"]] += [0.1, 0.2, 0.0, 0.0, 0.0]    # position errors 0.1, 0.2, 0, 0, 0
+    estimate[:, IDX["phi"]] += [0.0, 0.0, 0.03, 0.0, 0.0]
+    estimate[:, IDX["theta"]] += [0.0, 0.0, 0.04, 0.0, 0.0]
+    estimate[:, IDX["s"]] += [0.0, 0.0, 0.0, 0.0, 0.5]
+    m = compute_metrics(FlightLog(**{**log.__dict__, "estimate": estimate}),
+                        ControlConstraints(), 1.5, wall_s=0.8)
+    assert m["estimation_rmse_position_m"] == pytest.approx(math.sqrt(0.05 / 5), rel=REL)
+    assert m["estimation_rmse_attitude_rad"] == pytest.approx(math.sqrt(0.0025 / 5), rel=REL)
+    assert m["estimation_rmse_swing_m"] == pytest.approx(math.sqrt(0.25 / 5), rel=REL)
+
+
+# --- The sweep summary ------------------------------------------------------------------------
+def _row(controller: str, status: str, rmsd_quad: str, settling: str = "",
+         ground: str = "") -> dict[str, str]:
+    return {"index": "0", "controller": controller, "status": status, "reason": "",
+            "ground_contact_s": ground, "rmsd_quad_m": rmsd_quad,
+            "rmsd_load_m": str(2.0 * float(rmsd_quad)) if rmsd_quad else "",
+            "load_settling_s": settling, "motor_clipping_s": "0.5" if rmsd_quad else ""}
+
+
+def test_every_column_of_the_sweep_summary() -> None:
+    sweep = Sweep(name="s", description="", path=None, base=None,  # type: ignore[arg-type]
+                  controllers=("nmpc", "lqr"), keys=(), variants=(), flight_timeout=1.0,
+                  signals=False)
+    # nmpc: RMSD 1..5 (np.percentile's linear rule: p10 = 1.4, p50 = 3, p90 = 4.6), one of
+    # them touched the ground, one left the envelope, one timed out without metrics.
+    rows = [_row("nmpc", "ok", "1.0", settling="2.0"), _row("nmpc", "ok", "2.0", ground="1.0"),
+            _row("nmpc", "ok", "3.0", settling="4.0"), _row("nmpc", "envelope", "4.0"),
+            _row("nmpc", "ok", "5.0"), _row("nmpc", "timeout", ""),
+            _row("lqr", "error", "")]
+    table = summary_table(sweep, rows).splitlines()
+    assert table[0].count("|") == 10 and len(table) == 4
+    cells = [c.strip() for c in table[2].strip("|").split("|")]
+    assert cells == ["nmpc", "6", "50%", "4 / 1 / 1 / 0", "3 [1.4, 4.6]", "6 [2.8, 9.2]",
+                     "2/6", "3 [2.2, 3.8]", "0.5 [0.5, 0.5]"]
+    cells = [c.strip() for c in table[3].strip("|").split("|")]
+    assert cells == ["lqr", "1", "0%", "0 / 0 / 0 / 1", "-", "-", "0/1", "-", "-"]
