@@ -107,6 +107,9 @@ REFUSED: dict[str, tuple[Callable[[Path, Path], None], str, str]] = {
     "a folder named results.csv": (
         lambda out, _: ((out / "results.csv").unlink(), (out / "results.csv").mkdir()),
         "results.csv", "cannot be read"),
+    "a folder named results.csv.partial": (
+        lambda out, _: (out / "results.csv.partial").mkdir(), "results.csv.partial",
+        "is not a file"),
     "another sweep's sweep.json": (
         lambda out, _: (out / "sweep.json").write_text(
             (out / "sweep.json").read_text().replace('"name": "two"', '"name": "three"')),

@@ -300,6 +300,10 @@ def check_out_folder(sweep: Sweep, out_dir: Path | None, resume: bool
     if out_dir is None:
         return {}
     results, described = out_dir / "results.csv", out_dir / "sweep.json"
+    partial = results.with_suffix(".csv.partial")
+    if partial.exists() and not partial.is_file():  # a file of ours is removed; not this
+        raise ResultsRefused(partial, "--out", "is not a file; allowed: no results.csv.partial "
+                             "or the file an interrupted sweep left (it is removed)")
     if not resume:
         for path in (results, described):
             if path.exists():
