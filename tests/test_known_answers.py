@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from slung_drake.aero import drag_force, drag_gain, gained_drag
-from slung_drake.dynamics import PredictionModel, cable_coupling
-from slung_drake.layouts import Input, LoadState, PlantState
+from slung_drake.dynamics import PredictionModel, cable_coupling, load_positions
+from slung_drake.layouts import Input, LoadState, PlantState, PredictionState
 from slung_drake.metrics import METRIC_KEYS, FlightLog, compute_metrics
 from slung_drake.params import (
     STATE_NAMES,
@@ -133,6 +133,24 @@ def test_sideways_airspeed_flaps_laterally_and_body_rates_add_their_terms() -> N
          -math.cos(expected_a) * math.cos(expected_b)]), rtol=1e-9)
 
 
+def test_body_rates_move_an_off_centre_hub_through_the_air() -> None:
+    # Hub velocity omega x D (numpy's cross product, a second method) plus the airspeed, for
+    # every rate component and a hub off both axes; then the flapping law written out.
+    w, omega, v_air = -1000.0, np.array([0.4, -0.3, 0.5]), np.array([3.0, -2.0, 0.7])
+    hub = np.array([D, 0.05, H])
+    constants = list(_rotors().kernel_constants())
+    constants[0] = np.array([hub, np.zeros(3), np.zeros(3), np.zeros(3)])
+    _, a1s, b1s, _, _ = rotor_wrench(np.array([w, 0.0, 0.0, 0.0]), v_air, omega, True,
+                                     *constants)
+    vx, vy, vz = np.cross(omega, hub) + v_air
+    tip = abs(w) * VEHICLE.rotor_radius
+    beta = _beta(math.hypot(vx, vy) / tip, vz / tip)
+    j = math.atan2(vy, vx)
+    rate = 16.0 / (_rotors().lock_number * abs(w))
+    assert a1s[0] == pytest.approx(beta * math.cos(j) - rate * omega[1], rel=1e-12)
+    assert b1s[0] == pytest.approx(-beta * math.sin(j) - rate * omega[0], rel=1e-12)
+
+
 def test_the_flapping_caps_bound_the_advance_ratio_and_the_angles() -> None:
     w = 200.0
     tip = w * VEHICLE.rotor_radius
@@ -197,6 +215,42 @@ def test_a_load_swinging_at_rest_quad_has_the_centripetal_tension() -> None:
                                           M, m, l)
     assert tension == pytest.approx(M * m / (M + m) * v**2 / l, rel=REL)
     np.testing.assert_allclose(rho_ddot, [0.0, 0.0, -v**2 / l], atol=1e-12)
+
+
+def test_the_prediction_model_is_newton_with_thrust_gravity_and_the_disturbance() -> None:
+    # A swinging, tilted state with a disturbance on both bodies: the model's derivative
+    # against the 7x7 Newton solve, the thrust direction from Drake's rotation (R e3).
+    from pydrake.math import RollPitchYaw
+
+    model = PredictionModel.from_params(VEHICLE, LOAD, ENV)
+    M, m, l, g = model.quad_mass, model.load_mass, model.cable_length, model.gravity
+    x = np.zeros(12)
+    x[PredictionState.VX:PredictionState.VZ + 1] = [1.0, -0.5, 0.2]
+    x[[PredictionState.PHI, PredictionState.THETA]] = [0.1, -0.2]
+    r, s, r_dot, s_dot = 0.3, -0.4, 0.5, 0.2
+    x[[PredictionState.R, PredictionState.S, PredictionState.R_DOT, PredictionState.S_DOT]] = [
+        r, s, r_dot, s_dot]
+    u = np.array([0.3, -0.1, -60.0])
+    disturbance = np.array([1.0, -2.0, 0.5, 0.3, 0.2, -0.4])
+    e3 = RollPitchYaw(0.1, -0.2, 0.0).ToRotationMatrix().matrix()[:, 2]
+    zeta = math.sqrt(l**2 - r**2 - s**2)
+    rho = np.array([r, s, zeta])
+    rho_dot = np.array([r_dot, s_dot, -(r * r_dot + s * s_dot) / zeta])
+    a_quad = np.array([0.0, 0.0, g]) + (u[2] * e3 + disturbance[:3]) / M
+    a_load = np.array([0.0, 0.0, g]) + disturbance[3:] / m
+    p_ddot, rho_ddot, tension = _newton(rho, rho_dot, a_quad, a_load, M, m, l)
+    xdot, model_tension = model.rhs_components(x, u, disturbance)
+    xdot = np.array(xdot, dtype=float)
+    np.testing.assert_allclose(xdot[PredictionState.VX:PredictionState.VZ + 1], p_ddot,
+                               rtol=1e-10)
+    np.testing.assert_allclose(xdot[[PredictionState.R_DOT, PredictionState.S_DOT]],
+                               rho_ddot[:2], rtol=1e-10)
+    np.testing.assert_allclose(xdot[[PredictionState.X, PredictionState.Y, PredictionState.Z,
+                                     PredictionState.PHI, PredictionState.THETA,
+                                     PredictionState.R, PredictionState.S]],
+                               [1.0, -0.5, 0.2, 0.3, -0.1, r_dot, s_dot], rtol=REL)
+    assert model_tension == pytest.approx(tension, rel=1e-10)
+    np.testing.assert_allclose(load_positions(x[None, :], l)[0], rho, rtol=REL)
 
 
 # --- The plant blocks' forces (their public ports) ---------------------------------------------
@@ -375,3 +429,107 @@ def test_every_column_of_the_sweep_summary() -> None:
                      "2/6", "3 [2.2, 3.8]", "0.5 [0.5, 0.5]"]
     cells = [c.strip() for c in table[3].strip("|").split("|")]
     assert cells == ["lqr", "1", "0%", "0 / 0 / 0 / 1", "-", "-", "0/1", "-", "-"]
+
+
+def test_each_table_1_bound_is_a_violation_just_beyond_it_and_none_at_it() -> None:
+    # One sample per bound just beyond it (8), one nominal, two at the bounds or inside the
+    # 1e-9 tolerance of the commands (not violations).
+    limits = ControlConstraints(roll_max=0.5, pitch_max=0.6, roll_rate_max=2.0,
+                                pitch_rate_max=3.0, thrust_min=-70.0, thrust_max=-20.0,
+                                swing_ratio_max=0.8)
+    l, beyond, within = 1.5, 1e-6, 5e-10
+    K = 11
+    u = np.zeros((K, 3))
+    u[:, Input.THRUST] = -50.0
+    x = np.zeros((K, 12))
+    x[:, IDX["z"]] = -2.0
+    u[1, Input.PHI_DOT] = 2.0 + beyond
+    u[2, Input.THETA_DOT] = -(3.0 + beyond)
+    u[3, Input.THRUST] = -70.0 - beyond
+    u[4, Input.THRUST] = -20.0 + beyond
+    x[5, IDX["phi"]] = 0.5 + beyond
+    x[6, IDX["theta"]] = -(0.6 + beyond)
+    x[7, IDX["r"]] = 0.8 * l + beyond   # |r| / sqrt(l^2 - 0) just above 0.8
+    x[8, IDX["s"]] = -(0.8 * l + beyond)
+    u[9] = [-(2.0 + within), 3.0 + within, -70.0 - within]
+    x[9, [IDX["phi"], IDX["theta"], IDX["r"]]] = [-0.5, 0.6, 0.75]
+    u[10, Input.THRUST] = -20.0 + within
+    reference = np.zeros((K, 12))
+    log = FlightLog(time=np.linspace(0.0, 1.0, K), state=x, reference=reference, u=u,
+                    euler=np.zeros((K, 3)), load_position=np.tile([0.0, 0.0, -0.5], (K, 1)),
+                    clipped_count=np.zeros(K), cable_tension=np.ones(K),
+                    slack_events=np.zeros(K), solve_times=np.array([]), solver_failures=0)
+    assert compute_metrics(log, limits, l, wall_s=1.0)["constraint_violations"] == 8
+
+
+def test_the_steady_offset_is_the_mean_error_over_the_second_before_its_time() -> None:
+    # The quad x error equals t on t = 0, 0.1, ..., 2 s; at steady_time 1.5 s the window
+    # [0.5, 1.5] s (both ends within the 1e-9 s tolerance) holds 11 samples, mean 1.0 m.
+    K = 21
+    t = np.linspace(0.0, 2.0, K)
+    x = np.zeros((K, 12))
+    x[:, IDX["z"]] = -2.0
+    reference = x.copy()
+    x[:, IDX["x"]] = t
+    log = FlightLog(time=t, state=x, reference=reference, u=np.zeros((K, 3)),
+                    euler=np.zeros((K, 3)), load_position=np.tile([0.0, 0.0, -0.5], (K, 1)),
+                    clipped_count=np.zeros(K), cable_tension=np.ones(K),
+                    slack_events=np.zeros(K), solve_times=np.array([]), solver_failures=0,
+                    steady_time=1.5)
+    m = compute_metrics(log, ControlConstraints(), 1.5, wall_s=1.0)
+    assert m["steady_offset_m"] == pytest.approx(1.0, rel=REL)
+    assert m["ground_contact_s"] is None and m["realtime_factor"] == pytest.approx(2.0)
+
+
+def test_the_quad_at_the_ground_is_a_contact_too() -> None:
+    log = _hand_log()
+    log.state[2, IDX["z"]] = 0.0  # the quad, not the load, at z = 0 at t = 0.2 s
+    assert compute_metrics(log, ControlConstraints(), 1.5, wall_s=0.8)[
+        "ground_contact_s"] == pytest.approx(0.2, rel=REL)
+
+
+def test_the_quads_force_with_flapping_uses_its_airspeed_in_the_body_frame() -> None:
+    # Tilted, turning and flying through wind: non_cable_force = R (rotor force at the body
+    # airspeed R^T (v - wind) and rates) + M g e3 + drag, R from Drake's RollPitchYaw.
+    from pydrake.math import RollPitchYaw
+
+    from slung_drake.systems.quadrotor import QuadrotorPlant
+
+    plant = QuadrotorPlant(VEHICLE, ENV)
+    context = plant.CreateDefaultContext()
+    x = np.zeros(PlantState.SIZE)
+    euler, velocity, rates = [0.1, -0.15, 0.3], np.array([5.0, -2.0, 0.5]), [0.2, -0.3, 0.1]
+    x[PlantState.EULER], x[PlantState.VELOCITY], x[PlantState.BODY_RATES] = euler, velocity, rates
+    context.SetContinuousState(x)
+    wind = np.array([-1.0, 3.0, 0.2])
+    plant.GetInputPort("rotor_speeds").FixValue(context, SPEEDS)
+    plant.GetInputPort("wind").FixValue(context, wind)
+    R = RollPitchYaw(*euler).ToRotationMatrix().matrix()
+    rotor = _rotors().evaluate(SPEEDS, R.T @ (velocity - wind), np.array(rates))
+    relative = wind - velocity
+    gain = 0.5 * ENV.air_density * VEHICLE.drag_coeff * VEHICLE.drag_area
+    expected = (R @ rotor.force + [0.0, 0.0, VEHICLE.mass * ENV.gravity]
+                + gain * np.linalg.norm(relative) * relative)
+    assert abs(rotor.a1s).max() > 1e-3  # the flapping is in play
+    np.testing.assert_allclose(plant.GetOutputPort("non_cable_force").Eval(context), expected,
+                               rtol=1e-12)
+
+
+def test_a_slack_cable_carries_nothing_and_the_offset_moves_freely() -> None:
+    # The quad pushed down at 3 g and sideways: the coupled tension is negative, so the block
+    # applies none and the offset accelerates as a_load - a_quad = g e3 - F / M.
+    from slung_drake.systems.slung_load import SlungLoad
+
+    block = SlungLoad(VEHICLE, LOAD, ENV)
+    context = block.CreateDefaultContext()
+    context.SetContinuousState([0.3, -0.2, 0.0, 0.0])
+    M, g = VEHICLE.mass, ENV.gravity
+    quad_force = np.array([2.0 * M, -1.0 * M, 3.0 * M * g])
+    block.GetInputPort(PlantState.PORT).FixValue(context, np.zeros(PlantState.SIZE))
+    block.GetInputPort("quad_force").FixValue(context, quad_force)
+    block.GetInputPort("wind").FixValue(context, np.zeros(3))
+    assert block.GetOutputPort("cable_tension").Eval(context)[0] == 0.0
+    np.testing.assert_array_equal(block.GetOutputPort("cable_force").Eval(context), 0.0)
+    derivatives = block.EvalTimeDerivatives(context).CopyToVector()
+    np.testing.assert_allclose(derivatives[[LoadState.R_DOT, LoadState.S_DOT]], [-2.0, 1.0],
+                               rtol=REL)
