@@ -18,7 +18,7 @@ import pytest
 
 from slung_drake.aero import drag_force, drag_gain, gained_drag
 from slung_drake.dynamics import PredictionModel, cable_coupling, load_positions
-from slung_drake.layouts import Input, LoadState, PlantState, PredictionState
+from slung_drake.layouts import CableState, Input, PlantState, PredictionState
 from slung_drake.metrics import METRIC_KEYS, FlightLog, compute_metrics
 from slung_drake.params import (
     STATE_NAMES,
@@ -282,10 +282,7 @@ def test_the_load_block_drags_the_load_by_its_absolute_velocity_through_the_cabl
     zeta = math.sqrt(l**2 - r**2 - s**2)
     rho = np.array([r, s, zeta])
     rho_dot = np.array([r_dot, s_dot, -(r * r_dot + s * s_dot) / zeta])
-    load_state = np.zeros(LoadState.SIZE)
-    load_state[[LoadState.R, LoadState.S, LoadState.R_DOT, LoadState.S_DOT]] = [r, s, r_dot,
-                                                                               s_dot]
-    context.SetContinuousState(load_state)
+    block.set_offset(context, [r, s, r_dot, s_dot])  # taut, below the quad's plane
     plant_state = np.zeros(PlantState.SIZE)
     velocity = np.array([2.0, -1.0, 0.3])
     plant_state[PlantState.VELOCITY] = velocity
@@ -305,9 +302,9 @@ def test_the_load_block_drags_the_load_by_its_absolute_velocity_through_the_cabl
     np.testing.assert_allclose(block.GetOutputPort("cable_force").Eval(context),
                                tension * rho / l, rtol=1e-10)
     derivatives = block.EvalTimeDerivatives(context).CopyToVector()
-    np.testing.assert_allclose(derivatives[[LoadState.R_DOT, LoadState.S_DOT]], rho_ddot[:2],
+    np.testing.assert_allclose(derivatives[[CableState.R_DOT, CableState.S_DOT]], rho_ddot[:2],
                                rtol=1e-10)
-    np.testing.assert_allclose(derivatives[[LoadState.R, LoadState.S]], [r_dot, s_dot],
+    np.testing.assert_allclose(derivatives[[CableState.R, CableState.S]], [r_dot, s_dot],
                                rtol=REL)
 
 
@@ -522,7 +519,7 @@ def test_a_slack_cable_carries_nothing_and_the_offset_moves_freely() -> None:
 
     block = SlungLoad(VEHICLE, LOAD, ENV)
     context = block.CreateDefaultContext()
-    context.SetContinuousState([0.3, -0.2, 0.0, 0.0])
+    block.set_offset(context, [0.3, -0.2, 0.0, 0.0])
     M, g = VEHICLE.mass, ENV.gravity
     quad_force = np.array([2.0 * M, -1.0 * M, 3.0 * M * g])
     block.GetInputPort(PlantState.PORT).FixValue(context, np.zeros(PlantState.SIZE))
@@ -531,5 +528,5 @@ def test_a_slack_cable_carries_nothing_and_the_offset_moves_freely() -> None:
     assert block.GetOutputPort("cable_tension").Eval(context)[0] == 0.0
     np.testing.assert_array_equal(block.GetOutputPort("cable_force").Eval(context), 0.0)
     derivatives = block.EvalTimeDerivatives(context).CopyToVector()
-    np.testing.assert_allclose(derivatives[[LoadState.R_DOT, LoadState.S_DOT]], [-2.0, 1.0],
+    np.testing.assert_allclose(derivatives[[CableState.R_DOT, CableState.S_DOT]], [-2.0, 1.0],
                                rtol=REL)
