@@ -151,6 +151,18 @@ def test_body_rates_move_an_off_centre_hub_through_the_air() -> None:
     assert b1s[0] == pytest.approx(-beta * math.sin(j) - rate * omega[0], rel=1e-12)
 
 
+def test_the_total_force_and_moment_sum_the_flapped_thrusts_and_their_lever_arms() -> None:
+    # Four flapping rotors (forward and side airspeed, all three rates): the totals against
+    # numpy's sum and cross products of the per-rotor thrusts, plus the reaction torque.
+    wrench = _rotors().evaluate(SPEEDS, np.array([6.0, -3.0, 0.8]), np.array([0.3, -0.4, 0.2]))
+    assert np.abs(wrench.thrust[:, :2]).min() > 1e-3  # every rotor tilted both ways
+    np.testing.assert_allclose(wrench.force, wrench.thrust.sum(axis=0), rtol=REL)
+    positions = rotor_positions(VEHICLE)
+    expected = np.cross(positions, wrench.thrust).sum(axis=0)
+    expected[2] -= K * np.sum(SPEEDS * np.abs(SPEEDS))
+    np.testing.assert_allclose(wrench.moment, expected, rtol=1e-10, atol=1e-12)
+
+
 def test_the_flapping_caps_bound_the_advance_ratio_and_the_angles() -> None:
     w = 200.0
     tip = w * VEHICLE.rotor_radius
