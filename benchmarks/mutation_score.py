@@ -3,6 +3,7 @@
     python benchmarks/mutation_score.py                 # every mutant (about 40 minutes)
     python benchmarks/mutation_score.py --every 4       # every 4th mutation site of each file
     python benchmarks/mutation_score.py --list          # the mutants, none run
+    python benchmarks/mutation_score.py --file slung_drake/metrics.py   # one file's mutants
 
 A *mutant* changes one token inside the functions listed in :data:`TARGETS`: an arithmetic
 operator (``+`` and ``-``, ``*`` and ``/``, ``**`` to ``*``), a comparison (``<`` and ``<=``,
@@ -144,9 +145,11 @@ def main() -> int:
     parser.add_argument("--every", type=int, default=1,
                         help="run every n-th mutant of each file (default 1: all)")
     parser.add_argument("--list", action="store_true", help="list the mutants, run none")
+    parser.add_argument("--file", action="append", choices=sorted(TARGETS), default=None,
+                        help="mutate only this file (repeatable; default: every target)")
     args = parser.parse_args()
     chosen = {file: mutants(file, functions)[::args.every]
-              for file, (functions, _) in TARGETS.items()}
+              for file, (functions, _) in TARGETS.items() if file in (args.file or TARGETS)}
     if args.list:
         for group in chosen.values():
             print("\n".join(map(str, group)))

@@ -447,7 +447,7 @@ def test_each_table_1_bound_is_a_violation_just_beyond_it_and_none_at_it() -> No
                                 pitch_rate_max=3.0, thrust_min=-70.0, thrust_max=-20.0,
                                 swing_ratio_max=0.8)
     l, beyond, within = 1.5, 1e-6, 5e-10
-    K = 11
+    K = 15
     u = np.zeros((K, 3))
     u[:, Input.THRUST] = -50.0
     x = np.zeros((K, 12))
@@ -463,12 +463,17 @@ def test_each_table_1_bound_is_a_violation_just_beyond_it_and_none_at_it() -> No
     u[9] = [-(2.0 + within), 3.0 + within, -70.0 - within]
     x[9, [IDX["phi"], IDX["theta"], IDX["r"]]] = [-0.5, 0.6, 0.75]
     u[10, Input.THRUST] = -20.0 + within
+    # both offsets at once: each ratio uses the other offset (s = 0.6 m or r = 0.6 m)
+    x[11, [IDX["r"], IDX["s"]]] = [0.8 * math.sqrt(l**2 - 0.36) + beyond, 0.6]
+    x[12, [IDX["r"], IDX["s"]]] = [0.6, -(0.8 * math.sqrt(l**2 - 0.36) + beyond)]
+    u[13] = [2.0 + 1e-9, -(3.0 + 1e-9), -70.0 - 1e-9]  # exactly at bound + tolerance: inside
+    u[14, Input.THRUST] = -20.0 + 1e-9
     reference = np.zeros((K, 12))
     log = FlightLog(time=np.linspace(0.0, 1.0, K), state=x, reference=reference, u=u,
                     euler=np.zeros((K, 3)), load_position=np.tile([0.0, 0.0, -0.5], (K, 1)),
                     clipped_count=np.zeros(K), cable_tension=np.ones(K),
                     slack_events=np.zeros(K), solve_times=np.array([]), solver_failures=0)
-    assert compute_metrics(log, limits, l, wall_s=1.0)["constraint_violations"] == 8
+    assert compute_metrics(log, limits, l, wall_s=1.0)["constraint_violations"] == 10
 
 
 def test_the_steady_offset_is_the_mean_error_over_the_second_before_its_time() -> None:
@@ -542,3 +547,33 @@ def test_a_slack_cable_carries_nothing_and_the_offset_moves_freely() -> None:
     derivatives = block.EvalTimeDerivatives(context).CopyToVector()
     np.testing.assert_allclose(derivatives[[CableState.R_DOT, CableState.S_DOT]], [-2.0, 1.0],
                                rtol=REL)
+
+
+def test_metrics_that_depend_on_the_start_time_the_end_and_the_reference_swing() -> None:
+    log = _hand_log()
+    # The same flight 5 s later: durations and instants shift, the rest stays.
+    late = compute_metrics(FlightLog(**{**log.__dict__, "time": log.time + 5.0,
+                                        "steady_time": 5.35}),
+                           ControlConstraints(), 1.5, wall_s=0.8)
+    assert late["realtime_factor"] == pytest.approx(0.5, rel=1e-9)
+    assert late["load_settling_s"] == pytest.approx(5.3, rel=REL)
+    assert late["steady_offset_m"] == pytest.approx(0.25, rel=1e-9)
+    # Measured at the last sample: the window holds all five (mean error (0.14, 0.16, 0)).
+    at_end = compute_metrics(FlightLog(**{**log.__dict__, "steady_time": 0.4}),
+                             ControlConstraints(), 1.5, wall_s=0.8)
+    assert at_end["steady_offset_m"] == pytest.approx(math.hypot(0.14, 0.16), rel=REL)
+    # A reference swing s = 0.05 m flown exactly: the swing errors are unchanged.
+    swung = _hand_log()
+    swung.reference[:, IDX["s"]] += 0.05
+    swung.state[:, IDX["s"]] += 0.05
+    m = compute_metrics(swung, ControlConstraints(), 1.5, wall_s=0.8)
+    assert m["max_swing_m"] == pytest.approx(0.3, rel=REL)
+    assert m["load_settling_s"] == pytest.approx(0.3, rel=REL)
+    # No slack record: no slack event; one sample: no time, so no clipping time.
+    assert compute_metrics(FlightLog(**{**log.__dict__, "slack_events": np.array([])}),
+                           ControlConstraints(), 1.5, wall_s=0.8)["slack_events"] == 0
+    single = FlightLog(**{key: value[1:2] if isinstance(value, np.ndarray) and key not in (
+        "solve_times",) else value for key, value in log.__dict__.items()} | {
+            "steady_time": None, "load_parameters": None, "identified": ()})
+    assert compute_metrics(single, ControlConstraints(), 1.5, wall_s=0.8)[
+        "motor_clipping_s"] == 0.0
