@@ -577,3 +577,24 @@ def test_metrics_that_depend_on_the_start_time_the_end_and_the_reference_swing()
             "steady_time": None, "load_parameters": None, "identified": ()})
     assert compute_metrics(single, ControlConstraints(), 1.5, wall_s=0.8)[
         "motor_clipping_s"] == 0.0
+
+
+def test_a_load_inside_the_sphere_is_a_free_point_mass() -> None:
+    # |rho| = 1.0 m < l = 1.5 m: no cable force whatever the quad does; the offset accelerates
+    # as g e3 - F / M (no relative wind: no drag), all three components.
+    from slung_drake.systems.slung_load import SlungLoad
+
+    block = SlungLoad(VEHICLE, LOAD, ENV)
+    context = block.CreateDefaultContext()
+    block.set_load_state(context, np.array([0.6, 0.0, 0.8]), np.zeros(3))
+    M, g = VEHICLE.mass, ENV.gravity
+    quad_force = np.array([1.0 * M, 0.5 * M, -(M + LOAD.mass) * g])
+    block.GetInputPort(PlantState.PORT).FixValue(context, np.zeros(PlantState.SIZE))
+    block.GetInputPort("quad_force").FixValue(context, quad_force)
+    block.GetInputPort("wind").FixValue(context, np.zeros(3))
+    assert block.GetOutputPort("slack").Eval(context)[0] == 1.0
+    assert block.GetOutputPort("cable_tension").Eval(context)[0] == 0.0
+    np.testing.assert_array_equal(block.GetOutputPort("cable_force").Eval(context), 0.0)
+    derivatives = block.EvalTimeDerivatives(context).CopyToVector()
+    np.testing.assert_allclose(derivatives[CableState.RHO_DOT],
+                               np.array([0.0, 0.0, g]) - quad_force / M, rtol=REL)
