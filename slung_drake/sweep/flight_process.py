@@ -73,8 +73,8 @@ class FlightProcess:
         def read() -> None:
             try:
                 answers.put(pickle.load(self.process.stdout))  # type: ignore[arg-type]
-            except (EOFError, OSError, pickle.UnpicklingError):
-                answers.put(("died", None))
+            except (EOFError, OSError, ValueError, pickle.UnpicklingError):  # ValueError: the
+                answers.put(("died", None))  # pipe closed under the read by kill()
 
         pickle.dump((function, argument), self.process.stdin)  # type: ignore[arg-type]
         self.process.stdin.flush()  # type: ignore[union-attr]
