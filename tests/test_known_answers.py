@@ -447,7 +447,7 @@ def test_each_table_1_bound_is_a_violation_just_beyond_it_and_none_at_it() -> No
                                 pitch_rate_max=3.0, thrust_min=-70.0, thrust_max=-20.0,
                                 swing_ratio_max=0.8)
     l, beyond, within = 1.5, 1e-6, 5e-10
-    K = 15
+    K = 17
     u = np.zeros((K, 3))
     u[:, Input.THRUST] = -50.0
     x = np.zeros((K, 12))
@@ -468,6 +468,10 @@ def test_each_table_1_bound_is_a_violation_just_beyond_it_and_none_at_it() -> No
     x[12, [IDX["r"], IDX["s"]]] = [0.6, -(0.8 * math.sqrt(l**2 - 0.36) + beyond)]
     u[13] = [2.0 + 1e-9, -(3.0 + 1e-9), -70.0 - 1e-9]  # exactly at bound + tolerance: inside
     u[14, Input.THRUST] = -20.0 + 1e-9
+    # just inside the ratio bound with the other offset 0.6 m (r^2 or s^2 taken as 2 r would
+    # put them outside)
+    x[15, [IDX["r"], IDX["s"]]] = [0.6, 0.79 * math.sqrt(l**2 - 0.36)]
+    x[16, [IDX["r"], IDX["s"]]] = [-0.79 * math.sqrt(l**2 - 0.36), 0.6]
     reference = np.zeros((K, 12))
     log = FlightLog(time=np.linspace(0.0, 1.0, K), state=x, reference=reference, u=u,
                     euler=np.zeros((K, 3)), load_position=np.tile([0.0, 0.0, -0.5], (K, 1)),
