@@ -23,8 +23,10 @@ anything is simulated or written. Numeric options obey the scenario files' rules
 words: ``--duration`` is the ``duration`` key's range, ``--r0`` the ``initial.load_offset`` rule
 for the default cable.
 
-Outputs go to ``--out`` (an existing folder is reused, its outputs overwritten) or to a new
-folder ``runs/<name>-<YYYYmmdd-HHMMSS>``, created atomically (``-2``, ``-3``, ... appended when a
+Outputs go to ``--out`` (an existing folder is reused, its outputs overwritten — except by
+``sweep``, which refuses a folder holding a sweep's ``results.csv`` or ``sweep.json`` unless
+``--resume`` continues that very sweep) or to a new folder ``runs/<name>-<YYYYmmdd-HHMMSS>``,
+created atomically (``-2``, ``-3``, ... appended when a
 run started in the same second took the name). It stays under ``runs/``: the name is a
 scenario's label or file stem (never a path; see :mod:`slung_drake.scenario`) or the command.
 """
@@ -32,6 +34,7 @@ scenario's label or file stem (never a path; see :mod:`slung_drake.scenario`) or
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import os
@@ -268,7 +271,12 @@ def integer_argument(allowed: Range) -> Callable[[str], int]:
 
 def _sweep(args: argparse.Namespace) -> int:
     from slung_drake.sweep.report import write_report
-    from slung_drake.sweep.run import SchedulerUnreachable, run_sweep
+    from slung_drake.sweep.run import (
+        SchedulerUnreachable,
+        check_out_folder,
+        run_sweep,
+        sweep_client,
+    )
     from slung_drake.sweep.spec import load_sweep, resolve_sweep
 
     if args.resume and args.out is None:
@@ -278,11 +286,16 @@ def _sweep(args: argparse.Namespace) -> int:
         raise OptionError("--workers", "not with --scheduler (an existing cluster has its own "
                           "workers); allowed: one of --workers, --scheduler")
     sweep = load_sweep(resolve_sweep(args.sweep), duration=args.duration)
-    out = _make_out_folder(args.out, sweep.name)
-    try:
-        rows = run_sweep(sweep, out, args.workers, args.scheduler, args.resume)
-    except SchedulerUnreachable as error:
-        raise OptionError("--scheduler", str(error)) from None
+    check_out_folder(sweep, args.out, args.resume)  # refusals before anything is created
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.scheduler is not None:
+            try:
+                client = stack.enter_context(sweep_client(None, args.scheduler))
+            except SchedulerUnreachable as error:
+                raise OptionError("--scheduler", str(error)) from None
+        out = _make_out_folder(args.out, sweep.name)
+        rows = run_sweep(sweep, out, args.workers, args.scheduler, args.resume, client=client)
     table = write_report(sweep, rows, out)
     print(f"\n{sweep.name}: {sweep.description}\n{table}\noutputs written to {out}")
     return 0
@@ -354,9 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
                             "LocalCluster)")
     sweep.add_argument("--out", type=_out_folder, default=None,
-                       help="output folder (default: a new runs/<name>-<time>)")
+                       help="output folder (default: a new runs/<name>-<time>); one that "
+                            "already holds a sweep's results is refused without --resume")
     sweep.add_argument("--resume", action="store_true",
-                       help="fly only the flights not yet in --out's results.csv")
+                       help="continue the sweep in --out: fly only the flights not yet in its "
+                            "results.csv, which must be this sweep's (its flights, identity "
+                            "columns, sweep.json name and keys), else refused")
     sweep.add_argument("--duration", type=number_argument(DURATION), default=None,
                        help=f"fly every variant for this many seconds, in {DURATION}")
     sweep.set_defaults(func=_sweep)
