@@ -414,11 +414,14 @@ def test_estimation_errors_are_rms_norms_over_the_flight() -> None:
 
 # --- The sweep summary ------------------------------------------------------------------------
 def _row(controller: str, status: str, rmsd_quad: str, settling: str = "",
-         ground: str = "") -> dict[str, str]:
+         ground: str = "", slack: str = "") -> dict[str, str]:
+    """A results.csv row; ``slack`` [s] is its slack time (one slack event when given)."""
     return {"index": "0", "controller": controller, "status": status, "reason": "",
             "ground_contact_s": ground, "rmsd_quad_m": rmsd_quad,
             "rmsd_load_m": str(2.0 * float(rmsd_quad)) if rmsd_quad else "",
-            "load_settling_s": settling, "motor_clipping_s": "0.5" if rmsd_quad else ""}
+            "load_settling_s": settling, "motor_clipping_s": "0.5" if rmsd_quad else "",
+            "slack_events": ("1" if slack else "0") if rmsd_quad else "",
+            "slack_time_s": (slack or "0.0") if rmsd_quad else ""}
 
 
 def test_every_column_of_the_sweep_summary() -> None:
@@ -426,18 +429,20 @@ def test_every_column_of_the_sweep_summary() -> None:
                   controllers=("nmpc", "lqr"), keys=(), variants=(), flight_timeout=1.0,
                   signals=False)
     # nmpc: RMSD 1..5 (np.percentile's linear rule: p10 = 1.4, p50 = 3, p90 = 4.6), one of
-    # them touched the ground, one left the envelope, one timed out without metrics.
-    rows = [_row("nmpc", "ok", "1.0", settling="2.0"), _row("nmpc", "ok", "2.0", ground="1.0"),
-            _row("nmpc", "ok", "3.0", settling="4.0"), _row("nmpc", "envelope", "4.0"),
-            _row("nmpc", "ok", "5.0"), _row("nmpc", "timeout", ""),
-            _row("lqr", "error", "")]
+    # them touched the ground, one left the envelope, one timed out without metrics; two went
+    # slack, for 0.5 and 1.5 s (p10 = 0.6, p50 = 1, p90 = 1.4 of those two).
+    rows = [_row("nmpc", "ok", "1.0", settling="2.0", slack="0.5"),
+            _row("nmpc", "ok", "2.0", ground="1.0"),
+            _row("nmpc", "ok", "3.0", settling="4.0", slack="1.5"),
+            _row("nmpc", "envelope", "4.0"), _row("nmpc", "ok", "5.0"),
+            _row("nmpc", "timeout", ""), _row("lqr", "error", "")]
     table = summary_table(sweep, rows).splitlines()
-    assert table[0].count("|") == 10 and len(table) == 4
+    assert table[0].count("|") == 12 and len(table) == 4
     cells = [c.strip() for c in table[2].strip("|").split("|")]
     assert cells == ["nmpc", "6", "50%", "4 / 1 / 1 / 0", "3 [1.4, 4.6]", "6 [2.8, 9.2]",
-                     "2/6", "3 [2.2, 3.8]", "0.5 [0.5, 0.5]"]
+                     "2/6", "3 [2.2, 3.8]", "0.5 [0.5, 0.5]", "2/6", "1 [0.6, 1.4]"]
     cells = [c.strip() for c in table[3].strip("|").split("|")]
-    assert cells == ["lqr", "1", "0%", "0 / 0 / 0 / 1", "-", "-", "0/1", "-", "-"]
+    assert cells == ["lqr", "1", "0%", "0 / 0 / 0 / 1", "-", "-", "0/1", "-", "-", "0/1", "-"]
 
 
 def test_each_table_1_bound_is_a_violation_just_beyond_it_and_none_at_it() -> None:

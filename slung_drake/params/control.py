@@ -142,7 +142,9 @@ class CostWeights(ParamSet):
 #: (explained in :mod:`slung_drake.allocation`).
 MIXER_MODES: tuple[str, ...] = ("priority", "airmode", "clip")
 
-_FREQUENCY = Range(0.0, 1e4, lo_open=True)
+#: A loop's natural frequency [rad/s]: from a loop a thousand times slower than the default
+#: yaw loop (below that the D gain 2 zeta / w_n overflows: found by the validators' fuzzing).
+_FREQUENCY = Range(1e-3, 1e4)
 _DAMPING = Range(0.0, 100.0, lo_open=True)
 
 
