@@ -151,10 +151,13 @@ def test_a_flight_calls_only_the_kernel_specialisations_compiled_up_front() -> N
     """Integrators, the condensed QP and the EKF compile the numba kernels when they are built; a
     flight (NMPC with the EKF and offset-free control) must call no other specialisation,
     which would be compiled inside a timed solve and could push it past its time budget."""
-    fly(load_scenario(resolve_scenario("wind_gust_estimated")), "nmpc", duration=0.2,
-        progress=False)
     declared = {**jacobians.KERNEL_SIGNATURES, **kalman.KERNEL_SIGNATURES,
                 condensing._condense_passes: [condensing.CONDENSE_SIGNATURE]}
+    # Other tests in this process may have called a kernel directly with other argument
+    # types (a literal int, say): only what the flight adds counts.
+    before = {kernel: set(kernel.signatures) for kernel in declared}
+    fly(load_scenario(resolve_scenario("wind_gust_estimated")), "nmpc", duration=0.2,
+        progress=False)
     for kernel, signatures in declared.items():
         assert kernel.signatures, kernel
-        assert set(kernel.signatures) <= set(signatures), kernel
+        assert set(kernel.signatures) - before[kernel] <= set(signatures), kernel
