@@ -41,7 +41,7 @@ CHROMIUM_FLAGS = (
     f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=8000",
 )
 ATTEMPTS = 3
-ATTEMPT_TIMEOUT_S = 90
+ATTEMPT_TIMEOUT_S = 150
 # Enough pixels to be a drawn object rather than anti-aliasing noise: the load sphere
 # (radius 0.2 m at ~4 m) and the four rotor discs cover hundreds of pixels each at 800x600.
 MIN_OBJECT_PIXELS = 30
@@ -65,7 +65,9 @@ def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
     runs, on a quiet machine too, while the next start rendered in seconds). So each attempt
     runs in its own process group with its own profile, a stalled one is killed with all its
     children, and the browser is started again, up to ``ATTEMPTS`` times. The timeout is a
-    hang guard, not a speed check: under load on 2 shared cores one screenshot took > 35 s.
+    hang guard, not a speed check: under load on 2 shared cores one screenshot took > 35 s,
+    and in a fresh-clone run whose suite took 14 min (the VM at half speed) three attempts
+    of 90 s each stalled, hence 150 s.
     """
     shot = tmp_path / f"{page.stem}.png"
     errors = []
