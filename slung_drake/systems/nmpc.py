@@ -92,8 +92,8 @@ __all__ = ["NmpcController", "reserved_thrust_bound"]
 
 # Discrete-state layout (offsets of the scalar entries; the plan follows them).
 _U, _SOLVE_TIME, _STATUS, _ITERATIONS, _FAILURES, _PLAN_TIME, _HAS_PLAN = 0, 3, 4, 5, 6, 7, 8
-_SUBOPTIMAL, _ACCEPTED, _BACKUPS, _RECOVERING, _SHADOW = 9, 10, 11, 12, 13
-_PLAN = 14
+_SUBOPTIMAL, _ACCEPTED, _RECOVERING, _SHADOW = 9, 10, 11, 12
+_PLAN = 13
 #: A recovering RTI's iterate is flown again once its last Gauss-Newton step's largest component
 #: is below this (SI units: the thrust's newtons dominate; 0.5 N is 1 % of the hover thrust).
 RECOVERY_STEP = 0.5
@@ -332,7 +332,6 @@ class NmpcController(LeafSystem):
         if self._modelled.HasValue(context) and self._modelled.Eval(context)[0] < 0.5:
             # The load is where the prediction model cannot hold it (slack, over the top):
             # no plan means anything there; the backup law flies (module docstring).
-            d[_BACKUPS] += 1
             d[_U:_U + NUM_INPUTS] = self.backup_input(x, raw_reference[0], disturbance)
             d[_SOLVE_TIME], d[_STATUS], d[_ITERATIONS] = 0.0, STATUS_BACKUP, 0
             d[_HAS_PLAN] = 1.0 if has_plan else 0.0

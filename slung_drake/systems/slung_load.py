@@ -365,10 +365,9 @@ class SlungLoad(LeafSystem):
         if not r * r + s * s < l * l:
             raise ValueError(f"SlungLoad: load offset (r, s) = ({r:g}, {s:g}) m is outside the "
                              f"cable's reach; allowed: r^2 + s^2 < l^2 = {l * l:g} m^2")
-        x = np.array([r, s, 0.0, r_dot, s_dot, 0.0])
-        x[CableState.RHO], x[CableState.RHO_DOT] = _offset(x, CableMode.CHART, l)
-        self._restart(context, x, CableMode.CHART if x[_ZETA] > CHART_EXIT_DEPTH * l
-                      else CableMode.SPHERE)
+        rho, rho_dot = load_offset(r, s, r_dot, s_dot, l)
+        self._restart(context, np.array([*rho, *rho_dot]),
+                      CableMode.CHART if rho[2] > CHART_EXIT_DEPTH * l else CableMode.SPHERE)
 
     def set_load_state(self, context: Context, rho: np.ndarray, rho_dot: np.ndarray) -> None:
         """The load at offset ``rho`` from the quad's CoG with rate ``rho_dot``, in I [m, m/s].
