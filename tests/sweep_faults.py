@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+from pathlib import Path
 from typing import Any
 
 from slung_drake.sweep.run import FlightTask, fly_task
@@ -48,3 +49,31 @@ def block_forever(_: object) -> None:
 def square_root(x: float) -> float:
     """math.sqrt: raises ValueError for x < 0 (a call that raises in the flight process)."""
     return math.sqrt(x)
+
+
+def sweep_on_threads(sweep_file: Path, out: Path, workers: int) -> int:
+    """``slung-drake sweep sweep_file --out out`` on an in-process Dask ``LocalCluster`` of
+    ``workers`` single-threaded workers (where a replaced ``fly_task`` reaches the flights);
+    returns the exit code and ends the flight processes.
+
+    No garbage collection on Dask's threads: a Drake Meshcat left in a reference cycle by an
+    earlier test in this process must die on the thread that made it (slung_drake.sweep.run
+    local_cluster's note); collected here, and the collector paused while threads fly.
+    """
+    import gc
+
+    from dask.distributed import LocalCluster
+
+    from slung_drake.cli import main
+    from slung_drake.sweep import flight_process
+
+    gc.collect()
+    gc.disable()
+    try:
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=False,
+                          dashboard_address=":0") as cluster:
+            return main(["sweep", str(sweep_file), "--scheduler", cluster.scheduler_address,
+                         "--out", str(out)])
+    finally:
+        gc.enable()
+        flight_process.shutdown()

@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 import pytest
+from plant_and_load import plant_with_load
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.framework import EventStatus
 
 from slung_drake.cable import (
     REBOUND_SPEED_MIN,
@@ -27,9 +27,7 @@ from slung_drake.cable import (
 )
 from slung_drake.layouts import PlantState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
-from slung_drake.rotor import SPIN_DIRECTIONS
-from slung_drake.systems.quadrotor import QuadrotorPlant
-from slung_drake.systems.slung_load import CableMode, SlungLoad
+from slung_drake.systems.slung_load import CableMode
 
 VEHICLE = VehicleParams()
 ENV = EnvironmentParams()
@@ -99,16 +97,8 @@ def _coasting(load: LoadParams, accuracy: float, rotor_speed: float = 0.0):
     """Simulator, quad and load of the coasting pair (module docstring), context accuracy set
     (the witnesses' isolation window is 0.01 accuracy seconds). ``rotor_speed`` [rad/s] for
     every rotor instead of stopped ones."""
-    builder = DiagramBuilder()
-    quad = builder.AddSystem(QuadrotorPlant(VEHICLE, ENV, flapping=False, body_drag=False))
-    cable = builder.AddSystem(SlungLoad(VEHICLE, load, ENV, load_drag=False))
-    rotors = builder.AddSystem(ConstantVectorSource(SPIN_DIRECTIONS * rotor_speed))
-    builder.Connect(rotors.get_output_port(), quad.GetInputPort("rotor_speeds"))
-    builder.Connect(quad.GetOutputPort("plant_state"), cable.GetInputPort("plant_state"))
-    builder.Connect(quad.GetOutputPort("non_cable_force"), cable.GetInputPort("quad_force"))
-    builder.Connect(cable.GetOutputPort("cable_force"), quad.GetInputPort("external_force"))
-    builder.Connect(cable.GetOutputPort("cable_snap"), quad.GetInputPort("cable_snap"))
-    diagram = builder.Build()
+    diagram, quad, cable = plant_with_load(VEHICLE, load, ENV, rotor_speed, flapping=False,
+                                           body_drag=False, load_drag=False)
     context = diagram.CreateDefaultContext()
     context.SetAccuracy(accuracy)
     simulator = Simulator(diagram, context)

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from plant_and_load import plant_with_load
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import (
     BasicVector,
@@ -26,11 +27,8 @@ from slung_drake.aero import drag_force
 from slung_drake.dynamics import thrust_direction
 from slung_drake.layouts import CableState, Input, LoadState, PlantState, prediction_state
 from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
-from slung_drake.rotor import SPIN_DIRECTIONS
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
-from slung_drake.systems.quadrotor import QuadrotorPlant
 from slung_drake.systems.slung_load import CableMode, SlungLoad
-from slung_drake.systems.wind_gust import WindGust
 
 VEHICLE = VehicleParams()
 LOAD = LoadParams()
@@ -404,21 +402,9 @@ def test_context_starting_slack_counts_one_event():
 
 # With the real detailed plant ------------------------------------------------------------
 def _real_plant_diagram(gust: GustParams | None, flapping: bool = True):
-    builder = DiagramBuilder()
-    quad = builder.AddSystem(QuadrotorPlant(VEHICLE, ENV, flapping=flapping))
-    load = builder.AddSystem(SlungLoad(VEHICLE, LOAD, ENV))
     hover_speed = math.sqrt((M + m) * g / (4.0 * VEHICLE.thrust_constant(ENV)))
-    rotors = builder.AddSystem(ConstantVectorSource(SPIN_DIRECTIONS * hover_speed))
-    builder.Connect(rotors.get_output_port(), quad.GetInputPort("rotor_speeds"))
-    builder.Connect(quad.GetOutputPort("plant_state"), load.GetInputPort("plant_state"))
-    builder.Connect(quad.GetOutputPort("non_cable_force"), load.GetInputPort("quad_force"))
-    builder.Connect(load.GetOutputPort("cable_force"), quad.GetInputPort("external_force"))
-    builder.Connect(load.GetOutputPort("cable_snap"), quad.GetInputPort("cable_snap"))
-    if gust is not None:
-        wind = builder.AddSystem(WindGust(gust))
-        builder.Connect(wind.GetOutputPort("wind"), quad.GetInputPort("wind"))
-        builder.Connect(wind.GetOutputPort("wind"), load.GetInputPort("wind"))
-    diagram = builder.Build()  # Drake throws here on an algebraic loop
+    diagram, quad, load = plant_with_load(VEHICLE, LOAD, ENV, hover_speed, flapping=flapping,
+                                          gust=gust)
     simulator = Simulator(diagram)
     quad.GetMyMutableContextFromRoot(simulator.get_mutable_context()).SetContinuousState(
         np.r_[0.0, 0.0, -2.0, np.zeros(9)])

@@ -7,7 +7,6 @@ the sweep machinery, not the controllers (their flights are tested elsewhere).
 from __future__ import annotations
 
 import csv
-import gc
 import os
 import signal
 import subprocess
@@ -18,12 +17,11 @@ from pathlib import Path
 import dask
 import pytest
 import sweep_faults
-from dask.distributed import Client, LocalCluster
+from dask.distributed import Client
 
 from slung_drake.cli import main
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.params import CostWeights
-from slung_drake.sweep import flight_process
 from slung_drake.sweep.report import write_report
 from slung_drake.sweep.run import (
     SINGLE_THREADED_BLAS,
@@ -175,19 +173,7 @@ signals = true
 "load.mass" = [1.5, 1.0]
 """)
     out = tmp_path / "out"
-    # No garbage collection on Dask's threads: a Drake Meshcat left in a reference cycle by an
-    # earlier test in this process must die on the thread that made it (slung_drake.sweep.run
-    # local_cluster's note); collected here, and the collector paused while threads fly.
-    gc.collect()
-    gc.disable()
-    try:
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                          dashboard_address=":0") as cluster:
-            assert main(["sweep", str(sweep_file), "--scheduler", cluster.scheduler_address,
-                         "--out", str(out)]) == 0
-    finally:
-        gc.enable()
-        flight_process.shutdown()
+    assert sweep_faults.sweep_on_threads(sweep_file, out, workers=2) == 0
     good, bad = read_results(out / "results.csv").values()
     assert (good["status"], good["reason"]) == ("ok", "")
     assert bad["status"] == "error" and "injected failure" in bad["reason"]

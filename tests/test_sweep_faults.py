@@ -9,7 +9,6 @@ process group so that one worker is killed with everything it started.
 from __future__ import annotations
 
 import contextlib
-import gc
 import os
 import signal
 import subprocess
@@ -21,9 +20,8 @@ from pathlib import Path
 import psutil
 import pytest
 import sweep_faults
-from dask.distributed import Client, LocalCluster
+from dask.distributed import Client
 
-from slung_drake.cli import main
 from slung_drake.sweep import flight_process
 from slung_drake.sweep import run as sweep_run
 from slung_drake.sweep.run import SINGLE_THREADED_BLAS, FlightTask, read_results, run_sweep
@@ -125,16 +123,7 @@ def test_a_flight_that_hangs_is_a_timeout_row_and_the_worker_flies_on(
     sweep_file.write_text(SIX_FLIGHTS.replace("[1.0, 1.25, 1.5, 1.75, 2.0, 2.25]", "[1.0, 1.5]")
                           .replace("duration = 1.0", "duration = 0.3\nflight_timeout = 5.0"))
     out = tmp_path / "out"
-    gc.collect()  # no collection on Dask's threads (tests/test_sweep.py, the failure test)
-    gc.disable()
-    try:
-        with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                          dashboard_address=":0") as cluster:
-            assert main(["sweep", str(sweep_file), "--scheduler", cluster.scheduler_address,
-                         "--out", str(out)]) == 0
-    finally:
-        gc.enable()
-        flight_process.shutdown()
+    assert sweep_faults.sweep_on_threads(sweep_file, out, workers=1) == 0
     hung, flown = read_results(out / "results.csv").values()
     assert (hung["load.mass"], hung["status"]) == ("1.0", "timeout")
     assert "wall-clock limit 5 s exceeded" in hung["reason"] and "stuck" in hung["reason"]
