@@ -33,15 +33,19 @@ from slung_drake.visualization import (
 WIDTH, HEIGHT = 800, 600
 # Flags measured to work on the project's machines: software WebGL (SwiftShader; there is no
 # GPU), and the background-networking flags, without which Chromium keeps retrying the closed
-# network.
+# network. No --virtual-time-budget: with Debian's Chromium 156.0.8078.149 virtual time never
+# advances on a Meshcat page (this one, and the same page written by older versions of the
+# package, which rendered under 156.0.8078.73): every start hung until killed. Without it the
+# screenshot is taken once the page has loaded and painted, which includes the viewer's first
+# WebGL frame (measured: six starts in a row, each 5-7 s, each with the scene drawn).
 CHROMIUM_FLAGS = (
     "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
     "--use-angle=swiftshader", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    f"--window-size={WIDTH},{HEIGHT}", "--virtual-time-budget=8000",
+    f"--window-size={WIDTH},{HEIGHT}",
 )
 ATTEMPTS = 3
-ATTEMPT_TIMEOUT_S = 150
+ATTEMPT_TIMEOUT_S = 90
 # Enough pixels to be a drawn object rather than anti-aliasing noise: the load sphere
 # (radius 0.2 m at ~4 m) and the four rotor discs cover hundreds of pixels each at 800x600.
 MIN_OBJECT_PIXELS = 30
@@ -60,14 +64,11 @@ def _chromium() -> str:
 def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
     """RGB floats in [0, 1], shape (HEIGHT, WIDTH, 3), of ``page`` rendered headless.
 
-    Headless Chromium's ``--virtual-time-budget`` is known to stall now and then (virtual time
-    stops advancing and the browser never exits; seen here about once in a few fresh-clone CI
-    runs, on a quiet machine too, while the next start rendered in seconds). So each attempt
-    runs in its own process group with its own profile, a stalled one is killed with all its
-    children, and the browser is started again, up to ``ATTEMPTS`` times. The timeout is a
-    hang guard, not a speed check: under load on 2 shared cores one screenshot took > 35 s,
-    and in a fresh-clone run whose suite took 14 min (the VM at half speed) three attempts
-    of 90 s each stalled, hence 150 s.
+    A headless browser can hang (seen with virtual time, above). So each attempt runs in its
+    own process group with its own profile, a hung one is killed with all its children, and
+    the browser is started again, up to ``ATTEMPTS`` times. The timeout is a hang guard, not a
+    speed check: a start takes 5-7 s on a quiet machine, and one took > 35 s under load on 2
+    shared cores.
     """
     shot = tmp_path / f"{page.stem}.png"
     errors = []
