@@ -10,10 +10,13 @@ runs them at full length in a kernel.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import matplotlib
 import pytest
+
+from slung_drake import controllers
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
@@ -23,13 +26,16 @@ def code_cells(path: Path) -> list[str]:
     return ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
 
 
-def test_both_walkthroughs_exist() -> None:
-    assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr", "estimation"}
+def test_the_walkthroughs_exist() -> None:
+    assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr", "estimation",
+                                           "your_controller"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_executes(path: Path, tmp_path: Path, monkeypatch) -> None:
     matplotlib.use("Agg")
+    # A notebook may register a controller: this process's registry is put back afterwards.
+    monkeypatch.setattr(controllers, "_REGISTRY", dict(controllers.registry()))
     monkeypatch.setenv("SLUNG_DRAKE_NOTEBOOK_DURATION", "0.8")
     monkeypatch.chdir(tmp_path)
     namespace: dict = {"__name__": "__main__"}
@@ -77,5 +83,27 @@ def _check_estimation(ns: dict) -> None:
         assert has_estimate == (case == "estimated, offset-free")
 
 
+def _check_your_controller(ns: dict) -> None:
+    # The plug-in is registered in the process and flew beside the built-ins, to the end.
+    assert controllers.entry("swing_pd").origin == "this process"
+    assert list(ns["runs"]) == ["swing_pd", "lqr", "geometric"]
+    assert all(not run.stopped and abs(run.result.time[-1] - 0.8) < 1e-9
+               for run in ns["runs"].values())
+    assert all(p.stat().st_size > 10_000 for p in ns["paths"])
+
+
+def test_the_plug_in_notebook_writes_the_worked_example_word_for_word() -> None:
+    """The notebook's controller cell starts with the worked example of docs/controllers.md
+    (then registers it), which tests/test_controller_contract.py runs as a third-party
+    package: one text, three uses."""
+    root = Path(__file__).resolve().parent.parent
+    doc = (root / "docs" / "controllers.md").read_text()
+    block = re.search(r"<!-- worked example: begin -->\n```python\n(.*?)```\n"
+                      r"<!-- worked example: end -->", doc, re.S)
+    assert block is not None
+    cells = code_cells(root / "notebooks" / "your_controller.ipynb")
+    assert any(cell.startswith(block.group(1)) for cell in cells)
+
+
 CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare,
-          "estimation": _check_estimation}
+          "estimation": _check_estimation, "your_controller": _check_your_controller}
