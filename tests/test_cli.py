@@ -171,15 +171,17 @@ def test_a_flight_that_leaves_the_model_envelope_is_stopped_and_reported(tmp_pat
 
 
 def test_a_load_flung_over_the_quads_plane_flies_on(tmp_path: Path) -> None:
-    # Scenario 1's LQR through the paper-era per-rotor clipping mixer flings the load over the
-    # quad's horizontal plane at ~2 s (where the (r, s) chart ends and runs used to stop):
-    # the cable holds it there, and the flight goes on to its end.
-    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "3",
+    # Scenario 1's LQR through the paper-era per-rotor clipping mixer flips the quad and flings
+    # the load over its horizontal plane at 1.97 s (where the (r, s) chart ends and runs used
+    # to stop): the cable holds it there, and the flight goes on to its end. 2.3 s: the
+    # tumbling, falling quad after that takes integrator steps of ~7e-5 s (measured), 20 s of
+    # CPU for the next 0.4 s of flight.
+    assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "2.3",
                  "--mixer", "clip", "--no-plots", "--no-replay", "--out", str(tmp_path)]) == 0
     assert json.loads((tmp_path / "run_info.json").read_text())["stopped"]["lqr"] is None
     with (tmp_path / "signals_lqr.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert float(rows[-1]["time"]) == pytest.approx(3.0, abs=0.011)
+    assert float(rows[-1]["time"]) == pytest.approx(2.3, abs=0.011)
     above = [float(r["load_position.z"]) < float(r["quad_state.z"]) for r in rows]
     assert any(above)  # z down: the load above the quad
 
