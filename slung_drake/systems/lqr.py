@@ -28,6 +28,7 @@ adopted parameters are its discrete state.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,7 +96,9 @@ def lqr_command(K, u_hover, model: PredictionModel | None, x, x_ref, disturbance
     return u_target - K @ (x - x_ref)
 
 
-@TemplateSystem.define("LqrController_")
+# The scope given: without it pydrake finds the module with inspect.stack(), which reads the
+# source of every frame on the stack (measured: about 0.4 s per template at import).
+@TemplateSystem.define("LqrController_", scope=sys.modules[__name__])
 def LqrController_(T):
 
     class Impl(LeafSystem_[T]):

@@ -14,6 +14,8 @@ Non-float evaluations run under :func:`~slung_drake.systems.scalar_types.fp_warn
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -26,7 +28,9 @@ from slung_drake.systems.scalar_types import fp_warning_guard
 __all__ = ["SlungLoadPredictionPlant", "SlungLoadPredictionPlant_"]
 
 
-@TemplateSystem.define("SlungLoadPredictionPlant_")
+# The scope given: without it pydrake finds the module with inspect.stack(), which reads the
+# source of every frame on the stack (measured: about 0.4 s per template at import).
+@TemplateSystem.define("SlungLoadPredictionPlant_", scope=sys.modules[__name__])
 def SlungLoadPredictionPlant_(T):
 
     class Impl(LeafSystem_[T]):
