@@ -254,7 +254,7 @@ def _lqr_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-#: ``sweep --workers``: LocalCluster worker processes.
+#: ``sweep --workers``: LocalCluster workers (each flies in its own flight process).
 WORKERS = Range(1, 1024)
 
 
@@ -362,7 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
                                               "cluster: results.csv, figures, summary.md")
     sweep.add_argument("sweep", help="a bundled sweep name (sweeps/) or a sweep TOML file")
     sweep.add_argument("--workers", type=integer_argument(WORKERS), default=None,
-                       help="local worker processes (default: one per core)")
+                       help="local workers, each flying in its own process (default: one per core)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
                        help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a "
                             "LocalCluster)")

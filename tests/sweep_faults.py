@@ -46,6 +46,13 @@ def block_forever(_: object) -> None:
     threading.Event().wait()
 
 
+def blas_environment(_: object) -> dict[str, str | None]:
+    """The BLAS thread variables of the flight process's environment."""
+    from slung_drake.sweep.flight_process import SINGLE_THREADED_BLAS
+
+    return {name: os.environ.get(name) for name in SINGLE_THREADED_BLAS}
+
+
 def square_root(x: float) -> float:
     """math.sqrt: raises ValueError for x < 0 (a call that raises in the flight process)."""
     return math.sqrt(x)

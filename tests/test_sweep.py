@@ -14,7 +14,6 @@ import sys
 import time
 from pathlib import Path
 
-import dask
 import pytest
 import sweep_faults
 from dask.distributed import Client
@@ -22,6 +21,7 @@ from dask.distributed import Client
 from slung_drake.cli import main
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.params import CostWeights
+from slung_drake.sweep import run as sweep_run
 from slung_drake.sweep.report import write_report
 from slung_drake.sweep.run import (
     SINGLE_THREADED_BLAS,
@@ -161,8 +161,6 @@ def test_a_flight_that_fails_at_run_time_is_a_row_with_its_reason(tmp_path: Path
     # The failure is injected (tests/sweep_faults.py): the workers are threads of this process
     # (an in-process cluster, reached with --scheduler), whose flight processes are handed the
     # replaced fly_task, which raises for the 1 kg variant.
-    from slung_drake.sweep import run as sweep_run
-
     monkeypatch.setattr(sweep_run, "fly_task", sweep_faults.fail_the_1kg_flight)
     sweep_file = write(tmp_path, """
 scenario = "load_displacement"
@@ -306,18 +304,34 @@ def test_a_malformed_sweep_file_is_one_line_exit_code_2_and_nothing_is_run(
     (["--scheduler", "tcp://127.0.0.1:1", "--out", "{tmp}/out"], "--scheduler"),
 ])
 def test_sweep_options_that_cannot_work_are_one_line_and_exit_code_2(
-        argv: list[str], option: str, tmp_path: Path, capsys) -> None:
+        argv: list[str], option: str, tmp_path: Path, capsys, monkeypatch) -> None:
+    # Nothing listens on port 1: the refusal is the connection's timeout, shortened here.
+    monkeypatch.setattr(sweep_run, "CONNECT_TIMEOUT", 1.0)
     path = write(tmp_path, FOUR_FLIGHTS)
     line = _refused(["sweep", str(path), *(a.format(tmp=tmp_path) for a in argv)], capsys)
     assert f"argument {option}: " in line and "allowed" in line
     assert not (tmp_path / "out" / "results.csv").exists()
 
 
-def test_local_workers_run_single_threaded_blas(monkeypatch) -> None:
-    # Without Dask's own default (the nanny's pre-spawn-environ) and with 4 threads asked for
-    # in the parent's environment, the workers still get one BLAS thread: local_cluster sets it.
+def test_flight_processes_run_single_threaded_blas(monkeypatch) -> None:
+    # With 4 threads asked for in the worker's environment (a Dask worker started without the
+    # nanny's pre-spawn-environ, or a local sweep's own process), a flight still gets one BLAS
+    # thread: its flight process sets it.
+    from slung_drake.sweep import flight_process
+
     monkeypatch.setenv("OPENBLAS_NUM_THREADS", "4")
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": {}}):
-        with local_cluster(1) as cluster, Client(cluster) as client:
-            seen = client.run(lambda: {k: os.environ.get(k) for k in SINGLE_THREADED_BLAS})
-    assert list(seen.values()) == [SINGLE_THREADED_BLAS]
+    flight_process.shutdown()  # no idle flight process started with another environment
+    try:
+        seen = flight_process.call_isolated(sweep_faults.blas_environment, None, 60.0)
+    finally:
+        flight_process.shutdown()
+    assert seen == SINGLE_THREADED_BLAS
+
+
+def test_a_local_cluster_is_one_worker_thread_per_worker_asked() -> None:
+    # Threads: each only hands flights to its flight process (slung_drake.sweep.run
+    # local_cluster), so no second import of Drake in a worker process.
+    with local_cluster(2) as cluster, Client(cluster) as client:
+        workers = client.scheduler_info()["workers"].values()
+        assert len(workers) == 2 and all(w["nthreads"] == 1 for w in workers)
+        assert set(client.run(os.getpid).values()) == {os.getpid()}

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from slung_drake.cli import main
+from slung_drake.sweep import run as sweep_run
 from slung_drake.sweep.run import read_results, run_sweep
 from slung_drake.sweep.spec import load_sweep
 
@@ -169,6 +170,8 @@ def test_resume_keeps_newer_metric_columns_and_removes_a_stale_partial(
 def test_an_unreachable_scheduler_is_refused_before_any_folder_is_made(
         tmp_path: Path, monkeypatch, capsys) -> None:
     # Without --out the default folder would be runs/two-<time> under the working folder.
+    # Nothing listens on port 1: the refusal is the connection's timeout, shortened here.
+    monkeypatch.setattr(sweep_run, "CONNECT_TIMEOUT", 1.0)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "two.toml").write_text(SWEEP)
     assert main(["sweep", "two.toml", "--scheduler", "tcp://127.0.0.1:1"]) == 2

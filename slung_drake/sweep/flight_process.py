@@ -31,11 +31,16 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["HANG_GRACE", "FlightProcess", "Hung", "Died", "call_isolated", "shutdown"]
+__all__ = ["HANG_GRACE", "SINGLE_THREADED_BLAS", "FlightProcess", "Hung", "Died", "call_isolated",
+           "shutdown"]
 
 #: Wall-clock time [s] a flight process gets beyond the flight's own limit before it is killed:
 #: room for the flight's cooperative check (after each hundredth) to report first.
 HANG_GRACE = 1.0
+#: Set in every flight process: one BLAS thread (one flight per core, and the NMPC's many small
+#: products are slower threaded; see the Makefile), whatever the worker's environment says.
+SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                        "MKL_NUM_THREADS": "1"}
 #: How often a flight process checks that its parent lives [s].
 _PARENT_POLL = 0.5
 #: What a flight process imports before it says it is ready (so that a flight's clock does
@@ -55,7 +60,8 @@ class FlightProcess:
     """One child interpreter that runs pickled calls one at a time (module docstring)."""
 
     def __init__(self) -> None:
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        env = {**os.environ, **SINGLE_THREADED_BLAS,
+               "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
         self.process = subprocess.Popen([sys.executable, "-m", __name__, _PRELOAD],
                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         if self.process.stdout.read(1) != b"R":  # type: ignore[union-attr]

@@ -1,10 +1,11 @@
 """Running a sweep: one Dask task per flight, each result written to disk as it arrives.
 
 :func:`run_sweep` submits every flight of a :class:`~slung_drake.sweep.spec.Sweep` to a Dask
-cluster — a ``dask.distributed.LocalCluster`` of single-threaded worker processes by default,
-or an existing cluster's scheduler — and collects the results with ``as_completed``. Dask does
-the scheduling, the transport and the retries (a task whose worker died is rerun elsewhere,
-``distributed.scheduler.allowed-failures`` times); nothing here re-implements them.
+cluster — a ``dask.distributed.LocalCluster`` of one worker thread per core by default (each
+flies in its own flight process), or an existing cluster's scheduler — and collects the results
+with ``as_completed``. Dask does the scheduling, the transport and the retries (a task whose
+worker died is rerun elsewhere, ``distributed.scheduler.allowed-failures`` times); nothing here
+re-implements them.
 
 A flight (:func:`run_flight`, on a worker) never stops the sweep. Its row's ``status`` is
 
@@ -62,7 +63,13 @@ from slung_drake.feasibility import feasibility_warnings
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.runner import fly, write_json, write_signals_csv
 from slung_drake.scenario import ScenarioError, scenario_from_data
-from slung_drake.sweep.flight_process import HANG_GRACE, Died, Hung, call_isolated
+from slung_drake.sweep.flight_process import (
+    HANG_GRACE,
+    SINGLE_THREADED_BLAS,
+    Died,
+    Hung,
+    call_isolated,
+)
 from slung_drake.sweep.spec import Flight, Sweep
 
 __all__ = ["FlightTask", "FlightTimeout", "SchedulerUnreachable", "CONNECT_TIMEOUT", "STATUSES",
@@ -72,10 +79,6 @@ __all__ = ["FlightTask", "FlightTimeout", "SchedulerUnreachable", "CONNECT_TIMEO
 
 #: A flight's outcome (module docstring).
 STATUSES = ("ok", "envelope", "timeout", "error")
-#: Set in every LocalCluster worker process: one BLAS thread per worker (one worker per core,
-#: and the NMPC's many small products are slower threaded; see the Makefile).
-SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
-                        "MKL_NUM_THREADS": "1"}
 #: How long to wait for an existing scheduler to answer [s].
 CONNECT_TIMEOUT = 10.0
 _OUTCOME_FIELDS = ("status", "reason", "warnings")
@@ -378,7 +381,7 @@ class Progress:
 @contextlib.contextmanager
 def sweep_client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on the scheduler at ``scheduler``, else on a new LocalCluster of
-    ``workers`` (default: one per core) single-threaded worker processes, closed on exit.
+    ``workers`` (default: one per core) worker threads (:func:`local_cluster`), closed on exit.
     Raises :class:`SchedulerUnreachable` at once when ``scheduler`` does not answer."""
     if scheduler is not None:
         try:
@@ -395,9 +398,14 @@ def sweep_client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
 
 
 def local_cluster(workers: int | None = None) -> LocalCluster:
-    """A new LocalCluster of ``workers`` (default: one per core) worker processes, one thread
-    and single-threaded BLAS each; its scheduler's HTTP server (always started; the dashboard
-    with bokeh) on a free port, so that many clusters can run on one machine."""
+    """A new in-process LocalCluster of ``workers`` (default: one per core) worker threads;
+    its scheduler's HTTP server (always started; the dashboard with bokeh) on a free port, so
+    that many clusters can run on one machine.
+
+    Threads, not worker processes: a worker only hands each flight to its flight process
+    (:mod:`~slung_drake.sweep.flight_process`, single-threaded BLAS) and waits, so the flights
+    still run in parallel, one process per core, and a worker process would only add a second
+    import of Drake and the package (about 5 s) and a nanny before the first flight."""
     # Collect this process's garbage here, on the calling thread: Dask's event-loop thread
     # would otherwise meet it, and a Drake object that must die on the thread that made it
     # (a Meshcat server left in collectable garbage, e.g. an exception's frames) aborts the
@@ -405,7 +413,7 @@ def local_cluster(workers: int | None = None) -> LocalCluster:
     # page is written (checked with a weak reference).
     gc.collect()
     return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                        processes=True, dashboard_address=":0", env=SINGLE_THREADED_BLAS)
+                        processes=False, dashboard_address=":0")
 
 
 def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
@@ -420,7 +428,8 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
     Args:
         sweep: the validated sweep.
         out_dir: the sweep's folder (created if needed).
-        workers: LocalCluster worker processes (default: one per core); ignored with
+        workers: LocalCluster workers, each flying in its own flight process (default: one
+            per core); ignored with
             ``scheduler`` or ``client``.
         scheduler: address of an existing Dask scheduler, e.g. ``tcp://host:8786`` (with
             ``client``, the address it is connected to, for ``sweep.json``).
