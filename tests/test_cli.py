@@ -137,7 +137,12 @@ def test_lqr_demo_prints_a_table_and_writes_a_plot(tmp_path: Path, capsys) -> No
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
 
 
-def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys) -> None:
+def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys,
+                                                          monkeypatch) -> None:
+    # The table is what is checked: each scenario's figures and replay page (what `run` writes,
+    # checked by the tests of `run`) are not drawn here.
+    monkeypatch.setattr(runner, "write_plots", lambda *args: [])
+    monkeypatch.setattr(runner, "write_replay", lambda *args: None)
     assert main(["compare", "--duration", "0.3", "--out", str(tmp_path)]) == 0
     table = (tmp_path / "compare.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| ") and "scenario" not in line]
@@ -393,7 +398,8 @@ def test_compare_json_is_strict_when_a_metric_is_not_finite(tmp_path: Path, monk
     def fake_run(scenario, controllers, *args, **kwargs) -> dict[str, SimpleNamespace]:
         return {c: SimpleNamespace(metrics=metrics, stopped=None) for c in controllers}
     monkeypatch.setattr(compare, "run_scenario", fake_run)
-    assert main(["compare", "--out", str(tmp_path)]) == 0
+    # Only the paper-era row is flown (by compare itself): briefly.
+    assert main(["compare", "--duration", "0.3", "--out", str(tmp_path)]) == 0
     data = _strict_json(tmp_path / "compare.json")
     assert data["metrics"]["load_circle"]["nmpc"]["realtime_factor"] is None
     assert data["metrics"]["load_circle"]["nmpc"]["rmsd_quad_m"] is None
