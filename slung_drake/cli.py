@@ -196,6 +196,18 @@ def _chosen_controllers(requested: list[str], scenario: Any) -> tuple[str, ...]:
     return tuple(chosen)
 
 
+def _check_solver_taken(solver: str | None, chosen: tuple[str, ...]) -> None:
+    """``--solver`` given for controllers none of which takes one: a one-line OptionError
+    (it would be silently ignored)."""
+    from slung_drake import controllers
+
+    if solver is None or any("solver" in controllers.entry(c).options for c in chosen):
+        return
+    takers = [name for name, e in controllers.registry().items() if "solver" in e.options]
+    raise OptionError("--solver", f"none of the controllers flown ({', '.join(chosen)}) takes "
+                      f"a solver; allowed: with a controller that does ({', '.join(takers)})")
+
+
 def _run(args: argparse.Namespace) -> int:
     from slung_drake.runner import run_scenario
     from slung_drake.scenario import load_scenario, resolve_scenario
@@ -209,6 +221,7 @@ def _run(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(estimator, feedback=args.feedback))
     controllers = _chosen_controllers(args.controller or ["both"], scenario)
+    _check_solver_taken(args.solver, controllers)
     out = _make_out_folder(args.out, scenario.name)
     meshcat = None
     if args.meshcat:

@@ -250,6 +250,9 @@ MALFORMED: dict[str, tuple[Callable[[Path], Any], list[str], str]] = {
     "default runs/ is a file": (_write("runs", b""), ["lqr-demo"], "--out"),
     "unknown controller": (_nothing, ["run", "load_displacement", "--controller", "pid"],
                            "--controller"),
+    "--solver for controllers that take none": (
+        _nothing, ["run", "load_displacement", "--controller", "lqr", "geometric", "--solver",
+                   "rti"], "--solver"),
     # Weights no Riccati equation can be solved with (nothing weighted): refused when the file
     # is read, whichever controller the file lists (--controller may choose the other).
     **{f"weights without a Riccati solution ({controller})": (

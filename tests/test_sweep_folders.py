@@ -136,6 +136,22 @@ def test_resume_refuses_a_folder_that_is_not_this_sweeps(case: str, flown: Path,
     assert _snapshot(out) == before
 
 
+@pytest.mark.parametrize("folder", ["missing", "empty"])
+def test_resume_refuses_a_folder_holding_no_sweep(folder: str, tmp_path: Path,
+                                                  capsys) -> None:
+    # Nothing to resume (a mistyped --out, most likely): refused, nothing made or written.
+    (tmp_path / "two.toml").write_text(SWEEP)
+    out = tmp_path / "out"
+    if folder == "empty":
+        out.mkdir()
+    before = _snapshot(tmp_path)
+    assert main(["sweep", str(tmp_path / "two.toml"), "--out", str(out), "--resume"]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and f"{out}: --resume: holds no sweep to resume" in lines[0]
+    assert "allowed" in lines[0]
+    assert _snapshot(tmp_path) == before and out.exists() == (folder == "empty")
+
+
 def test_a_sweep_without_resume_refuses_a_folder_holding_results(flown: Path, tmp_path: Path,
                                                                   capsys) -> None:
     sweep_file, out = _copy(flown, tmp_path)

@@ -35,8 +35,9 @@ page, no Meshcat server. Outputs in the sweep's folder:
 :func:`check_out_folder` has found the folder to be this sweep's: every row's flight key (a hash
 of the variant's scenario table and controller, :func:`~slung_drake.sweep.spec.flight_key`)
 one of the sweep's, its identity cells (index, controller, varied values) the sweep's, and
-``sweep.json``'s ``name`` and ``keys`` equal; anything else is refused before anything is
-changed. Without it, a folder that already holds ``results.csv`` or ``sweep.json`` is refused.
+``sweep.json``'s ``name`` and ``keys`` equal; anything else (a folder with neither file
+included) is refused before anything is changed. Without it, a folder that already holds
+``results.csv`` or ``sweep.json`` is refused.
 """
 
 from __future__ import annotations
@@ -298,7 +299,9 @@ def check_out_folder(sweep: Sweep, out_dir: Path | None, resume: bool
     sweep's: a UTF-8 CSV whose header starts with the identity, varied-key and outcome columns
     this sweep writes (metric columns after them may differ), every row one of this sweep's
     flights, once, with the same identity cells, a known status; and ``sweep.json``'s fields
-    :data:`SWEEP_JSON_MATCH` equal to this sweep's. A missing file is no result yet.
+    :data:`SWEEP_JSON_MATCH` equal to this sweep's. A folder with neither file holds nothing
+    to resume (a mistyped path, most likely): refused too. With ``sweep.json`` alone (a sweep
+    stopped before its first flight ended) every flight is flown.
     """
     if out_dir is None:
         return {}
@@ -314,6 +317,10 @@ def check_out_folder(sweep: Sweep, out_dir: Path | None, resume: bool
                                      "allowed: --resume to continue that sweep, or a new or "
                                      "empty folder")
         return {}
+    if not (described.exists() or results.exists()):
+        raise ResultsRefused(out_dir, "--resume", "holds no sweep to resume (no sweep.json or "
+                             "results.csv); allowed: the --out folder of an interrupted run of "
+                             "this sweep, or no --resume to start it there")
     if described.exists():
         _check_sweep_json(sweep, described)
     if not results.exists():
