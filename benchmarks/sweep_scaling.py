@@ -4,8 +4,8 @@ The flights: scenario 1 (``load_displacement``) with 8 load masses 0.5-2.25 kg, 
 ``--duration`` simulated seconds each (default 2 s), through :func:`run_sweep` (the code path
 of ``slung-drake sweep``, results.csv written after every flight). Per worker count:
 
-* ``cluster start`` — the LocalCluster's start-up (worker processes importing Drake), paid once
-  per sweep, not per flight;
+* ``cluster start`` — the LocalCluster's start-up (its worker threads; each worker's flight
+  process starts with its first flight, inside the sweep), paid once per sweep, not per flight;
 * ``sweep`` — wall time from the first submission to the last row written;
 * ``compute`` — the sum over flights of the workers' compute time (Dask's task stream);
 * ``overhead per flight`` — ``(workers * sweep - compute) / flights``: the time a worker slot
