@@ -235,12 +235,12 @@ def test_taut_swing_over_the_top_conserves_energy():
     e0 = energy(_motion(simulator, quad, cable))
     relative = 0.5 * M * m / (M + m) * 9.0  # the relative motion's kinetic energy [J]
     worst = 0.0
-    for t in np.linspace(0.5, 3.2, 10):
+    for t in np.linspace(0.5, 5.0, 10):
         simulator.AdvanceTo(t)
         worst = max(worst, abs(energy(_motion(simulator, quad, cable)) - e0))
-    # One turn (pi s) and a little more. 1e-6 of the swing's own energy (the total grows to
-    # ~2.5 kJ of kinetic energy as the pair falls 50 m; measured against the swing's 4.4 J the
-    # check is three orders stricter). Measured at this accuracy: 2.7e-8 of it.
+    # 5 s (1.6 turns). 1e-6 of the swing's own energy (the total grows to ~8 kJ of kinetic
+    # energy as the pair falls 120 m; measured against the swing's 4.4 J the check is four
+    # orders stricter), at accuracy 1e-8 (measured: 4.6e-8 of it).
     assert worst < 1e-6 * relative
     depth = np.array(depth)
     assert np.min(depth[:, 0]) < -0.9 * l                       # went over the top
