@@ -287,8 +287,11 @@ class QuadrotorPlant(LeafSystem):
         """``v -> v + dv`` when the cable snaps taut at this instant."""
         if not self._cable_snap.HasValue(context):
             return EventStatus.DidNothing()
-        jump = self._cable_snap.Eval(context)[1:]
-        if not np.any(jump):
+        snap = self._cable_snap.Eval(context)
+        if snap[0] == -math.inf:  # taut: the guard says no snap can be due
+            return EventStatus.DidNothing()
+        jump = snap[1:]
+        if not jump.any():
             return EventStatus.DidNothing()
         x = context.get_continuous_state_vector().CopyToVector()
         x[PlantState.VELOCITY] += jump

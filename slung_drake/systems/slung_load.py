@@ -94,7 +94,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -153,7 +152,7 @@ _INITIAL_RECORD = np.array([CableMode.CHART, 0.0, 0.0, 0.0, math.nan, math.nan, 
 _R, _S, _ZETA = int(CableState.R), int(CableState.S), int(CableState.ZETA)
 _R_DOT, _S_DOT, _ZETA_DOT = (int(i) for i in (CableState.R_DOT, CableState.S_DOT,
                                                CableState.ZETA_DOT))
-_VIEW = [_R, _S, _R_DOT, _S_DOT]  # the chart's slots in the controllers' view order
+_VIEW = np.array([_R, _S, _R_DOT, _S_DOT])  # the chart's slots in the view's order
 #: Where the chart is evaluated beyond its edge (inside an integration stage, before the step
 #: check hands the load to the sphere): the depth is held at this fraction of l rather than NaN.
 _CHART_FLOOR = 1e-3
@@ -178,14 +177,42 @@ class _Coupling:
     rho_ddot: np.ndarray       #: load offset acceleration [m/s^2]
 
 
-class _Cable(NamedTuple):
-    """The cable's state at one context (cached: read by every output and update; a named
-    tuple, cheaper to make than a dataclass: it is made at every state change)."""
+class _Cable:
+    """The cable's state at one context (cached: read by every output and update; made at
+    every state change, so kept cheap). On the chart the offset follows from (r, s) and is
+    computed when first read: the derivatives never read it (the coupling kernel takes the
+    chart's state), the outputs and the step's checks do."""
 
-    x: np.ndarray        #: continuous state (6,)
-    mode: int            #: CableMode
-    rho: np.ndarray      #: offset in I (3,) [m]
-    rho_dot: np.ndarray  #: its rate (3,) [m/s]
+    __slots__ = ("x", "mode", "_length", "_rho", "_rho_dot")
+
+    def __init__(self, x: np.ndarray, mode: int, cable_length: float) -> None:
+        self.x = x            #: continuous state (6,)
+        self.mode = mode      #: CableMode
+        self._length = cable_length
+        if mode == CableMode.CHART:
+            self._rho = self._rho_dot = None
+        else:
+            self._rho, self._rho_dot = x[CableState.RHO], x[CableState.RHO_DOT]
+
+    def _from_chart(self) -> None:
+        # zeta from (r, s): plain floats, as load_offset does
+        (r, s, _, r_dot, s_dot, _) = self.x.tolist()
+        (rho, rho_dot) = load_offset(r, s, r_dot, s_dot, self._length)
+        self._rho, self._rho_dot = np.array(rho), np.array(rho_dot)
+
+    @property
+    def rho(self) -> np.ndarray:
+        """The offset in I (3,) [m]."""
+        if self._rho is None:
+            self._from_chart()
+        return self._rho
+
+    @property
+    def rho_dot(self) -> np.ndarray:
+        """Its rate (3,) [m/s]."""
+        if self._rho_dot is None:
+            self._from_chart()
+        return self._rho_dot
 
 
 @dataclass(frozen=True)
@@ -409,13 +436,7 @@ class SlungLoad(LeafSystem):
     def _calc_cable(self, context: Context, value: AbstractValue) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
         mode = int(context.get_discrete_state(self._record_index).GetAtIndex(_MODE))
-        if mode == CableMode.CHART:  # zeta from (r, s): plain floats, as load_offset does
-            (r, s, _, r_dot, s_dot, _) = x.tolist()
-            (rho, rho_dot) = load_offset(r, s, r_dot, s_dot, self.load.cable_length)
-            rho, rho_dot = np.array(rho), np.array(rho_dot)
-        else:
-            rho, rho_dot = x[CableState.RHO], x[CableState.RHO_DOT]
-        value.set_value(_Cable(x=x, mode=mode, rho=rho, rho_dot=rho_dot))
+        value.set_value(_Cable(x, mode, self.load.cable_length))
 
     # Forces -------------------------------------------------------------------------------
     def _calc_coupling(self, context: Context, value: AbstractValue) -> None:
