@@ -299,9 +299,9 @@ def check_out_folder(sweep: Sweep, out_dir: Path | None, resume: bool
     sweep's: a UTF-8 CSV whose header starts with the identity, varied-key and outcome columns
     this sweep writes (metric columns after them may differ), every row one of this sweep's
     flights, once, with the same identity cells, a known status; and ``sweep.json``'s fields
-    :data:`SWEEP_JSON_MATCH` equal to this sweep's. A folder with neither file holds nothing
-    to resume (a mistyped path, most likely): refused too. With ``sweep.json`` alone (a sweep
-    stopped before its first flight ended) every flight is flown.
+    :data:`SWEEP_JSON_MATCH` equal to this sweep's. A sweep writes both files before its first
+    flight, so a folder with neither holds nothing to resume (a mistyped path, most likely):
+    refused too.
     """
     if out_dir is None:
         return {}
