@@ -16,6 +16,7 @@ import os
 import shutil
 import signal
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -61,17 +62,21 @@ def _chromium() -> str:
     pytest.skip("no chromium binary on PATH; install it with `apt-get install -y chromium`")
 
 
-def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
+def _screenshot(browser: str, page: Path, tmp_path: Path,
+                painted: Callable[[np.ndarray], bool] = lambda rgb: True) -> np.ndarray:
     """RGB floats in [0, 1], shape (HEIGHT, WIDTH, 3), of ``page`` rendered headless.
 
     A headless browser can hang (seen with virtual time, above). So each attempt runs in its
     own process group with its own profile, a hung one is killed with all its children, and
     the browser is started again, up to ``ATTEMPTS`` times. The timeout is a hang guard, not a
     speed check: a start takes 5-7 s on a quiet machine, and one took > 35 s under load on 2
-    shared cores.
+    shared cores. A screenshot for which ``painted`` is false (taken, on a loaded machine,
+    before the viewer's first frame) is taken again too; the last one is returned whatever it
+    shows, for the caller's checks to judge.
     """
     shot = tmp_path / f"{page.stem}.png"
     errors = []
+    rgb = None
     for attempt in range(ATTEMPTS):
         command = [browser, *CHROMIUM_FLAGS,
                    f"--user-data-dir={tmp_path / f'profile-{page.stem}-{attempt}'}",
@@ -86,8 +91,13 @@ def _screenshot(browser: str, page: Path, tmp_path: Path) -> np.ndarray:
             errors.append(f"attempt {attempt + 1}: no exit within {ATTEMPT_TIMEOUT_S} s")
             continue
         if process.returncode == 0 and shot.exists():
-            return image.imread(shot)[:, :, :3]
+            rgb = image.imread(shot)[:, :, :3]
+            if painted(rgb):
+                return rgb
+            continue
         errors.append(f"attempt {attempt + 1}: exit {process.returncode}: {stderr[-1000:]}")
+    if rgb is not None:
+        return rgb
     pytest.fail("headless Chromium gave no screenshot: " + "; ".join(errors))
 
 
@@ -132,7 +142,8 @@ def test_replay_page_renders_quad_and_load_in_chromium(tmp_path):
     record_replay(meshcat, flight, fps=30.0, style=SceneStyle(load_radius=0.2),
                   reference_path=reference_path)
     page = save_replay_html(meshcat, tmp_path / "replay.html")
-    rgb = _screenshot(browser, page, tmp_path)
+    rgb = _screenshot(browser, page, tmp_path, painted=lambda shot: min(
+        _load_mask(shot).sum(), _rotor_mask(shot).sum()) >= MIN_OBJECT_PIXELS)
 
     empty = save_replay_html(_meshcat_without_axes(), tmp_path / "empty.html")
     blank = _screenshot(browser, empty, tmp_path)
