@@ -2,7 +2,7 @@
 
 Run it (the same options as `slung-drake run`; edit load_circle.toml beside this file to change it):
 
-    python scenarios/load_circle.py [--controller nmpc|lqr|both] [--solver rti|sqp|ipopt|snopt]
+    python scenarios/load_circle.py [--controller NAME ...] [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--out DIR] [--meshcat]
 """
 

@@ -3,7 +3,7 @@
 Run it (the same options as `slung-drake run`; edit load_displacement.toml beside this file to
 change it):
 
-    python scenarios/load_displacement.py [--controller nmpc|lqr|both]
+    python scenarios/load_displacement.py [--controller NAME ...]
         [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--out DIR] [--meshcat]
 """

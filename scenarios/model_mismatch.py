@@ -5,7 +5,7 @@ adapt to what it finds (issue 20, docs/estimation.md#wrong-models).
 Run it (the same options as `slung-drake run`; edit model_mismatch.toml beside this file to
 change it):
 
-    python scenarios/model_mismatch.py [--controller nmpc|lqr|both]
+    python scenarios/model_mismatch.py [--controller NAME ...]
         [--feedback estimated|perfect] [--duration S] [--out DIR] [--meshcat]
 """
 

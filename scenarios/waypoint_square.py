@@ -3,7 +3,7 @@
 Run it (the same options as `slung-drake run`; edit waypoint_square.toml beside this file to
 change it):
 
-    python scenarios/waypoint_square.py [--controller nmpc|lqr|both]
+    python scenarios/waypoint_square.py [--controller NAME ...]
         [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--out DIR] [--meshcat]
 """

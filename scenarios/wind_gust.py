@@ -2,7 +2,7 @@
 
 Run it (the same options as `slung-drake run`; edit wind_gust.toml beside this file to change it):
 
-    python scenarios/wind_gust.py [--controller nmpc|lqr|both] [--solver rti|sqp|ipopt|snopt]
+    python scenarios/wind_gust.py [--controller NAME ...] [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--out DIR] [--meshcat]
 """
 

@@ -3,7 +3,7 @@
 Run it (the same options as `slung-drake run`; edit wind_gust_estimated.toml beside this
 file to change it):
 
-    python scenarios/wind_gust_estimated.py [--controller nmpc|lqr|both]
+    python scenarios/wind_gust_estimated.py [--controller NAME ...]
         [--solver rti|sqp|ipopt|snopt] [--duration S] [--feedback perfect|estimated]
         [--out DIR] [--meshcat]
 """

@@ -22,9 +22,9 @@ from slung_drake.cli import main
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.params import CostWeights
 from slung_drake.sweep import run as sweep_run
+from slung_drake.sweep.flight_process import SINGLE_THREADED_BLAS
 from slung_drake.sweep.report import write_report
 from slung_drake.sweep.run import (
-    SINGLE_THREADED_BLAS,
     FlightTask,
     fly_task,
     local_cluster,

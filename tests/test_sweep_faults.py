@@ -24,7 +24,8 @@ from dask.distributed import Client
 
 from slung_drake.sweep import flight_process
 from slung_drake.sweep import run as sweep_run
-from slung_drake.sweep.run import SINGLE_THREADED_BLAS, FlightTask, read_results, run_sweep
+from slung_drake.sweep.flight_process import SINGLE_THREADED_BLAS
+from slung_drake.sweep.run import FlightTask, read_results, run_sweep
 from slung_drake.sweep.spec import load_sweep
 
 #: Measured, not flown: the only columns that may differ between two runs of one flight.

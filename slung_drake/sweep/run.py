@@ -64,17 +64,11 @@ from slung_drake.feasibility import feasibility_warnings
 from slung_drake.metrics import METRIC_KEYS
 from slung_drake.runner import fly, write_json, write_signals_csv
 from slung_drake.scenario import ScenarioError, scenario_from_data
-from slung_drake.sweep.flight_process import (
-    HANG_GRACE,
-    SINGLE_THREADED_BLAS,
-    Died,
-    Hung,
-    call_isolated,
-)
+from slung_drake.sweep.flight_process import HANG_GRACE, Died, Hung, call_isolated
 from slung_drake.sweep.spec import Flight, Sweep
 
 __all__ = ["FlightTask", "FlightTimeout", "SchedulerUnreachable", "CONNECT_TIMEOUT", "STATUSES",
-           "SINGLE_THREADED_BLAS", "IDENTITY_FIELDS", "SWEEP_JSON_MATCH", "local_cluster",
+           "IDENTITY_FIELDS", "SWEEP_JSON_MATCH", "local_cluster",
            "sweep_client", "run_flight", "fly_task", "run_sweep", "result_fields", "read_results",
            "check_out_folder", "Progress"]
 

@@ -353,7 +353,7 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
         for controller in controllers:
             problem = registry.unsupported_problem(controller, scenario)
             if problem is not None:
-                raise reader.fail(f"variant {index} {json.dumps(values)}: controllers", problem)
+                raise reader.fail(f"variant {index} {_json(values)}: controllers", problem)
         variants.append(Variant(index, values, variant_data, scenario))
     return Sweep(name=name, description=reader.string(data, "description", "", default=""),
                  path=path, base=base_file, controllers=tuple(controllers), keys=tuple(paths),

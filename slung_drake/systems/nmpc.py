@@ -166,7 +166,8 @@ class NmpcController(LeafSystem):
         self.ocp = SlungLoadOcp.from_settings(self.model, self.weights, self.planning_constraints,
                                               settings)
         self.solver = make_solver(self.ocp, settings)
-        #: the backup law flown when a solve fails (module docstring)
+        #: the backup law, flown while the load is outside the prediction model and until the
+        #: RTI has converged again (module docstring)
         self.backup = design_lqr(vehicle, load, env, self.weights)
         N = settings.horizon
         self._nX = (N + 1) * NUM_PREDICTION_STATES
