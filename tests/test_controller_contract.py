@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +15,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
+from worked_example import worked_example
 
 import slung_drake
 from slung_drake import controllers as registry
@@ -26,8 +26,6 @@ from slung_drake.runner import build_controller, fly
 from slung_drake.scenario import load_scenario, resolve_scenario
 from slung_drake.wiring import connect_reference, require_controller_ports
 
-ROOT = Path(__file__).resolve().parents[1]
-DOC = ROOT / "docs" / "controllers.md"
 #: every registered controller (plug-ins installed here included) and the worked example
 NAMES = (*registry.names(), "swing_pd")
 
@@ -42,7 +40,7 @@ def worked_example_registered():
     """The worked example of docs/controllers.md registered for this module's tests only."""
     saved = dict(registry.registry())
     namespace: dict = {}
-    exec(compile(_worked_example(), "swing_pd", "exec"), namespace)  # noqa: S102
+    exec(compile(worked_example(), "swing_pd", "exec"), namespace)  # noqa: S102
     registry.register("swing_pd", namespace["swing_pd"])
     yield namespace["swing_pd"]
     registry._REGISTRY = saved
@@ -115,17 +113,8 @@ def test_flies_scenario_1_for_5_s_inside_the_envelope(scenario1, name: str) -> N
 
 
 # The worked example -----------------------------------------------------------------------
-def _worked_example() -> str:
-    """The Python block between the worked-example markers of docs/controllers.md."""
-    text = DOC.read_text(encoding="utf-8")
-    block = re.search(r"<!-- worked example: begin -->\n```python\n(.*?)```\n"
-                      r"<!-- worked example: end -->", text, re.S)
-    assert block is not None, "docs/controllers.md lost its worked example"
-    return block.group(1)
-
-
 def test_the_worked_example_is_under_100_lines() -> None:
-    assert len(_worked_example().splitlines()) < 100
+    assert len(worked_example().splitlines()) < 100
 
 
 def _fake_distribution(site: Path, entry_point: str, module: str = "swing_pd") -> None:
@@ -133,7 +122,7 @@ def _fake_distribution(site: Path, entry_point: str, module: str = "swing_pd") -
     METADATA and entry_points.txt, as pip would leave them (importlib.metadata finds it on
     sys.path); nothing in slung_drake changes."""
     site.mkdir(parents=True, exist_ok=True)
-    (site / f"{module}.py").write_text(_worked_example())
+    (site / f"{module}.py").write_text(worked_example())
     info = site / "swing_pd-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: swing-pd\nVersion: 0.1\n")

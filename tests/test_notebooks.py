@@ -10,11 +10,11 @@ runs them at full length in a kernel.
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import matplotlib
 import pytest
+from worked_example import worked_example
 
 from slung_drake import controllers
 
@@ -96,13 +96,9 @@ def test_the_plug_in_notebook_writes_the_worked_example_word_for_word() -> None:
     """The notebook's controller cell starts with the worked example of docs/controllers.md
     (then registers it), which tests/test_controller_contract.py runs as a third-party
     package: one text, three uses."""
-    root = Path(__file__).resolve().parent.parent
-    doc = (root / "docs" / "controllers.md").read_text()
-    block = re.search(r"<!-- worked example: begin -->\n```python\n(.*?)```\n"
-                      r"<!-- worked example: end -->", doc, re.S)
-    assert block is not None
-    cells = code_cells(root / "notebooks" / "your_controller.ipynb")
-    assert any(cell.startswith(block.group(1)) for cell in cells)
+    cells = code_cells(Path(__file__).resolve().parent.parent / "notebooks"
+                       / "your_controller.ipynb")
+    assert any(cell.startswith(worked_example()) for cell in cells)
 
 
 CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare,
