@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from slung_drake.dynamics import load_depth
 from slung_drake.layouts import NUM_PREDICTION_STATES, PredictionState
 
 __all__ = ["Reference", "ConstantReference", "WaypointReference", "LoadCircleReference",
@@ -65,8 +66,7 @@ def blend_kernel(tau: np.ndarray, order: int, blend: float = FLAT_BLEND) -> np.n
 def _load_point(state: np.ndarray, cable_length: float) -> np.ndarray:
     """The load position [m] of a reference state (12,) on a cable of ``cable_length``."""
     r, s = state[PredictionState.R], state[PredictionState.S]
-    return state[PredictionState.POSITION] + np.array(
-        [r, s, math.sqrt(cable_length**2 - r * r - s * s)])
+    return state[PredictionState.POSITION] + np.array([r, s, load_depth(r, s, cable_length)])
 
 
 class Reference(ABC):
