@@ -36,11 +36,11 @@ $(DOCS_STAMP): $(STAMP)
 # outputs, docs/attitude_loop.md, docs/diagram.svg (needs Graphviz dot) and the README's
 # scenario pictures. Not docs/compare.md: that is `slung-drake compare` (all four scenarios).
 docs: $(DOCS_STAMP)
-	$(VENV)/bin/python -m slung_drake.docs notebooks
-	$(VENV)/bin/python -m slung_drake.loop_analysis docs/attitude_loop.md
+	$(VENV)/bin/python -m slung_drake.report.docs notebooks
+	$(VENV)/bin/python -m slung_drake.report.loop_analysis docs/attitude_loop.md
 	@if command -v dot >/dev/null 2>&1; then \
-		$(VENV)/bin/python -m slung_drake.diagram; \
+		$(VENV)/bin/python -m slung_drake.report.diagram_figure; \
 	else \
 		echo "make docs: Graphviz 'dot' not found, docs/diagram.svg not redrawn (apt-get install graphviz)"; \
 	fi
-	$(VENV)/bin/python -m slung_drake.docs pictures
+	$(VENV)/bin/python -m slung_drake.report.docs pictures

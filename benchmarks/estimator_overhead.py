@@ -36,13 +36,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from slung_drake.cli import integer_argument, number_argument  # noqa: E402
 from slung_drake.params import EstimatorParams, Range  # noqa: E402
-from slung_drake.runner import scenario_closed_loop  # noqa: E402
 from slung_drake.scenario import (  # noqa: E402
     DURATION,
     ScenarioError,
     load_scenario,
     resolve_scenario,
 )
+from slung_drake.simulation.flight import scenario_closed_loop
 
 #: --chunk: the simulated seconds of one turn [s]
 CHUNK = Range(0.0, 10.0, lo_open=True)

@@ -26,10 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pydrake.systems.analysis import SimulatorConfig  # noqa: E402
 
 from slung_drake.layouts import PlantState  # noqa: E402
-from slung_drake.runner import build_controller, build_reference  # noqa: E402
 from slung_drake.scenario import bundled_scenarios, load_scenario  # noqa: E402
+from slung_drake.simulation.flight import build_controller, build_reference
+from slung_drake.simulation.wiring import build_closed_loop
 from slung_drake.systems.quadrotor import QuadrotorPlant  # noqa: E402
-from slung_drake.wiring import build_closed_loop  # noqa: E402
 
 REFERENCE = ("rk5, accuracy 1e-9", "runge_kutta5", 1e-9, True, None)
 #: (label, Drake scheme, accuracy, error control, fixed step as a multiple of the step cap).

@@ -3,7 +3,8 @@
     python benchmarks/mutation_score.py                 # every mutant (about 40 minutes)
     python benchmarks/mutation_score.py --every 4       # every 4th mutation site of each file
     python benchmarks/mutation_score.py --list          # the mutants, none run
-    python benchmarks/mutation_score.py --file slung_drake/metrics.py   # one file's mutants
+    python benchmarks/mutation_score.py --file slung_drake/simulation/metrics.py   # one file's
+    mutants
 
 A *mutant* changes one token inside the functions listed in :data:`TARGETS`: an arithmetic
 operator (``+`` and ``-``, ``*`` and ``/``, ``**`` to ``*``), a comparison (``<`` and ``<=``,
@@ -37,13 +38,14 @@ TIMEOUT_S = 600.0
 KNOWN = "tests/test_known_answers.py"
 #: file -> (the functions whose tokens are mutated, the tests run against each mutant)
 TARGETS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "slung_drake/aero.py": (("drag_gain", "gained_drag", "drag_force"),
+    "slung_drake/physics/aero.py": (("drag_gain", "gained_drag", "drag_force"),
                             (KNOWN, "tests/test_aero.py")),
-    "slung_drake/rotor.py": (("rotor_positions", "rotor_wrench", "__post_init__"), (KNOWN,)),
-    "slung_drake/dynamics.py": (("thrust_direction", "load_depth", "load_offset",
+    "slung_drake/physics/rotor.py": (("rotor_positions", "rotor_wrench", "__post_init__"),
+                                     (KNOWN,)),
+    "slung_drake/physics/dynamics.py": (("thrust_direction", "load_depth", "load_offset",
                                  "load_positions", "cable_coupling", "rhs_components"),
                                 (KNOWN, "tests/test_dynamics.py")),
-    "slung_drake/metrics.py": (("rmsd", "settling_time", "_violations", "_ms",
+    "slung_drake/simulation/metrics.py": (("rmsd", "settling_time", "_violations", "_ms",
                                 "compute_metrics", "_estimation_errors"),
                                (KNOWN, "tests/test_metrics.py")),
     "slung_drake/sweep/report.py": (("is_success", "_number", "_quantiles", "summary_table"),

@@ -3,7 +3,8 @@ in closed loop.
 
 Scenario 1 of the paper (``scenarios/load_displacement.toml``: hover at altitude 2 m, load
 displaced r = 1 m, reference = hover with the load at rest), N = 30, on the
-SlungLoadPredictionPlant (``slung_drake.prediction_loop.build_prediction_loop``). Every mode
+SlungLoadPredictionPlant (``slung_drake.simulation.prediction_loop.build_prediction_loop``). Every
+mode
 runs the same NmpcController (same OCP, discretisation, constraints, tolerances, warm start = the
 previous plan shifted by one interval, primal values only); for the CasADi modes the
 controller's solver object is replaced by :class:`CasadiPeer`, which builds the same NLP from
@@ -30,21 +31,21 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from slung_drake.dynamics import PredictionModel  # noqa: E402
-from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState  # noqa: E402
-from slung_drake.nmpc import make_solver  # noqa: E402
-from slung_drake.nmpc.ocp import SlungLoadOcp  # noqa: E402
-from slung_drake.nmpc.result import (  # noqa: E402
+from slung_drake.control.nmpc import make_solver
+from slung_drake.control.nmpc.ocp import SlungLoadOcp
+from slung_drake.control.nmpc.result import (
     STATUS_ITERATION_LIMIT,
     STATUS_OK,
     STATUS_SOLVER_FAILURE,
     STATUS_TIME_LIMIT,
     SolveResult,
 )
+from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState  # noqa: E402
 from slung_drake.params import NmpcSettings  # noqa: E402
-from slung_drake.prediction_loop import build_prediction_loop  # noqa: E402
-from slung_drake.runner import build_reference  # noqa: E402
+from slung_drake.physics.dynamics import PredictionModel
 from slung_drake.scenario import load_scenario, resolve_scenario  # noqa: E402
+from slung_drake.simulation.flight import build_reference
+from slung_drake.simulation.prediction_loop import build_prediction_loop
 from slung_drake.systems.nmpc import NmpcController  # noqa: E402
 
 DRAKE_MODES = ("rti", "sqp", "ipopt", "snopt")

@@ -2,7 +2,8 @@
 
 For every (scenario, controller) one *flight* is measured in a fresh Python process:
 
-* ``fly``: simulated seconds per wall second of :func:`slung_drake.runner.fly` (diagram build,
+* ``fly``: simulated seconds per wall second of :func:`slung_drake.simulation.flight.fly` (diagram
+build,
   simulation, metrics and the flight record; what ``slung-drake run`` does before writing);
 * ``nmpc``: simulated seconds per wall second spent inside the NMPC's periodic update (the
   Drake discrete-update callback, solver included; NMPC flights only);
@@ -72,7 +73,7 @@ def measure_flight(scenario_name: str, controller: str, duration: float | None) 
     ``DoCalcTimeDerivatives`` and the NMPC's ``_update`` callback.
     """
     import slung_drake
-    from slung_drake import runner
+    from slung_drake.report import outputs as runner
     from slung_drake.scenario import bundled_scenarios, load_scenario
     from slung_drake.systems.nmpc import NmpcController
     from slung_drake.systems.quadrotor import QuadrotorPlant

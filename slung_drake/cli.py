@@ -209,7 +209,7 @@ def _check_solver_taken(solver: str | None, chosen: tuple[str, ...]) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from slung_drake.runner import run_scenario
+    from slung_drake.report.outputs import run_scenario
     from slung_drake.scenario import load_scenario, resolve_scenario
 
     scenario = load_scenario(resolve_scenario(args.scenario))
@@ -225,7 +225,7 @@ def _run(args: argparse.Namespace) -> int:
     out = _make_out_folder(args.out, scenario.name)
     meshcat = None
     if args.meshcat:
-        from slung_drake.visualization import start_meshcat
+        from slung_drake.view.scene import start_meshcat
         meshcat = start_meshcat()
         print(f"Meshcat: {meshcat.web_url()}")
     run_scenario(scenario, controllers, args.solver, args.duration, out, meshcat=meshcat,
@@ -236,7 +236,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from slung_drake.compare import README_MARKERS, compare_with_paper, publish_table
+    from slung_drake.report.compare import README_MARKERS, compare_with_paper, publish_table
 
     if args.publish:  # checked before flying: both files, the README's markers
         for path in _PUBLISHED:
@@ -261,7 +261,7 @@ _PUBLISHED = (Path("docs") / "compare.md", Path("README.md"))
 
 
 def _lqr_demo(args: argparse.Namespace) -> int:
-    from slung_drake.lqr_demo import run_lqr_demo
+    from slung_drake.report.lqr_demo import run_lqr_demo
 
     run_lqr_demo(_make_out_folder(args.out, "lqr-demo"), r0=args.r0, duration=args.duration)
     return 0

@@ -1,7 +1,7 @@
 """The controller registry: every top-level controller the toolbox can fly, by name.
 
 A controller is any Drake system with the closed loop's controller ports
-(:func:`slung_drake.wiring.require_controller_ports`; docs/controllers.md, "Writing a
+(:func:`slung_drake.simulation.wiring.require_controller_ports`; docs/controllers.md, "Writing a
 controller"). The registry gives each one a name and what the rest of the package needs to
 know about it, so that no other module names a controller:
 
@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from pydrake.systems.framework import System
 
-    from slung_drake.scenario import Scenario
+    from slung_drake.params.scenario import Scenario
 
 __all__ = ["ControllerEntry", "RegistryError", "ENTRY_POINT_GROUP", "ALIASES",
            "DEFAULT_CONTROLLERS", "BUILTIN", "registry", "register", "entry", "names", "colour",
@@ -106,7 +106,7 @@ class ControllerEntry:
 
 # Built-in factories ---------------------------------------------------------------------------
 def _adaptation(scenario: Scenario):
-    from slung_drake.adaptation import AdaptationRule
+    from slung_drake.control.adaptation import AdaptationRule
 
     return AdaptationRule.of(scenario.estimator) if scenario.adaptive else None
 
@@ -147,8 +147,8 @@ def _nmpc(scenario: Scenario, solver: str | None = None) -> System:
 
 
 def _nmpc_problem(scenario: Scenario) -> str | None:
-    from slung_drake.dynamics import PredictionModel
-    from slung_drake.nmpc import SlungLoadOcp
+    from slung_drake.control.nmpc import SlungLoadOcp
+    from slung_drake.physics.dynamics import PredictionModel
 
     if scenario.nmpc.terminal_cost != "riccati":
         return None
@@ -163,10 +163,14 @@ def _nmpc_problem(scenario: Scenario) -> str | None:
 
 
 def _geometric(scenario: Scenario) -> System:
-    """Sreenath-Lee-Kumar geometric load-position control with flatness feed-forward."""
-    from slung_drake.systems.geometric import geometric_controller
+    """Sreenath-Lee-Kumar geometric load-position control with flatness feed-forward, designed
+    on the load the scenario believes in, bounded by its Table 1."""
+    from slung_drake.physics.dynamics import PredictionModel
+    from slung_drake.systems.geometric import GeometricController
 
-    return geometric_controller(scenario)
+    model = PredictionModel.from_params(scenario.vehicle, scenario.believed_load,
+                                        scenario.environment)
+    return GeometricController(model, scenario.constraints)
 
 
 #: The built-in controllers, in their listing order.

@@ -39,7 +39,8 @@ Every table but ``[reference]`` is read into its parameter set of :mod:`slung_dr
 ``LowLevelSettings``). The ``[reference]`` specs (:class:`HoverSpec`, :class:`WaypointSpec`,
 :class:`LoadCircleSpec`, :class:`FigureEightSpec`) live here instead: they are this file
 format's schema, one shape per ``kind``, read only to build a
-:class:`slung_drake.reference.Reference` (``slung_drake.runner.build_reference``), not
+:class:`slung_drake.control.reference.Reference`
+(``slung_drake.simulation.flight.build_reference``), not
 parameters of any block.
 """
 
@@ -50,14 +51,13 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
-from types import MappingProxyType
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
 from slung_drake import controllers as registry
+from slung_drake.control.reference import WAYPOINT_PROFILES
 from slung_drake.params import (
     COORDINATE,
     ControlConstraints,
@@ -75,9 +75,15 @@ from slung_drake.params import (
     Range,
     SensorParams,
     VehicleParams,
-    ranged,
 )
-from slung_drake.reference import WAYPOINT_PROFILES
+from slung_drake.params.scenario import (
+    FigureEightSpec,
+    HoverSpec,
+    LoadCircleSpec,
+    ReferenceSpec,
+    Scenario,
+    WaypointSpec,
+)
 
 __all__ = [
     "ScenarioError", "Scenario", "HoverSpec", "WaypointSpec",
@@ -134,106 +140,6 @@ def load_offset_limit(cable_length: float, other: float, swing_ratio_max: float)
     An initial offset must be strictly inside it (the load below the quad's horizontal plane).
     """
     return swing_ratio_max * math.sqrt(max(cable_length**2 - other**2, 0.0))
-
-
-@dataclass(frozen=True)
-class HoverSpec(ParamSet):
-    """Hold a point with the load at rest straight below."""
-
-    position: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
-                                                  "hover position [m] (z down)")
-
-
-@dataclass(frozen=True)
-class WaypointSpec:
-    """Fly straight segments through waypoints at constant speed, then hold the last one."""
-
-    waypoints: tuple[tuple[float, float, float], ...]
-    segment_time: float  #: time per segment [s]
-    start_time: float    #: time the quad leaves the first waypoint [s]
-    profile: str = "constant_speed"  #: motion along a segment (WAYPOINT_PROFILES)
-
-
-@dataclass(frozen=True)
-class LoadCircleSpec(ParamSet):
-    """Quad holds ``position``; the load follows r = R cos(2 pi t / P), s = R sin(2 pi t / P)."""
-
-    position: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
-                                                  "quad hover position [m] (z down)")
-    radius: float = ranged(1.0, Range(0.0, 10.0, lo_open=True), "load circle radius [m]")
-    period: float = ranged(3.0, Range(0.0, 1e3, lo_open=True), "load circle period [s]")
-
-    #: NMPC settings a load circle gets unless its file sets them: Table 2's printed 0.4 s step
-    #: (with N = 30, a 12 s horizon) so the swing-up from rest is planned as a whole, two RK4
-    #: substeps for accuracy at that step, and a simulation budget for the NLP solvers on the
-    #: long horizon. Measured on five circles (docs/scenarios.md#scenario-4).
-    NMPC_DEFAULTS: ClassVar[Mapping[str, float]] = MappingProxyType(
-        {"step": 0.4, "substeps": 2, "time_budget": 10.0})
-
-
-@dataclass(frozen=True)
-class FigureEightSpec(ParamSet):
-    """Fly a figure-eight of ``size`` [m] (width) once per ``period`` [s] around ``centre``."""
-
-    centre: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
-                                                "centre and altitude of the figure [m] (z down)")
-    size: float = ranged(4.0, Range(0.0, 1e3, lo_open=True), "width of the figure [m]")
-    period: float = ranged(12.0, Range(0.0, 1e3, lo_open=True), "time for one figure [s]")
-    start_time: float = ranged(1.0, Range(0.0, 1e3), "hover time before the figure starts [s]")
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A fully validated experiment."""
-
-    name: str
-    description: str
-    path: Path
-    duration: float
-    controllers: tuple[str, ...]
-    vehicle: VehicleParams
-    load: LoadParams
-    environment: EnvironmentParams
-    constraints: ControlConstraints
-    weights: CostWeights
-    initial: InitialCondition
-    reference: HoverSpec | WaypointSpec | LoadCircleSpec | FigureEightSpec
-    nmpc: NmpcSettings
-    low_level: LowLevelSettings
-    gust: GustParams | None = None
-    sensors: SensorParams = SensorParams()
-    estimator: EstimatorParams | None = None  #: None: perfect feedback, no offset-free control
-    #: what the controllers and the estimator believe about the load; None: the truth, [load]
-    model: ModelBelief | None = None
-
-    @property
-    def believed_load(self) -> LoadParams:
-        """The load the controllers and the estimator are designed on: ``[load]`` with the
-        ``[model]`` belief's mass and cable length (the truth without ``[model]``)."""
-        return self.load if self.model is None else self.model.believed_load(self.load)
-
-    @property
-    def identify(self) -> tuple[str, ...]:
-        """The load parameters the estimator identifies in flight (empty: none)."""
-        return () if self.estimator is None else self.estimator.identify
-
-    @property
-    def adaptive(self) -> bool:
-        """Whether the controllers use the identified load parameters."""
-        return self.estimator is not None and self.estimator.adaptive
-
-    @property
-    def feedback(self) -> str:
-        """``"perfect"`` (the true state) or ``"estimated"`` (docs/estimation.md)."""
-        return "perfect" if self.estimator is None else self.estimator.feedback
-
-    @property
-    def offset_free(self) -> bool:
-        """Whether the controllers use the estimated disturbance (docs/estimation.md)."""
-        return self.estimator is not None and self.estimator.offset_free
-
-    def initial_state(self) -> np.ndarray:
-        return self.initial.state()
 
 
 _TOP_KEYS = {"name", "description", "duration", "controllers", "vehicle", "load",
@@ -308,7 +214,7 @@ class TableReader:
 
 
 def _read_reference(reader: TableReader, load: LoadParams
-                    ) -> HoverSpec | WaypointSpec | LoadCircleSpec | FigureEightSpec:
+                    ) -> ReferenceSpec:
     if "reference" not in reader.data:
         raise reader.fail("reference", "missing; required: a [reference] table with kind = "
                           + " | ".join(map(repr, _REFERENCE_KINDS)))

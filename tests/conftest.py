@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from slung_drake.dynamics import PredictionModel
 from slung_drake.params import CostWeights, EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.physics.dynamics import PredictionModel
 
 
 @pytest.fixture

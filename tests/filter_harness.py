@@ -8,11 +8,12 @@ import math
 
 import numpy as np
 
-from slung_drake.dynamics import PredictionModel, load_depth
+from slung_drake.control.nmpc.integrators import Rk4Integrator
 from slung_drake.layouts import PredictionState
-from slung_drake.nmpc.integrators import Rk4Integrator
+from slung_drake.physics.dynamics import PredictionModel, load_depth
+from slung_drake.physics.frames import specific_force
 from slung_drake.systems.estimator import SlungLoadEstimator
-from slung_drake.systems.sensors import cable_angles, specific_force
+from slung_drake.systems.sensors import cable_angles
 
 AT = PredictionState
 

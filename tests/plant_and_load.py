@@ -1,7 +1,8 @@
 """The detailed plant and the load block wired as the closed loop wires them, open loop.
 
 ``QuadrotorPlant`` and ``SlungLoad``: the plant's state and non-cable force to the load, the
-cable force and the snap's share of its jerk back to the plant (slung_drake/wiring.py), the
+cable force and the snap's share of its jerk back to the plant (slung_drake/simulation/wiring.py),
+the
 rotors held at one speed, an optional gust on both. Shared by the load block's and the
 cable's tests.
 """
@@ -12,7 +13,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
-from slung_drake.rotor import SPIN_DIRECTIONS
+from slung_drake.physics.rotor import SPIN_DIRECTIONS
 from slung_drake.systems.quadrotor import QuadrotorPlant
 from slung_drake.systems.slung_load import SlungLoad
 from slung_drake.systems.wind_gust import WindGust

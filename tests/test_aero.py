@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slung_drake.aero import drag_force
+from slung_drake.physics.aero import drag_force
 
 
 def test_drag_pushes_along_the_relative_wind_quadratically() -> None:

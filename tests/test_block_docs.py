@@ -8,8 +8,8 @@ import inspect
 import numpy as np
 import pytest
 
-from slung_drake.adaptation import AdaptationRule
-from slung_drake.dynamics import PredictionModel
+from slung_drake.control.adaptation import AdaptationRule
+from slung_drake.control.reference import ConstantReference, PreviewGrid, ReferenceSource
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -21,7 +21,7 @@ from slung_drake.params import (
     SensorParams,
     VehicleParams,
 )
-from slung_drake.reference import ConstantReference, PreviewGrid, ReferenceSource
+from slung_drake.physics.dynamics import PredictionModel
 from slung_drake.systems import (
     AdaptiveLqrController,
     AttitudeController,
@@ -39,7 +39,8 @@ from slung_drake.systems import (
     WindGust,
     design_lqr,
 )
-from slung_drake.visualization import SlungLoadMeshcatPublisher, SlungLoadVisualizer, start_meshcat
+from slung_drake.view.live import SlungLoadMeshcatPublisher
+from slung_drake.view.scene import SlungLoadVisualizer, start_meshcat
 
 VEHICLE, LOAD, ENV = VehicleParams(), LoadParams(), EnvironmentParams()
 HOVER = ConstantReference(np.array([0.0, 0.0, -2.0] + [0.0] * 9))

@@ -18,15 +18,15 @@ from plant_and_load import plant_with_load
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from slung_drake.cable import (
+from slung_drake.layouts import PlantState
+from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.physics.cable import (
     REBOUND_SPEED_MIN,
     VIEW_RADIUS,
     controller_view,
     project_onto_sphere,
     snap,
 )
-from slung_drake.layouts import PlantState
-from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
 from slung_drake.systems.slung_load import CableMode
 
 VEHICLE = VehicleParams()

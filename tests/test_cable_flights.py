@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from slung_drake.cli import main
-from slung_drake.record import FlightRecord
-from slung_drake.runner import fly
 from slung_drake.scenario import bundled_scenarios, load_scenario, read_toml, scenario_from_data
+from slung_drake.simulation.flight import fly
+from slung_drake.simulation.record import FlightRecord
 
 #: "Back under the quad": below it, within this horizontal distance over the last 2 s [m].
 UNDER = 0.15
@@ -107,7 +107,7 @@ def test_outputs_report_and_draw_slack(tmp_path: Path, toss):
     header = (tmp_path / "signals_lqr.csv").read_text().splitlines()[0].split(",")
     assert {"slack.slack", "slack_time.seconds", "snaps.snaps"} <= set(header)
     # the figure shades each slack interval: one patch per interval per panel
-    from slung_drake.plots import time_histories_figure
+    from slung_drake.report.plots import time_histories_figure
     record = runs["lqr"].record
     figure = time_histories_figure({"lqr": record})
     spans = [p for ax in figure.axes for p in ax.patches if p.get_label() != "ground (z = 0)"]
@@ -123,7 +123,7 @@ def test_replay_draws_a_slack_cable_as_the_amber_line(toss):
         def __getattr__(self, name):
             return lambda *args, **kwargs: calls.append((name, args))
 
-    from slung_drake.visualization import SlungLoadVisualizer
+    from slung_drake.view.scene import SlungLoadVisualizer
     visualizer = SlungLoadVisualizer(Recorder())
     k = int(np.argmax(record.slack > 0.5))
     for slack in (False, True):
@@ -149,8 +149,8 @@ def test_estimated_feedback_keeps_the_load_estimate_in_view_and_flies_the_toss()
     # which its taut-cable model cannot explain: gated (kalman.GATE_SIGMA), and the load
     # estimate kept within the view's 0.98 l (it used to be driven past the sphere, the LQR
     # fed it lost the vehicle and the integrator gave up at 3.6 s).
-    from slung_drake.cable import VIEW_RADIUS
     from slung_drake.params import EstimatorParams
+    from slung_drake.physics.cable import VIEW_RADIUS
     scenario = dataclasses.replace(load_scenario(bundled_scenarios()["load_toss"]),
                                    estimator=EstimatorParams(feedback="estimated"))
     run = fly(scenario, "lqr", progress=False)

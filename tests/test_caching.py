@@ -13,8 +13,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from slung_drake.diagram import build_closed_loop
-from slung_drake.reference import ConstantReference
+from slung_drake.control.reference import ConstantReference
+from slung_drake.simulation.wiring import build_closed_loop
 from slung_drake.systems.attitude import AttitudeController
 from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.mixer import ControlMixer

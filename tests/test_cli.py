@@ -17,11 +17,14 @@ from typing import Any
 
 import pytest
 
-from slung_drake import cli, compare, runner
+from slung_drake import cli
 from slung_drake.cli import main
-from slung_drake.compare import PAPER_ERA_ROWS, paper_scenarios
-from slung_drake.metrics import METRIC_KEYS
+from slung_drake.report import compare
+from slung_drake.report import outputs as runner
+from slung_drake.report.compare import PAPER_ERA_ROWS, paper_scenarios
 from slung_drake.scenario import bundled_scenarios, load_scenario, resolve_scenario
+from slung_drake.simulation import flight
+from slung_drake.simulation.metrics import METRIC_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING_KEYS = {"solve_ms_median", "solve_ms_p95", "solve_ms_max", "wall_s", "realtime_factor"}
@@ -383,8 +386,8 @@ def test_write_json_turns_non_finite_numbers_into_null(tmp_path: Path) -> None:
 def test_metrics_json_is_strict_when_a_metric_is_infinite(tmp_path: Path, monkeypatch,
                                                           capsys) -> None:
     # A run whose wall time reads 0 has realtime_factor = inf (metrics.compute_metrics).
-    real = runner.compute_metrics
-    monkeypatch.setattr(runner, "compute_metrics",
+    real = flight.compute_metrics
+    monkeypatch.setattr(flight, "compute_metrics",
                         lambda log, limits, length, wall_s: real(log, limits, length, 0.0))
     assert main(["run", "load_displacement", "--controller", "lqr", "--duration", "0.2",
                  "--out", str(tmp_path)]) == 0

@@ -8,9 +8,7 @@ from meshcat_probe import sent_pose
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from slung_drake.diagram import LOGGED_SIGNALS, ClosedLoop, build_closed_loop
-from slung_drake.dynamics import PredictionModel
-from slung_drake.envelope import GimbalLockError, StopReason
+from slung_drake.control.reference import ConstantReference
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import (
     LayoutMismatchError,
@@ -25,8 +23,11 @@ from slung_drake.params import (
     LowLevelSettings,
     VehicleParams,
 )
-from slung_drake.prediction_loop import build_prediction_loop
-from slung_drake.reference import ConstantReference
+from slung_drake.physics.dynamics import PredictionModel
+from slung_drake.physics.envelope import GimbalLockError, StopReason
+from slung_drake.simulation.closed_loop import ClosedLoop
+from slung_drake.simulation.prediction_loop import build_prediction_loop
+from slung_drake.simulation.wiring import LOGGED_SIGNALS, build_closed_loop
 from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.measurement import StateMeasurement
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
@@ -410,7 +411,7 @@ def test_lqr_saturates_the_mixer_for_the_papers_one_metre_offset(lqr_runs) -> No
 
 
 def test_live_meshcat_view_draws_the_flight(vehicle, load, env, model, hover) -> None:
-    from slung_drake.visualization import start_meshcat
+    from slung_drake.view.scene import start_meshcat
 
     meshcat = start_meshcat(0)
     controller = LqrController(design_lqr(vehicle, load, env, CostWeights()))

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from slung_drake.compare import PAPER, comparison_table
-from slung_drake.envelope import StopReason
-from slung_drake.metrics import METRIC_KEYS
+from slung_drake.physics.envelope import StopReason
+from slung_drake.report.compare import PAPER, comparison_table
+from slung_drake.simulation.metrics import METRIC_KEYS
 
 
 def _metrics(**values) -> dict:
@@ -33,7 +33,7 @@ def test_paper_figures_are_those_of_spec_section_4() -> None:
 
 
 def test_publish_writes_the_same_table_to_docs_and_readme(tmp_path) -> None:
-    from slung_drake.compare import README_MARKERS, publish_table
+    from slung_drake.report.compare import README_MARKERS, publish_table
 
     readme = tmp_path / "README.md"
     readme.write_text(f"intro\n{README_MARKERS[0]}\nold table\n{README_MARKERS[1]}\nrest\n")
@@ -48,7 +48,7 @@ def test_readme_results_table_is_the_generated_one() -> None:
     """The README's table is docs/compare.md's, copied by `compare --publish`, not hand-kept."""
     from pathlib import Path
 
-    from slung_drake.compare import README_MARKERS
+    from slung_drake.report.compare import README_MARKERS
 
     root = Path(__file__).resolve().parents[1]
     readme = (root / "README.md").read_text(encoding="utf-8")

@@ -19,12 +19,12 @@ from worked_example import worked_example
 
 import slung_drake
 from slung_drake import controllers as registry
-from slung_drake.dynamics import PredictionModel
+from slung_drake.control.reference import FLAT_REFERENCE_SIZE, ConstantReference, ReferenceSource
 from slung_drake.layouts import NUM_INPUTS, PredictionState
-from slung_drake.reference import FLAT_REFERENCE_SIZE, ConstantReference, ReferenceSource
-from slung_drake.runner import build_controller, fly
+from slung_drake.physics.dynamics import PredictionModel
 from slung_drake.scenario import load_scenario, resolve_scenario
-from slung_drake.wiring import connect_reference, require_controller_ports
+from slung_drake.simulation.flight import build_controller, fly
+from slung_drake.simulation.wiring import connect_reference, require_controller_ports
 
 #: every registered controller (plug-ins installed here included) and the worked example
 NAMES = (*registry.names(), "swing_pd")

@@ -4,7 +4,7 @@
   reading of the paper, its notes folder, its measured-facts file).
 * Every ``docs/model.md#<anchor>`` link, in code or docs, names a heading of docs/model.md.
 * docs/model.md's parameter table and its list of the paper's results equal the values the
-  code uses (``VehicleParams`` etc., ``slung_drake.compare.PAPER``).
+  code uses (``VehicleParams`` etc., ``slung_drake.report.compare.PAPER``).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from slung_drake.compare import PAPER
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.report.compare import PAPER
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "docs" / "model.md"
@@ -160,20 +160,22 @@ def test_reported_results_equal_compare_paper_figures() -> None:
 
 
 def test_make_docs_redraws_the_pictures_the_readme_shows() -> None:
-    """slung_drake.docs (make docs) knows every generated README picture: each it writes is
+    """slung_drake.report.docs (make docs) knows every generated README picture: each it writes is
     shown by the README, and each picture the README shows is generated or listed here."""
-    from slung_drake.docs import README_PICTURES
+    from slung_drake.report.docs import README_PICTURES
 
     readme = (ROOT / "README.md").read_text()
     shown = set(re.findall(r"!\[[^\]]*\]\((docs/[^)]+\.(?:png|svg))\)", readme))
     assert set(README_PICTURES) <= shown
-    # diagram.svg: python -m slung_drake.diagram; the replay frame is a Chromium screenshot; the
+    # diagram.svg: python -m slung_drake.report.diagram_figure; the replay frame is a Chromium
+    # screenshot; the
     # sweep figures are `slung-drake sweep load_robustness` (80 flights, half an hour) and
     # `slung-drake sweep model_robustness` (36 flights): the README names the commands and runs.
     assert shown - set(README_PICTURES) == {"docs/diagram.svg", "docs/replay_waypoint_square.png",
                                             "docs/sweep_load_robustness_mass.png",
                                             "docs/sweep_model_robustness_adaptive.png"}
     makefile = (ROOT / "Makefile").read_text()
-    for step in ("slung_drake.docs notebooks", "slung_drake.loop_analysis docs/attitude_loop.md",
-                 "slung_drake.diagram", "slung_drake.docs pictures"):
+    for step in ("slung_drake.report.docs notebooks",
+                 "slung_drake.report.loop_analysis docs/attitude_loop.md",
+                 "slung_drake.report.diagram_figure", "slung_drake.report.docs pictures"):
         assert step in makefile

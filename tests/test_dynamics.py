@@ -8,10 +8,10 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.symbolic import Evaluate, Expression, Variable
 
-from slung_drake.dynamics import PredictionModel, load_depth, load_positions
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input
 from slung_drake.params import STATE_NAMES
+from slung_drake.physics.dynamics import PredictionModel, load_depth, load_positions
 
 IDX = {name: i for i, name in enumerate(STATE_NAMES)}
 RNG = np.random.default_rng(7)
@@ -73,7 +73,7 @@ def test_matches_spec2_closed_form(model: PredictionModel) -> None:
 def test_cable_stays_on_the_sphere(model: PredictionModel) -> None:
     # d^2/dt^2 |rho|^2 = 2 (|rho_dot|^2 + rho . rho_ddot) must vanish (inextensible cable);
     # zeta_ddot follows from the r, s accelerations by differentiating zeta = sqrt(l^2-r^2-s^2).
-    from slung_drake.dynamics import cable_coupling, load_offset, thrust_direction
+    from slung_drake.physics.dynamics import cable_coupling, load_offset, thrust_direction
     X, U = random_states(model, 20)
     for x, u in zip(X, U):
         rho, rho_dot = load_offset(x[IDX["r"]], x[IDX["s"]], x[IDX["r_dot"]], x[IDX["s_dot"]],

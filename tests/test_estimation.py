@@ -14,21 +14,22 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from slung_drake import kalman
-from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
-from slung_drake.kalman import NO_LOAD_PARAMETERS
+from slung_drake.control.nmpc.integrators import Rk4Integrator
+from slung_drake.control.offset_free import target_correction
+from slung_drake.estimation import kalman
+from slung_drake.estimation.kalman import NO_LOAD_PARAMETERS
 from slung_drake.layouts import PlantState, PredictionState
-from slung_drake.metrics import chi2_quantile
-from slung_drake.nmpc.integrators import Rk4Integrator
-from slung_drake.nmpc.jacobians import kernel_constants
-from slung_drake.offset_free import target_correction
 from slung_drake.params import (
     EstimatorParams,
     ParameterError,
     SensorParams,
 )
+from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
+from slung_drake.physics.frames import specific_force
+from slung_drake.physics.jacobians import kernel_constants
+from slung_drake.simulation.metrics import chi2_quantile
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
-from slung_drake.systems.sensors import Sensors, cable_angles, specific_force
+from slung_drake.systems.sensors import Sensors, cable_angles
 
 AT = PredictionState
 DISTURBANCE = np.array([1.2, -0.6, 0.4, 0.5, 0.3, -0.2])  # N, wind-like magnitudes

@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from slung_drake.layouts import PredictionState
-from slung_drake.metrics import chi2_quantile
 from slung_drake.params import EstimatorParams
-from slung_drake.runner import ControllerRun, fly
 from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.simulation.flight import ControllerRun, fly
+from slung_drake.simulation.metrics import chi2_quantile
 from slung_drake.systems.estimator import NUM_ESTIMATED
 
 AT = PredictionState

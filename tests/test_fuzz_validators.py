@@ -45,7 +45,6 @@ from slung_drake.params import (
     SensorParams,
     VehicleParams,
 )
-from slung_drake.runner import scenario_closed_loop
 from slung_drake.scenario import (
     FigureEightSpec,
     HoverSpec,
@@ -57,6 +56,7 @@ from slung_drake.scenario import (
     printable,
     read_toml,
 )
+from slung_drake.simulation.flight import scenario_closed_loop
 from slung_drake.sweep.spec import Sweep, bundled_sweeps, load_sweep
 
 #: Examples per validator and input kind: 1200 per validator (tables + bytes).

@@ -10,17 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slung_drake.flatness import Jet, flat_point
-from slung_drake.params import ControlConstraints
-from slung_drake.reference import (
+from slung_drake.control.flatness import Jet, flat_point
+from slung_drake.control.reference import (
     FLAT_BLEND,
     ConstantReference,
     FigureEightReference,
     LoadCircleReference,
     WaypointReference,
 )
-from slung_drake.runner import fly
+from slung_drake.params import ControlConstraints
 from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.simulation.flight import fly
 from slung_drake.systems.geometric import GeometricGains, closed_loop_poles
 
 #: Round-off bound of the issue: the map's arithmetic is a few hundred float operations on

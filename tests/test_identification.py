@@ -15,12 +15,12 @@ import pytest
 from filter_harness import run_filter
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from slung_drake import kalman
-from slung_drake.adaptation import AdaptationRule
-from slung_drake.dynamics import PredictionModel, rescaled_cable
+from slung_drake.control.adaptation import AdaptationRule
+from slung_drake.estimation import kalman
 from slung_drake.layouts import PredictionState
-from slung_drake.nmpc.jacobians import kernel_constants
 from slung_drake.params import EstimatorParams, LoadParams, ModelBelief, NmpcSettings, SensorParams
+from slung_drake.physics.dynamics import PredictionModel, rescaled_cable
+from slung_drake.physics.jacobians import kernel_constants
 from slung_drake.scenario import ScenarioError, load_scenario, resolve_scenario, scenario_from_data
 from slung_drake.systems.cable_belief import CableBelief
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
@@ -119,7 +119,8 @@ def test_parameter_derivatives_match_drake_autodiff(vehicle, env) -> None:
     mass and cable length (complex step through the compiled model with per-column load
     parameters) against AutoDiffXd through ``PredictionModel`` built on AutoDiffXd
     parameters: two codings of one closed form, rounding only."""
-    from slung_drake.systems.sensors import cable_angles, specific_force
+    from slung_drake.physics.frames import specific_force
+    from slung_drake.systems.sensors import cable_angles
 
     rng = np.random.default_rng(3)
     kinds = np.array([0, 1], dtype=np.int64)
@@ -266,11 +267,12 @@ def test_model_mismatch_scenario_is_a_wrong_model_identified_and_adapted() -> No
 
 
 def test_fisher_information_says_what_a_hover_and_a_swing_can_tell() -> None:
-    """The filter-independent analysis (slung_drake.identifiability, docs/estimation.md): in
+    """The filter-independent analysis (slung_drake.estimation.identifiability,
+    docs/estimation.md): in
     a hover without swing the cable length is invisible and the mass is not separable from a
     free vertical force; with the vertical force held the mass is determined; a 0.5 m swing
     determines both. 5 s of the default sensors, 1.8 kg on 1.2 m."""
-    from slung_drake.identifiability import cramer_rao_sigmas, fisher_information
+    from slung_drake.estimation.identifiability import cramer_rao_sigmas, fisher_information
 
     def sigmas(swing: float, vertical_free: bool) -> np.ndarray:
         theta = np.zeros(20)

@@ -10,8 +10,9 @@ import json
 import numpy as np
 import pytest
 
-from slung_drake.runner import fly, run_scenario
+from slung_drake.report.outputs import run_scenario
 from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.simulation.flight import fly
 
 TRUTH = np.array([1.8, 1.2])  # kg, m
 

@@ -16,10 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from slung_drake.aero import drag_force, drag_gain, gained_drag
-from slung_drake.dynamics import PredictionModel, cable_coupling, load_positions
 from slung_drake.layouts import CableState, Input, PlantState, PredictionState
-from slung_drake.metrics import METRIC_KEYS, FlightLog, compute_metrics
 from slung_drake.params import (
     STATE_NAMES,
     ControlConstraints,
@@ -28,7 +25,10 @@ from slung_drake.params import (
     LoadParams,
     VehicleParams,
 )
-from slung_drake.rotor import RotorModel, rotor_positions, rotor_wrench
+from slung_drake.physics.aero import drag_force, drag_gain, gained_drag
+from slung_drake.physics.dynamics import PredictionModel, cable_coupling, load_positions
+from slung_drake.physics.rotor import RotorModel, rotor_positions, rotor_wrench
+from slung_drake.simulation.metrics import METRIC_KEYS, FlightLog, compute_metrics
 from slung_drake.sweep.report import summary_table
 from slung_drake.sweep.spec import Sweep
 

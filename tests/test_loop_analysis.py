@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slung_drake.loop_analysis import analyse_loops
 from slung_drake.params import LowLevelSettings
+from slung_drake.report.loop_analysis import analyse_loops
 
 
 def test_ideal_loop_is_the_lqr_closed_loop() -> None:

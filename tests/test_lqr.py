@@ -9,8 +9,8 @@ from pydrake.systems.primitives import ConstantVectorSource, Linearize
 
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input, PredictionState
-from slung_drake.lqr_demo import simulate_lqr_prediction
 from slung_drake.params import STATE_NAMES
+from slung_drake.report.lqr_demo import simulate_lqr_prediction
 from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
 

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from slung_drake.layouts import NUM_PREDICTION_STATES, Input, PredictionState
-from slung_drake.metrics import METRIC_KEYS, FlightLog, compute_metrics, format_table, settling_time
 from slung_drake.params import STATE_NAMES, ControlConstraints
+from slung_drake.simulation.metrics import (
+    METRIC_KEYS,
+    FlightLog,
+    compute_metrics,
+    format_table,
+    settling_time,
+)
 
 IDX = {name: i for i, name in enumerate(STATE_NAMES)}
 L = 1.5

@@ -8,7 +8,7 @@ import pytest
 
 from slung_drake.layouts import PlantState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
-from slung_drake.rotor import SPIN_DIRECTIONS, RotorModel
+from slung_drake.physics.rotor import SPIN_DIRECTIONS, RotorModel
 from slung_drake.systems.mixer import ControlMixer, allocation_matrix
 from slung_drake.systems.quadrotor import QuadrotorPlant
 

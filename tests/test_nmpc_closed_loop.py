@@ -11,16 +11,15 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from slung_drake.diagram import SimulationResult, build_closed_loop
-from slung_drake.dynamics import load_depth
-from slung_drake.layouts import NUM_PREDICTION_STATES as NX
-from slung_drake.layouts import Input, PredictionState
-from slung_drake.nmpc.result import (
+from slung_drake.control.nmpc.result import (
     STATUS_BACKUP,
     STATUS_ITERATION_LIMIT,
     STATUS_SOLVER_FAILURE,
     STATUS_TIME_LIMIT,
 )
+from slung_drake.control.reference import ConstantReference, WaypointReference
+from slung_drake.layouts import NUM_PREDICTION_STATES as NX
+from slung_drake.layouts import Input, PredictionState
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -29,10 +28,12 @@ from slung_drake.params import (
     NmpcSettings,
     VehicleParams,
 )
-from slung_drake.prediction_loop import build_prediction_loop
-from slung_drake.reference import ConstantReference, WaypointReference
-from slung_drake.runner import build_reference
+from slung_drake.physics.dynamics import load_depth
 from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.simulation.closed_loop import SimulationResult
+from slung_drake.simulation.flight import build_reference
+from slung_drake.simulation.prediction_loop import build_prediction_loop
+from slung_drake.simulation.wiring import build_closed_loop
 from slung_drake.systems.lqr import LqrController, design_lqr
 from slung_drake.systems.nmpc import _SOLVE_TIME, NmpcController
 
@@ -304,7 +305,7 @@ class _LimitedSolver:
         self.ocp, self.broken = ocp, broken
 
     def solve(self, x0, Xref, X, U, u_prev=None):
-        from slung_drake.nmpc.result import STATUS_ITERATION_LIMIT, SolveResult
+        from slung_drake.control.nmpc.result import STATUS_ITERATION_LIMIT, SolveResult
 
         X, U = self.ocp.initial_guess(x0)
         if self.broken:

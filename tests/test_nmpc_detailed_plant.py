@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from slung_drake.layouts import NUM_PREDICTION_STATES, PredictionState
-from slung_drake.nmpc.jacobians import ZETA_FLOOR, model_jacobians
-from slung_drake.runner import fly
+from slung_drake.physics.jacobians import ZETA_FLOOR, model_jacobians
 from slung_drake.scenario import bundled_scenarios, load_scenario
+from slung_drake.simulation.flight import fly
 
 
 @pytest.fixture(scope="module")

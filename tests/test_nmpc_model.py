@@ -6,14 +6,12 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-from slung_drake import kalman
-from slung_drake.dynamics import PredictionModel
+from slung_drake.control.nmpc import SlungLoadOcp, condensing
+from slung_drake.control.nmpc.integrators import GaussLegendreIntegrator, Rk4Integrator
+from slung_drake.estimation import kalman
 from slung_drake.layouts import NUM_INPUTS as NU
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input
-from slung_drake.nmpc import SlungLoadOcp, condensing, jacobians
-from slung_drake.nmpc.integrators import GaussLegendreIntegrator, Rk4Integrator
-from slung_drake.nmpc.jacobians import model_jacobians
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -23,8 +21,11 @@ from slung_drake.params import (
     ParameterError,
     VehicleParams,
 )
-from slung_drake.runner import fly
+from slung_drake.physics import jacobians
+from slung_drake.physics.dynamics import PredictionModel
+from slung_drake.physics.jacobians import model_jacobians
 from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.simulation.flight import fly
 
 MODEL = PredictionModel.from_params(VehicleParams(), LoadParams(), EnvironmentParams())
 

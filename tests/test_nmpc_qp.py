@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-from slung_drake.dynamics import PredictionModel
+from slung_drake.control.nmpc import SlungLoadOcp, make_solver
+from slung_drake.control.nmpc.dense_qp import solve_box_qp, solve_dense_qp
 from slung_drake.layouts import PredictionState
-from slung_drake.nmpc import SlungLoadOcp, make_solver
-from slung_drake.nmpc.dense_qp import solve_box_qp, solve_dense_qp
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -18,6 +17,7 @@ from slung_drake.params import (
     NmpcSettings,
     VehicleParams,
 )
+from slung_drake.physics.dynamics import PredictionModel
 
 
 def _random_qp(seed: int, rows: int):

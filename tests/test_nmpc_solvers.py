@@ -8,10 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slung_drake.dynamics import PredictionModel
+from slung_drake.control.nmpc import SlungLoadOcp, make_solver
+from slung_drake.control.nmpc.result import STATUS_OK
 from slung_drake.layouts import Input, PredictionState
-from slung_drake.nmpc import SlungLoadOcp, make_solver
-from slung_drake.nmpc.result import STATUS_OK
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -20,6 +19,7 @@ from slung_drake.params import (
     NmpcSettings,
     VehicleParams,
 )
+from slung_drake.physics.dynamics import PredictionModel
 
 VEHICLE, LOAD, ENV = VehicleParams(), LoadParams(), EnvironmentParams()
 MODEL = PredictionModel.from_params(VEHICLE, LOAD, ENV)

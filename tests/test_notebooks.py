@@ -3,7 +3,7 @@ executed, so that their tables and figures show to someone browsing the reposito
 
 Each code cell is executed in order in one namespace, as a kernel would; IPython magics are not
 used in these notebooks. ``SLUNG_DRAKE_NOTEBOOK_DURATION`` shortens every simulation. The
-committed outputs come from ``make docs`` (``python -m slung_drake.docs notebooks``), which
+committed outputs come from ``make docs`` (``python -m slung_drake.report.docs notebooks``), which
 runs them at full length in a kernel.
 """
 

@@ -131,22 +131,27 @@ def _all_subclasses(cls: type) -> set[type]:
 
 
 def test_every_parameter_set_lives_in_slung_drake_params():
-    """One place for parameters: importing the whole library finds no ParamSet elsewhere,
-    except the scenario file's [reference] schema (slung_drake.scenario), and every set is
-    exported by slung_drake.params itself."""
+    """One place for parameters: importing the whole library finds no ParamSet elsewhere, and
+    every set is exported by slung_drake.params itself, but the scenario's [reference] specs,
+    exported by slung_drake.params.scenario (which the blocks' layers may not import)."""
     import importlib
     import pkgutil
 
     import slung_drake
     import slung_drake.params as params
+    import slung_drake.params.scenario as scenario
 
     for module in pkgutil.walk_packages(slung_drake.__path__, "slung_drake."):
         importlib.import_module(module.name)
     outside = {cls.__qualname__ for cls in _all_subclasses(ParamSet)
                if not cls.__module__.startswith("slung_drake.params")
                and cls.__module__.startswith("slung_drake")}
-    assert outside == {"HoverSpec", "LoadCircleSpec", "FigureEightSpec"}
+    assert outside == set()
     inside = {cls for cls in _all_subclasses(ParamSet)
               if cls.__module__.startswith("slung_drake.params.")}
-    assert inside and all(getattr(params, cls.__name__) is cls for cls in inside)
-    assert all(cls.__name__ in params.__all__ for cls in inside)
+    specs = {cls for cls in inside if cls.__module__ == scenario.__name__}
+    assert {cls.__name__ for cls in specs} == {"HoverSpec", "LoadCircleSpec", "FigureEightSpec"}
+    assert all(getattr(scenario, cls.__name__) is cls and cls.__name__ in scenario.__all__
+               for cls in specs)
+    assert inside - specs and all(getattr(params, cls.__name__) is cls for cls in inside - specs)
+    assert all(cls.__name__ in params.__all__ for cls in inside - specs)

@@ -15,6 +15,7 @@ import pytest
 from matplotlib import image
 from matplotlib.colors import to_hex
 
+from slung_drake.control.reference import ConstantReference
 from slung_drake.params import (
     STATE_NAMES,
     ControlConstraints,
@@ -23,7 +24,7 @@ from slung_drake.params import (
     ParameterError,
     VehicleParams,
 )
-from slung_drake.plots import (
+from slung_drake.report.plots import (
     DPI,
     controller_colours,
     load_circle_figure,
@@ -35,8 +36,7 @@ from slung_drake.plots import (
     waypoint_circuit_figure,
     wind_and_drag_figure,
 )
-from slung_drake.record import FlightRecord, reference_record
-from slung_drake.reference import ConstantReference
+from slung_drake.simulation.record import FlightRecord, reference_record
 
 L = LoadParams().cable_length
 WEIGHT = (VehicleParams().mass + LoadParams().mass) * EnvironmentParams().gravity

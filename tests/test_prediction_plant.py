@@ -27,10 +27,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Integrator, Linearize, LogVectorOutput
 
-from slung_drake.dynamics import PredictionModel, thrust_direction
 from slung_drake.layouts import NUM_PREDICTION_STATES as NX
 from slung_drake.layouts import Input, PredictionState
 from slung_drake.params import STATE_NAMES, EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.physics.dynamics import PredictionModel, thrust_direction
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
 
 IDX = {name: i for i, name in enumerate(STATE_NAMES)}

@@ -10,8 +10,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Gain
 
-from slung_drake.aero import drag_force
-from slung_drake.envelope import GimbalLockError, ModelEnvelopeError
 from slung_drake.layouts import PlantState
 from slung_drake.params import (
     EnvironmentParams,
@@ -20,7 +18,9 @@ from slung_drake.params import (
     ParameterError,
     VehicleParams,
 )
-from slung_drake.rotor import SPIN_DIRECTIONS, RotorModel
+from slung_drake.physics.aero import drag_force
+from slung_drake.physics.envelope import GimbalLockError, ModelEnvelopeError
+from slung_drake.physics.rotor import SPIN_DIRECTIONS, RotorModel
 from slung_drake.systems.mixer import ControlMixer
 from slung_drake.systems.quadrotor import QuadrotorPlant, euler_rates, rotation_matrix
 

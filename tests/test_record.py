@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slung_drake.diagram import SimulationResult
+from slung_drake.control.reference import ConstantReference
 from slung_drake.params import ParameterError
-from slung_drake.record import reference_record
-from slung_drake.reference import ConstantReference
-from slung_drake.runner import flight_record
 from slung_drake.scenario import bundled_scenarios, load_scenario
+from slung_drake.simulation.closed_loop import SimulationResult
+from slung_drake.simulation.flight import flight_record
+from slung_drake.simulation.record import reference_record
 
 SCENARIO = load_scenario(bundled_scenarios()["load_displacement"])
 

@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slung_drake.layouts import PredictionState
-from slung_drake.params import STATE_NAMES
-from slung_drake.reference import (
+from slung_drake.control.reference import (
     ConstantReference,
     LoadCircleReference,
     PreviewGrid,
     ReferenceSource,
     WaypointReference,
 )
+from slung_drake.layouts import PredictionState
+from slung_drake.params import STATE_NAMES
 
 IDX = {name: i for i, name in enumerate(STATE_NAMES)}
 

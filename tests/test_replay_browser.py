@@ -24,12 +24,9 @@ import pytest
 from matplotlib import image
 
 from slung_drake.params import LoadParams, SceneStyle
-from slung_drake.record import FlightRecord
-from slung_drake.visualization import (
-    record_replay,
-    save_replay_html,
-    start_meshcat,
-)
+from slung_drake.report.replay import record_replay, save_replay_html
+from slung_drake.simulation.record import FlightRecord
+from slung_drake.view.scene import start_meshcat
 
 WIDTH, HEIGHT = 800, 600
 # Flags measured to work on the project's machines: software WebGL (SwiftShader; there is no

@@ -23,10 +23,10 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Sine
 
-from slung_drake.aero import drag_force
-from slung_drake.dynamics import thrust_direction
 from slung_drake.layouts import CableState, Input, LoadState, PlantState, prediction_state
 from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
+from slung_drake.physics.aero import drag_force
+from slung_drake.physics.dynamics import thrust_direction
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
 from slung_drake.systems.slung_load import CableMode, SlungLoad
 

@@ -19,8 +19,8 @@ import sweep_faults
 from dask.distributed import Client
 
 from slung_drake.cli import main
-from slung_drake.metrics import METRIC_KEYS
 from slung_drake.params import CostWeights
+from slung_drake.simulation.metrics import METRIC_KEYS
 from slung_drake.sweep import run as sweep_run
 from slung_drake.sweep.flight_process import SINGLE_THREADED_BLAS
 from slung_drake.sweep.report import write_report

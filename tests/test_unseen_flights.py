@@ -10,10 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from slung_drake.feasibility import feasibility_warnings, thrust_needs
 from slung_drake.layouts import PredictionState
-from slung_drake.runner import fly
 from slung_drake.scenario import load_scenario
+from slung_drake.simulation.feasibility import feasibility_warnings, thrust_needs
+from slung_drake.simulation.flight import fly
 
 #: name -> scenario file text (defaults elsewhere: X-4, Table 1, Table 4, rti N = 30 / 0.1 s).
 UNSEEN = {
@@ -182,7 +182,7 @@ def test_load_circle_thrust_is_the_prediction_models_steady_circle(model, radius
 
     import numpy as np
 
-    from slung_drake.feasibility import load_circle_thrust
+    from slung_drake.simulation.feasibility import load_circle_thrust
 
     model = dataclasses.replace(model, cable_length=cable)
     M, m, g = model.quad_mass, model.load_mass, model.gravity

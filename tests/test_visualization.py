@@ -21,19 +21,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from slung_drake.params import LoadParams, ParameterError, SceneStyle, VehicleParams
-from slung_drake.record import FlightRecord
-from slung_drake.rotor import rotor_positions
-from slung_drake.visualization import (
-    X_WI,
-    SlungLoadMeshcatPublisher,
-    SlungLoadVisualizer,
-    frame_sample_indices,
-    quad_pose,
-    record_replay,
-    save_replay_html,
-    segment_pose,
-    start_meshcat,
-)
+from slung_drake.physics.rotor import rotor_positions
+from slung_drake.report.replay import frame_sample_indices, record_replay, save_replay_html
+from slung_drake.simulation.record import FlightRecord
+from slung_drake.view.live import SlungLoadMeshcatPublisher
+from slung_drake.view.scene import X_WI, SlungLoadVisualizer, quad_pose, segment_pose, start_meshcat
 
 TOL = 1e-12  # see module docstring
 

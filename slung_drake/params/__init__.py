@@ -25,11 +25,13 @@ needs to know which module holds which set:
 * :mod:`.estimation` -- what the vehicle measures and how it is estimated:
   :class:`SensorParams`, :class:`EstimatorParams` (docs/estimation.md).
 * :mod:`.display` -- :class:`SceneStyle`, the Meshcat scene's sizes.
+* :mod:`.scenario` -- :class:`~slung_drake.params.scenario.Scenario`, one flight's sets
+  together, and the specs of its ``[reference]`` table (read from files by
+  :mod:`slung_drake.scenario`; imported from :mod:`.scenario`, not re-exported here).
 
 Units are SI throughout (m, kg, s, N, rad). The inertial frame has z pointing down
 (docs/model.md#frames-units-and-signs), so thrust and the thrust bounds are negative numbers.
-The reference specs of a scenario file's ``[reference]`` table are not here: they are that
-file's schema, read and turned into references by :mod:`slung_drake.scenario`.
+May import: :mod:`slung_drake.layouts` only (the bottom layer, docs/architecture.md).
 """
 
 from slung_drake.params.base import (

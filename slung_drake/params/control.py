@@ -139,7 +139,7 @@ class CostWeights(ParamSet):
 
 
 #: The mixer's desaturation strategies when a demand exceeds the motors
-#: (explained in :mod:`slung_drake.allocation`).
+#: (explained in :mod:`slung_drake.control.allocation`).
 MIXER_MODES: tuple[str, ...] = ("priority", "airmode", "clip")
 
 #: A loop's natural frequency [rad/s]: from a loop a thousand times slower than the default
@@ -227,7 +227,8 @@ class NmpcSettings(ParamSet):
     * ``nlp_cost_scale`` 1e-3: the scenario-1 cost is ~3e3; scaled to O(1) the quasi-Newton
       Ipopt in Drake needed 12 instead of 47 iterations per warm step (measured with
       Q(r) = 1e3) for a cost within ~1e-5 (relative) of the converged optimum.
-    * ``nlp_chunk`` 10: intervals per Drake dynamics constraint (see :mod:`slung_drake.nmpc.nlp`).
+    * ``nlp_chunk`` 10: intervals per Drake dynamics constraint (see
+    :mod:`slung_drake.control.nmpc.nlp`).
     * ``terminal_cost`` "riccati": the last node is weighed with the discrete Riccati
       cost-to-go of the OCP's own one-interval map at hover, not the paper's P = Q, so the
       3 s horizon does not cut off the slow position modes (docs/nmpc.md#terminal-cost:

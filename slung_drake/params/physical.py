@@ -164,7 +164,7 @@ class FlappingLimits(ParamSet):
     """Caps that keep the small-angle flapping model finite at low rotor speed.
 
     Neither value is in the paper or in Corke's model; both are inactive in normal flight
-    (why and where they act: :mod:`slung_drake.rotor`, "Where the theory stops").
+    (why and where they act: :mod:`slung_drake.physics.rotor`, "Where the theory stops").
     """
 
     max_advance_ratio: float = ranged(

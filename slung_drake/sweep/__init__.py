@@ -4,5 +4,7 @@
 * :mod:`.run` — one Dask task per flight, ``results.csv`` and ``sweep.json`` streamed to disk;
 * :mod:`.report` — per-parameter figures and the summary table (``summary.md``).
 
-``slung-drake sweep FILE`` (:mod:`slung_drake.cli`) runs all three.
+``slung-drake sweep FILE`` (:mod:`slung_drake.cli`) runs all three. May import
+:mod:`slung_drake.report` (one flight's outputs), :mod:`slung_drake.simulation`,
+:mod:`slung_drake.scenario` and every layer below; only the CLI imports it.
 """

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from slung_drake.plots import controller_colours
+from slung_drake.report.plots import controller_colours
 from slung_drake.sweep.run import STATUSES
 from slung_drake.sweep.spec import Sweep
 

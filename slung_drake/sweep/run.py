@@ -10,7 +10,7 @@ re-implements them.
 A flight (:func:`run_flight`, on a worker) never stops the sweep. Its row's ``status`` is
 
 * ``ok`` — flew the whole duration;
-* ``envelope`` — left the models' envelope (:class:`~slung_drake.envelope.StopReason` in
+* ``envelope`` — left the models' envelope (:class:`~slung_drake.physics.envelope.StopReason` in
   ``reason``); its metrics are those of the flight up to that instant;
 * ``timeout`` — exceeded the sweep's ``flight_timeout`` of wall-clock time: checked after each
   hundredth of the flight, and pre-emptively, since each flight runs in a child process of its
@@ -60,10 +60,11 @@ from typing import Any, TextIO
 
 from dask.distributed import Client, LocalCluster, as_completed
 
-from slung_drake.feasibility import feasibility_warnings
-from slung_drake.metrics import METRIC_KEYS
-from slung_drake.runner import fly, write_json, write_signals_csv
+from slung_drake.report.outputs import write_json, write_signals_csv
 from slung_drake.scenario import ScenarioError, scenario_from_data
+from slung_drake.simulation.feasibility import feasibility_warnings
+from slung_drake.simulation.flight import fly
+from slung_drake.simulation.metrics import METRIC_KEYS
 from slung_drake.sweep.flight_process import HANG_GRACE, Died, Hung, call_isolated
 from slung_drake.sweep.spec import Flight, Sweep
 

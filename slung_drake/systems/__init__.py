@@ -7,9 +7,14 @@ controllers' model :class:`SlungLoadPredictionPlant`. Control blocks: :class:`Lq
 :class:`ControlMixer`, and
 :class:`StateMeasurement` (perfect state feedback). Estimation: :class:`Sensors` (noisy
 sampled measurements) and :class:`SlungLoadEstimator` (EKF with a disturbance estimate).
-Wiring: :mod:`slung_drake.diagram`.
+Wiring: :mod:`slung_drake.simulation.wiring`.
 Their parameter sets (``VehicleParams``, ``GustParams``, ``LowLevelSettings``, ...) are in
 :mod:`slung_drake.params`.
+
+Every block takes parameter sets and models, never a :class:`~slung_drake.params.scenario.Scenario`
+(the registry's factories in :mod:`slung_drake.controllers` build them from one). May import:
+:mod:`slung_drake.control`, :mod:`slung_drake.estimation`, :mod:`slung_drake.physics` and the
+layers below; never :mod:`slung_drake.view` (an independent sibling) nor anything above.
 """
 
 from slung_drake.systems.attitude import AttitudeController

@@ -34,7 +34,8 @@ angle follows the integrated command with the transfer ``(P D s + P) / (J s^2 + 
 Saturation: torque limit and anti-windup (flying autopilots, not the paper)
 ---------------------------------------------------------------------------
 With ``limit_torque`` the demand is passed through the mixer's own desaturation
-(:meth:`slung_drake.allocation.MotorEnvelope.allocate`, same ``mixer_mode``) and the torques the
+(:meth:`slung_drake.control.allocation.MotorEnvelope.allocate`, same ``mixer_mode``) and the
+torques the
 rotors can actually give are output; ``"torque_scale"`` reports the fraction of the roll/pitch
 demand kept (1 = unsaturated). Two anti-windup rules keep the integrated desired angles from
 running away while the vehicle cannot follow:
@@ -47,7 +48,8 @@ running away while the vehicle cannot follow:
 
 The paper-era loop (docs/model.md#paper-era-attitude-gains: P = 100, D = 1 s, per-rotor
 clipping, no torque limit, no anti-windup) is :meth:`LowLevelSettings.paper`. The default
-gains come from the loop analysis in ``docs/attitude_loop.md`` (:mod:`slung_drake.loop_analysis`):
+gains come from the loop analysis in ``docs/attitude_loop.md``
+(:mod:`slung_drake.report.loop_analysis`):
 natural frequency 20 rad/s and damping ratio 0.8 about roll and pitch, the lowest frequency at
 which the cascade keeps the top-level loop's damping (10 deg of phase lag at the LQR's
 10.7 rad/s angle gain), so that the torque a rate change asks for stays as small as the
@@ -76,7 +78,7 @@ from pydrake.systems.framework import (
     ValueProducer,
 )
 
-from slung_drake.allocation import MotorEnvelope, allocate_kernel
+from slung_drake.control.allocation import MotorEnvelope, allocate_kernel
 from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PlantState
 from slung_drake.params import (
     MIXER_MODES,
@@ -85,7 +87,7 @@ from slung_drake.params import (
     LowLevelSettings,
     VehicleParams,
 )
-from slung_drake.rotor import RotorModel
+from slung_drake.physics.rotor import RotorModel
 
 __all__ = ["AttitudeController", "euler_to_body_rates"]
 

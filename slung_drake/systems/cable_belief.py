@@ -5,7 +5,7 @@ estimator identifies, docs/estimation.md#wrong-models) is fed a state whose load
 another cable: the true one (perfect feedback) or the estimator's identified one. This block
 keeps what is measured, the cable's direction and its angular rate, and puts the load on the
 controllers' cable: (r, s, r_dot, s_dot) scaled by ``l_target / l_source``
-(:func:`slung_drake.dynamics.rescaled_cable`). An offset the believed cable could not hold
+(:func:`slung_drake.physics.dynamics.rescaled_cable`). An offset the believed cable could not hold
 (``r^2 + s^2 >= l_target^2``) never arises: a direction is always a point of the sphere.
 
 Ports (prediction-model layout :class:`~slung_drake.layouts.PredictionState`, inertial frame z
@@ -25,8 +25,8 @@ from __future__ import annotations
 
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from slung_drake.dynamics import rescaled_cable
 from slung_drake.layouts import NUM_PREDICTION_STATES, PredictionState
+from slung_drake.physics.dynamics import rescaled_cable
 
 __all__ = ["CableBelief"]
 

@@ -3,13 +3,14 @@
 It estimates the controllers' 12-state (prediction-model layout
 :class:`~slung_drake.layouts.PredictionState`: inertial frame z down, SI units) and a constant
 disturbance ``d = (f_q, f_l)`` [N] in I on quad and load
-(:data:`slung_drake.dynamics.DISTURBANCE_NAMES`), from the measurements of
+(:data:`slung_drake.physics.dynamics.DISTURBANCE_NAMES`), from the measurements of
 :class:`~slung_drake.systems.sensors.Sensors`; the design is docs/estimation.md.
 
 Model (the augmented state ``z = (x, d)``, 18):
 
 * ``x_dot = f(x, (phi_dot, theta_dot, T), d)``, the prediction model with the disturbance
-  (:meth:`slung_drake.dynamics.PredictionModel.derivatives`): the thrust T is the controller's
+  (:meth:`slung_drake.physics.dynamics.PredictionModel.derivatives`): the thrust T is the
+  controller's
   command, the roll and pitch rates are the gyros' body rates turned into Euler rates
   (:func:`slung_drake.systems.quadrotor.euler_rates`), which follows the vehicle's attitude
   better than the commanded rates the attitude loop lags behind;
@@ -36,7 +37,7 @@ for the linear channels it equals correcting them one by one):
   latency compensation), noise ``sigma_position``;
 * roll and pitch ``(phi, theta) - age (phi_dot, theta_dot)``, noise ``sigma_attitude``;
 * the specific force along body x and y,
-  :func:`slung_drake.systems.sensors.specific_force` of ``M p_ddot`` from the model at yaw 0:
+  :func:`slung_drake.physics.frames.specific_force` of ``M p_ddot`` from the model at yaw 0:
   thrust acts along body z, so these components are the cable's (and the disturbance's)
   pull alone, which is what makes the swing observable from the vehicle. The body z
   component is the thrust the rotors actually give, which the command does not tell (the
@@ -47,7 +48,8 @@ for the linear channels it equals correcting them one by one):
 The accelerometer's Jacobian comes from the complex step through the NMPC's compiled model
 (all 18 directions at once), the cable encoder's from the complex step through the angles.
 One update (stack the new channels' rows, correct, predict) is one compiled call,
-:func:`slung_drake.kalman.filter_update`; this block gathers the new samples and keeps the
+:func:`slung_drake.estimation.kalman.filter_update`; this block gathers the new samples and keeps
+the
 filter's state.
 
 In-flight identification (``EstimatorParams.identify``, docs/estimation.md#identifying-the-
@@ -89,12 +91,9 @@ import math
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from slung_drake import kalman
-from slung_drake.cable import inside_view
-from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel, rescaled_cable
-from slung_drake.kalman import NUM_ESTIMATED
+from slung_drake.estimation import kalman
+from slung_drake.estimation.kalman import NUM_ESTIMATED
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
-from slung_drake.nmpc.jacobians import kernel_constants
 from slung_drake.params import (
     EnvironmentParams,
     EstimatorParams,
@@ -103,6 +102,9 @@ from slung_drake.params import (
     VehicleParams,
 )
 from slung_drake.params.estimation import IDENTIFIABLE, PARAMETER_BOUNDS, SENSOR_CHANNELS
+from slung_drake.physics.cable import inside_view
+from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel, rescaled_cable
+from slung_drake.physics.jacobians import kernel_constants
 from slung_drake.systems.quadrotor import check_gimbal
 
 __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED", "NUM_LOAD_PARAMETERS"]
@@ -168,7 +170,7 @@ class SlungLoadEstimator(LeafSystem):
         sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
         sigma["acceleration"] = math.hypot(sigma["acceleration"], params.specific_force_sigma)
         #: the noise variance of each measured component [its SI unit squared], in the
-        #: kernel's layout (:data:`slung_drake.kalman.MEASURED_LAYOUT`)
+        #: kernel's layout (:data:`slung_drake.estimation.kalman.MEASURED_LAYOUT`)
         self._variance = np.ones(kalman.NUM_MEASURED)
         for channel, (start, size) in kalman.MEASURED_LAYOUT.items():
             if channel in self.channels:
@@ -212,7 +214,7 @@ class SlungLoadEstimator(LeafSystem):
         velocity and attitude as given (the vehicle knows where it is before it flies), the
         load at rest straight below unless ``initial_load_known`` (then its direction and
         angular rate on the true cable of ``cable_length`` [m] carried over to the filter's
-        believed cable, :func:`~slung_drake.dynamics.rescaled_cable`), no disturbance, the
+        believed cable, :func:`~slung_drake.physics.dynamics.rescaled_cable`), no disturbance, the
         load parameters at the belief, the initial covariance of :class:`EstimatorParams`."""
         x = np.asarray(state, dtype=float).copy()
         if not self.initial_load_known:
@@ -259,7 +261,8 @@ class SlungLoadEstimator(LeafSystem):
     # The filter ----------------------------------------------------------------------------
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """Gather the samples new since the last update and run the compiled update
-        (:func:`slung_drake.kalman.filter_update`: correct with them, predict one period)."""
+        (:func:`slung_drake.estimation.kalman.filter_update`: correct with them, predict one
+        period)."""
         clock = context.get_discrete_state(self._clock).value().copy()
         estimate_time = clock[_TIME]
         gyro = self._inputs["rates"].Eval(context)
@@ -308,8 +311,9 @@ class SlungLoadEstimator(LeafSystem):
 
     def _keep_load_in_view(self, z: np.ndarray) -> None:
         """The estimated load offset kept where the prediction model can hold it, within
-        :data:`slung_drake.cable.VIEW_RADIUS` of the (identified or believed) cable, in place
-        (:func:`slung_drake.cable.inside_view`): a constraint projection, as for the
+        :data:`slung_drake.physics.cable.VIEW_RADIUS` of the (identified or believed) cable, in
+        place
+        (:func:`slung_drake.physics.cable.inside_view`): a constraint projection, as for the
         parameters' bounds. Without it an estimate driven past the sphere's edge (no cable
         encoder, the cable slack: measured in load_toss) stays there and the controller
         fed it loses the vehicle."""

@@ -9,11 +9,12 @@ Frames and units: the prediction model's (inertial z **down**, gravity ``+g e3``
 
 * input ``"prediction_state"`` (12, :class:`~slung_drake.layouts.PredictionState`);
 * input ``"flat_reference"`` (18): the load position the reference asks for and its
-  derivatives 1..5 (:meth:`slung_drake.reference.Reference.flat_output`);
+  derivatives 1..5 (:meth:`slung_drake.control.reference.Reference.flat_output`);
 * output ``"u"`` (3): (phi_dot, theta_dot [rad/s], T [N]), held between updates.
 
 Every ``gains.control_period`` seconds (first at t = 0) the law runs as a cascade, each loop
-the paper's with its feed-forward from the flat map (:func:`slung_drake.flatness.flat_point`)
+the paper's with its feed-forward from the flat map
+(:func:`slung_drake.control.flatness.flat_point`)
 of the reference:
 
 1. load position: ``a_c = p_L'' - k_x e_x - k_v e_v`` (errors of the load's position and
@@ -44,22 +45,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from slung_drake.dynamics import PredictionModel, load_offset, thrust_direction
-from slung_drake.flatness import flat_point
+from slung_drake.control.flatness import flat_point
+from slung_drake.control.reference import FLAT_ORDER, FLAT_REFERENCE_SIZE
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, Input, PredictionState
 from slung_drake.params import ControlConstraints
-from slung_drake.reference import FLAT_ORDER, FLAT_REFERENCE_SIZE
-
-if TYPE_CHECKING:
-    from slung_drake.scenario import Scenario
+from slung_drake.physics.dynamics import PredictionModel, load_offset, thrust_direction
 
 __all__ = ["GeometricGains", "GeometricDemand", "GeometricController", "geometric_demand",
-           "rate_command", "geometric_controller", "closed_loop_poles"]
+           "rate_command", "closed_loop_poles"]
 
 
 @dataclass(frozen=True)
@@ -203,11 +200,3 @@ class GeometricController(LeafSystem):
         u[Input.THRUST] = demand.thrust
         discrete_state.set_value(self._u, u)
         discrete_state.set_value(self._correction, correction)
-
-
-def geometric_controller(scenario: Scenario) -> GeometricController:
-    """The controller for a :class:`~slung_drake.scenario.Scenario`: designed on the load
-    it believes in, bounded by its Table 1."""
-    model = PredictionModel.from_params(scenario.vehicle, scenario.believed_load,
-                                        scenario.environment)
-    return GeometricController(model, scenario.constraints)

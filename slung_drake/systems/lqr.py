@@ -11,7 +11,7 @@ in the prediction-model layout :class:`slung_drake.layouts.PredictionState`; out
 ``"disturbance"`` (6, forces ``(f_q, f_l)`` [N] in I on quad and load) and regulates towards
 the equilibrium that disturbance asks for instead,
 ``u = u_s - K (prediction_state - reference - dx)`` with ``(dx, u_s)`` from
-:func:`slung_drake.offset_free.target_correction` (docs/estimation.md#offset-free-control):
+:func:`slung_drake.control.offset_free.target_correction` (docs/estimation.md#offset-free-control):
 the steady-state target correction that leaves no steady position offset. There is no
 saturation here, on purpose: the paper's point is that the LQR ignores the limits and the
 mixer has to clip what it asks for.
@@ -19,7 +19,7 @@ mixer has to clip what it asks for.
 :class:`AdaptiveLqrController` is the same law on the identified load
 (docs/estimation.md#adaptive-control): it also reads ``"load_parameters"`` (2: m [kg], l [m])
 and, when they have moved from the adopted ones by more than its
-:class:`~slung_drake.adaptation.AdaptationRule`'s tolerance (checked once per the rule's
+:class:`~slung_drake.control.adaptation.AdaptationRule`'s tolerance (checked once per the rule's
 period, a discrete update), redesigns with :func:`design_lqr` on them: a new gain from
 ``LinearQuadraticRegulator`` and the hover input of the identified mass. Gain, hover input and
 adopted parameters are its discrete state.
@@ -44,11 +44,11 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import Linearize
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from slung_drake.adaptation import AdaptationRule
-from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
+from slung_drake.control.adaptation import AdaptationRule
+from slung_drake.control.offset_free import target_correction
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
-from slung_drake.offset_free import target_correction
 from slung_drake.params import CostWeights, EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.systems.prediction_plant import SlungLoadPredictionPlant
 from slung_drake.systems.scalar_types import fp_warning_guard
 

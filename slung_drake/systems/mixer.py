@@ -7,7 +7,7 @@ body z, **negative = up** (hover: ``-(M + m) g``). ``torques`` ``(tau_x, tau_y, 
 are physical moments about the body axes: positive roll lowers the right side, positive pitch
 raises the nose, positive yaw turns the nose right -- each produces a positive angular
 acceleration of :class:`slung_drake.systems.quadrotor.QuadrotorPlant` about that axis.
-Rotor speeds [rad/s] are signed with :data:`slung_drake.rotor.SPIN_DIRECTIONS`.
+Rotor speeds [rad/s] are signed with :data:`slung_drake.physics.rotor.SPIN_DIRECTIONS`.
 
 The allocation
 --------------
@@ -15,7 +15,7 @@ For a rotor with unflapped thrust ``T_i = -b w_i^2 e3`` at ``D_i`` and reaction 
 ``Q_i = -k w_i |w_i| e3 = -k s_i w_i^2 e3`` (spin sign ``s_i``), the plant's wrench is linear in
 the squared speeds: ``(thrust, tau) = B w^2`` with column i of ``B`` equal to
 ``(-b, D_i x (-b e3) + (0, 0, -k s_i))``. :func:`allocation_matrix` builds ``B`` from the same
-:class:`slung_drake.rotor.RotorModel` as the plant, which for the "+" layout gives::
+:class:`slung_drake.physics.rotor.RotorModel` as the plant, which for the "+" layout gives::
 
     thrust = -b (w1^2 + w2^2 + w3^2 + w4^2)
     tau_x  =  d b (w4^2 - w2^2)
@@ -30,7 +30,7 @@ mixer is exact in still air with zero body rates, and the residual in flight is 
 mismatch the top-level controllers have to absorb.
 
 What it does when the demand does not fit the motors is the ``mode``
-(:data:`slung_drake.params.MIXER_MODES`, explained in :mod:`slung_drake.allocation`):
+(:data:`slung_drake.params.MIXER_MODES`, explained in :mod:`slung_drake.control.allocation`):
 ``"priority"`` (default, as PX4 and ArduPilot do: thrust, then roll/pitch scaled together,
 then yaw), ``"airmode"`` (roll/pitch first, thrust shifted to make room) or ``"clip"`` (the
 paper's mixer: ``w^2 = B^-1 (thrust, tau)`` clipped rotor by rotor). The result is
@@ -49,9 +49,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from slung_drake.allocation import Allocation, MotorEnvelope, allocation_matrix
+from slung_drake.control.allocation import Allocation, MotorEnvelope, allocation_matrix
 from slung_drake.params import MIXER_MODES, EnvironmentParams, VehicleParams
-from slung_drake.rotor import NUM_ROTORS, RotorModel
+from slung_drake.physics.rotor import NUM_ROTORS, RotorModel
 
 __all__ = ["ControlMixer", "allocation_matrix"]
 

@@ -7,14 +7,15 @@ reference over its horizon instead of the reference now):
   :class:`slung_drake.layouts.PredictionState` (inertial frame z down, SI units);
 * input ``"reference_preview"`` ((N+1) * 12, node-major): the reference at the plan's nodes,
   ``t + k step`` for k = 0..N (:attr:`NmpcController.preview`), e.g. from a
-  :class:`slung_drake.reference.ReferenceSource` built with that grid; read at each update;
+  :class:`slung_drake.control.reference.ReferenceSource` built with that grid; read at each update;
 * output ``"u"`` (3): (phi_dot [rad/s], theta_dot [rad/s], T [N], negative = up), held
   constant between updates (zero-order hold);
 * input ``"disturbance"`` (6, only when built with ``offset_free=True``): the estimated
   constant forces ``(f_q, f_l)`` [N] in I on quad and load
-  (:data:`slung_drake.dynamics.DISTURBANCE_NAMES`), read at each update: the plan predicts
+  (:data:`slung_drake.physics.dynamics.DISTURBANCE_NAMES`), read at each update: the plan predicts
   with them held constant over the horizon and regulates towards the disturbed equilibrium
-  (:func:`slung_drake.offset_free.target_correction`; docs/estimation.md#offset-free-control);
+  (:func:`slung_drake.control.offset_free.target_correction`;
+  docs/estimation.md#offset-free-control);
 * input ``"load_modelled"`` (1, optional: ``SlungLoad``'s output of that name): 0 while the
   load is where the prediction model cannot hold it (slack, above the quad's plane, beyond
   the controllers' view); then the block flies its backup law without solving (status
@@ -23,11 +24,12 @@ reference over its horizon instead of the reference now):
 * input ``"load_parameters"`` (2: m [kg], l [m], only when built with an ``adaptation``
   rule): the identified load; when it has moved from the adopted one by more than the rule's
   tolerance (at most once per its period) the OCP is re-pointed at a prediction model with it
-  (:meth:`~slung_drake.nmpc.SlungLoadOcp.set_model`: hover input, sphere bound, planned-thrust
+  (:meth:`~slung_drake.control.nmpc.SlungLoadOcp.set_model`: hover input, sphere bound,
+  planned-thrust
   bound, Riccati terminal weight, memoised by value), nothing rebuilt or compiled; the adopted
   values are discrete state (docs/estimation.md#adaptive-control);
 * diagnostics: ``"solve_time"`` (1, wall-clock s of the last update), ``"status"`` (1; 0 ok,
-  codes in :mod:`slung_drake.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
+  codes in :mod:`slung_drake.control.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
   cumulative count), ``"suboptimal"`` (1, cumulative count of limited solves flown),
   ``"predicted_states"`` ((N+1) * 12, node-major: the last successful
   plan, which starts at the time of that solve).
@@ -61,13 +63,11 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from slung_drake.adaptation import AdaptationRule
-from slung_drake.allocation import MotorEnvelope
-from slung_drake.dynamics import NUM_DISTURBANCES, PredictionModel
-from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
-from slung_drake.nmpc import SlungLoadOcp, make_solver
-from slung_drake.nmpc.integrators import IntegrationError
-from slung_drake.nmpc.result import (
+from slung_drake.control.adaptation import AdaptationRule
+from slung_drake.control.allocation import MotorEnvelope
+from slung_drake.control.nmpc import SlungLoadOcp, make_solver
+from slung_drake.control.nmpc.integrators import IntegrationError
+from slung_drake.control.nmpc.result import (
     STATUS_BACKUP,
     STATUS_ITERATION_LIMIT,
     STATUS_NUMERICAL_ERROR,
@@ -75,7 +75,9 @@ from slung_drake.nmpc.result import (
     STATUS_TIME_LIMIT,
     SolveResult,
 )
-from slung_drake.offset_free import target_correction
+from slung_drake.control.offset_free import target_correction
+from slung_drake.control.reference import PreviewGrid
+from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -84,8 +86,8 @@ from slung_drake.params import (
     NmpcSettings,
     VehicleParams,
 )
-from slung_drake.reference import PreviewGrid
-from slung_drake.rotor import RotorModel
+from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel
+from slung_drake.physics.rotor import RotorModel
 from slung_drake.systems.lqr import design_lqr, lqr_command
 
 __all__ = ["NmpcController", "reserved_thrust_bound"]

@@ -4,7 +4,7 @@ Continuous state, in the prediction-model layout :class:`slung_drake.layouts.Pre
 ``(x, y, z, vx, vy, vz, phi, theta, r, s, r_dot, s_dot)`` (inertial frame, z down, SI units);
 input port ``"u"`` = (phi_dot [rad/s], theta_dot [rad/s], T [N], negative = up); output ports
 ``"prediction_state"`` (12, the state) and ``"cable_tension"`` (1, N). The equations are
-:class:`slung_drake.dynamics.PredictionModel`'s.
+:class:`slung_drake.physics.dynamics.PredictionModel`'s.
 
 The system is scalar-convertible (float, AutoDiffXd, Expression), so Drake's ``Linearize``,
 ``LinearQuadraticRegulator`` and ``System.ToAutoDiffXd()`` work on it. Use
@@ -20,9 +20,9 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from slung_drake.dynamics import PredictionModel
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.physics.dynamics import PredictionModel
 from slung_drake.systems.scalar_types import fp_warning_guard
 
 __all__ = ["SlungLoadPredictionPlant", "SlungLoadPredictionPlant_"]

@@ -11,7 +11,7 @@ Frames, units and signs
 * Euler angles ``(phi, theta, psi)`` (roll, pitch, yaw) with ``R = Rz(psi) Ry(theta) Rx(phi)``
   mapping A to I. Positive roll lowers the right side, positive pitch raises the nose,
   positive yaw turns the nose right.
-* Rotor geometry, spin signs, thrust and flapping: see :mod:`slung_drake.rotor`.
+* Rotor geometry, spin signs, thrust and flapping: see :mod:`slung_drake.physics.rotor`.
 
 State (12, continuous), the detailed-plant layout :class:`slung_drake.layouts.PlantState`:
 ``POSITION`` (x, y, z) in I [m]; ``EULER`` (phi, theta, psi) [rad]; ``VELOCITY``
@@ -50,11 +50,11 @@ Equations (docs/model.md#rigid-body)
     psi_dot   =     (q sin phi + r cos phi) / cos theta
 
 ``W`` is singular at ``|theta| = pi/2`` (gimbal lock): the derivative raises
-:class:`~slung_drake.envelope.GimbalLockError` (a ``ModelEnvelopeError``, ``block`` = this
+:class:`~slung_drake.physics.envelope.GimbalLockError` (a ``ModelEnvelopeError``, ``block`` = this
 system's name) once ``|cos theta|`` falls below :data:`GIMBAL_LOCK_COS` rather than returning
 huge rates.
 The rotor airspeed is ``v_air = R^T (v - wind)`` plus ``omega x D_i``; body drag is
-:func:`slung_drake.aero.drag_force` with the vehicle's ``drag_coeff`` and ``drag_area``.
+:func:`slung_drake.physics.aero.drag_force` with the vehicle's ``drag_coeff`` and ``drag_area``.
 """
 
 from __future__ import annotations
@@ -76,12 +76,12 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
-from slung_drake.envelope import GimbalLockError
-from slung_drake.euler import euler_rates_kernel
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
-from slung_drake.rotor import NUM_ROTORS, RotorModel, RotorWrench, rotor_wrench
+from slung_drake.physics.aero import STILL_AIR, drag_gain, gained_drag
+from slung_drake.physics.envelope import GimbalLockError
+from slung_drake.physics.frames import euler_rates_kernel
+from slung_drake.physics.rotor import NUM_ROTORS, RotorModel, RotorWrench, rotor_wrench
 
 __all__ = [
     "QuadrotorPlant",
@@ -155,10 +155,11 @@ def _derivatives(x, force, moment, gyro, inertia, mass):
 def _wrench(x, w, wind, weight, drag, flapping, *rotor_constants):
     """The rotors' wrench and the non-cable force at state x (12,), signed rotor speeds w (4,)
     [rad/s] and wind (3,) in I [m/s], in machine code (numba): the rotors' thrusts (4, 3),
-    ``a1s``, ``b1s`` (4,), body force and moment (3,) in A (:func:`slung_drake.rotor.rotor_wrench`
+    ``a1s``, ``b1s`` (4,), body force and moment (3,) in A
+    (:func:`slung_drake.physics.rotor.rotor_wrench`
     at the airspeed ``R' (v - wind)``) and ``R F + weight + drag |wind - v| (wind - v)`` (3,) in
-    I [N] (``drag`` = :func:`slung_drake.aero.drag_gain`, 0 for none: the drag is
-    :func:`slung_drake.aero.gained_drag`)."""
+    I [N] (``drag`` = :func:`slung_drake.physics.aero.drag_gain`, 0 for none: the drag is
+    :func:`slung_drake.physics.aero.gained_drag`)."""
     R = rotation_matrix(x[_PHI], x[_THETA], x[_PSI])
     relative = np.empty(3)  # wind - v, in I
     v_air = np.empty(3)     # R' (v - wind), in A

@@ -40,8 +40,6 @@ from typing import Any
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from slung_drake.dynamics import load_offset
-from slung_drake.euler import to_body
 from slung_drake.layouts import (
     NUM_LOAD_STATES,
     NUM_PLANT_STATES,
@@ -50,6 +48,8 @@ from slung_drake.layouts import (
 )
 from slung_drake.params import EnvironmentParams, LoadParams, SensorParams, VehicleParams
 from slung_drake.params.estimation import SENSOR_CHANNELS
+from slung_drake.physics.dynamics import load_offset
+from slung_drake.physics.frames import specific_force, to_body
 
 __all__ = ["Sensors", "to_body", "cable_angles", "specific_force", "channel_truth"]
 
@@ -70,15 +70,6 @@ def cable_angles(euler: Any, rho: Any) -> np.ndarray:
     """
     rho_b = to_body(euler, rho)
     return np.array([np.arctan(rho_b[0] / rho_b[2]), np.arctan(rho_b[1] / rho_b[2])])
-
-
-def specific_force(euler: Any, force: Any, mass: float, gravity: float) -> np.ndarray:
-    """What an accelerometer at the CoG reads [m/s^2], along the body axes, any scalar type:
-    ``R(phi, theta, psi)' (force / mass - g e3)`` for the total force on the vehicle in I [N]
-    (gravity included)."""
-    acceleration = np.asarray(force) / mass
-    acceleration[2] = acceleration[2] - gravity
-    return to_body(euler, acceleration)
 
 
 def channel_truth(channel: str, plant_state: np.ndarray, load_state: np.ndarray | None,

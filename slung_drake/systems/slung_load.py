@@ -33,9 +33,9 @@ Outputs:
 * ``"load_position"`` (3), ``"load_velocity"`` (3): the load's absolute position and velocity
   in I, ``p + rho`` and ``v + rho_dot`` [m, m/s].
 * ``"load_state"`` (4): the controllers' view ``(r, s, r_dot, s_dot)``
-  (:func:`slung_drake.cable.controller_view`: exact while taut below the quad's plane).
+  (:func:`slung_drake.physics.cable.controller_view`: exact while taut below the quad's plane).
 * ``"load_modelled"`` (1): 1.0 while the view is exact (taut, below the quad's plane, inside
-  :data:`slung_drake.cable.VIEW_RADIUS` l), else 0.0: whether the controllers' prediction
+  :data:`slung_drake.physics.cable.VIEW_RADIUS` l), else 0.0: whether the controllers' prediction
   model can hold the load where it is.
 * ``"cable_snap"`` (4): ``(g, dv)``: ``g = |rho| - l`` [m] while slack (-inf while taut), and
   the quad's velocity jump dv (3) [m/s] in I when the cable snaps taut at this instant (else 0).
@@ -49,7 +49,7 @@ Outputs:
 Dynamics
 --------
 Taut: the quad's and the load's accelerations are solved together, exactly, by
-:func:`slung_drake.dynamics.cable_coupling` with ``a_quad = quad_force / M`` and
+:func:`slung_drake.physics.dynamics.cable_coupling` with ``a_quad = quad_force / M`` and
 ``a_load = g e3 + D / m``; its tension is ``t*``. Slack: no cable force, the load is a free
 point mass, ``rho_ddot = a_load - a_quad``. The load drag ``D = drag_force(v + rho_dot, wind,
 Cd, A, rho_air)`` uses the load's absolute velocity relative to the wind; ``load_drag=False``
@@ -63,14 +63,14 @@ Modes
   the paper's parametrisation and the default mode of a hanging load.
 * ``SPHERE``: taut, anywhere on the sphere (above the quad's plane too): all six states are
   integrated with the constrained acceleration and projected back onto ``|rho| = l`` at the
-  start of every step (:func:`slung_drake.cable.project_onto_sphere`).
+  start of every step (:func:`slung_drake.physics.cable.project_onto_sphere`).
 * ``SLACK``: inside the sphere, all six states integrated freely.
 
 Transitions, each an unrestricted update of this block's own state (``_resolved``): CHART ->
 SPHERE when zeta falls below ``CHART_EXIT_DEPTH l``, SPHERE -> CHART above
 ``CHART_ENTRY_DEPTH l`` (same physics, another chart); taut -> SLACK when ``t*`` reaches 0
 going down; SLACK -> taut when ``|rho|`` reaches l with the load moving outward: the snap
-(:func:`slung_drake.cable.snap`) removes the outward relative velocity (restitution
+(:func:`slung_drake.physics.cable.snap`) removes the outward relative velocity (restitution
 ``LoadParams.restitution``), the block's rate jumps and the quad's velocity jump is published
 on ``"cable_snap"`` for the quad's own update at the same instant (momentum conserved).
 The tension's zero and the snap are located by Drake witness functions when the context has an
@@ -110,16 +110,6 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
-from slung_drake.cable import (
-    CHART_ENTRY_DEPTH,
-    CHART_EXIT_DEPTH,
-    VIEW_RADIUS,
-    controller_view,
-    project_onto_sphere,
-    snap,
-)
-from slung_drake.dynamics import cable_coupling, load_offset
 from slung_drake.layouts import (
     NUM_CABLE_STATES,
     NUM_LOAD_STATES,
@@ -128,6 +118,16 @@ from slung_drake.layouts import (
     PlantState,
 )
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.physics.aero import STILL_AIR, drag_gain, gained_drag
+from slung_drake.physics.cable import (
+    CHART_ENTRY_DEPTH,
+    CHART_EXIT_DEPTH,
+    VIEW_RADIUS,
+    controller_view,
+    project_onto_sphere,
+    snap,
+)
+from slung_drake.physics.dynamics import cable_coupling, load_offset
 
 __all__ = ["SlungLoad", "CableMode"]
 

@@ -4,7 +4,7 @@ Frames, units and signs
 -----------------------
 The output ``"wind"`` (3) is the air's velocity in the inertial frame I (x forward, y right,
 **z down**) in m/s; a positive x component blows towards +x. It is what the drag model
-:func:`slung_drake.aero.drag_force` takes as ``wind``.
+:func:`slung_drake.physics.aero.drag_force` takes as ``wind``.
 
 Profile, per axis i with amplitude ``V_m,i``::
 

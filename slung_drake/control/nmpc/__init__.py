@@ -1,0 +1,29 @@
+"""Nonlinear MPC of the quad + slung load (paper section 3, docs/model.md#controllers).
+
+* :class:`~slung_drake.params.NmpcSettings` (in :mod:`slung_drake.params`) -- solver, horizon,
+  step, integrator, budget.
+* :mod:`.ocp` -- the multiple-shooting OCP: cost, bounds, sphere-surface constraints.
+* :mod:`.integrators` -- RK4 and Gauss-Legendre integrators with sensitivities, on the
+  model's analytic batched Jacobians (:mod:`slung_drake.physics.jacobians`).
+* :mod:`.nlp` -- Drake ``MathematicalProgram`` solved by Ipopt or SNOPT.
+* :mod:`.sqp` -- Gauss-Newton SQP: real-time iteration ("rti") and converged ("sqp").
+
+The Drake block is :class:`slung_drake.systems.nmpc.NmpcController`.
+"""
+
+from __future__ import annotations
+
+from slung_drake.control.nmpc.nlp import DrakeNlpSolver
+from slung_drake.control.nmpc.ocp import SlungLoadOcp
+from slung_drake.control.nmpc.result import SolveResult
+from slung_drake.control.nmpc.sqp import GaussNewtonSqp
+from slung_drake.params import NmpcSettings
+
+__all__ = ["SlungLoadOcp", "SolveResult", "DrakeNlpSolver", "GaussNewtonSqp", "make_solver"]
+
+
+def make_solver(ocp: SlungLoadOcp, settings: NmpcSettings) -> DrakeNlpSolver | GaussNewtonSqp:
+    """The solver object for ``settings.solver``; each has ``solve(x0, Xref, X, U)``."""
+    if settings.solver in ("ipopt", "snopt"):
+        return DrakeNlpSolver(ocp, settings)
+    return GaussNewtonSqp(ocp, settings)

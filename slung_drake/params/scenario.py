@@ -1,0 +1,150 @@
+"""One flight's parameters together: the :class:`Scenario`, and the reference specs of its
+``[reference]`` table.
+
+A :class:`Scenario` is what a scenario file (:mod:`slung_drake.scenario`) reads into: the
+vehicle, load, environment, constraints, weights, initial state, reference, gust, NMPC,
+low-level, sensor, estimator and model-belief sets of one flight, each validated by its own
+parameter set. The reference specs (:class:`HoverSpec`, :class:`WaypointSpec`,
+:class:`LoadCircleSpec`, :class:`FigureEightSpec`) are the file format's schema, one shape per
+``kind``, turned into a :class:`slung_drake.control.reference.Reference` by
+:func:`slung_drake.simulation.flight.build_reference`; no block takes one. The controllers'
+factories take a Scenario (:mod:`slung_drake.controllers`); the blocks of
+:mod:`slung_drake.systems` never do: they take its parameter sets.
+
+Frames and units: the paper's inertial frame (z down), SI.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import ClassVar
+
+import numpy as np
+
+from slung_drake.params.base import ParamSet, Range, ranged
+from slung_drake.params.control import (
+    ControlConstraints,
+    CostWeights,
+    LowLevelSettings,
+    NmpcSettings,
+)
+from slung_drake.params.estimation import EstimatorParams, SensorParams
+from slung_drake.params.physical import (
+    COORDINATE,
+    EnvironmentParams,
+    GustParams,
+    InitialCondition,
+    LoadParams,
+    ModelBelief,
+    VehicleParams,
+)
+
+__all__ = ["FigureEightSpec", "HoverSpec", "LoadCircleSpec", "ReferenceSpec", "Scenario",
+           "WaypointSpec"]
+
+
+@dataclass(frozen=True)
+class HoverSpec(ParamSet):
+    """Hold a point with the load at rest straight below."""
+
+    position: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
+                                                  "hover position [m] (z down)")
+
+
+@dataclass(frozen=True)
+class WaypointSpec:
+    """Fly straight segments through waypoints at constant speed, then hold the last one."""
+
+    waypoints: tuple[tuple[float, float, float], ...]
+    segment_time: float  #: time per segment [s]
+    start_time: float    #: time the quad leaves the first waypoint [s]
+    profile: str = "constant_speed"  #: motion along a segment (WAYPOINT_PROFILES)
+
+
+@dataclass(frozen=True)
+class LoadCircleSpec(ParamSet):
+    """Quad holds ``position``; the load follows r = R cos(2 pi t / P), s = R sin(2 pi t / P)."""
+
+    position: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
+                                                  "quad hover position [m] (z down)")
+    radius: float = ranged(1.0, Range(0.0, 10.0, lo_open=True), "load circle radius [m]")
+    period: float = ranged(3.0, Range(0.0, 1e3, lo_open=True), "load circle period [s]")
+
+    #: NMPC settings a load circle gets unless its file sets them: Table 2's printed 0.4 s step
+    #: (with N = 30, a 12 s horizon) so the swing-up from rest is planned as a whole, two RK4
+    #: substeps for accuracy at that step, and a simulation budget for the NLP solvers on the
+    #: long horizon. Measured on five circles (docs/scenarios.md#scenario-4).
+    NMPC_DEFAULTS: ClassVar[Mapping[str, float]] = MappingProxyType(
+        {"step": 0.4, "substeps": 2, "time_budget": 10.0})
+
+
+@dataclass(frozen=True)
+class FigureEightSpec(ParamSet):
+    """Fly a figure-eight of ``size`` [m] (width) once per ``period`` [s] around ``centre``."""
+
+    centre: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
+                                                "centre and altitude of the figure [m] (z down)")
+    size: float = ranged(4.0, Range(0.0, 1e3, lo_open=True), "width of the figure [m]")
+    period: float = ranged(12.0, Range(0.0, 1e3, lo_open=True), "time for one figure [s]")
+    start_time: float = ranged(1.0, Range(0.0, 1e3), "hover time before the figure starts [s]")
+
+
+#: The shapes of a ``[reference]`` table, one per ``kind``.
+ReferenceSpec = HoverSpec | WaypointSpec | LoadCircleSpec | FigureEightSpec
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully validated experiment."""
+
+    name: str
+    description: str
+    path: Path
+    duration: float
+    controllers: tuple[str, ...]
+    vehicle: VehicleParams
+    load: LoadParams
+    environment: EnvironmentParams
+    constraints: ControlConstraints
+    weights: CostWeights
+    initial: InitialCondition
+    reference: ReferenceSpec
+    nmpc: NmpcSettings
+    low_level: LowLevelSettings
+    gust: GustParams | None = None
+    sensors: SensorParams = SensorParams()
+    estimator: EstimatorParams | None = None  #: None: perfect feedback, no offset-free control
+    #: what the controllers and the estimator believe about the load; None: the truth, [load]
+    model: ModelBelief | None = None
+
+    @property
+    def believed_load(self) -> LoadParams:
+        """The load the controllers and the estimator are designed on: ``[load]`` with the
+        ``[model]`` belief's mass and cable length (the truth without ``[model]``)."""
+        return self.load if self.model is None else self.model.believed_load(self.load)
+
+    @property
+    def identify(self) -> tuple[str, ...]:
+        """The load parameters the estimator identifies in flight (empty: none)."""
+        return () if self.estimator is None else self.estimator.identify
+
+    @property
+    def adaptive(self) -> bool:
+        """Whether the controllers use the identified load parameters."""
+        return self.estimator is not None and self.estimator.adaptive
+
+    @property
+    def feedback(self) -> str:
+        """``"perfect"`` (the true state) or ``"estimated"`` (docs/estimation.md)."""
+        return "perfect" if self.estimator is None else self.estimator.feedback
+
+    @property
+    def offset_free(self) -> bool:
+        """Whether the controllers use the estimated disturbance (docs/estimation.md)."""
+        return self.estimator is not None and self.estimator.offset_free
+
+    def initial_state(self) -> np.ndarray:
+        return self.initial.state()
