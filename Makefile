@@ -20,11 +20,13 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/slung-drake run waypoint_square --controller both
 
-# The suite on every core (at most 4, pytest-xdist), one test file per worker at a time, so
-# that a file's module-scoped flights are flown once (1,100 tests: 4.5 min on 2 cores once the
+# Ruff, the package's layers (import-linter: docs/architecture.md), then the suite on every
+# core (at most 4, pytest-xdist), one test file per worker at a time, so that a file's
+# module-scoped flights are flown once (1,100 tests: 4.5 min on 2 cores once the
 # kernels are compiled; a fresh clone compiles them first).
 test: $(STAMP)
 	$(VENV)/bin/ruff check slung_drake tests benchmarks scenarios sweeps
+	$(VENV)/bin/lint-imports
 	$(VENV)/bin/python -m pytest -n auto --maxprocesses 4 --dist loadfile
 
 # The docs extra (nbclient, ipykernel) executes the notebooks; it is not a runtime dependency.

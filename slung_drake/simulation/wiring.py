@@ -1,5 +1,12 @@
 """``build_closed_loop``: wires the closed-loop simulation diagram (paper figures 3 and 5).
 
+Built from parts, so that a diagram with several vehicles is several calls of the first:
+:func:`add_vehicle` (one vehicle's loop: plant, mixer, attitude loop, connected among
+themselves; a :class:`VehicleLoop`), :func:`hang_load` (a load block coupled to a vehicle by
+its cable), :func:`add_wind` (the gust), :func:`add_estimation` (one vehicle's sensors and
+estimator), :func:`connect_reference` (the reference source to the controller) and the
+loggers; :func:`build_closed_loop` is one vehicle, one load and one controller wired that way.
+
 Frames, units and signs
 -----------------------
 Everything is in the paper's inertial frame I (x forward, y right, **z down**; altitude is
@@ -95,6 +102,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from pydrake.geometry import Meshcat
@@ -146,6 +155,7 @@ from slung_drake.systems.wind_gust import GustParams, WindGust
 from slung_drake.view.live import add_live_view
 
 __all__ = ["LOGGED_SIGNALS", "ESTIMATOR_SIGNALS", "IDENTIFICATION_SIGNALS", "LOG_PREFIX",
+           "VehicleLoop", "add_vehicle", "add_wind", "hang_load", "add_estimation",
            "build_closed_loop"]
 
 LOG_PREFIX = "log_"  #: logger system names, e.g. "log_state"
@@ -266,6 +276,162 @@ def _cable_belief(feedback: str, load: LoadParams, belief: LoadParams,
     return CableBelief(load.cable_length, target)
 
 
+@dataclass(frozen=True)
+class VehicleLoop:
+    """One vehicle's low-level loop in a builder: the detailed plant, its mixer and its attitude
+    loop, connected among themselves (``attitude -> mixer -> plant -> attitude``).
+
+    What the rest of the diagram connects to: :attr:`command` (the attitude loop's input,
+    ``u`` = (phi_dot, theta_dot, T)), the plant's ``"plant_state"`` and ``"non_cable_force"``
+    outputs and its ``"external_force"``, ``"cable_snap"`` and ``"wind"`` inputs, and the
+    mixer's ``"applied_thrust"`` (what the estimator predicts with)."""
+
+    plant: QuadrotorPlant
+    mixer: ControlMixer
+    attitude: AttitudeController
+
+    @property
+    def command(self) -> InputPort:
+        return self.attitude.GetInputPort("command")
+
+    @property
+    def plant_state(self) -> OutputPort:
+        return self.plant.GetOutputPort(PlantState.PORT)
+
+    def systems(self, prefix: str = "") -> dict[str, System]:
+        """The three blocks by their subsystem names."""
+        return {f"{prefix}plant": self.plant, f"{prefix}mixer": self.mixer,
+                f"{prefix}attitude": self.attitude}
+
+
+def _connect(builder: DiagramBuilder, source: OutputPort, sink: InputPort) -> None:
+    """``builder.Connect`` after checking that both ports carry the same layout."""
+    require_same_layout(source, sink)
+    builder.Connect(source, sink)
+
+
+def _add(builder: DiagramBuilder, name: str, system: System) -> System:
+    system.set_name(name)
+    return builder.AddSystem(system)
+
+
+def add_vehicle(builder: DiagramBuilder, vehicle: VehicleParams, env: EnvironmentParams,
+                low_level: LowLevelSettings, constraints: ControlConstraints | None = None, *,
+                flapping: bool = True, body_drag: bool = True,
+                prefix: str = "") -> VehicleLoop:
+    """Add one vehicle's loop (:class:`VehicleLoop`) to ``builder``: subsystems
+    ``<prefix>plant``, ``<prefix>mixer``, ``<prefix>attitude``. ``constraints`` (Table 1)
+    bound the attitude integrator; ``flapping`` and ``body_drag`` are the plant's."""
+    plant = _add(builder, f"{prefix}plant",
+                 QuadrotorPlant(vehicle, env, flapping=flapping, body_drag=body_drag))
+    mixer = _add(builder, f"{prefix}mixer", ControlMixer(vehicle, env, low_level.mixer))
+    attitude = _add(builder, f"{prefix}attitude",
+                    AttitudeController(vehicle, low_level, constraints, env))
+    loop = VehicleLoop(plant, mixer, attitude)
+    _connect(builder, loop.plant_state, attitude.GetInputPort(PlantState.PORT))
+    _connect(builder, attitude.GetOutputPort("thrust"), mixer.GetInputPort("thrust"))
+    _connect(builder, attitude.GetOutputPort("torques"), mixer.GetInputPort("torques"))
+    _connect(builder, mixer.GetOutputPort("rotor_speeds"), plant.GetInputPort("rotor_speeds"))
+    return loop
+
+
+def hang_load(builder: DiagramBuilder, loop: VehicleLoop, load_block: System,
+              wind: OutputPort) -> None:
+    """Couple a :class:`~slung_drake.systems.slung_load.SlungLoad` to a vehicle's plant (the
+    module docstring's four cable connections) and put both in ``wind``."""
+    plant = loop.plant
+    _connect(builder, loop.plant_state, load_block.GetInputPort(PlantState.PORT))
+    _connect(builder, plant.GetOutputPort("non_cable_force"), load_block.GetInputPort("quad_force"))
+    _connect(builder, load_block.GetOutputPort("cable_force"), plant.GetInputPort("external_force"))
+    _connect(builder, load_block.GetOutputPort("cable_snap"), plant.GetInputPort("cable_snap"))
+    _connect(builder, wind, plant.GetInputPort("wind"))
+    _connect(builder, wind, load_block.GetInputPort("wind"))
+
+
+def add_wind(builder: DiagramBuilder,
+             gust: GustParams | System | None) -> tuple[System, OutputPort]:
+    """The subsystem ``"gust"`` and its wind output (3, m/s in I): a :class:`WindGust` for
+    ``GustParams``, the given system (with an output ``"wind"``), or still air for None."""
+    if gust is None:
+        wind = _add(builder, "gust", ConstantVectorSource(np.zeros(3)))
+        return wind, wind.get_output_port()
+    wind = _add(builder, "gust", WindGust(gust) if isinstance(gust, GustParams) else gust)
+    return wind, wind.GetOutputPort("wind")
+
+
+def add_estimation(builder: DiagramBuilder, loop: VehicleLoop, load_block: System,
+                   controller: System, vehicle: VehicleParams, load: LoadParams,
+                   belief: LoadParams, env: EnvironmentParams, estimated: bool,
+                   sensors: SensorParams | None,
+                   estimator: EstimatorParams | None) -> tuple[System, System]:
+    """One vehicle's sensors and estimator (subsystems ``"sensors"``, ``"estimator"``), fed
+    by its plant and load and by what the vehicle receives (the controller's rates, the
+    mixer's applied thrust), the estimate's disturbance and load parameters connected to the
+    controller where it reads them (module docstring)."""
+    sensor_params = (sensors or SensorParams()) if estimated else SensorParams.perfect()
+    sensor_block = _add(builder, "sensors", Sensors(sensor_params, vehicle, load, env))
+    filter_block = _add(builder, "estimator", SlungLoadEstimator(
+        vehicle, belief, env, sensor_params, estimator or EstimatorParams(),
+        initial_load_known=not estimated))
+    _connect(builder, loop.plant_state, sensor_block.GetInputPort(PlantState.PORT))
+    _connect(builder, load_block.GetOutputPort("load_state"),
+             sensor_block.GetInputPort("load_state"))
+    for force in ("non_cable_force", "cable_force"):
+        source = (loop.plant if force == "non_cable_force" else load_block).GetOutputPort(force)
+        _connect(builder, source, sensor_block.GetInputPort(force))
+    for channel in sensor_block.channels:
+        _connect(builder, sensor_block.GetOutputPort(channel), filter_block.GetInputPort(channel))
+    # The filter predicts with what the vehicle receives: the commanded rates, and the
+    # thrust the rotors deliver (less than the command whenever the mixer saturates; with
+    # the command, a saturating LQR's missing lift reads as a disturbance and runs away).
+    split = builder.AddSystem(Demultiplexer([Input.THRUST, Input.SIZE - Input.THRUST]))
+    received = builder.AddSystem(Multiplexer([Input.THRUST, Input.SIZE - Input.THRUST]))
+    _connect(builder, controller.GetOutputPort("u"), split.get_input_port(0))
+    _connect(builder, split.get_output_port(0), received.get_input_port(0))
+    _connect(builder, loop.mixer.GetOutputPort("applied_thrust"), received.get_input_port(1))
+    _connect(builder, received.get_output_port(0), filter_block.GetInputPort("u"))
+    for port in ("disturbance", "load_parameters"):
+        if controller.HasInputPort(port):
+            _connect(builder, filter_block.GetOutputPort(port), controller.GetInputPort(port))
+    return sensor_block, filter_block
+
+
+def _loggers(builder: DiagramBuilder, systems: Mapping[str, System], wind: OutputPort,
+             controller: System, identify: tuple[str, ...], controller_logs: bool,
+             log_period: float) -> tuple[dict[str, System], dict[str, tuple[str, ...]]]:
+    """A ``VectorLogSink`` per logged signal (:data:`LOGGED_SIGNALS`, the estimator's, the
+    controller's diagnostics when asked) and every signal's column names."""
+    sources = {name: wind if name == "wind" else systems[system].GetOutputPort(port)
+               for name, (system, port, _, _) in LOGGED_SIGNALS.items()}
+    columns = {name: spec[2] for name, spec in LOGGED_SIGNALS.items()}
+    if "estimator" in systems:
+        estimator_block = systems["estimator"]
+        signals = dict(ESTIMATOR_SIGNALS)
+        if identify:
+            signals.update(IDENTIFICATION_SIGNALS)
+        for name, (port, names, _) in signals.items():
+            sources[name] = estimator_block.GetOutputPort(port)
+            columns[name] = names
+        if estimator_block.size != NUM_ESTIMATED:
+            columns["covariance"] = tuple(f"P[{i}]" for i in range(estimator_block.size**2))
+    if controller_logs:
+        for k in range(controller.num_output_ports()):
+            port = controller.get_output_port(k)
+            name = port.get_name()
+            if name == "u":
+                continue
+            if name in sources:
+                raise ValueError(f"controller output {name!r} clashes with a logged signal")
+            sources[name] = port
+            columns[name] = ((name,) if port.size() == 1
+                             else tuple(f"{name}[{i}]" for i in range(port.size())))
+    loggers = {}
+    for name, source in sources.items():
+        loggers[name] = LogVectorOutput(source, builder, log_period)
+        loggers[name].set_name(f"{LOG_PREFIX}{name}")
+    return loggers, columns
+
+
 def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
                       controller: System, reference: Reference,
                       gust: GustParams | System | None = None,
@@ -318,138 +484,57 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     if not (math.isfinite(log_period) and log_period > 0.0):
         raise ValueError(f"log_period = {log_period!r} s is invalid; allowed: a finite number > 0")
     preview = require_controller_ports(controller)
-    builder = DiagramBuilder()
-
-    def add(name: str, system: System) -> System:
-        system.set_name(name)
-        return builder.AddSystem(system)
-
-    plant = add("plant", QuadrotorPlant(vehicle, env, flapping=flapping, body_drag=body_drag))
-    load_block = add("load", SlungLoad(vehicle, load, env, load_drag=load_drag))
-    low_level = low_level or LowLevelSettings()
-    mixer = add("mixer", ControlMixer(vehicle, env, low_level.mixer))
-    attitude = add("attitude", AttitudeController(vehicle, low_level, constraints, env))
-    if gust is None:
-        wind = add("gust", ConstantVectorSource(np.zeros(3)))
-        wind_port = wind.get_output_port()
-    else:
-        wind = add("gust", WindGust(gust) if isinstance(gust, GustParams) else gust)
-        wind_port = wind.GetOutputPort("wind")
-    add("controller", controller)
-    belief = load if belief is None else belief
-    flat = belief.cable_length if controller.HasInputPort("flat_reference") else None
-    reference_source = add("reference", ReferenceSource(reference, preview, flat))
-    measurement = add("measurement", StateMeasurement())
-
-    def connect(source: OutputPort, sink: InputPort) -> None:
-        require_same_layout(source, sink)
-        builder.Connect(source, sink)
-
-    plant_state = plant.GetOutputPort(PlantState.PORT)
-    connect(plant_state, load_block.GetInputPort(PlantState.PORT))
-    connect(plant.GetOutputPort("non_cable_force"), load_block.GetInputPort("quad_force"))
-    connect(load_block.GetOutputPort("cable_force"), plant.GetInputPort("external_force"))
-    connect(load_block.GetOutputPort("cable_snap"), plant.GetInputPort("cable_snap"))
-    connect(wind_port, plant.GetInputPort("wind"))
-    connect(wind_port, load_block.GetInputPort("wind"))
-    connect(plant_state, measurement.GetInputPort(PlantState.PORT))
-    connect(load_block.GetOutputPort("load_state"), measurement.GetInputPort("load_state"))
-    connect_reference(builder, reference_source, controller)
-    connect(controller.GetOutputPort("u"), attitude.GetInputPort("command"))
-    connect(plant_state, attitude.GetInputPort(PlantState.PORT))
-    connect(attitude.GetOutputPort("thrust"), mixer.GetInputPort("thrust"))
-    connect(attitude.GetOutputPort("torques"), mixer.GetInputPort("torques"))
-    connect(mixer.GetOutputPort("rotor_speeds"), plant.GetInputPort("rotor_speeds"))
-
-    systems = {"plant": plant, "load": load_block, "mixer": mixer, "attitude": attitude,
-               "gust": wind, "controller": controller, "reference": reference_source,
-               "measurement": measurement}
-    offset_free = controller.HasInputPort("disturbance")
-    adaptive = controller.HasInputPort("load_parameters")
     identify = () if estimator is None else estimator.identify
+    adaptive = controller.HasInputPort("load_parameters")
     if adaptive and not identify:
         raise ValueError(f"controller {controller.get_name()!r} reads 'load_parameters' but "
                          "the estimator identifies nothing; allowed: estimator.identify set")
-    if feedback == "estimated" or offset_free or identify:
-        estimated = feedback == "estimated"
-        sensor_params = (sensors or SensorParams()) if estimated else SensorParams.perfect()
-        sensor_block = add("sensors", Sensors(sensor_params, vehicle, load, env))
-        filter_block = add("estimator", SlungLoadEstimator(
-            vehicle, belief, env, sensor_params, estimator or EstimatorParams(),
-            initial_load_known=not estimated))
-        connect(plant_state, sensor_block.GetInputPort(PlantState.PORT))
-        connect(load_block.GetOutputPort("load_state"), sensor_block.GetInputPort("load_state"))
-        for force in ("non_cable_force", "cable_force"):
-            source = (plant if force == "non_cable_force" else load_block).GetOutputPort(force)
-            connect(source, sensor_block.GetInputPort(force))
-        for channel in sensor_block.channels:
-            connect(sensor_block.GetOutputPort(channel), filter_block.GetInputPort(channel))
-        # The filter predicts with what the vehicle receives: the commanded rates, and the
-        # thrust the rotors deliver (less than the command whenever the mixer saturates; with
-        # the command, a saturating LQR's missing lift reads as a disturbance and runs away).
-        split = builder.AddSystem(Demultiplexer([Input.THRUST, Input.SIZE - Input.THRUST]))
-        received = builder.AddSystem(Multiplexer([Input.THRUST, Input.SIZE - Input.THRUST]))
-        connect(controller.GetOutputPort("u"), split.get_input_port(0))
-        connect(split.get_output_port(0), received.get_input_port(0))
-        connect(mixer.GetOutputPort("applied_thrust"), received.get_input_port(1))
-        connect(received.get_output_port(0), filter_block.GetInputPort("u"))
-        if offset_free:
-            connect(filter_block.GetOutputPort("disturbance"),
-                    controller.GetInputPort("disturbance"))
-        if adaptive:
-            connect(filter_block.GetOutputPort("load_parameters"),
-                    controller.GetInputPort("load_parameters"))
-        systems.update(sensors=sensor_block, estimator=filter_block)
+    builder = DiagramBuilder()
+    connect = partial(_connect, builder)
+    loop = add_vehicle(builder, vehicle, env, low_level or LowLevelSettings(), constraints,
+                       flapping=flapping, body_drag=body_drag)
+    load_block = _add(builder, "load", SlungLoad(vehicle, load, env, load_drag=load_drag))
+    wind, wind_port = add_wind(builder, gust)
+    hang_load(builder, loop, load_block, wind_port)
+    _add(builder, "controller", controller)
+    belief = load if belief is None else belief
+    flat = belief.cable_length if controller.HasInputPort("flat_reference") else None
+    reference_source = _add(builder, "reference", ReferenceSource(reference, preview, flat))
+    connect_reference(builder, reference_source, controller)
+    connect(controller.GetOutputPort("u"), loop.command)
+    measurement = _add(builder, "measurement", StateMeasurement())
+    connect(loop.plant_state, measurement.GetInputPort(PlantState.PORT))
+    connect(load_block.GetOutputPort("load_state"), measurement.GetInputPort("load_state"))
+    systems = {**loop.systems(), "load": load_block, "gust": wind, "controller": controller,
+               "reference": reference_source, "measurement": measurement}
+
+    if feedback == "estimated" or controller.HasInputPort("disturbance") or identify:
+        systems["sensors"], systems["estimator"] = add_estimation(
+            builder, loop, load_block, controller, vehicle, load, belief, env,
+            feedback == "estimated", sensors, estimator)
     if feedback == "perfect" and controller.HasInputPort("load_modelled"):
         connect(load_block.GetOutputPort("load_modelled"), controller.GetInputPort("load_modelled"))
     feedback_source = systems["estimator" if feedback == "estimated" else "measurement"]
     feedback_port = feedback_source.GetOutputPort(PredictionState.PORT)
     view = _cable_belief(feedback, load, belief, identify, adaptive)
     if view is not None:
-        add("cable_belief", view)
+        systems["cable_belief"] = _add(builder, "cable_belief", view)
         connect(feedback_port, view.GetInputPort(PredictionState.PORT))
         for side in ("source", "target"):
             if view.HasInputPort(f"{side}_parameters"):
                 connect(systems["estimator"].GetOutputPort("load_parameters"),
                         view.GetInputPort(f"{side}_parameters"))
         feedback_port = view.GetOutputPort(PredictionState.PORT)
-        systems["cable_belief"] = view
     connect(feedback_port, controller.GetInputPort(PredictionState.PORT))
     if meshcat is not None:
         systems["meshcat"] = add_live_view(builder, meshcat, vehicle, load, reference,
-                                           plant, load_block)
-    sources = {name: wind_port if name == "wind" else systems[system].GetOutputPort(port)
-               for name, (system, port, _, _) in LOGGED_SIGNALS.items()}
-    columns = {name: spec[2] for name, spec in LOGGED_SIGNALS.items()}
-    if "estimator" in systems:
-        estimator_block = systems["estimator"]
-        signals = dict(ESTIMATOR_SIGNALS)
-        if identify:
-            signals.update(IDENTIFICATION_SIGNALS)
-        for name, (port, names, _) in signals.items():
-            sources[name] = estimator_block.GetOutputPort(port)
-            columns[name] = names
-        if estimator_block.size != NUM_ESTIMATED:
-            columns["covariance"] = tuple(f"P[{i}]" for i in range(estimator_block.size**2))
-    if controller_logs:
-        for k in range(controller.num_output_ports()):
-            port = controller.get_output_port(k)
-            name = port.get_name()
-            if name == "u":
-                continue
-            if name in sources:
-                raise ValueError(f"controller output {name!r} clashes with a logged signal")
-            sources[name] = port
-            columns[name] = ((name,) if port.size() == 1
-                             else tuple(f"{name}[{i}]" for i in range(port.size())))
-    loggers = {}
-    for name, source in sources.items():
-        loggers[name] = LogVectorOutput(source, builder, log_period)
-        loggers[name].set_name(f"{LOG_PREFIX}{name}")
+                                           loop.plant, load_block)
+    loggers, columns = _loggers(builder, systems, wind_port, controller, identify,
+                                controller_logs, log_period)
     diagram = builder.Build()
     diagram.set_name("slung_load_closed_loop")
     x0 = reference.at(0.0) if initial_state is None else initial_state
     return ClosedLoop(diagram=diagram, systems=systems, loggers=loggers, columns=columns,
                       initial_state=validated_initial_state(x0, load.cable_length),
                       cable_length=load.cable_length, log_period=log_period,
-                      max_step=integration_step_cap(log_period, attitude.fastest_rate()))
+                      max_step=integration_step_cap(log_period, loop.attitude.fastest_rate()))
