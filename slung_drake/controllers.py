@@ -34,6 +34,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from slung_drake.params.scenario import TeamScenario
+
 if TYPE_CHECKING:
     from pydrake.systems.framework import System
 
@@ -41,7 +43,8 @@ if TYPE_CHECKING:
 
 __all__ = ["ControllerEntry", "RegistryError", "ENTRY_POINT_GROUP", "ALIASES",
            "DEFAULT_CONTROLLERS", "BUILTIN", "registry", "register", "entry", "names", "colour",
-           "unknown_problem", "unsupported_problem", "options_for", "PALETTE", "palette_colour"]
+           "unknown_problem", "unsupported_problem", "team_names", "options_for", "PALETTE",
+           "palette_colour"]
 
 #: The entry-point group third-party controllers register in.
 ENTRY_POINT_GROUP = "slung_drake.controllers"
@@ -97,6 +100,9 @@ class ControllerEntry:
     #: scenarios where ``compare`` also flies it on the paper-era low-level loop
     paper_era: tuple[str, ...] = ()
     origin: str = "built-in"    #: "built-in", or the distribution that registered it
+    #: ``team(scenario)`` builds the controller of a whole team for a
+    #: :class:`~slung_drake.params.scenario.TeamScenario` (its ``team`` capability), or None
+    team: Callable[[TeamScenario], System] | None = None
 
     @property
     def logs(self) -> bool:
@@ -320,10 +326,21 @@ _NEEDS = (("offset_free", "disturbance", "disturbance"),
           ("adaptive", "adaptive", "load_parameters"))
 
 
-def unsupported_problem(name: str, scenario: Scenario) -> str | None:
-    """Why controller ``name`` cannot fly ``scenario`` (it lacks an input the scenario's
-    ``[estimator]`` asks for), or None."""
+def team_names() -> tuple[str, ...]:
+    """The controllers that fly teams (the ``team`` capability), in listing order: what a
+    team file without ``controllers`` flies."""
+    return tuple(name for name, found in registry().items() if found.team is not None)
+
+
+def unsupported_problem(name: str, scenario: Scenario | TeamScenario) -> str | None:
+    """Why controller ``name`` cannot fly ``scenario`` (a team, without the ``team``
+    capability; it lacks an input the scenario's ``[estimator]`` asks for), or None."""
     found = entry(name)
+    if isinstance(scenario, TeamScenario):
+        if found.team is not None:
+            return None
+        return (f"controller {name!r} cannot fly a team; allowed: "
+                f"{', '.join(team_names()) or 'none registered'}")
     for switch, capability, port in _NEEDS:
         if getattr(scenario, switch) and not getattr(found, capability):
             capable = [e.name for e in registry().values() if getattr(e, capability)]

@@ -82,11 +82,13 @@ from slung_drake.params.scenario import (
     LoadCircleSpec,
     ReferenceSpec,
     Scenario,
+    TeamScenario,
     WaypointSpec,
 )
+from slung_drake.params.team import PayloadParams, TeamInitial, TeamMember, TeamParams, rotor_span
 
 __all__ = [
-    "ScenarioError", "Scenario", "HoverSpec", "WaypointSpec",
+    "ScenarioError", "Scenario", "TeamScenario", "HoverSpec", "WaypointSpec",
     "LoadCircleSpec", "FigureEightSpec", "load_scenario", "read_toml", "scenario_from_data",
     "bundled_scenarios", "bundled_files", "resolve_bundled", "TableReader", "read_name",
     "resolve_scenario", "controllers_problem", "DURATION", "number_problem", "load_offset_limit",
@@ -213,14 +215,18 @@ class TableReader:
                             f"unknown key; allowed keys: {', '.join(sorted(allowed))}")
 
 
-def _read_reference(reader: TableReader, load: LoadParams
-                    ) -> ReferenceSpec:
+def _read_reference(reader: TableReader, load: LoadParams | None,
+                    kinds: tuple[str, ...] = _REFERENCE_KINDS) -> ReferenceSpec:
+    """The ``[reference]`` spec, one of ``kinds`` (a team's: no load circle, and a
+    ``yaw_schedule`` read by :func:`_read_yaw_schedule`)."""
     if "reference" not in reader.data:
         raise reader.fail("reference", "missing; required: a [reference] table with kind = "
-                          + " | ".join(map(repr, _REFERENCE_KINDS)))
+                          + " | ".join(map(repr, kinds)))
     data = dict(reader.section("reference"))
-    kind = reader.string(data, "kind", "reference.", _REFERENCE_KINDS)
+    kind = reader.string(data, "kind", "reference.", kinds)
     data.pop("kind")
+    if load is None:
+        data.pop("yaw_schedule", None)
     if kind == "hover":
         return reader.params("reference", HoverSpec, data)
     if kind == "figure_eight":
@@ -302,16 +308,19 @@ def read_toml(path: Path | str) -> dict[str, Any]:
                             f"not valid TOML ({error}); allowed: TOML syntax") from None
 
 
-def load_scenario(path: Path | str) -> Scenario:
+def load_scenario(path: Path | str) -> Scenario | TeamScenario:
     """Read and validate a scenario file; raises :class:`ScenarioError` (one line)."""
     return scenario_from_data(read_toml(path), path)
 
 
-def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
+def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | TeamScenario:
     """Validate a scenario's parsed table (a file's, or one built from it, e.g. a sweep's
-    variant); ``path`` names it in errors and becomes ``Scenario.path``."""
+    variant); ``path`` names it in errors and becomes ``Scenario.path``. A table with
+    ``[[vehicles]]`` is a team (:class:`TeamScenario`, :func:`_team_from_data`)."""
     path = Path(path)
     reader = TableReader(path, data)
+    if "vehicles" in data:
+        return _team_from_data(reader)
     reader.check_keys(data, _TOP_KEYS, "")
     name = read_name(reader)
 
@@ -369,6 +378,127 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario:
         if problem is not None:
             raise reader.fail("controllers", problem)
     return scenario
+
+
+_TEAM_KEYS = {"name", "description", "duration", "controllers", "vehicle", "environment",
+              "constraints", "payload", "vehicles", "team", "initial", "reference", "gust",
+              "low_level"}
+_TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight")
+#: Most vehicles in one team (the tension LCP is solved exactly, by enumeration bounded by it).
+MAX_TEAM_SIZE = 12
+_YAW = Range(-100.0, 100.0)
+
+
+def _team_from_data(reader: TableReader) -> TeamScenario:
+    """A team file (module docstring of :mod:`slung_drake.params.team`): every check made
+    here, one line each, before anything flies."""
+    data = reader.data
+    if "load" in data:
+        raise reader.fail("load", "a team file carries a [payload]; allowed: [load] (one "
+                          "vehicle) or [[vehicles]] with [payload] (a team), not both")
+    reader.check_keys(data, _TEAM_KEYS, "")
+    name = read_name(reader)
+    duration = reader.number(data, "duration", "", DURATION)
+    vehicle = reader.params("vehicle", VehicleParams)
+    env = reader.params("environment", EnvironmentParams)
+    defaults = ControlConstraints.for_vehicle(vehicle, env).to_dict()
+    constraints = reader.params("constraints", ControlConstraints, **defaults)
+    payload = reader.params("payload", PayloadParams)
+    if payload.kind == "point" and payload.shape != "point":
+        raise reader.fail("payload.shape", f"{payload.shape!r} is not allowed for a point "
+                          "payload; allowed: 'point' (a 'bar', 'triangle' or 'box' is rigid)")
+    members = _read_members(reader, payload)
+    team = reader.params("team", TeamParams)
+    span = rotor_span(vehicle)
+    if team.min_vehicle_distance < span:
+        raise reader.fail("team.min_vehicle_distance", f"{team.min_vehicle_distance:g} m is "
+                          f"below the rotor span; allowed: at least {span:g} m (2 (arm + "
+                          "rotor radius): closer, two vehicles' blades would cross)")
+    initial = reader.params("initial", TeamInitial)
+    reference = _read_reference(reader, None, _TEAM_REFERENCE_KINDS)
+    yaw_schedule = _read_yaw_schedule(reader, payload)
+    controllers = data.get("controllers", list(registry.team_names()))
+    problem = controllers_problem(controllers)
+    if problem is not None:
+        raise reader.fail("controllers", problem)
+    scenario = TeamScenario(
+        name=name, description=reader.string(data, "description", "", default=""),
+        path=reader.path, duration=duration, controllers=tuple(controllers), vehicle=vehicle,
+        environment=env, constraints=constraints, payload=payload, members=members,
+        team=team, initial=initial, reference=reference,
+        low_level=_read_low_level(reader, vehicle), yaw_schedule=yaw_schedule,
+        gust=reader.params("gust", GustParams) if "gust" in data else None)
+    if team.min_tension >= scenario.max_tension:
+        raise reader.fail("team.min_tension", f"{team.min_tension:g} N is not below the "
+                          f"tension ceiling {scenario.max_tension:g} N; allowed: min_tension < "
+                          "max_tension")
+    _check_start(reader, scenario)
+    for controller in controllers:
+        problem = registry.unsupported_problem(controller, scenario)
+        if problem is not None:
+            raise reader.fail("controllers", problem)
+    return scenario
+
+
+def _read_members(reader: TableReader, payload: PayloadParams) -> tuple[TeamMember, ...]:
+    tables = reader.data["vehicles"]
+    if (not isinstance(tables, list) or not tables or len(tables) > MAX_TEAM_SIZE
+            or not all(isinstance(table, Mapping) for table in tables)):
+        raise reader.fail("vehicles", f"{tables!r} is not allowed; allowed: 1 to "
+                          f"{MAX_TEAM_SIZE} [[vehicles]] tables")
+    members = tuple(reader.params(f"vehicles[{i}]", TeamMember, table)
+                    for i, table in enumerate(tables))
+    for i, member in enumerate(members):
+        if not payload.rigid and any(member.attachment):
+            raise reader.fail(f"vehicles[{i}].attachment", f"{list(member.attachment)} is not "
+                              "allowed for a point payload; allowed: [0, 0, 0] (every cable "
+                              "at the one point)")
+    return members
+
+
+def _read_yaw_schedule(reader: TableReader, payload: PayloadParams
+                       ) -> tuple[tuple[float, float], ...]:
+    data = reader.section("reference")
+    if "yaw_schedule" not in data:
+        return ()
+    knots = data["yaw_schedule"]
+    rule = ("a non-empty list of [t, yaw] pairs (t [s] >= 0 increasing, yaw [rad] in "
+            f"{_YAW})")
+    if not payload.rigid:
+        raise reader.fail("reference.yaw_schedule", "a point payload has no yaw; allowed: "
+                          "no yaw_schedule")
+    if not isinstance(knots, list) or not knots:
+        raise reader.fail("reference.yaw_schedule", f"{knots!r} is not allowed; allowed: {rule}")
+    checked: list[tuple[float, float]] = []
+    for i, knot in enumerate(knots):
+        if (not isinstance(knot, list) or len(knot) != 2
+                or number_problem(knot[0], Range(0.0, 1e4)) is not None
+                or number_problem(knot[1], _YAW) is not None
+                or (checked and knot[0] <= checked[-1][0])):
+            raise reader.fail(f"reference.yaw_schedule[{i}]", f"{knot!r} is not allowed; "
+                              f"allowed: {rule}")
+        checked.append((float(knot[0]), float(knot[1])))
+    return tuple(checked)
+
+
+def _check_start(reader: TableReader, scenario: TeamScenario) -> None:
+    """The start geometry: every pair of vehicles ``min_vehicle_distance`` apart, every body
+    above the ground (z < 0, the payload's lowest point included)."""
+    payload, vehicles = scenario.start()
+    least = scenario.team.min_vehicle_distance
+    for i in range(len(vehicles)):
+        for j in range(i + 1, len(vehicles)):
+            distance = float(np.linalg.norm(vehicles[i] - vehicles[j]))
+            if distance < least:
+                raise reader.fail("team.cable_angle_deg", f"vehicles {i + 1} and {j + 1} start "
+                                  f"{distance:.3g} m apart, closer than min_vehicle_distance "
+                                  f"= {least:g} m; allowed: a spread, attachments and cables "
+                                  "that start them at least that far apart")
+    lowest = payload[2] + 0.5 * max(scenario.payload.size)
+    if lowest >= 0.0 or np.any(vehicles[:, 2] >= 0.0):
+        raise reader.fail("initial.payload_position", f"{list(payload[:3])} puts the payload "
+                          "or a vehicle at or below the ground; allowed: every body above z = "
+                          "0 (z down)")
 
 
 def controllers_problem(controllers: Any) -> str | None:

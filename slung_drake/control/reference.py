@@ -37,7 +37,8 @@ from slung_drake.physics.dynamics import load_depth
 
 __all__ = ["Reference", "ConstantReference", "WaypointReference", "LoadCircleReference",
            "FigureEightReference", "PreviewGrid", "ReferenceSource", "WAYPOINT_PROFILES",
-           "FLAT_ORDER", "FLAT_REFERENCE_SIZE", "FLAT_BLEND", "blend_kernel"]
+           "FLAT_ORDER", "FLAT_REFERENCE_SIZE", "FLAT_BLEND", "blend_kernel", "YawSchedule",
+           "YAW_ORDER", "TEAM_FLAT_REFERENCE_SIZE", "TeamReferenceSource"]
 
 #: Highest derivative of the load position in a flat output (the commanded rates need it).
 FLAT_ORDER = 5
@@ -349,3 +350,87 @@ class ReferenceSource(LeafSystem):
         grid = self.preview
         output.SetFromVector(
             self.reference.sample(context.get_time(), grid.step, grid.count).reshape(-1))
+
+
+#: Highest derivative of the payload's yaw a team controller reads (its attitude feed-forward).
+YAW_ORDER = 2
+#: Length of a team's ``"flat_reference"``: the payload's flat output
+#: (:data:`FLAT_REFERENCE_SIZE`) then ``(psi, psi', psi'')`` [rad, rad/s, rad/s^2].
+TEAM_FLAT_REFERENCE_SIZE = FLAT_REFERENCE_SIZE + YAW_ORDER + 1
+
+
+class YawSchedule:
+    """A payload's yaw over time from ``(t, yaw)`` knots [s, rad], smoothed to C^4.
+
+    Linear between knots, held before the first and after the last, then blended like a
+    waypoint path (module docstring): the convolution with the kernel ``k`` on ``|tau| <= w``
+    (:data:`FLAT_BLEND`), exact by Gauss-Legendre quadrature on each piece between kinks, so
+    the yaw has continuous derivatives to the 4th and equals the linear schedule wherever it
+    is farther than w from a knot. No knots: yaw 0."""
+
+    def __init__(self, knots: Sequence[tuple[float, float]] = ()) -> None:
+        knots = tuple((float(a), float(b)) for a, b in knots)
+        if any(b[0] <= a[0] for a, b in zip(knots, knots[1:])):
+            raise ValueError(f"yaw knots {knots} must have increasing times")
+        self.knots = knots
+
+    def raw(self, t: float) -> float:
+        """The unsmoothed, piecewise-linear yaw at ``t`` [rad]."""
+        if not self.knots:
+            return 0.0
+        times, yaws = zip(*self.knots)
+        return float(np.interp(t, times, yaws))
+
+    def at(self, t: float) -> np.ndarray:
+        """``(psi, psi', psi'')`` at ``t`` [rad, rad/s, rad/s^2]: the smoothed yaw."""
+        out = np.zeros(YAW_ORDER + 1)
+        if not self.knots:
+            return out
+        w = FLAT_BLEND
+        edges = np.array(sorted({-w, w, *(t - k for k, _ in self.knots if abs(t - k) < w)}))
+        for a, b in zip(edges[:-1], edges[1:]):
+            taus = 0.5 * (b - a) * _GAUSS_NODES + 0.5 * (a + b)
+            weights = 0.5 * (b - a) * _GAUSS_WEIGHTS
+            values = np.array([self.raw(t - tau) for tau in taus])
+            for order in range(YAW_ORDER + 1):
+                out[order] += (weights * blend_kernel(taus, order, w)) @ values
+        return out
+
+
+class TeamReferenceSource(LeafSystem):
+    """Plays a team's reference into the diagram: the payload's position from a
+    :class:`Reference` (its positions are the payload's) and the yaw from a
+    :class:`YawSchedule`.
+
+    .. pydrake_system::
+
+        name: TeamReferenceSource
+        output_ports:
+        - flat_reference
+        - payload_reference
+
+    Outputs ``"flat_reference"`` (:data:`TEAM_FLAT_REFERENCE_SIZE`): the payload's position and
+    its derivatives 1..5 (``reference.flat_output(t, 0)``, blended at the corners, the cable
+    length 0 since the reference's positions are the payload's) flattened derivative by
+    derivative, then ``(psi, psi', psi'')``; ``"payload_reference"`` (4): the unblended
+    reference ``(x, y, z, psi)`` [m, rad], what the RMSDs are measured against. Both depend on
+    time only.
+    """
+
+    def __init__(self, reference: Reference, yaw: YawSchedule) -> None:
+        super().__init__()
+        self.reference, self.yaw = reference, yaw
+        self.DeclareVectorOutputPort("flat_reference", TEAM_FLAT_REFERENCE_SIZE, self._calc_flat,
+                                     {self.time_ticket()})
+        self.DeclareVectorOutputPort("payload_reference", 4, self._calc_point,
+                                     {self.time_ticket()})
+
+    def _calc_flat(self, context: Context, output: BasicVector) -> None:
+        t = context.get_time()
+        output.SetFromVector(np.concatenate([self.reference.flat_output(t, 0.0).reshape(-1),
+                                             self.yaw.at(t)]))
+
+    def _calc_point(self, context: Context, output: BasicVector) -> None:
+        t = context.get_time()
+        point = self.reference.at(t)[PredictionState.POSITION]
+        output.SetFromVector(np.append(point, self.yaw.raw(t)))

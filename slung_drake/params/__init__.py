@@ -25,6 +25,9 @@ needs to know which module holds which set:
 * :mod:`.estimation` -- what the vehicle measures and how it is estimated:
   :class:`SensorParams`, :class:`EstimatorParams` (docs/estimation.md).
 * :mod:`.display` -- :class:`SceneStyle`, the Meshcat scene's sizes.
+* :mod:`.team` -- a team carrying one payload: :class:`PayloadParams`, each vehicle's
+  :class:`TeamMember` (its cable), :class:`TeamParams` (spread, spacing, tension bounds),
+  :class:`TeamInitial`.
 * :mod:`.scenario` -- :class:`~slung_drake.params.scenario.Scenario`, one flight's sets
   together, and the specs of its ``[reference]`` table (read from files by
   :mod:`slung_drake.scenario`; imported from :mod:`.scenario`, not re-exported here).
@@ -74,6 +77,7 @@ from slung_drake.params.physical import (
     ModelBelief,
     VehicleParams,
 )
+from slung_drake.params.team import PayloadParams, TeamInitial, TeamMember, TeamParams
 
 __all__ = [
     # machinery
@@ -90,4 +94,6 @@ __all__ = [
     "SensorParams", "EstimatorParams",
     # the Meshcat scene
     "SceneStyle",
+    # a team carrying one payload
+    "PayloadParams", "TeamMember", "TeamParams", "TeamInitial",
 ]

@@ -16,6 +16,7 @@ Frames and units: the paper's inertial frame (z down), SI.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,9 +42,17 @@ from slung_drake.params.physical import (
     ModelBelief,
     VehicleParams,
 )
+from slung_drake.params.team import (
+    PayloadParams,
+    TeamInitial,
+    TeamMember,
+    TeamParams,
+    default_max_tension,
+    spread_directions,
+)
 
 __all__ = ["FigureEightSpec", "HoverSpec", "LoadCircleSpec", "ReferenceSpec", "Scenario",
-           "WaypointSpec"]
+           "TeamScenario", "WaypointSpec", "rpy_rotation"]
 
 
 @dataclass(frozen=True)
@@ -148,3 +157,76 @@ class Scenario:
 
     def initial_state(self) -> np.ndarray:
         return self.initial.state()
+
+
+@dataclass(frozen=True)
+class TeamScenario:
+    """A fully validated team experiment: N vehicles (each the ``[vehicle]`` with its own
+    low-level loop) carrying one payload on N cables (docs/model.md#teams). The reference is
+    the payload's position (its ``[reference]`` positions are the payload's), with the yaw of
+    a rigid payload from ``yaw_schedule``."""
+
+    name: str
+    description: str
+    path: Path
+    duration: float
+    controllers: tuple[str, ...]
+    vehicle: VehicleParams
+    environment: EnvironmentParams
+    constraints: ControlConstraints
+    payload: PayloadParams
+    members: tuple[TeamMember, ...]
+    team: TeamParams
+    initial: TeamInitial
+    reference: ReferenceSpec
+    low_level: LowLevelSettings
+    #: (t [s], yaw [rad]) knots of the payload's yaw, held before the first and after the last
+    yaw_schedule: tuple[tuple[float, float], ...] = ()
+    gust: GustParams | None = None
+
+    @property
+    def num_vehicles(self) -> int:
+        return len(self.members)
+
+    @property
+    def max_tension(self) -> float:
+        """The tension ceiling [N]: ``[team] max_tension``, or its default where it is 0."""
+        return self.team.max_tension or default_max_tension(self.vehicle, self.environment)
+
+    @property
+    def attachments(self) -> np.ndarray:
+        """(N, 3) attachments in the payload body frame [m] (all zero for a point payload)."""
+        if not self.payload.rigid:
+            return np.zeros((self.num_vehicles, 3))
+        return np.array([m.attachment for m in self.members])
+
+    @property
+    def cable_lengths(self) -> np.ndarray:
+        return np.array([m.cable_length for m in self.members])
+
+    def start(self) -> tuple[np.ndarray, np.ndarray]:
+        """The start: the payload's state (12: position, rpy, velocity, body rates; at rest)
+        and the vehicles' positions (N, 3) [m] in I, every cable taut at the spread
+        (:class:`~slung_drake.params.team.TeamParams`)."""
+        rpy = np.array(self.initial.payload_rpy if self.payload.rigid else (0.0, 0.0, 0.0))
+        rotation = rpy_rotation(rpy)
+        attached = np.asarray(self.initial.payload_position) + self.attachments @ rotation.T
+        outward = spread_directions(self.attachments, rotation)
+        angle = self.team.cable_angle
+        up = np.array([0.0, 0.0, -1.0])
+        vehicles = attached + self.cable_lengths[:, None] * (
+            math.sin(angle) * outward + math.cos(angle) * up)
+        payload = np.zeros(12)
+        payload[0:3] = self.initial.payload_position
+        payload[3:6] = rpy
+        return payload, vehicles
+
+
+def rpy_rotation(rpy: np.ndarray) -> np.ndarray:
+    """``R = Rz(psi) Ry(theta) Rx(phi)`` (3, 3), body to inertial, from (phi, theta, psi)."""
+    phi, theta, psi = rpy
+    cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
+                              math.cos(psi), math.sin(psi))
+    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+                     [-st, ct * sf, ct * cf]])

@@ -47,7 +47,8 @@ from slung_drake.layouts import (
 )
 from slung_drake.physics.envelope import ModelEnvelopeError, StopReason
 
-__all__ = ["ClosedLoop", "INTEGRATOR_ACCURACY", "SimulationResult", "integration_step_cap",
+__all__ = ["ClosedLoop", "SimulatedLoop", "INTEGRATOR_ACCURACY", "SimulationResult",
+           "integration_step_cap",
            "validated_initial_state"]
 
 #: ``h |lambda|`` kept by the step cap, inside RK3's real-axis stability limit of 2.51.
@@ -99,44 +100,27 @@ class SimulationResult:
 
 
 @dataclass
-class ClosedLoop:
-    """The built diagram, its named subsystems and loggers, and the initial condition."""
+class SimulatedLoop:
+    """A built diagram with its named subsystems and loggers, simulated from its initial
+    condition: what a single vehicle's :class:`ClosedLoop` and a team's loop
+    (:class:`slung_drake.simulation.team_wiring.TeamLoop`) share. A subclass sets the
+    initial conditions (:meth:`set_initial_conditions`)."""
 
     diagram: Diagram
     systems: dict[str, System]
     loggers: dict[str, VectorLogSink]
     columns: dict[str, tuple[str, ...]]  #: column names of every logged signal
-    initial_state: np.ndarray  #: (12,) prediction-model layout (slung_drake.layouts)
-    cable_length: float        #: l [m], for validating initial conditions
     log_period: float          #: [s]
     max_step: float            #: integrator step cap [s] (:func:`integration_step_cap`)
 
     def create_context(self) -> Context:
-        """A fresh diagram context with plant, load and attitude integrator initialised."""
+        """A fresh diagram context, initialised (:meth:`set_initial_conditions`)."""
         context = self.diagram.CreateDefaultContext()
-        self.set_initial_conditions(context, self.initial_state)
+        self.set_initial_conditions(context)
         return context
 
-    def set_initial_conditions(self, context: Context, state: Sequence[float]) -> None:
-        """Set plant, load and attitude integrator from a prediction-model state (12,).
-
-        The quad starts with the given position, inertial velocity and (phi, theta), yaw 0 and
-        zero body rates; the load at offset (r, s) with rate (r_dot, s_dot)
-        (:func:`slung_drake.layouts.plant_and_load_states`); the attitude integrator at the
-        quad's (phi, theta), so the attitude loop starts without error; an estimator, if
-        the diagram has one, from the same state (``SlungLoadEstimator.set_initial_estimate``).
-        """
-        x0 = validated_initial_state(state, self.cable_length)
-        plant_state, load_state = plant_and_load_states(x0)
-        plant, load, attitude = (self.systems[k] for k in ("plant", "load", "attitude"))
-        plant.GetMyMutableContextFromRoot(context).SetContinuousState(plant_state)
-        load.set_offset(load.GetMyMutableContextFromRoot(context), load_state)
-        attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context),
-                                    x0[PredictionState.PHI], x0[PredictionState.THETA])
-        if "estimator" in self.systems:
-            estimator = self.systems["estimator"]
-            estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0,
-                                           self.cable_length)
+    def set_initial_conditions(self, context: Context) -> None:
+        raise NotImplementedError
 
     def create_simulator(self, context: Context | None = None,
                          max_step: float | None = None,
@@ -221,7 +205,7 @@ class ClosedLoop:
                stopped: StopReason | None = None) -> SimulationResult:
         """The logs held in ``context`` as a :class:`SimulationResult`."""
         logs = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
-        times = logs["state"].sample_times().copy()
+        times = next(iter(logs.values())).sample_times().copy()
         signals = {}
         for name, log in logs.items():
             if log.num_samples() != times.size:
@@ -230,6 +214,39 @@ class ClosedLoop:
             signals[name] = log.data().T.copy()
         return SimulationResult(time=times, signals=signals, columns=dict(self.columns),
                                 num_steps=num_steps, wall_time=wall_time, stopped=stopped)
+
+
+@dataclass(kw_only=True)
+class ClosedLoop(SimulatedLoop):
+    """One vehicle's closed loop: the built diagram, its named subsystems and loggers, and the
+    initial condition (plant, load and attitude integrator set from it)."""
+
+    initial_state: np.ndarray  #: (12,) prediction-model layout (slung_drake.layouts)
+    cable_length: float        #: l [m], for validating initial conditions
+
+    def set_initial_conditions(self, context: Context,
+                               state: Sequence[float] | None = None) -> None:
+        """Set plant, load and attitude integrator from a prediction-model state (12,;
+        :attr:`initial_state` if None).
+
+        The quad starts with the given position, inertial velocity and (phi, theta), yaw 0 and
+        zero body rates; the load at offset (r, s) with rate (r_dot, s_dot)
+        (:func:`slung_drake.layouts.plant_and_load_states`); the attitude integrator at the
+        quad's (phi, theta), so the attitude loop starts without error; an estimator, if
+        the diagram has one, from the same state (``SlungLoadEstimator.set_initial_estimate``).
+        """
+        x0 = validated_initial_state(self.initial_state if state is None else state,
+                                     self.cable_length)
+        plant_state, load_state = plant_and_load_states(x0)
+        plant, load, attitude = (self.systems[k] for k in ("plant", "load", "attitude"))
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState(plant_state)
+        load.set_offset(load.GetMyMutableContextFromRoot(context), load_state)
+        attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context),
+                                    x0[PredictionState.PHI], x0[PredictionState.THETA])
+        if "estimator" in self.systems:
+            estimator = self.systems["estimator"]
+            estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0,
+                                           self.cable_length)
 
     def controller_solve_times(self, result: SimulationResult) -> np.ndarray:
         """The controller's ``"solve_time"`` [s] of each of its periodic updates in ``result``.
@@ -253,6 +270,7 @@ class ClosedLoop:
         updates = np.arange(offset, result.time[-1] - tol, period)
         samples = np.searchsorted(result.time, updates + tol, side="left")
         return result["solve_time"][samples, 0]
+
 
 
 def validated_initial_state(state: Sequence[float], cable_length: float) -> np.ndarray:

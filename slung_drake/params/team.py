@@ -1,0 +1,147 @@
+"""A team of vehicles carrying one payload: the payload, each vehicle's cable, the team's
+spacing and tension bounds, and where the flight starts (docs/model.md#teams).
+
+Frames and units: the paper's inertial frame I (x forward, y right, **z down**), SI units;
+the payload's body frame B has its origin at the payload's centre of mass and is level (z
+down) at zero roll, pitch and yaw (ZYX, ``R = Rz(psi) Ry(theta) Rx(phi)`` from B to I, as
+the quad's). Attachments are in B. Angles in files are in the units their names say
+(``cable_angle_deg`` in degrees, everything else in radians).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from slung_drake.params.base import NON_NEGATIVE, POSITIVE, ParamSet, Range, choice_field, ranged
+from slung_drake.params.physical import COORDINATE, EnvironmentParams, VehicleParams
+
+__all__ = ["PAYLOAD_KINDS", "PAYLOAD_SHAPES", "PayloadParams", "TeamMember", "TeamParams",
+           "TeamInitial", "rotor_span", "default_max_tension"]
+
+#: ``"point"``: every cable at the payload's one point, no attitude; ``"rigid"``: a 6-DoF body.
+PAYLOAD_KINDS: tuple[str, ...] = ("point", "rigid")
+#: How the payload is drawn (and what its drag area and clearance are computed from).
+PAYLOAD_SHAPES: tuple[str, ...] = ("point", "bar", "triangle", "box")
+_ATTACHMENT = Range(-10.0, 10.0)
+_TILT = Range(-math.pi / 2, math.pi / 2, lo_open=True, hi_open=True)
+
+
+@dataclass(frozen=True)
+class PayloadParams(ParamSet):
+    """The payload a team carries (a scenario's ``[payload]``).
+
+    ``size`` is the shape's extent along the body axes [m]: a ``"box"``'s edges, a
+    ``"bar"``'s length along x with its thickness in y and z, a ``"triangle"``'s plate (the
+    circumscribed box of an equilateral triangle, one corner along +x), a ``"point"``'s sphere
+    diameter (``size[0]``). The drag area is the mean of the three face areas of that box (a
+    sphere's disc for a point): the paper's drag is isotropic, ``Cd A |v| v / 2``, so one
+    area stands for every direction; a plate is over-estimated edge-on and under-estimated
+    face-on by at most a factor of three.
+    """
+
+    kind: str = choice_field("point", PAYLOAD_KINDS, "point mass or rigid body")
+    mass: float = ranged(3.0, POSITIVE, "payload mass m [kg]")
+    inertia: tuple[float, float, float] = ranged(
+        (0.08, 0.08, 0.15), POSITIVE,
+        "principal moments of inertia about the body axes [kg m^2] (rigid payloads only)")
+    shape: str = choice_field("point", PAYLOAD_SHAPES, "how it is drawn")
+    size: tuple[float, float, float] = ranged(
+        (0.2, 0.2, 0.2), Range(0.0, 20.0, lo_open=True), "extent along the body axes [m]")
+    drag_coeff: float = ranged(1.0, NON_NEGATIVE, "payload drag coefficient Cd [-]")
+
+    @property
+    def drag_area(self) -> float:
+        """The isotropic drag area [m^2] (class docstring)."""
+        a, b, c = self.size
+        if self.shape == "point":
+            return math.pi * a * a / 4.0
+        return (a * b + b * c + a * c) / 3.0
+
+    @property
+    def rigid(self) -> bool:
+        return self.kind == "rigid"
+
+
+@dataclass(frozen=True)
+class TeamMember(ParamSet):
+    """One vehicle of a team (a ``[[vehicles]]`` table): where its cable holds the payload.
+
+    Every vehicle is the scenario's ``[vehicle]`` with its low-level loop; only the cable is
+    its own."""
+
+    attachment: tuple[float, float, float] = ranged(
+        (0.0, 0.0, 0.0), _ATTACHMENT, "cable attachment in the payload body frame [m] (z down)")
+    cable_length: float = ranged(1.0, Range(0.0, 100.0, lo_open=True), "cable length l [m]")
+    restitution: float = ranged(
+        0.0, Range(0.0, 1.0),
+        "coefficient of restitution e [-] of this cable snapping taut (docs/slung_load.md)")
+
+
+def rotor_span(vehicle: VehicleParams) -> float:
+    """The vehicle's rotor span [m]: tip to tip across two opposite rotors, ``2 (d + R)``
+    (0.96 m for the X-4). Two vehicles closer than this between centres would cross blades."""
+    return 2.0 * (vehicle.arm_length + vehicle.rotor_radius)
+
+
+def default_max_tension(vehicle: VehicleParams, env: EnvironmentParams) -> float:
+    """The default ceiling of a cable's tension [N]: 90 % of what the vehicle's motors lift
+    beyond its own weight, ``0.9 (4 b w_max^2 - M g)`` (21.3 N for the X-4 at sea level), so
+    that a vehicle holding its cable at the ceiling keeps a tenth of that margin for
+    attitude control."""
+    lift = 4.0 * vehicle.thrust_constant(env) * vehicle.max_rotor_speed ** 2
+    return 0.9 * (lift - vehicle.mass * env.gravity)
+
+
+@dataclass(frozen=True)
+class TeamParams(ParamSet):
+    """How the team holds the payload (a scenario's ``[team]``).
+
+    ``cable_angle_deg`` is the start's spread, and the spread the controllers hold: each cable
+    this far from vertical, its vehicle radially outward from the payload's centre through
+    the attachment (a point payload, or an attachment at the centre: evenly in azimuth,
+    vehicle 1 along +x). ``min_vehicle_distance`` is checked against the rotor span and the
+    start geometry when the file is read. The tension bounds [N] are what the controllers
+    distribute within: taut with ``min_tension``'s margin, never more than ``max_tension``
+    (default :func:`default_max_tension`; 0 in a file means that default).
+    """
+
+    cable_angle_deg: float = ranged(30.0, Range(0.0, 75.0), "cable angle from vertical [deg]")
+    min_vehicle_distance: float = ranged(
+        1.2, Range(0.0, 1e3, lo_open=True), "least distance between vehicle centres [m]")
+    min_tension: float = ranged(1.0, NON_NEGATIVE, "least tension a controller plans [N]")
+    max_tension: float = ranged(0.0, NON_NEGATIVE,
+                                "most tension a controller plans [N] (0: the default)")
+
+    @property
+    def cable_angle(self) -> float:
+        """The spread [rad]."""
+        return math.radians(self.cable_angle_deg)
+
+
+@dataclass(frozen=True)
+class TeamInitial(ParamSet):
+    """Where a team's flight starts (a team scenario's ``[initial]``): the payload at rest at
+    ``payload_position`` with attitude ``payload_rpy``, every cable taut at the spread of
+    :class:`TeamParams`, every vehicle level and at rest."""
+
+    payload_position: tuple[float, float, float] = ranged(
+        (0.0, 0.0, -2.0), COORDINATE, "payload position [m] (z down)")
+    payload_rpy: tuple[float, float, float] = ranged(
+        (0.0, 0.0, 0.0), _TILT, "payload roll, pitch, yaw [rad] (ZYX)")
+
+
+def spread_directions(attachments: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """Unit horizontal directions (N, 3) in I from the payload's centre through each
+    attachment, ``R a_i`` projected on the horizontal plane; evenly in azimuth (vehicle 1
+    along +x) where an attachment is within 1 mm of the vertical through the centre."""
+    count = len(attachments)
+    out = np.zeros((count, 3))
+    for i, a in enumerate(attachments):
+        radial = (rotation @ a)[:2]
+        norm = float(np.hypot(*radial))
+        angle = math.atan2(radial[1], radial[0]) if norm > 1e-3 else 2.0 * math.pi * i / count
+        out[i, :2] = math.cos(angle), math.sin(angle)
+    return out
