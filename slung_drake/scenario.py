@@ -494,7 +494,7 @@ def _check_start(reader: TableReader, scenario: TeamScenario) -> None:
                                   f"{distance:.3g} m apart, closer than min_vehicle_distance "
                                   f"= {least:g} m; allowed: a spread, attachments and cables "
                                   "that start them at least that far apart")
-    lowest = payload[2] + 0.5 * max(scenario.payload.size)
+    lowest = payload[2] + scenario.payload.reach
     if lowest >= 0.0 or np.any(vehicles[:, 2] >= 0.0):
         raise reader.fail("initial.payload_position", f"{list(payload[:3])} puts the payload "
                           "or a vehicle at or below the ground; allowed: every body above z = "

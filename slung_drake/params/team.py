@@ -64,6 +64,14 @@ class PayloadParams(ParamSet):
     def rigid(self) -> bool:
         return self.kind == "rigid"
 
+    @property
+    def reach(self) -> float:
+        """The radius of its bounding sphere about the centre [m], in any attitude: half the
+        box's diagonal (a point's: its radius). Ground contact and clearance use it."""
+        if self.shape == "point":
+            return 0.5 * self.size[0]
+        return 0.5 * float(np.linalg.norm(self.size))
+
 
 @dataclass(frozen=True)
 class TeamMember(ParamSet):

@@ -32,13 +32,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from slung_drake.control.allocation import MotorEnvelope
+from slung_drake.params.scenario import TeamScenario, rpy_rotation
 from slung_drake.physics.aero import drag_force
 from slung_drake.physics.rotor import RotorModel
 from slung_drake.scenario import LoadCircleSpec, Scenario
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
 __all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "belief_disagreement",
-           "load_circle_thrust"]
+           "load_circle_thrust", "team_hover_statics"]
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ def load_circle_thrust(quad_mass: float, load_mass: float, cable_length: float,
     return math.hypot((quad_mass + load_mass) * gravity, horizontal)
 
 
-def _motor_thrust(scenario: Scenario) -> float:
+def _motor_thrust(scenario: Scenario | TeamScenario) -> float:
     """All four rotors at full speed [N], the most any controller can have."""
     vehicle, env = scenario.vehicle, scenario.environment
     envelope = MotorEnvelope(RotorModel.from_params(vehicle, env), vehicle.min_rotor_speed,
@@ -119,9 +120,12 @@ def belief_disagreement(scenario: Scenario) -> str | None:
             f"needs {believed_need:.1f} N)")
 
 
-def feasibility_warnings(scenario: Scenario) -> list[str]:
+def feasibility_warnings(scenario: Scenario | TeamScenario) -> list[str]:
     """One line per steady thrust beyond the NMPC's planned bound or the motors, and one
-    where belief and truth disagree on holding the load (:func:`belief_disagreement`)."""
+    where belief and truth disagree on holding the load (:func:`belief_disagreement`); for a
+    team, :func:`team_warnings`."""
+    if isinstance(scenario, TeamScenario):
+        return team_warnings(scenario)
     disagreement = belief_disagreement(scenario)
     lines = [] if disagreement is None else [disagreement]
     for n in thrust_needs(scenario):
@@ -133,4 +137,56 @@ def feasibility_warnings(scenario: Scenario) -> list[str]:
                          f"({100 * n.share_of_motors:.0f} % of the motors' {n.motors:.1f} N), "
                          f"beyond the NMPC's {n.planned:.1f} N that keeps the attitude "
                          "torque reserve: expect it to fall short")
+    return lines
+
+
+def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
+    """A team's hover at the start's spread: each cable's tension [N] and each vehicle's
+    thrust magnitude [N], the payload at rest at its start attitude.
+
+    Cable i leaves the payload at ``q_i`` towards its vehicle along ``u_i = sin(a) o_i - cos(a)
+    e3`` (``o_i`` the horizontal spread direction, ``a`` the spread; z down). The tensions are
+    the least-norm ``t`` with ``sum t_i u_i = m g e3`` and, for a rigid payload, ``sum (R a_i) x
+    t_i u_i = 0`` (the weight held without a moment): for a symmetric point payload each is
+    ``m g / (N cos a)``. A negative entry means this spread cannot hold the payload still
+    with taut cables. The vehicle holds ``M g e3 - t_i u_i`` against its thrust:
+    ``|T_i| = |M g e3 - t_i u_i|``."""
+    payload, vehicles = scenario.start()
+    rotation = rpy_rotation(payload[3:6])
+    arms = scenario.attachments @ rotation.T
+    directions = (vehicles - (payload[:3] + arms)) / scenario.cable_lengths[:, None]
+    g, e3 = scenario.environment.gravity, np.array([0.0, 0.0, 1.0])
+    rows = [directions.T]
+    if scenario.payload.rigid:
+        rows.append(np.cross(arms, directions).T)
+    matrix = np.vstack(rows)
+    target = np.concatenate([scenario.payload.mass * g * e3, np.zeros(len(matrix) - 3)])
+    tensions = np.linalg.lstsq(matrix, -target, rcond=None)[0]
+    thrusts = np.linalg.norm(scenario.vehicle.mass * g * e3 - tensions[:, None] * directions,
+                             axis=1)
+    return tensions, thrusts
+
+
+def team_warnings(scenario: TeamScenario) -> list[str]:
+    """A team's lines: a vehicle whose hover thrust at the spread exceeds the motors or
+    Table 1's thrust bound, a cable beyond the tension bounds, a spread that cannot hold the
+    payload with every cable taut (:func:`team_hover_statics`)."""
+    tensions, thrusts = team_hover_statics(scenario)
+    motors, bound = _motor_thrust(scenario), -scenario.constraints.thrust_min
+    name, lines = scenario.name, []
+    worst = int(np.argmax(thrusts))
+    if thrusts[worst] > motors:
+        lines.append(f"{name}: vehicle {worst + 1}'s hover at the {scenario.team.cable_angle_deg:g}"
+                     f" deg spread needs {thrusts[worst]:.1f} N of thrust, more than the "
+                     f"motors' {motors:.1f} N: no controller can fly it")
+    elif thrusts[worst] > bound:
+        lines.append(f"{name}: vehicle {worst + 1}'s hover needs {thrusts[worst]:.1f} N of "
+                     f"thrust, beyond Table 1's {bound:.1f} N: expect it to fall short")
+    if np.min(tensions) < scenario.team.min_tension:
+        lines.append(f"{name}: cable {int(np.argmin(tensions)) + 1} holds {np.min(tensions):.2f}"
+                     f" N at the spread, below min_tension = {scenario.team.min_tension:g} N: "
+                     "the spread cannot hold the payload with every cable taut")
+    if np.max(tensions) > scenario.max_tension:
+        lines.append(f"{name}: cable {int(np.argmax(tensions)) + 1} holds {np.max(tensions):.1f}"
+                     f" N at the spread, above the {scenario.max_tension:.1f} N ceiling")
     return lines

@@ -20,7 +20,7 @@ from slung_drake.params import INPUT_NAMES, STATE_NAMES, ControlConstraints
 from slung_drake.physics.dynamics import load_positions
 
 __all__ = ["METRIC_KEYS", "STEADY_DELAY_S", "STEADY_WINDOW_S", "FlightLog", "chi2_quantile",
-           "compute_metrics", "rmsd", "settling_time", "format_table"]
+           "compute_metrics", "rmsd", "settling_time", "format_table", "solve_ms"]
 
 #: The keys of every metrics object, in report order.
 METRIC_KEYS: tuple[str, ...] = (
@@ -125,7 +125,9 @@ def _violations(log: FlightLog, limits: ControlConstraints, cable_length: float)
     return int(np.count_nonzero(bad))
 
 
-def _ms(values: np.ndarray, q: float | None) -> float | None:
+def solve_ms(values: np.ndarray, q: float | None) -> float | None:
+    """The ``q``-th percentile (the maximum for None) of solve times [s], in ms; None if
+    there are none."""
     if values.size == 0:
         return None
     seconds = np.max(values) if q is None else np.percentile(values, q)
@@ -160,9 +162,9 @@ def compute_metrics(log: FlightLog, limits: ControlConstraints, cable_length: fl
                          and log.slack_time.size else 0.0),
         "load_settling_s": settling_time(log.time, swing_error, SWING_SETTLED_M),
         "max_swing_m": float(np.max(swing_error)),
-        "solve_ms_median": _ms(log.solve_times, 50),
-        "solve_ms_p95": _ms(log.solve_times, 95),
-        "solve_ms_max": _ms(log.solve_times, None),
+        "solve_ms_median": solve_ms(log.solve_times, 50),
+        "solve_ms_p95": solve_ms(log.solve_times, 95),
+        "solve_ms_max": solve_ms(log.solve_times, None),
         "solver_failures": int(log.solver_failures),
         "solver_suboptimal": int(log.solver_suboptimal),
         "wall_s": float(wall_s),

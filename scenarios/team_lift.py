@@ -1,0 +1,15 @@
+"""Two vehicles lift a 3 kg point payload that one cannot (scenarios/team_lift.toml).
+
+Run it (the same options as `slung-drake run`; edit team_lift.toml beside this file to change it):
+
+    python scenarios/team_lift.py [--controller NAME ...] [--duration S]
+                              [--out DIR] [--meshcat]
+"""
+
+import sys
+from pathlib import Path
+
+from slung_drake.cli import scenario_script_main
+
+if __name__ == "__main__":
+    sys.exit(scenario_script_main(Path(__file__).with_suffix(".toml")))

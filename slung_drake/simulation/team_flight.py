@@ -1,0 +1,120 @@
+"""One team flight: a team scenario's closed loop built around one registered controller's
+team factory and flown, its metrics and its record.
+
+The team counterpart of :mod:`slung_drake.simulation.flight` (which it reuses for the
+reference and the progress bar): :func:`fly_team` builds the loop
+(:func:`team_closed_loop`, :func:`slung_drake.simulation.team_wiring.build_team_loop`),
+simulates it and returns a :class:`TeamRun` with ``metrics.json``'s keys
+(:data:`slung_drake.simulation.team_metrics.TEAM_METRIC_KEYS` and ``vehicles``) and the
+:class:`~slung_drake.simulation.team_record.TeamRecord` the plots and the replay draw.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from slung_drake import controllers as registry
+from slung_drake.control.reference import YawSchedule
+from slung_drake.layouts import PlantState
+from slung_drake.params.scenario import TeamScenario, rpy_rotation
+from slung_drake.physics.envelope import StopReason
+from slung_drake.simulation.closed_loop import SimulationResult
+from slung_drake.simulation.flight import ProgressBar, build_reference
+from slung_drake.simulation.team_metrics import TeamLog, compute_team_metrics
+from slung_drake.simulation.team_record import TeamRecord
+from slung_drake.simulation.team_wiring import (
+    TeamLoop,
+    build_team_loop,
+    cable_signal,
+    vehicle_signal,
+)
+
+__all__ = ["TeamRun", "fly_team", "team_closed_loop", "team_record"]
+
+
+@dataclass(frozen=True)
+class TeamRun:
+    """One controller's flight of a team scenario."""
+
+    controller: str
+    result: SimulationResult
+    metrics: dict[str, Any]
+    solve_times: np.ndarray  #: per-control-step solve times [s] (empty if it reports none)
+    record: TeamRecord
+
+    @property
+    def stopped(self) -> StopReason | None:
+        return self.result.stopped
+
+
+def team_closed_loop(scenario: TeamScenario, controller_name: str, **options: Any) -> TeamLoop:
+    """The team loop :func:`fly_team` simulates, around the team controller that
+    ``controller_name``'s ``team`` factory builds; a controller without one is refused
+    (``ValueError``, one line)."""
+    problem = registry.unsupported_problem(controller_name, scenario)
+    if problem is not None:
+        raise ValueError(f"{scenario.name}: {problem}")
+    found = registry.entry(controller_name)
+    payload, vehicles = scenario.start()
+    return build_team_loop(
+        scenario.vehicle, scenario.environment, scenario.payload, scenario.members,
+        found.team(scenario, **registry.options_for(controller_name, **options)),
+        build_reference(scenario), YawSchedule(scenario.yaw_schedule), payload, vehicles,
+        gust=scenario.gust, low_level=scenario.low_level, constraints=scenario.constraints,
+        controller_logs=True)
+
+
+def _vehicles(result: SimulationResult, count: int, name: str) -> np.ndarray:
+    """(K, N, n): a per-vehicle signal stacked over the vehicles."""
+    return np.stack([result[vehicle_signal(i, name)] for i in range(1, count + 1)], axis=1)
+
+
+def team_record(scenario: TeamScenario, result: SimulationResult) -> TeamRecord:
+    """The record of one team flight (:class:`TeamRecord`)."""
+    count = scenario.num_vehicles
+    payload = result["payload_state"]
+    attachments = scenario.attachments
+    attached = np.stack([payload[k, :3] + attachments @ rpy_rotation(payload[k, 3:6]).T
+                         for k in range(len(result.time))])
+    vehicles = _vehicles(result, count, "quad_state")
+    return TeamRecord(
+        t=result.time, payload_position=payload[:, :3], payload_rpy=payload[:, 3:6],
+        vehicle_position=vehicles[:, :, PlantState.POSITION],
+        vehicle_euler=vehicles[:, :, PlantState.EULER], attachment_position=attached,
+        tension=np.column_stack([result[cable_signal(i)][:, 0] for i in range(1, count + 1)]),
+        slack=result["slack"], inputs=_vehicles(result, count, "u"),
+        reference=result["payload_reference"], wind_velocity=result["wind"],
+        payload=scenario.payload)
+
+
+def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = None,
+             duration: float | None = None, progress: bool = True,
+             on_progress: Callable[[float], None] | None = None) -> TeamRun:
+    """Fly one controller's team law through ``scenario`` on the detailed plants.
+
+    ``on_progress``, when there is no progress bar, is called with the simulated time [s]
+    after each hundredth of the flight; an exception it raises ends the flight."""
+    duration = scenario.duration if duration is None else duration
+    closed = team_closed_loop(scenario, controller_name, solver=solver)
+    bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
+    result = closed.simulate(duration, on_progress=on_progress if bar is None else bar.update,
+                             stop_on_model_error=True)
+    if bar is not None:
+        bar.close()
+    count = scenario.num_vehicles
+    failures = (int(result["qp_failures"][-1, 0]) if "qp_failures" in result.signals else 0)
+    log = TeamLog(
+        time=result.time, payload=result["payload_state"],
+        reference=result["payload_reference"], vehicles=_vehicles(result, count, "quad_state"),
+        u=_vehicles(result, count, "u"),
+        clipped_count=_vehicles(result, count, "clipped_count")[:, :, 0],
+        tension=np.column_stack([result[cable_signal(i)][:, 0] for i in range(1, count + 1)]),
+        slack_events=result["slack_events"][:, 0], slack_time=result["slack_time"][:, 0],
+        rigid=scenario.payload.rigid, payload_depth=scenario.payload.reach,
+        solve_times=np.array([]), solver_failures=failures)
+    metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
+    return TeamRun(controller_name, result, metrics, np.array([]), team_record(scenario, result))

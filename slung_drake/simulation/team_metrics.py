@@ -1,0 +1,142 @@
+"""Flight metrics of a team carrying one payload (``metrics.json`` for a team file).
+
+The payload's metrics are new; the single vehicle's scalars are kept, each the worst vehicle
+or cable (the most tilted vehicle, the lowest and highest thrust command, the longest motor
+clipping, the least and greatest tension of any cable); every vehicle's own values are in a
+``vehicles`` list. Frames: the paper's inertial frame (z down: the ground z = 0 is reached
+from below). The attitude error of a rigid payload is the angle of ``R_ref' R`` (the rotation
+taking the reference attitude, level at the reference yaw, to the flown one) [rad]; its tilt
+the angle between its body z axis and the vertical. A point payload has neither (null).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from slung_drake.params import ControlConstraints
+from slung_drake.params.scenario import rpy_rotation
+from slung_drake.simulation.metrics import rmsd, solve_ms
+
+__all__ = ["TEAM_METRIC_KEYS", "VEHICLE_METRIC_KEYS", "TeamLog", "compute_team_metrics"]
+
+#: The keys of a team's metrics object, in report order (then ``vehicles``, a list).
+TEAM_METRIC_KEYS: tuple[str, ...] = (
+    "rmsd_payload_m", "rmsd_payload_attitude_rad", "max_payload_tilt_rad",
+    "min_vehicle_distance_m", "max_tilt_rad", "thrust_min_n", "thrust_max_n",
+    "motor_clipping_s", "constraint_violations", "ground_contact_s", "min_cable_tension_n",
+    "max_cable_tension_n", "slack_events", "slack_time_s", "solve_ms_median", "solve_ms_p95",
+    "solve_ms_max", "solver_failures", "wall_s", "realtime_factor",
+)
+#: The keys of each entry of ``vehicles``.
+VEHICLE_METRIC_KEYS: tuple[str, ...] = (
+    "max_tilt_rad", "thrust_min_n", "thrust_max_n", "motor_clipping_s",
+    "constraint_violations", "min_cable_tension_n", "max_cable_tension_n",
+)
+
+
+@dataclass(frozen=True)
+class TeamLog:
+    """The arrays a team's metrics need, on one time grid of K samples, N vehicles.
+
+    Attributes:
+        time: (K,) [s].
+        payload: (K, 12) payload state (position, rpy, velocity, body rates).
+        reference: (K, 4) the payload's reference ``(x, y, z, yaw)``.
+        vehicles: (K, N, 12) each vehicle's plant state.
+        u: (K, N, 3) each vehicle's command (phi_dot, theta_dot, T).
+        clipped_count: (K, N) rotors clipped per vehicle.
+        tension: (K, N) each cable's tension [N].
+        slack_events: (K,) cumulative taut-to-slack transitions of all cables.
+        slack_time: (K,) cumulative time with a cable slack [s].
+        rigid: whether the payload has an attitude.
+        payload_depth: how far the payload reaches below its centre [m] (ground contact).
+        solve_times: the controller's solve times [s] (empty if it reports none).
+        solver_failures: the controller's counted failures.
+    """
+
+    time: np.ndarray
+    payload: np.ndarray
+    reference: np.ndarray
+    vehicles: np.ndarray
+    u: np.ndarray
+    clipped_count: np.ndarray
+    tension: np.ndarray
+    slack_events: np.ndarray
+    slack_time: np.ndarray
+    rigid: bool
+    payload_depth: float
+    solve_times: np.ndarray
+    solver_failures: int = 0
+
+
+def _attitude_errors(log: TeamLog) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's attitude error angle and tilt [rad] (module docstring)."""
+    errors, tilts = np.empty(log.time.size), np.empty(log.time.size)
+    for k, (rpy, yaw) in enumerate(zip(log.payload[:, 3:6], log.reference[:, 3])):
+        rotation = rpy_rotation(rpy)
+        relative = rpy_rotation((0.0, 0.0, yaw)).T @ rotation
+        errors[k] = math.acos(min(1.0, max(-1.0, 0.5 * (np.trace(relative) - 1.0))))
+        tilts[k] = math.acos(min(1.0, max(-1.0, rotation[2, 2])))
+    return errors, tilts
+
+
+def _vehicle(log: TeamLog, i: int, limits: ControlConstraints, dt: float) -> dict[str, Any]:
+    euler, u = log.vehicles[:, i, 3:6], log.u[:, i]
+    phi, theta = euler[:, 0], euler[:, 1]
+    tilt = np.arccos(np.clip(np.cos(phi) * np.cos(theta), -1.0, 1.0))
+    tol = 1e-9
+    bad = ((np.abs(u[:, 0]) > limits.roll_rate_max + tol)
+           | (np.abs(u[:, 1]) > limits.pitch_rate_max + tol)
+           | (u[:, 2] < limits.thrust_min - tol) | (u[:, 2] > limits.thrust_max + tol)
+           | (np.abs(phi) > limits.roll_max) | (np.abs(theta) > limits.pitch_max))
+    return {"max_tilt_rad": float(np.max(tilt)), "thrust_min_n": float(np.min(u[:, 2])),
+            "thrust_max_n": float(np.max(u[:, 2])),
+            "motor_clipping_s": float(np.count_nonzero(log.clipped_count[:, i] > 0) * dt),
+            "constraint_violations": int(np.count_nonzero(bad)),
+            "min_cable_tension_n": float(np.min(log.tension[:, i])),
+            "max_cable_tension_n": float(np.max(log.tension[:, i]))}
+
+
+def compute_team_metrics(log: TeamLog, limits: ControlConstraints,
+                         wall_s: float) -> dict[str, Any]:
+    """Every metric of :data:`TEAM_METRIC_KEYS` and the ``vehicles`` list for one run."""
+    dt = float(np.median(np.diff(log.time))) if log.time.size > 1 else 0.0
+    count = log.vehicles.shape[1]
+    per_vehicle = [_vehicle(log, i, limits, dt) for i in range(count)]
+    positions = log.vehicles[:, :, 0:3]
+    distances = [np.linalg.norm(positions[:, i] - positions[:, j], axis=1)
+                 for i in range(count) for j in range(i + 1, count)]
+    ground = np.nonzero((log.payload[:, 2] + log.payload_depth >= 0.0)
+                        | np.any(positions[:, :, 2] >= 0.0, axis=1))[0]
+    errors, tilts = _attitude_errors(log) if log.rigid else (None, None)
+    simulated = float(log.time[-1] - log.time[0]) if log.time.size else 0.0
+    worst = {key: pick(v[key] for v in per_vehicle) for key, pick in (
+        ("max_tilt_rad", max), ("thrust_min_n", min), ("thrust_max_n", max),
+        ("motor_clipping_s", max), ("min_cable_tension_n", min),
+        ("max_cable_tension_n", max))}
+    metrics = {
+        "rmsd_payload_m": rmsd(log.payload[:, 0:3], log.reference[:, 0:3]),
+        "rmsd_payload_attitude_rad": (None if errors is None
+                                      else float(np.sqrt(np.mean(errors ** 2)))),
+        "max_payload_tilt_rad": None if tilts is None else float(np.max(tilts)),
+        "min_vehicle_distance_m": (float(min(np.min(d) for d in distances)) if distances
+                                   else None),
+        **worst,
+        "constraint_violations": sum(v["constraint_violations"] for v in per_vehicle),
+        "ground_contact_s": float(log.time[ground[0]]) if ground.size else None,
+        "slack_events": int(log.slack_events[-1]) if log.slack_events.size else 0,
+        "slack_time_s": float(log.slack_time[-1]) if log.slack_time.size else 0.0,
+        "solve_ms_median": solve_ms(log.solve_times, 50),
+        "solve_ms_p95": solve_ms(log.solve_times, 95),
+        "solve_ms_max": solve_ms(log.solve_times, None),
+        "solver_failures": int(log.solver_failures),
+        "wall_s": float(wall_s),
+        "realtime_factor": simulated / wall_s if wall_s > 0 else math.inf,
+    }
+    metrics = {key: metrics[key] for key in TEAM_METRIC_KEYS}
+    metrics["vehicles"] = per_vehicle
+    return metrics
