@@ -58,6 +58,9 @@ __all__ = [
     "PlantState",
     "LoadState",
     "CableState",
+    "PayloadState",
+    "NUM_PAYLOAD_STATES",
+    "PAYLOAD_STATE_NAMES",
     "Input",
     "LayoutMismatchError",
     "port_layout",
@@ -79,6 +82,11 @@ LOAD_STATE_NAMES: tuple[str, ...] = ("r", "s", "r_dot", "s_dot")
 #: ``SlungLoad``'s continuous state: the whole offset ``rho = (r, s, zeta)`` in I and its rate
 #: (the first two of each pair are :data:`LOAD_STATE_NAMES`' quantities).
 CABLE_STATE_NAMES: tuple[str, ...] = ("r", "s", "zeta", "r_dot", "s_dot", "zeta_dot")
+#: ``Payload``'s continuous state (the team's shared load, slung_drake/systems/payload.py):
+#: position in I, ZYX roll, pitch, yaw, velocity in I, angular velocity in the payload's body
+#: frame [m, rad, m/s, rad/s]; the same order as the plant's state.
+PAYLOAD_STATE_NAMES: tuple[str, ...] = (
+    "x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "omega_x", "omega_y", "omega_z")
 #: Top-level command order: roll rate, pitch rate [rad/s], collective thrust [N] (< 0 lifts).
 INPUT_NAMES: tuple[str, ...] = ("phi_dot", "theta_dot", "T")
 
@@ -87,6 +95,7 @@ NUM_PLANT_STATES = len(PLANT_STATE_NAMES)
 NUM_LOAD_STATES = len(LOAD_STATE_NAMES)
 NUM_CABLE_STATES = len(CABLE_STATE_NAMES)
 NUM_INPUTS = len(INPUT_NAMES)
+NUM_PAYLOAD_STATES = len(PAYLOAD_STATE_NAMES)
 
 
 def _span(names: tuple[str, ...], first: str, last: str) -> slice:
@@ -153,6 +162,26 @@ class CableState:
                                             "zeta_dot")
     RHO = _span(NAMES, "r", "zeta")              #: rho = (r, s, zeta) in I [m]
     RHO_DOT = _span(NAMES, "r_dot", "zeta_dot")  #: its rate in I [m/s]
+
+
+class PayloadState:
+    """Indices of ``Payload``'s state (docs/team_physics.md); a namespace, not instantiated.
+
+    A point payload uses the same vector with the attitude and angular velocity held at 0.
+    """
+
+    TITLE = "payload layout"
+    PORT = "payload_state"  #: name of the port that carries this layout
+    NAMES = PAYLOAD_STATE_NAMES
+    SIZE = NUM_PAYLOAD_STATES
+    X, Y, Z = _at(NAMES, "x", "y", "z")
+    PHI, THETA, PSI = _at(NAMES, "phi", "theta", "psi")
+    VX, VY, VZ = _at(NAMES, "vx", "vy", "vz")
+    OMEGA_X, OMEGA_Y, OMEGA_Z = _at(NAMES, "omega_x", "omega_y", "omega_z")
+    POSITION = _span(NAMES, "x", "z")                #: (x, y, z) in I [m]
+    EULER = _span(NAMES, "phi", "psi")               #: (phi, theta, psi) [rad]
+    VELOCITY = _span(NAMES, "vx", "vz")              #: (vx, vy, vz) in I [m/s]
+    ANGULAR_VELOCITY = _span(NAMES, "omega_x", "omega_z")  #: in the payload body frame [rad/s]
 
 
 class Input:

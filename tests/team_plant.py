@@ -1,0 +1,80 @@
+"""N detailed plants and one ``Payload`` wired open loop (no controller), for the team tests.
+
+Each ``QuadrotorPlant`` i: its ``plant_state`` and ``non_cable_force`` to the payload's
+``vehicle{i}_plant_state`` and ``vehicle{i}_force``, the payload's ``cable{i}_force`` and
+``cable{i}_snap`` back to its ``external_force`` and ``cable_snap``. The rotors run at fixed
+speeds (a number or 4 signed speeds per vehicle) or from a function of time. The closed-loop
+team wiring belongs to the package; this is the tests' open-loop stand-in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from slung_drake.params import EnvironmentParams, VehicleParams
+from slung_drake.rotor import NUM_ROTORS, SPIN_DIRECTIONS
+from slung_drake.systems.payload import Payload
+from slung_drake.systems.quadrotor import QuadrotorPlant
+
+RotorCommand = float | Sequence[float] | Callable[[float], np.ndarray]
+
+
+class _TimedRotors(LeafSystem):
+    """Signed rotor speeds (4) [rad/s] as a function of time."""
+
+    def __init__(self, speeds: Callable[[float], np.ndarray]) -> None:
+        super().__init__()
+        self._speeds = speeds
+        self.DeclareVectorOutputPort("rotor_speeds", NUM_ROTORS, self._calc,
+                                     {self.time_ticket()})
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(np.asarray(self._speeds(context.get_time()), dtype=float))
+
+
+@dataclass(frozen=True)
+class TeamPlant:
+    """The built diagram and its subsystems."""
+
+    diagram: Diagram
+    vehicles: list[QuadrotorPlant]
+    payload: Payload
+
+
+def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: EnvironmentParams,
+               rotors: Sequence[RotorCommand], *, flapping: bool = True,
+               body_drag: bool = True) -> TeamPlant:
+    """The team: vehicle i with ``rotors[i]``: a magnitude (every rotor at it, signed by its
+    spin direction), 4 signed speeds, or a function of time returning 4 signed speeds."""
+    if not len(vehicles) == len(rotors) == payload.num_cables:
+        raise ValueError("team_plant: one vehicle and one rotor command per cable")
+    builder = DiagramBuilder()
+    plants = []
+    for i, (vehicle, command) in enumerate(zip(vehicles, rotors, strict=True), start=1):
+        plant = builder.AddSystem(QuadrotorPlant(vehicle, env, flapping=flapping,
+                                                 body_drag=body_drag))
+        plant.set_name(f"vehicle{i}")
+        if callable(command):
+            source = builder.AddSystem(_TimedRotors(command))
+        else:
+            speeds = np.asarray(command, dtype=float)
+            source = builder.AddSystem(ConstantVectorSource(
+                SPIN_DIRECTIONS * speeds if speeds.ndim == 0 else speeds))
+        builder.Connect(source.get_output_port(), plant.GetInputPort("rotor_speeds"))
+        plants.append(plant)
+    builder.AddSystem(payload)
+    payload.set_name("payload")
+    for i, plant in enumerate(plants, start=1):
+        builder.Connect(plant.GetOutputPort("plant_state"),
+                        payload.GetInputPort(f"vehicle{i}_plant_state"))
+        builder.Connect(plant.GetOutputPort("non_cable_force"),
+                        payload.GetInputPort(f"vehicle{i}_force"))
+        builder.Connect(payload.GetOutputPort(f"cable{i}_force"),
+                        plant.GetInputPort("external_force"))
+        builder.Connect(payload.GetOutputPort(f"cable{i}_snap"), plant.GetInputPort("cable_snap"))
+    return TeamPlant(diagram=builder.Build(), vehicles=plants, payload=payload)
