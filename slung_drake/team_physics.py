@@ -56,11 +56,12 @@ __all__ = [
 
 #: Baumgarte stabilisation: the gap phi of every taut cable obeys
 #: ``phi_ddot + 2 w phi_dot + w^2 phi = 0`` with this w [rad/s] (critically damped): a drift of
-#: the holonomic constraint (one step's integration error, the vehicles and the payload being
-#: integrated by different blocks) decays in a few 1 / w, while the constraint's own dynamics
-#: are untouched (on the constraint the terms are 0). 10 rad/s is well above the payload's
-#: pendulum modes (~2.5 rad/s on 1.5 m) and low enough not to make the flight stiff.
-BAUMGARTE_RATE = 10.0
+#: the holonomic constraint (integration error; the vehicles and the payload are integrated by
+#: different blocks, so no one block can project them back) decays in a few 1 / w, while the
+#: constrained motion itself is untouched (on the constraint the terms are 0). Measured, a
+#: coasting spinning team over 10 s at accuracy 1e-6: max |phi| 3.0e-7 m without, 9.1e-9 m with
+#: w = 5 (7.4e-9 m with 10, 3.5e-9 m with 20, but 25 % and 70 % more steps; 5 costs 4 %).
+BAUMGARTE_RATE = 5.0
 #: A slack cable at its length separating slower than this [m/s] per metre grazes it.
 SNAP_GRAZING_SPEED = 1e-9
 
