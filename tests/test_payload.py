@@ -27,6 +27,7 @@ from pydrake.systems.framework import (
 )
 from team_plant import team_plant
 
+from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
 from slung_drake.systems.payload import Payload
@@ -344,45 +345,53 @@ def test_coasting_spinning_team_conserves_energy(kind: str):
 
 
 def test_double_snap_conserves_momentum():
-    # Two vehicles flying apart from a rigid bar (rotating about x) on slack cables, all
+    # Vehicles 1 and 2 fly apart from a rigid bar (rotating about x) on slack cables, all
     # falling freely: mirror images in x, so both cables reach their length at the same
-    # instant. One impulse LCP: the vehicles' jumps arrive on cable{i}_snap.
+    # instant. Vehicle 3 swings on a taut cable in the mirror plane (its centripetal pull keeps
+    # it taut): the double snap jerks it through that cable too. One impulse LCP; every
+    # vehicle's share arrives on its cable{i}_snap.
     l = 1.0
-    attachments = np.array([[0.3, 0.1, 0.0], [-0.3, 0.1, 0.0]])
-    payload = Payload(1.5, [l, l], [M, M], kind="rigid", inertia=(0.05, 0.07, 0.09),
+    attachments = np.array([[0.3, 0.1, 0.0], [-0.3, 0.1, 0.0], [0.0, -0.2, 0.0]])
+    payload = Payload(1.5, [l] * 3, [M] * 3, kind="rigid", inertia=(0.05, 0.07, 0.09),
                       attachments=attachments, env=ENV)
-    team = team_plant([VEHICLE] * 2, payload, ENV, [0.0, 0.0], body_drag=False)
+    team = team_plant([VEHICLE] * 3, payload, ENV, [0.0] * 3, body_drag=False)
     simulator = _simulator(team.diagram, 1e-9)
     context = simulator.get_mutable_context()
-    for sign, vehicle in zip((1.0, -1.0), team.vehicles, strict=True):
+    spin = 1.0  # the bar's rate about x [rad/s]
+    for sign, vehicle in zip((1.0, -1.0), team.vehicles[:2], strict=True):
         p = np.array([sign * 0.8, 0.2, -0.4])
         v = np.array([sign * 1.5, 0.4, -0.3])
         vehicle.GetMyMutableContextFromRoot(context).SetContinuousState(_state(p, v))
+    p3 = attachments[2] + np.array([0.0, -l, 0.0])
+    v3 = np.cross([spin, 0.0, 0.0], attachments[2]) + np.array([0.0, 0.0, 2.0])
+    team.vehicles[2].GetMyMutableContextFromRoot(context).SetContinuousState(_state(p3, v3))
     state = np.zeros(12)
-    state[PayloadState.OMEGA_X] = 1.0
+    state[PayloadState.OMEGA_X] = spin
     payload_context = payload.GetMyMutableContextFromRoot(context)
-    payload.set_payload_state(payload_context, state, slack=[True, True])
-    total_mass = 2 * M + payload.mass
+    payload.set_payload_state(payload_context, state, slack=[True, True, False])
+    total_mass = 3 * M + payload.mass
     linear0, angular0, kinetic0, potential0 = _momenta(team, context)
-    seen = set()  # the snap count after every step: 0 then 2, never 1 (one double snap)
+    seen = set()  # (snap count, cable 3 slack) after every step
 
     def monitor(root: Context) -> EventStatus:
-        seen.add(float(payload.GetOutputPort("snaps").Eval(payload_context)[0]))
+        seen.add((float(payload.GetOutputPort("snaps").Eval(payload_context)[0]),
+                  float(payload.GetOutputPort("slack").Eval(payload_context)[2])))
         return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
     simulator.AdvanceTo(0.5)
-    assert seen == {0.0, 2.0}
+    assert seen == {(0.0, 0.0), (2.0, 0.0)}  # one double snap, never one; cable 3 taut
     linear, angular, kinetic, potential = _momenta(team, context)
     # Free fall: P - (sum m) g t e3 is constant; gravity has no moment about the centre of
     # mass. 1e-9 relative: the snap is exact to rounding, the flight to the integrator's error
-    # (momentum is linear in the states: measured ~1e-14).
+    # (measured: 3e-13 of |P| = 5.8 N s, 2e-12 of |L| = 7.4 N m s; without vehicle 3's
+    # share of the jerk, 0.2 of |P|).
     gravity = total_mass * g * 0.5 * np.array([0.0, 0.0, 1.0])
-    scale = total_mass * 1.5
+    scale = np.linalg.norm(linear0)
     np.testing.assert_allclose(linear - gravity, linear0, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(angular, angular0, rtol=0, atol=1e-9 * np.linalg.norm(angular0))
     lost = kinetic0 + potential0 - kinetic - potential
-    assert lost > 1.0  # plastic: the snap took energy (measured 2.0 J)
+    assert lost > 1.0  # plastic: the snap took energy (measured 4.06 J)
     assert not payload.GetOutputPort("slack").Eval(payload_context).any()
 
 
@@ -467,3 +476,65 @@ def test_team_of_one_equals_slung_load():
         # Other states, other integration errors: measured 1.3e-9 m at accuracy 1e-8.
         np.testing.assert_allclose(ours[PayloadState.POSITION], position, rtol=0, atol=1e-6)
     assert np.linalg.norm(expected[-1] - expected[0]) > 1.0
+
+
+@pytest.mark.parametrize("restitution", [0.0, 0.5])
+def test_team_of_one_equals_slung_load_through_slack_and_snaps(restitution: float):
+    # The load tossed up and out on a slack cable under a hovering quad: free flight, snaps
+    # (seven with e = 0.5, the rebounds absorbed below REBOUND_SPEED_MIN), then taut.
+    load = LoadParams(restitution=restitution)
+    m, l = load.mass, load.cable_length
+    speed = math.sqrt((M + m) * g / (4.0 * VEHICLE.thrust_constant(ENV)))
+    rho, rho_dot = np.array([0.4, 0.2, 0.6]), np.array([1.0, 0.5, 2.5])  # |rho| = 0.75 < l
+    quad0 = _state(np.array([0.0, 0.0, -2.0]), np.array([0.5, 0.0, 0.0]))
+    accuracy = 1e-8  # witness isolation window 1e-10 s
+    times = np.linspace(0.05, 2.0, 40)
+    record = ("snaps", "slack_events", "slack", "slack_time")
+
+    diagram, quad, single = plant_with_load(VEHICLE, load, ENV, speed)
+    simulator = _simulator(diagram, accuracy)
+    context = simulator.get_mutable_context()
+    quad.GetMyMutableContextFromRoot(context).SetContinuousState(quad0)
+    single_context = single.GetMyMutableContextFromRoot(context)
+    single.set_load_state(single_context, rho, rho_dot)
+    expected = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        expected.append([single.GetOutputPort("load_position").Eval(single_context).copy(),
+                         [single.GetOutputPort(name).Eval(single_context)[0]
+                          for name in record]])
+
+    payload = Payload(m, [l], [M], restitution=restitution, drag_coeff=load.drag_coeff,
+                      drag_area=load.drag_area, env=ENV)
+    team = team_plant([VEHICLE], payload, ENV, [speed])
+    simulator = _simulator(team.diagram, accuracy)
+    context = simulator.get_mutable_context()
+    team.vehicles[0].GetMyMutableContextFromRoot(context).SetContinuousState(quad0)
+    payload_context = payload.GetMyMutableContextFromRoot(context)
+    state = np.zeros(12)
+    state[PayloadState.POSITION] = quad0[PlantState.POSITION] + rho
+    state[PayloadState.VELOCITY] = quad0[PlantState.VELOCITY] + rho_dot
+    payload.set_payload_state(payload_context, state, slack=[True])
+    for t, (position, counts) in zip(times, expected, strict=True):
+        simulator.AdvanceTo(t)
+        ours = payload.GetOutputPort("payload_state").Eval(payload_context)
+        # measured 8e-10 m (e = 0) and 9e-9 m (e = 0.5) at accuracy 1e-8
+        np.testing.assert_allclose(ours[PayloadState.POSITION], position, rtol=0, atol=1e-6)
+        # the records agree; times within the isolation windows (1e-10 s each)
+        np.testing.assert_allclose([payload.GetOutputPort(name).Eval(payload_context)[0]
+                                    for name in record], counts, rtol=0, atol=1e-8)
+    assert expected[-1][1][0] == (1.0 if restitution == 0.0 else 7.0)  # snaps
+
+
+def test_rigid_payload_refuses_gimbal_lock():
+    payload = Payload(1.0, [1.0], [M], kind="rigid", attachments=[[0.0, 0.0, -0.1]], env=ENV)
+    context = payload.CreateDefaultContext()
+    payload.GetInputPort("vehicle1_plant_state").FixValue(
+        context, _state(np.array([0.0, 0.0, -1.0]), np.zeros(3)))
+    payload.GetInputPort("vehicle1_force").FixValue(context, np.zeros(3))
+    state = np.zeros(12)
+    state[PayloadState.THETA] = math.pi / 2 - 1e-4
+    payload.set_payload_state(context, state, slack=[True])
+    with pytest.raises(GimbalLockError) as caught:
+        payload.EvalTimeDerivatives(context)
+    assert caught.value.block == payload.get_name()

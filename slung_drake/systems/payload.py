@@ -99,10 +99,13 @@ from slung_drake.team_physics import (
     snap_impulses,
 )
 
-__all__ = ["Payload", "SLACK_INSET", "MAX_VEHICLES"]
+__all__ = ["Payload", "SLACK_INSET", "MAX_GUARD_OFFSET", "MAX_VEHICLES"]
 
 #: A cable that goes slack starts with its snap guard this fraction of l below 0.
 SLACK_INSET = 1e-9
+#: ... but by at most this fraction of l: a snap found a step late (no witnesses) leaves the
+#: cable beyond its length, and a rebound from there must not lengthen the cable it snaps on.
+MAX_GUARD_OFFSET = 1e-6
 #: The LCP's pivoting is exact and cheap up to here (2^N principal subsets at worst).
 MAX_VEHICLES = 6
 _KINDS = ("point", "rigid")
@@ -140,19 +143,21 @@ class _Resolution:
 class Payload(LeafSystem):
     """The team's payload and its N cables (see the module docstring for ports and modes).
 
+    The ports as declared for N = 1; with N vehicles ``vehicle{i}_plant_state`` and
+    ``vehicle{i}_force`` repeat for i = 1 .. N before ``wind``, and ``cable{i}_force`` and
+    ``cable{i}_snap`` after ``payload_state``.
+
     .. pydrake_system::
 
         name: Payload
         input_ports:
         - vehicle1_plant_state
         - vehicle1_force
-        - ...
         - wind
         output_ports:
         - payload_state
         - cable1_force
         - cable1_snap
-        - ...
         - cable_tensions
         - slack
         - slack_events
@@ -401,8 +406,9 @@ class Payload(LeafSystem):
         restart = slack & (gap - record[self._offset] > -SLACK_INSET * lengths)
         if due is not None:
             restart |= due.snapping & slack
-        record[self._offset] = np.where(restart, gap + SLACK_INSET * lengths,
-                                        record[self._offset])
+        record[self._offset] = np.where(
+            restart, np.minimum(gap + SLACK_INSET * lengths, MAX_GUARD_OFFSET * lengths),
+            record[self._offset])
         time = context.get_time()
         if was_slack and not slack.any():
             record[self._slack_time] += time - record[self._slack_since]
