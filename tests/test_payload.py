@@ -108,7 +108,7 @@ def _momenta(team, context: Context) -> tuple[np.ndarray, np.ndarray, float, flo
 
 
 # Statics ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("n", [2, 3, 4])
+@pytest.mark.parametrize("n", [2, 3, 4, 6])
 def test_symmetric_hover_statics(n: int):
     # Every cable at `angle` from the vertical, spread evenly in azimuth, each vehicle's
     # non-cable force holding it still: each tension m g / (n cos a), nothing accelerates.
