@@ -27,6 +27,7 @@ from pydrake.systems.framework import (
 )
 from team_plant import team_plant
 
+from slung_drake.cable import snap
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
@@ -108,29 +109,37 @@ def _momenta(team, context: Context) -> tuple[np.ndarray, np.ndarray, float, flo
 
 
 # Statics ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["point", "rigid"])
 @pytest.mark.parametrize("n", [2, 3, 4, 6])
-def test_symmetric_hover_statics(n: int):
+def test_symmetric_hover_statics(n: int, kind: str):
     # Every cable at `angle` from the vertical, spread evenly in azimuth, each vehicle's
-    # non-cable force holding it still: each tension m g / (n cos a), nothing accelerates.
+    # non-cable force holding it still: each tension m g / (n cos a), nothing accelerates
+    # (rigid: attachments on a ring above the centre of mass of a yawed payload, each cable in
+    # the vertical plane through its attachment; the moments cancel by symmetry).
     m, l, angle = 1.5, 1.2, math.radians(35.0)
-    payload = Payload(m, [l] * n, [M] * n, env=ENV)
+    attachments = _ring(n, 0.25, -0.1, phase=0.3) if kind == "rigid" else np.zeros((n, 3))
+    yaw = 0.7 if kind == "rigid" else 0.0
+    euler = (0.0, 0.0, yaw)
+    payload = Payload(m, [l] * n, [M] * n, kind=kind, inertia=(0.05, 0.06, 0.08),
+                      attachments=attachments, env=ENV)
     context = payload.CreateDefaultContext()
-    offsets = _ring(n, l * math.sin(angle), -l * math.cos(angle), phase=0.3)  # p_i - x
+    R = payload_rotation(*euler)
     x0 = np.array([0.5, -1.0, -0.5])
+    offsets = _ring(n, l * math.sin(angle), -l * math.cos(angle), phase=0.3 + yaw)  # p_i - q_i
     expected = m * g / (n * math.cos(angle))
-    for i, offset in enumerate(offsets, start=1):
+    for i, (offset, a) in enumerate(zip(offsets, attachments, strict=True), start=1):
         payload.GetInputPort(f"vehicle{i}_plant_state").FixValue(
-            context, _state(x0 + offset, np.zeros(3)))
+            context, _state(x0 + R @ a + offset, np.zeros(3)))
         # holds vehicle i against its cable, whose pull on it is +t n, n = -offset / l
         payload.GetInputPort(f"vehicle{i}_force").FixValue(context, expected * offset / l)
     state = np.zeros(12)
-    state[PayloadState.POSITION] = x0
+    state[PayloadState.POSITION], state[PayloadState.EULER] = x0, euler
     payload.set_payload_state(context, state)
     tensions = payload.GetOutputPort("cable_tensions").Eval(context)
     # 1e-6 relative: the brief's; one LCP solve is exact to rounding (~1e-15).
     np.testing.assert_allclose(tensions, expected, rtol=1e-6)
     for i, offset in enumerate(offsets, start=1):
-        cable_force = payload.GetOutputPort(f"cable{i}_force").Eval(context)
+        cable_force = payload.GetOutputPort(f"cable{i}_force").Eval(context)  # on vehicle i
         vehicle_acceleration = (expected * offset / l + cable_force) / M
         np.testing.assert_allclose(vehicle_acceleration, 0.0, atol=1e-9)  # ~1e-15 rounding
     derivatives = payload.EvalTimeDerivatives(context).CopyToVector()
@@ -436,6 +445,28 @@ def test_snap_impulses_with_a_taut_cable_conserve_momentum():
 
 
 # A team of one is the single-vehicle model ----------------------------------------------------
+@pytest.mark.parametrize("restitution", [0.0, 0.5, 1.0])
+def test_one_cable_snap_is_slung_loads_snap(restitution: float):
+    # N = 1, point payload: the impulse LCP is cable.snap's closed form mu (1 + e) v_r.
+    M1, m, l = 4.0, 1.5, 1.5
+    rho = np.array([0.3, -0.4, 1.0])
+    rho *= l / np.linalg.norm(rho)
+    rho_dot = np.array([0.5, 0.2, 2.0])
+    quad_velocity = np.array([0.1, -0.3, 0.2])
+    payload = np.zeros(12)
+    payload[PayloadState.POSITION] = rho
+    payload[PayloadState.VELOCITY] = quad_velocity + rho_dot
+    jerk = snap_impulses(payload, False, m, np.ones(3), np.zeros((1, 3)), np.ones(1, bool),
+                         np.array([restitution]), np.zeros((1, 3)), quad_velocity[None, :],
+                         np.array([M1]))
+    single = snap(rho, rho_dot, M1, m, restitution)
+    assert single.restitution == restitution  # 2 m/s: no rebound absorbed
+    np.testing.assert_allclose(jerk.impulse[0], single.impulse, rtol=1e-14)
+    np.testing.assert_allclose(jerk.vehicle_dv[0], single.quad_velocity_change, atol=1e-15)
+    np.testing.assert_allclose(rho_dot + jerk.payload_dv - jerk.vehicle_dv[0], single.rho_dot,
+                               atol=1e-15)
+
+
 def test_team_of_one_equals_slung_load():
     load = LoadParams()
     m, l = load.mass, load.cable_length

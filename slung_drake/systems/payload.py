@@ -402,12 +402,15 @@ class Payload(LeafSystem):
         if going.any():
             slack = slack | going
             record[self._events] += float(np.sum(going))
-        # Every slack cable's guard starts strictly below 0 again (except one moving away).
-        restart = slack & (gap - record[self._offset] > -SLACK_INSET * lengths)
+        # Every slack cable's guard starts strictly below 0 again: the ones just made slack
+        # (gone slack, grazing, rebounding) and any whose guard is not below -SLACK_INSET l
+        # (at its length, not separating). Well inside, the offset is 0: the guard is the gap.
+        guard = gap - record[self._offset]
+        restart = going | (slack & (guard > -SLACK_INSET * lengths))
         if due is not None:
             restart |= due.snapping & slack
         record[self._offset] = np.where(
-            restart, np.minimum(gap + SLACK_INSET * lengths, MAX_GUARD_OFFSET * lengths),
+            restart, np.clip(gap + SLACK_INSET * lengths, 0.0, MAX_GUARD_OFFSET * lengths),
             record[self._offset])
         time = context.get_time()
         if was_slack and not slack.any():
