@@ -3,8 +3,8 @@
 Each ``QuadrotorPlant`` i: its ``plant_state`` and ``non_cable_force`` to the payload's
 ``vehicle{i}_plant_state`` and ``vehicle{i}_force``, the payload's ``cable{i}_force`` and
 ``cable{i}_snap`` back to its ``external_force`` and ``cable_snap``. The rotors run at fixed
-speeds (a number or 4 signed speeds per vehicle) or from a function of time. The closed-loop
-team wiring belongs to the package; this is the tests' open-loop stand-in.
+speeds (a number or 4 signed speeds per vehicle) or from a function of time, sampled and held.
+The closed-loop team wiring belongs to the package; this is the tests' open-loop stand-in.
 """
 
 from __future__ import annotations
@@ -13,7 +13,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    DiscreteValues,
+    EventStatus,
+    LeafSystem,
+)
 from pydrake.systems.primitives import ConstantVectorSource
 
 from slung_drake.params import EnvironmentParams, VehicleParams
@@ -25,16 +32,22 @@ RotorCommand = float | Sequence[float] | Callable[[float], np.ndarray]
 
 
 class _TimedRotors(LeafSystem):
-    """Signed rotor speeds (4) [rad/s] as a function of time."""
+    """Signed rotor speeds (4) [rad/s], a function of time sampled and held every ``period``
+    [s] (as a controller's command is): a jump of the command then falls on an update time,
+    where a step ends, never inside a step (a witness that jumps inside a step cannot be
+    isolated: Drake's bisection closes in on the jump and stops on a failed DRAKE_DEMAND)."""
 
-    def __init__(self, speeds: Callable[[float], np.ndarray]) -> None:
+    def __init__(self, speeds: Callable[[float], np.ndarray], period: float) -> None:
         super().__init__()
         self._speeds = speeds
-        self.DeclareVectorOutputPort("rotor_speeds", NUM_ROTORS, self._calc,
-                                     {self.time_ticket()})
+        index = self.DeclareDiscreteState(NUM_ROTORS)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+        self.DeclareStateOutputPort("rotor_speeds", index)
 
-    def _calc(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(np.asarray(self._speeds(context.get_time()), dtype=float))
+    def _sample(self, context: Context, state: DiscreteValues) -> EventStatus:
+        state.set_value(np.asarray(self._speeds(context.get_time()), dtype=float))
+        return EventStatus.Succeeded()
 
 
 @dataclass(frozen=True)
@@ -48,9 +61,10 @@ class TeamPlant:
 
 def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: EnvironmentParams,
                rotors: Sequence[RotorCommand], *, flapping: bool = True,
-               body_drag: bool = True) -> TeamPlant:
+               body_drag: bool = True, command_period: float = 1e-3) -> TeamPlant:
     """The team: vehicle i with ``rotors[i]``: a magnitude (every rotor at it, signed by its
-    spin direction), 4 signed speeds, or a function of time returning 4 signed speeds."""
+    spin direction), 4 signed speeds, or a function of time returning 4 signed speeds,
+    sampled and held every ``command_period`` [s]."""
     if not len(vehicles) == len(rotors) == payload.num_cables:
         raise ValueError("team_plant: one vehicle and one rotor command per cable")
     builder = DiagramBuilder()
@@ -60,7 +74,7 @@ def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: Environ
                                                  body_drag=body_drag))
         plant.set_name(f"vehicle{i}")
         if callable(command):
-            source = builder.AddSystem(_TimedRotors(command))
+            source = builder.AddSystem(_TimedRotors(command, command_period))
         else:
             speeds = np.asarray(command, dtype=float)
             source = builder.AddSystem(ConstantVectorSource(

@@ -31,6 +31,7 @@ from slung_drake.cable import snap
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.rotor import SPIN_DIRECTIONS
 from slung_drake.systems.payload import Payload
 from slung_drake.team_physics import (
     constraint_matrix,
@@ -569,3 +570,56 @@ def test_rigid_payload_refuses_gimbal_lock():
     with pytest.raises(GimbalLockError) as caught:
         payload.EvalTimeDerivatives(context)
     assert caught.value.block == payload.get_name()
+
+
+def test_three_vehicle_hybrid_flight_converges():
+    # Open loop: three vehicles hover a rigid triangle (cables 30 deg out), vehicle 1's rotors
+    # drop to 40 % for 0.2 s (its cable goes slack), then run at 120 %: it snaps taut and
+    # climbs, lifting the payload until the other two cables go slack. The same flight at two
+    # accuracies: the hybrid events (witnesses, LCP, one snap) converge with the integrator.
+    n, m, l, angle = 3, 1.5, 1.0, math.radians(30.0)
+    attachments = _ring(n, 0.25, -0.3)
+    hold = m * g / (n * math.cos(angle))
+    hover = math.sqrt((M * g + hold * math.cos(angle)) / (4.0 * VEHICLE.thrust_constant(ENV)))
+    spins = SPIN_DIRECTIONS * hover
+
+    def dropping(time: float) -> np.ndarray:
+        return spins * (1.0 if time < 0.3 else 0.4 if time < 0.5 else 1.2)
+
+    def fly(accuracy: float) -> tuple[np.ndarray, list]:
+        payload = Payload(m, [l] * n, [M] * n, kind="rigid", inertia=(0.04, 0.04, 0.07),
+                          attachments=attachments, env=ENV)
+        team = team_plant([VEHICLE] * n, payload, ENV, [dropping, hover, hover])
+        simulator = _simulator(team.diagram, accuracy)
+        context = simulator.get_mutable_context()
+        offsets = _ring(n, l * math.sin(angle), -l * math.cos(angle))
+        for vehicle, a, offset in zip(team.vehicles, attachments, offsets, strict=True):
+            vehicle.GetMyMutableContextFromRoot(context).SetContinuousState(
+                _state(a + offset, np.zeros(3)))
+        payload_context = payload.GetMyMutableContextFromRoot(context)
+        payload.set_payload_state(payload_context, np.zeros(12))
+        trace, record = [], []
+        for t in np.linspace(0.1, 1.5, 15):
+            simulator.AdvanceTo(t)
+            trace.append(payload.GetOutputPort("payload_state").Eval(payload_context).copy())
+            record.append([*payload.GetOutputPort("slack").Eval(payload_context),
+                           payload.GetOutputPort("snaps").Eval(payload_context)[0],
+                           payload.GetOutputPort("slack_events").Eval(payload_context)[0]])
+        vehicles, x = _team_states(team, context)
+        R = payload_rotation(*x[PayloadState.EULER])
+        gap = np.linalg.norm(x[PayloadState.POSITION] + R @ attachments[0]
+                             - vehicles[0][PlantState.POSITION]) - l
+        return np.array(trace), record, gap
+
+    coarse, coarse_record, coarse_gap = fly(1e-6)
+    fine, fine_record, fine_gap = fly(1e-8)
+    assert coarse_record == fine_record
+    # slack at 0.3 s, taut again (one snap), then cables 2 and 3 slack: three slack events
+    assert fine_record[3] == [1.0, 0.0, 0.0, 0.0, 1.0]
+    assert fine_record[-1] == [0.0, 1.0, 1.0, 1.0, 3.0]
+    # measured 9e-9 m between accuracies 1e-6 and 1e-9 (the 1 ms command steps bound the
+    # steps); 1e-6 m leaves a margin of 100
+    np.testing.assert_allclose(coarse[:, PayloadState.POSITION], fine[:, PayloadState.POSITION],
+                               rtol=0, atol=1e-6)
+    assert abs(coarse_gap) < 1e-6 and abs(fine_gap) < 1e-8  # cable 1, taut at the end
+    assert abs(fine[-1, PayloadState.THETA]) > 0.5  # the payload pitched: a real excursion
