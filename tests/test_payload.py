@@ -570,6 +570,7 @@ def test_rigid_payload_refuses_gimbal_lock():
     with pytest.raises(GimbalLockError) as caught:
         payload.EvalTimeDerivatives(context)
     assert caught.value.block == payload.get_name()
+    assert str(caught.value).startswith("Payload: pitch")
 
 
 def test_three_vehicle_hybrid_flight_converges():

@@ -89,7 +89,7 @@ from slung_drake.cable import REBOUND_SPEED_MIN
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import NUM_PAYLOAD_STATES, NUM_PLANT_STATES, PayloadState, PlantState
 from slung_drake.params import EnvironmentParams
-from slung_drake.systems.quadrotor import check_gimbal
+from slung_drake.systems.quadrotor import GIMBAL_LOCK_COS
 from slung_drake.team_physics import (
     BAUMGARTE_RATE,
     SNAP_GRAZING_SPEED,
@@ -340,13 +340,19 @@ class Payload(LeafSystem):
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
         if self.rigid:
-            try:
-                check_gimbal(x[PayloadState.THETA])
-            except GimbalLockError as error:
-                raise error.in_block(self.get_name()) from None
+            self._check_gimbal(x[PayloadState.THETA])
         team = self._team.Eval(context)
         derivatives.get_mutable_vector().SetFromVector(payload_derivative(
             x, self.rigid, team.acceleration, team.angular_acceleration))
+
+    def _check_gimbal(self, theta: float) -> None:
+        """Refuses the ZYX kinematics at gimbal lock, as ``QuadrotorPlant`` does."""
+        cos_theta = math.cos(theta)
+        if abs(cos_theta) < GIMBAL_LOCK_COS:
+            raise GimbalLockError(
+                f"Payload: pitch theta = {theta:.6f} rad is at the Euler-angle singularity "
+                f"(|cos theta| = {abs(cos_theta):.2e} < {GIMBAL_LOCK_COS:g}); the ZYX "
+                "kinematics are undefined at |theta| = pi/2", block=self.get_name())
 
     # Transitions --------------------------------------------------------------------------
     def _calc_snap_due(self, context: Context, value: AbstractValue) -> None:
