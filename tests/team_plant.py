@@ -23,10 +23,11 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import ConstantVectorSource
 
-from slung_drake.params import EnvironmentParams, VehicleParams
+from slung_drake.params import EnvironmentParams, GustParams, VehicleParams
 from slung_drake.rotor import NUM_ROTORS, SPIN_DIRECTIONS
 from slung_drake.systems.payload import Payload
 from slung_drake.systems.quadrotor import QuadrotorPlant
+from slung_drake.systems.wind_gust import WindGust
 
 RotorCommand = float | Sequence[float] | Callable[[float], np.ndarray]
 
@@ -61,10 +62,12 @@ class TeamPlant:
 
 def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: EnvironmentParams,
                rotors: Sequence[RotorCommand], *, flapping: bool = True,
-               body_drag: bool = True, command_period: float = 1e-3) -> TeamPlant:
+               body_drag: bool = True, command_period: float = 1e-3,
+               gust: GustParams | None = None) -> TeamPlant:
     """The team: vehicle i with ``rotors[i]``: a magnitude (every rotor at it, signed by its
     spin direction), 4 signed speeds, or a function of time returning 4 signed speeds,
-    sampled and held every ``command_period`` [s]."""
+    sampled and held every ``command_period`` [s]; an optional gust blows on every vehicle
+    and on the payload."""
     if not len(vehicles) == len(rotors) == payload.num_cables:
         raise ValueError("team_plant: one vehicle and one rotor command per cable")
     builder = DiagramBuilder()
@@ -91,4 +94,9 @@ def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: Environ
         builder.Connect(payload.GetOutputPort(f"cable{i}_force"),
                         plant.GetInputPort("external_force"))
         builder.Connect(payload.GetOutputPort(f"cable{i}_snap"), plant.GetInputPort("cable_snap"))
+    if gust is not None:
+        wind = builder.AddSystem(WindGust(gust))
+        for plant in plants:
+            builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
+        builder.Connect(wind.GetOutputPort("wind"), payload.GetInputPort("wind"))
     return TeamPlant(diagram=builder.Build(), vehicles=plants, payload=payload)

@@ -30,10 +30,11 @@ from team_plant import team_plant
 from slung_drake.cable import snap
 from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import PayloadState, PlantState
-from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
+from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
 from slung_drake.rotor import SPIN_DIRECTIONS
 from slung_drake.systems.payload import Payload
 from slung_drake.team_physics import (
+    BAUMGARTE_RATE,
     constraint_matrix,
     payload_rotation,
     rigid_body_derivative,
@@ -307,21 +308,25 @@ def test_rigid_payload_matches_multibody_free_body():
 
 
 # Energy, momentum, snaps --------------------------------------------------------------------
-def _spinning_team(kind: str, spin: float, n: int = 3):
+def _spinning_team(kind: str, spin: float, n: int = 3, rate: float = BAUMGARTE_RATE):
     """n coasting vehicles (rotors stopped, no drag) spinning at ``spin`` [rad/s] about the
     vertical with the payload, every cable horizontal and taut (the centripetal load), all
     falling freely; vehicle 1 starts with 0.3 m/s down, so the team wobbles."""
     l, reach = 1.0, (0.3 if kind == "rigid" else 0.0)
     payload = Payload(1.5, [l] * n, [M] * n, kind=kind, inertia=(0.05, 0.05, 0.09),
-                      attachments=_ring(n, reach), env=ENV)
+                      attachments=_ring(n, reach), env=ENV, baumgarte_rate=rate)
     team = team_plant([VEHICLE] * n, payload, ENV, [0.0] * n, body_drag=False)
     return team, _ring(n, reach + l), l
 
 
-@pytest.mark.parametrize("kind", ["rigid", "point"])
-def test_coasting_spinning_team_conserves_energy(kind: str):
+@pytest.mark.parametrize(("kind", "rate"), [("rigid", BAUMGARTE_RATE), ("point", BAUMGARTE_RATE),
+                                            ("rigid", 0.0)])
+def test_coasting_spinning_team_conserves_energy(kind: str, rate: float):
+    # Without stabilisation (rate 0) the gaps show any error of the constraint accelerations
+    # b (centripetal, gyroscopic, relative-velocity terms): a wrong term drifts them
+    # quadratically in time; with it, the drift is held.
     spin = 2.0
-    team, positions, l = _spinning_team(kind, spin)
+    team, positions, l = _spinning_team(kind, spin, rate=rate)
     accuracy = 1e-8
     simulator = _simulator(team.diagram, accuracy)
     context = simulator.get_mutable_context()
@@ -347,8 +352,9 @@ def test_coasting_spinning_team_conserves_energy(kind: str):
     # Measured at accuracy 1e-8: ~1e-9 of the ~40 J of kinetic energy; 1e-6 allows the
     # integrator's error to grow 1000-fold before failing.
     assert worst_energy < 1e-6
-    # The holonomic constraints (Baumgarte-stabilised): measured ~1e-9 m.
-    assert worst_gap < 1e-7
+    # The holonomic constraints: measured 8e-11 (rigid) and 2e-10 m (point) stabilised,
+    # 7e-10 m without (accuracy 1e-8).
+    assert worst_gap < (2e-9 if rate > 0.0 else 1e-7)
     tensions = team.payload.GetOutputPort("cable_tensions").Eval(payload_context)
     assert np.all(tensions > 5.0)  # taut all along (no slack events either)
     assert team.payload.GetOutputPort("slack_events").Eval(payload_context)[0] == 0.0
@@ -479,8 +485,10 @@ def test_team_of_one_equals_slung_load():
     quad0 = _state(np.array([0.0, 0.0, -2.0]), np.array([1.0, 0.0, 0.0]))
     accuracy = 1e-8
     times = np.linspace(0.1, 2.0, 20)
+    # a 4 m/s gust from the side, rising over 0.6 s from t = 0.3 s: both drags in play
+    gust = GustParams(start_time=0.3, amplitude=(1.0, -4.0, 0.5), rise_time=0.6)
 
-    diagram, quad, single = plant_with_load(VEHICLE, load, ENV, speed)
+    diagram, quad, single = plant_with_load(VEHICLE, load, ENV, speed, gust=gust)
     simulator = _simulator(diagram, accuracy)
     context = simulator.get_mutable_context()
     quad.GetMyMutableContextFromRoot(context).SetContinuousState(quad0)
@@ -493,7 +501,7 @@ def test_team_of_one_equals_slung_load():
 
     payload = Payload(m, [l], [M], restitution=load.restitution, drag_coeff=load.drag_coeff,
                       drag_area=load.drag_area, env=ENV)
-    team = team_plant([VEHICLE], payload, ENV, [speed])
+    team = team_plant([VEHICLE], payload, ENV, [speed], gust=gust)
     simulator = _simulator(team.diagram, accuracy)
     context = simulator.get_mutable_context()
     team.vehicles[0].GetMyMutableContextFromRoot(context).SetContinuousState(quad0)
