@@ -58,10 +58,14 @@ instant is resolved by one impulse LCP with restitution
 writes only when something changes); without a context accuracy no witnesses are declared and
 a transition is late by up to one step.
 
-A cable that goes slack (or rebounds) keeps its length as the zero of its gap function shifted
-by the record's offset so that the guard starts ``SLACK_INSET l`` below 0: Drake triggers a
-witness only from a strictly negative value (``SlungLoad`` moves its load inside instead; here
-the payload's pose is shared by every cable, so the guard moves instead).
+A cable made slack (gone slack, grazing after a plastic snap, rebounding) gets a guard offset
+so that its guard ``phi - offset`` starts ``SLACK_INSET l`` below 0: Drake triggers a witness
+only from a strictly negative value (``SlungLoad`` moves its load inside instead; here the
+payload's pose is shared by every cable, so the guard moves instead). The offset is 0 for a
+cable well inside and at most ``MAX_GUARD_OFFSET l``.
+
+The inputs are named ``vehicle{i}_plant_state``, not ``plant_state``, so
+:func:`slung_drake.layouts.require_same_layout` does not recognise them as the plant layout.
 """
 
 from __future__ import annotations
