@@ -70,6 +70,8 @@ def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: Environ
     and on the payload."""
     if not len(vehicles) == len(rotors) == payload.num_cables:
         raise ValueError("team_plant: one vehicle and one rotor command per cable")
+    if list(payload.vehicle_masses) != [vehicle.mass for vehicle in vehicles]:
+        raise ValueError("team_plant: the payload's vehicle masses are not the vehicles'")
     builder = DiagramBuilder()
     plants = []
     for i, (vehicle, command) in enumerate(zip(vehicles, rotors, strict=True), start=1):
