@@ -86,6 +86,7 @@ from slung_drake.params.scenario import (
     WaypointSpec,
 )
 from slung_drake.params.team import PayloadParams, TeamInitial, TeamMember, TeamParams, rotor_span
+from slung_drake.systems.payload import MAX_VEHICLES
 
 __all__ = [
     "ScenarioError", "Scenario", "TeamScenario", "HoverSpec", "WaypointSpec",
@@ -384,8 +385,8 @@ _TEAM_KEYS = {"name", "description", "duration", "controllers", "vehicle", "envi
               "constraints", "payload", "vehicles", "team", "initial", "reference", "gust",
               "low_level"}
 _TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight")
-#: Most vehicles in one team (the tension LCP is solved exactly, by enumeration bounded by it).
-MAX_TEAM_SIZE = 12
+#: Most vehicles in one team (the payload block's: its tension LCP is solved exactly).
+MAX_TEAM_SIZE = MAX_VEHICLES
 _YAW = Range(-100.0, 100.0)
 
 

@@ -24,7 +24,7 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import ConstantVectorSource
 
 from slung_drake.params import EnvironmentParams, GustParams, VehicleParams
-from slung_drake.rotor import NUM_ROTORS, SPIN_DIRECTIONS
+from slung_drake.physics.rotor import NUM_ROTORS, SPIN_DIRECTIONS
 from slung_drake.systems.payload import Payload
 from slung_drake.systems.quadrotor import QuadrotorPlant
 from slung_drake.systems.wind_gust import WindGust

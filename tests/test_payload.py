@@ -1,6 +1,6 @@
 """Known answers for the team's payload: N vehicles carrying one load on hybrid cables.
 
-The math is :mod:`slung_drake.team_physics`, the block :class:`slung_drake.systems.payload.Payload`,
+The math is :mod:`slung_drake.physics.team`, the block :class:`slung_drake.systems.payload.Payload`,
 the derivation docs/team_physics.md. Frames: I, z down, gravity ``+g e3``, SI units.
 """
 
@@ -27,13 +27,12 @@ from pydrake.systems.framework import (
 )
 from team_plant import team_plant
 
-from slung_drake.cable import snap
-from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
-from slung_drake.rotor import SPIN_DIRECTIONS
-from slung_drake.systems.payload import Payload
-from slung_drake.team_physics import (
+from slung_drake.physics.cable import snap
+from slung_drake.physics.envelope import GimbalLockError
+from slung_drake.physics.rotor import SPIN_DIRECTIONS
+from slung_drake.physics.team import (
     BAUMGARTE_RATE,
     constraint_matrix,
     payload_rotation,
@@ -42,6 +41,7 @@ from slung_drake.team_physics import (
     solve_lcp,
     team_coupling,
 )
+from slung_drake.systems.payload import Payload
 
 ENV = EnvironmentParams()
 VEHICLE = VehicleParams()

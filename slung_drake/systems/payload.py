@@ -1,6 +1,6 @@
 """``Payload``: one load carried by a team of N vehicles on N hybrid (slack/taut) cables.
 
-The math lives in :mod:`slung_drake.team_physics`; the derivation in docs/team_physics.md.
+The math lives in :mod:`slung_drake.physics.team`; the derivation in docs/team_physics.md.
 The single-vehicle block it generalises is :class:`slung_drake.systems.slung_load.SlungLoad`.
 
 Frames, units and signs
@@ -42,18 +42,18 @@ Outputs:
 State
 -----
 Continuous (12): the payload, integrated exactly (Newton in I, Euler's equations in B with the
-ZYX angle rates; gimbal lock raises :class:`~slung_drake.envelope.GimbalLockError` like the
+ZYX angle rates; gimbal lock raises :class:`~slung_drake.physics.envelope.GimbalLockError` like the
 quad). Discrete: the record (per cable slack flag and snap-guard offset, counters).
 
 Modes and transitions
 ---------------------
-Taut cables pull with the LCP's tensions (:func:`slung_drake.team_physics.team_coupling`,
+Taut cables pull with the LCP's tensions (:func:`slung_drake.physics.team.team_coupling`,
 Baumgarte-stabilised, docs/team_physics.md#stabilisation); slack cables pull nothing. A taut
 cable goes slack when its tension in the LCP over the taut set is 0 (witness: its equality-
 solve tension reaching 0 going down). Slack cables snap taut when their gap function reaches 0
 with the ends separating (witness: G reaching 0 going up); every cable snapping at that
 instant is resolved by one impulse LCP with restitution
-(:func:`slung_drake.team_physics.snap_impulses`), the vehicles' shares published on
+(:func:`slung_drake.physics.team.snap_impulses`), the vehicles' shares published on
 ``cable{i}_snap``. Both are re-checked at the start of every step (an unrestricted update that
 writes only when something changes); without a context accuracy no witnesses are declared and
 a transition is late by up to one step.
@@ -88,13 +88,12 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from slung_drake.aero import STILL_AIR, drag_gain, gained_drag
-from slung_drake.cable import REBOUND_SPEED_MIN
-from slung_drake.envelope import GimbalLockError
 from slung_drake.layouts import NUM_PAYLOAD_STATES, NUM_PLANT_STATES, PayloadState, PlantState
 from slung_drake.params import EnvironmentParams
-from slung_drake.systems.quadrotor import GIMBAL_LOCK_COS
-from slung_drake.team_physics import (
+from slung_drake.physics.aero import STILL_AIR, drag_gain, gained_drag
+from slung_drake.physics.cable import REBOUND_SPEED_MIN
+from slung_drake.physics.envelope import GimbalLockError
+from slung_drake.physics.team import (
     BAUMGARTE_RATE,
     SNAP_GRAZING_SPEED,
     TeamSnap,
@@ -102,6 +101,7 @@ from slung_drake.team_physics import (
     payload_derivative,
     snap_impulses,
 )
+from slung_drake.systems.quadrotor import GIMBAL_LOCK_COS
 
 __all__ = ["Payload", "SLACK_INSET", "MAX_GUARD_OFFSET", "MAX_VEHICLES"]
 
@@ -173,7 +173,8 @@ class Payload(LeafSystem):
                  vehicle_masses: Sequence[float], *, kind: str = "point",
                  inertia: Sequence[float] = (1.0, 1.0, 1.0),
                  attachments: Sequence[Sequence[float]] | None = None,
-                 restitution: float = 0.0, drag_coeff: float = 0.0, drag_area: float = 0.0,
+                 restitution: float | Sequence[float] = 0.0, drag_coeff: float = 0.0,
+                 drag_area: float = 0.0,
                  env: EnvironmentParams | None = None,
                  baumgarte_rate: float = BAUMGARTE_RATE) -> None:
         """
@@ -184,7 +185,7 @@ class Payload(LeafSystem):
             kind: ``"point"`` or ``"rigid"``.
             inertia: principal moments (3,) about B's axes [kg m^2] (rigid only).
             attachments: a_i (N, 3) in B [m] (rigid; a point payload's are all 0).
-            restitution: e in [0, 1] of every snap.
+            restitution: e in [0, 1] of every cable's snap, or one per cable.
             drag_coeff, drag_area: the payload's drag, ``aero.drag_force`` at its centre.
             env: gravity and air density (defaults if None).
             baumgarte_rate: w [rad/s] of the constraint stabilisation (0: none).
@@ -200,7 +201,9 @@ class Payload(LeafSystem):
             raise ValueError("Payload: one positive vehicle mass and cable length per cable")
         if kind not in _KINDS:
             raise ValueError(f"Payload: kind must be one of {_KINDS}, got {kind!r}")
-        if not (mass > 0 and 0.0 <= restitution <= 1.0 and baumgarte_rate >= 0.0):
+        restitution = np.broadcast_to(np.asarray(restitution, dtype=float), lengths.shape)
+        if not (mass > 0 and np.all((0.0 <= restitution) & (restitution <= 1.0))
+                and baumgarte_rate >= 0.0):
             raise ValueError("Payload: mass > 0, restitution in [0, 1], baumgarte_rate >= 0")
         rigid = kind == "rigid"
         points = (np.zeros((n, 3)) if attachments is None or not rigid
@@ -217,7 +220,7 @@ class Payload(LeafSystem):
         self.attachments = points
         self.cable_lengths = lengths
         self.vehicle_masses = masses
-        self.restitution = float(restitution)
+        self.restitution = restitution.copy()  #: (N,) each cable's e
         self.env = env
         self.baumgarte_rate = float(baumgarte_rate)
         self._weight = np.array([0.0, 0.0, self.mass * env.gravity])

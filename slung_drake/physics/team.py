@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from slung_drake.euler import euler_rates_kernel
+from slung_drake.physics.frames import euler_rates_kernel
 
 __all__ = [
     "BAUMGARTE_RATE",
