@@ -209,6 +209,7 @@ def _check_solver_taken(solver: str | None, chosen: tuple[str, ...]) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from slung_drake.params.scenario import TeamScenario
     from slung_drake.report.outputs import run_scenario
     from slung_drake.scenario import load_scenario, resolve_scenario
 
@@ -217,6 +218,9 @@ def _run(args: argparse.Namespace) -> int:
         scenario = dataclasses.replace(
             scenario, low_level=dataclasses.replace(scenario.low_level, mixer=args.mixer))
     if args.feedback is not None:
+        if isinstance(scenario, TeamScenario):
+            raise OptionError("--feedback", f"{scenario.name} is a team, which flies on the "
+                              "true state; allowed: --feedback with a single-vehicle scenario")
         estimator = scenario.estimator or EstimatorParams()
         scenario = dataclasses.replace(
             scenario, estimator=dataclasses.replace(estimator, feedback=args.feedback))

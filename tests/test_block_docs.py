@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from slung_drake.control.adaptation import AdaptationRule
-from slung_drake.control.reference import ConstantReference, PreviewGrid, ReferenceSource
+from slung_drake.control.reference import (
+    ConstantReference,
+    PreviewGrid,
+    ReferenceSource,
+    TeamReferenceSource,
+    YawSchedule,
+)
 from slung_drake.params import (
     ControlConstraints,
     CostWeights,
@@ -18,6 +24,7 @@ from slung_drake.params import (
     GustParams,
     LoadParams,
     NmpcSettings,
+    PayloadParams,
     SensorParams,
     VehicleParams,
 )
@@ -39,8 +46,10 @@ from slung_drake.systems import (
     WindGust,
     design_lqr,
 )
+from slung_drake.systems.payload import Payload
 from slung_drake.view.live import SlungLoadMeshcatPublisher
 from slung_drake.view.scene import SlungLoadVisualizer, start_meshcat
+from slung_drake.view.team_scene import TeamMeshcatPublisher, TeamVisualizer
 
 VEHICLE, LOAD, ENV = VehicleParams(), LoadParams(), EnvironmentParams()
 HOVER = ConstantReference(np.array([0.0, 0.0, -2.0] + [0.0] * 9))
@@ -72,6 +81,11 @@ BLOCKS = {
         ControlConstraints.for_vehicle(VEHICLE, ENV)),
     "SlungLoadMeshcatPublisher": lambda: SlungLoadMeshcatPublisher(
         SlungLoadVisualizer(start_meshcat(0))),
+    # Teams: the docstrings list the ports of the team sizes built here.
+    "Payload": lambda: Payload(1.0, [1.0], [VEHICLE.mass]),
+    "TeamReferenceSource": lambda: TeamReferenceSource(HOVER, YawSchedule()),
+    "TeamMeshcatPublisher": lambda: TeamMeshcatPublisher(
+        TeamVisualizer(start_meshcat(0), VEHICLE, PayloadParams(), 2), np.zeros((2, 3))),
 }
 
 

@@ -29,14 +29,17 @@ import numpy as np
 
 from slung_drake import controllers as registry
 from slung_drake.layouts import PredictionState
-from slung_drake.params.scenario import LoadCircleSpec, Scenario, WaypointSpec
+from slung_drake.params.scenario import LoadCircleSpec, Scenario, TeamScenario, WaypointSpec
 from slung_drake.simulation.closed_loop import SimulationResult
 from slung_drake.simulation.feasibility import feasibility_warnings
 from slung_drake.simulation.flight import ControllerRun, build_reference, fly, stop_record
-from slung_drake.simulation.metrics import format_table
+from slung_drake.simulation.metrics import METRIC_KEYS, format_table
 from slung_drake.simulation.record import reference_record
+from slung_drake.simulation.team_flight import fly_team
+from slung_drake.simulation.team_metrics import TEAM_METRIC_KEYS
 
-__all__ = ["run_scenario", "write_json", "write_plots", "write_replay", "write_signals_csv"]
+__all__ = ["run_scenario", "write_json", "write_plots", "write_replay", "write_signals_csv",
+           "write_team_plots", "write_team_replay"]
 
 
 def _finite_or_null(value: Any) -> Any:
@@ -96,6 +99,17 @@ def write_plots(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pat
     return paths
 
 
+def _reference_path(scenario: Scenario | TeamScenario,
+                    runs: dict[str, ControllerRun]) -> np.ndarray | None:
+    """The reference's positions over the longest flight (400 points) [m], None for a hover
+    (no path to draw)."""
+    reference = build_reference(scenario)
+    end = max(run.result.time[-1] for run in runs.values())
+    path = np.stack([reference.at(t)[PredictionState.POSITION]
+                     for t in np.linspace(0.0, end, 400)])
+    return path if np.ptp(path, axis=0).max() > 1e-9 else None
+
+
 def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Path) -> Path:
     """``replay.html``: every controller's flight overlaid on one clock (NMPC plan drawn)."""
     from slung_drake.report.replay import record_replay, save_replay_html
@@ -103,22 +117,47 @@ def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pa
 
     # A private server, unannounced: the page is all that is kept (no live view asked for).
     meshcat = start_meshcat(0, announce=False)
-    reference = build_reference(scenario)
-    end = max(run.result.time[-1] for run in runs.values())
-    path = np.stack([reference.at(t)[PredictionState.POSITION]
-                     for t in np.linspace(0.0, end, 400)])
-    path = path if np.ptp(path, axis=0).max() > 1e-9 else None  # a hover has no path
+    path = _reference_path(scenario, runs)
     record_replay(meshcat, {name: run.record for name, run in runs.items()},
                   scenario.vehicle, scenario.load, reference_path=path)
     return save_replay_html(meshcat, out_dir / "replay.html")
 
 
-def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
+def write_team_plots(scenario: TeamScenario, runs: dict[str, ControllerRun],
+                     out_dir: Path) -> list[Path]:
+    """A team flight's figures: time histories (payload, attitude, tensions, thrusts, spacing)
+    and the paths seen from above and from the side, every controller overlaid."""
+    from slung_drake.report import team_plots  # matplotlib: imported only when drawn
+
+    records = {name: run.record for name, run in runs.items()}
+    title = scenario.description or scenario.name
+    return [team_plots.plot_team_time_histories(records, out_dir / "time_histories.png",
+                                                title=title),
+            team_plots.plot_team_paths(records, out_dir / "paths.png")]
+
+
+def write_team_replay(scenario: TeamScenario, runs: dict[str, ControllerRun],
+                      out_dir: Path) -> Path:
+    """``replay.html``: every controller's team flight overlaid on one clock."""
+    from slung_drake.report.replay import save_replay_html
+    from slung_drake.report.team_replay import record_team_replay
+    from slung_drake.view.scene import start_meshcat
+
+    meshcat = start_meshcat(0, announce=False)
+    path = _reference_path(scenario, runs)
+    record_team_replay(meshcat, {name: run.record for name, run in runs.items()},
+                       scenario.vehicle, reference_path=path)
+    return save_replay_html(meshcat, out_dir / "replay.html")
+
+
+def run_scenario(scenario: Scenario | TeamScenario, controllers: tuple[str, ...] | None = None,
                  solver: str | None = None, duration: float | None = None,
                  out_dir: Path | None = None, meshcat: Any = None, progress: bool = True,
                  stream: TextIO | None = None, plots: bool = True,
                  replay: bool = True) -> dict[str, ControllerRun]:
     """Fly ``controllers`` (default: the scenario's), print the table, write the outputs.
+    A team scenario flies its team (:func:`~slung_drake.simulation.team_flight.fly_team`);
+    its table has the team's keys, its plots and replay every vehicle and the payload.
 
     ``meshcat``: a Meshcat server for a live view of each flight as it simulates. ``plots``
     / ``replay``: write the PNG plots / ``replay.html`` (off for batch runs). Before
@@ -130,10 +169,16 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
     warnings = feasibility_warnings(scenario)
     for line in warnings:
         print(f"slung-drake: warning: {line}", file=sys.stderr)
-    runs = {name: fly(scenario, name, solver, duration, progress, meshcat)
-            for name in controllers}
+    team = isinstance(scenario, TeamScenario)
+    if team:
+        runs = {name: fly_team(scenario, name, solver, duration, progress)
+                for name in controllers}
+    else:
+        runs = {name: fly(scenario, name, solver, duration, progress, meshcat)
+                for name in controllers}
     stream.write(f"\n{scenario.name}: {scenario.description}\n")
-    stream.write(format_table({n: r.metrics for n, r in runs.items()}) + "\n")
+    stream.write(format_table({n: r.metrics for n, r in runs.items()},
+                              TEAM_METRIC_KEYS if team else METRIC_KEYS) + "\n")
     for name, run in runs.items():
         if run.stopped:
             stream.write(f"{name}: {run.stopped}\n")
@@ -150,8 +195,8 @@ def run_scenario(scenario: Scenario, controllers: tuple[str, ...] | None = None,
         for name, run in runs.items():
             write_signals_csv(run.result, out_dir / f"signals_{name}.csv")
         if plots:
-            write_plots(scenario, runs, out_dir)
+            (write_team_plots if team else write_plots)(scenario, runs, out_dir)
         if replay:
-            write_replay(scenario, runs, out_dir)
+            (write_team_replay if team else write_replay)(scenario, runs, out_dir)
         stream.write(f"outputs written to {out_dir}\n")
     return runs

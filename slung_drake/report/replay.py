@@ -11,8 +11,9 @@ and its frames and colours are :mod:`slung_drake.view.scene`'s.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.colors import to_rgba
@@ -23,7 +24,8 @@ from slung_drake.report.plots import controller_colours
 from slung_drake.simulation.record import FlightRecord
 from slung_drake.view.scene import BODY_RGBA, LOAD_RGBA, SlungLoadVisualizer
 
-__all__ = ["frame_sample_indices", "record_replay", "save_replay_html"]
+__all__ = ["frame_sample_indices", "record_replay", "save_replay_html", "coloured",
+           "checked_reference_path", "record_frames"]
 
 
 def frame_sample_indices(t: np.ndarray, fps: float) -> np.ndarray:
@@ -38,6 +40,50 @@ def frame_sample_indices(t: np.ndarray, fps: float) -> np.ndarray:
     count = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
     frame_times = t[0] + np.arange(count) / fps
     return np.searchsorted(t, frame_times + 1e-12, side="right") - 1
+
+
+def checked_reference_path(caller: str, path: np.ndarray | None) -> np.ndarray | None:
+    """``path`` (P, 3) [m], P >= 2, checked (a :class:`ParameterError` naming ``caller``)."""
+    if path is None:
+        return None
+    path = checked_array(caller, "reference_path", path, (None, 3))
+    if path.shape[0] < 2:
+        raise ParameterError(f"{caller}.reference_path has {path.shape[0]} point(s); "
+                             "allowed: at least 2")
+    return path
+
+
+def coloured(flights: Any | Mapping[str, Any], single: type, prefix: str, argument: str
+             ) -> dict[str, tuple[Any, Rgba, Rgba]]:
+    """``name -> (record, body colour, load colour)``: one ``single`` record under
+    ``prefix`` in the scene's colours, or each of a mapping in its controller's plot colour
+    (:func:`~slung_drake.report.plots.controller_colours`); ``argument`` names the flights in
+    the error for an empty mapping."""
+    if isinstance(flights, single):
+        return {prefix: (flights, BODY_RGBA, LOAD_RGBA)}
+    if not flights:
+        raise ParameterError(f"{argument} is an empty mapping; allowed: one "
+                             f"{single.__name__} or a non-empty mapping name -> "
+                             f"{single.__name__}")
+    accents = {name: Rgba(*to_rgba(hex_colour))
+               for name, hex_colour in controller_colours(list(flights)).items()}
+    return {name: (flight, accents[name], accents[name]) for name, flight in flights.items()}
+
+
+def record_frames(meshcat: Meshcat, fps: float,
+                  drawn: Sequence[tuple[Any, Any, np.ndarray]],
+                  draw: Callable[[Any, Any, int, float], None]) -> int:
+    """One Meshcat recording of every ``(visualizer, flight, sample indices)`` in ``drawn``:
+    frame j of a flight is ``draw(visualizer, flight, indices[j], j / fps)``. Any previous
+    recording is deleted; the new one is published. Returns the most frames of a flight."""
+    meshcat.DeleteRecording()
+    meshcat.StartRecording(fps, True)
+    for visualizer, flight, indices in drawn:
+        for frame, k in enumerate(indices):
+            draw(visualizer, flight, int(k), frame / fps)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    return max(int(indices.size) for _, _, indices in drawn)
 
 
 def record_replay(meshcat: Meshcat,
@@ -59,22 +105,8 @@ def record_replay(meshcat: Meshcat,
     replay time starts at 0. The camera is aimed at everything drawn, and the recording is
     published so that :func:`save_replay_html` (or a connected browser) can play it.
     """
-    if reference_path is not None:
-        reference_path = checked_array("record_replay", "reference_path", reference_path,
-                                       (None, 3))
-        if reference_path.shape[0] < 2:
-            raise ParameterError(f"record_replay.reference_path has {reference_path.shape[0]} "
-                                 "point(s); allowed: at least 2")
-    if isinstance(trajectory, FlightRecord):
-        flights = {prefix: (trajectory, BODY_RGBA, LOAD_RGBA)}
-    else:
-        accents = {name: Rgba(*to_rgba(hex_colour))
-                   for name, hex_colour in controller_colours(list(trajectory)).items()}
-        flights = {name: (flight, accents[name], accents[name])
-                   for name, flight in trajectory.items()}
-    if not flights:
-        raise ParameterError("record_replay.trajectory is an empty mapping; allowed: one "
-                             "FlightRecord or a non-empty mapping name -> FlightRecord")
+    reference_path = checked_reference_path("record_replay", reference_path)
+    flights = coloured(trajectory, FlightRecord, prefix, "record_replay.trajectory")
     missing = [name for name, (flight, _, _) in flights.items() if flight.quad_euler is None]
     if missing:
         raise ParameterError(f"record_replay: flights {missing} have no quad_euler; allowed: "
@@ -91,19 +123,15 @@ def record_replay(meshcat: Meshcat,
         scene_points += [flight.quad_position, flight.load_position]
         drawn.append((visualizer, flight, indices))
     drawn[0][0].set_camera(np.vstack(scene_points))
-    meshcat.DeleteRecording()
-    meshcat.StartRecording(fps, True)
-    for visualizer, flight, indices in drawn:
-        for frame, k in enumerate(indices):
-            visualizer.draw_frame(
-                flight.quad_position[k], flight.quad_euler[k], flight.load_position[k],
-                None if flight.predicted_quad is None else flight.predicted_quad[k],
-                None if flight.predicted_load is None else flight.predicted_load[k],
-                time_in_recording=frame / fps,
-                slack=flight.slack is not None and bool(flight.slack[k]))
-    meshcat.StopRecording()
-    meshcat.PublishRecording()
-    return max(int(indices.size) for _, _, indices in drawn)
+
+    def draw(visualizer: SlungLoadVisualizer, flight: FlightRecord, k: int, at: float) -> None:
+        visualizer.draw_frame(
+            flight.quad_position[k], flight.quad_euler[k], flight.load_position[k],
+            None if flight.predicted_quad is None else flight.predicted_quad[k],
+            None if flight.predicted_load is None else flight.predicted_load[k],
+            time_in_recording=at, slack=flight.slack is not None and bool(flight.slack[k]))
+
+    return record_frames(meshcat, fps, drawn, draw)
 
 
 def save_replay_html(meshcat: Meshcat, path: str | Path) -> Path:

@@ -52,7 +52,6 @@ CONTROLLER_LINESTYLES: tuple[str | tuple, ...] = ("-", "-.", ":", (0, (5, 1, 1, 
 #: Colour of cable and vehicle i (1-based: entry i - 1, cycled); matplotlib's "Dark2".
 VEHICLE_COLOURS: tuple[str, ...] = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e",
                                     "#e6ab02", "#a6761d", "#666666")
-_LIMIT_STYLE = {"color": "0.35", "linestyle": (0, (1, 1)), "linewidth": 1.4}
 _TIME_WIDTH = 12.0  # [in]
 _ROW_HEIGHT = 2.6  # [in]
 
@@ -123,23 +122,26 @@ def _per_vehicle_panel(value: Callable[[TeamRecord], np.ndarray], ylabel: str,
 
 
 def _distance_panel(min_vehicle_distance: float | None) -> _Panel:
-    """Least distance between vehicles per controller, and the least allowed when given."""
+    """Least distance between vehicles per controller (teams of two or more), and the band
+    below the least allowed shaded when given."""
+    distances = _controller_panel(lambda r: least_vehicle_distance(r.vehicle_position),
+                                  "distance [m]", "Least distance between two vehicles' centres",
+                                  only=lambda r: r.num_vehicles > 1)
+
     def draw(ax: Axes, records: dict[str, TeamRecord], colours: dict[str, str],
              styles: dict[str, object]) -> None:
-        teams = {name: record for name, record in records.items() if record.num_vehicles > 1}
-        _controller_panel(lambda record: least_vehicle_distance(record.vehicle_position),
-                          "distance [m]", "Least distance between two vehicles' centres",
-                          only=lambda record: record.num_vehicles > 1)(ax, records, colours,
-                                                                      styles)
+        distances(ax, records, colours, styles)
         if min_vehicle_distance is not None:
-            ax.axhline(min_vehicle_distance, label="least allowed", **_LIMIT_STYLE)
-        if not teams:
+            ax.axhspan(0.0, min_vehicle_distance, color="0.88", zorder=0,
+                       label="closer than allowed")
+        if all(record.num_vehicles < 2 for record in records.values()):
             ax.text(0.5, 0.5, "one vehicle: no distance", transform=ax.transAxes,
                     ha="center", va="center", color="0.4")
     return draw
 
 
 def _attitude(i: int) -> Callable[[TeamRecord], np.ndarray]:
+    """The payload's roll (i = 0), pitch (1) or unwrapped yaw (2) [deg]."""
     if i == 2:
         return lambda record: np.degrees(np.unwrap(record.payload_rpy[:, 2]))
     return lambda record: np.degrees(record.payload_rpy[:, i])
@@ -187,7 +189,7 @@ def plot_team_time_histories(records: Mapping[str, TeamRecord], path: str | Path
                              title: str | None = None,
                              min_vehicle_distance: float | None = None) -> Path:
     """:func:`team_time_histories_figure` as a PNG at ``path`` (1200 pixels wide, 1500 high
-    with a rigid payload, 1000 for point payloads only); returns the path."""
+    with a rigid payload, 980 for point payloads only); returns the path."""
     return _save(team_time_histories_figure(records, title, min_vehicle_distance), path)
 
 
@@ -198,8 +200,8 @@ def team_time_histories_figure(records: Mapping[str, TeamRecord], title: str | N
     Panels: the payload's x, y and altitude against the (first record's) reference; with any
     rigid payload, its roll, pitch and yaw [deg] (yaw against the reference yaw; point
     payloads are left out of these); every cable's tension and every vehicle's thrust
-    command; the least distance between any two vehicles' centres, with
-    ``min_vehicle_distance`` [m] dotted when given (``TeamParams.min_vehicle_distance``).
+    command; the least distance between any two vehicles' centres, with the distances below
+    ``min_vehicle_distance`` [m] shaded when given (``TeamParams.min_vehicle_distance``).
     """
     records = _records(records)
     colours, styles = controller_colours(list(records)), _styles(records)
@@ -208,11 +210,11 @@ def team_time_histories_figure(records: Mapping[str, TeamRecord], title: str | N
                   ("distance",)]
     else:
         layout = [("x", "y"), ("altitude", "distance"), ("tension", "thrust")]
-    height = _ROW_HEIGHT * len(layout) + 2.2
+    height = _ROW_HEIGHT * len(layout) + 2.0
     fig = Figure(figsize=(_TIME_WIDTH, height))
+    # Fixed margins in inches (the title, the legend below), as plots.py's time figures.
     fig.subplots_adjust(left=0.7 / _TIME_WIDTH, right=1.0 - 0.25 / _TIME_WIDTH,
-                        top=1.0 - 0.7 / height, bottom=1.5 / height, wspace=0.2,
-                        hspace=0.6 * len(layout) / height * 2.0)
+                        top=1.0 - 0.9 / height, bottom=1.2 / height, wspace=0.2, hspace=0.4)
     names = ", ".join(records)
     fig.suptitle(title or f"Team of {max(r.num_vehicles for r in records.values())} carrying "
                  f"a {next(iter(records.values())).payload.shape} payload ({names})")
@@ -224,6 +226,8 @@ def team_time_histories_figure(records: Mapping[str, TeamRecord], title: str | N
             cell = grid[row, :] if len(names_in_row) == 1 else grid[row, col]
             ax = fig.add_subplot(cell, sharex=axes[0] if axes else None)
             panels[key](ax, records, colours, styles)
+            if row < len(layout) - 1:
+                ax.set_xlabel("")  # the time axis is shared: labelled on the bottom row
             axes.append(ax)
     _legend(fig, axes, records, colours, styles)
     return fig
@@ -233,7 +237,7 @@ def _view(ax: Axes, records: dict[str, TeamRecord], colours: dict[str, str],
           styles: dict[str, object], columns: tuple[Callable[[np.ndarray], np.ndarray], ...]
           ) -> None:
     """Payload (thick) and vehicle (thin) paths of every record, the first record's reference
-    and its vehicles' numbers at their start, in the view whose (across, up) are ``columns``
+    and its vehicles' starts (a dot and the number), in the view whose (across, up) are ``columns``
     of (..., 3) points in I."""
     across, up = columns
     for index, (name, record) in enumerate(records.items()):
@@ -248,6 +252,7 @@ def _view(ax: Axes, records: dict[str, TeamRecord], colours: dict[str, str],
     ax.plot(across(first.reference[:, :3]), up(first.reference[:, :3]), label="payload reference",
             **_REFERENCE_STYLE)
     for i, start in enumerate(first.vehicle_position[0]):
+        ax.plot(across(start), up(start), marker="o", markersize=4, color=_vehicle_colour(i))
         ax.annotate(f" {i + 1}", (across(start), up(start)), fontsize="small",
                     color=_vehicle_colour(i), fontweight="bold")
     ax.set_aspect("equal", adjustable="datalim")
@@ -263,7 +268,7 @@ def plot_team_paths(records: Mapping[str, TeamRecord], path: str | Path,
 def team_paths_figure(records: Mapping[str, TeamRecord], title: str | None = None) -> Figure:
     """The payload's path (thick) and each vehicle's (thin) with the payload's reference
     (dashed): seen from above (y east across, x north up) and from the side (x north across,
-    altitude up); each vehicle's number is written at its start."""
+    altitude up); each vehicle's start is a dot with its number (the first record's)."""
     records = _records(records)
     colours, styles = controller_colours(list(records)), _styles(records)
     fig = Figure(figsize=(14.0, 6.5), layout="constrained")

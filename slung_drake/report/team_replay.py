@@ -13,31 +13,19 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from matplotlib.colors import to_rgba
-from pydrake.geometry import Meshcat, Rgba
+from pydrake.geometry import Meshcat
 
-from slung_drake.params import ParameterError, SceneStyle, VehicleParams, checked_array
-from slung_drake.report.plots import controller_colours
-from slung_drake.report.replay import frame_sample_indices
+from slung_drake.params import SceneStyle, VehicleParams
+from slung_drake.report.replay import (
+    checked_reference_path,
+    coloured,
+    frame_sample_indices,
+    record_frames,
+)
 from slung_drake.simulation.team_record import TeamRecord
-from slung_drake.view.scene import BODY_RGBA, LOAD_RGBA
 from slung_drake.view.team_scene import TeamVisualizer
 
 __all__ = ["record_team_replay"]
-
-
-def _coloured(flights: TeamRecord | Mapping[str, TeamRecord], prefix: str
-              ) -> dict[str, tuple[TeamRecord, Rgba, Rgba]]:
-    """``name -> (record, body colour, payload colour)``: the scene's colours for one record
-    under ``prefix``, each controller's plot colour for a mapping."""
-    if isinstance(flights, TeamRecord):
-        return {prefix: (flights, BODY_RGBA, LOAD_RGBA)}
-    if not flights:
-        raise ParameterError("record_team_replay.flights is an empty mapping; allowed: one "
-                             "TeamRecord or a non-empty mapping name -> TeamRecord")
-    accents = {name: Rgba(*to_rgba(hex_colour))
-               for name, hex_colour in controller_colours(list(flights)).items()}
-    return {name: (flight, accents[name], accents[name]) for name, flight in flights.items()}
 
 
 def record_team_replay(meshcat: Meshcat, flights: TeamRecord | Mapping[str, TeamRecord],
@@ -57,15 +45,11 @@ def record_team_replay(meshcat: Meshcat, flights: TeamRecord | Mapping[str, Team
     previous recording in ``meshcat`` is deleted; the camera is aimed at everything drawn and
     the recording is published, ready for ``save_replay_html``.
     """
-    if reference_path is not None:
-        reference_path = checked_array("record_team_replay", "reference_path", reference_path,
-                                       (None, 3))
-        if reference_path.shape[0] < 2:
-            raise ParameterError(f"record_team_replay.reference_path has "
-                                 f"{reference_path.shape[0]} point(s); allowed: at least 2")
+    reference_path = checked_reference_path("record_team_replay", reference_path)
     drawn = []
     scene_points = []
-    for name, (flight, body_rgba, payload_rgba) in _coloured(flights, prefix).items():
+    for name, (flight, body_rgba, payload_rgba) in coloured(
+            flights, TeamRecord, prefix, "record_team_replay.flights").items():
         indices = frame_sample_indices(flight.t, fps)  # validates fps before drawing anything
         visualizer = TeamVisualizer(meshcat, vehicle, flight.payload, flight.num_vehicles, style,
                                     name, body_rgba, payload_rgba)
@@ -75,14 +59,11 @@ def record_team_replay(meshcat: Meshcat, flights: TeamRecord | Mapping[str, Team
         scene_points += [path, flight.payload_position, flight.vehicle_position.reshape(-1, 3)]
         drawn.append((visualizer, flight, indices))
     drawn[0][0].set_camera(np.vstack(scene_points))
-    meshcat.DeleteRecording()
-    meshcat.StartRecording(fps, True)
-    for visualizer, flight, indices in drawn:
-        for frame, k in enumerate(indices):
-            visualizer.draw_frame(
-                flight.payload_position[k], flight.payload_rpy[k], flight.vehicle_position[k],
-                flight.vehicle_euler[k], flight.attachment_position[k], flight.slack[k],
-                time_in_recording=frame / fps)
-    meshcat.StopRecording()
-    meshcat.PublishRecording()
-    return max(int(indices.size) for _, _, indices in drawn)
+
+    def draw(visualizer: TeamVisualizer, flight: TeamRecord, k: int, at: float) -> None:
+        visualizer.draw_frame(
+            flight.payload_position[k], flight.payload_rpy[k], flight.vehicle_position[k],
+            flight.vehicle_euler[k], flight.attachment_position[k], flight.slack[k],
+            time_in_recording=at)
+
+    return record_frames(meshcat, fps, drawn, draw)

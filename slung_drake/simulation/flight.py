@@ -37,6 +37,7 @@ from slung_drake.scenario import FigureEightSpec, HoverSpec, LoadCircleSpec, Sce
 from slung_drake.simulation.closed_loop import ClosedLoop, SimulationResult
 from slung_drake.simulation.metrics import STEADY_DELAY_S, FlightLog, compute_metrics
 from slung_drake.simulation.record import FlightRecord
+from slung_drake.simulation.team_record import TeamRecord
 from slung_drake.simulation.wiring import build_closed_loop
 
 __all__ = ["ControllerRun", "ProgressBar", "build_reference", "build_controller",
@@ -51,7 +52,8 @@ class ControllerRun:
     result: SimulationResult
     metrics: dict[str, Any]
     solve_times: np.ndarray       #: per-control-step solve times [s] (empty if it reports none)
-    record: FlightRecord          #: what the plots and the replay draw (:func:`flight_record`)
+    #: what the plots and the replay draw (:func:`flight_record`; a team's: :class:`TeamRecord`)
+    record: FlightRecord | TeamRecord
 
     @property
     def stopped(self) -> StopReason | None:

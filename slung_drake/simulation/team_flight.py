@@ -4,7 +4,8 @@ team factory and flown, its metrics and its record.
 The team counterpart of :mod:`slung_drake.simulation.flight` (which it reuses for the
 reference and the progress bar): :func:`fly_team` builds the loop
 (:func:`team_closed_loop`, :func:`slung_drake.simulation.team_wiring.build_team_loop`),
-simulates it and returns a :class:`TeamRun` with ``metrics.json``'s keys
+simulates it and returns a
+:class:`~slung_drake.simulation.flight.ControllerRun` with ``metrics.json``'s keys
 (:data:`slung_drake.simulation.team_metrics.TEAM_METRIC_KEYS` and ``vehicles``) and the
 :class:`~slung_drake.simulation.team_record.TeamRecord` the plots and the replay draw.
 """
@@ -12,7 +13,6 @@ simulates it and returns a :class:`TeamRun` with ``metrics.json``'s keys
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -21,9 +21,8 @@ from slung_drake import controllers as registry
 from slung_drake.control.reference import YawSchedule
 from slung_drake.layouts import PlantState
 from slung_drake.params.scenario import TeamScenario, rpy_rotation
-from slung_drake.physics.envelope import StopReason
 from slung_drake.simulation.closed_loop import SimulationResult
-from slung_drake.simulation.flight import ProgressBar, build_reference
+from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference
 from slung_drake.simulation.team_metrics import TeamLog, compute_team_metrics
 from slung_drake.simulation.team_record import TeamRecord
 from slung_drake.simulation.team_wiring import (
@@ -33,22 +32,7 @@ from slung_drake.simulation.team_wiring import (
     vehicle_signal,
 )
 
-__all__ = ["TeamRun", "fly_team", "team_closed_loop", "team_record"]
-
-
-@dataclass(frozen=True)
-class TeamRun:
-    """One controller's flight of a team scenario."""
-
-    controller: str
-    result: SimulationResult
-    metrics: dict[str, Any]
-    solve_times: np.ndarray  #: per-control-step solve times [s] (empty if it reports none)
-    record: TeamRecord
-
-    @property
-    def stopped(self) -> StopReason | None:
-        return self.result.stopped
+__all__ = ["fly_team", "team_closed_loop", "team_record"]
 
 
 def team_closed_loop(scenario: TeamScenario, controller_name: str, **options: Any) -> TeamLoop:
@@ -93,7 +77,7 @@ def team_record(scenario: TeamScenario, result: SimulationResult) -> TeamRecord:
 
 def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = None,
              duration: float | None = None, progress: bool = True,
-             on_progress: Callable[[float], None] | None = None) -> TeamRun:
+             on_progress: Callable[[float], None] | None = None) -> ControllerRun:
     """Fly one controller's team law through ``scenario`` on the detailed plants.
 
     ``on_progress``, when there is no progress bar, is called with the simulated time [s]
@@ -117,4 +101,5 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
         rigid=scenario.payload.rigid, payload_depth=scenario.payload.reach,
         solve_times=np.array([]), solver_failures=failures)
     metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
-    return TeamRun(controller_name, result, metrics, np.array([]), team_record(scenario, result))
+    return ControllerRun(controller_name, result, metrics, np.array([]),
+                         team_record(scenario, result))

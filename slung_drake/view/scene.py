@@ -57,7 +57,8 @@ from slung_drake.params import (
 )
 from slung_drake.physics.rotor import rotor_positions
 
-__all__ = ["X_WI", "SlungLoadVisualizer", "start_meshcat", "quad_pose", "segment_pose"]
+__all__ = ["X_WI", "SlungLoadVisualizer", "start_meshcat", "quad_pose", "segment_pose",
+           "add_scene_root", "add_quad", "add_unit_piece", "set_piece", "aim_camera"]
 
 #: Pose of the paper's z-down inertial frame I in Drake's z-up world W: rotation by pi about x.
 X_WI = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
@@ -127,6 +128,72 @@ def segment_pose(start: Sequence[float], end: Sequence[float]) -> tuple[RigidTra
     return RigidTransform(RotationMatrix.MakeFromOneVector(delta, 2), start), length
 
 
+#: Thickness of the ground slab below the plane z = 0 [m].
+_GROUND_SLAB = 0.01
+#: Where the camera stands relative to the scene's centre, in W (z up): behind (-x in I),
+#: right (+y in I, -y in W) and above.
+_CAMERA_DIRECTION = np.array([-1.0, -1.3, 0.8]) / np.linalg.norm([-1.0, -1.3, 0.8])
+
+
+def add_scene_root(meshcat: Meshcat, root: str, style: SceneStyle) -> None:
+    """Start the scene under ``root``: anything drawn there before deleted, the paper's frame
+    I placed by :data:`X_WI`, the ground a thin slab whose top face is the plane z = 0 (z
+    down: the slab is at z > 0)."""
+    meshcat.Delete(root)
+    meshcat.SetTransform(root, X_WI)
+    meshcat.SetObject(f"{root}/ground", Box(style.ground_size, style.ground_size, _GROUND_SLAB),
+                      GROUND_RGBA)
+    meshcat.SetTransform(f"{root}/ground", RigidTransform([0.0, 0.0, _GROUND_SLAB / 2.0]))
+
+
+def add_quad(meshcat: Meshcat, path: str, vehicle: VehicleParams, style: SceneStyle,
+             rgba: Rgba) -> None:
+    """A quad at ``path`` in its body frame: a cubic body at the CoG, two arms in the rotor
+    plane (``rotor_height``, negative: above the CoG, z down), four rotor discs, rotor 1 red."""
+    meshcat.SetObject(f"{path}/body", Box(style.body_size, style.body_size, style.body_size),
+                      rgba)
+    span = 2.0 * vehicle.arm_length
+    meshcat.SetObject(f"{path}/arm_x", Box(span, style.arm_width, style.arm_width), rgba)
+    meshcat.SetObject(f"{path}/arm_y", Box(style.arm_width, span, style.arm_width), rgba)
+    for arm in ("arm_x", "arm_y"):
+        meshcat.SetTransform(f"{path}/{arm}", RigidTransform([0.0, 0.0, vehicle.rotor_height]))
+    disc = Cylinder(vehicle.rotor_radius, style.rotor_thickness)
+    for i, offset in enumerate(rotor_positions(vehicle), start=1):
+        meshcat.SetObject(f"{path}/rotor_{i}", disc, FRONT_ROTOR_RGBA if i == 1 else ROTOR_RGBA)
+        meshcat.SetTransform(f"{path}/rotor_{i}", RigidTransform(offset))
+
+
+def add_unit_piece(meshcat: Meshcat, path: str, cylinder: Cylinder | None, rgba: Rgba,
+                   line_width: float) -> None:
+    """A unit-length straight piece along local +z in [0, 1] at ``path`` (see
+    :func:`segment_pose`): ``cylinder``, or with None a line of ``line_width`` pixels."""
+    if cylinder is None:
+        unit = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]])  # columns (0,0,0), (0,0,1)
+        meshcat.SetLine(f"{path}/geometry", unit, line_width, rgba)
+    else:
+        meshcat.SetObject(f"{path}/geometry", cylinder, rgba)
+        meshcat.SetTransform(f"{path}/geometry", RigidTransform([0.0, 0.0, 0.5]))
+
+
+def set_piece(meshcat: Meshcat, path: str, start: np.ndarray, end: np.ndarray,
+              time: float | None) -> None:
+    """Pose the unit piece at ``path`` from ``start`` to ``end`` (in I) [m] at ``time``."""
+    pose, length = segment_pose(start, end)
+    meshcat.SetTransform(path, pose, time)
+    meshcat.SetProperty(path, "scale", [1.0, 1.0, length], time)
+
+
+def aim_camera(meshcat: Meshcat, points: np.ndarray, distance: float,
+               min_extent: float) -> None:
+    """Aim the camera at the centre of ``points`` (M, 3) in I [m], from behind, right and
+    above, ``distance`` times the points' extent away (the extent at least ``min_extent``
+    [m]), in Drake's world frame (z up)."""
+    points_w = X_WI.multiply(np.asarray(points, dtype=float).T).T
+    centre = 0.5 * (points_w.min(axis=0) + points_w.max(axis=0))
+    extent = max(float(np.ptp(points_w, axis=0).max()), min_extent)
+    meshcat.SetCameraPose(centre + distance * extent * _CAMERA_DIRECTION, centre)
+
+
 class SlungLoadVisualizer:
     """Draws the quad, rotors, cable, load, ground, reference and predictions in a Meshcat.
 
@@ -156,42 +223,13 @@ class SlungLoadVisualizer:
     # Scene set-up -----------------------------------------------------------------------
     def _build(self) -> None:
         mc, st, root = self.meshcat, self.style, self.root
-        mc.Delete(root)
-        mc.SetTransform(root, X_WI)
-        # Ground: a thin slab whose top face is the plane z = 0 (z down: the slab is at z > 0).
-        slab = 0.01
-        mc.SetObject(f"{root}/ground", Box(st.ground_size, st.ground_size, slab), GROUND_RGBA)
-        mc.SetTransform(f"{root}/ground", RigidTransform([0.0, 0.0, slab / 2.0]))
-        quad = f"{root}/quad"
-        mc.SetObject(f"{quad}/body", Box(st.body_size, st.body_size, st.body_size),
-                     self.body_rgba)
-        span = 2.0 * self.vehicle.arm_length
-        h = self.vehicle.rotor_height
-        mc.SetObject(f"{quad}/arm_x", Box(span, st.arm_width, st.arm_width), self.body_rgba)
-        mc.SetObject(f"{quad}/arm_y", Box(st.arm_width, span, st.arm_width), self.body_rgba)
-        for arm in ("arm_x", "arm_y"):
-            mc.SetTransform(f"{quad}/{arm}", RigidTransform([0.0, 0.0, h]))
-        disc = Cylinder(self.vehicle.rotor_radius, st.rotor_thickness)
-        for i, offset in enumerate(rotor_positions(self.vehicle), start=1):
-            rgba = FRONT_ROTOR_RGBA if i == 1 else ROTOR_RGBA
-            mc.SetObject(f"{quad}/rotor_{i}", disc, rgba)
-            mc.SetTransform(f"{quad}/rotor_{i}", RigidTransform(offset))
-        self._add_unit_piece(f"{root}/cable", Cylinder(st.cable_radius, 1.0), CABLE_RGBA)
-        self._add_unit_piece(f"{root}/slack_cable", None, SLACK_CABLE_RGBA)
+        add_scene_root(mc, root, st)
+        add_quad(mc, f"{root}/quad", self.vehicle, st, self.body_rgba)
+        add_unit_piece(mc, f"{root}/cable", Cylinder(st.cable_radius, 1.0), CABLE_RGBA,
+                       st.line_width)
+        add_unit_piece(mc, f"{root}/slack_cable", None, SLACK_CABLE_RGBA, st.line_width)
         mc.SetProperty(f"{root}/slack_cable", "visible", False)
         mc.SetObject(f"{root}/load", Sphere(st.load_radius), self.load_rgba)
-
-    def _add_unit_piece(self, path: str, cylinder: Cylinder | None, rgba: Rgba) -> None:
-        """A unit-length straight piece along local +z in [0, 1] at ``path`` (see segment_pose).
-
-        With ``cylinder`` None it is a line of ``style.line_width`` pixels.
-        """
-        if cylinder is None:
-            unit = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]])  # columns (0,0,0), (0,0,1)
-            self.meshcat.SetLine(f"{path}/geometry", unit, self.style.line_width, rgba)
-        else:
-            self.meshcat.SetObject(f"{path}/geometry", cylinder, rgba)
-            self.meshcat.SetTransform(f"{path}/geometry", RigidTransform([0.0, 0.0, 0.5]))
 
     def set_reference_path(self, points: np.ndarray) -> None:
         """Draw the reference path, (P, 3) points in I [m], as a static line strip."""
@@ -207,20 +245,10 @@ class SlungLoadVisualizer:
         The camera stands back ``style.camera_distance`` times the points' extent (at least
         twice the cable length), in Drake's world frame (z up).
         """
-        points_w = X_WI.multiply(np.asarray(points, dtype=float).T).T
-        centre = 0.5 * (points_w.min(axis=0) + points_w.max(axis=0))
-        extent = max(float(np.ptp(points_w, axis=0).max()), 2.0 * self.load.cable_length)
-        direction = np.array([-1.0, -1.3, 0.8]) / np.linalg.norm([-1.0, -1.3, 0.8])
-        camera = centre + self.style.camera_distance * extent * direction
-        self.meshcat.SetCameraPose(camera, centre)
+        aim_camera(self.meshcat, points, self.style.camera_distance,
+                   2.0 * self.load.cable_length)
 
     # One instant ------------------------------------------------------------------------
-    def _set_piece(self, path: str, start: np.ndarray, end: np.ndarray,
-                   time: float | None) -> None:
-        pose, length = segment_pose(start, end)
-        self.meshcat.SetTransform(path, pose, time)
-        self.meshcat.SetProperty(path, "scale", [1.0, 1.0, length], time)
-
     def _draw_prediction(self, which: str, points: np.ndarray | None, rgba: Rgba,
                          time: float | None) -> None:
         """Pose the pieces of one predicted path; pieces are created on first use."""
@@ -230,13 +258,13 @@ class SlungLoadVisualizer:
         points = checked_array("draw_frame", f"predicted_{which}", points, (None, 3))
         pieces = points.shape[0] - 1
         for j in range(self._prediction_pieces[which], pieces):
-            self._add_unit_piece(f"{base}/piece_{j}", None, rgba)
+            add_unit_piece(self.meshcat, f"{base}/piece_{j}", None, rgba, self.style.line_width)
         self._prediction_pieces[which] = max(self._prediction_pieces[which], pieces)
         for j in range(pieces):
-            self._set_piece(f"{base}/piece_{j}", points[j], points[j + 1], time)
+            set_piece(self.meshcat, f"{base}/piece_{j}", points[j], points[j + 1], time)
         # Pieces beyond this horizon (a shorter prediction than before) collapse to its end.
         for j in range(pieces, self._prediction_pieces[which]):
-            self._set_piece(f"{base}/piece_{j}", points[-1], points[-1], time)
+            set_piece(self.meshcat, f"{base}/piece_{j}", points[-1], points[-1], time)
 
     def draw_frame(self, quad_position: Sequence[float], quad_euler: Sequence[float],
                    load_position: Sequence[float], predicted_quad: np.ndarray | None = None,
@@ -259,7 +287,7 @@ class SlungLoadVisualizer:
         mc.SetTransform(f"{root}/quad", quad_pose(quad_position, quad_euler), time_in_recording)
         mc.SetTransform(f"{root}/load", RigidTransform(load_position), time_in_recording)
         cable, hidden = ("slack_cable", "cable") if slack else ("cable", "slack_cable")
-        self._set_piece(f"{root}/{cable}", quad_position, load_position, time_in_recording)
+        set_piece(self.meshcat, f"{root}/{cable}", quad_position, load_position, time_in_recording)
         mc.SetProperty(f"{root}/{cable}", "visible", True, time_in_recording)
         mc.SetProperty(f"{root}/{hidden}", "visible", False, time_in_recording)
         self._draw_prediction("quad", predicted_quad, PREDICTED_QUAD_RGBA, time_in_recording)

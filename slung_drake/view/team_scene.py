@@ -28,8 +28,9 @@ cylinder from vehicle i's CoG to attachment i while taut; hidden while slack, wh
 pieces along local +z, posed by :func:`~slung_drake.view.scene.segment_pose` and stretched by
 the ``scale`` property, so that a Meshcat recording can animate them.
 
-Ports of :class:`TeamMeshcatPublisher`: ``payload_state`` (12: position [m], rpy [rad],
-velocity [m/s], body rates [rad/s]), ``vehicle{i}_plant_state`` (12 each,
+Ports of :class:`TeamMeshcatPublisher`: ``payload_state`` (12,
+:class:`~slung_drake.layouts.PayloadState`: position [m], rpy [rad], velocity [m/s], angular
+velocity in P [rad/s]), ``vehicle{i}_plant_state`` (12 each,
 :class:`~slung_drake.layouts.PlantState`), ``slack`` (N, optional: 1 while cable i is slack).
 """
 
@@ -39,10 +40,9 @@ from collections.abc import Sequence
 
 import numpy as np
 from pydrake.geometry import Box, Cylinder, Meshcat, Rgba, Sphere
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, LeafSystem, System
 
-from slung_drake.layouts import PlantState
+from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import (
     ParameterError,
     PayloadParams,
@@ -50,33 +50,25 @@ from slung_drake.params import (
     VehicleParams,
     checked_array,
 )
-from slung_drake.physics.rotor import rotor_positions
+from slung_drake.physics.team import attachment_kinematics
 from slung_drake.view.scene import (
     BODY_RGBA,
     CABLE_RGBA,
-    FRONT_ROTOR_RGBA,
-    GROUND_RGBA,
     LOAD_RGBA,
     REFERENCE_RGBA,
-    ROTOR_RGBA,
     SLACK_CABLE_RGBA,
-    X_WI,
+    add_quad,
+    add_scene_root,
+    add_unit_piece,
+    aim_camera,
     quad_pose,
-    segment_pose,
+    set_piece,
 )
 
-__all__ = ["TeamVisualizer", "TeamMeshcatPublisher", "add_team_live_view", "triangle_corners",
-           "attachment_points"]
+__all__ = ["TeamVisualizer", "TeamMeshcatPublisher", "add_team_live_view", "triangle_corners"]
 
-#: The payload state's position and roll-pitch-yaw (its first six entries, the logged
-#: columns x, y, z, roll, pitch, yaw).
-_PAYLOAD_POSITION = slice(0, 3)
-_PAYLOAD_RPY = slice(3, 6)
-_PAYLOAD_STATE_SIZE = 12
 #: The least extent [m] the camera frames, so that a team hovering at one point is in view.
 _MIN_CAMERA_EXTENT = 2.0
-# Thickness of the ground slab below the plane z = 0 [m] (as the single vehicle's scene).
-_GROUND_SLAB = 0.01
 
 
 def triangle_corners(size: Sequence[float]) -> np.ndarray:
@@ -89,41 +81,6 @@ def triangle_corners(size: Sequence[float]) -> np.ndarray:
     a, b = float(size[0]), float(size[1])
     return np.array([[2.0 * a / 3.0, 0.0, 0.0], [-a / 3.0, b / 2.0, 0.0],
                      [-a / 3.0, -b / 2.0, 0.0]])
-
-
-def attachment_points(payload_position: Sequence[float], payload_rpy: Sequence[float],
-                      attachments: np.ndarray) -> np.ndarray:
-    """The attachments (N, 3) given in P, in I [m]: ``p + R(rpy) a_i`` for each row ``a_i``."""
-    return quad_pose(payload_position, payload_rpy).multiply(
-        np.asarray(attachments, dtype=float).T).T
-
-
-def _add_quad(meshcat: Meshcat, path: str, vehicle: VehicleParams, style: SceneStyle,
-              rgba: Rgba) -> None:
-    """A quad at ``path``, drawn as :class:`~slung_drake.view.scene.SlungLoadVisualizer` draws
-    its own: a cubic body at the CoG, two arms in the rotor plane, four rotor discs."""
-    meshcat.SetObject(f"{path}/body", Box(style.body_size, style.body_size, style.body_size),
-                      rgba)
-    span = 2.0 * vehicle.arm_length
-    meshcat.SetObject(f"{path}/arm_x", Box(span, style.arm_width, style.arm_width), rgba)
-    meshcat.SetObject(f"{path}/arm_y", Box(style.arm_width, span, style.arm_width), rgba)
-    for arm in ("arm_x", "arm_y"):
-        meshcat.SetTransform(f"{path}/{arm}", RigidTransform([0.0, 0.0, vehicle.rotor_height]))
-    disc = Cylinder(vehicle.rotor_radius, style.rotor_thickness)
-    for i, offset in enumerate(rotor_positions(vehicle), start=1):
-        meshcat.SetObject(f"{path}/rotor_{i}", disc, FRONT_ROTOR_RGBA if i == 1 else ROTOR_RGBA)
-        meshcat.SetTransform(f"{path}/rotor_{i}", RigidTransform(offset))
-
-
-def _add_unit_piece(meshcat: Meshcat, path: str, geometry: Cylinder | None, rgba: Rgba,
-                    line_width: float) -> None:
-    """A unit piece along local +z in [0, 1] at ``path``: ``geometry`` or, None, a line."""
-    if geometry is None:
-        unit = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 1.0]])  # columns (0,0,0), (0,0,1)
-        meshcat.SetLine(f"{path}/geometry", unit, line_width, rgba)
-    else:
-        meshcat.SetObject(f"{path}/geometry", geometry, rgba)
-        meshcat.SetTransform(f"{path}/geometry", RigidTransform([0.0, 0.0, 0.5]))
 
 
 def _set_payload_shape(meshcat: Meshcat, path: str, payload: PayloadParams, rgba: Rgba) -> None:
@@ -158,8 +115,8 @@ class TeamVisualizer:
             raise ParameterError(
                 f"TeamVisualizer.prefix = {prefix!r} is invalid; allowed: a non-empty name "
                 "without '/'")
-        if isinstance(num_vehicles, bool) or not isinstance(num_vehicles, int | np.integer) \
-                or num_vehicles < 1:
+        counted = isinstance(num_vehicles, int | np.integer) and not isinstance(num_vehicles, bool)
+        if not counted or num_vehicles < 1:
             raise ParameterError(
                 f"TeamVisualizer.num_vehicles = {num_vehicles!r} is invalid; allowed: an "
                 "integer >= 1")
@@ -173,17 +130,12 @@ class TeamVisualizer:
 
     def _build(self, body_rgba: Rgba, payload_rgba: Rgba) -> None:
         mc, st, root = self.meshcat, self.style, self.root
-        mc.Delete(root)
-        mc.SetTransform(root, X_WI)
-        # The ground slab's top face is the plane z = 0 (z down: the slab is at z > 0).
-        mc.SetObject(f"{root}/ground", Box(st.ground_size, st.ground_size, _GROUND_SLAB),
-                     GROUND_RGBA)
-        mc.SetTransform(f"{root}/ground", RigidTransform([0.0, 0.0, _GROUND_SLAB / 2.0]))
+        add_scene_root(mc, root, st)
         for i in range(1, self.num_vehicles + 1):
-            _add_quad(mc, f"{root}/vehicle{i}", self.vehicle, st, body_rgba)
-            _add_unit_piece(mc, f"{root}/cable{i}", Cylinder(st.cable_radius, 1.0), CABLE_RGBA,
-                            st.line_width)
-            _add_unit_piece(mc, f"{root}/slack_cable{i}", None, SLACK_CABLE_RGBA, st.line_width)
+            add_quad(mc, f"{root}/vehicle{i}", self.vehicle, st, body_rgba)
+            add_unit_piece(mc, f"{root}/cable{i}", Cylinder(st.cable_radius, 1.0), CABLE_RGBA,
+                           st.line_width)
+            add_unit_piece(mc, f"{root}/slack_cable{i}", None, SLACK_CABLE_RGBA, st.line_width)
             mc.SetProperty(f"{root}/slack_cable{i}", "visible", False)
         _set_payload_shape(mc, f"{root}/payload", self.payload, payload_rgba)
 
@@ -200,18 +152,7 @@ class TeamVisualizer:
         times the points' extent (at least 2 m) away, in Drake's world frame (z up).
         """
         points = checked_array("TeamVisualizer.set_camera", "points", points, (None, 3))
-        points_w = X_WI.multiply(points.T).T
-        centre = 0.5 * (points_w.min(axis=0) + points_w.max(axis=0))
-        extent = max(float(np.ptp(points_w, axis=0).max()), _MIN_CAMERA_EXTENT)
-        direction = np.array([-1.0, -1.3, 0.8]) / np.linalg.norm([-1.0, -1.3, 0.8])
-        self.meshcat.SetCameraPose(centre + self.style.camera_distance * extent * direction,
-                                   centre)
-
-    def _set_piece(self, path: str, start: np.ndarray, end: np.ndarray,
-                   time: float | None) -> None:
-        pose, length = segment_pose(start, end)
-        self.meshcat.SetTransform(path, pose, time)
-        self.meshcat.SetProperty(path, "scale", [1.0, 1.0, length], time)
+        aim_camera(self.meshcat, points, self.style.camera_distance, _MIN_CAMERA_EXTENT)
 
     def draw_frame(self, payload_position: Sequence[float], payload_rpy: Sequence[float],
                    vehicle_positions: np.ndarray, vehicle_eulers: np.ndarray,
@@ -241,7 +182,7 @@ class TeamVisualizer:
             mc.SetTransform(f"{root}/vehicle{i + 1}", quad_pose(vehicles[i], eulers[i]), time)
             shown, hidden = ((f"slack_cable{i + 1}", f"cable{i + 1}") if slack[i] > 0.5
                              else (f"cable{i + 1}", f"slack_cable{i + 1}"))
-            self._set_piece(f"{root}/{shown}", vehicles[i], ends[i], time)
+            set_piece(mc, f"{root}/{shown}", vehicles[i], ends[i], time)
             mc.SetProperty(f"{root}/{shown}", "visible", True, time)
             mc.SetProperty(f"{root}/{hidden}", "visible", False, time)
 
@@ -260,12 +201,15 @@ class TeamMeshcatPublisher(LeafSystem):
 
     (Shown for a team of two: one ``vehicle{i}_plant_state`` per vehicle, i = 1..N.)
 
-    Input ports (all in I, z down): ``payload_state`` (12: position [m], rpy [rad], velocity,
-    body rates), ``vehicle{i}_plant_state`` (12, :class:`~slung_drake.layouts.PlantState`),
-    ``slack`` (N, optional: 1 while cable i is slack; unconnected, every cable is drawn taut).
-    No outputs, no state. ``attachments`` (N, 3) [m] are the cables' ends in the payload frame;
-    each frame draws them at ``p + R(rpy) a_i``. Each publish reports the simulation time to
-    Meshcat and passes it as ``time_in_recording`` (ignored unless Meshcat is recording).
+    Input ports (all in I, z down): ``payload_state`` (12,
+    :class:`~slung_drake.layouts.PayloadState`), ``vehicle{i}_plant_state`` (12,
+    :class:`~slung_drake.layouts.PlantState`), ``slack`` (N, optional: 1 while cable i is
+    slack; unconnected, every cable is drawn taut). No outputs, no state. ``attachments``
+    (N, 3) [m] are the cables' ends in the payload frame; each frame draws them where the
+    physics has them (:func:`~slung_drake.physics.team.attachment_kinematics`:
+    ``p + R(rpy) a_i``, a point payload's all at its centre). Each publish reports the
+    simulation time to Meshcat and passes it as ``time_in_recording`` (ignored unless Meshcat
+    is recording).
     """
 
     def __init__(self, visualizer: TeamVisualizer, attachments: np.ndarray,
@@ -279,7 +223,7 @@ class TeamMeshcatPublisher(LeafSystem):
         self._visualizer = visualizer
         self._attachments = checked_array("TeamMeshcatPublisher", "attachments", attachments,
                                           (count, 3))
-        self._payload = self.DeclareVectorInputPort("payload_state", _PAYLOAD_STATE_SIZE)
+        self._payload = self.DeclareVectorInputPort(PayloadState.PORT, PayloadState.SIZE)
         self._vehicles = [self.DeclareVectorInputPort(f"vehicle{i}_{PlantState.PORT}",
                                                       PlantState.SIZE)
                           for i in range(1, count + 1)]
@@ -289,15 +233,16 @@ class TeamMeshcatPublisher(LeafSystem):
 
     def _publish(self, context: Context) -> EventStatus:
         time = context.get_time()
-        payload = self._payload.Eval(context)
-        position, rpy = payload[_PAYLOAD_POSITION], payload[_PAYLOAD_RPY]
+        payload = np.array(self._payload.Eval(context))
+        ends = attachment_kinematics(payload, self._visualizer.payload.rigid, self._attachments)[0]
         states = np.array([port.Eval(context) for port in self._vehicles])
         slack = (self._slack.Eval(context) if self._slack.HasValue(context)
                  else np.zeros(len(self._vehicles)))
         self._visualizer.meshcat.SetSimulationTime(time)
         self._visualizer.draw_frame(
-            position, rpy, states[:, PlantState.POSITION], states[:, PlantState.EULER],
-            attachment_points(position, rpy, self._attachments), slack, time_in_recording=time)
+            payload[PayloadState.POSITION], payload[PayloadState.EULER],
+            states[:, PlantState.POSITION], states[:, PlantState.EULER], ends, slack,
+            time_in_recording=time)
         return EventStatus.Succeeded()
 
 
@@ -320,8 +265,8 @@ def add_team_live_view(builder: DiagramBuilder, meshcat: Meshcat, vehicle: Vehic
     visualizer.set_camera(path)
     publisher = builder.AddSystem(TeamMeshcatPublisher(visualizer, attachments))
     publisher.set_name("meshcat")
-    builder.Connect(payload_block.GetOutputPort("payload_state"),
-                    publisher.GetInputPort("payload_state"))
+    builder.Connect(payload_block.GetOutputPort(PayloadState.PORT),
+                    publisher.GetInputPort(PayloadState.PORT))
     builder.Connect(payload_block.GetOutputPort("slack"), publisher.GetInputPort("slack"))
     for i, plant in enumerate(plants, start=1):
         builder.Connect(plant.GetOutputPort(PlantState.PORT),
