@@ -1,6 +1,7 @@
 """Four vehicles hold a box in hover through a gust from the side.
 
-Run it (the same options as `slung-drake run`; edit team_box_gust.toml beside this file to change it):
+Run it (the same options as `slung-drake run`; edit team_box_gust.toml beside this file to change
+it):
 
     python scenarios/team_box_gust.py [--controller NAME ...] [--duration S]
                               [--out DIR] [--meshcat]

@@ -165,7 +165,8 @@ class CableState:
 
 
 class PayloadState:
-    """Indices of ``Payload``'s state (docs/team_physics.md); a namespace, not instantiated.
+    """Indices of ``Payload``'s state (docs/model.md#teams-several-vehicles-one-payload); a
+    namespace, not instantiated.
 
     A point payload uses the same vector with the attitude and angular velocity held at 0.
     """

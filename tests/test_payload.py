@@ -1,7 +1,8 @@
 """Known answers for the team's payload: N vehicles carrying one load on hybrid cables.
 
 The math is :mod:`slung_drake.physics.team`, the block :class:`slung_drake.systems.payload.Payload`,
-the derivation docs/team_physics.md. Frames: I, z down, gravity ``+g e3``, SI units.
+the derivation docs/model.md#teams-several-vehicles-one-payload. Frames: I, z down, gravity ``+g
+e3``, SI units.
 """
 
 from __future__ import annotations

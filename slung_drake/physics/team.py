@@ -1,7 +1,8 @@
 """The physics of a team: N vehicles carrying one payload on N hybrid (slack/taut) cables.
 
 Pure functions (numpy and numba kernels, no Drake systems), used by
-:class:`slung_drake.systems.payload.Payload`; derivation in docs/team_physics.md.
+:class:`slung_drake.systems.payload.Payload`; derivation in
+docs/model.md#teams-several-vehicles-one-payload.
 
 Frames, units and signs
 -----------------------

@@ -1,6 +1,7 @@
 """``Payload``: one load carried by a team of N vehicles on N hybrid (slack/taut) cables.
 
-The math lives in :mod:`slung_drake.physics.team`; the derivation in docs/team_physics.md.
+The math lives in :mod:`slung_drake.physics.team`; the derivation in
+docs/model.md#teams-several-vehicles-one-payload.
 The single-vehicle block it generalises is :class:`slung_drake.systems.slung_load.SlungLoad`.
 
 Frames, units and signs
@@ -48,7 +49,7 @@ quad). Discrete: the record (per cable slack flag and snap-guard offset, counter
 Modes and transitions
 ---------------------
 Taut cables pull with the LCP's tensions (:func:`slung_drake.physics.team.team_coupling`,
-Baumgarte-stabilised, docs/team_physics.md#stabilisation); slack cables pull nothing. A taut
+Baumgarte-stabilised, docs/model.md#stabilisation); slack cables pull nothing. A taut
 cable goes slack when its tension in the LCP over the taut set is 0 (witness: its equality-
 solve tension reaching 0 going down). Slack cables snap taut when their gap function reaches 0
 with the ends separating (witness: G reaching 0 going up); every cable snapping at that
