@@ -4,16 +4,14 @@ in closed loop.
 Scenario 1 of the paper (``scenarios/load_displacement.toml``: hover at altitude 2 m, load
 displaced r = 1 m, reference = hover with the load at rest), N = 30, on the
 SlungLoadPredictionPlant (``slung_drake.simulation.prediction_loop.build_prediction_loop``). Every
-mode
-runs the same NmpcController (same OCP, discretisation, constraints, tolerances, warm start = the
-previous plan shifted by one interval, primal values only); for the CasADi modes the
-controller's solver object is replaced by :class:`CasadiPeer`, which builds the same NLP from
-the same ``PredictionModel`` equations in CasADi: "casadi-ipopt" (exact Hessian, MUMPS: the
-baseline of the ratios), "casadi-rti" (one Gauss-Newton SQP step, HPIPM: the peer of our
-"rti"), "casadi-fatrop" (converged: the peer of our "sqp"). Timing is the controller's
-``solve_time`` output (wall clock around the solve, per control step). Before timing, the
-peers are checked to solve the same problem (:func:`check_peers`); a failed check ends the
-run with exit code 1.
+mode runs the same NmpcController (same OCP, discretisation, constraints, tolerances, warm start =
+the previous plan shifted by one interval, primal values only); for the CasADi modes the
+controller's solver object is replaced by :class:`CasadiPeer`, which builds the same NLP from the
+same ``PredictionModel`` equations in CasADi: "casadi-ipopt" (exact Hessian, MUMPS: the baseline of
+the ratios), "casadi-rti" (one Gauss-Newton SQP step, HPIPM: the peer of our "rti"), "casadi-fatrop"
+(converged: the peer of our "sqp"). Timing is the controller's ``solve_time`` output (wall clock
+around the solve, per control step). Before timing, the peers are checked to solve the same problem
+(:func:`check_peers`); a failed check ends the run with exit code 1.
 
 Usage: python benchmarks/nmpc_speed.py [--steps 100] [--rounds 3] [--quick] [--json FILE]
                                        [--modes ...] [--no-check]

@@ -2,9 +2,8 @@
 
 ``QuadrotorPlant`` and ``SlungLoad``: the plant's state and non-cable force to the load, the
 cable force and the snap's share of its jerk back to the plant (slung_drake/simulation/wiring.py),
-the
-rotors held at one speed, an optional gust on both. Shared by the load block's and the
-cable's tests.
+the rotors held at one speed, an optional gust on both. Shared by the load block's and the cable's
+tests.
 """
 
 from __future__ import annotations

@@ -168,9 +168,9 @@ def test_make_docs_redraws_the_pictures_the_readme_shows() -> None:
     shown = set(re.findall(r"!\[[^\]]*\]\((docs/[^)]+\.(?:png|svg))\)", readme))
     assert set(README_PICTURES) <= shown
     # diagram.svg: python -m slung_drake.report.diagram_figure; the replay frame is a Chromium
-    # screenshot; the
-    # sweep figures are `slung-drake sweep load_robustness` (80 flights, half an hour) and
-    # `slung-drake sweep model_robustness` (36 flights): the README names the commands and runs.
+    # screenshot; the sweep figures are `slung-drake sweep load_robustness` (80 flights, half an
+    # hour) and `slung-drake sweep model_robustness` (36 flights): the README names the commands and
+    # runs.
     assert shown - set(README_PICTURES) == {"docs/diagram.svg", "docs/replay_waypoint_square.png",
                                             "docs/sweep_load_robustness_mass.png",
                                             "docs/sweep_model_robustness_adaptive.png"}

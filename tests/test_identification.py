@@ -267,10 +267,9 @@ def test_model_mismatch_scenario_is_a_wrong_model_identified_and_adapted() -> No
 
 
 def test_fisher_information_says_what_a_hover_and_a_swing_can_tell() -> None:
-    """The filter-independent analysis (slung_drake.estimation.identifiability,
-    docs/estimation.md): in
-    a hover without swing the cable length is invisible and the mass is not separable from a
-    free vertical force; with the vertical force held the mass is determined; a 0.5 m swing
+    """The filter-independent analysis (slung_drake.estimation.identifiability, docs/estimation.md):
+    in a hover without swing the cable length is invisible and the mass is not separable from a free
+    vertical force; with the vertical force held the mass is determined; a 0.5 m swing
     determines both. 5 s of the default sensors, 1.8 kg on 1.2 m."""
     from slung_drake.estimation.identifiability import cramer_rao_sigmas, fisher_information
 

@@ -6,12 +6,12 @@ docs/estimation.md#identifiability. Independent of the filter: the prediction mo
 and cable length l [m], and the measurements the EKF uses are sampled: the GNSS position
 (3, every ``1 / position_rate`` s) and the accelerometer's body x, y specific force (2, every
 ``1 / acceleration_rate`` s; the body z component is not used,
-:mod:`slung_drake.estimation.kalman`).
-Their sensitivities ``S = d y / d theta`` to ``theta = (x0, d, m, l)`` (central differences)
-give the Fisher information ``F = S' W S`` with ``W`` the measurement noise's inverse
-variances: ``sqrt(diag(F^-1))`` is the best standard deviation any unbiased estimator can
-reach (Cramer-Rao), a zero singular value a direction nothing in the flight determines.
-The attitude measurements do not depend on the load (the rates drive it) and are left out.
+:mod:`slung_drake.estimation.kalman`). Their sensitivities ``S = d y / d theta`` to ``theta = (x0,
+d, m, l)`` (central differences) give the Fisher information ``F = S' W S`` with ``W`` the
+measurement noise's inverse variances: ``sqrt(diag(F^-1))`` is the best standard deviation any
+unbiased estimator can reach (Cramer-Rao), a zero singular value a direction nothing in the flight
+determines. The attitude measurements do not depend on the load (the rates drive it) and are left
+out.
 
 Run ``python -m slung_drake.estimation.identifiability`` for the table of docs/estimation.md.
 """

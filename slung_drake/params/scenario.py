@@ -162,9 +162,10 @@ class Scenario:
 @dataclass(frozen=True)
 class TeamScenario:
     """A fully validated team experiment: N vehicles (each the ``[vehicle]`` with its own
-    low-level loop) carrying one payload on N cables (docs/model.md#teams). The reference is
-    the payload's position (its ``[reference]`` positions are the payload's), with the yaw of
-    a rigid payload from ``yaw_schedule``."""
+    low-level loop) carrying one payload on N cables
+    (docs/model.md#teams-several-vehicles-one-payload). The reference is the payload's position
+    (its ``[reference]`` positions are the payload's), with the yaw of a rigid payload from
+    ``yaw_schedule``."""
 
     name: str
     description: str

@@ -161,8 +161,7 @@ The top-level controllers (NMPC, LQR) command roll rate, pitch rate and collecti
 model takes the rates as inputs that act at once. Between them and the rotors sit the attitude
 loop (`slung_drake.systems.attitude.AttitudeController`) and the mixer
 (`slung_drake.systems.mixer.ControlMixer`, strategies in `slung_drake/control/allocation.py`).
-Frames and
-signs: body x forward, y right, z down; physical torques (a positive torque accelerates
+Frames and signs: body x forward, y right, z down; physical torques (a positive torque accelerates
 positively about its axis); thrust negative when it lifts (`docs/model.md#frames-units-and-signs`).
 
 ## Law
@@ -191,12 +190,11 @@ Gains are set as (`w_n`, `zeta`) so that they carry over to another airframe.
 ## Choosing w_n: a loop analysis against the top-level loop
 
 `slung_drake.report.loop_analysis` linearises the prediction model at hover with the paper's load,
-closes
-the LQR (Table 4 weights, as read in `CostWeights`) once with ideal rates and once through the
-attitude loop on roll and pitch (two more states per axis), and compares the closed loops. The
-LQR stands in for the NMPC, whose unconstrained plan near hover is a finite-horizon LQR on the
-same model and weights. The ideal loop's fastest pole is {ideal_fastest:.1f} rad/s; its gain from
-roll error to roll-rate command is {angle_gain:.1f} 1/s, the top-level angle loop's crossover.
+closes the LQR (Table 4 weights, as read in `CostWeights`) once with ideal rates and once through
+the attitude loop on roll and pitch (two more states per axis), and compares the closed loops. The
+LQR stands in for the NMPC, whose unconstrained plan near hover is a finite-horizon LQR on the same
+model and weights. The ideal loop's fastest pole is {ideal_fastest:.1f} rad/s; its gain from roll
+error to roll-rate command is {angle_gain:.1f} 1/s, the top-level angle loop's crossover.
 
 {table}
 

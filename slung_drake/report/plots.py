@@ -2,12 +2,10 @@
 
 Every figure takes ``runs``, a mapping ``controller name ->``
 :class:`~slung_drake.simulation.record.FlightRecord` (or a mapping of its field names to arrays),
-and
-draws all controllers on the same axes with one fixed colour per controller (its registry
-colour, :mod:`slung_drake.controllers`; see :func:`controller_colours`). Each
-``*_figure`` function returns the :class:`matplotlib.figure.Figure` (Agg canvas: no pyplot
-state or GUI backend is touched); its ``plot_*`` counterpart writes it as a PNG of a fixed
-pixel size.
+and draws all controllers on the same axes with one fixed colour per controller (its registry
+colour, :mod:`slung_drake.controllers`; see :func:`controller_colours`). Each ``*_figure`` function
+returns the :class:`matplotlib.figure.Figure` (Agg canvas: no pyplot state or GUI backend is
+touched); its ``plot_*`` counterpart writes it as a PNG of a fixed pixel size.
 
 Frames, units and signs
 -----------------------

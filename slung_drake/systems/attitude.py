@@ -34,11 +34,10 @@ angle follows the integrated command with the transfer ``(P D s + P) / (J s^2 + 
 Saturation: torque limit and anti-windup (flying autopilots, not the paper)
 ---------------------------------------------------------------------------
 With ``limit_torque`` the demand is passed through the mixer's own desaturation
-(:meth:`slung_drake.control.allocation.MotorEnvelope.allocate`, same ``mixer_mode``) and the
-torques the
-rotors can actually give are output; ``"torque_scale"`` reports the fraction of the roll/pitch
-demand kept (1 = unsaturated). Two anti-windup rules keep the integrated desired angles from
-running away while the vehicle cannot follow:
+(:meth:`slung_drake.control.allocation.MotorEnvelope.allocate`, same ``mixer_mode``) and the torques
+the rotors can actually give are output; ``"torque_scale"`` reports the fraction of the roll/pitch
+demand kept (1 = unsaturated). Two anti-windup rules keep the integrated desired angles from running
+away while the vehicle cannot follow:
 
 * conditional integration: while the roll/pitch torque is saturated, a commanded rate that
   would move ``eta_d`` further from the measured angle is not integrated (nor fed forward);
@@ -49,11 +48,10 @@ running away while the vehicle cannot follow:
 The paper-era loop (docs/model.md#paper-era-attitude-gains: P = 100, D = 1 s, per-rotor
 clipping, no torque limit, no anti-windup) is :meth:`LowLevelSettings.paper`. The default
 gains come from the loop analysis in ``docs/attitude_loop.md``
-(:mod:`slung_drake.report.loop_analysis`):
-natural frequency 20 rad/s and damping ratio 0.8 about roll and pitch, the lowest frequency at
-which the cascade keeps the top-level loop's damping (10 deg of phase lag at the LQR's
-10.7 rad/s angle gain), so that the torque a rate change asks for stays as small as the
-top-level loop allows.
+(:mod:`slung_drake.report.loop_analysis`): natural frequency 20 rad/s and damping ratio 0.8 about
+roll and pitch, the lowest frequency at which the cascade keeps the top-level loop's damping (10 deg
+of phase lag at the LQR's 10.7 rad/s angle gain), so that the torque a rate change asks for stays as
+small as the top-level loop allows.
 
 Ports: inputs ``"command"`` (3: phi_dot [rad/s], theta_dot [rad/s], T [N]) and
 ``"plant_state"`` (12, detailed-plant layout :class:`slung_drake.layouts.PlantState`:

@@ -10,10 +10,9 @@ Model (the augmented state ``z = (x, d)``, 18):
 
 * ``x_dot = f(x, (phi_dot, theta_dot, T), d)``, the prediction model with the disturbance
   (:meth:`slung_drake.physics.dynamics.PredictionModel.derivatives`): the thrust T is the
-  controller's
-  command, the roll and pitch rates are the gyros' body rates turned into Euler rates
-  (:func:`slung_drake.systems.quadrotor.euler_rates`), which follows the vehicle's attitude
-  better than the commanded rates the attitude loop lags behind;
+  controller's command, the roll and pitch rates are the gyros' body rates turned into Euler rates
+  (:func:`slung_drake.systems.quadrotor.euler_rates`), which follows the vehicle's attitude better
+  than the commanded rates the attitude loop lags behind;
 * ``d_dot = w``: a random walk (white ``w`` of density ``quad_force_walk``,
   ``load_force_walk`` horizontally, ``vertical_force_walk`` vertically). Without the cable
   encoder the force on the load is not observable apart from the one on the quad (a steady
@@ -49,8 +48,7 @@ The accelerometer's Jacobian comes from the complex step through the NMPC's comp
 (all 18 directions at once), the cable encoder's from the complex step through the angles.
 One update (stack the new channels' rows, correct, predict) is one compiled call,
 :func:`slung_drake.estimation.kalman.filter_update`; this block gathers the new samples and keeps
-the
-filter's state.
+the filter's state.
 
 In-flight identification (``EstimatorParams.identify``, docs/estimation.md#identifying-the-
 load): the load mass m [kg] and/or the cable length l [m] are appended to z as random walks
@@ -312,10 +310,9 @@ class SlungLoadEstimator(LeafSystem):
     def _keep_load_in_view(self, z: np.ndarray) -> None:
         """The estimated load offset kept where the prediction model can hold it, within
         :data:`slung_drake.physics.cable.VIEW_RADIUS` of the (identified or believed) cable, in
-        place
-        (:func:`slung_drake.physics.cable.inside_view`): a constraint projection, as for the
-        parameters' bounds. Without it an estimate driven past the sphere's edge (no cable
-        encoder, the cable slack: measured in load_toss) stays there and the controller
+        place (:func:`slung_drake.physics.cable.inside_view`): a constraint projection, as for the
+        parameters' bounds. Without it an estimate driven past the sphere's edge (no cable encoder,
+        the cable slack: measured in load_toss) stays there and the controller
         fed it loses the vehicle."""
         l = self.model.cable_length
         if "cable_length" in self.identified:

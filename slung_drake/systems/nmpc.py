@@ -25,9 +25,8 @@ reference over its horizon instead of the reference now):
   rule): the identified load; when it has moved from the adopted one by more than the rule's
   tolerance (at most once per its period) the OCP is re-pointed at a prediction model with it
   (:meth:`~slung_drake.control.nmpc.SlungLoadOcp.set_model`: hover input, sphere bound,
-  planned-thrust
-  bound, Riccati terminal weight, memoised by value), nothing rebuilt or compiled; the adopted
-  values are discrete state (docs/estimation.md#adaptive-control);
+  planned-thrust bound, Riccati terminal weight, memoised by value), nothing rebuilt or compiled;
+  the adopted values are discrete state (docs/estimation.md#adaptive-control);
 * diagnostics: ``"solve_time"`` (1, wall-clock s of the last update), ``"status"`` (1; 0 ok,
   codes in :mod:`slung_drake.control.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
   cumulative count), ``"suboptimal"`` (1, cumulative count of limited solves flown),
