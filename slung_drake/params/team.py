@@ -1,6 +1,6 @@
 """A team of vehicles carrying one payload: the payload, each vehicle's cable, the team's
 spacing and tension bounds, and where the flight starts
-(docs/model.md#teams-several-vehicles-one-payload-several-vehicles-one-payload).
+(docs/model.md#teams-several-vehicles-one-payload).
 
 Frames and units: the paper's inertial frame I (x forward, y right, **z down**), SI units;
 the payload's body frame B has its origin at the payload's centre of mass and is level (z
