@@ -59,7 +59,7 @@ if TYPE_CHECKING:
     from slung_drake.scenario import Scenario
 
 __all__ = ["GeometricGains", "GeometricDemand", "GeometricController", "geometric_demand",
-           "rate_command", "geometric_controller", "closed_loop_poles"]
+           "force_command", "rate_command", "geometric_controller", "closed_loop_poles"]
 
 
 @dataclass(frozen=True)
@@ -112,15 +112,26 @@ def geometric_demand(model: PredictionModel, gains: GeometricGains,
               - 2.0 * gains.cable_damping * w_q * (q_dot - q_d_dot))
     force = ((M * l * (q_dot @ q_dot) - (M + m) * (lift @ q)) * q
              - M * l * (q_ddot - (q @ q_ddot) * q))
+    angles, thrust = force_command(force, x[P.PHI], x[P.THETA], gains.tilt_max, constraints)
+    return GeometricDemand(angles=angles, flat_angles=target.state[[P.PHI, P.THETA]],
+                           flat_rates=target.input[Input.RATES], thrust=thrust)
+
+
+def force_command(force: np.ndarray, phi: float, theta: float, tilt_max: float,
+                  constraints: ControlConstraints) -> tuple[np.ndarray, float]:
+    """The desired attitude and the thrust for a desired thrust force ``force`` (3, in I [N])
+    at the present roll ``phi`` and pitch ``theta`` [rad] (yaw 0): ``(phi_d, theta_d) =
+    (asin(F_y / |F|), atan2(-F_x, -F_z))`` (the inverse of ``F = T R e3`` with
+    ``cos phi > 0``), each clipped to ``tilt_max`` and Table 1's angle bounds, and
+    ``T = F . R e3`` clipped to ``[thrust_min, thrust_max]``."""
     magnitude = math.sqrt(force @ force)
-    tilt = np.array([min(gains.tilt_max, constraints.roll_max),
-                     min(gains.tilt_max, constraints.pitch_max)])
+    tilt = np.array([min(tilt_max, constraints.roll_max),
+                     min(tilt_max, constraints.pitch_max)])
     angles = np.clip([math.asin(force[1] / magnitude), math.atan2(-force[0], -force[2])],
                      -tilt, tilt)
-    thrust = np.clip(force @ np.array(thrust_direction(x[P.PHI], x[P.THETA])),
+    thrust = np.clip(force @ np.array(thrust_direction(phi, theta)),
                      constraints.thrust_min, constraints.thrust_max)
-    return GeometricDemand(angles=angles, flat_angles=target.state[[P.PHI, P.THETA]],
-                           flat_rates=target.input[Input.RATES], thrust=float(thrust))
+    return angles, float(thrust)
 
 
 def rate_command(gains: GeometricGains, constraints: ControlConstraints, x: np.ndarray,
