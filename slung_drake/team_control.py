@@ -386,6 +386,10 @@ def program_distribution(problem: TensionProblem, solver: str = "clarabel"
     forces (N, 3), or None, and whether the solver reports success. Never raises: an
     exception from the solver counts as a failure."""
     size = problem.hessian.shape[0]
+    data = (problem.hessian, problem.equality, problem.target, problem.inequality,
+            problem.bound)
+    if not all(np.all(np.isfinite(a)) for a in data):
+        return None, False  # Drake refuses NaN bounds with an abort (below), so check first
     try:
         prog = MathematicalProgram()
         f = prog.NewContinuousVariables(size, "f")
@@ -401,7 +405,9 @@ def program_distribution(problem: TensionProblem, solver: str = "clarabel"
         if not np.all(np.isfinite(forces)):
             return None, False
         return forces.reshape(-1, 3), True
-    except Exception:  # noqa: BLE001 -- a controller's solve must never raise
+    # a controller's solve must never raise; Drake's failed DRAKE_DEMANDs reach Python as
+    # SystemExit, which is no request to exit here
+    except (Exception, SystemExit):  # noqa: BLE001
         return None, False
 
 

@@ -1,0 +1,518 @@
+"""Cooperative geometric control of a payload on N cables (docs/team_control.md): the payload
+wrench, the tension QP (known answers, wrench reproduction, active bounds, failures), the
+block's outputs at an exact hover equilibrium, and a closed loop on the simplest team model
+(point-mass vehicles with first-order attitude and thrust, rigid rods), integrated here."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+
+import slung_drake.team_control as tc
+from slung_drake.params import ControlConstraints, ParameterError
+from slung_drake.systems.quadrotor import rotation_matrix
+from slung_drake.systems.team_geometric import TeamGeometricController, vehicle_port
+from slung_drake.team_control import (
+    PayloadDemand,
+    TeamGains,
+    TeamModel,
+    closed_form_distribution,
+    distribute_tensions,
+    payload_wrench,
+    program_distribution,
+    spread_directions,
+    team_flat_reference,
+    tension_problem,
+    wrench_matrix,
+)
+
+G = 9.81
+E3 = np.array([0.0, 0.0, 1.0])
+HOVER_REFERENCE = team_flat_reference(np.zeros((6, 3)))
+#: The polished QP answer is a KKT solve on O(10 N) numbers: round-off ~1e-14. 1e-9 leaves
+#: room without hiding a wrong term (Clarabel's own answer is off by ~1e-9..1e-8, OSQP's by
+#: ~1e-4: an unpolished answer would not pass).
+EXACT = 1e-9
+
+
+def _triangle() -> TeamModel:
+    """A rigid triangular plate, 3 kg, cables at its corners 0.5 m out, 0.05 m above its
+    CoM (z down: -0.05)."""
+    corners = [(0.5 * math.cos(a), 0.5 * math.sin(a), -0.05)
+               for a in (0.0, 2 * math.pi / 3, 4 * math.pi / 3)]
+    return TeamModel((4.0,) * 3, (1.5,) * 3, 3.0, np.array(corners),
+                     np.diag([0.19, 0.19, 0.38]))
+
+
+def _box() -> TeamModel:
+    """A rigid box 0.8 x 0.6 x 0.4 m, 4 kg, cables at its four top corners."""
+    mass, (a, b, c) = 4.0, (0.8, 0.6, 0.4)
+    corners = [(sx * a / 2, sy * b / 2, -c / 2) for sx, sy in ((1, 1), (-1, 1), (-1, -1),
+                                                               (1, -1))]
+    inertia = mass / 12.0 * np.diag([b * b + c * c, a * a + c * c, a * a + b * b])
+    return TeamModel((4.0,) * 4, (2.0,) * 4, mass, np.array(corners), inertia)
+
+
+def _demand(force, moment=(0.0, 0.0, 0.0), rotation=None) -> PayloadDemand:
+    rotation = np.eye(3) if rotation is None else rotation
+    return PayloadDemand(np.asarray(force, float), np.asarray(moment, float), np.zeros(3),
+                         np.asarray(rotation, float), np.zeros(3), np.zeros(3))
+
+
+# ---------------------------------------------------------------- the payload wrench
+
+
+def test_payload_wrench_position_pd_and_gravity() -> None:
+    """``F = m (x_d'' - w^2 e_x - 2 zeta w e_v - g e3)``, by hand for one state."""
+    model, gains = TeamModel.point(3, 4.0, 1.5, 3.0), TeamGains()
+    flat = np.zeros((6, 3))
+    flat[0], flat[1], flat[2] = (1.0, -2.0, -3.0), (0.5, 0.0, 0.0), (0.0, 0.2, -0.1)
+    state = np.zeros(12)
+    state[0:3], state[6:9] = (1.3, -2.0, -3.0), (0.5, 0.1, 0.0)
+    demand = payload_wrench(model, gains, state, team_flat_reference(flat))
+    # w = 1, zeta = 1: a_c = (0, 0.2, -0.1) - (0.3, 0, 0) - 2 (0, 0.1, 0)
+    np.testing.assert_allclose(demand.force, 3.0 * np.array([-0.3, 0.0, -0.1 - G]),
+                               rtol=0.0, atol=1e-12)
+    np.testing.assert_array_equal(demand.moment, np.zeros(3))
+
+
+def test_payload_attitude_pd_opposes_a_roll_error() -> None:
+    """Lee's ``e_R = vee(R_d' R - R' R_d) / 2`` for ``R = Rx(phi)``, ``R_d = I`` is ``(sin
+    phi, 0, 0)``; at rest ``M = -w_R^2 J e_R``: a roll to the right gives a moment to the
+    left, ``-w^2 J_xx sin phi`` about x (in I, ``R M``)."""
+    model, gains = _triangle(), TeamGains(attitude_frequency=1.5)
+    state = np.zeros(12)
+    state[3] = 0.2
+    demand = payload_wrench(model, gains, state, HOVER_REFERENCE)
+    expected_body = np.array([-1.5**2 * 0.19 * math.sin(0.2), 0.0, 0.0])
+    np.testing.assert_allclose(demand.moment, rotation_matrix(0.2, 0.0, 0.0) @ expected_body,
+                               rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(demand.attitude_error, [math.sin(0.2), 0.0, 0.0], atol=1e-15)
+
+
+def test_payload_attitude_feed_forward_on_a_yaw_turn() -> None:
+    """Tracking a yaw turn exactly (``R = Rz(psi_d)``, ``W = psi_d' e3``): no error, and the
+    moment is the feed-forward ``J psi_d'' e3`` (``W x J W = 0`` about a principal axis)."""
+    model, gains = _triangle(), TeamGains()
+    state = np.zeros(12)
+    state[5], state[11] = 0.7, 0.4
+    reference = team_flat_reference(np.zeros((6, 3)), (0.7, 0.4, -0.3))
+    demand = payload_wrench(model, gains, state, reference)
+    np.testing.assert_allclose(demand.moment, [0.0, 0.0, 0.38 * -0.3], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(demand.force, [0.0, 0.0, -3.0 * G], rtol=0.0, atol=1e-12)
+
+
+# ---------------------------------------------------------------- the tension QP
+
+
+@pytest.mark.parametrize("count", [2, 3, 4])
+@pytest.mark.parametrize("spread_deg", [15.0, 30.0, 45.0])
+def test_symmetric_hover_shares_the_weight_at_the_spread(count: int, spread_deg: float) -> None:
+    """A point payload hovering: each tension ``m g / (N cos a)``, each cable along its
+    nominal direction (for N = 4 the internal force the spread term leaves free is fixed by
+    the equal-sharing term). Measured: ~1e-14."""
+    model = TeamModel.point(count, 4.0, 1.5, 3.0)
+    gains = TeamGains(spread_angle=math.radians(spread_deg))
+    dist = distribute_tensions(model, gains, payload_wrench(model, gains, np.zeros(12),
+                                                            HOVER_REFERENCE))
+    assert dist.method == "qp" and not dist.failed
+    np.testing.assert_allclose(dist.tensions, 3.0 * G / (count * math.cos(math.radians(
+        spread_deg))), rtol=0.0, atol=1e-6)
+    np.testing.assert_allclose(dist.directions, spread_directions(model, gains), rtol=0.0,
+                               atol=1e-9)
+    # the directions really are at the spread angle, evenly around the vertical
+    np.testing.assert_allclose(-dist.directions[:, 2], math.cos(math.radians(spread_deg)),
+                               atol=1e-9)
+    np.testing.assert_allclose(dist.directions[:, :2].sum(axis=0), 0.0, atol=1e-9)
+
+
+def test_rigid_symmetric_hover_shares_the_weight() -> None:
+    """The triangle level at hover, cables radial: no moment needed, ``m g / (3 cos a)``."""
+    model, gains = _triangle(), TeamGains()
+    dist = distribute_tensions(model, gains, payload_wrench(model, gains, np.zeros(12),
+                                                            HOVER_REFERENCE))
+    np.testing.assert_allclose(dist.tensions, 3.0 * G / (3 * math.cos(gains.spread_angle)),
+                               rtol=0.0, atol=1e-6)
+
+
+def _inside(problem, forces: np.ndarray, scale: float) -> bool:
+    return bool(np.all(problem.inequality @ forces.reshape(-1) <= problem.bound + EXACT * scale))
+
+
+@st.composite
+def _feasible_case(draw, model_factory):
+    """A wrench made from cable forces strictly inside every cone and bound, at a random
+    payload attitude (yaw anywhere, tilt up to 0.3 rad): the QP is feasible by
+    construction."""
+    model, gains = model_factory(), TeamGains()
+    floats = st.floats(-1.0, 1.0, allow_nan=False)
+    euler = (draw(st.floats(-0.3, 0.3)), draw(st.floats(-0.3, 0.3)),
+             draw(st.floats(-math.pi, math.pi)))
+    rotation = rotation_matrix(*euler)
+    dirs = spread_directions(model, gains, euler[2])
+    limit = math.tan(gains.cone_half_angle) * math.cos(math.pi / 8)
+    forces = []
+    for n in dirs:
+        along = draw(st.floats(gains.tension_min + 0.5,
+                               gains.tension_max * math.cos(gains.cone_half_angle) - 0.5))
+        across = np.array([draw(floats), draw(floats), draw(floats)])
+        across -= (across @ n) * n
+        size = np.linalg.norm(across)
+        share = draw(st.floats(0.0, 0.95))
+        across = across / size * share * limit * along if size > 1e-6 else np.zeros(3)
+        forces.append(along * n + across)
+    wrench = wrench_matrix(model, rotation) @ np.concatenate(forces)
+    return model, gains, euler[2], _demand(wrench[:3], wrench[3:], rotation)
+
+
+@pytest.mark.parametrize("factory", [_triangle, _box], ids=["triangle", "box"])
+@settings(max_examples=30, deadline=None)
+@given(data=st.data())
+def test_distributed_forces_reproduce_the_wrench(factory, data) -> None:
+    """Random feasible wrenches on a rigid triangle and box: ``sum f_i = F`` and ``sum (R
+    a_i) x f_i = R M`` to 1e-9 (measured ~1e-14), every bound and cone face respected to
+    1e-9, and the answer agrees with Drake's own (unpolished) solution to its tolerance."""
+    model, gains, yaw, demand = data.draw(_feasible_case(factory))
+    dist = distribute_tensions(model, gains, demand, yaw)
+    assert not dist.failed and dist.method == "qp"
+    target = np.concatenate([demand.force, demand.moment])
+    np.testing.assert_allclose(wrench_matrix(model, demand.rotation) @ dist.forces.reshape(-1),
+                               target, rtol=0.0, atol=EXACT)
+    problem = tension_problem(model, gains, demand, yaw)
+    assert _inside(problem, dist.forces, 1.0)
+    assert np.all(dist.tensions >= gains.tension_min - EXACT)
+    assert np.all(dist.tensions <= gains.tension_max + EXACT)
+    raw, ok = program_distribution(problem)
+    assert ok
+    # Clarabel stops at ~1e-8 relative on ~10 N forces
+    np.testing.assert_allclose(dist.forces, raw, rtol=0.0, atol=1e-5)
+
+
+def test_program_agrees_with_the_closed_form_when_nothing_is_active() -> None:
+    """Near hover no bound or face is active, so Drake's QP answer (both solvers) is the
+    equality-constrained minimiser, which the KKT system gives in closed form."""
+    model, gains = _box(), TeamGains()
+    demand = _demand([0.4, -0.3, -4.0 * G], [0.2, -0.1, 0.05])
+    problem = tension_problem(model, gains, demand)
+    closed = closed_form_distribution(problem)
+    assert _inside(problem, closed, 1.0)
+    clarabel, ok = program_distribution(problem, "clarabel")
+    assert ok
+    np.testing.assert_allclose(clarabel, closed, rtol=0.0, atol=1e-6)
+    osqp, ok = program_distribution(problem, "osqp")
+    assert ok
+    np.testing.assert_allclose(osqp, closed, rtol=0.0, atol=0.05)  # ADMM, eps ~1e-3
+    np.testing.assert_allclose(distribute_tensions(model, gains, demand).forces, closed,
+                               rtol=0.0, atol=EXACT)
+
+
+def test_tension_floor_is_held_when_the_closed_form_breaks_it() -> None:
+    """A point payload pushed hard towards -x with a high floor (t_min = 9 N, hover share
+    11.3 N): the unconstrained answer drops cable 1 (azimuth 0, +x) below the floor; the QP
+    holds it at the floor exactly, still gives the wrench, and the others carry the rest."""
+    model = TeamModel.point(3, 4.0, 1.5, 3.0)
+    gains = TeamGains(tension_min=9.0)
+    demand = _demand([-2.5, 0.0, -3.0 * G])
+    problem = tension_problem(model, gains, demand)
+    closed = closed_form_distribution(problem)
+    along_closed = np.einsum("ij,ij->i", closed, problem.directions)
+    assert along_closed[0] < gains.tension_min - 0.5  # the floor really is violated
+    dist = distribute_tensions(model, gains, demand)
+    along = np.einsum("ij,ij->i", dist.forces, problem.directions)
+    assert not dist.failed and dist.method == "qp"
+    assert along[0] == pytest.approx(gains.tension_min, abs=EXACT)
+    assert np.all(along >= gains.tension_min - EXACT) and np.all(dist.tensions >= 9.0 - EXACT)
+    np.testing.assert_allclose(dist.forces.sum(axis=0), demand.force, rtol=0.0, atol=EXACT)
+    assert _inside(problem, dist.forces, 1.0)
+    raw, _ = program_distribution(problem)
+    np.testing.assert_allclose(dist.forces, raw, rtol=0.0, atol=1e-5)
+
+
+def test_tension_ceiling_is_held_when_the_closed_form_breaks_it() -> None:
+    """The same payload pushed towards +x with a low ceiling (t_max = 12.5 N): cable 1 is
+    held at ``t_max cos c`` along its direction, so ``|f_1| <= t_max``."""
+    model = TeamModel.point(3, 4.0, 1.5, 3.0)
+    gains = TeamGains(tension_max=12.5)
+    demand = _demand([2.0, 0.0, -3.0 * G])
+    problem = tension_problem(model, gains, demand)
+    closed = closed_form_distribution(problem)
+    assert closed[0] @ problem.directions[0] > 12.5 * math.cos(gains.cone_half_angle) + 0.2
+    dist = distribute_tensions(model, gains, demand)
+    assert not dist.failed
+    assert dist.forces[0] @ problem.directions[0] == pytest.approx(
+        12.5 * math.cos(gains.cone_half_angle), abs=EXACT)
+    assert np.all(dist.tensions <= 12.5 + EXACT)
+    np.testing.assert_allclose(dist.forces.sum(axis=0), demand.force, rtol=0.0, atol=EXACT)
+
+
+def test_infeasible_wrench_is_counted_not_raised() -> None:
+    """A ceiling of 5 N cannot hold 3 kg on three cables (29.4 N): the QP is infeasible, and
+    the answer is the fallback (the closed form clamped into the bounds and cones: every
+    cable still pulls up its cone) with ``failed`` set."""
+    model = TeamModel.point(3, 4.0, 1.5, 3.0)
+    gains = TeamGains(tension_max=5.0, tension_min=0.5)
+    dist = distribute_tensions(model, gains, _demand([0.0, 0.0, -3.0 * G]))
+    assert dist.failed and dist.method == "fallback"
+    problem = tension_problem(model, gains, _demand([0.0, 0.0, -3.0 * G]))
+    assert _inside(problem, dist.forces, 1.0)
+    assert np.all(dist.tensions <= 5.0 + EXACT) and np.all(dist.tensions >= 0.5 - EXACT)
+
+
+def test_solver_exception_and_nan_input_are_counted_not_raised(monkeypatch) -> None:
+    """A solver that raises, and a non-finite wrench, give the fallback, never an
+    exception."""
+    model, gains = TeamModel.point(3, 4.0, 1.5, 3.0), TeamGains()
+
+    class Broken:
+        def Solve(self, *args):  # noqa: N802 -- Drake's name
+            raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(tc, "ClarabelSolver", Broken)
+    dist = distribute_tensions(model, gains, _demand([0.0, 0.0, -3.0 * G]))
+    assert dist.failed and dist.method == "fallback"
+    # the fallback's closed form is the QP's answer here (nothing active): the hover share
+    np.testing.assert_allclose(dist.tensions, 3.0 * G / (3 * math.cos(gains.spread_angle)),
+                               atol=1e-9)
+    monkeypatch.undo()
+    dist = distribute_tensions(model, gains, _demand([np.nan, 0.0, -3.0 * G]))
+    assert dist.failed and np.all(np.isfinite(dist.forces))
+
+
+def test_tension_qp_solve_time() -> None:
+    """The whole distribution (building the program, Drake's Solve with Clarabel, the
+    polish) per control update. Measured 0.4-0.6 ms for N = 3..4 on one core of the
+    project's machine; the bound only catches a gross regression (a 100 Hz loop has 10 ms)."""
+    model, gains = _box(), TeamGains()
+    demand = _demand([0.4, -0.3, -4.0 * G], [0.2, -0.1, 0.05])
+    distribute_tensions(model, gains, demand)
+    times = []
+    for _ in range(50):
+        start = time.perf_counter()
+        distribute_tensions(model, gains, demand)
+        times.append(time.perf_counter() - start)
+    assert float(np.median(times)) < 5e-3
+
+
+def test_gains_refuse_a_cone_that_reaches_the_payload_plane() -> None:
+    with pytest.raises(ParameterError, match="cone_half_angle"):
+        TeamGains(spread_angle=1.2, cone_half_angle=0.5)
+
+
+# ---------------------------------------------------------------- the block at hover
+
+
+def _hover(model: TeamModel, gains: TeamGains, offset=(0.0, 0.0, 0.0)):
+    """The exact hover equilibrium, derived by hand: each cable at its spread carries ``t =
+    m g / sum_i cos a``; vehicle i at ``q_i + l n_i`` holds ``F_i = -M g e3 + t n_i`` (its
+    weight and the cable's pull ``-t n_i``), tilted along it: ``phi = asin(F_y / |F|)``,
+    ``theta = atan2(-F_x, -F_z)`` (docs/model.md: ``F = T (cos phi sin theta, -sin phi,
+    cos phi cos theta)``), ``T = -|F| = -sqrt((M g + t cos a)^2 + (t sin a)^2)``."""
+    dirs = spread_directions(model, gains)
+    t = model.payload_mass * G / float(-dirs[:, 2].sum())
+    vehicles, thrusts = [], []
+    for i, n in enumerate(dirs):
+        force = -model.vehicle_masses[i] * G * E3 + t * n
+        phi = math.asin(force[1] / np.linalg.norm(force))
+        theta = math.atan2(-force[0], -force[2])
+        state = np.zeros(12)
+        state[0:3] = np.asarray(offset) + model.attachments[i] + model.cable_lengths[i] * n
+        state[3:5] = phi, theta
+        vehicles.append(state)
+        thrusts.append(-np.linalg.norm(force))
+    payload = np.zeros(12)
+    payload[0:3] = offset
+    return payload, vehicles, np.array(thrusts), t
+
+
+@pytest.mark.parametrize("factory", [lambda: TeamModel.point(3, 4.0, 1.5, 3.0), _triangle,
+                                     _box], ids=["point3", "triangle", "box"])
+def test_block_at_an_exact_hover_equilibrium(factory) -> None:
+    """At the equilibrium each vehicle gets the thrust that holds it and zero rates, the
+    tension set points are the shares, no QP failed; and the ports are named and sized as
+    documented."""
+    model, gains = factory(), TeamGains()
+    block = TeamGeometricController(model, ControlConstraints(), gains)
+    n = model.count
+    assert [block.get_input_port(k).get_name() for k in range(block.num_input_ports())] == (
+        ["payload_state"] + [f"vehicle{i}_plant_state" for i in range(1, n + 1)]
+        + ["flat_reference"])
+    assert [block.get_input_port(k).size() for k in range(block.num_input_ports())] == (
+        [12] * (n + 1) + [21])
+    assert [block.get_output_port(k).get_name() for k in range(block.num_output_ports())] == (
+        [f"vehicle{i}_u" for i in range(1, n + 1)] + ["tension_setpoints", "qp_failures"])
+    assert [block.get_output_port(k).size() for k in range(block.num_output_ports())] == (
+        [3] * n + [n, 1])
+    payload, vehicles, thrusts, t = _hover(model, gains, np.array([1.0, -2.0, -5.0]))
+    reference = np.zeros((6, 3))
+    reference[0] = (1.0, -2.0, -5.0)
+    context = block.CreateDefaultContext()
+    block.GetInputPort("payload_state").FixValue(context, payload)
+    block.GetInputPort("flat_reference").FixValue(context, team_flat_reference(reference))
+    for i, state in enumerate(vehicles):
+        block.GetInputPort(vehicle_port(i + 1, "plant_state")).FixValue(context, state)
+    simulator = Simulator(block, context)
+    simulator.AdvanceTo(2.5 * gains.control_period)  # three updates
+    for i in range(n):
+        u = block.GetOutputPort(vehicle_port(i + 1, "u")).Eval(context)
+        np.testing.assert_allclose(u[:2], 0.0, rtol=0.0, atol=1e-9)
+        assert u[2] == pytest.approx(thrusts[i], abs=1e-9)
+    np.testing.assert_allclose(block.GetOutputPort("tension_setpoints").Eval(context), t,
+                               rtol=0.0, atol=1e-9)
+    assert block.GetOutputPort("qp_failures").Eval(context)[0] == 0.0
+
+
+def test_block_counts_failed_updates() -> None:
+    """Every update of an infeasible team (ceiling below the share) adds one failure."""
+    model = TeamModel.point(3, 4.0, 1.5, 3.0)
+    gains = TeamGains(tension_max=5.0, tension_min=0.5)
+    block = TeamGeometricController(model, ControlConstraints(), gains)
+    payload, vehicles, _, _ = _hover(model, TeamGains())
+    context = block.CreateDefaultContext()
+    block.GetInputPort("payload_state").FixValue(context, payload)
+    block.GetInputPort("flat_reference").FixValue(context, HOVER_REFERENCE)
+    for i, state in enumerate(vehicles):
+        block.GetInputPort(vehicle_port(i + 1, "plant_state")).FixValue(context, state)
+    Simulator(block, context).AdvanceTo(4.5 * gains.control_period)  # t = 0, .01, .., .04
+    assert block.GetOutputPort("qp_failures").Eval(context)[0] == 5.0
+    assert np.all(block.GetOutputPort("tension_setpoints").Eval(context) <= 5.0 + EXACT)
+
+
+# ---------------------------------------------------------------- closed loop
+
+
+def _thrust_direction(phi: float, theta: float) -> np.ndarray:
+    return np.array([math.cos(phi) * math.sin(theta), -math.sin(phi),
+                     math.cos(phi) * math.cos(theta)])
+
+
+def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float,
+         lag: float = 0.05, step: float = 0.002):
+    """The simplest team model, written here and integrated by RK4 (``step``), the block in
+    the loop at its period with its outputs held: point-mass vehicles whose roll and pitch
+    follow the integrated rate command through a first-order lag (``lag`` = 1 / 20 rad/s,
+    the attitude loop's bandwidth, docs/attitude_loop.md) and whose thrust follows its
+    command through the same lag; the force ``T (cos phi sin theta, -sin phi, cos phi cos
+    theta)``; a point payload on rigid rods (tensions from the rods' constraint
+    accelerations, Baumgarte-stabilised). Starts at the hover equilibrium around the
+    reference shifted by ``offset``."""
+    count, m, g = model.count, model.payload_mass, model.gravity
+    masses, lengths = np.array(model.vehicle_masses), np.array(model.cable_lengths)
+    block = TeamGeometricController(model, ControlConstraints(), gains)
+    context = block.CreateDefaultContext()
+    block.GetInputPort("flat_reference").FixValue(context, HOVER_REFERENCE)
+    simulator = Simulator(block, context)
+    payload, vehicles, thrusts, _ = _hover(model, gains, offset)
+    state = [payload[0:3].copy(), np.zeros(3), np.array([v[0:3] for v in vehicles]),
+             np.zeros((count, 3)), np.array([v[3:5] for v in vehicles]),
+             np.array([v[3:5] for v in vehicles]), thrusts.copy()]
+
+    def rates(s, u):
+        x, v, p, pv, setpoint, angles, thrust = s
+        force = thrust[:, None] * np.array([_thrust_direction(*a) for a in angles])
+        d, dv = p - x, pv - v
+        unit = d / np.linalg.norm(d, axis=1)[:, None]
+        gap = 0.5 * (np.einsum("ij,ij->i", d, d) - lengths**2)
+        gap_rate = np.einsum("ij,ij->i", d, dv)
+        # d_i . (p_i'' - x'') + |d_i'|^2 = -2 b gap' - b^2 gap, with p_i'' and x'' linear in t
+        b = 20.0
+        matrix = d @ unit.T / m + np.diag(np.einsum("ij,ij->i", d, unit) / masses)
+        rhs = (np.einsum("ij,ij->i", d, force) / masses + np.einsum("ij,ij->i", dv, dv)
+               + 2.0 * b * gap_rate + b * b * gap)
+        tension = np.linalg.solve(matrix, rhs)
+        accel = g * E3 + (tension[:, None] * unit).sum(axis=0) / m
+        vehicle_accel = g * E3 + (force - tension[:, None] * unit) / masses[:, None]
+        command = u[:, :2]
+        return ([v, accel, pv, vehicle_accel, command, command + (setpoint - angles) / lag,
+                 (u[:, 2] - thrust) / lag], tension)
+
+    history = []
+    substeps = int(round(gains.control_period / step))
+    for k in range(int(round(duration / gains.control_period))):
+        x, v, p, pv, _, angles, _ = state
+        block.GetInputPort("payload_state").FixValue(
+            context, np.concatenate([x, np.zeros(3), v, np.zeros(3)]))
+        for i in range(count):
+            block.GetInputPort(vehicle_port(i + 1, "plant_state")).FixValue(
+                context, np.concatenate([p[i], angles[i], [0.0], pv[i], np.zeros(3)]))
+        simulator.AdvanceTo((k + 1) * gains.control_period)  # the update at k T, held
+        u = np.array([block.GetOutputPort(vehicle_port(i + 1, "u")).Eval(context)
+                      for i in range(count)])
+        for _ in range(substeps):
+            k1, tension = rates(state, u)
+            k2, _ = rates([a + 0.5 * step * r for a, r in zip(state, k1)], u)
+            k3, _ = rates([a + 0.5 * step * r for a, r in zip(state, k2)], u)
+            k4, _ = rates([a + step * r for a, r in zip(state, k3)], u)
+            state = [a + step / 6.0 * (r1 + 2 * r2 + 2 * r3 + r4)
+                     for a, r1, r2, r3, r4 in zip(state, k1, k2, k3, k4)]
+        history.append(((k + 1) * gains.control_period, state[0].copy(), state[1].copy(),
+                        state[2].copy(), tension, u.copy()))
+    return history, block.GetOutputPort("qp_failures").Eval(context)[0]
+
+
+def _convergence_misses(model: TeamModel, gains: TeamGains, history, failures,
+                        offset: np.ndarray) -> list[str]:
+    """Which of the closed-loop bounds (test_closed_loop_payload_offset_converges) a flight
+    misses."""
+    times = np.array([h[0] for h in history])
+    error = np.array([np.linalg.norm(h[1]) for h in history])
+    along = np.array([h[1] @ offset / np.linalg.norm(offset) for h in history])
+    rods = np.array([h[4] for h in history])
+    final = history[-1]
+    spread = final[1] + np.array(model.cable_lengths)[:, None] * spread_directions(model, gains)
+    checks = {
+        "no QP failure": failures == 0,
+        "error < 0.03 m at 5 s": error[np.searchsorted(times, 5.0)] < 0.03,
+        "error < 0.012 m at 7 s": error[-1] < 0.012,
+        "overshoot < 5 %": along.min() > -0.05 * np.linalg.norm(offset),
+        "rods taut inside the bounds": (rods.min() > gains.tension_min
+                                        and rods.max() < gains.tension_max),
+        "vehicles back at the spread": np.abs(final[3] - spread).max() < 0.02,
+        "thrust lifts": max(h[5][:, 2].max() for h in history) < 0.0,
+    }
+    return [name for name, ok in checks.items() if not ok]
+
+
+@pytest.mark.parametrize("offset", [(0.3, 0.0, 0.0), (0.0, -0.3, 0.0), (0.0, 0.0, 0.3)],
+                         ids=["x", "y", "z-down"])
+def test_closed_loop_payload_offset_converges(offset) -> None:
+    """Three vehicles, 3 kg point payload, 1.5 m rods, the payload 0.3 m off its reference:
+    it converges like the payload loop's critically damped 1 rad/s (``e(t) = e0 (1 + t)
+    e^-t``: 0.027 m at 4 s, 0.012 m at 5 s) slowed by the vehicles' lag; measured along x:
+    0.038 m at 4 s, 0.018 m at 5 s, 0.008 m at 6 s, no overshoot. Bounds: below 0.03 m at
+    5 s and 0.012 m at 7 s, never more than 5 % past the reference, rods taut within the
+    tension bounds, no QP failure, the vehicles back at their spread within 2 cm, thrust
+    always lifting. test_closed_loop_bounds_can_fail shows the bounds catch a sign error
+    and a payload loop half as fast."""
+    model, gains = TeamModel.point(3, 4.0, 1.5, 3.0), TeamGains()
+    offset = np.array(offset)
+    history, failures = _fly(model, gains, offset, 7.0)
+    assert _convergence_misses(model, gains, history, failures, offset) == []
+
+
+@pytest.mark.parametrize("fault", ["flipped payload feedback", "half-speed payload loop"])
+def test_closed_loop_bounds_can_fail(monkeypatch, fault: str) -> None:
+    """The closed-loop check can fail: the payload PD's error sign flipped inside the block
+    (the state mirrored about the reference before the wrench), or the payload loop at
+    0.5 rad/s (``e(5 s) = 0.3 (3.5) e^-2.5 = 0.086 m``), miss its bounds."""
+    import slung_drake.systems.team_geometric as block_module
+
+    model, gains = TeamModel.point(3, 4.0, 1.5, 3.0), TeamGains()
+    if fault == "flipped payload feedback":
+        def flipped(model, gains, payload, reference):
+            mirrored = np.array(payload, dtype=float)
+            mirrored[0:3] = 2.0 * reference[0:3] - mirrored[0:3]
+            mirrored[6:9] = 2.0 * reference[3:6] - mirrored[6:9]
+            return payload_wrench(model, gains, mirrored, reference)
+
+        monkeypatch.setattr(block_module, "payload_wrench", flipped)
+    else:
+        gains = TeamGains(payload_frequency=0.5)
+    offset = np.array([0.3, 0.0, 0.0])
+    history, failures = _fly(model, gains, offset, 7.0)
+    assert _convergence_misses(model, gains, history, failures, offset) != []
