@@ -386,41 +386,48 @@ def test_block_counts_failed_updates() -> None:
 # ---------------------------------------------------------------- closed loop
 
 
-def _thrust_direction(phi: float, theta: float) -> np.ndarray:
-    return np.array([math.cos(phi) * math.sin(theta), -math.sin(phi),
-                     math.cos(phi) * math.cos(theta)])
+#: The simplest team model's attitude loop (docs/attitude_loop.md: w_n = 20 rad/s, damping
+#: 0.8) and thrust lag [s]; the rods' constraint stabilisation rate [1/s].
+ATTITUDE_FREQUENCY, ATTITUDE_DAMPING, THRUST_LAG, ROD_STIFFNESS = 20.0, 0.8, 0.05, 20.0
 
 
-def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float,
-         lag: float = 0.05, step: float = 0.002):
-    """The simplest team model, written here and integrated by RK4 (``step``), the block in
-    the loop at its period with its outputs held: point-mass vehicles whose roll and pitch
-    follow the integrated rate command through a first-order lag (``lag`` = 1 / 20 rad/s,
-    the attitude loop's bandwidth, docs/attitude_loop.md) and whose thrust follows its
-    command through the same lag; the force ``T (cos phi sin theta, -sin phi, cos phi cos
-    theta)``; a point payload on rigid rods (tensions from the rods' constraint
-    accelerations, Baumgarte-stabilised). Starts at the hover equilibrium around the
-    reference shifted by ``offset``."""
-    count, m, g = model.count, model.payload_mass, model.gravity
-    masses, lengths = np.array(model.vehicle_masses), np.array(model.cable_lengths)
-    block = TeamGeometricController(model, ControlConstraints(), gains)
-    context = block.CreateDefaultContext()
-    block.GetInputPort("flat_reference").FixValue(context, HOVER_REFERENCE)
-    simulator = Simulator(block, context)
-    payload, vehicles, thrusts, _ = _hover(model, gains, offset)
-    state = [payload[0:3].copy(), np.zeros(3), np.array([v[0:3] for v in vehicles]),
-             np.zeros((count, 3)), np.array([v[3:5] for v in vehicles]),
-             np.array([v[3:5] for v in vehicles]), thrusts.copy()]
+class _Team:
+    """The simplest team model, written here: point-mass vehicles whose roll and pitch follow
+    the attitude loop's law (``phi'' = w^2 (phi_s - phi) + 2 zeta w (phi_dot_c - phi')``,
+    the set point ``phi_s`` integrating the rate command, as AttitudeController does per
+    axis) and whose thrust follows its command through a first-order lag; the force ``T (cos
+    phi sin theta, -sin phi, cos phi cos theta)`` (docs/model.md); a point payload on rigid
+    rods, the rod tensions from the constraint accelerations (Baumgarte-stabilised at
+    ROD_STIFFNESS). The state is a flat vector: payload position, velocity (3 + 3), vehicle
+    positions, velocities (3N + 3N), set points, angles, angle rates (2N each), thrusts (N)."""
 
-    def rates(s, u):
-        x, v, p, pv, setpoint, angles, thrust = s
-        force = thrust[:, None] * np.array([_thrust_direction(*a) for a in angles])
+    def __init__(self, model: TeamModel) -> None:
+        self.model, n = model, model.count
+        self.sizes = [3, 3, 3 * n, 3 * n, 2 * n, 2 * n, 2 * n, n]
+        self.edges = np.cumsum([0] + self.sizes)
+
+    def split(self, z: np.ndarray) -> list[np.ndarray]:
+        n = self.model.count
+        parts = [z[a:b] for a, b in zip(self.edges[:-1], self.edges[1:])]
+        return [parts[0], parts[1], parts[2].reshape(n, 3), parts[3].reshape(n, 3),
+                parts[4].reshape(n, 2), parts[5].reshape(n, 2), parts[6].reshape(n, 2),
+                parts[7]]
+
+    def rates(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The state's derivative and the rod tensions for the commands ``u`` (N, 3)."""
+        model = self.model
+        m, g = model.payload_mass, model.gravity
+        masses, lengths = np.array(model.vehicle_masses), np.array(model.cable_lengths)
+        x, v, p, pv, setpoint, angles, angle_rates, thrust = self.split(z)
+        force = thrust[:, None] * np.array([
+            (math.cos(a) * math.sin(b), -math.sin(a), math.cos(a) * math.cos(b))
+            for a, b in angles])
         d, dv = p - x, pv - v
         unit = d / np.linalg.norm(d, axis=1)[:, None]
         gap = 0.5 * (np.einsum("ij,ij->i", d, d) - lengths**2)
         gap_rate = np.einsum("ij,ij->i", d, dv)
-        # d_i . (p_i'' - x'') + |d_i'|^2 = -2 b gap' - b^2 gap, with p_i'' and x'' linear in t
-        b = 20.0
+        # d_i . (p_i'' - x'') + |d_i'|^2 = -2 b gap' - b^2 gap, p_i'' and x'' linear in t
+        b = ROD_STIFFNESS
         matrix = d @ unit.T / m + np.diag(np.einsum("ij,ij->i", d, unit) / masses)
         rhs = (np.einsum("ij,ij->i", d, force) / masses + np.einsum("ij,ij->i", dv, dv)
                + 2.0 * b * gap_rate + b * b * gap)
@@ -428,31 +435,117 @@ def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float
         accel = g * E3 + (tension[:, None] * unit).sum(axis=0) / m
         vehicle_accel = g * E3 + (force - tension[:, None] * unit) / masses[:, None]
         command = u[:, :2]
-        return ([v, accel, pv, vehicle_accel, command, command + (setpoint - angles) / lag,
-                 (u[:, 2] - thrust) / lag], tension)
+        w, zeta = ATTITUDE_FREQUENCY, ATTITUDE_DAMPING
+        angle_accel = w * w * (setpoint - angles) + 2.0 * zeta * w * (command - angle_rates)
+        return np.concatenate([v, accel, pv.ravel(), vehicle_accel.ravel(), command.ravel(),
+                               angle_rates.ravel(), angle_accel.ravel(),
+                               (u[:, 2] - thrust) / THRUST_LAG]), tension
 
+    def advance(self, z: np.ndarray, u: np.ndarray, duration: float, steps: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """RK4 over ``duration`` in ``steps`` with ``u`` held; the last rod tensions."""
+        h = duration / steps
+        for _ in range(steps):
+            k1, tension = self.rates(z, u)
+            k2, _ = self.rates(z + 0.5 * h * k1, u)
+            k3, _ = self.rates(z + 0.5 * h * k2, u)
+            k4, _ = self.rates(z + h * k3, u)
+            z = z + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return z, tension
+
+    def hover(self, gains: TeamGains, offset=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """The exact hover equilibrium (:func:`_hover`) as this model's state."""
+        payload, vehicles, thrusts, _ = _hover(self.model, gains, offset)
+        n = self.model.count
+        angles = np.array([s[3:5] for s in vehicles]).ravel()
+        return np.concatenate([payload[0:3], np.zeros(3),
+                               np.array([s[0:3] for s in vehicles]).ravel(),
+                               np.zeros(3 * n), angles, angles, np.zeros(2 * n), thrusts])
+
+    def measured(self, z: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The payload state (12) and each vehicle's PlantState (12) the controller reads."""
+        x, v, p, pv, _, angles, _, _ = self.split(z)
+        payload = np.concatenate([x, np.zeros(3), v, np.zeros(3)])
+        return payload, [np.concatenate([p[i], angles[i], [0.0], pv[i], np.zeros(3)])
+                         for i in range(self.model.count)]
+
+
+def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float,
+         substeps: int = 5):
+    """The block in the loop with :class:`_Team`, at its period, its outputs held (RK4,
+    ``substeps`` per period), from the hover equilibrium around the reference shifted by
+    ``offset``: per update (time, payload position, velocity, vehicle positions, rod
+    tensions, commands), and the block's failure count."""
+    team = _Team(model)
+    block = TeamGeometricController(model, ControlConstraints(), gains)
+    context = block.CreateDefaultContext()
+    block.GetInputPort("flat_reference").FixValue(context, HOVER_REFERENCE)
+    simulator = Simulator(block, context)
+    z = team.hover(gains, offset)
     history = []
-    substeps = int(round(gains.control_period / step))
     for k in range(int(round(duration / gains.control_period))):
-        x, v, p, pv, _, angles, _ = state
-        block.GetInputPort("payload_state").FixValue(
-            context, np.concatenate([x, np.zeros(3), v, np.zeros(3)]))
-        for i in range(count):
-            block.GetInputPort(vehicle_port(i + 1, "plant_state")).FixValue(
-                context, np.concatenate([p[i], angles[i], [0.0], pv[i], np.zeros(3)]))
+        payload, vehicles = team.measured(z)
+        block.GetInputPort("payload_state").FixValue(context, payload)
+        for i, state in enumerate(vehicles):
+            block.GetInputPort(vehicle_port(i + 1, "plant_state")).FixValue(context, state)
         simulator.AdvanceTo((k + 1) * gains.control_period)  # the update at k T, held
         u = np.array([block.GetOutputPort(vehicle_port(i + 1, "u")).Eval(context)
-                      for i in range(count)])
-        for _ in range(substeps):
-            k1, tension = rates(state, u)
-            k2, _ = rates([a + 0.5 * step * r for a, r in zip(state, k1)], u)
-            k3, _ = rates([a + 0.5 * step * r for a, r in zip(state, k2)], u)
-            k4, _ = rates([a + step * r for a, r in zip(state, k3)], u)
-            state = [a + step / 6.0 * (r1 + 2 * r2 + 2 * r3 + r4)
-                     for a, r1, r2, r3, r4 in zip(state, k1, k2, k3, k4)]
-        history.append(((k + 1) * gains.control_period, state[0].copy(), state[1].copy(),
-                        state[2].copy(), tension, u.copy()))
+                      for i in range(model.count)])
+        z, tension = team.advance(z, u, gains.control_period, substeps)
+        x, v, p = team.split(z)[:3]
+        history.append(((k + 1) * gains.control_period, x.copy(), v.copy(), p.copy(),
+                        tension, u))
     return history, block.GetOutputPort("qp_failures").Eval(context)[0]
+
+
+def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
+    """The poles [1/s] of the sampled closed loop (the law of the block, :mod:`team_control`,
+    at its period with :class:`_Team`) linearised at hover: the eigenvalues ``z`` of the
+    one-period map's Jacobian (central differences, step 1e-6), as ``log(z) / T``. The map's
+    state is the model's and the desired angles of the last update (the rate feed-forward's
+    memory)."""
+    team, n = _Team(model), model.count
+    constraints, reference = ControlConstraints(), HOVER_REFERENCE
+
+    def one_period(y: np.ndarray) -> np.ndarray:
+        z, last = y[:-2 * n], y[-2 * n:].reshape(n, 2)
+        payload, vehicles = team.measured(z)
+        demand = payload_wrench(model, gains, payload, reference)
+        dist = distribute_tensions(model, gains, demand)
+        u, angles = np.empty((n, 3)), np.empty((n, 2))
+        for i in range(n):
+            force, _ = tc.vehicle_force(model, gains, i, payload, vehicles[i], dist.forces[i],
+                                        demand.acceleration)
+            u[i], angles[i] = tc.vehicle_command(gains, constraints, vehicles[i], force,
+                                                 last[i])
+        z, _ = team.advance(z, u, gains.control_period, 5)
+        return np.concatenate([z, angles.ravel()])
+
+    z0 = team.hover(gains)
+    y0 = np.concatenate([z0, team.split(z0)[5].ravel()])
+    assert np.abs(one_period(y0) - y0).max() < 1e-9  # an equilibrium of the sampled loop
+    h = 1e-6
+    jacobian = np.column_stack([(one_period(y0 + h * e) - one_period(y0 - h * e)) / (2 * h)
+                                for e in np.eye(y0.size)])
+    eig = np.linalg.eigvals(jacobian)
+    eig = eig[np.abs(eig) > 1e-9]  # the memory's and the rods' exactly dead-beat directions
+    return np.log(eig.astype(complex)) / gains.control_period
+
+
+def test_gains_analysis_of_the_sampled_closed_loop() -> None:
+    """The gains' analysis (docs/team_control.md#gains) on the simplest team model: every
+    pole stable; the slowest decay is the payload loop's (critically damped 1 rad/s, split
+    by the vehicles' lag to 0.83 /s); the least damping of the outer loops (|s| < 10 rad/s)
+    0.61 and of the attitude-coupled modes (10..40 rad/s) 0.57. Measured numbers to 0.01:
+    a change of the law or of a gain by ~10 % moves them more."""
+    model, gains = TeamModel.point(3, 4.0, 1.5, 3.0), TeamGains()
+    poles = _sampled_poles(model, gains)
+    assert poles.real.max() < 0.0
+    outer = poles[np.abs(poles) < 10.0]
+    inner = poles[(np.abs(poles) >= 10.0) & (np.abs(poles) < 40.0)]
+    assert -poles.real.max() == pytest.approx(0.825, abs=0.01)
+    assert (-outer.real / np.abs(outer)).min() == pytest.approx(0.612, abs=0.01)
+    assert (-inner.real / np.abs(inner)).min() == pytest.approx(0.573, abs=0.01)
 
 
 def _convergence_misses(model: TeamModel, gains: TeamGains, history, failures,
