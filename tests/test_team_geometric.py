@@ -367,6 +367,20 @@ def test_block_at_an_exact_hover_equilibrium(factory) -> None:
     assert block.GetOutputPort("qp_failures").Eval(context)[0] == 0.0
 
 
+def test_block_docstring_lists_the_ports_for_three_vehicles() -> None:
+    """The class docstring's ``.. pydrake_system::`` block (read as tests/test_block_docs.py
+    reads every block's) is the N = 3 block's port list."""
+    from test_block_docs import documented_ports
+
+    block = TeamGeometricController(TeamModel.point(3, 4.0, 1.5, 3.0), ControlConstraints())
+    documented = documented_ports(TeamGeometricController.__doc__)
+    assert documented["name"] == "TeamGeometricController"
+    assert documented["input_ports"] == [block.get_input_port(k).get_name()
+                                         for k in range(block.num_input_ports())]
+    assert documented["output_ports"] == [block.get_output_port(k).get_name()
+                                          for k in range(block.num_output_ports())]
+
+
 def test_block_counts_failed_updates() -> None:
     """Every update of an infeasible team (ceiling below the share) adds one failure."""
     model = TeamModel.point(3, 4.0, 1.5, 3.0)

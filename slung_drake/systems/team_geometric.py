@@ -51,7 +51,8 @@ def vehicle_port(index: int, what: str) -> str:
 
 
 class TeamGeometricController(LeafSystem):
-    """Cooperative geometric control of a payload on N cables (module docstring).
+    """Cooperative geometric control of a payload on N cables (module docstring). The ports
+    as declared for N = 3 (``vehicle{i}_...`` for i = 1..N in general):
 
     .. pydrake_system::
 
@@ -59,11 +60,13 @@ class TeamGeometricController(LeafSystem):
         input_ports:
         - payload_state
         - vehicle1_plant_state
-        - ...
+        - vehicle2_plant_state
+        - vehicle3_plant_state
         - flat_reference
         output_ports:
         - vehicle1_u
-        - ...
+        - vehicle2_u
+        - vehicle3_u
         - tension_setpoints
         - qp_failures
     """
