@@ -36,8 +36,8 @@ G = 9.81
 E3 = np.array([0.0, 0.0, 1.0])
 HOVER_REFERENCE = team_flat_reference(np.zeros((6, 3)))
 #: The polished QP answer is a KKT solve on O(10 N) numbers: round-off ~1e-14. 1e-9 leaves
-#: room without hiding a wrong term (Clarabel's own answer is off by ~1e-9..1e-8, OSQP's by
-#: ~1e-4: an unpolished answer would not pass).
+#: room without hiding a wrong term (an O(1) error); Clarabel's own, unpolished answer is off
+#: by up to its tolerance, ~1e-8 relative, on 10-40 N forces.
 EXACT = 1e-9
 
 
@@ -207,17 +207,20 @@ def test_program_agrees_with_the_closed_form_when_nothing_is_active() -> None:
     np.testing.assert_allclose(clarabel, closed, rtol=0.0, atol=1e-6)
     osqp, ok = program_distribution(problem, "osqp")
     assert ok
-    np.testing.assert_allclose(osqp, closed, rtol=0.0, atol=0.05)  # ADMM, eps ~1e-3
+    # ADMM to eps 1e-3 on ~40 N unless OSQP's own polish succeeds (measured: 6e-14)
+    np.testing.assert_allclose(osqp, closed, rtol=0.0, atol=0.05)
     np.testing.assert_allclose(distribute_tensions(model, gains, demand).forces, closed,
                                rtol=0.0, atol=EXACT)
 
 
-def test_tension_floor_is_held_when_the_closed_form_breaks_it() -> None:
+@pytest.mark.parametrize("solver", tc.TENSION_SOLVERS)
+def test_tension_floor_is_held_when_the_closed_form_breaks_it(solver: str) -> None:
     """A point payload pushed hard towards -x with a high floor (t_min = 9 N, hover share
     11.3 N): the unconstrained answer drops cable 1 (azimuth 0, +x) below the floor; the QP
-    holds it at the floor exactly, still gives the wrench, and the others carry the rest."""
+    holds it at the floor exactly, still gives the wrench, and the others carry the rest
+    (with either solver: the polish makes both exact)."""
     model = TeamModel.point(3, 4.0, 1.5, 3.0)
-    gains = TeamGains(tension_min=9.0)
+    gains = TeamGains(tension_min=9.0, solver=solver)
     demand = _demand([-2.5, 0.0, -3.0 * G])
     problem = tension_problem(model, gains, demand)
     closed = closed_form_distribution(problem)
@@ -590,8 +593,9 @@ def _convergence_misses(model: TeamModel, gains: TeamGains, history, failures,
 def test_closed_loop_payload_offset_converges(offset) -> None:
     """Three vehicles, 3 kg point payload, 1.5 m rods, the payload 0.3 m off its reference:
     it converges like the payload loop's critically damped 1 rad/s (``e(t) = e0 (1 + t)
-    e^-t``: 0.027 m at 4 s, 0.012 m at 5 s) slowed by the vehicles' lag; measured along x:
-    0.038 m at 4 s, 0.018 m at 5 s, 0.008 m at 6 s, no overshoot. Bounds: below 0.03 m at
+    e^-t``: 0.027 m at 4 s, 0.012 m at 5 s) slowed horizontally by the vehicles' lag;
+    measured along x and y: 0.039 m at 4 s, 0.018 m at 5 s, 0.008 m at 6 s, vertically the
+    ideal 0.027 / 0.012 m (through the thrust alone), no overshoot. Bounds: below 0.03 m at
     5 s and 0.012 m at 7 s, never more than 5 % past the reference, rods taut within the
     tension bounds, no QP failure, the vehicles back at their spread within 2 cm, thrust
     always lifting. test_closed_loop_bounds_can_fail shows the bounds catch a sign error
