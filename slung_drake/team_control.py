@@ -32,11 +32,12 @@ Three steps, each a function here:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver
 
+from slung_drake.euler import euler_rates_kernel
 from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PlantState, prediction_state
 from slung_drake.params import (
     NON_NEGATIVE,
@@ -253,6 +254,9 @@ class PayloadDemand:
     rotation: np.ndarray       #: the payload's R (3, 3)
     position_error: np.ndarray  #: e_x (3) [m]
     attitude_error: np.ndarray  #: e_R (3) [rad]; zeros for a point payload
+    #: the commanded angular acceleration in I, ``R J^-1 (M - W x J W)`` [rad/s^2]: what the
+    #: moment gives the payload alone; zeros for a point payload
+    angular_acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 def payload_wrench(model: TeamModel, gains: TeamGains, payload: np.ndarray,
@@ -285,7 +289,8 @@ def payload_wrench(model: TeamModel, gains: TeamGains, payload: np.ndarray,
     moment = (-(w_r * w_r) * inertia @ e_r - 2.0 * zeta_r * w_r * inertia @ e_w
               + np.cross(omega, inertia @ omega)
               - inertia @ (_hat(omega) @ relative @ omega_d - relative @ omega_d_dot))
-    return PayloadDemand(force, rot @ moment, a_c, rot, e_x, e_r)
+    alpha = np.linalg.solve(inertia, moment - np.cross(omega, inertia @ omega))
+    return PayloadDemand(force, rot @ moment, a_c, rot, e_x, e_r, rot @ alpha)
 
 
 def wrench_matrix(model: TeamModel, rotation: np.ndarray) -> np.ndarray:
@@ -489,27 +494,50 @@ def distribute_tensions(model: TeamModel, gains: TeamGains, demand: PayloadDeman
 
 
 def vehicle_force(model: TeamModel, gains: TeamGains, index: int, payload: np.ndarray,
-                  vehicle: np.ndarray, cable_force: np.ndarray, acceleration: np.ndarray
+                  vehicle: np.ndarray, cable_force: np.ndarray, demand: PayloadDemand
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Vehicle ``index``'s desired thrust force (3, I) [N] and desired position (3) [m]
-    (module docstring, step 3): ``p_d = q_i + l_i f_i / |f_i|``, the PD on its position and
-    its velocity against the attachment point's ``q_i' = x' + R (W x a_i)``, and ``F = M_i
-    (a_c - g e3 - w_v^2 e_p - 2 zeta_v w_v e_v) + f_i``: the payload's commanded
-    acceleration fed forward (the formation moves with it) and the cable force the vehicle
-    must hold (the cable pulls it with ``-f_i``)."""
+    (module docstring, step 3, docs/team_control.md#3-each-vehicle).
+
+    The vehicle flies to ``p_d = q_i + c_i``, ``q_i = x + R a_i`` and ``c_i = l_i f_i /
+    |f_i|``, as a point of the **formation**: the payload's translation, its rotation
+    (``w = R W`` in I) carrying the attachment, and the payload's yaw rate ``psi'`` turning
+    the cable with the nominal directions. Its reference velocity and feed-forward
+    acceleration are that point's:
+
+        v_d = x' + w x (R a_i) + psi' e3 x c_i
+        a_d = a_c + alpha x (R a_i) + w x (w x R a_i) + psi'' e3 x c_i
+              + psi'^2 e3 x (e3 x c_i)
+
+    with ``a_c`` and ``alpha`` the payload's commanded linear and angular accelerations
+    (``psi''`` taken as ``e3 . alpha``). Then the PD and Newton for the vehicle (``M_i p'' =
+    M_i g e3 + F - f_i``): ``F = M_i (a_d - g e3 - w_v^2 (p - p_d) - 2 zeta_v w_v (p' - v_d))
+    + f_i``, the cable force it must hold added. Each vehicle so carries its own part of the
+    formation's motion, and the payload's loops see only the payload's inertia. A point
+    payload has ``R = I``, ``W = 0``: ``v_d = x'``, ``a_d = a_c``."""
     S, V = PayloadState, PlantState
     payload, vehicle = np.asarray(payload, dtype=float), np.asarray(vehicle, dtype=float)
     cable_force = np.asarray(cable_force, dtype=float)
-    rot = rotation_matrix(*payload[S.EULER]) if model.rigid else np.eye(3)
-    attach = model.attachments[index]
-    q = payload[S.POSITION] + rot @ attach
-    q_dot = payload[S.VELOCITY] + rot @ np.cross(payload[S.BODY_RATES], attach)
-    direction = cable_force / np.linalg.norm(cable_force)
-    p_d = q + model.cable_lengths[index] * direction
-    e_p, e_v = vehicle[V.POSITION] - p_d, vehicle[V.VELOCITY] - q_dot
+    cable = model.cable_lengths[index] * cable_force / np.linalg.norm(cable_force)
+    p_d = payload[S.POSITION] + cable
+    v_d = payload[S.VELOCITY].copy()
+    a_d = np.array(demand.acceleration, dtype=float)
+    if model.rigid:
+        phi, theta, _ = payload[S.EULER]
+        rot = rotation_matrix(*payload[S.EULER])
+        arm = rot @ model.attachments[index]
+        omega = rot @ payload[S.BODY_RATES]
+        yaw_rate = euler_rates_kernel(phi, theta, *payload[S.BODY_RATES])[2]
+        alpha = np.asarray(demand.angular_acceleration, dtype=float)
+        turn = np.cross(_E3, cable)
+        p_d += arm
+        v_d += np.cross(omega, arm) + yaw_rate * turn
+        a_d += (np.cross(alpha, arm) + np.cross(omega, np.cross(omega, arm))
+                + alpha[2] * turn + yaw_rate * yaw_rate * np.cross(_E3, turn))
+    e_p, e_v = vehicle[V.POSITION] - p_d, vehicle[V.VELOCITY] - v_d
     w, zeta = gains.vehicle_frequency, gains.vehicle_damping
     mass = model.vehicle_masses[index]
-    accel = np.asarray(acceleration, dtype=float) - w * w * e_p - 2.0 * zeta * w * e_v
+    accel = a_d - w * w * e_p - 2.0 * zeta * w * e_v
     return mass * (accel - model.gravity * _E3) + cable_force, p_d
 
 

@@ -5,6 +5,7 @@ block's outputs at an exact hover equilibrium, and a closed loop on the simplest
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -487,18 +488,112 @@ class _Team:
                          for i in range(self.model.count)]
 
 
+class _RigidTeam(_Team):
+    """:class:`_Team` with a rigid payload (``model.payload_inertia``): the rods join the
+    vehicles to ``q_i = x + R a_i``; the payload turns by ``J W' + W x J W = sum a_i x R'
+    (t_i u_i)``, ``R' = R hat(W)``. The rods' constraint accelerations are affine in the
+    tensions; the matrix is built column by column from that affine map (no hand-expanded
+    terms to get wrong). State: payload position, velocity, R (9, row-major), W (body), then
+    the vehicles as in :class:`_Team`."""
+
+    def __init__(self, model: TeamModel) -> None:
+        super().__init__(model)
+        n = model.count
+        self.sizes = [3, 3, 9, 3, 3 * n, 3 * n, 2 * n, 2 * n, 2 * n, n]
+        self.edges = np.cumsum([0] + self.sizes)
+        self.inverse = np.linalg.inv(model.payload_inertia)
+
+    def split(self, z: np.ndarray) -> list[np.ndarray]:
+        n = self.model.count
+        parts = [z[a:b] for a, b in zip(self.edges[:-1], self.edges[1:])]
+        return [parts[0], parts[1], parts[2].reshape(3, 3), parts[3],
+                parts[4].reshape(n, 3), parts[5].reshape(n, 3), parts[6].reshape(n, 2),
+                parts[7].reshape(n, 2), parts[8].reshape(n, 2), parts[9]]
+
+    def rates(self, z: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        model, count = self.model, self.model.count
+        m, g, inertia = model.payload_mass, model.gravity, model.payload_inertia
+        masses, lengths = np.array(model.vehicle_masses), np.array(model.cable_lengths)
+        attach = model.attachments
+        x, v, rot, omega, p, pv, setpoint, angles, angle_rates, thrust = self.split(z)
+        force = thrust[:, None] * np.array([
+            (math.cos(a) * math.sin(b), -math.sin(a), math.cos(a) * math.cos(b))
+            for a, b in angles])
+        q = x + attach @ rot.T
+        q_dot = v + np.cross(omega, attach) @ rot.T
+        d, dv = p - q, pv - q_dot
+        unit = d / np.linalg.norm(d, axis=1)[:, None]
+
+        def accelerations(tension: np.ndarray):
+            accel = g * E3 + (tension[:, None] * unit).sum(axis=0) / m
+            torque = np.cross(attach, (tension[:, None] * unit) @ rot).sum(axis=0)
+            omega_dot = self.inverse @ (torque - np.cross(omega, inertia @ omega))
+            q_ddot = accel + (np.cross(omega_dot, attach)
+                              + np.cross(omega, np.cross(omega, attach))) @ rot.T
+            vehicle = g * E3 + (force - tension[:, None] * unit) / masses[:, None]
+            return accel, omega_dot, vehicle, q_ddot
+
+        b = ROD_STIFFNESS
+        gap = 0.5 * (np.einsum("ij,ij->i", d, d) - lengths**2)
+        stabilise = np.einsum("ij,ij->i", dv, dv) + 2.0 * b * np.einsum("ij,ij->i", d, dv) + (
+            b * b * gap)
+
+        def residual(tension: np.ndarray) -> np.ndarray:
+            _, _, vehicle, q_ddot = accelerations(tension)
+            return np.einsum("ij,ij->i", d, vehicle - q_ddot) + stabilise
+
+        base = residual(np.zeros(count))
+        matrix = np.column_stack([residual(e) - base for e in np.eye(count)])  # affine map
+        tension = np.linalg.solve(matrix, -base)
+        accel, omega_dot, vehicle_accel, _ = accelerations(tension)
+        command = u[:, :2]
+        w, zeta = ATTITUDE_FREQUENCY, ATTITUDE_DAMPING
+        angle_accel = w * w * (setpoint - angles) + 2.0 * zeta * w * (command - angle_rates)
+        skew = np.array([[0.0, -omega[2], omega[1]], [omega[2], 0.0, -omega[0]],
+                         [-omega[1], omega[0], 0.0]])
+        return np.concatenate([v, accel, (rot @ skew).ravel(), omega_dot, pv.ravel(),
+                               vehicle_accel.ravel(), command.ravel(), angle_rates.ravel(),
+                               angle_accel.ravel(), (u[:, 2] - thrust) / THRUST_LAG]), tension
+
+    def start(self, gains: TeamGains, offset, euler) -> np.ndarray:
+        """The payload at ``offset`` turned by ``euler`` (ZYX), at rest, each vehicle on its
+        rod at the spread (turned by the yaw) holding the hover share."""
+        rot = rotation_matrix(*euler)
+        _, vehicles, thrusts, _ = _hover(self.model, gains)
+        n, lengths = self.model.count, np.array(self.model.cable_lengths)
+        dirs = spread_directions(self.model, gains, euler[2])
+        p = np.asarray(offset) + self.model.attachments @ rot.T + lengths[:, None] * dirs
+        angles = np.array([s[3:5] for s in vehicles]).ravel()
+        return np.concatenate([offset, np.zeros(3), rot.ravel(), np.zeros(3), p.ravel(),
+                               np.zeros(3 * n), angles, angles, np.zeros(2 * n), thrusts])
+
+    def measured(self, z: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        x, v, rot, omega, p, pv, _, angles, _, _ = self.split(z)
+        euler = (math.atan2(rot[2, 1], rot[2, 2]), -math.asin(rot[2, 0]),
+                 math.atan2(rot[1, 0], rot[0, 0]))
+        payload = np.concatenate([x, euler, v, omega])
+        return payload, [np.concatenate([p[i], angles[i], [0.0], pv[i], np.zeros(3)])
+                         for i in range(self.model.count)]
+
+
 def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float,
-         substeps: int = 5):
-    """The block in the loop with :class:`_Team`, at its period, its outputs held (RK4,
-    ``substeps`` per period), from the hover equilibrium around the reference shifted by
-    ``offset``: per update (time, payload position, velocity, vehicle positions, rod
-    tensions, commands), and the block's failure count."""
-    team = _Team(model)
+         substeps: int = 5, euler=None, reference=HOVER_REFERENCE):
+    """The block in the loop with :class:`_Team` (:class:`_RigidTeam` for a rigid payload,
+    started turned by ``euler``), at its period, its outputs held (RK4, ``substeps`` per
+    period), from the hover equilibrium around the reference shifted by ``offset``: per
+    update (time, payload state (12), vehicle positions, rod tensions, commands), and the
+    block's failure count."""
+    if model.rigid:
+        team = _RigidTeam(model)
+        z = team.start(gains, np.asarray(offset, float), (0.0, 0.0, 0.0) if euler is None
+                       else euler)
+    else:
+        team = _Team(model)
+        z = team.hover(gains, offset)
     block = TeamGeometricController(model, ControlConstraints(), gains)
     context = block.CreateDefaultContext()
-    block.GetInputPort("flat_reference").FixValue(context, HOVER_REFERENCE)
+    block.GetInputPort("flat_reference").FixValue(context, reference)
     simulator = Simulator(block, context)
-    z = team.hover(gains, offset)
     history = []
     for k in range(int(round(duration / gains.control_period))):
         payload, vehicles = team.measured(z)
@@ -509,9 +604,9 @@ def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float
         u = np.array([block.GetOutputPort(vehicle_port(i + 1, "u")).Eval(context)
                       for i in range(model.count)])
         z, tension = team.advance(z, u, gains.control_period, substeps)
-        x, v, p = team.split(z)[:3]
-        history.append(((k + 1) * gains.control_period, x.copy(), v.copy(), p.copy(),
-                        tension, u))
+        payload, vehicles = team.measured(z)
+        history.append(((k + 1) * gains.control_period, payload,
+                        np.array([s[0:3] for s in vehicles]), tension, u))
     return history, block.GetOutputPort("qp_failures").Eval(context)[0]
 
 
@@ -532,7 +627,7 @@ def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
         u, angles = np.empty((n, 3)), np.empty((n, 2))
         for i in range(n):
             force, _ = tc.vehicle_force(model, gains, i, payload, vehicles[i], dist.forces[i],
-                                        demand.acceleration)
+                                        demand)
             u[i], angles[i] = tc.vehicle_command(gains, constraints, vehicles[i], force,
                                                  last[i])
         z, _ = team.advance(z, u, gains.control_period, 5)
@@ -570,11 +665,12 @@ def _convergence_misses(model: TeamModel, gains: TeamGains, history, failures,
     """Which of the closed-loop bounds (test_closed_loop_payload_offset_converges) a flight
     misses."""
     times = np.array([h[0] for h in history])
-    error = np.array([np.linalg.norm(h[1]) for h in history])
-    along = np.array([h[1] @ offset / np.linalg.norm(offset) for h in history])
-    rods = np.array([h[4] for h in history])
+    error = np.array([np.linalg.norm(h[1][0:3]) for h in history])
+    along = np.array([h[1][0:3] @ offset / np.linalg.norm(offset) for h in history])
+    rods = np.array([h[3] for h in history])
     final = history[-1]
-    spread = final[1] + np.array(model.cable_lengths)[:, None] * spread_directions(model, gains)
+    spread = final[1][0:3] + np.array(model.cable_lengths)[:, None] * spread_directions(
+        model, gains)
     checks = {
         "no QP failure": failures == 0,
         "error < 0.03 m at 5 s": error[np.searchsorted(times, 5.0)] < 0.03,
@@ -582,8 +678,8 @@ def _convergence_misses(model: TeamModel, gains: TeamGains, history, failures,
         "overshoot < 5 %": along.min() > -0.05 * np.linalg.norm(offset),
         "rods taut inside the bounds": (rods.min() > gains.tension_min
                                         and rods.max() < gains.tension_max),
-        "vehicles back at the spread": np.abs(final[3] - spread).max() < 0.02,
-        "thrust lifts": max(h[5][:, 2].max() for h in history) < 0.0,
+        "vehicles back at the spread": np.abs(final[2] - spread).max() < 0.02,
+        "thrust lifts": max(h[4][:, 2].max() for h in history) < 0.0,
     }
     return [name for name, ok in checks.items() if not ok]
 
@@ -627,3 +723,51 @@ def test_closed_loop_bounds_can_fail(monkeypatch, fault: str) -> None:
     offset = np.array([0.3, 0.0, 0.0])
     history, failures = _fly(model, gains, offset, 7.0)
     assert _convergence_misses(model, gains, history, failures, offset) != []
+
+
+def _rigid_misses(gains: TeamGains, history, failures) -> list[str]:
+    """Which of the rigid closed-loop bounds (test_closed_loop_rigid_payload_converges) a
+    flight misses."""
+    final = history[-1][1]
+    rods = np.array([h[3] for h in history])
+    checks = {
+        "no QP failure": failures == 0,
+        "position error < 0.02 m": np.linalg.norm(final[0:3]) < 0.02,
+        "roll and pitch < 0.03 rad": np.abs(final[3:5]).max() < 0.03,
+        "yaw < 0.015 rad": abs(final[5]) < 0.015,
+        "rods taut inside the bounds": (rods.min() > gains.tension_min
+                                        and rods.max() < gains.tension_max),
+    }
+    return [name for name, ok in checks.items() if not ok]
+
+
+def test_closed_loop_rigid_payload_converges() -> None:
+    """The rigid triangle (cables at its corners, 1.5 m rigid rods, the vehicles of _Team)
+    started 0.24 m off its reference and turned by roll 0.15, pitch -0.1, yaw 0.3 rad: after
+    6 s it is back within 0.02 m, 0.03 rad in roll and pitch, 0.015 rad in yaw. Measured:
+    0.008 m, roll 0.014, pitch 0.005, yaw 0.006 rad (ideal critically damped yaw at 1 rad/s:
+    0.005); roll and pitch are the slow ones (the 0.40 /s mode of docs/team_control.md's
+    rigid-payload analysis), rods 10.5-12.9 N."""
+    model, gains = _triangle(), TeamGains()
+    history, failures = _fly(model, gains, np.array([0.2, -0.1, 0.1]), 6.0,
+                             euler=(0.15, -0.1, 0.3))
+    assert _rigid_misses(gains, history, failures) == []
+
+
+def test_closed_loop_rigid_bounds_can_fail(monkeypatch) -> None:
+    """With the payload's attitude feedback sign flipped inside the block (the moment and
+    the commanded angular acceleration negated) the same start turns away: after 3 s the
+    attitude is further out than it started (measured: roll -0.96, yaw -1.88 rad), where the
+    right law has more than halved it (roll 0.051, yaw 0.061 rad)."""
+    import slung_drake.systems.team_geometric as block_module
+
+    def flipped(*args):
+        demand = payload_wrench(*args)
+        return dataclasses.replace(demand, moment=-demand.moment,
+                                   angular_acceleration=-demand.angular_acceleration)
+
+    monkeypatch.setattr(block_module, "payload_wrench", flipped)
+    model, gains = _triangle(), TeamGains()
+    history, _ = _fly(model, gains, np.array([0.2, -0.1, 0.1]), 3.0, euler=(0.15, -0.1, 0.3))
+    roll, _, yaw = history[-1][1][3:6]
+    assert abs(roll) > 0.15 or abs(yaw) > 0.3

@@ -124,7 +124,7 @@ class TeamGeometricController(LeafSystem):
         for i in range(model.count):
             vehicle = self._vehicles[i].Eval(context)
             force, _ = vehicle_force(model, gains, i, payload, vehicle, dist.forces[i],
-                                     demand.acceleration)
+                                     demand)
             u, angles[i] = vehicle_command(gains, self.constraints, vehicle, force, last[i])
             discrete_state.set_value(self._u[i], u)
         discrete_state.set_value(self._tensions, dist.tensions)
