@@ -23,8 +23,9 @@ Three steps, each a function here:
    near its nominal spread direction ``n_i`` (linear cone constraints) with the tension
    bounds.
 3. :func:`vehicle_force` and :func:`vehicle_command`: each vehicle flies to ``p_i^d = q_i +
-   l_i f_i / |f_i|`` with a PD, the payload's acceleration and the cable force fed forward,
-   and the force is turned into ``u = (phi_dot, theta_dot, T)`` by the single-vehicle
+   l_i f_i / |f_i|`` as a point of the formation (the payload's translation and rotation fed
+   forward) with a PD, the cable force it must hold added, and the force is turned into
+   ``u = (phi_dot, theta_dot, T)`` by the single-vehicle
    geometric controller's own functions (:func:`~slung_drake.systems.geometric.force_command`,
    :func:`~slung_drake.systems.geometric.rate_command`).
 """

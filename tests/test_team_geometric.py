@@ -612,18 +612,27 @@ def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float
 
 def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
     """The poles [1/s] of the sampled closed loop (the law of the block, :mod:`team_control`,
-    at its period with :class:`_Team`) linearised at hover: the eigenvalues ``z`` of the
-    one-period map's Jacobian (central differences, step 1e-6), as ``log(z) / T``. The map's
-    state is the model's and the desired angles of the last update (the rate feed-forward's
-    memory)."""
-    team, n = _Team(model), model.count
-    constraints, reference = ControlConstraints(), HOVER_REFERENCE
+    at its period with :class:`_Team`, or :class:`_RigidTeam` for a rigid payload)
+    linearised at hover: the eigenvalues ``z`` of the one-period map's Jacobian (central
+    differences, step 1e-6), as ``log(z) / T``. The map's state is the model's and the
+    desired angles of the last update (the rate feed-forward's memory). Dropped: exactly
+    dead-beat directions (``z = 0``) and, for a rigid payload, the six neutral directions
+    (``s = 0``) of the nine entries of R that leave SO(3)."""
+    n, constraints, reference = model.count, ControlConstraints(), HOVER_REFERENCE
+    if model.rigid:
+        team = _RigidTeam(model)
+        z0 = team.start(gains, np.zeros(3), (0.0, 0.0, 0.0))
+        angles0 = team.split(z0)[7]
+    else:
+        team = _Team(model)
+        z0 = team.hover(gains)
+        angles0 = team.split(z0)[5]
 
     def one_period(y: np.ndarray) -> np.ndarray:
         z, last = y[:-2 * n], y[-2 * n:].reshape(n, 2)
         payload, vehicles = team.measured(z)
         demand = payload_wrench(model, gains, payload, reference)
-        dist = distribute_tensions(model, gains, demand)
+        dist = distribute_tensions(model, gains, demand, payload[5] if model.rigid else 0.0)
         u, angles = np.empty((n, 3)), np.empty((n, 2))
         for i in range(n):
             force, _ = tc.vehicle_force(model, gains, i, payload, vehicles[i], dist.forces[i],
@@ -633,31 +642,36 @@ def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
         z, _ = team.advance(z, u, gains.control_period, 5)
         return np.concatenate([z, angles.ravel()])
 
-    z0 = team.hover(gains)
-    y0 = np.concatenate([z0, team.split(z0)[5].ravel()])
+    y0 = np.concatenate([z0, angles0.ravel()])
     assert np.abs(one_period(y0) - y0).max() < 1e-9  # an equilibrium of the sampled loop
     h = 1e-6
     jacobian = np.column_stack([(one_period(y0 + h * e) - one_period(y0 - h * e)) / (2 * h)
                                 for e in np.eye(y0.size)])
     eig = np.linalg.eigvals(jacobian)
-    eig = eig[np.abs(eig) > 1e-9]  # the memory's and the rods' exactly dead-beat directions
-    return np.log(eig.astype(complex)) / gains.control_period
+    poles = np.log(eig[np.abs(eig) > 1e-9].astype(complex)) / gains.control_period
+    return poles[np.abs(poles) > 1e-3] if model.rigid else poles
 
 
-def test_gains_analysis_of_the_sampled_closed_loop() -> None:
+@pytest.mark.parametrize(("factory", "slowest", "outer", "attitude"), [
+    (lambda: TeamModel.point(3, 4.0, 1.5, 3.0), 0.825, 0.612, 0.573),
+    (_triangle, 0.400, 0.222, 0.570),
+], ids=["point3", "triangle"])
+def test_gains_analysis_of_the_sampled_closed_loop(factory, slowest, outer, attitude) -> None:
     """The gains' analysis (docs/team_control.md#gains) on the simplest team model: every
-    pole stable; the slowest decay is the payload loop's (critically damped 1 rad/s, split
-    by the vehicles' lag to 0.83 /s); the least damping of the outer loops (|s| < 10 rad/s)
-    0.61 and of the attitude-coupled modes (10..40 rad/s) 0.57. Measured numbers to 0.01:
-    a change of the law or of a gain by ~10 % moves them more."""
-    model, gains = TeamModel.point(3, 4.0, 1.5, 3.0), TeamGains()
+    pole stable; for the point payload the slowest decay is the payload loop's (critically
+    damped 1 rad/s, split by the vehicles' lag to 0.83 /s), the least damping of the outer
+    loops (|s| < 10 rad/s) 0.61 and of the attitude-coupled modes (10..40 rad/s) 0.57. The
+    rigid triangle's weaker numbers (a 0.40 /s roll/pitch mode, 0.22 damping at 4 rad/s) are
+    the known limitation docs/team_control.md describes. Measured numbers to 0.01: a change
+    of the law or of a gain by ~10 % moves them more."""
+    model, gains = factory(), TeamGains()
     poles = _sampled_poles(model, gains)
     assert poles.real.max() < 0.0
-    outer = poles[np.abs(poles) < 10.0]
-    inner = poles[(np.abs(poles) >= 10.0) & (np.abs(poles) < 40.0)]
-    assert -poles.real.max() == pytest.approx(0.825, abs=0.01)
-    assert (-outer.real / np.abs(outer)).min() == pytest.approx(0.612, abs=0.01)
-    assert (-inner.real / np.abs(inner)).min() == pytest.approx(0.573, abs=0.01)
+    outer_poles = poles[np.abs(poles) < 10.0]
+    inner_poles = poles[(np.abs(poles) >= 10.0) & (np.abs(poles) < 40.0)]
+    assert -poles.real.max() == pytest.approx(slowest, abs=0.01)
+    assert (-outer_poles.real / np.abs(outer_poles)).min() == pytest.approx(outer, abs=0.01)
+    assert (-inner_poles.real / np.abs(inner_poles)).min() == pytest.approx(attitude, abs=0.01)
 
 
 def _convergence_misses(model: TeamModel, gains: TeamGains, history, failures,
