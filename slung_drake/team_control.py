@@ -187,7 +187,8 @@ class TeamGains(ParamSet):
                                     "largest cable-force angle from its nominal direction "
                                     "[rad]")
     tension_min: float = ranged(1.0, NON_NEGATIVE, "least cable tension t_min [N]")
-    tension_max: float = ranged(30.0, POSITIVE, "largest cable tension t_max [N]")
+    #: an X-4 (4 kg) holding a cable at 30 deg reaches Table 1's 1.6 M g at t = 25.7 N
+    tension_max: float = ranged(25.0, POSITIVE, "largest cable tension t_max [N]")
     share_weight: float = ranged(0.01, POSITIVE, "weight of equal sharing in the QP [-]")
     solver: str = choice_field("clarabel", TENSION_SOLVERS, "the tension QP's solver")
     control_period: float = ranged(0.01, POSITIVE, "update period [s]")
