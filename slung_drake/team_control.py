@@ -165,8 +165,9 @@ class TeamGains(ParamSet):
     """The cooperative controller's gains and bounds (docs/team_control.md#gains).
 
     Time-scale separation from the inside out: the vehicles' attitude loop at 20 rad/s
-    (docs/attitude_loop.md), the vehicle position loop at 3 rad/s, the payload loops at
-    1 rad/s, critically damped.
+    (docs/attitude_loop.md), the vehicle position loop at 4 rad/s horizontally and 2 rad/s
+    vertically, the payload loops at 1 rad/s, critically damped; checked on the sampled closed
+    loop's poles for point and rigid payloads.
     """
 
     payload_frequency: float = ranged(1.0, POSITIVE, "payload position loop w_x [rad/s]")
@@ -174,8 +175,14 @@ class TeamGains(ParamSet):
     attitude_frequency: float = ranged(1.0, POSITIVE,
                                        "payload attitude loop w_R [rad/s] (rigid payload)")
     attitude_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
-    vehicle_frequency: float = ranged(3.0, POSITIVE, "vehicle position loop w_v [rad/s]")
-    vehicle_damping: float = ranged(0.8, POSITIVE, "its damping ratio")
+    vehicle_frequency: float = ranged(4.0, POSITIVE,
+                                      "vehicle position loop w_v [rad/s], horizontally")
+    vehicle_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
+    #: the vehicle loop vertically (through the thrust alone): softer than horizontally, since
+    #: a stiff vertical loop fights a rigid payload's roll and pitch (docs/team_control.md)
+    vehicle_vertical_frequency: float = ranged(2.0, POSITIVE,
+                                               "vehicle position loop w_vz [rad/s], vertically")
+    vehicle_vertical_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
     vehicle_attitude_rate: float = ranged(2.0, POSITIVE,
                                           "k_R [1/s]: vehicle attitude error to rate command")
     tilt_max: float = ranged(0.6, Range(0.0, math.pi / 2, lo_open=True),
@@ -514,7 +521,8 @@ def vehicle_force(model: TeamModel, gains: TeamGains, index: int, payload: np.nd
     with ``a_c`` and ``alpha`` the payload's commanded linear and angular accelerations
     (``psi''`` taken as ``e3 . alpha``). Then the PD and Newton for the vehicle (``M_i p'' =
     M_i g e3 + F - f_i``): ``F = M_i (a_d - g e3 - w_v^2 (p - p_d) - 2 zeta_v w_v (p' - v_d))
-    + f_i``, the cable force it must hold added. Each vehicle so carries its own part of the
+    + f_i`` (diagonal gains: ``w_v`` horizontally, ``w_vz`` vertically), the cable force it
+    must hold added. Each vehicle so carries its own part of the
     formation's motion, and the payload's loops see only the payload's inertia. A point
     payload has ``R = I``, ``W = 0``: ``v_d = x'``, ``a_d = a_c``."""
     S, V = PayloadState, PlantState
@@ -537,7 +545,10 @@ def vehicle_force(model: TeamModel, gains: TeamGains, index: int, payload: np.nd
         a_d += (np.cross(alpha, arm) + np.cross(omega, np.cross(omega, arm))
                 + alpha[2] * turn + yaw_rate * yaw_rate * np.cross(_E3, turn))
     e_p, e_v = vehicle[V.POSITION] - p_d, vehicle[V.VELOCITY] - v_d
-    w, zeta = gains.vehicle_frequency, gains.vehicle_damping
+    w = np.array([gains.vehicle_frequency, gains.vehicle_frequency,
+                  gains.vehicle_vertical_frequency])
+    zeta = np.array([gains.vehicle_damping, gains.vehicle_damping,
+                     gains.vehicle_vertical_damping])
     mass = model.vehicle_masses[index]
     accel = a_d - w * w * e_p - 2.0 * zeta * w * e_v
     return mass * (accel - model.gravity * _E3) + cable_force, p_d

@@ -653,17 +653,17 @@ def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
 
 
 @pytest.mark.parametrize(("factory", "slowest", "outer", "attitude"), [
-    (lambda: TeamModel.point(3, 4.0, 1.5, 3.0), 0.825, 0.612, 0.573),
-    (_triangle, 0.400, 0.222, 0.570),
+    (lambda: TeamModel.point(3, 4.0, 1.5, 3.0), 0.825, 0.785, 0.457),
+    (_triangle, 0.395, 0.446, 0.442),
 ], ids=["point3", "triangle"])
 def test_gains_analysis_of_the_sampled_closed_loop(factory, slowest, outer, attitude) -> None:
     """The gains' analysis (docs/team_control.md#gains) on the simplest team model: every
     pole stable; for the point payload the slowest decay is the payload loop's (critically
-    damped 1 rad/s, split by the vehicles' lag to 0.83 /s), the least damping of the outer
-    loops (|s| < 10 rad/s) 0.61 and of the attitude-coupled modes (10..40 rad/s) 0.57. The
-    rigid triangle's weaker numbers (a 0.40 /s roll/pitch mode, 0.22 damping at 4 rad/s) are
-    the known limitation docs/team_control.md describes. Measured numbers to 0.01: a change
-    of the law or of a gain by ~10 % moves them more."""
+    damped 1 rad/s, split by the vehicles' lag to 0.82 /s), the least damping of the outer
+    loops (|s| < 10 rad/s) 0.79 and of the attitude-coupled modes (10..40 rad/s) 0.46; the
+    rigid triangle's slowest is its roll/pitch mode (0.39 /s), least dampings 0.45 / 0.44
+    (docs/team_control.md#gains). Measured numbers to 0.01: a change of the law or of a gain
+    by ~10 % moves them more."""
     model, gains = factory(), TeamGains()
     poles = _sampled_poles(model, gains)
     assert poles.real.max() < 0.0
@@ -704,7 +704,7 @@ def test_closed_loop_payload_offset_converges(offset) -> None:
     """Three vehicles, 3 kg point payload, 1.5 m rods, the payload 0.3 m off its reference:
     it converges like the payload loop's critically damped 1 rad/s (``e(t) = e0 (1 + t)
     e^-t``: 0.027 m at 4 s, 0.012 m at 5 s) slowed horizontally by the vehicles' lag;
-    measured along x and y: 0.039 m at 4 s, 0.018 m at 5 s, 0.008 m at 6 s, vertically the
+    measured along x and y: 0.035 m at 4 s, 0.016 m at 5 s, 0.007 m at 6 s, vertically the
     ideal 0.027 / 0.012 m (through the thrust alone), no overshoot. Bounds: below 0.03 m at
     5 s and 0.012 m at 7 s, never more than 5 % past the reference, rods taut within the
     tension bounds, no QP failure, the vehicles back at their spread within 2 cm, thrust
@@ -759,8 +759,8 @@ def test_closed_loop_rigid_payload_converges() -> None:
     """The rigid triangle (cables at its corners, 1.5 m rigid rods, the vehicles of _Team)
     started 0.24 m off its reference and turned by roll 0.15, pitch -0.1, yaw 0.3 rad: after
     6 s it is back within 0.02 m, 0.03 rad in roll and pitch, 0.015 rad in yaw. Measured:
-    0.008 m, roll 0.014, pitch 0.005, yaw 0.006 rad (ideal critically damped yaw at 1 rad/s:
-    0.005); roll and pitch are the slow ones (the 0.40 /s mode of docs/team_control.md's
+    0.009 m, roll 0.009, pitch 0.008, yaw 0.007 rad (ideal critically damped yaw at 1 rad/s:
+    0.005); roll and pitch are the slow ones (the 0.39 /s mode of docs/team_control.md's
     rigid-payload analysis), rods 10.5-12.9 N."""
     model, gains = _triangle(), TeamGains()
     history, failures = _fly(model, gains, np.array([0.2, -0.1, 0.1]), 6.0,
@@ -771,8 +771,8 @@ def test_closed_loop_rigid_payload_converges() -> None:
 def test_closed_loop_rigid_bounds_can_fail(monkeypatch) -> None:
     """With the payload's attitude feedback sign flipped inside the block (the moment and
     the commanded angular acceleration negated) the same start turns away: after 3 s the
-    attitude is further out than it started (measured: roll -0.96, yaw -1.88 rad), where the
-    right law has more than halved it (roll 0.051, yaw 0.061 rad)."""
+    attitude is further out than it started (measured: roll -0.32, yaw -2.08 rad), where the
+    right law has more than halved it (roll 0.034, yaw 0.062 rad)."""
     import slung_drake.systems.team_geometric as block_module
 
     def flipped(*args):
