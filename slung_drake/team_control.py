@@ -428,19 +428,31 @@ def program_distribution(problem: TensionProblem, solver: str = "clarabel"
 def _polish(problem: TensionProblem, forces: np.ndarray) -> np.ndarray | None:
     """The exact minimiser on the active set the solver found: the KKT system with the
     equalities and the inequalities active at ``forces`` (slack below 1e-6 of the bound's
-    scale) as equalities, accepted if feasible (1e-9) with non-negative multipliers; else
-    None. Interior-point and ADMM solvers stop at ~1e-8 / ~1e-4; this restores round-off."""
+    scale) as equalities, accepted if feasible (1e-9) with non-negative multipliers; else the
+    set is corrected (an inequality the polished point breaks is added, the most negative
+    multiplier's row dropped) and solved again, up to 10 times; None if no set passes.
+    Interior-point and ADMM solvers stop at ~1e-8 / ~1e-4 of the optimum, and a constraint
+    within ~1e-6 of active is ambiguous to them; this restores round-off."""
     f = forces.reshape(-1)
-    slack = problem.bound - problem.inequality @ f
     scale = max(1.0, float(np.abs(problem.target).max()))
-    active = slack < 1e-6 * scale
-    equality = np.vstack([problem.equality, problem.inequality[active]])
-    target = np.concatenate([problem.target, problem.bound[active]])
-    polished, multipliers = _kkt(problem.hessian, equality, target)
-    feasible = np.all(problem.inequality @ polished <= problem.bound + 1e-9 * scale)
-    exact = np.allclose(equality @ polished, target, rtol=0.0, atol=1e-9 * scale)
-    signs = np.all(multipliers[problem.equality.shape[0]:] >= -1e-6 * scale)
-    return polished.reshape(-1, 3) if feasible and exact and signs else None
+    active = problem.bound - problem.inequality @ f < 1e-6 * scale
+    rows = problem.equality.shape[0]
+    for _ in range(10):
+        equality = np.vstack([problem.equality, problem.inequality[active]])
+        target = np.concatenate([problem.target, problem.bound[active]])
+        polished, multipliers = _kkt(problem.hessian, equality, target)
+        broken = problem.inequality @ polished > problem.bound + 1e-9 * scale
+        exact = np.allclose(equality @ polished, target, rtol=0.0, atol=1e-9 * scale)
+        signs = multipliers[rows:]
+        if not broken.any() and exact and np.all(signs >= -1e-6 * scale):
+            return polished.reshape(-1, 3)
+        if broken.any():
+            active |= broken
+        elif signs.size and signs.min() < -1e-6 * scale:
+            active[np.flatnonzero(active)[np.argmin(signs)]] = False
+        else:
+            return None
+    return None
 
 
 def _clamped(problem: TensionProblem, forces: np.ndarray, gains: TeamGains) -> np.ndarray:

@@ -181,7 +181,9 @@ def test_distributed_forces_reproduce_the_wrench(factory, data) -> None:
     1e-9, and the answer agrees with Drake's own (unpolished) solution to its tolerance."""
     model, gains, yaw, demand = data.draw(_feasible_case(factory))
     dist = distribute_tensions(model, gains, demand, yaw)
-    assert not dist.failed and dist.method == "qp"
+    # "qp" (polished) in all but ~1 in 2000 such cases, "qp-raw" (Clarabel's own answer, when
+    # the polish meets an ambiguous active set) in those: both must meet the bounds below
+    assert not dist.failed and dist.method in ("qp", "qp-raw")
     target = np.concatenate([demand.force, demand.moment])
     np.testing.assert_allclose(wrench_matrix(model, demand.rotation) @ dist.forces.reshape(-1),
                                target, rtol=0.0, atol=EXACT)
