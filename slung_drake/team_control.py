@@ -41,15 +41,11 @@ from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver
 from slung_drake.euler import euler_rates_kernel
 from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PlantState, prediction_state
 from slung_drake.params import (
-    NON_NEGATIVE,
-    POSITIVE,
+    TENSION_SOLVERS,
     ControlConstraints,
     ParameterError,
-    ParamSet,
-    Range,
+    TeamGains,
     checked_array,
-    choice_field,
-    ranged,
 )
 from slung_drake.reference import FLAT_ORDER, FLAT_REFERENCE_SIZE
 from slung_drake.systems.geometric import GeometricGains, force_command, rate_command
@@ -71,8 +67,6 @@ PAYLOAD_STATE_SIZE = 12
 YAW_OFFSET = FLAT_REFERENCE_SIZE
 #: Length of the team's ``"flat_reference"`` port: 18 + 3.
 TEAM_FLAT_REFERENCE_SIZE = FLAT_REFERENCE_SIZE + 3
-#: Solvers the tension QP may use through ``MathematicalProgram``.
-TENSION_SOLVERS = ("clarabel", "osqp")
 
 _E3 = np.array([0.0, 0.0, 1.0])
 _CONE_FACES = 8  # faces of the polyhedral cone inscribed in each cable's circular cone
@@ -158,55 +152,6 @@ class TeamModel:
         """``count`` equal vehicles on equal cables carrying a point payload."""
         return cls((vehicle_mass,) * count, (cable_length,) * count, payload_mass,
                    np.zeros((count, 3)), None, gravity)
-
-
-@dataclass(frozen=True)
-class TeamGains(ParamSet):
-    """The cooperative controller's gains and bounds (docs/team_control.md#gains).
-
-    Time-scale separation from the inside out: the vehicles' attitude loop at 20 rad/s
-    (docs/attitude_loop.md), the vehicle position loop at 4 rad/s horizontally and 2 rad/s
-    vertically, the payload loops at 1 rad/s, critically damped; checked on the sampled closed
-    loop's poles for point and rigid payloads.
-    """
-
-    payload_frequency: float = ranged(1.0, POSITIVE, "payload position loop w_x [rad/s]")
-    payload_damping: float = ranged(1.0, POSITIVE, "its damping ratio (1: critical)")
-    attitude_frequency: float = ranged(1.0, POSITIVE,
-                                       "payload attitude loop w_R [rad/s] (rigid payload)")
-    attitude_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
-    vehicle_frequency: float = ranged(4.0, POSITIVE,
-                                      "vehicle position loop w_v [rad/s], horizontally")
-    vehicle_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
-    #: the vehicle loop vertically (through the thrust alone): softer than horizontally, since
-    #: a stiff vertical loop fights a rigid payload's roll and pitch (docs/team_control.md)
-    vehicle_vertical_frequency: float = ranged(2.0, POSITIVE,
-                                               "vehicle position loop w_vz [rad/s], vertically")
-    vehicle_vertical_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
-    vehicle_attitude_rate: float = ranged(2.0, POSITIVE,
-                                          "k_R [1/s]: vehicle attitude error to rate command")
-    tilt_max: float = ranged(0.6, Range(0.0, math.pi / 2, lo_open=True),
-                             "largest commanded vehicle roll or pitch [rad]")
-    spread_angle: float = ranged(math.radians(30.0), Range(0.0, math.pi / 2, hi_open=True),
-                                 "nominal cable angle from the vertical [rad]")
-    cone_half_angle: float = ranged(math.radians(10.0), Range(0.0, math.pi / 2, lo_open=True,
-                                                              hi_open=True),
-                                    "largest cable-force angle from its nominal direction "
-                                    "[rad]")
-    tension_min: float = ranged(1.0, NON_NEGATIVE, "least cable tension t_min [N]")
-    #: an X-4 (4 kg) holding a cable at 30 deg reaches Table 1's 1.6 M g at t = 25.7 N
-    tension_max: float = ranged(25.0, POSITIVE, "largest cable tension t_max [N]")
-    share_weight: float = ranged(0.01, POSITIVE, "weight of equal sharing in the QP [-]")
-    solver: str = choice_field("clarabel", TENSION_SOLVERS, "the tension QP's solver")
-    control_period: float = ranged(0.01, POSITIVE, "update period [s]")
-
-    def _check_relations(self) -> None:
-        if self.spread_angle + self.cone_half_angle >= math.pi / 2:
-            self._fail("cone_half_angle", self.cone_half_angle,
-                       "less than pi/2 - spread_angle (cables stay below the payload's plane)")
-        if self.tension_min >= self.tension_max * math.cos(self.cone_half_angle):
-            self._fail("tension_min", self.tension_min,
-                       "less than tension_max cos(cone_half_angle)")
 
 
 def team_flat_reference(flat_output: np.ndarray, yaw: tuple[float, float, float] = (0.0, 0.0,

@@ -25,6 +25,8 @@ needs to know which module holds which set:
 * :mod:`.estimation` -- what the vehicle measures and how it is estimated:
   :class:`SensorParams`, :class:`EstimatorParams` (docs/estimation.md).
 * :mod:`.display` -- :class:`SceneStyle`, the Meshcat scene's sizes.
+* :mod:`.team` -- :class:`TeamGains`, the cooperative team controller's gains and bounds
+  (docs/team_control.md).
 
 Units are SI throughout (m, kg, s, N, rad). The inertial frame has z pointing down
 (docs/model.md#frames-units-and-signs), so thrust and the thrust bounds are negative numbers.
@@ -72,6 +74,7 @@ from slung_drake.params.physical import (
     ModelBelief,
     VehicleParams,
 )
+from slung_drake.params.team import TENSION_SOLVERS, TeamGains
 
 __all__ = [
     # machinery
@@ -86,6 +89,8 @@ __all__ = [
     "LowLevelSettings", "SOLVERS", "INTEGRATORS", "QP_SOLVERS", "NmpcSettings",
     # sensors and estimator
     "SensorParams", "EstimatorParams",
+    # the cooperative team controller
+    "TeamGains", "TENSION_SOLVERS",
     # the Meshcat scene
     "SceneStyle",
 ]
