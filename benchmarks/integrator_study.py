@@ -29,7 +29,7 @@ from slung_drake.layouts import PlantState  # noqa: E402
 from slung_drake.scenario import bundled_scenarios, load_scenario  # noqa: E402
 from slung_drake.simulation.flight import build_controller, build_reference
 from slung_drake.simulation.wiring import build_closed_loop
-from slung_drake.systems.quadrotor import QuadrotorPlant  # noqa: E402
+from slung_drake.systems.quadrotor import QuadrotorPlant
 
 REFERENCE = ("rk5, accuracy 1e-9", "runge_kutta5", 1e-9, True, None)
 #: (label, Drake scheme, accuracy, error control, fixed step as a multiple of the step cap).

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from slung_drake.control.flatness import Jet, flat_point
+from slung_drake.control.geometric import GeometricGains, closed_loop_poles
 from slung_drake.control.reference import (
     FLAT_BLEND,
     ConstantReference,
@@ -21,7 +22,6 @@ from slung_drake.control.reference import (
 from slung_drake.params import ControlConstraints
 from slung_drake.scenario import load_scenario, resolve_scenario
 from slung_drake.simulation.flight import fly
-from slung_drake.systems.geometric import GeometricGains, closed_loop_poles
 
 #: Round-off bound of the issue: the map's arithmetic is a few hundred float operations on
 #: O(1-100) numbers, ~1e-13 at worst; 1e-9 leaves room without hiding a wrong term (a

@@ -20,9 +20,10 @@ from slung_drake.params import (
 )
 from slung_drake.physics.aero import drag_force
 from slung_drake.physics.envelope import GimbalLockError, ModelEnvelopeError
+from slung_drake.physics.frames import rotation_matrix
 from slung_drake.physics.rotor import SPIN_DIRECTIONS, RotorModel
 from slung_drake.systems.mixer import ControlMixer
-from slung_drake.systems.quadrotor import QuadrotorPlant, euler_rates, rotation_matrix
+from slung_drake.systems.quadrotor import QuadrotorPlant, euler_rates
 
 VEHICLE = VehicleParams()
 ENV = EnvironmentParams()

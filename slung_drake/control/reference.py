@@ -38,7 +38,7 @@ from slung_drake.physics.dynamics import load_depth
 __all__ = ["Reference", "ConstantReference", "WaypointReference", "LoadCircleReference",
            "FigureEightReference", "PreviewGrid", "ReferenceSource", "WAYPOINT_PROFILES",
            "FLAT_ORDER", "FLAT_REFERENCE_SIZE", "FLAT_BLEND", "blend_kernel", "YawSchedule",
-           "YAW_ORDER", "TEAM_FLAT_REFERENCE_SIZE", "TeamReferenceSource"]
+           "YAW_ORDER", "TEAM_FLAT_REFERENCE_SIZE", "TeamReferenceSource", "team_flat_reference"]
 
 #: Highest derivative of the load position in a flat output (the commanded rates need it).
 FLAT_ORDER = 5
@@ -359,6 +359,19 @@ YAW_ORDER = 2
 TEAM_FLAT_REFERENCE_SIZE = FLAT_REFERENCE_SIZE + YAW_ORDER + 1
 
 
+def team_flat_reference(flat_output: np.ndarray, yaw: tuple[float, float, float] = (0.0, 0.0,
+                                                                                    0.0)
+                        ) -> np.ndarray:
+    """The team's ``"flat_reference"`` (:data:`TEAM_FLAT_REFERENCE_SIZE`): the payload's flat
+    output ((FLAT_ORDER + 1, 3), :meth:`Reference.flat_output`, row-major) followed by
+    ``(psi_d, psi_d', psi_d'')`` [rad, rad/s, rad/s^2]."""
+    flat = np.asarray(flat_output, dtype=float)
+    if flat.shape != (FLAT_ORDER + 1, 3):
+        raise ValueError(f"flat_output must be ({FLAT_ORDER + 1}, 3), got {flat.shape}")
+    return np.concatenate([flat.reshape(-1), np.asarray(yaw, dtype=float)])
+
+
+
 class YawSchedule:
     """A payload's yaw over time from ``(t, yaw)`` knots [s, rad], smoothed to C^4.
 
@@ -427,8 +440,8 @@ class TeamReferenceSource(LeafSystem):
 
     def _calc_flat(self, context: Context, output: BasicVector) -> None:
         t = context.get_time()
-        output.SetFromVector(np.concatenate([self.reference.flat_output(t, 0.0).reshape(-1),
-                                             self.yaw.at(t)]))
+        output.SetFromVector(team_flat_reference(self.reference.flat_output(t, 0.0),
+                                                 self.yaw.at(t)))
 
     def _calc_point(self, context: Context, output: BasicVector) -> None:
         t = context.get_time()

@@ -27,7 +27,8 @@ needs to know which module holds which set:
 * :mod:`.display` -- :class:`SceneStyle`, the Meshcat scene's sizes.
 * :mod:`.team` -- a team carrying one payload: :class:`PayloadParams`, each vehicle's
   :class:`TeamMember` (its cable), :class:`TeamParams` (spread, spacing, tension bounds),
-  :class:`TeamInitial`.
+  :class:`TeamInitial`, and :class:`TeamGains`, the cooperative team controller's gains
+  (docs/controllers.md#teams).
 * :mod:`.scenario` -- :class:`~slung_drake.params.scenario.Scenario`, one flight's sets
   together, and the specs of its ``[reference]`` table (read from files by
   :mod:`slung_drake.scenario`; imported from :mod:`.scenario`, not re-exported here).
@@ -77,7 +78,14 @@ from slung_drake.params.physical import (
     ModelBelief,
     VehicleParams,
 )
-from slung_drake.params.team import PayloadParams, TeamInitial, TeamMember, TeamParams
+from slung_drake.params.team import (
+    TENSION_SOLVERS,
+    PayloadParams,
+    TeamGains,
+    TeamInitial,
+    TeamMember,
+    TeamParams,
+)
 
 __all__ = [
     # machinery
@@ -95,5 +103,5 @@ __all__ = [
     # the Meshcat scene
     "SceneStyle",
     # a team carrying one payload
-    "PayloadParams", "TeamMember", "TeamParams", "TeamInitial",
+    "PayloadParams", "TeamMember", "TeamParams", "TeamInitial", "TeamGains", "TENSION_SOLVERS",
 ]

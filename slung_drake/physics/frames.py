@@ -22,7 +22,20 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
-__all__ = ["to_body", "euler_rates_kernel", "specific_force"]
+__all__ = ["rotation_matrix", "to_body", "euler_rates_kernel", "specific_force"]
+
+
+@njit(cache=True)
+def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
+    """``R = Rz(psi) Ry(theta) Rx(phi)``, body A to inertial I (3, 3)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array([
+        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+        [-st, sf * ct, cf * ct],
+    ])
 
 
 @register_jitable  # also compiled where a numba kernel calls it

@@ -80,13 +80,12 @@ from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import EnvironmentParams, FlappingLimits, VehicleParams
 from slung_drake.physics.aero import STILL_AIR, drag_gain, gained_drag
 from slung_drake.physics.envelope import GimbalLockError
-from slung_drake.physics.frames import euler_rates_kernel
+from slung_drake.physics.frames import euler_rates_kernel, rotation_matrix
 from slung_drake.physics.rotor import NUM_ROTORS, RotorModel, RotorWrench, rotor_wrench
 
 __all__ = [
     "QuadrotorPlant",
     "GIMBAL_LOCK_COS",
-    "rotation_matrix",
     "euler_rates",
     "check_gimbal",
 ]
@@ -97,19 +96,6 @@ GIMBAL_LOCK_COS = 1e-3
 _PHI, _THETA, _PSI = (int(i) for i in (PlantState.PHI, PlantState.THETA, PlantState.PSI))
 _X, _VX, _P = int(PlantState.X), int(PlantState.VX), int(PlantState.OMEGA_X)
 _N = int(NUM_PLANT_STATES)
-
-
-@njit(cache=True)
-def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
-    """``R = Rz(psi) Ry(theta) Rx(phi)``, body A to inertial I (3, 3)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    return np.array([
-        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-        [-st, sf * ct, cf * ct],
-    ])
 
 
 def euler_rates(euler: np.ndarray, body_rates: np.ndarray) -> np.ndarray:
