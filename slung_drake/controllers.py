@@ -179,6 +179,30 @@ def _geometric(scenario: Scenario) -> System:
     return GeometricController(model, scenario.constraints)
 
 
+def _team_geometric(scenario: TeamScenario) -> System:
+    """The cooperative geometric controller (Lee, TCST 2018; RotorTM) for a team, from its
+    spread and tension bounds (:attr:`TeamScenario.gains`); a team of one with a point
+    payload is flown by the single vehicle's geometric law (:func:`team_of_one`)."""
+    import numpy as np
+
+    from slung_drake.control.team import TeamModel
+    from slung_drake.params import LoadParams
+    from slung_drake.physics.dynamics import PredictionModel
+    from slung_drake.systems.geometric import GeometricController
+    from slung_drake.systems.team_geometric import TeamGeometricController
+    from slung_drake.systems.team_of_one import team_of_one
+
+    vehicle, payload, env = scenario.vehicle, scenario.payload, scenario.environment
+    if scenario.num_vehicles == 1 and not payload.rigid:
+        load = LoadParams(mass=payload.mass, cable_length=scenario.members[0].cable_length)
+        return team_of_one(GeometricController(
+            PredictionModel.from_params(vehicle, load, env), scenario.constraints))
+    model = TeamModel((vehicle.mass,) * scenario.num_vehicles, tuple(scenario.cable_lengths),
+                      payload.mass, scenario.attachments,
+                      np.diag(payload.inertia) if payload.rigid else None, env.gravity)
+    return TeamGeometricController(model, scenario.constraints, scenario.gains)
+
+
 #: The built-in controllers, in their listing order.
 BUILTIN: tuple[ControllerEntry, ...] = (
     ControllerEntry(
@@ -205,7 +229,8 @@ BUILTIN: tuple[ControllerEntry, ...] = (
     ControllerEntry(
         "geometric", _geometric, "geometric", "#2ca02c",
         "geometric load-position control with differential-flatness feed-forward "
-        "(Sreenath, Lee, Kumar, CDC 2013; docs/controllers.md)"),
+        "(Sreenath, Lee, Kumar, CDC 2013; docs/controllers.md); teams: cooperative payload "
+        "control (Lee, TCST 2018)", team=_team_geometric),
 )
 
 

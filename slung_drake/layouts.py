@@ -194,11 +194,17 @@ class Input:
     RATES = _span(NAMES, "phi_dot", "theta_dot")  #: (phi_dot, theta_dot) [rad/s]
 
 
-_LAYOUTS = {layout.PORT: layout for layout in (PredictionState, PlantState)}
+_LAYOUTS = {layout.PORT: layout for layout in (PredictionState, PlantState, PayloadState)}
 
 
-def port_layout(port_name: str) -> type[PredictionState] | type[PlantState] | None:
-    """The 12-state layout a port of this name carries, or None if it carries neither."""
+def port_layout(port_name: str
+                ) -> type[PredictionState] | type[PlantState] | type[PayloadState] | None:
+    """The 12-state layout a port of this name carries, or None if it carries neither: the
+    layout's port name itself, or one vehicle's of a team, ``"vehicle<i>_<name>"``."""
+    if port_name.startswith("vehicle"):
+        index, _, rest = port_name[len("vehicle"):].partition("_")
+        if index.isdigit():
+            port_name = rest
     return _LAYOUTS.get(port_name)
 
 

@@ -429,10 +429,13 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         team=team, initial=initial, reference=reference,
         low_level=_read_low_level(reader, vehicle), yaw_schedule=yaw_schedule,
         gust=reader.params("gust", GustParams) if "gust" in data else None)
-    if team.min_tension >= scenario.max_tension:
-        raise reader.fail("team.min_tension", f"{team.min_tension:g} N is not below the "
-                          f"tension ceiling {scenario.max_tension:g} N; allowed: min_tension < "
-                          "max_tension")
+    try:
+        scenario.gains  # noqa: B018 (checks the spread and the tension bounds together)
+    except ParameterError as error:
+        raise reader.fail("team", f"the controllers cannot hold this spread within the tension "
+                          f"bounds ({error}); allowed: min_tension well below max_tension (the "
+                          f"ceiling is {scenario.max_tension:g} N) and a spread below 80 "
+                          "deg") from None
     _check_start(reader, scenario)
     for controller in controllers:
         problem = registry.unsupported_problem(controller, scenario)

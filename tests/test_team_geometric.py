@@ -29,7 +29,7 @@ from slung_drake.control.team import (
     tension_problem,
     wrench_matrix,
 )
-from slung_drake.params import ControlConstraints, ParameterError
+from slung_drake.params import TENSION_SOLVERS, ControlConstraints, ParameterError
 from slung_drake.physics.frames import rotation_matrix
 from slung_drake.systems.team_geometric import TeamGeometricController, vehicle_port
 
@@ -193,8 +193,9 @@ def test_distributed_forces_reproduce_the_wrench(factory, data) -> None:
     assert np.all(dist.tensions <= gains.tension_max + EXACT)
     raw, ok = program_distribution(problem)
     assert ok
-    # Clarabel stops at ~1e-8 relative on ~10 N forces
-    np.testing.assert_allclose(dist.forces, raw, rtol=0.0, atol=1e-5)
+    # Clarabel stops at its gap tolerance (1e-8): on forces of up to 25 N its primal answer
+    # beside a nearly active cone face was measured 1.3e-5 N from the polished one
+    np.testing.assert_allclose(dist.forces, raw, rtol=0.0, atol=1e-4)
 
 
 def test_program_agrees_with_the_closed_form_when_nothing_is_active() -> None:
@@ -216,7 +217,7 @@ def test_program_agrees_with_the_closed_form_when_nothing_is_active() -> None:
                                rtol=0.0, atol=EXACT)
 
 
-@pytest.mark.parametrize("solver", tc.TENSION_SOLVERS)
+@pytest.mark.parametrize("solver", TENSION_SOLVERS)
 def test_tension_floor_is_held_when_the_closed_form_breaks_it(solver: str) -> None:
     """A point payload pushed hard towards -x with a high floor (t_min = 9 N, hover share
     11.3 N): the unconstrained answer drops cable 1 (azimuth 0, +x) below the floor; the QP
@@ -656,14 +657,14 @@ def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
 
 @pytest.mark.parametrize(("factory", "slowest", "outer", "attitude"), [
     (lambda: TeamModel.point(3, 4.0, 1.5, 3.0), 0.825, 0.785, 0.457),
-    (_triangle, 0.395, 0.446, 0.442),
+    (_triangle, 0.617, 0.334, 0.447),
 ], ids=["point3", "triangle"])
 def test_gains_analysis_of_the_sampled_closed_loop(factory, slowest, outer, attitude) -> None:
     """The gains' analysis (docs/team_control.md#gains) on the simplest team model: every
     pole stable; for the point payload the slowest decay is the payload loop's (critically
     damped 1 rad/s, split by the vehicles' lag to 0.82 /s), the least damping of the outer
     loops (|s| < 10 rad/s) 0.79 and of the attitude-coupled modes (10..40 rad/s) 0.46; the
-    rigid triangle's slowest is its roll/pitch mode (0.39 /s), least dampings 0.45 / 0.44
+    rigid triangle's slowest is its roll/pitch mode (0.62 /s), least dampings 0.33 / 0.45
     (docs/team_control.md#gains). Measured numbers to 0.01: a change of the law or of a gain
     by ~10 % moves them more."""
     model, gains = factory(), TeamGains()

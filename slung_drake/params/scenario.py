@@ -44,6 +44,7 @@ from slung_drake.params.physical import (
 )
 from slung_drake.params.team import (
     PayloadParams,
+    TeamGains,
     TeamInitial,
     TeamMember,
     TeamParams,
@@ -193,6 +194,14 @@ class TeamScenario:
     def max_tension(self) -> float:
         """The tension ceiling [N]: ``[team] max_tension``, or its default where it is 0."""
         return self.team.max_tension or default_max_tension(self.vehicle, self.environment)
+
+    @property
+    def gains(self) -> TeamGains:
+        """The cooperative controller's gains (:class:`~slung_drake.params.team.TeamGains`'
+        defaults) holding this team's spread and tension bounds; a ``ParameterError`` where
+        the bounds leave the controller no room."""
+        return TeamGains(spread_angle=self.team.cable_angle, tension_min=self.team.min_tension,
+                         tension_max=self.max_tension)
 
     @property
     def attachments(self) -> np.ndarray:

@@ -175,7 +175,10 @@ class TeamGains(ParamSet):
 
     payload_frequency: float = ranged(1.0, POSITIVE, "payload position loop w_x [rad/s]")
     payload_damping: float = ranged(1.0, POSITIVE, "its damping ratio (1: critical)")
-    attitude_frequency: float = ranged(1.0, POSITIVE,
+    #: 1.5 rad/s, not the first analysis's 1: on the detailed plant team_plate's attitude RMSD
+    #: is 0.082 rad against 0.113 at 1 rad/s (0.061 at 2, where the sampled loop's least
+    #: damping falls from 0.33 to 0.20; docs/controllers.md#teams)
+    attitude_frequency: float = ranged(1.5, POSITIVE,
                                        "payload attitude loop w_R [rad/s] (rigid payload)")
     attitude_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
     vehicle_frequency: float = ranged(4.0, POSITIVE,
@@ -192,7 +195,9 @@ class TeamGains(ParamSet):
                              "largest commanded vehicle roll or pitch [rad]")
     spread_angle: float = ranged(math.radians(30.0), Range(0.0, math.pi / 2, hi_open=True),
                                  "nominal cable angle from the vertical [rad]")
-    cone_half_angle: float = ranged(math.radians(10.0), Range(0.0, math.pi / 2, lo_open=True,
+    #: 17 deg, not 10: at 10 the figure-eight's wrenches left the QP infeasible at 24 of its
+    #: 1,500 updates (each flown on the clamped fallback); at 17, none
+    cone_half_angle: float = ranged(math.radians(17.0), Range(0.0, math.pi / 2, lo_open=True,
                                                               hi_open=True),
                                     "largest cable-force angle from its nominal direction "
                                     "[rad]")
