@@ -39,7 +39,7 @@ from slung_drake.scenario import LoadCircleSpec, Scenario
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
 __all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "belief_disagreement",
-           "load_circle_thrust", "team_hover_statics"]
+           "load_circle_thrust", "team_hover_statics", "team_hover_attitudes"]
 
 
 @dataclass(frozen=True)
@@ -142,15 +142,15 @@ def feasibility_warnings(scenario: Scenario | TeamScenario) -> list[str]:
 
 def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
     """A team's hover at the start's spread: each cable's tension [N] and each vehicle's
-    thrust magnitude [N], the payload at rest at its start attitude.
+    thrust force (N, 3) [N] in I, the payload at rest at its start attitude.
 
     Cable i leaves the payload at ``q_i`` towards its vehicle along ``u_i = sin(a) o_i - cos(a)
     e3`` (``o_i`` the horizontal spread direction, ``a`` the spread; z down). The tensions are
     the least-norm ``t`` with ``sum t_i u_i = m g e3`` and, for a rigid payload, ``sum (R a_i) x
     t_i u_i = 0`` (the weight held without a moment): for a symmetric point payload each is
     ``m g / (N cos a)``. A negative entry means this spread cannot hold the payload still
-    with taut cables. The vehicle holds ``M g e3 - t_i u_i`` against its thrust:
-    ``|T_i| = |M g e3 - t_i u_i|``."""
+    with taut cables. The vehicle's thrust holds ``M g e3 - t_i u_i``: it is
+    ``-(M g e3 - t_i u_i)``, of magnitude ``|M g e3 - t_i u_i|``."""
     payload, vehicles = scenario.start()
     rotation = rpy_rotation(payload[3:6])
     arms = scenario.attachments @ rotation.T
@@ -162,16 +162,26 @@ def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
     matrix = np.vstack(rows)
     target = np.concatenate([scenario.payload.mass * g * e3, np.zeros(len(matrix) - 3)])
     tensions = np.linalg.lstsq(matrix, -target, rcond=None)[0]
-    thrusts = np.linalg.norm(scenario.vehicle.mass * g * e3 - tensions[:, None] * directions,
-                             axis=1)
+    thrusts = tensions[:, None] * directions - scenario.vehicle.mass * g * e3
     return tensions, thrusts
+
+
+def team_hover_attitudes(scenario: TeamScenario) -> np.ndarray:
+    """Each vehicle's roll and pitch (N, 2) [rad] at the hover of :func:`team_hover_statics`
+    (yaw 0): its thrust along ``-b3``, so ``b3 = -T / |T| = (cos phi sin theta, -sin phi,
+    cos phi cos theta)``. A team starts there, so that no vehicle has to tilt at once."""
+    _, thrusts = team_hover_statics(scenario)
+    b3 = -thrusts / np.linalg.norm(thrusts, axis=1)[:, None]
+    return np.column_stack([-np.arcsin(np.clip(b3[:, 1], -1.0, 1.0)),
+                            np.arctan2(b3[:, 0], b3[:, 2])])
 
 
 def team_warnings(scenario: TeamScenario) -> list[str]:
     """A team's lines: a vehicle whose hover thrust at the spread exceeds the motors or
     Table 1's thrust bound, a cable beyond the tension bounds, a spread that cannot hold the
     payload with every cable taut (:func:`team_hover_statics`)."""
-    tensions, thrusts = team_hover_statics(scenario)
+    tensions, forces = team_hover_statics(scenario)
+    thrusts = np.linalg.norm(forces, axis=1)
     motors, bound = _motor_thrust(scenario), -scenario.constraints.thrust_min
     name, lines = scenario.name, []
     worst = int(np.argmax(thrusts))

@@ -22,6 +22,7 @@ from slung_drake.control.reference import YawSchedule
 from slung_drake.layouts import PlantState
 from slung_drake.params.scenario import TeamScenario, rpy_rotation
 from slung_drake.simulation.closed_loop import SimulationResult
+from slung_drake.simulation.feasibility import team_hover_attitudes
 from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference
 from slung_drake.simulation.team_metrics import TeamLog, compute_team_metrics
 from slung_drake.simulation.team_record import TeamRecord
@@ -37,8 +38,9 @@ __all__ = ["fly_team", "team_closed_loop", "team_record"]
 
 def team_closed_loop(scenario: TeamScenario, controller_name: str, **options: Any) -> TeamLoop:
     """The team loop :func:`fly_team` simulates, around the team controller that
-    ``controller_name``'s ``team`` factory builds; a controller without one is refused
-    (``ValueError``, one line)."""
+    ``controller_name``'s ``team`` factory builds, every vehicle starting at its hover
+    attitude (:func:`~slung_drake.simulation.feasibility.team_hover_attitudes`); a controller
+    without one is refused (``ValueError``, one line)."""
     problem = registry.unsupported_problem(controller_name, scenario)
     if problem is not None:
         raise ValueError(f"{scenario.name}: {problem}")
@@ -48,8 +50,8 @@ def team_closed_loop(scenario: TeamScenario, controller_name: str, **options: An
         scenario.vehicle, scenario.environment, scenario.payload, scenario.members,
         found.team(scenario, **registry.options_for(controller_name, **options)),
         build_reference(scenario), YawSchedule(scenario.yaw_schedule), payload, vehicles,
-        gust=scenario.gust, low_level=scenario.low_level, constraints=scenario.constraints,
-        controller_logs=True)
+        team_hover_attitudes(scenario), gust=scenario.gust, low_level=scenario.low_level,
+        constraints=scenario.constraints, controller_logs=True)
 
 
 def _vehicles(result: SimulationResult, count: int, name: str) -> np.ndarray:

@@ -83,11 +83,12 @@ def cable_signal(index: int) -> str:
 
 @dataclass(kw_only=True)
 class TeamLoop(SimulatedLoop):
-    """A team's built diagram and its start: the payload's state and the vehicles' positions
-    (every vehicle level, at rest, its attitude integrator at level)."""
+    """A team's built diagram and its start: the payload's state, the vehicles' positions
+    and their roll and pitch (every vehicle at rest, yaw 0, its attitude integrator there)."""
 
     payload_state: np.ndarray      #: (12,) :class:`~slung_drake.layouts.PayloadState`
     vehicle_positions: np.ndarray  #: (N, 3) [m] in I
+    vehicle_attitudes: np.ndarray  #: (N, 2) roll and pitch [rad]
 
     @property
     def num_vehicles(self) -> int:
@@ -97,19 +98,22 @@ class TeamLoop(SimulatedLoop):
         payload = self.systems["payload"]
         payload.set_payload_state(payload.GetMyMutableContextFromRoot(context),
                                   self.payload_state)
-        for i, position in enumerate(self.vehicle_positions, start=1):
+        for i, (position, (phi, theta)) in enumerate(
+                zip(self.vehicle_positions, self.vehicle_attitudes), start=1):
             state = np.zeros(NUM_PLANT_STATES)
             state[PlantState.POSITION] = position
+            state[PlantState.PHI], state[PlantState.THETA] = phi, theta
             plant = self.systems[f"vehicle{i}_plant"]
             plant.GetMyMutableContextFromRoot(context).SetContinuousState(state)
             attitude = self.systems[f"vehicle{i}_attitude"]
-            attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context), 0.0, 0.0)
+            attitude.set_desired_angles(attitude.GetMyMutableContextFromRoot(context), phi, theta)
 
 
 def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: PayloadParams,
                     members: tuple[TeamMember, ...], controller: System, reference: Reference,
                     yaw: YawSchedule, payload_state: np.ndarray, vehicle_positions: np.ndarray,
-                    *, gust: GustParams | System | None = None,
+                    vehicle_attitudes: np.ndarray | None = None, *,
+                    gust: GustParams | System | None = None,
                     low_level: LowLevelSettings | None = None,
                     constraints: ControlConstraints | None = None, flapping: bool = True,
                     body_drag: bool = True, payload_drag: bool = True,
@@ -123,6 +127,8 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
         reference, yaw: the payload's position and yaw over time.
         payload_state, vehicle_positions: the start (:meth:`TeamScenario.start
             <slung_drake.params.scenario.TeamScenario.start>`).
+        vehicle_attitudes: each vehicle's roll and pitch at the start (N, 2) [rad]; level
+            if None.
         gust: as :func:`~slung_drake.simulation.wiring.build_closed_loop`'s; it blows on
             every vehicle and on the payload.
         low_level, constraints, flapping, body_drag: each vehicle's loop and plant.
@@ -184,7 +190,9 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
     return TeamLoop(diagram=diagram, systems=systems, loggers=loggers, columns=columns,
                     log_period=log_period, max_step=integration_step_cap(log_period, fastest),
                     payload_state=np.asarray(payload_state, dtype=float),
-                    vehicle_positions=np.asarray(vehicle_positions, dtype=float))
+                    vehicle_positions=np.asarray(vehicle_positions, dtype=float),
+                    vehicle_attitudes=(np.zeros((count, 2)) if vehicle_attitudes is None
+                                       else np.asarray(vehicle_attitudes, dtype=float)))
 
 
 def _team_signals(builder: DiagramBuilder, systems: Mapping[str, System], loops: list,
