@@ -19,6 +19,7 @@ import pytest
 
 from slung_drake import cli
 from slung_drake.cli import main
+from slung_drake.params.scenario import TeamScenario
 from slung_drake.report import compare
 from slung_drake.report import outputs as runner
 from slung_drake.report.compare import PAPER_ERA_ROWS, paper_scenarios
@@ -36,7 +37,12 @@ def test_list_names_every_bundled_scenario(capsys) -> None:
     assert sorted(line.split()[0] for line in out) == sorted(bundled_scenarios())
 
 
-@pytest.mark.parametrize("name", sorted(bundled_scenarios()))
+#: The bundled single-vehicle scenarios (a team's run: tests/test_team_flights.py).
+SINGLE = sorted(name for name, path in bundled_scenarios().items()
+                if not isinstance(load_scenario(path), TeamScenario))
+
+
+@pytest.mark.parametrize("name", SINGLE)
 def test_every_scenario_runs_end_to_end_with_its_controllers(name: str, tmp_path: Path,
                                                             capsys) -> None:
     assert main(["run", name, "--controller", "both", "--duration", "0.6",

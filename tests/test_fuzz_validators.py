@@ -41,8 +41,10 @@ from slung_drake.params import (
     ModelBelief,
     NmpcSettings,
     ParamSet,
+    PayloadParams,
     Range,
     SensorParams,
+    TeamParams,
     VehicleParams,
 )
 from slung_drake.scenario import (
@@ -51,12 +53,14 @@ from slung_drake.scenario import (
     LoadCircleSpec,
     Scenario,
     ScenarioError,
+    TeamScenario,
     bundled_scenarios,
     load_scenario,
     printable,
     read_toml,
 )
 from slung_drake.simulation.flight import scenario_closed_loop
+from slung_drake.simulation.team_flight import team_closed_loop
 from slung_drake.sweep.spec import Sweep, bundled_sweeps, load_sweep
 
 #: Examples per validator and input kind: 1200 per validator (tables + bytes).
@@ -73,6 +77,7 @@ SECTIONS: dict[str, type[ParamSet]] = {
     "constraints": ControlConstraints, "weights": CostWeights, "initial": InitialCondition,
     "gust": GustParams, "nmpc": NmpcSettings, "low_level": LowLevelSettings,
     "sensors": SensorParams, "estimator": EstimatorParams, "model": ModelBelief,
+    "payload": PayloadParams, "team": TeamParams,
 }
 REFERENCES: dict[str, type[ParamSet]] = {"hover": HoverSpec, "load_circle": LoadCircleSpec,
                                          "figure_eight": FigureEightSpec}
@@ -265,7 +270,7 @@ def _edit(text: bytes, edits: list[tuple[str, int, bytes]]) -> bytes:
 # --- Scenario files --------------------------------------------------------------------------
 def test_scenario_tables_from_the_schema_are_accepted_or_refused_in_one_line(
         tmp_path: Path) -> None:
-    accepted: list[Scenario] = []
+    accepted: list[Scenario | TeamScenario] = []
     counts = {"examples": 0, "accepted": 0}
 
     @settings(FUZZ, max_examples=TABLE_EXAMPLES)
@@ -297,7 +302,13 @@ def test_scenario_tables_from_the_schema_are_accepted_or_refused_in_one_line(
     assert 0 < counts["accepted"] < counts["examples"], counts  # both outcomes explored
     step = max(1, len(accepted) // DIAGRAM_SAMPLE)
     for k, scenario in enumerate(accepted[::step][:DIAGRAM_SAMPLE]):
-        loop = scenario_closed_loop(scenario, scenario.controllers[k % len(scenario.controllers)])
+        controller = scenario.controllers[k % len(scenario.controllers)]
+        if isinstance(scenario, TeamScenario):
+            loop = team_closed_loop(scenario, controller)
+            loop.create_context()
+            np.testing.assert_array_equal(loop.vehicle_positions, scenario.start()[1])
+            continue
+        loop = scenario_closed_loop(scenario, controller)
         loop.create_context()
         np.testing.assert_array_equal(loop.initial_state, scenario.initial_state())
         assert loop.cable_length == scenario.load.cable_length

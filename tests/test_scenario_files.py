@@ -10,6 +10,7 @@ import pytest
 
 from slung_drake.layouts import PredictionState
 from slung_drake.scenario import (
+    FigureEightSpec,
     HoverSpec,
     LoadCircleSpec,
     ScenarioError,
@@ -43,12 +44,14 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_bundled_scenarios_load() -> None:
     names = bundled_scenarios()
     assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
-                          "wind_gust_estimated", "model_mismatch", "load_toss"}
+                          "wind_gust_estimated", "model_mismatch", "load_toss", "team_lift",
+                          "team_plate", "team_box_gust"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
                      "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
                      "wind_gust_estimated": HoverSpec, "model_mismatch": HoverSpec,
-                     "load_toss": HoverSpec}
+                     "load_toss": HoverSpec, "team_lift": WaypointSpec,
+                     "team_plate": FigureEightSpec, "team_box_gust": HoverSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])
