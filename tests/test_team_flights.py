@@ -204,3 +204,14 @@ def test_single_vehicle_flights_still_use_their_own_path() -> None:
     assert not isinstance(single, TeamScenario)
     run = fly(single, "geometric", duration=0.2, progress=False)
     assert "rmsd_quad_m" in run.metrics
+
+
+def test_the_default_tension_ceiling_is_where_a_vehicle_reaches_table_1s_thrust() -> None:
+    """``[team] max_tension`` unset: the tension at which a vehicle holding its cable at the
+    spread needs Table 1's strongest thrust (1.6 M g), 25.7 N for the X-4 at 30 deg."""
+    scenario = _team("team_lift")
+    t, a = scenario.max_tension, scenario.team.cable_angle
+    weight = scenario.vehicle.mass * scenario.environment.gravity
+    assert math.hypot(weight + t * math.cos(a), t * math.sin(a)) == pytest.approx(
+        -scenario.constraints.thrust_min, rel=1e-12)
+    assert t == pytest.approx(25.65, abs=0.01)

@@ -788,3 +788,20 @@ def test_closed_loop_rigid_bounds_can_fail(monkeypatch) -> None:
     history, _ = _fly(model, gains, np.array([0.2, -0.1, 0.1]), 3.0, euler=(0.15, -0.1, 0.3))
     roll, _, yaw = history[-1][1][3:6]
     assert abs(roll) > 0.15 or abs(yaw) > 0.3
+
+
+def test_a_bar_drops_the_twist_its_two_cables_cannot_give() -> None:
+    """Two attachments on a line through the centre (a bar along x) cannot twist it about
+    that line: the moment's x part is unreachable. The QP meets the reachable part of the
+    wrench (the force, the y and z moments) to 1e-9 and does not fail, instead of being
+    infeasible at every update."""
+    bar = TeamModel((4.0,) * 2, (1.0, 1.2), 1.0, np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]),
+                    np.diag([0.01, 0.1, 0.1]))
+    gains = TeamGains()
+    moment = np.array([0.3, 0.2, -0.1])
+    dist = distribute_tensions(bar, gains, _demand([0.2, 0.0, -1.0 * G], moment))
+    assert not dist.failed
+    wrench = wrench_matrix(bar, np.eye(3)) @ dist.forces.reshape(-1)
+    np.testing.assert_allclose(wrench[:3], [0.2, 0.0, -1.0 * G], atol=EXACT)
+    np.testing.assert_allclose(wrench[4:], moment[1:], atol=EXACT)
+    assert abs(wrench[3]) < EXACT  # the twist about the bar: none, whatever was asked

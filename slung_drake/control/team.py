@@ -292,8 +292,22 @@ def tension_problem(model: TeamModel, gains: TeamGains, demand: PayloadDemand,
     hessian += gains.share_weight * along.T @ centre @ along
     target = (demand.force if not model.rigid
               else np.concatenate([demand.force, demand.moment]))
-    return TensionProblem(hessian, wrench_matrix(model, demand.rotation), target,
-                          np.array(rows), np.array(bounds), dirs)
+    equality, target = _reachable(wrench_matrix(model, demand.rotation), target)
+    return TensionProblem(hessian, equality, target, np.array(rows), np.array(bounds), dirs)
+
+
+def _reachable(equality: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A f = b`` on the wrenches the cables can apply at all: where ``A`` is rank-deficient
+    (a bar: two attachments on a line through the centre cannot twist it about that line)
+    the rows ``U_r' A f = U_r' b`` of its range, ``U_r`` the left singular vectors of the
+    nonzero singular values, so that the unreachable part of ``b`` is dropped instead of
+    making the QP infeasible; a full-rank ``A`` is returned as it is."""
+    left, singular, _ = np.linalg.svd(equality, full_matrices=False)
+    rank = int(np.sum(singular > 1e-9 * singular[0]))
+    if rank == len(target):
+        return equality, target
+    basis = left[:, :rank]
+    return basis.T @ equality, basis.T @ target
 
 
 def _kkt(hessian: np.ndarray, equality: np.ndarray, target: np.ndarray

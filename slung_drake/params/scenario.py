@@ -193,7 +193,8 @@ class TeamScenario:
     @property
     def max_tension(self) -> float:
         """The tension ceiling [N]: ``[team] max_tension``, or its default where it is 0."""
-        return self.team.max_tension or default_max_tension(self.vehicle, self.environment)
+        return self.team.max_tension or default_max_tension(
+            self.vehicle, self.environment, -self.constraints.thrust_min, self.team.cable_angle)
 
     @property
     def gains(self) -> TeamGains:

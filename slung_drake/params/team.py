@@ -98,13 +98,16 @@ def rotor_span(vehicle: VehicleParams) -> float:
     return 2.0 * (vehicle.arm_length + vehicle.rotor_radius)
 
 
-def default_max_tension(vehicle: VehicleParams, env: EnvironmentParams) -> float:
-    """The default ceiling of a cable's tension [N]: 90 % of what the vehicle's motors lift
-    beyond its own weight, ``0.9 (4 b w_max^2 - M g)`` (21.3 N for the X-4 at sea level), so
-    that a vehicle holding its cable at the ceiling keeps a tenth of that margin for
-    attitude control."""
-    lift = 4.0 * vehicle.thrust_constant(env) * vehicle.max_rotor_speed ** 2
-    return 0.9 * (lift - vehicle.mass * env.gravity)
+def default_max_tension(vehicle: VehicleParams, env: EnvironmentParams, thrust_limit: float,
+                        spread: float) -> float:
+    """The default ceiling of a cable's tension [N]: the tension at which a vehicle holding
+    its cable at the spread ``spread`` [rad] needs ``thrust_limit`` [N] (Table 1's strongest,
+    ``1.6 M g``): ``|M g e3 + t (cos a e3 - sin a o)| = T`` gives ``t = -M g cos a + sqrt(T^2
+    - (M g sin a)^2)`` (25.7 N for the X-4 at 30 deg). A vehicle's thrust above the weight it
+    carries on the cable is then what Table 1 allows."""
+    weight = vehicle.mass * env.gravity
+    return -weight * math.cos(spread) + math.sqrt(
+        max(thrust_limit ** 2 - (weight * math.sin(spread)) ** 2, 0.0))
 
 
 @dataclass(frozen=True)
