@@ -215,3 +215,16 @@ def test_the_default_tension_ceiling_is_where_a_vehicle_reaches_table_1s_thrust(
     assert math.hypot(weight + t * math.cos(a), t * math.sin(a)) == pytest.approx(
         -scenario.constraints.thrust_min, rel=1e-12)
     assert t == pytest.approx(25.65, abs=0.01)
+
+
+def test_a_team_flies_with_a_live_meshcat_view() -> None:
+    """``--meshcat`` for a team: the publisher is wired to every vehicle and the payload, and
+    the view changes nothing that is flown."""
+    from slung_drake.view.scene import start_meshcat
+
+    scenario = _team("team_plate")
+    loop = team_closed_loop(scenario, "geometric", start_meshcat(0, announce=False))
+    assert loop.systems["meshcat"].num_input_ports() == 2 + scenario.num_vehicles
+    viewed = loop.simulate(0.3)
+    plain = team_closed_loop(scenario, "geometric").simulate(0.3)
+    np.testing.assert_array_equal(viewed["payload_state"], plain["payload_state"])

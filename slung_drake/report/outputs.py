@@ -171,7 +171,7 @@ def run_scenario(scenario: Scenario | TeamScenario, controllers: tuple[str, ...]
         print(f"slung-drake: warning: {line}", file=sys.stderr)
     team = isinstance(scenario, TeamScenario)
     if team:
-        runs = {name: fly_team(scenario, name, solver, duration, progress)
+        runs = {name: fly_team(scenario, name, solver, duration, progress, meshcat)
                 for name in controllers}
     else:
         runs = {name: fly(scenario, name, solver, duration, progress, meshcat)

@@ -36,7 +36,8 @@ from slung_drake.simulation.team_wiring import (
 __all__ = ["fly_team", "team_closed_loop", "team_record"]
 
 
-def team_closed_loop(scenario: TeamScenario, controller_name: str, **options: Any) -> TeamLoop:
+def team_closed_loop(scenario: TeamScenario, controller_name: str, live_meshcat: Any = None,
+                     **options: Any) -> TeamLoop:
     """The team loop :func:`fly_team` simulates, around the team controller that
     ``controller_name``'s ``team`` factory builds, every vehicle starting at its hover
     attitude (:func:`~slung_drake.simulation.feasibility.team_hover_attitudes`); a controller
@@ -51,7 +52,7 @@ def team_closed_loop(scenario: TeamScenario, controller_name: str, **options: An
         found.team(scenario, **registry.options_for(controller_name, **options)),
         build_reference(scenario), YawSchedule(scenario.yaw_schedule), payload, vehicles,
         team_hover_attitudes(scenario), gust=scenario.gust, low_level=scenario.low_level,
-        constraints=scenario.constraints, controller_logs=True)
+        constraints=scenario.constraints, controller_logs=True, meshcat=live_meshcat)
 
 
 def _vehicles(result: SimulationResult, count: int, name: str) -> np.ndarray:
@@ -79,13 +80,15 @@ def team_record(scenario: TeamScenario, result: SimulationResult) -> TeamRecord:
 
 def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = None,
              duration: float | None = None, progress: bool = True,
+             live_meshcat: Any = None,
              on_progress: Callable[[float], None] | None = None) -> ControllerRun:
     """Fly one controller's team law through ``scenario`` on the detailed plants.
 
+    ``live_meshcat`` (a ``pydrake.geometry.Meshcat``) shows the flight while it simulates.
     ``on_progress``, when there is no progress bar, is called with the simulated time [s]
     after each hundredth of the flight; an exception it raises ends the flight."""
     duration = scenario.duration if duration is None else duration
-    closed = team_closed_loop(scenario, controller_name, solver=solver)
+    closed = team_closed_loop(scenario, controller_name, live_meshcat, solver=solver)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
     result = closed.simulate(duration, on_progress=on_progress if bar is None else bar.update,
                              stop_on_model_error=True)

@@ -37,11 +37,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, DiagramBuilder, System
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
 from slung_drake.control.reference import Reference, TeamReferenceSource, YawSchedule
-from slung_drake.layouts import INPUT_NAMES, NUM_PLANT_STATES, PLANT_STATE_NAMES, PlantState
+from slung_drake.layouts import (
+    INPUT_NAMES,
+    NUM_PLANT_STATES,
+    PLANT_STATE_NAMES,
+    PlantState,
+    PredictionState,
+)
 from slung_drake.params import (
     ControlConstraints,
     EnvironmentParams,
@@ -54,6 +61,7 @@ from slung_drake.params import (
 from slung_drake.simulation.closed_loop import SimulatedLoop, integration_step_cap
 from slung_drake.simulation.wiring import LOG_PREFIX, _add, _connect, add_vehicle, add_wind
 from slung_drake.systems.payload import Payload
+from slung_drake.view.team_scene import add_team_live_view
 
 __all__ = ["TeamLoop", "build_team_loop", "PAYLOAD_COLUMNS", "vehicle_signal", "cable_signal"]
 
@@ -117,7 +125,8 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
                     low_level: LowLevelSettings | None = None,
                     constraints: ControlConstraints | None = None, flapping: bool = True,
                     body_drag: bool = True, payload_drag: bool = True,
-                    log_period: float = 0.01, controller_logs: bool = False) -> TeamLoop:
+                    log_period: float = 0.01, controller_logs: bool = False,
+                    meshcat: Meshcat | None = None) -> TeamLoop:
     """Wire the team's closed loop (module docstring) and its loggers.
 
     Args:
@@ -135,6 +144,8 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
         payload_drag: drag on the payload (its ``drag_coeff`` and ``drag_area``).
         log_period: logging period [s].
         controller_logs: also log the controller's outputs other than the commands.
+        meshcat: if given, a live view (subsystem ``"meshcat"``, 30 Hz) of every vehicle,
+            cable and the payload, with the payload's reference path over the first minute.
     """
     if not (math.isfinite(log_period) and log_period > 0.0):
         raise ValueError(f"log_period = {log_period!r} s is invalid; allowed: a finite number > 0")
@@ -178,6 +189,12 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
                                   "controller": controller, "reference": source}
     for i, loop in enumerate(loops, start=1):
         systems.update(loop.systems(f"vehicle{i}_"))
+    if meshcat is not None:
+        path = np.stack([reference.at(t)[PredictionState.POSITION]
+                         for t in np.linspace(0.0, 60.0, 601)])
+        systems["meshcat"] = add_team_live_view(
+            builder, meshcat, vehicle, payload, np.asarray(attachments), path, payload_block,
+            [loop.plant for loop in loops])
     sources, columns = _team_signals(builder, systems, loops, wind_port, controller,
                                      controller_logs)
     loggers = {}
