@@ -218,8 +218,10 @@ def test_the_default_tension_ceiling_is_where_a_vehicle_reaches_table_1s_thrust(
 
 
 def test_a_team_flies_with_a_live_meshcat_view() -> None:
-    """``--meshcat`` for a team: the publisher is wired to every vehicle and the payload, and
-    the view changes nothing that is flown."""
+    """``--meshcat`` for a team: the publisher is wired to every vehicle and the payload; its
+    30 Hz publish events end integration steps, which is all it changes in the flight (the
+    same flight on other step boundaries: within the integrator's error, measured 4e-10 m
+    after 0.3 s)."""
     from slung_drake.view.scene import start_meshcat
 
     scenario = _team("team_plate")
@@ -227,4 +229,4 @@ def test_a_team_flies_with_a_live_meshcat_view() -> None:
     assert loop.systems["meshcat"].num_input_ports() == 2 + scenario.num_vehicles
     viewed = loop.simulate(0.3)
     plain = team_closed_loop(scenario, "geometric").simulate(0.3)
-    np.testing.assert_array_equal(viewed["payload_state"], plain["payload_state"])
+    np.testing.assert_allclose(viewed["payload_state"], plain["payload_state"], atol=1e-6)
