@@ -1,4 +1,4 @@
-"""Cooperative geometric control of a payload on N cables (docs/team_control.md): the payload
+"""Cooperative geometric control of a payload on N cables (docs/controllers.md#teams): the payload
 wrench, the tension QP (known answers, wrench reproduction, active bounds, failures), the
 block's outputs at an exact hover equilibrium, and a closed loop on the simplest team model
 (point-mass vehicles with first-order attitude and thrust, rigid rods), integrated here."""
@@ -660,12 +660,12 @@ def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:
     (_triangle, 0.617, 0.334, 0.447),
 ], ids=["point3", "triangle"])
 def test_gains_analysis_of_the_sampled_closed_loop(factory, slowest, outer, attitude) -> None:
-    """The gains' analysis (docs/team_control.md#gains) on the simplest team model: every
+    """The gains' analysis (docs/controllers.md#team-gains) on the simplest team model: every
     pole stable; for the point payload the slowest decay is the payload loop's (critically
     damped 1 rad/s, split by the vehicles' lag to 0.82 /s), the least damping of the outer
     loops (|s| < 10 rad/s) 0.79 and of the attitude-coupled modes (10..40 rad/s) 0.46; the
     rigid triangle's slowest is its roll/pitch mode (0.62 /s), least dampings 0.33 / 0.45
-    (docs/team_control.md#gains). Measured numbers to 0.01: a change of the law or of a gain
+    (docs/controllers.md#team-gains). Measured numbers to 0.01: a change of the law or of a gain
     by ~10 % moves them more."""
     model, gains = factory(), TeamGains()
     poles = _sampled_poles(model, gains)
@@ -763,7 +763,7 @@ def test_closed_loop_rigid_payload_converges() -> None:
     started 0.24 m off its reference and turned by roll 0.15, pitch -0.1, yaw 0.3 rad: after
     6 s it is back within 0.02 m, 0.03 rad in roll and pitch, 0.015 rad in yaw. Measured:
     0.009 m, roll 0.009, pitch 0.008, yaw 0.007 rad (ideal critically damped yaw at 1 rad/s:
-    0.005); roll and pitch are the slow ones (the 0.39 /s mode of docs/team_control.md's
+    0.005); roll and pitch are the slow ones (the 0.39 /s mode of docs/controllers.md#team-gains's
     rigid-payload analysis), rods 10.5-12.9 N."""
     model, gains = _triangle(), TeamGains()
     history, failures = _fly(model, gains, np.array([0.2, -0.1, 0.1]), 6.0,

@@ -2,7 +2,7 @@
 
 After T. Lee, "Geometric control of quadrotor UAVs transporting a cable-suspended rigid
 body", IEEE TCST 2018, and RotorTM's cooperative controller (NYU, T-RO 2024); the derivation,
-the gains and what is measured: docs/team_control.md. The Drake block is
+the gains and what is measured: docs/controllers.md#teams. The Drake block is
 :class:`slung_drake.systems.team_geometric.TeamGeometricController`.
 
 Frames and units (docs/model.md#frames-units-and-signs): inertial I with **z down**, gravity
@@ -237,7 +237,7 @@ def wrench_matrix(model: TeamModel, rotation: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TensionProblem:
-    """The tension QP (docs/team_control.md#the-tension-distribution): minimise
+    """The tension QP (docs/controllers.md#2-the-tension-distribution): minimise
     ``f' H f`` subject to ``A f = b`` and ``G f <= h``; ``f`` stacks the N cable forces."""
 
     hessian: np.ndarray      #: H (3N, 3N), positive semidefinite, definite on A's null space
@@ -455,7 +455,7 @@ def vehicle_force(model: TeamModel, gains: TeamGains, index: int, payload: np.nd
                   vehicle: np.ndarray, cable_force: np.ndarray, demand: PayloadDemand
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Vehicle ``index``'s desired thrust force (3, I) [N] and desired position (3) [m]
-    (module docstring, step 3, docs/team_control.md#3-each-vehicle).
+    (module docstring, step 3, docs/controllers.md#3-each-vehicle).
 
     The vehicle flies to ``p_d = q_i + c_i``, ``q_i = x + R a_i`` and ``c_i = l_i f_i /
     |f_i|``, as a point of the **formation**: the payload's translation, its rotation

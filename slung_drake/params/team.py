@@ -168,7 +168,7 @@ TENSION_SOLVERS = ("clarabel", "osqp")
 
 @dataclass(frozen=True)
 class TeamGains(ParamSet):
-    """The cooperative controller's gains and bounds (docs/team_control.md#gains).
+    """The cooperative controller's gains and bounds (docs/controllers.md#team-gains).
 
     Time-scale separation from the inside out: the vehicles' attitude loop at 20 rad/s
     (docs/attitude_loop.md), the vehicle position loop at 4 rad/s horizontally and 2 rad/s
@@ -188,7 +188,7 @@ class TeamGains(ParamSet):
                                       "vehicle position loop w_v [rad/s], horizontally")
     vehicle_damping: float = ranged(1.0, POSITIVE, "its damping ratio")
     #: the vehicle loop vertically (through the thrust alone): softer than horizontally, since
-    #: a stiff vertical loop fights a rigid payload's roll and pitch (docs/team_control.md)
+    #: a stiff vertical loop fights a rigid payload's roll and pitch (docs/controllers.md#teams)
     vehicle_vertical_frequency: float = ranged(2.0, POSITIVE,
                                                "vehicle position loop w_vz [rad/s], vertically")
     vehicle_vertical_damping: float = ranged(1.0, POSITIVE, "its damping ratio")

@@ -1,7 +1,7 @@
 """``TeamGeometricController``: N vehicles carrying one payload, cooperative geometric control.
 
 The math is :mod:`slung_drake.control.team` (T. Lee, IEEE TCST 2018; RotorTM's cooperative
-controller); the derivation and the gains: docs/team_control.md. Frames and units: inertial
+controller); the derivation and the gains: docs/controllers.md#teams. Frames and units: inertial
 z **down**, gravity ``+g e3``, thrust ``T < 0`` lifting, SI.
 
 Ports (N vehicles, i = 1..N):
