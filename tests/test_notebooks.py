@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 import pytest
 from worked_example import worked_example
 
@@ -28,7 +29,7 @@ def code_cells(path: Path) -> list[str]:
 
 def test_the_walkthroughs_exist() -> None:
     assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr", "estimation",
-                                           "your_controller"}
+                                           "your_controller", "team_transport"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -101,5 +102,15 @@ def test_the_plug_in_notebook_writes_the_worked_example_word_for_word() -> None:
     assert any(cell.startswith(worked_example()) for cell in cells)
 
 
+def _check_team(ns: dict) -> None:
+    # The payload block holds the hover statics, and the diagram wired by hand flew the
+    # bundled flight: the same payload trajectory as fly_team's (checked in the notebook).
+    np.testing.assert_allclose(ns["statics"], ns["tension"], rtol=1e-9)
+    assert abs(ns["t"][-1] - 0.8) < 1e-9 and not ns["run"].stopped
+    assert len(ns["blocks"]) == 3 * 3 + 3
+    assert all(p.stat().st_size > 10_000 for p in ns["paths"])
+
+
 CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare,
-          "estimation": _check_estimation, "your_controller": _check_your_controller}
+          "estimation": _check_estimation, "your_controller": _check_your_controller,
+          "team_transport": _check_team}
