@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pydrake.systems.analysis import SimulatorConfig  # noqa: E402
 
 from slung_drake.layouts import PlantState  # noqa: E402
+from slung_drake.params.scenario import TeamScenario  # noqa: E402
 from slung_drake.scenario import bundled_scenarios, load_scenario  # noqa: E402
 from slung_drake.simulation.flight import build_controller, build_reference
 from slung_drake.simulation.wiring import build_closed_loop
@@ -85,7 +86,9 @@ def flight(scenario, controller: str, duration: float | None, spec) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--scenarios", nargs="+", default=list(bundled_scenarios()))
+    singles = [name for name, path in bundled_scenarios().items()
+               if not isinstance(load_scenario(path), TeamScenario)]  # teams: team_speed.py
+    parser.add_argument("--scenarios", nargs="+", default=singles)
     parser.add_argument("--controllers", nargs="+", default=["lqr", "nmpc"],
                         choices=["lqr", "nmpc"])
     parser.add_argument("--duration", type=float, default=None)

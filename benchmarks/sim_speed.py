@@ -207,8 +207,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     sys.path.insert(0, str(REPO))
-    from slung_drake.scenario import bundled_scenarios
-    names = args.scenarios or list(bundled_scenarios())
+    from slung_drake.params.scenario import TeamScenario
+    from slung_drake.scenario import bundled_scenarios, load_scenario
+    names = args.scenarios or [name for name, path in bundled_scenarios().items()
+                               if not isinstance(load_scenario(path), TeamScenario)]
     unknown = sorted(set(names) - set(bundled_scenarios()))
     if unknown:
         parser.error(f"argument --scenarios: {', '.join(unknown)} unknown; allowed: "

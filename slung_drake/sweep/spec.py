@@ -57,6 +57,7 @@ import numpy as np
 
 from slung_drake import controllers as registry
 from slung_drake.params import Range
+from slung_drake.params.scenario import TeamScenario
 from slung_drake.scenario import (
     DURATION,
     Scenario,
@@ -305,6 +306,9 @@ def load_sweep(path: Path | str, duration: float | None = None) -> Sweep:
     base_file = _base_path(reader, path)
     base_data = read_toml(base_file)
     base = scenario_from_data(base_data, base_file)
+    if isinstance(base, TeamScenario):
+        raise reader.fail("scenario", f"{base.name} is a team; allowed: a single-vehicle "
+                          "scenario (teams are not swept yet)")
 
     controllers = data.get("controllers", list(base.controllers))
     problem = controllers_problem(controllers)
