@@ -39,6 +39,7 @@ would accept (the sizes are equal).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -62,6 +63,9 @@ __all__ = [
     "NUM_PAYLOAD_STATES",
     "PAYLOAD_STATE_NAMES",
     "Input",
+    "TEAM_VEHICLE_STATE_NAMES",
+    "POINT_PAYLOAD_STATE_NAMES",
+    "TeamPredictionLayout",
     "LayoutMismatchError",
     "port_layout",
     "describe_layout",
@@ -192,6 +196,73 @@ class Input:
     SIZE = NUM_INPUTS
     PHI_DOT, THETA_DOT, THRUST = _at(NAMES, "phi_dot", "theta_dot", "T")
     RATES = _span(NAMES, "phi_dot", "theta_dot")  #: (phi_dot, theta_dot) [rad/s]
+
+
+#: One vehicle's block of the team prediction model's state: the single prediction state's
+#: first eight (position, inertial velocity, roll, pitch), without the load's offset.
+TEAM_VEHICLE_STATE_NAMES: tuple[str, ...] = PREDICTION_STATE_NAMES[:PREDICTION_STATE_NAMES.index(
+    "theta") + 1]
+#: A point payload's block of the team prediction model's state: position and velocity in I.
+POINT_PAYLOAD_STATE_NAMES: tuple[str, ...] = ("x", "y", "z", "vx", "vy", "vz")
+
+
+@dataclass(frozen=True)
+class TeamPredictionLayout:
+    """The team prediction model's state and input (docs/model.md#the-team-prediction-model).
+
+    State: the payload's block (a point: :data:`POINT_PAYLOAD_STATE_NAMES`; rigid: the
+    ``Payload`` block's :data:`PAYLOAD_STATE_NAMES`), then one :data:`TEAM_VEHICLE_STATE_NAMES`
+    block per vehicle; input: one :data:`INPUT_NAMES` block per vehicle. Vehicles are numbered
+    from 0 here; the names say ``vehicle1`` for the first, as the logs do.
+    """
+
+    num_vehicles: int
+    rigid: bool
+
+    @property
+    def payload_names(self) -> tuple[str, ...]:
+        return PAYLOAD_STATE_NAMES if self.rigid else POINT_PAYLOAD_STATE_NAMES
+
+    @property
+    def payload(self) -> slice:
+        """The payload's block."""
+        return slice(0, len(self.payload_names))
+
+    @property
+    def payload_position(self) -> slice:
+        return _span(self.payload_names, "x", "z")
+
+    @property
+    def payload_velocity(self) -> slice:
+        return _span(self.payload_names, "vx", "vz")
+
+    def vehicle(self, i: int) -> slice:
+        """Vehicle ``i``'s block (0-based)."""
+        start = len(self.payload_names) + i * len(TEAM_VEHICLE_STATE_NAMES)
+        return slice(start, start + len(TEAM_VEHICLE_STATE_NAMES))
+
+    def input(self, i: int) -> slice:
+        """Vehicle ``i``'s ``(phi_dot, theta_dot, T)`` (0-based)."""
+        return slice(i * NUM_INPUTS, (i + 1) * NUM_INPUTS)
+
+    @property
+    def size(self) -> int:
+        return len(self.payload_names) + self.num_vehicles * len(TEAM_VEHICLE_STATE_NAMES)
+
+    @property
+    def num_inputs(self) -> int:
+        return self.num_vehicles * NUM_INPUTS
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """``payload.x``, ..., ``vehicle1.x``, ...: every state entry's name in order."""
+        return tuple(f"payload.{n}" for n in self.payload_names) + tuple(
+            f"vehicle{i + 1}.{n}" for i in range(self.num_vehicles)
+            for n in TEAM_VEHICLE_STATE_NAMES)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(f"vehicle{i + 1}.{n}" for i in range(self.num_vehicles) for n in INPUT_NAMES)
 
 
 _LAYOUTS = {layout.PORT: layout for layout in (PredictionState, PlantState, PayloadState)}

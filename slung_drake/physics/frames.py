@@ -22,7 +22,8 @@ import numpy as np
 from numba import njit
 from numba.extending import register_jitable
 
-__all__ = ["rotation_matrix", "to_body", "euler_rates_kernel", "specific_force"]
+__all__ = ["rotation_matrix", "to_body", "from_body", "euler_rates_kernel", "euler_rates_generic",
+           "specific_force"]
 
 
 @njit(cache=True)
@@ -56,6 +57,31 @@ def to_body(euler: Any, vector: Any) -> np.ndarray:
     x2, z2 = ct * x1 - st * vz, st * x1 + ct * vz            # Ry(theta)'
     cf, sf = np.cos(phi), np.sin(phi)
     return np.array([x2, cf * y1 + sf * z2, cf * z2 - sf * y1])  # Rx(phi)'
+
+
+def from_body(euler: Any, vector: Any) -> np.ndarray:
+    """``R(phi, theta, psi) v``: a body-axes vector in I (3, ...), the inverse of
+    :func:`to_body` (``R = Rz(psi) Ry(theta) Rx(phi)``: Rx first), any scalar type numpy ufuncs
+    accept (float, AutoDiffXd, symbolic Expression, arrays of them)."""
+    phi, theta, psi = euler
+    vx, vy, vz = vector
+    cf, sf = np.cos(phi), np.sin(phi)
+    y1, z1 = cf * vy - sf * vz, sf * vy + cf * vz             # Rx(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    x2, z2 = ct * vx + st * z1, ct * z1 - st * vx             # Ry(theta)
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.array([cp * x2 - sp * y1, sp * x2 + cp * y1, z2])  # Rz(psi)
+
+
+def euler_rates_generic(phi: Any, theta: Any, p: Any, q: Any, r: Any) -> tuple[Any, Any, Any]:
+    """:func:`euler_rates_kernel`'s ``(phi_dot, theta_dot, psi_dot)`` (module docstring) for
+    any scalar type numpy ufuncs accept (the team prediction model's AutoDiffXd Jacobians);
+    undefined at gimbal lock, which the caller avoids."""
+    cos_theta = np.cos(theta)
+    sin_phi, cos_phi = np.sin(phi), np.cos(phi)
+    yaw_part = q * sin_phi + r * cos_phi
+    return (p + yaw_part * np.sin(theta) / cos_theta, q * cos_phi - r * sin_phi,
+            yaw_part / cos_theta)
 
 
 def specific_force(euler: Any, force: Any, mass: float, gravity: float) -> np.ndarray:
