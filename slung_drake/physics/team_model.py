@@ -93,9 +93,15 @@ from slung_drake.physics.dynamics import thrust_direction
 from slung_drake.physics.frames import euler_rates_generic, from_body, to_body
 from slung_drake.physics.team import BAUMGARTE_RATE
 
-__all__ = ["TeamPredictionModel", "CableTerms", "solve_spd"]
+__all__ = ["TeamPredictionModel", "CableTerms", "solve_spd", "HOVER_WRENCH_TOLERANCE"]
 
 Vec = list[Any]  # three scalars of any type
+
+#: The largest unbalanced wrench, relative to the payload's weight, that
+#: :meth:`TeamPredictionModel.hover` accepts: a file's attachments are rounded (team_plate's
+#: 0.34641 m for 0.2 sqrt 3 leaves 3.8e-8), and the hover is then an equilibrium to that
+#: fraction of g.
+HOVER_WRENCH_TOLERANCE = 1e-6
 
 
 def _dot(a: Sequence[Any], b: Sequence[Any]) -> Any:
@@ -322,8 +328,7 @@ class TeamPredictionModel:
         """Kinetic plus gravitational energy [J] (z down: ``-M g z``), for the tests."""
         layout, g = self.layout, self.gravity
         v = np.asarray(x[layout.payload_velocity], float)
-        total = 0.5 * self.payload_mass * v @ v - self.payload_mass * g * x[layout.payload.start
-                                                                             + 2]
+        total = 0.5 * self.payload_mass * v @ v - self.payload_mass * g * x[2]
         if self.rigid:
             omega = np.asarray(self._omega(x), float)
             total += 0.5 * omega @ (np.asarray(self.payload_inertia) * omega)
@@ -385,7 +390,7 @@ class TeamPredictionModel:
         weight[2] = self.payload_mass * self.gravity
         t, *_ = np.linalg.lstsq(G, weight, rcond=None)
         residual = float(np.linalg.norm(G @ t - weight))
-        if residual > 1e-9 * weight[2] or np.any(t <= 0.0):
+        if residual > HOVER_WRENCH_TOLERANCE * weight[2] or np.any(t <= 0.0):
             raise ValueError(f"no hover with positive tensions at this spread: tensions {t} N, "
                              f"unbalanced wrench {residual:.3g}")
         return t
