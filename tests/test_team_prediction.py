@@ -15,8 +15,14 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
 from pydrake.systems.controllers import LinearQuadraticRegulator
 
-from slung_drake.layouts import PayloadState
+from slung_drake.layouts import PayloadState, PredictionState
 from slung_drake.physics.aero import drag_force
+from slung_drake.physics.dynamics import (
+    PredictionModel,
+    cable_coupling,
+    load_offset,
+    thrust_direction,
+)
 from slung_drake.physics.frames import euler_rates_kernel, from_body, rotation_matrix, to_body
 from slung_drake.physics.team_model import TeamPredictionModel, solve_spd
 from slung_drake.scenario import load_scenario, resolve_scenario
@@ -402,3 +408,38 @@ def test_euler_rates_kernel_is_the_generic_one() -> None:
     from slung_drake.physics.frames import euler_rates_generic
     args = (0.3, -0.7, 1.0, -2.0, 0.5)
     assert np.allclose(euler_rates_generic(*args), euler_rates_kernel(*args), atol=1e-15)
+
+
+def test_team_of_one_is_the_single_prediction_model() -> None:
+    """N = 1 with a point payload is the paper's model (``PredictionModel``, its closed-form
+    tension ``cable_coupling``): at 20 random swinging states and inputs the quad's and the
+    load's accelerations and the tension agree to 1e-12 (relative to g and to the tension)."""
+    single = PredictionModel(4.0, 1.5, 1.5, GRAVITY)
+    team = TeamPredictionModel((4.0,), 1.5, INERTIA, ((0.0, 0.0, 0.0),), (1.5,), GRAVITY,
+                               rigid=False)
+    lay, at = team.layout, PredictionState
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        xs = single.hover_state(rng.normal(size=3))
+        xs[at.VELOCITY] = rng.normal(size=3)
+        xs[[at.PHI, at.THETA]] = rng.uniform(-0.4, 0.4, 2)
+        xs[at.LOAD_OFFSET] = rng.uniform(-0.7, 0.7, 2)
+        xs[at.LOAD_RATE] = rng.normal(size=2)
+        u = np.array([*rng.uniform(-1, 1, 2), rng.uniform(-70.0, -40.0)])
+        rho, rho_dot = load_offset(*xs[at.LOAD_OFFSET], *xs[at.LOAD_RATE], 1.5)
+        xt = np.zeros(lay.size)
+        xt[lay.payload_position] = xs[at.POSITION] + np.array(rho)
+        xt[lay.payload_velocity] = xs[at.VELOCITY] + np.array(rho_dot)
+        xt[lay.vehicle(0)] = xs[:8]
+        fs, ft = single.derivatives(xs, u), team.derivatives(xt, u)
+        quad = fs[at.VELOCITY]
+        thrust = u[2] * np.array(thrust_direction(xs[at.PHI], xs[at.THETA]))
+        a_quad = list(thrust / 4.0 + np.array([0.0, 0.0, GRAVITY]))
+        _, rho_ddot, tension = cable_coupling(rho, rho_dot, a_quad, [0.0, 0.0, GRAVITY],
+                                              4.0, 1.5, 1.5)
+        assert np.allclose(rho_ddot[:2], fs[at.LOAD_RATE], rtol=0, atol=1e-12 * GRAVITY)
+        assert np.allclose(ft[lay.vehicle(0)][3:6], quad, rtol=0, atol=1e-12 * GRAVITY)
+        assert np.allclose(ft[lay.payload_velocity], quad + np.array(rho_ddot), rtol=0,
+                           atol=1e-12 * GRAVITY)
+        assert team.tensions(xt, u)[0] == pytest.approx(tension, rel=1e-12)
+        assert tension == pytest.approx(single.tension(xs, u), rel=1e-12)

@@ -5,7 +5,8 @@ What lives here: the controllers' coupled prediction model and the load's geomet
 the NMPC and the estimator), the rotor aerodynamics and blade flapping (:mod:`.rotor`), drag
 (:mod:`.aero`), the hybrid cable's geometry, snap and views (:mod:`.cable`), the frames: ZYX
 Euler angles, body-axis rotation and the specific force (:mod:`.frames`), and the models'
-envelope and the errors raised outside it (:mod:`.envelope`). Frames, units and signs:
+envelope and the errors raised outside it (:mod:`.envelope`); a team's cables and payload
+(:mod:`.team`) and the team's prediction model (:mod:`.team_model`). Frames, units and signs:
 docs/model.md#frames-units-and-signs (inertial z down, thrust negative, SI).
 
 May import: :mod:`slung_drake.params`, :mod:`slung_drake.layouts`,
