@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff
+from pydrake.symbolic import Expression, Variable
 from pydrake.systems.controllers import LinearQuadraticRegulator
 
 from slung_drake.layouts import PayloadState, PredictionState
@@ -401,6 +402,56 @@ def test_hover_matches_the_flown_start(flights, name: str) -> None:
     assert worst < 0.01
     if name == "team_lift":
         assert np.max(np.abs(rates)) < 1e-3
+
+
+@pytest.mark.parametrize("name", FLOWN)
+def test_short_prediction_follows_the_detailed_flight(flights, name: str) -> None:
+    """The model integrated open loop for 0.2 s (RK4, 1 ms) from logged states under the
+    logged commands (held over each 10 ms sample), from every 0.2 s of 0.5 to 1.8 s, against
+    the detailed flight 0.2 s later. Here the attitude loop's lag enters (the model turns at
+    the commanded rates at once): with the loop's 20 rad/s bandwidth (docs/attitude_loop.md)
+    and commanded rates up to 0.33 rad/s (team_plate's largest in these 2 s) the attitude
+    lags by up to 0.33 / 20 = 0.017 rad: bound 0.02 rad on the vehicles' roll and pitch. The
+    payload's position may be off by its drag's 0.15 m/s^2 over 0.2 s, 0.5 a t^2 = 3 mm, plus
+    what the attitude error tilts (0.017 rad of the thrust's 11 m/s^2 for ~0.1 s at the
+    vehicle, less at the payload: ~1 mm): bound 5 mm. Measured: team_lift 7.5e-5 m and
+    9e-8 rad (a vertical climb: no rates), team_plate 2.8e-3 m and 2.7e-3 rad."""
+    scenario, run = flights[name]
+    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
+                                            scenario.members, scenario.environment)
+    X, U = _logged(scenario, run, model)
+    lay, horizon, substeps = model.layout, 20, 10
+    position, attitude = [], []
+    for k0 in range(50, 181, 20):
+        x = X[k0]
+        for k in range(k0, k0 + horizon):
+            x = _rk4(model, x, U[k], 0.01 / substeps, substeps)[-1]
+        later = X[k0 + horizon]
+        position.append(np.linalg.norm(x[lay.payload_position] - later[lay.payload_position]))
+        attitude.append(max(np.max(np.abs(x[lay.vehicle(i)][6:8] - later[lay.vehicle(i)][6:8]))
+                            for i in range(model.num_vehicles)))
+    print(f"{name}: 0.2 s prediction, payload position error max {max(position):.3g} m, "
+          f"vehicle roll/pitch error max {max(attitude):.3g} rad")
+    assert max(position) < 5e-3
+    assert max(attitude) < 0.02
+
+
+def test_derivatives_are_symbolic_too() -> None:
+    """Drake's symbolic ``Expression`` goes through the same code (the LDL' solve has no
+    square root): the expressions evaluated at a random point are the float derivatives."""
+    model = _model(2, True)
+    rng = np.random.default_rng(2)
+    x, u = _random_state(model, rng), _random_input(model, rng)
+    xv = [Variable(f"x{i}") for i in range(x.size)]
+    uv = [Variable(f"u{i}") for i in range(u.size)]
+    env = {**dict(zip(xv, x)), **dict(zip(uv, u))}
+    # numpy reports a floating-point "invalid" flag left raised inside Drake's symbolic
+    # library during object-dtype ufuncs (as tests/test_dynamics.py's symbolic test says)
+    with np.errstate(invalid="ignore"):
+        f = model.derivatives(np.array([Expression(v) for v in xv]),
+                              np.array([Expression(v) for v in uv]))
+    values = [v.Evaluate(env) for v in f]
+    assert np.allclose(values, model.derivatives(x, u), rtol=0, atol=1e-12)
 
 
 def test_euler_rates_kernel_is_the_generic_one() -> None:
