@@ -173,7 +173,7 @@ def _feasible_case(draw, model_factory):
 
 
 @pytest.mark.parametrize("factory", [_triangle, _box], ids=["triangle", "box"])
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, derandomize=True, database=None)  # repeatable
 @given(data=st.data())
 def test_distributed_forces_reproduce_the_wrench(factory, data) -> None:
     """Random feasible wrenches on a rigid triangle and box: ``sum f_i = F`` and ``sum (R
