@@ -203,6 +203,22 @@ def _team_geometric(scenario: TeamScenario) -> System:
     return TeamGeometricController(model, scenario.constraints, scenario.gains)
 
 
+def _team_lqr(scenario: TeamScenario) -> System:
+    """The paper's LQR for a team (:mod:`slung_drake.systems.team_lqr`): designed on the team
+    prediction model at the hover of the reference's start (the cables at the file's spread,
+    a rigid payload at the start's yaw) with the file's :class:`~slung_drake.params.team.
+    TeamWeights`. A team of one is the team model with N = 1 (the single LQR's ports are the
+    prediction state's and its output a direct feedthrough, which the detailed payload's
+    witness functions do not allow)."""
+    from slung_drake.physics.team_model import TeamPredictionModel
+    from slung_drake.systems.team_lqr import TeamLqrController
+
+    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
+                                            scenario.members, scenario.environment)
+    return TeamLqrController(model, scenario.team.cable_angle, scenario.weights,
+                             initial_yaw=scenario.initial.payload_rpy[2])
+
+
 #: The built-in controllers, in their listing order.
 BUILTIN: tuple[ControllerEntry, ...] = (
     ControllerEntry(
@@ -219,7 +235,7 @@ BUILTIN: tuple[ControllerEntry, ...] = (
         "lqr", _lqr, "LQR", "#d62728",
         "the paper's LQR at hover (Drake's LinearQuadraticRegulator), deliberately "
         "unsaturated",
-        disturbance=True, adaptive=True, design_problem=_lqr_problem,
+        disturbance=True, adaptive=True, design_problem=_lqr_problem, team=_team_lqr,
         paper={"load_displacement": {"ground_contact": True, "settling_s": 4.0},
                "wind_gust": {"ground_contact": False},
                "waypoint_square": {"rmsd_quad_m": 0.569, "rmsd_load_m": 0.021},

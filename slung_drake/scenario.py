@@ -85,7 +85,14 @@ from slung_drake.params.scenario import (
     TeamScenario,
     WaypointSpec,
 )
-from slung_drake.params.team import PayloadParams, TeamInitial, TeamMember, TeamParams, rotor_span
+from slung_drake.params.team import (
+    PayloadParams,
+    TeamInitial,
+    TeamMember,
+    TeamParams,
+    TeamWeights,
+    rotor_span,
+)
 from slung_drake.systems.payload import MAX_VEHICLES
 
 __all__ = [
@@ -383,7 +390,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | 
 
 _TEAM_KEYS = {"name", "description", "duration", "controllers", "vehicle", "environment",
               "constraints", "payload", "vehicles", "team", "initial", "reference", "gust",
-              "low_level"}
+              "low_level", "weights"}
 _TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight")
 #: Most vehicles in one team (the payload block's: its tension LCP is solved exactly).
 MAX_TEAM_SIZE = MAX_VEHICLES
@@ -428,7 +435,8 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         environment=env, constraints=constraints, payload=payload, members=members,
         team=team, initial=initial, reference=reference,
         low_level=_read_low_level(reader, vehicle), yaw_schedule=yaw_schedule,
-        gust=reader.params("gust", GustParams) if "gust" in data else None)
+        gust=reader.params("gust", GustParams) if "gust" in data else None,
+        weights=reader.params("weights", TeamWeights))
     try:
         scenario.gains  # noqa: B018 (checks the spread and the tension bounds together)
     except ParameterError as error:

@@ -27,8 +27,8 @@ needs to know which module holds which set:
 * :mod:`.display` -- :class:`SceneStyle`, the Meshcat scene's sizes.
 * :mod:`.team` -- a team carrying one payload: :class:`PayloadParams`, each vehicle's
   :class:`TeamMember` (its cable), :class:`TeamParams` (spread, spacing, tension bounds),
-  :class:`TeamInitial`, and :class:`TeamGains`, the cooperative team controller's gains
-  (docs/controllers.md#teams).
+  :class:`TeamInitial`, :class:`TeamGains`, the cooperative team controller's gains
+  (docs/controllers.md#teams), and :class:`TeamWeights`, the team LQR's weights.
 * :mod:`.scenario` -- :class:`~slung_drake.params.scenario.Scenario`, one flight's sets
   together, and the specs of its ``[reference]`` table (read from files by
   :mod:`slung_drake.scenario`; imported from :mod:`.scenario`, not re-exported here).
@@ -85,6 +85,7 @@ from slung_drake.params.team import (
     TeamInitial,
     TeamMember,
     TeamParams,
+    TeamWeights,
 )
 
 __all__ = [
@@ -104,4 +105,5 @@ __all__ = [
     "SceneStyle",
     # a team carrying one payload
     "PayloadParams", "TeamMember", "TeamParams", "TeamInitial", "TeamGains", "TENSION_SOLVERS",
+    "TeamWeights",
 ]

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import ClassVar
@@ -48,6 +48,7 @@ from slung_drake.params.team import (
     TeamInitial,
     TeamMember,
     TeamParams,
+    TeamWeights,
     default_max_tension,
     spread_directions,
 )
@@ -185,6 +186,8 @@ class TeamScenario:
     #: (t [s], yaw [rad]) knots of the payload's yaw, held before the first and after the last
     yaw_schedule: tuple[tuple[float, float], ...] = ()
     gust: GustParams | None = None
+    #: the team LQR's weights (a team file's optional ``[weights]``)
+    weights: TeamWeights = field(default_factory=TeamWeights)
 
     @property
     def num_vehicles(self) -> int:

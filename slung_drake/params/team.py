@@ -23,7 +23,8 @@ from slung_drake.params.base import NON_NEGATIVE, POSITIVE, ParamSet, Range, cho
 from slung_drake.params.physical import COORDINATE, EnvironmentParams, VehicleParams
 
 __all__ = ["PAYLOAD_KINDS", "PAYLOAD_SHAPES", "PayloadParams", "TeamMember", "TeamParams",
-           "TeamInitial", "rotor_span", "default_max_tension", "TENSION_SOLVERS", "TeamGains"]
+           "TeamInitial", "rotor_span", "default_max_tension", "TENSION_SOLVERS", "TeamGains",
+           "TeamWeights"]
 
 #: ``"point"``: every cable at the payload's one point, no attitude; ``"rigid"``: a 6-DoF body.
 PAYLOAD_KINDS: tuple[str, ...] = ("point", "rigid")
@@ -218,3 +219,39 @@ class TeamGains(ParamSet):
         if self.tension_min >= self.tension_max * math.cos(self.cone_half_angle):
             self._fail("tension_min", self.tension_min,
                        "less than tension_max cos(cone_half_angle)")
+
+
+@dataclass(frozen=True)
+class TeamWeights(ParamSet):
+    """The team LQR's diagonal weights (docs/controllers.md#team-lqr), by Bryson's rule: each
+    weight is ``1 / e^2`` for the error ``e`` (in the field's unit) the team accepts, so the
+    defaults read as 0.1 m of payload position, 0.5 m/s of its velocity, 0.1 rad of its
+    attitude, 0.5 rad/s of its body rates, 0.3 m of each vehicle's position, 1 m/s of its
+    velocity, 0.3 rad of its roll and pitch, 2 rad/s of commanded rate and 10 N of thrust.
+
+    Q is laid out as :class:`slung_drake.layouts.TeamPredictionLayout` (the attitude weights
+    only for a rigid payload), R as each vehicle's ``(phi_dot, theta_dot, T)``.
+    """
+
+    payload_position: float = ranged(100.0, POSITIVE, "payload position [1/m^2]")
+    payload_velocity: float = ranged(4.0, POSITIVE, "payload velocity [s^2/m^2]")
+    payload_attitude: float = ranged(100.0, POSITIVE, "payload roll, pitch, yaw [1/rad^2]")
+    payload_rate: float = ranged(4.0, POSITIVE, "payload body rates [s^2/rad^2]")
+    vehicle_position: float = ranged(11.0, POSITIVE, "each vehicle's position [1/m^2]")
+    vehicle_velocity: float = ranged(1.0, POSITIVE, "each vehicle's velocity [s^2/m^2]")
+    vehicle_angle: float = ranged(11.0, POSITIVE, "each vehicle's roll and pitch [1/rad^2]")
+    rate_input: float = ranged(0.25, POSITIVE, "commanded roll and pitch rates [s^2/rad^2]")
+    thrust_input: float = ranged(0.01, POSITIVE, "commanded thrust [1/N^2]")
+
+    def Q(self, num_vehicles: int, rigid: bool) -> np.ndarray:
+        """The state weight (n, n) for a team of ``num_vehicles`` on a point or rigid payload."""
+        payload = [self.payload_position] * 3 + (
+            [self.payload_attitude] * 3 + [self.payload_velocity] * 3
+            + [self.payload_rate] * 3 if rigid else [self.payload_velocity] * 3)
+        vehicle = ([self.vehicle_position] * 3 + [self.vehicle_velocity] * 3
+                   + [self.vehicle_angle] * 2)
+        return np.diag(payload + vehicle * num_vehicles)
+
+    def R(self, num_vehicles: int) -> np.ndarray:
+        """The input weight (3N, 3N)."""
+        return np.diag([self.rate_input, self.rate_input, self.thrust_input] * num_vehicles)
