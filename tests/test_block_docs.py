@@ -4,6 +4,7 @@ and the list is the one the block declares, in order, so ``help(Block)`` cannot 
 from __future__ import annotations
 
 import inspect
+import math
 
 import numpy as np
 import pytest
@@ -26,9 +27,11 @@ from slung_drake.params import (
     NmpcSettings,
     PayloadParams,
     SensorParams,
+    TeamMember,
     VehicleParams,
 )
 from slung_drake.physics.dynamics import PredictionModel
+from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems import (
     AdaptiveLqrController,
     AttitudeController,
@@ -47,6 +50,7 @@ from slung_drake.systems import (
     design_lqr,
 )
 from slung_drake.systems.payload import Payload
+from slung_drake.systems.team_lqr import TeamLqrController
 from slung_drake.view.live import SlungLoadMeshcatPublisher
 from slung_drake.view.scene import SlungLoadVisualizer, start_meshcat
 from slung_drake.view.team_scene import TeamMeshcatPublisher, TeamVisualizer
@@ -83,6 +87,8 @@ BLOCKS = {
         SlungLoadVisualizer(start_meshcat(0))),
     # Teams: the docstrings list the ports of the team sizes built here.
     "Payload": lambda: Payload(1.0, [1.0], [VEHICLE.mass]),
+    "TeamLqrController": lambda: TeamLqrController(TeamPredictionModel.from_params(
+        VEHICLE, PayloadParams(), [TeamMember()] * 3, ENV), math.radians(30.0)),
     "TeamReferenceSource": lambda: TeamReferenceSource(HOVER, YawSchedule()),
     "TeamMeshcatPublisher": lambda: TeamMeshcatPublisher(
         TeamVisualizer(start_meshcat(0), VEHICLE, PayloadParams(), 2), np.zeros((2, 3))),

@@ -1,0 +1,174 @@
+"""The team LQR (:mod:`slung_drake.systems.team_lqr`): the gain and its closed loop on the team
+prediction model, the block's output at the hover, and short detailed-plant flights.
+
+Frames: the paper's inertial frame (z down), SI.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from slung_drake import controllers
+from slung_drake.control.reference import team_flat_reference
+from slung_drake.layouts import PayloadState, PlantState
+from slung_drake.params import EnvironmentParams, PayloadParams, TeamMember, VehicleParams
+from slung_drake.params.team import TeamWeights
+from slung_drake.physics.team_model import TeamPredictionModel
+from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.simulation.team_flight import fly_team
+from slung_drake.systems.team_lqr import (
+    TeamLqrController,
+    design_team_lqr,
+    hover_jacobians,
+    reference_state,
+)
+
+SPREAD = math.radians(30.0)
+#: team_plate's triangle: attachments 0.4 m from the centre, 1 m cables
+TRIANGLE = ((0.4, 0.0, 0.0), (-0.2, 0.34641, 0.0), (-0.2, -0.34641, 0.0))
+
+
+def _model(n: int, rigid: bool) -> TeamPredictionModel:
+    payload = PayloadParams(kind="rigid", mass=1.5, inertia=(0.03, 0.03, 0.06),
+                            shape="triangle", size=(0.6, 0.7, 0.03)) if rigid else PayloadParams()
+    members = [TeamMember(attachment=TRIANGLE[i] if rigid else (0.0, 0.0, 0.0),
+                          cable_length=1.0 if rigid else 1.2) for i in range(n)]
+    return TeamPredictionModel.from_params(VehicleParams(), payload, members,
+                                           EnvironmentParams())
+
+
+TEAMS = [(2, False), (3, False), (3, True)]
+
+
+def _closed_loop_poles(model: TeamPredictionModel, yaw: float, K: np.ndarray) -> np.ndarray:
+    x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD, yaw)
+    A, B = hover_jacobians(model, x, u)
+    return np.linalg.eigvals(A - B @ K)
+
+
+@pytest.mark.parametrize("n, rigid", TEAMS)
+def test_gain_stabilises_the_model_at_hover(n: int, rigid: bool) -> None:
+    """K is (3N, n) and A - B K's slowest pole decays faster than 0.5 /s (measured -1.48 for
+    two vehicles, -1.15 for the triangle: the payload's swing with the vehicles)."""
+    model = _model(n, rigid)
+    x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD)
+    K = design_team_lqr(model, x, u, TeamWeights())
+    assert K.shape == (3 * n, model.layout.size)
+    assert _closed_loop_poles(model, 0.0, K).real.max() < -0.5
+
+
+def test_a_rigid_payloads_gain_follows_the_yaw() -> None:
+    """The block's gain at 90 deg of yaw stabilises the model there (measured -1.15), and it is
+    not the gain at 0 (the hover is not yaw-invariant: the vehicles' angles are about I)."""
+    model = _model(3, True)
+    block = TeamLqrController(model, SPREAD)
+    turned = block.gain(math.pi / 2)
+    assert _closed_loop_poles(model, math.pi / 2, turned).real.max() < -0.5
+    assert np.abs(turned - block.gain(0.0)).max() > 0.1
+
+
+def test_no_baumgarte_term_no_gain() -> None:
+    """Without the Baumgarte term the gaps' modes sit at 0 uncontrollable: a ValueError."""
+    model = dataclasses.replace(_model(2, False), baumgarte_rate=0.0)
+    x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD)
+    with pytest.raises(ValueError, match="no stabilising solution"):
+        design_team_lqr(model, x, u, TeamWeights())
+
+
+def _fix_inputs(block: TeamLqrController, x: np.ndarray, flat: np.ndarray):
+    """A context with the detailed layouts of the model state ``x`` on the ports."""
+    model, layout = block.model, block.model.layout
+    context = block.CreateDefaultContext()
+    payload = np.zeros(PayloadState.SIZE)
+    payload[PayloadState.POSITION] = x[layout.payload_position]
+    payload[PayloadState.VELOCITY] = x[layout.payload_velocity]
+    if model.rigid:
+        payload[PayloadState.EULER] = x[PayloadState.EULER]
+        payload[PayloadState.ANGULAR_VELOCITY] = x[PayloadState.ANGULAR_VELOCITY]
+    block.GetInputPort("payload_state").FixValue(context, payload)
+    for i in range(model.num_vehicles):
+        vehicle = np.zeros(PlantState.SIZE)
+        v = x[layout.vehicle(i)]
+        vehicle[PlantState.POSITION], vehicle[PlantState.VELOCITY] = v[0:3], v[3:6]
+        vehicle[PlantState.PHI], vehicle[PlantState.THETA] = v[6], v[7]
+        vehicle[PlantState.PSI] = 0.3  # the attitude loop's, not the model's
+        block.GetInputPort(f"vehicle{i + 1}_plant_state").FixValue(context, vehicle)
+    block.GetInputPort("flat_reference").FixValue(context, flat)
+    return context
+
+
+def _updated_u(block: TeamLqrController, context) -> np.ndarray:
+    values = block.EvalUniquePeriodicDiscreteUpdate(context)
+    return np.concatenate([values.get_vector(k).value()
+                           for k in range(values.num_groups())])
+
+
+@pytest.mark.parametrize("n, rigid", TEAMS)
+def test_block_outputs_the_hover_input_on_the_reference(n: int, rigid: bool) -> None:
+    """On the reference (moved to (1, -0.5, -3), moving at (0.4, 0.2, -0.1) m/s, a rigid
+    payload yawed 2.5 rad and turning at 0.3 rad/s), the update's commands are the hover
+    input to 1e-9; the held output before the first update is the hover input too."""
+    model = _model(n, rigid)
+    block = TeamLqrController(model, SPREAD)
+    yaw = 2.5 if rigid else 0.0
+    flat = np.zeros((6, 3))
+    flat[0], flat[1] = (1.0, -0.5, -3.0), (0.4, 0.2, -0.1)
+    flat = team_flat_reference(flat, (yaw, 0.3, 0.0))
+    hover_x, hover_u, _ = model.hover((0.0, 0.0, 0.0), SPREAD, yaw)
+    x = reference_state(hover_x, model, flat)
+    context = _fix_inputs(block, x, flat)
+    assert np.abs(_updated_u(block, context) - hover_u).max() < 1e-9
+    held = np.concatenate([block.GetOutputPort(f"vehicle{i + 1}_u").Eval(context)
+                           for i in range(n)])
+    assert np.abs(held - model.hover((0.0, 0.0, 0.0), SPREAD)[1]).max() < 1e-9
+
+
+def test_block_wraps_the_yaw_error_and_corrects_against_it() -> None:
+    """A plate 0.1 rad past the reference's yaw across +-pi gets the command of a 0.1 rad
+    error, not of 2 pi - 0.1, and that command is ``u_hover - K e``."""
+    model = _model(3, True)
+    block = TeamLqrController(model, SPREAD)
+    yaw = math.pi - 0.05
+    flat = team_flat_reference(np.zeros((6, 3)), (yaw, 0.0, 0.0))
+    hover_x, hover_u, _ = model.hover((0.0, 0.0, 0.0), SPREAD, yaw)
+    x = reference_state(hover_x, model, flat)
+    x[PayloadState.PSI] = -math.pi + 0.05  # yaw + 0.1, wrapped
+    u = _updated_u(block, _fix_inputs(block, x, flat))
+    expected = hover_u - block.gain(yaw)[:, PayloadState.PSI] * 0.1
+    assert np.abs(u - expected).max() < 1e-9
+
+
+@pytest.fixture(scope="module")
+def flights() -> dict[str, object]:
+    return {name: fly_team(load_scenario(resolve_scenario(name)), "lqr", duration=6.0,
+                           progress=False) for name in ("team_lift", "team_plate")}
+
+
+#: the first 6 s's payload RMSD bounds [m] (measured 0.008 and 0.195: the plate's
+#: figure-eight is tracked without its acceleration feed-forward) and attitude [rad]
+#: (measured 0.030)
+BOUNDS = {"team_lift": (0.02, None), "team_plate": (0.3, 0.06)}
+
+
+@pytest.mark.parametrize("name", BOUNDS)
+def test_short_detailed_flights_track_without_contact_or_slack(flights, name: str) -> None:
+    """6 s on the detailed plants: to the end, no ground contact, no slack, the vehicles
+    apart, the payload within the bounds of :data:`BOUNDS`."""
+    run = flights[name]
+    metrics, (position, attitude) = run.metrics, BOUNDS[name]
+    assert run.stopped is None and run.result.time[-1] == pytest.approx(6.0)
+    assert metrics["ground_contact_s"] is None
+    assert metrics["slack_events"] == 0 and metrics["slack_time_s"] == 0.0
+    assert metrics["min_vehicle_distance_m"] > 1.0
+    assert metrics["rmsd_payload_m"] < position
+    if attitude is not None:
+        assert metrics["rmsd_payload_attitude_rad"] < attitude
+
+
+def test_lqr_flies_teams() -> None:
+    """The registry's ``lqr`` has the team capability."""
+    assert "lqr" in controllers.team_names()
