@@ -209,13 +209,14 @@ def _team_lqr(scenario: TeamScenario) -> System:
     a rigid payload at the start's yaw) with the file's :class:`~slung_drake.params.team.
     TeamWeights`. A team of one is the team model with N = 1 (the single LQR's ports are the
     prediction state's and its output a direct feedthrough, which the detailed payload's
-    witness functions do not allow)."""
+    witness functions do not allow), designed at its only hover, the cable vertical."""
     from slung_drake.physics.team_model import TeamPredictionModel
     from slung_drake.systems.team_lqr import TeamLqrController
 
     model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
                                             scenario.members, scenario.environment)
-    return TeamLqrController(model, scenario.team.cable_angle, scenario.weights,
+    spread = scenario.team.cable_angle if scenario.num_vehicles > 1 else 0.0
+    return TeamLqrController(model, spread, scenario.weights,
                              initial_yaw=scenario.initial.payload_rpy[2])
 
 

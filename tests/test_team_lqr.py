@@ -52,8 +52,8 @@ def _closed_loop_poles(model: TeamPredictionModel, yaw: float, K: np.ndarray) ->
 
 @pytest.mark.parametrize("n, rigid", TEAMS)
 def test_gain_stabilises_the_model_at_hover(n: int, rigid: bool) -> None:
-    """K is (3N, n) and A - B K's slowest pole decays faster than 0.5 /s (measured -1.48 for
-    two vehicles, -1.15 for the triangle: the payload's swing with the vehicles)."""
+    """K is (3N, n) and A - B K's slowest pole decays faster than 0.5 /s (measured -1.63 for
+    two vehicles, -2.84 for three, -1.33 for the triangle)."""
     model = _model(n, rigid)
     x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD)
     K = design_team_lqr(model, x, u, TeamWeights())
@@ -61,9 +61,59 @@ def test_gain_stabilises_the_model_at_hover(n: int, rigid: bool) -> None:
     assert _closed_loop_poles(model, 0.0, K).real.max() < -0.5
 
 
+def _expm(M: np.ndarray) -> np.ndarray:
+    """The matrix exponential (scaling and squaring of a 24-term Taylor series)."""
+    k = max(0, int(np.ceil(np.log2(max(np.abs(M).sum(axis=1).max(), 1e-16)))) + 1)
+    X, E, term = M / 2 ** k, np.eye(len(M)), np.eye(len(M))
+    for j in range(1, 25):
+        term = term @ X / j
+        E = E + term
+    for _ in range(k):
+        E = E @ E
+    return E
+
+
+def _sampled_with_attitude_lag(model: TeamPredictionModel, K: np.ndarray,
+                               bandwidth: float = 20.0, period: float = 0.01) -> np.ndarray:
+    """The closed loop's poles [1/s] with the commands held for ``period`` and each vehicle's
+    roll and pitch following the integrated rate command through a first-order lag of
+    ``bandwidth`` (the attitude loop, docs/attitude_loop.md), which the model leaves out."""
+    x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD)
+    A, B = hover_jacobians(model, x, u)
+    n, m = A.shape[0], B.shape[1]
+    angles = [model.layout.vehicle(i).start + k for i in range(model.num_vehicles)
+              for k in (6, 7)]
+    size = n + len(angles)  # the model's state, then the commanded angles
+    Aa, Ba = np.zeros((size, size)), np.zeros((size, m))
+    Aa[:n, :n], Ba[:n] = A, B
+    for j, row in enumerate(angles):
+        Ba[n + j], Ba[row] = B[row], 0.0
+        Aa[row] = 0.0
+        Aa[row, row], Aa[row, n + j] = -bandwidth, bandwidth
+    M = _expm(np.block([[Aa, Ba], [np.zeros((m, size + m))]]) * period)
+    Ad, Bd = M[:size, :size], M[:size, size:]
+    z = np.linalg.eigvals(Ad - Bd @ np.hstack([K, np.zeros((m, len(angles)))]))
+    return np.log(z.astype(complex)) / period
+
+
+@pytest.mark.parametrize("n, rigid", TEAMS)
+def test_gain_keeps_its_damping_with_the_attitude_lag_and_the_hold(n: int, rigid: bool
+                                                                     ) -> None:
+    """The default weights' analysis (docs/controllers.md#team-lqr): with the 100 Hz hold
+    and the 20 rad/s attitude loop the closed loop stays stable with a least damping ratio
+    above 0.1 (measured 0.27, 0.50 and 0.146 for the triangle's payload tilt with the
+    vehicles; 3 cm and 0.03 rad of accepted payload error would leave it 0.09)."""
+    model = _model(n, rigid)
+    x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD)
+    s = _sampled_with_attitude_lag(model, design_team_lqr(model, x, u, TeamWeights()))
+    assert s.real.max() < -0.5
+    assert (-s.real / np.abs(s)).min() > 0.1
+
+
 def test_a_rigid_payloads_gain_follows_the_yaw() -> None:
-    """The block's gain at 90 deg of yaw stabilises the model there (measured -1.15), and it is
-    not the gain at 0 (the hover is not yaw-invariant: the vehicles' angles are about I)."""
+    """The block's gain at 90 deg of yaw stabilises the model there (measured -1.33), and it is
+    not the gain at 0 (the hover is not yaw-invariant: the vehicles' angles are about I; the
+    gain at 0 leaves a pole at +0.014 there)."""
     model = _model(3, True)
     block = TeamLqrController(model, SPREAD)
     turned = block.gain(math.pi / 2)
@@ -148,10 +198,10 @@ def flights() -> dict[str, object]:
                            progress=False) for name in ("team_lift", "team_plate")}
 
 
-#: the first 6 s's payload RMSD bounds [m] (measured 0.008 and 0.195: the plate's
+#: the first 6 s's payload RMSD bounds [m] (measured 0.0077 and 0.150: the plate's
 #: figure-eight is tracked without its acceleration feed-forward) and attitude [rad]
-#: (measured 0.030)
-BOUNDS = {"team_lift": (0.02, None), "team_plate": (0.3, 0.06)}
+#: (measured 0.021)
+BOUNDS = {"team_lift": (0.015, None), "team_plate": (0.22, 0.04)}
 
 
 @pytest.mark.parametrize("name", BOUNDS)

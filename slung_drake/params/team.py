@@ -225,17 +225,20 @@ class TeamGains(ParamSet):
 class TeamWeights(ParamSet):
     """The team LQR's diagonal weights (docs/controllers.md#team-lqr), by Bryson's rule: each
     weight is ``1 / e^2`` for the error ``e`` (in the field's unit) the team accepts, so the
-    defaults read as 0.1 m of payload position, 0.5 m/s of its velocity, 0.1 rad of its
+    defaults read as 5 cm of payload position, 0.5 m/s of its velocity, 0.05 rad of its
     attitude, 0.5 rad/s of its body rates, 0.3 m of each vehicle's position, 1 m/s of its
     velocity, 0.3 rad of its roll and pitch, 2 rad/s of commanded rate and 10 N of thrust.
+    The payload's 5 cm and 0.05 rad, not the first analysis's 0.1 m and 0.1 rad: the figure-
+    eight's RMSD falls from 0.187 m and 0.119 rad to 0.141 m and 0.089 rad, while the sampled
+    loop with the attitude loop's lag keeps a least damping of 0.15 (3 cm and 0.03 rad: 0.09).
 
     Q is laid out as :class:`slung_drake.layouts.TeamPredictionLayout` (the attitude weights
     only for a rigid payload), R as each vehicle's ``(phi_dot, theta_dot, T)``.
     """
 
-    payload_position: float = ranged(100.0, POSITIVE, "payload position [1/m^2]")
+    payload_position: float = ranged(400.0, POSITIVE, "payload position [1/m^2]")
     payload_velocity: float = ranged(4.0, POSITIVE, "payload velocity [s^2/m^2]")
-    payload_attitude: float = ranged(100.0, POSITIVE, "payload roll, pitch, yaw [1/rad^2]")
+    payload_attitude: float = ranged(400.0, POSITIVE, "payload roll, pitch, yaw [1/rad^2]")
     payload_rate: float = ranged(4.0, POSITIVE, "payload body rates [s^2/rad^2]")
     vehicle_position: float = ranged(11.0, POSITIVE, "each vehicle's position [1/m^2]")
     vehicle_velocity: float = ranged(1.0, POSITIVE, "each vehicle's velocity [s^2/m^2]")
