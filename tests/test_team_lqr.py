@@ -18,7 +18,13 @@ from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, PayloadParams, TeamMember, VehicleParams
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
-from slung_drake.scenario import load_scenario, resolve_scenario
+from slung_drake.scenario import (
+    ScenarioError,
+    load_scenario,
+    read_toml,
+    resolve_scenario,
+    scenario_from_data,
+)
 from slung_drake.simulation.team_flight import fly_team
 from slung_drake.systems.team_lqr import (
     TeamLqrController,
@@ -222,3 +228,20 @@ def test_short_detailed_flights_track_without_contact_or_slack(flights, name: st
 def test_lqr_flies_teams() -> None:
     """The registry's ``lqr`` has the team capability."""
     assert "lqr" in controllers.team_names()
+
+
+def test_a_team_file_asks_lqr_and_may_set_its_weights() -> None:
+    """``controllers = ["geometric", "lqr"]`` and a ``[weights]`` table read; an unknown weight
+    is a one-line error naming it."""
+    data = read_toml(resolve_scenario("team_plate"))
+    data["controllers"] = ["geometric", "lqr"]
+    data["weights"] = {"payload_position": 100.0}
+    scenario = scenario_from_data(data, "plate.toml")
+    assert scenario.controllers == ("geometric", "lqr")
+    assert scenario.weights == TeamWeights(payload_position=100.0)
+    block = controllers.entry("lqr").team(scenario)
+    assert block.weights.payload_position == 100.0 and block.num_output_ports() == 3
+    data["weights"] = {"payload_mass": 1.0}
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_data(data, "plate.toml")
+    assert "payload_mass" in str(caught.value) and "\n" not in str(caught.value)
