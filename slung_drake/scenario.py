@@ -37,11 +37,19 @@ Every table but ``[reference]`` is read into its parameter set of :mod:`slung_dr
 (``VehicleParams``, ``LoadParams``, ``EnvironmentParams``, ``ControlConstraints``,
 ``CostWeights``, ``InitialCondition``, ``GustParams``, ``NmpcSettings``,
 ``LowLevelSettings``). The ``[reference]`` specs (:class:`HoverSpec`, :class:`WaypointSpec`,
-:class:`LoadCircleSpec`, :class:`FigureEightSpec`) live here instead: they are this file
-format's schema, one shape per ``kind``, read only to build a
-:class:`slung_drake.control.reference.Reference`
-(``slung_drake.simulation.flight.build_reference``), not
-parameters of any block.
+:class:`LoadCircleSpec`, :class:`FigureEightSpec`) are this file format's schema, one shape per
+``kind``, read only to build a :class:`slung_drake.control.reference.Reference`
+(``slung_drake.simulation.flight.build_reference``), not parameters of any block; they and the
+:class:`Scenario` itself live in :mod:`slung_drake.params.scenario` (the registry's factories
+take a Scenario, and this reader checks the registry's names) and are re-exported here.
+
+A file with ``[[vehicles]]`` is a team (:class:`TeamScenario`;
+docs/model.md#teams-several-vehicles-one-payload): ``[payload]``, one ``[[vehicles]]`` table
+per vehicle (attachment, cable length, restitution), ``[team]`` (spread, spacing, tension
+bounds), ``[initial]`` ``payload_position`` and ``payload_rpy``, a ``[reference]`` of the
+payload with a ``yaw_schedule`` for a rigid one, and the shared ``[vehicle]``,
+``[environment]``, ``[constraints]``, ``[weights]`` (the team LQR's), ``[gust]`` and
+``[low_level]``.
 """
 
 from __future__ import annotations

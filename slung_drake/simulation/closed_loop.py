@@ -1,9 +1,10 @@
 """The built closed loop (:class:`ClosedLoop`) and a simulation's logs (:class:`SimulationResult`).
 
-:func:`slung_drake.simulation.wiring.build_closed_loop` builds a :class:`ClosedLoop`; this module
-sets its
-initial conditions and simulates it. Frames and units: the paper's inertial frame I (x forward,
-y right, **z down**), SI units.
+:func:`slung_drake.simulation.wiring.build_closed_loop` builds a :class:`ClosedLoop`; this
+module sets its initial conditions and simulates it. A team's loop
+(:class:`slung_drake.simulation.team_wiring.TeamLoop`) shares the simulation
+(:class:`SimulatedLoop`). Frames and units: the paper's inertial frame I (x forward, y right,
+**z down**), SI units.
 
 Integration
 -----------

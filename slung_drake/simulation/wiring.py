@@ -94,8 +94,8 @@ the load's or the attitude integrator's state. So the diagram has no algebraic l
 (``docs/diagram.md``).
 
 The built diagram, its initial conditions and its simulation:
-:mod:`slung_drake.simulation.closed_loop`;
-the optional live Meshcat view: :mod:`slung_drake.view.live`.
+:mod:`slung_drake.simulation.closed_loop`; the optional live Meshcat view:
+:mod:`slung_drake.view.live`; a team's wiring: :mod:`slung_drake.simulation.team_wiring`.
 """
 
 from __future__ import annotations
