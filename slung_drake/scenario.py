@@ -101,13 +101,15 @@ from slung_drake.params.team import (
     TeamWeights,
     rotor_span,
 )
+from slung_drake.physics.team import spread_start
 from slung_drake.systems.payload import MAX_VEHICLES
 
 __all__ = [
     "ScenarioError", "Scenario", "TeamScenario", "HoverSpec", "WaypointSpec",
     "LoadCircleSpec", "FigureEightSpec", "load_scenario", "read_toml", "scenario_from_data",
     "bundled_scenarios", "bundled_files", "resolve_bundled", "TableReader", "read_name",
-    "resolve_scenario", "controllers_problem", "DURATION", "number_problem", "load_offset_limit",
+    "resolve_scenario", "controllers_problem", "team_start", "DURATION", "number_problem",
+    "load_offset_limit",
 ]
 
 #: The package holding the bundled ``*.toml`` files: the top-level ``scenarios/`` folder,
@@ -501,10 +503,20 @@ def _read_yaw_schedule(reader: TableReader, payload: PayloadParams
     return tuple(checked)
 
 
+def team_start(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
+    """A team file's start: the payload's state (12) at rest at ``[initial]``'s position and
+    attitude (a point payload level) and the vehicles' positions (N, 3) [m], every cable taut
+    at ``[team] cable_angle_deg`` (:func:`slung_drake.physics.team.spread_start`)."""
+    rpy = scenario.initial.payload_rpy if scenario.payload.rigid else (0.0, 0.0, 0.0)
+    return spread_start(np.asarray(scenario.initial.payload_position, dtype=float),
+                        np.asarray(rpy, dtype=float), scenario.attachments,
+                        scenario.cable_lengths, scenario.team.cable_angle)
+
+
 def _check_start(reader: TableReader, scenario: TeamScenario) -> None:
     """The start geometry: every pair of vehicles ``min_vehicle_distance`` apart, every body
     above the ground (z < 0, the payload's lowest point included)."""
-    payload, vehicles = scenario.start()
+    payload, vehicles = team_start(scenario)
     least = scenario.team.min_vehicle_distance
     for i in range(len(vehicles)):
         for j in range(i + 1, len(vehicles)):

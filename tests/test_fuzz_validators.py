@@ -58,6 +58,7 @@ from slung_drake.scenario import (
     load_scenario,
     printable,
     read_toml,
+    team_start,
 )
 from slung_drake.simulation.flight import scenario_closed_loop
 from slung_drake.simulation.team_flight import team_closed_loop
@@ -306,7 +307,7 @@ def test_scenario_tables_from_the_schema_are_accepted_or_refused_in_one_line(
         if isinstance(scenario, TeamScenario):
             loop = team_closed_loop(scenario, controller)
             loop.create_context()
-            np.testing.assert_array_equal(loop.vehicle_positions, scenario.start()[1])
+            np.testing.assert_array_equal(loop.vehicle_positions, team_start(scenario)[1])
             continue
         loop = scenario_closed_loop(scenario, controller)
         loop.create_context()

@@ -32,11 +32,11 @@ from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, GustParams, LoadParams, VehicleParams
 from slung_drake.physics.cable import snap
 from slung_drake.physics.envelope import GimbalLockError
+from slung_drake.physics.frames import rotation_matrix
 from slung_drake.physics.rotor import SPIN_DIRECTIONS
 from slung_drake.physics.team import (
     BAUMGARTE_RATE,
     constraint_matrix,
-    payload_rotation,
     rigid_body_derivative,
     snap_impulses,
     solve_lcp,
@@ -100,11 +100,11 @@ def _momenta(team, context: Context) -> tuple[np.ndarray, np.ndarray, float, flo
     kinetic = sum(0.5 * mi * v @ v for mi, v in zip(masses, velocities, strict=True))
     potential = -g * sum(mi * p[2] for mi, p in zip(masses, positions, strict=True))
     for v in vehicles:  # the vehicles' own spin (rotors stopped: torque free)
-        R = payload_rotation(*v[PlantState.EULER])
+        R = rotation_matrix(*v[PlantState.EULER])
         angular = angular + R @ (np.array(VEHICLE.inertia) * v[PlantState.BODY_RATES])
         kinetic += 0.5 * np.dot(VEHICLE.inertia, v[PlantState.BODY_RATES] ** 2)
     if payload.rigid:
-        R = payload_rotation(*x[PayloadState.EULER])
+        R = rotation_matrix(*x[PayloadState.EULER])
         omega = x[PayloadState.ANGULAR_VELOCITY]
         angular = angular + R @ (payload.inertia * omega)
         kinetic += 0.5 * np.dot(payload.inertia, omega ** 2)
@@ -126,7 +126,7 @@ def test_symmetric_hover_statics(n: int, kind: str):
     payload = Payload(m, [l] * n, [M] * n, kind=kind, inertia=(0.05, 0.06, 0.08),
                       attachments=attachments, env=ENV)
     context = payload.CreateDefaultContext()
-    R = payload_rotation(*euler)
+    R = rotation_matrix(*euler)
     x0 = np.array([0.5, -1.0, -0.5])
     offsets = _ring(n, l * math.sin(angle), -l * math.cos(angle), phase=0.3 + yaw)  # p_i - q_i
     expected = m * g / (n * math.cos(angle))
@@ -237,7 +237,7 @@ class _ForcedPayload(LeafSystem):
     def DoCalcTimeDerivatives(self, context: Context, derivatives: ContinuousState) -> None:
         x = context.get_continuous_state_vector().CopyToVector()
         forces = _cable_forces(context.get_time())
-        R = payload_rotation(*x[PayloadState.EULER])
+        R = rotation_matrix(*x[PayloadState.EULER])
         torque = sum(np.cross(a, R.T @ f) for a, f in zip(_TRIANGLE, forces, strict=True))
         force = forces.sum(axis=0) + np.array([0.0, 0.0, _MASS * g])
         derivatives.get_mutable_vector().SetFromVector(
@@ -283,7 +283,7 @@ def test_rigid_payload_matches_multibody_free_body():
     for t in times:
         simulator.AdvanceTo(t)
         x = simulator.get_context().get_continuous_state_vector().CopyToVector()
-        trace.append((x[PayloadState.POSITION].copy(), payload_rotation(*x[PayloadState.EULER])))
+        trace.append((x[PayloadState.POSITION].copy(), rotation_matrix(*x[PayloadState.EULER])))
 
     builder = DiagramBuilder()
     plant = builder.AddSystem(MultibodyPlant(0.0))
@@ -346,7 +346,7 @@ def test_coasting_spinning_team_conserves_energy(kind: str, rate: float):
         _, _, kinetic, potential = _momenta(team, context)
         worst_energy = max(worst_energy, abs(kinetic + potential - energy0) / kinetic0)
         vehicles, x = _team_states(team, context)
-        R = payload_rotation(*x[PayloadState.EULER]) if kind == "rigid" else np.eye(3)
+        R = rotation_matrix(*x[PayloadState.EULER]) if kind == "rigid" else np.eye(3)
         for v, a in zip(vehicles, team.payload.attachments, strict=True):
             worst_gap = max(worst_gap, abs(np.linalg.norm(
                 x[PayloadState.POSITION] + R @ a - v[PlantState.POSITION]) - l))
@@ -422,7 +422,7 @@ def test_snap_impulses_with_a_taut_cable_conserve_momentum():
     payload[PayloadState.EULER] = (0.2, -0.1, 0.4)
     payload[PayloadState.VELOCITY] = (0.1, 0.0, -0.2)
     payload[PayloadState.ANGULAR_VELOCITY] = (0.5, -0.3, 0.8)
-    R = payload_rotation(0.2, -0.1, 0.4)
+    R = rotation_matrix(0.2, -0.1, 0.4)
     q = payload[:3] + attachments @ R.T
     directions = rng.normal(size=(3, 3))
     directions /= np.linalg.norm(directions, axis=1)[:, None]
@@ -616,7 +616,7 @@ def test_three_vehicle_hybrid_flight_converges():
                            payload.GetOutputPort("snaps").Eval(payload_context)[0],
                            payload.GetOutputPort("slack_events").Eval(payload_context)[0]])
         vehicles, x = _team_states(team, context)
-        R = payload_rotation(*x[PayloadState.EULER])
+        R = rotation_matrix(*x[PayloadState.EULER])
         gap = np.linalg.norm(x[PayloadState.POSITION] + R @ attachments[0]
                              - vehicles[0][PlantState.POSITION]) - l
         return np.array(trace), record, gap

@@ -24,6 +24,7 @@ from slung_drake.scenario import (
     read_toml,
     resolve_scenario,
     scenario_from_data,
+    team_start,
 )
 from slung_drake.simulation.feasibility import (
     feasibility_warnings,
@@ -127,7 +128,7 @@ def test_a_team_of_one_flies_as_the_single_vehicle_does() -> None:
         payload=dataclasses.replace(_team("team_lift").payload, mass=1.5, drag_coeff=0.0),
         team=TeamParams(cable_angle_deg=20.0, min_vehicle_distance=1.0),
         reference=HoverSpec(position=(0.0, 0.0, -2.0)))
-    _, vehicles = team.start()
+    _, vehicles = team_start(team)
     (phi, theta), = team_hover_attitudes(team)
     single = load_scenario(resolve_scenario("load_displacement"))
     single = dataclasses.replace(

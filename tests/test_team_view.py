@@ -4,7 +4,7 @@ Small team records are built by hand (three vehicles around a rigid triangle tha
 yaws and rocks; two around a point payload), and what the scene sent to Meshcat is read back
 from its scene tree (``_GetPackedTransform`` / ``_GetPackedProperty`` / ``_GetPackedObject``,
 the msgpack a browser would receive, as tests/test_visualization.py does). Poses are checked
-against the payload's ZYX attitude computed independently (``params.scenario.rpy_rotation``)
+against the payload's ZYX attitude computed independently (Drake's ``RollPitchYaw``)
 to 1e-12: a few products of 3x3 rotations in double precision, so any wrong sign or axis
 shows. The figures are checked by their pixel size and content, not by eye.
 """
@@ -18,14 +18,13 @@ import numpy as np
 import pytest
 from matplotlib import image
 from meshcat_probe import sent_pose, sent_scale
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import ParameterError, PayloadParams, VehicleParams
-from slung_drake.params.scenario import rpy_rotation
 from slung_drake.report.plots import DPI
 from slung_drake.report.replay import frame_sample_indices, save_replay_html
 from slung_drake.report.team_plots import (
@@ -51,6 +50,11 @@ TRIANGLE = PayloadParams(kind="rigid", shape="triangle", size=(SIDE * np.sqrt(3)
 POINT = PayloadParams(kind="point", shape="point", size=(0.25, 0.25, 0.25))
 
 
+def _rotation(rpy: np.ndarray) -> np.ndarray:
+    """``Rz(psi) Ry(theta) Rx(phi)`` from Drake, not from the code under test."""
+    return RollPitchYaw(rpy).ToRotationMatrix().matrix()
+
+
 @pytest.fixture(scope="module")
 def meshcat():
     return start_meshcat(0, announce=False)
@@ -64,7 +68,7 @@ def _team_record(payload: PayloadParams, attachments: np.ndarray, count: int = 6
     position = np.stack([0.4 * t + shift, 0.1 * np.sin(t), -2.0 - 0.2 * t], axis=1)
     rpy = (np.stack([0.05 * np.sin(3 * t), 0.04 * np.cos(2 * t), 0.6 * t], axis=1)
            if payload.rigid else np.zeros((k, 3)))
-    ends = position[:, None, :] + np.einsum("kij,nj->kni", [rpy_rotation(a) for a in rpy],
+    ends = position[:, None, :] + np.einsum("kij,nj->kni", [_rotation(a) for a in rpy],
                                             attachments)
     outward = np.array([[np.cos(2 * np.pi * i / n), np.sin(2 * np.pi * i / n), -1.5]
                         for i in range(n)])
@@ -115,7 +119,7 @@ def test_draw_frame_sends_payload_vehicles_and_cables(meshcat):
                    record.vehicle_euler[k], record.attachment_position[k], record.slack[k])
     root = sent_pose(meshcat, "/frame")
     np.testing.assert_allclose(root.GetAsMatrix4(), X_WI.GetAsMatrix4(), atol=TOL)
-    expected = X_WI.multiply(RigidTransform(RotationMatrix(rpy_rotation(record.payload_rpy[k])),
+    expected = X_WI.multiply(RigidTransform(RotationMatrix(_rotation(record.payload_rpy[k])),
                                             record.payload_position[k]))
     np.testing.assert_allclose(root.multiply(sent_pose(meshcat, "/frame/payload")).GetAsMatrix4(),
                                expected.GetAsMatrix4(), atol=TOL)

@@ -54,6 +54,7 @@ from slung_drake.params import (
     TeamGains,
     checked_array,
 )
+from slung_drake.params import team as team_params
 from slung_drake.physics.frames import euler_rates_kernel, rotation_matrix
 
 __all__ = [
@@ -145,18 +146,12 @@ class TeamModel:
 
 def spread_directions(model: TeamModel, gains: TeamGains, yaw: float = 0.0) -> np.ndarray:
     """The nominal cable directions ``n_i`` (N, 3), unit, in I, from the payload up to the
-    vehicle: ``spread_angle`` from the vertical ``-e3``, at the azimuth of the attachment's
-    horizontal part (a rigid payload whose a_i has one) or else ``2 pi (i - 1) / N``, turned
-    by the payload's yaw ``yaw`` [rad] (a point payload: 0)."""
-    n = model.count
-    a, out = gains.spread_angle, np.empty((n, 3))
-    for i, attach in enumerate(model.attachments):
-        radial = math.hypot(attach[0], attach[1])
-        azimuth = (math.atan2(attach[1], attach[0]) if radial > 1e-9
-                   else 2.0 * math.pi * i / n)
-        out[i] = (math.sin(a) * math.cos(azimuth), math.sin(a) * math.sin(azimuth),
-                  -math.cos(a))
-    return out @ _rz(yaw).T
+    vehicle: ``spread_angle`` from the vertical ``-e3``, outward through the attachment as the
+    start geometry has it (:func:`slung_drake.params.team.spread_directions`, with the payload
+    level at yaw ``yaw`` [rad]; a point payload's evenly in azimuth)."""
+    a = gains.spread_angle
+    outward = team_params.spread_directions(model.attachments, _rz(yaw))
+    return math.sin(a) * outward - math.cos(a) * _E3
 
 
 def cone_separation(model: TeamModel, gains: TeamGains) -> float:

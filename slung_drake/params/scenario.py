@@ -16,7 +16,6 @@ Frames and units: the paper's inertial frame (z down), SI.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,11 +49,10 @@ from slung_drake.params.team import (
     TeamParams,
     TeamWeights,
     default_max_tension,
-    spread_directions,
 )
 
 __all__ = ["FigureEightSpec", "HoverSpec", "LoadCircleSpec", "ReferenceSpec", "Scenario",
-           "TeamScenario", "WaypointSpec", "rpy_rotation"]
+           "TeamScenario", "WaypointSpec"]
 
 
 @dataclass(frozen=True)
@@ -217,30 +215,3 @@ class TeamScenario:
     @property
     def cable_lengths(self) -> np.ndarray:
         return np.array([m.cable_length for m in self.members])
-
-    def start(self) -> tuple[np.ndarray, np.ndarray]:
-        """The start: the payload's state (12: position, rpy, velocity, body rates; at rest)
-        and the vehicles' positions (N, 3) [m] in I, every cable taut at the spread
-        (:class:`~slung_drake.params.team.TeamParams`)."""
-        rpy = np.array(self.initial.payload_rpy if self.payload.rigid else (0.0, 0.0, 0.0))
-        rotation = rpy_rotation(rpy)
-        attached = np.asarray(self.initial.payload_position) + self.attachments @ rotation.T
-        outward = spread_directions(self.attachments, rotation)
-        angle = self.team.cable_angle
-        up = np.array([0.0, 0.0, -1.0])
-        vehicles = attached + self.cable_lengths[:, None] * (
-            math.sin(angle) * outward + math.cos(angle) * up)
-        payload = np.zeros(12)
-        payload[0:3] = self.initial.payload_position
-        payload[3:6] = rpy
-        return payload, vehicles
-
-
-def rpy_rotation(rpy: np.ndarray) -> np.ndarray:
-    """``R = Rz(psi) Ry(theta) Rx(phi)`` (3, 3), body to inertial, from (phi, theta, psi)."""
-    phi, theta, psi = rpy
-    cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
-                              math.cos(psi), math.sin(psi))
-    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-                     [-st, ct * sf, ct * cf]])

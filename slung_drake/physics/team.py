@@ -38,14 +38,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from slung_drake.physics.frames import euler_rates_kernel
+from slung_drake.params.team import spread_directions
+from slung_drake.physics.frames import euler_rates_kernel, rotation_matrix
 
 __all__ = [
     "BAUMGARTE_RATE",
     "SNAP_GRAZING_SPEED",
     "TeamCoupling",
     "TeamSnap",
-    "payload_rotation",
     "attachment_kinematics",
     "constraint_matrix",
     "solve_lcp",
@@ -53,6 +53,7 @@ __all__ = [
     "snap_impulses",
     "payload_derivative",
     "rigid_body_derivative",
+    "spread_start",
 ]
 
 #: Baumgarte stabilisation: the gap phi of every taut cable obeys
@@ -68,17 +69,23 @@ SNAP_GRAZING_SPEED = 1e-9
 
 
 # Kinematics ----------------------------------------------------------------------------------
-@njit(cache=True)
-def payload_rotation(phi: float, theta: float, psi: float) -> np.ndarray:
-    """``R = Rz(psi) Ry(theta) Rx(phi)``, payload body B to inertial I (3, 3)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-    R[1, 0], R[1, 1], R[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-    R[2, 0], R[2, 1], R[2, 2] = -st, sf * ct, cf * ct
-    return R
+def spread_start(position: np.ndarray, rpy: np.ndarray, attachments: np.ndarray,
+                 cable_lengths: np.ndarray, spread: float) -> tuple[np.ndarray, np.ndarray]:
+    """A team at rest with every cable taut at the spread: the payload's state (12, at
+    ``position`` [m] with attitude ``rpy`` [rad], at rest) and the vehicles' positions
+    (N, 3) [m] in I. Cable i leaves the attachment ``x + R a_i`` at ``spread`` [rad] from the
+    vertical, its vehicle radially outward through the attachment
+    (:func:`slung_drake.params.team.spread_directions`: evenly in azimuth where the attachment
+    is at the centre)."""
+    rotation = rotation_matrix(*rpy)
+    attached = np.asarray(position, dtype=float) + attachments @ rotation.T
+    outward = spread_directions(attachments, rotation)
+    up = np.array([0.0, 0.0, -1.0])
+    vehicles = attached + np.asarray(cable_lengths, dtype=float)[:, None] * (
+        math.sin(spread) * outward + math.cos(spread) * up)
+    payload = np.zeros(12)
+    payload[0:3], payload[3:6] = position, rpy
+    return payload, vehicles
 
 
 @njit(cache=True)
@@ -98,7 +105,7 @@ def attachment_kinematics(payload, rigid, attachments):
     q_dot = np.empty((n, 3))
     centripetal = np.zeros((n, 3))
     if rigid:
-        R = payload_rotation(payload[3], payload[4], payload[5])
+        R = rotation_matrix(payload[3], payload[4], payload[5])
     else:
         R = np.eye(3)
     omega = payload[9:12]

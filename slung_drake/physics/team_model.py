@@ -88,10 +88,10 @@ import numpy as np
 
 from slung_drake.layouts import Input, PayloadState, TeamPredictionLayout
 from slung_drake.params import EnvironmentParams, VehicleParams
-from slung_drake.params.team import PayloadParams, TeamMember, spread_directions
+from slung_drake.params.team import PayloadParams, TeamMember
 from slung_drake.physics.dynamics import thrust_direction
 from slung_drake.physics.frames import euler_rates_generic, from_body, to_body
-from slung_drake.physics.team import BAUMGARTE_RATE
+from slung_drake.physics.team import BAUMGARTE_RATE, spread_start
 
 __all__ = ["TeamPredictionModel", "CableTerms", "solve_spd", "HOVER_WRENCH_TOLERANCE"]
 
@@ -343,13 +343,13 @@ class TeamPredictionModel:
         """The hover at the spread ``spread_angle`` [rad]: ``(x, u, t)``.
 
         Hover is a family (any cable directions whose tensions can hold the payload's weight
-        without a net moment); the member chosen is ``TeamScenario.start``'s: the payload at
-        rest at ``payload_position`` (level, yawed by ``payload_yaw`` if rigid), every cable
+        without a net moment); the member chosen is a team file's start's
+        (:func:`~slung_drake.physics.team.spread_start`): the payload at rest at
+        ``payload_position`` (level, yawed by ``payload_yaw`` if rigid), every cable
         ``spread_angle`` from the vertical, its vehicle radially outward through the
-        attachment (evenly in azimuth where the attachment is at the centre,
-        :func:`~slung_drake.params.team.spread_directions`). The tensions are the least-norm
-        solution of the payload's force (and moment) balance, ``m g / (N cos a)`` each for a
-        symmetric team; each vehicle then thrusts against its weight and its cable:
+        attachment (evenly in azimuth where the attachment is at the centre). The tensions are
+        the least-norm solution of the payload's force (and moment) balance, ``m g / (N cos a)``
+        each for a symmetric team; each vehicle then thrusts against its weight and its cable:
         ``T_i e_i = -(M_i g e3 + t_i n_i)``. Raises ``ValueError`` where no tensions balance
         the payload or one is not positive. Float only.
         """
@@ -359,16 +359,11 @@ class TeamPredictionModel:
         euler = (0.0, 0.0, payload_yaw if self.rigid else 0.0)
         if self.rigid:
             x[PayloadState.EULER] = euler
-        rotation = np.column_stack([from_body(euler, e) for e in np.eye(3)])
-        attachments = np.array(self.attachments, float)
-        outward = spread_directions(attachments, rotation)
-        up = np.array([0.0, 0.0, -1.0])
-        lengths = np.array(self.cable_lengths)
-        offsets = lengths[:, None] * (math.sin(spread_angle) * outward
-                                      + math.cos(spread_angle) * up)
-        attached = np.asarray(payload_position, float) + attachments @ rotation.T
+        _, vehicles = spread_start(np.asarray(payload_position, float), np.array(euler),
+                                   np.array(self.attachments, float),
+                                   np.array(self.cable_lengths), spread_angle)
         for i in range(self.num_vehicles):
-            x[layout.vehicle(i)][0:3] = attached[i] + offsets[i]
+            x[layout.vehicle(i)][0:3] = vehicles[i]
         t = self._hover_tensions(x)
         u = np.zeros(layout.num_inputs)
         for i, c in enumerate(self.cables(x)):

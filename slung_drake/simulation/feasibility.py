@@ -32,10 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from slung_drake.control.allocation import MotorEnvelope
-from slung_drake.params.scenario import TeamScenario, rpy_rotation
+from slung_drake.params.scenario import TeamScenario
 from slung_drake.physics.aero import drag_force
+from slung_drake.physics.frames import rotation_matrix
 from slung_drake.physics.rotor import RotorModel
-from slung_drake.scenario import LoadCircleSpec, Scenario
+from slung_drake.scenario import LoadCircleSpec, Scenario, team_start
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
 __all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "belief_disagreement",
@@ -151,8 +152,8 @@ def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
     ``m g / (N cos a)``. A negative entry means this spread cannot hold the payload still
     with taut cables. The vehicle's thrust holds ``M g e3 - t_i u_i``: it is
     ``-(M g e3 - t_i u_i)``, of magnitude ``|M g e3 - t_i u_i|``."""
-    payload, vehicles = scenario.start()
-    rotation = rpy_rotation(payload[3:6])
+    payload, vehicles = team_start(scenario)
+    rotation = rotation_matrix(*payload[3:6])
     arms = scenario.attachments @ rotation.T
     directions = (vehicles - (payload[:3] + arms)) / scenario.cable_lengths[:, None]
     g, e3 = scenario.environment.gravity, np.array([0.0, 0.0, 1.0])

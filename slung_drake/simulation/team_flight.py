@@ -20,7 +20,9 @@ import numpy as np
 from slung_drake import controllers as registry
 from slung_drake.control.reference import YawSchedule
 from slung_drake.layouts import PlantState
-from slung_drake.params.scenario import TeamScenario, rpy_rotation
+from slung_drake.params.scenario import TeamScenario
+from slung_drake.physics.frames import rotation_matrix
+from slung_drake.scenario import team_start
 from slung_drake.simulation.closed_loop import SimulationResult
 from slung_drake.simulation.feasibility import team_hover_attitudes
 from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference
@@ -46,7 +48,7 @@ def team_closed_loop(scenario: TeamScenario, controller_name: str, live_meshcat:
     if problem is not None:
         raise ValueError(f"{scenario.name}: {problem}")
     found = registry.entry(controller_name)
-    payload, vehicles = scenario.start()
+    payload, vehicles = team_start(scenario)
     return build_team_loop(
         scenario.vehicle, scenario.environment, scenario.payload, scenario.members,
         found.team(scenario, **registry.options_for(controller_name, **options)),
@@ -65,7 +67,7 @@ def team_record(scenario: TeamScenario, result: SimulationResult) -> TeamRecord:
     count = scenario.num_vehicles
     payload = result["payload_state"]
     attachments = scenario.attachments
-    attached = np.stack([payload[k, :3] + attachments @ rpy_rotation(payload[k, 3:6]).T
+    attached = np.stack([payload[k, :3] + attachments @ rotation_matrix(*payload[k, 3:6]).T
                          for k in range(len(result.time))])
     vehicles = _vehicles(result, count, "quad_state")
     return TeamRecord(
@@ -94,17 +96,12 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
                              stop_on_model_error=True)
     if bar is not None:
         bar.close()
-    count = scenario.num_vehicles
     failures = (int(result["qp_failures"][-1, 0]) if "qp_failures" in result.signals else 0)
+    record = team_record(scenario, result)
     log = TeamLog(
-        time=result.time, payload=result["payload_state"],
-        reference=result["payload_reference"], vehicles=_vehicles(result, count, "quad_state"),
-        u=_vehicles(result, count, "u"),
-        clipped_count=_vehicles(result, count, "clipped_count")[:, :, 0],
-        tension=np.column_stack([result[cable_signal(i)][:, 0] for i in range(1, count + 1)]),
+        record=record,
+        clipped_count=_vehicles(result, scenario.num_vehicles, "clipped_count")[:, :, 0],
         slack_events=result["slack_events"][:, 0], slack_time=result["slack_time"][:, 0],
-        rigid=scenario.payload.rigid, payload_depth=scenario.payload.reach,
         solve_times=np.array([]), solver_failures=failures)
     metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
-    return ControllerRun(controller_name, result, metrics, np.array([]),
-                         team_record(scenario, result))
+    return ControllerRun(controller_name, result, metrics, np.array([]), record)

@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 
 from slung_drake.params import ControlConstraints
-from slung_drake.params.scenario import rpy_rotation
+from slung_drake.physics.frames import rotation_matrix
 from slung_drake.simulation.metrics import rmsd, solve_ms
+from slung_drake.simulation.team_record import TeamRecord
 
 __all__ = ["TEAM_METRIC_KEYS", "VEHICLE_METRIC_KEYS", "TeamLog", "compute_team_metrics"]
 
@@ -40,52 +41,41 @@ VEHICLE_METRIC_KEYS: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class TeamLog:
-    """The arrays a team's metrics need, on one time grid of K samples, N vehicles.
+    """What a team's metrics need beyond its :class:`TeamRecord` (the payload, its reference,
+    every vehicle's position, attitude and command, every cable's tension), on the record's
+    time grid of K samples, N vehicles.
 
     Attributes:
-        time: (K,) [s].
-        payload: (K, 12) payload state (position, rpy, velocity, body rates).
-        reference: (K, 4) the payload's reference ``(x, y, z, yaw)``.
-        vehicles: (K, N, 12) each vehicle's plant state.
-        u: (K, N, 3) each vehicle's command (phi_dot, theta_dot, T).
+        record: the flight's record.
         clipped_count: (K, N) rotors clipped per vehicle.
-        tension: (K, N) each cable's tension [N].
         slack_events: (K,) cumulative taut-to-slack transitions of all cables.
         slack_time: (K,) cumulative time with a cable slack [s].
-        rigid: whether the payload has an attitude.
-        payload_depth: how far the payload reaches below its centre [m] (ground contact).
         solve_times: the controller's solve times [s] (empty if it reports none).
         solver_failures: the controller's counted failures.
     """
 
-    time: np.ndarray
-    payload: np.ndarray
-    reference: np.ndarray
-    vehicles: np.ndarray
-    u: np.ndarray
+    record: TeamRecord
     clipped_count: np.ndarray
-    tension: np.ndarray
     slack_events: np.ndarray
     slack_time: np.ndarray
-    rigid: bool
-    payload_depth: float
     solve_times: np.ndarray
     solver_failures: int = 0
 
 
-def _attitude_errors(log: TeamLog) -> tuple[np.ndarray, np.ndarray]:
+def _attitude_errors(record: TeamRecord) -> tuple[np.ndarray, np.ndarray]:
     """Each sample's attitude error angle and tilt [rad] (module docstring)."""
-    errors, tilts = np.empty(log.time.size), np.empty(log.time.size)
-    for k, (rpy, yaw) in enumerate(zip(log.payload[:, 3:6], log.reference[:, 3])):
-        rotation = rpy_rotation(rpy)
-        relative = rpy_rotation((0.0, 0.0, yaw)).T @ rotation
+    errors, tilts = np.empty(record.t.size), np.empty(record.t.size)
+    for k, (rpy, yaw) in enumerate(zip(record.payload_rpy, record.reference[:, 3])):
+        rotation = rotation_matrix(*rpy)
+        relative = rotation_matrix(0.0, 0.0, yaw).T @ rotation
         errors[k] = math.acos(min(1.0, max(-1.0, 0.5 * (np.trace(relative) - 1.0))))
         tilts[k] = math.acos(min(1.0, max(-1.0, rotation[2, 2])))
     return errors, tilts
 
 
 def _vehicle(log: TeamLog, i: int, limits: ControlConstraints, dt: float) -> dict[str, Any]:
-    euler, u = log.vehicles[:, i, 3:6], log.u[:, i]
+    record = log.record
+    euler, u = record.vehicle_euler[:, i], record.inputs[:, i]
     phi, theta = euler[:, 0], euler[:, 1]
     tilt = np.arccos(np.clip(np.cos(phi) * np.cos(theta), -1.0, 1.0))
     tol = 1e-9
@@ -97,29 +87,31 @@ def _vehicle(log: TeamLog, i: int, limits: ControlConstraints, dt: float) -> dic
             "thrust_max_n": float(np.max(u[:, 2])),
             "motor_clipping_s": float(np.count_nonzero(log.clipped_count[:, i] > 0) * dt),
             "constraint_violations": int(np.count_nonzero(bad)),
-            "min_cable_tension_n": float(np.min(log.tension[:, i])),
-            "max_cable_tension_n": float(np.max(log.tension[:, i]))}
+            "min_cable_tension_n": float(np.min(record.tension[:, i])),
+            "max_cable_tension_n": float(np.max(record.tension[:, i]))}
 
 
 def compute_team_metrics(log: TeamLog, limits: ControlConstraints,
                          wall_s: float) -> dict[str, Any]:
     """Every metric of :data:`TEAM_METRIC_KEYS` and the ``vehicles`` list for one run."""
-    dt = float(np.median(np.diff(log.time))) if log.time.size > 1 else 0.0
-    count = log.vehicles.shape[1]
+    record = log.record
+    time, payload = record.t, record.payload_position
+    dt = float(np.median(np.diff(time))) if time.size > 1 else 0.0
+    count = record.num_vehicles
     per_vehicle = [_vehicle(log, i, limits, dt) for i in range(count)]
-    positions = log.vehicles[:, :, 0:3]
+    positions = record.vehicle_position
     distances = [np.linalg.norm(positions[:, i] - positions[:, j], axis=1)
                  for i in range(count) for j in range(i + 1, count)]
-    ground = np.nonzero((log.payload[:, 2] + log.payload_depth >= 0.0)
+    ground = np.nonzero((payload[:, 2] + record.payload.reach >= 0.0)
                         | np.any(positions[:, :, 2] >= 0.0, axis=1))[0]
-    errors, tilts = _attitude_errors(log) if log.rigid else (None, None)
-    simulated = float(log.time[-1] - log.time[0]) if log.time.size else 0.0
+    errors, tilts = _attitude_errors(record) if record.payload.rigid else (None, None)
+    simulated = float(time[-1] - time[0]) if time.size else 0.0
     worst = {key: pick(v[key] for v in per_vehicle) for key, pick in (
         ("max_tilt_rad", max), ("thrust_min_n", min), ("thrust_max_n", max),
         ("motor_clipping_s", max), ("min_cable_tension_n", min),
         ("max_cable_tension_n", max))}
     metrics = {
-        "rmsd_payload_m": rmsd(log.payload[:, 0:3], log.reference[:, 0:3]),
+        "rmsd_payload_m": rmsd(payload, record.reference[:, 0:3]),
         "rmsd_payload_attitude_rad": (None if errors is None
                                       else float(np.sqrt(np.mean(errors ** 2)))),
         "max_payload_tilt_rad": None if tilts is None else float(np.max(tilts)),
@@ -127,7 +119,7 @@ def compute_team_metrics(log: TeamLog, limits: ControlConstraints,
                                    else None),
         **worst,
         "constraint_violations": sum(v["constraint_violations"] for v in per_vehicle),
-        "ground_contact_s": float(log.time[ground[0]]) if ground.size else None,
+        "ground_contact_s": float(time[ground[0]]) if ground.size else None,
         "slack_events": int(log.slack_events[-1]) if log.slack_events.size else 0,
         "slack_time_s": float(log.slack_time[-1]) if log.slack_time.size else 0.0,
         "solve_ms_median": solve_ms(log.solve_times, 50),

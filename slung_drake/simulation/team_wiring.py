@@ -134,8 +134,8 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
         payload, members: the payload and each vehicle's cable (N = ``len(members)``).
         controller: the team controller (module docstring's ports).
         reference, yaw: the payload's position and yaw over time.
-        payload_state, vehicle_positions: the start (:meth:`TeamScenario.start
-            <slung_drake.params.scenario.TeamScenario.start>`).
+        payload_state, vehicle_positions: the start
+            (:func:`slung_drake.scenario.team_start`).
         vehicle_attitudes: each vehicle's roll and pitch at the start (N, 2) [rad]; level
             if None.
         gust: as :func:`~slung_drake.simulation.wiring.build_closed_loop`'s; it blows on
