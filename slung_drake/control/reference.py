@@ -86,6 +86,10 @@ class Reference(ABC):
         FLAT_ORDER-th); a reference with knots is blended (:meth:`flat_output`)."""
         return ()
 
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """The reference's positions (K, 3) [m] in I at ``times`` (K,) [s] (a path to draw)."""
+        return np.stack([self.at(t)[PredictionState.POSITION] for t in times])
+
     def flat_output(self, t: float, cable_length: float) -> np.ndarray:
         """The load's flat output at ``t`` [s] (module docstring): (FLAT_ORDER + 1, 3), row k
         the k-th derivative of the load position in I [m/s^k].

@@ -28,7 +28,6 @@ from typing import Any, TextIO
 import numpy as np
 
 from slung_drake import controllers as registry
-from slung_drake.layouts import PredictionState
 from slung_drake.params.scenario import LoadCircleSpec, Scenario, TeamScenario, WaypointSpec
 from slung_drake.simulation.closed_loop import SimulationResult
 from slung_drake.simulation.feasibility import feasibility_warnings
@@ -105,8 +104,7 @@ def _reference_path(scenario: Scenario | TeamScenario,
     (no path to draw)."""
     reference = build_reference(scenario)
     end = max(run.result.time[-1] for run in runs.values())
-    path = np.stack([reference.at(t)[PredictionState.POSITION]
-                     for t in np.linspace(0.0, end, 400)])
+    path = reference.positions(np.linspace(0.0, end, 400))
     return path if np.ptp(path, axis=0).max() > 1e-9 else None
 
 

@@ -35,11 +35,12 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, DiagramBuilder, System
-from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
+from pydrake.systems.primitives import Demultiplexer
 
 from slung_drake.control.reference import Reference, TeamReferenceSource, YawSchedule
 from slung_drake.layouts import (
@@ -47,7 +48,6 @@ from slung_drake.layouts import (
     NUM_PLANT_STATES,
     PLANT_STATE_NAMES,
     PlantState,
-    PredictionState,
 )
 from slung_drake.params import (
     ControlConstraints,
@@ -59,7 +59,14 @@ from slung_drake.params import (
     VehicleParams,
 )
 from slung_drake.simulation.closed_loop import SimulatedLoop, integration_step_cap
-from slung_drake.simulation.wiring import LOG_PREFIX, _add, _connect, add_vehicle, add_wind
+from slung_drake.simulation.wiring import (
+    _add,
+    _connect,
+    add_controller_signals,
+    add_loggers,
+    add_vehicle,
+    add_wind,
+)
 from slung_drake.systems.payload import Payload
 from slung_drake.view.team_scene import add_team_live_view
 
@@ -166,23 +173,23 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
     wind, wind_port = add_wind(builder, gust)
     _add(builder, "controller", controller)
     source = _add(builder, "reference", TeamReferenceSource(reference, yaw))
-    connect = _connect
+    connect = partial(_connect, builder)
     for i, loop in enumerate(loops, start=1):
-        connect(builder, loop.plant_state, payload_block.GetInputPort(f"vehicle{i}_plant_state"))
-        connect(builder, loop.plant.GetOutputPort("non_cable_force"),
+        connect(loop.plant_state, payload_block.GetInputPort(f"vehicle{i}_plant_state"))
+        connect(loop.plant.GetOutputPort("non_cable_force"),
                 payload_block.GetInputPort(f"vehicle{i}_force"))
-        connect(builder, payload_block.GetOutputPort(f"cable{i}_force"),
+        connect(payload_block.GetOutputPort(f"cable{i}_force"),
                 loop.plant.GetInputPort("external_force"))
-        connect(builder, payload_block.GetOutputPort(f"cable{i}_snap"),
+        connect(payload_block.GetOutputPort(f"cable{i}_snap"),
                 loop.plant.GetInputPort("cable_snap"))
-        connect(builder, wind_port, loop.plant.GetInputPort("wind"))
-        connect(builder, loop.plant_state,
+        connect(wind_port, loop.plant.GetInputPort("wind"))
+        connect(loop.plant_state,
                 controller.GetInputPort(f"vehicle{i}_plant_state"))
-        connect(builder, controller.GetOutputPort(f"vehicle{i}_u"), loop.command)
-    connect(builder, wind_port, payload_block.GetInputPort("wind"))
-    connect(builder, payload_block.GetOutputPort("payload_state"),
+        connect(controller.GetOutputPort(f"vehicle{i}_u"), loop.command)
+    connect(wind_port, payload_block.GetInputPort("wind"))
+    connect(payload_block.GetOutputPort("payload_state"),
             controller.GetInputPort("payload_state"))
-    connect(builder, source.GetOutputPort("flat_reference"),
+    connect(source.GetOutputPort("flat_reference"),
             controller.GetInputPort("flat_reference"))
 
     systems: dict[str, System] = {"payload": payload_block, "gust": wind,
@@ -190,17 +197,13 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
     for i, loop in enumerate(loops, start=1):
         systems.update(loop.systems(f"vehicle{i}_"))
     if meshcat is not None:
-        path = np.stack([reference.at(t)[PredictionState.POSITION]
-                         for t in np.linspace(0.0, 60.0, 601)])
+        path = reference.positions(np.linspace(0.0, 60.0, 601))
         systems["meshcat"] = add_team_live_view(
             builder, meshcat, vehicle, payload, np.asarray(attachments), path, payload_block,
             [loop.plant for loop in loops])
     sources, columns = _team_signals(builder, systems, loops, wind_port, controller,
                                      controller_logs)
-    loggers = {}
-    for name, port in sources.items():
-        loggers[name] = LogVectorOutput(port, builder, log_period)
-        loggers[name].set_name(f"{LOG_PREFIX}{name}")
+    loggers = add_loggers(builder, sources, log_period)
     diagram = builder.Build()
     diagram.set_name("team_closed_loop")
     fastest = max(loop.attitude.fastest_rate() for loop in loops)
@@ -242,12 +245,5 @@ def _team_signals(builder: DiagramBuilder, systems: Mapping[str, System], loops:
                    slack_time=("seconds",), snaps=("snaps",))
     if controller_logs:
         commands = {f"vehicle{i}_u" for i in range(1, count + 1)}
-        for k in range(controller.num_output_ports()):
-            port = controller.get_output_port(k)
-            if port.get_name() in commands:
-                continue
-            sources[port.get_name()] = port
-            columns[port.get_name()] = ((port.get_name(),) if port.size() == 1 else
-                                        tuple(f"{port.get_name()}[{j}]" for j in
-                                              range(port.size())))
+        add_controller_signals(controller, commands, sources, columns)
     return sources, columns

@@ -156,7 +156,7 @@ from slung_drake.view.live import add_live_view
 
 __all__ = ["LOGGED_SIGNALS", "ESTIMATOR_SIGNALS", "IDENTIFICATION_SIGNALS", "LOG_PREFIX",
            "VehicleLoop", "add_vehicle", "add_wind", "hang_load", "add_estimation",
-           "build_closed_loop"]
+           "add_controller_signals", "add_loggers", "build_closed_loop"]
 
 LOG_PREFIX = "log_"  #: logger system names, e.g. "log_state"
 _XYZ = ("x", "y", "z")
@@ -415,21 +415,37 @@ def _loggers(builder: DiagramBuilder, systems: Mapping[str, System], wind: Outpu
         if estimator_block.size != NUM_ESTIMATED:
             columns["covariance"] = tuple(f"P[{i}]" for i in range(estimator_block.size**2))
     if controller_logs:
-        for k in range(controller.num_output_ports()):
-            port = controller.get_output_port(k)
-            name = port.get_name()
-            if name == "u":
-                continue
-            if name in sources:
-                raise ValueError(f"controller output {name!r} clashes with a logged signal")
-            sources[name] = port
-            columns[name] = ((name,) if port.size() == 1
-                             else tuple(f"{name}[{i}]" for i in range(port.size())))
+        add_controller_signals(controller, {"u"}, sources, columns)
+    return add_loggers(builder, sources, log_period), columns
+
+
+def add_controller_signals(controller: System, commands: set[str],
+                           sources: dict[str, OutputPort],
+                           columns: dict[str, tuple[str, ...]]) -> None:
+    """Add every output of ``controller`` but its ``commands`` to the logged ``sources``
+    under the port's name, with its ``columns`` (``name`` or ``name[i]``); a name clashing
+    with a signal already logged is an error."""
+    for k in range(controller.num_output_ports()):
+        port = controller.get_output_port(k)
+        name = port.get_name()
+        if name in commands:
+            continue
+        if name in sources:
+            raise ValueError(f"controller output {name!r} clashes with a logged signal")
+        sources[name] = port
+        columns[name] = ((name,) if port.size() == 1
+                         else tuple(f"{name}[{i}]" for i in range(port.size())))
+
+
+def add_loggers(builder: DiagramBuilder, sources: Mapping[str, OutputPort],
+                log_period: float) -> dict[str, System]:
+    """A ``VectorLogSink`` per signal, publishing every ``log_period`` [s], named
+    ``log_<signal>``."""
     loggers = {}
     for name, source in sources.items():
         loggers[name] = LogVectorOutput(source, builder, log_period)
         loggers[name].set_name(f"{LOG_PREFIX}{name}")
-    return loggers, columns
+    return loggers
 
 
 def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,

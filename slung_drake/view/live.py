@@ -12,7 +12,7 @@ from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, Leaf
 from pydrake.systems.primitives import Selector, SelectorParams
 
 from slung_drake.control.reference import Reference
-from slung_drake.layouts import NUM_PLANT_STATES, PlantState, PredictionState
+from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import LoadParams, ParameterError, VehicleParams
 from slung_drake.view.scene import SlungLoadVisualizer
 
@@ -72,8 +72,7 @@ def add_live_view(builder: DiagramBuilder, meshcat: Meshcat, vehicle: VehiclePar
     state and the load's position, and returns it.
     """
     visualizer = SlungLoadVisualizer(meshcat, vehicle, load)
-    path = np.stack([reference.at(t)[PredictionState.POSITION]
-                     for t in np.linspace(0.0, 60.0, 601)])
+    path = reference.positions(np.linspace(0.0, 60.0, 601))
     if np.ptp(path, axis=0).max() > 1e-9:
         visualizer.set_reference_path(path)
     visualizer.set_camera(np.vstack([path, path + [0.0, 0.0, load.cable_length]]))
