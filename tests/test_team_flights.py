@@ -100,9 +100,8 @@ def test_symmetric_hover_statics_hold_m_g_over_n_cos_a() -> None:
         expected = m * g / (count * math.cos(a))
         np.testing.assert_allclose(tensions, expected, rtol=1e-6)
         weight = scenario.vehicle.mass * g
-        np.testing.assert_allclose(np.linalg.norm(thrusts, axis=1),
-                                   math.hypot(weight + expected * math.cos(a),
-                                              expected * math.sin(a)), rtol=1e-9)
+        np.testing.assert_allclose(thrusts, math.hypot(weight + expected * math.cos(a),
+                                                       expected * math.sin(a)), rtol=1e-9)
 
 
 def test_the_feasibility_line_warns_for_one_vehicle_and_not_for_two() -> None:

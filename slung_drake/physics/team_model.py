@@ -344,27 +344,46 @@ class TeamPredictionModel:
 
         Hover is a family (any cable directions whose tensions can hold the payload's weight
         without a net moment); the member chosen is a team file's start's
-        (:func:`~slung_drake.physics.team.spread_start`): the payload at rest at
-        ``payload_position`` (level, yawed by ``payload_yaw`` if rigid), every cable
-        ``spread_angle`` from the vertical, its vehicle radially outward through the
-        attachment (evenly in azimuth where the attachment is at the centre). The tensions are
-        the least-norm solution of the payload's force (and moment) balance, ``m g / (N cos a)``
-        each for a symmetric team; each vehicle then thrusts against its weight and its cable:
-        ``T_i e_i = -(M_i g e3 + t_i n_i)``. Raises ``ValueError`` where no tensions balance
-        the payload or one is not positive. Float only.
+        (:meth:`spread_hover`), the payload level, yawed by ``payload_yaw`` if rigid. Raises
+        ``ValueError`` where no tensions balance the payload or one is not positive. Float
+        only.
+        """
+        x, u, t, residual = self.spread_hover(payload_position, spread_angle,
+                                              (0.0, 0.0, payload_yaw))
+        weight = self.payload_mass * self.gravity
+        if residual > HOVER_WRENCH_TOLERANCE * weight or np.any(t <= 0.0):
+            raise ValueError(f"no hover with positive tensions at this spread: tensions {t} N, "
+                             f"unbalanced wrench {residual:.3g}")
+        return x, u, t
+
+    def spread_hover(self, payload_position: Sequence[float], spread_angle: float,
+                     payload_rpy: Sequence[float] = (0.0, 0.0, 0.0)
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The team at rest with every cable taut at the spread, and what holds it there:
+        ``(x, u, t, residual)``, whether or not it balances.
+
+        The geometry is :func:`~slung_drake.physics.team.spread_start`'s: the payload at rest
+        at ``payload_position`` with attitude ``payload_rpy`` (a point payload's ignored),
+        every cable ``spread_angle`` [rad] from the vertical, its vehicle radially outward
+        through the attachment. The tensions ``t`` are the least-norm solution of the
+        payload's force (and moment) balance, ``m g / (N cos a)`` each for a symmetric team,
+        ``residual`` [N, N m] what they leave unbalanced (0 where the spread can hold the
+        payload); each vehicle then thrusts against its weight and its cable, ``T_i e_i =
+        -(M_i g e3 + t_i n_i)``, at the roll and pitch that point its thrust so (yaw 0).
+        Float only.
         """
         layout = self.layout
+        rpy = np.asarray(payload_rpy if self.rigid else (0.0, 0.0, 0.0), float)
         x = np.zeros(layout.size)
         x[layout.payload_position] = payload_position
-        euler = (0.0, 0.0, payload_yaw if self.rigid else 0.0)
         if self.rigid:
-            x[PayloadState.EULER] = euler
-        _, vehicles = spread_start(np.asarray(payload_position, float), np.array(euler),
+            x[PayloadState.EULER] = rpy
+        _, vehicles = spread_start(np.asarray(payload_position, float), rpy,
                                    np.array(self.attachments, float),
                                    np.array(self.cable_lengths), spread_angle)
         for i in range(self.num_vehicles):
             x[layout.vehicle(i)][0:3] = vehicles[i]
-        t = self._hover_tensions(x)
+        t, residual = self._hover_tensions(x)
         u = np.zeros(layout.num_inputs)
         for i, c in enumerate(self.cables(x)):
             force = -(self.vehicle_masses[i] * self.gravity * np.array([0.0, 0.0, 1.0])
@@ -373,10 +392,11 @@ class TeamPredictionModel:
             x[layout.vehicle(i)][6] = math.asin(force[1] / magnitude)
             x[layout.vehicle(i)][7] = math.atan2(-force[0], -force[2])
             u[layout.input(i)][Input.THRUST] = -magnitude
-        return x, u, t
+        return x, u, t, residual
 
-    def _hover_tensions(self, x: np.ndarray) -> np.ndarray:
-        """Least-norm tensions (N,) holding the payload at rest at ``x``'s geometry."""
+    def _hover_tensions(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        """Least-norm tensions (N,) holding the payload at rest at ``x``'s geometry, and the
+        wrench they leave unbalanced [N, N m]."""
         cables = self.cables(x)
         columns = [np.concatenate([c.direction, c.lever]) if self.rigid
                    else np.asarray(c.direction, float) for c in cables]
@@ -384,11 +404,7 @@ class TeamPredictionModel:
         weight = np.zeros(G.shape[0])
         weight[2] = self.payload_mass * self.gravity
         t, *_ = np.linalg.lstsq(G, weight, rcond=None)
-        residual = float(np.linalg.norm(G @ t - weight))
-        if residual > HOVER_WRENCH_TOLERANCE * weight[2] or np.any(t <= 0.0):
-            raise ValueError(f"no hover with positive tensions at this spread: tensions {t} N, "
-                             f"unbalanced wrench {residual:.3g}")
-        return t
+        return t, float(np.linalg.norm(G @ t - weight))
 
     def hover_state(self, payload_position: Sequence[float], spread_angle: float,
                     payload_yaw: float = 0.0) -> np.ndarray:

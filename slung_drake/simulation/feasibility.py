@@ -32,11 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from slung_drake.control.allocation import MotorEnvelope
+from slung_drake.layouts import TEAM_VEHICLE_STATE_NAMES, Input, TeamPredictionLayout
 from slung_drake.params.scenario import TeamScenario
 from slung_drake.physics.aero import drag_force
-from slung_drake.physics.frames import rotation_matrix
 from slung_drake.physics.rotor import RotorModel
-from slung_drake.scenario import LoadCircleSpec, Scenario, team_start
+from slung_drake.physics.team_model import TeamPredictionModel
+from slung_drake.scenario import LoadCircleSpec, Scenario
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
 __all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "belief_disagreement",
@@ -141,48 +142,44 @@ def feasibility_warnings(scenario: Scenario | TeamScenario) -> list[str]:
     return lines
 
 
+def _team_hover(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The team prediction model's hover at the start (its state, input and tensions):
+    :meth:`~slung_drake.physics.team_model.TeamPredictionModel.spread_hover` at the start's
+    payload position, attitude and spread, whether or not it balances."""
+    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
+                                            scenario.members, scenario.environment)
+    x, u, t, _ = model.spread_hover(scenario.initial.payload_position,
+                                    scenario.team.cable_angle, scenario.initial.payload_rpy)
+    return x, u, t
+
+
 def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
     """A team's hover at the start's spread: each cable's tension [N] and each vehicle's
-    thrust force (N, 3) [N] in I, the payload at rest at its start attitude.
-
-    Cable i leaves the payload at ``q_i`` towards its vehicle along ``u_i = sin(a) o_i - cos(a)
-    e3`` (``o_i`` the horizontal spread direction, ``a`` the spread; z down). The tensions are
-    the least-norm ``t`` with ``sum t_i u_i = m g e3`` and, for a rigid payload, ``sum (R a_i) x
-    t_i u_i = 0`` (the weight held without a moment): for a symmetric point payload each is
-    ``m g / (N cos a)``. A negative entry means this spread cannot hold the payload still
-    with taut cables. The vehicle's thrust holds ``M g e3 - t_i u_i``: it is
-    ``-(M g e3 - t_i u_i)``, of magnitude ``|M g e3 - t_i u_i|``."""
-    payload, vehicles = team_start(scenario)
-    rotation = rotation_matrix(*payload[3:6])
-    arms = scenario.attachments @ rotation.T
-    directions = (vehicles - (payload[:3] + arms)) / scenario.cable_lengths[:, None]
-    g, e3 = scenario.environment.gravity, np.array([0.0, 0.0, 1.0])
-    rows = [directions.T]
-    if scenario.payload.rigid:
-        rows.append(np.cross(arms, directions).T)
-    matrix = np.vstack(rows)
-    target = np.concatenate([scenario.payload.mass * g * e3, np.zeros(len(matrix) - 3)])
-    tensions = np.linalg.lstsq(matrix, -target, rcond=None)[0]
-    thrusts = tensions[:, None] * directions - scenario.vehicle.mass * g * e3
-    return tensions, thrusts
+    thrust magnitude [N], the payload at rest at its start attitude. The tensions are the
+    least-norm balance of the payload's weight without a moment (``m g / (N cos a)`` each for
+    a symmetric point payload); a negative one means this spread cannot hold the payload
+    still with taut cables. The vehicle's thrust holds its weight and its cable,
+    ``|M g e3 - t_i u_i|`` (``u_i`` up the cable)."""
+    _, u, t = _team_hover(scenario)
+    return t, -u[Input.THRUST::Input.SIZE]
 
 
 def team_hover_attitudes(scenario: TeamScenario) -> np.ndarray:
     """Each vehicle's roll and pitch (N, 2) [rad] at the hover of :func:`team_hover_statics`
-    (yaw 0): its thrust along ``-b3``, so ``b3 = -T / |T| = (cos phi sin theta, -sin phi,
-    cos phi cos theta)``. A team starts there, so that no vehicle has to tilt at once."""
-    _, thrusts = team_hover_statics(scenario)
-    b3 = -thrusts / np.linalg.norm(thrusts, axis=1)[:, None]
-    return np.column_stack([-np.arcsin(np.clip(b3[:, 1], -1.0, 1.0)),
-                            np.arctan2(b3[:, 0], b3[:, 2])])
+    (yaw 0), its thrust along its body's -z. A team starts there, so that no vehicle has to
+    tilt at once."""
+    x, _, _ = _team_hover(scenario)
+    layout = TeamPredictionLayout(scenario.num_vehicles, scenario.payload.rigid)
+    names = TEAM_VEHICLE_STATE_NAMES
+    angles = slice(names.index("phi"), names.index("theta") + 1)
+    return np.array([x[layout.vehicle(i)][angles] for i in range(scenario.num_vehicles)])
 
 
 def team_warnings(scenario: TeamScenario) -> list[str]:
     """A team's lines: a vehicle whose hover thrust at the spread exceeds the motors or
     Table 1's thrust bound, a cable beyond the tension bounds, a spread that cannot hold the
     payload with every cable taut (:func:`team_hover_statics`)."""
-    tensions, forces = team_hover_statics(scenario)
-    thrusts = np.linalg.norm(forces, axis=1)
+    tensions, thrusts = team_hover_statics(scenario)
     motors, bound = _motor_thrust(scenario), -scenario.constraints.thrust_min
     name, lines = scenario.name, []
     worst = int(np.argmax(thrusts))
