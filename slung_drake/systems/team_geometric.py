@@ -24,7 +24,7 @@ tension QP and each vehicle's force tracking, and holds the results between upda
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import Context, DiscreteValues, InputPort, LeafSystem
 
 from slung_drake.control.reference import TEAM_FLAT_REFERENCE_SIZE, team_flat_reference
 from slung_drake.control.team import (
@@ -36,15 +36,28 @@ from slung_drake.control.team import (
     vehicle_command,
     vehicle_force,
 )
-from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PayloadState
+from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, Input, PayloadState, PlantState
 from slung_drake.params import ControlConstraints
 
-__all__ = ["TeamGeometricController", "vehicle_port"]
+__all__ = ["TeamGeometricController", "declare_team_inputs", "vehicle_port"]
 
 
 def vehicle_port(index: int, what: str) -> str:
     """The name of vehicle ``index``'s (1-based) port: ``"vehicle{index}_{what}"``."""
     return f"vehicle{index}_{what}"
+
+
+def declare_team_inputs(system: LeafSystem, count: int
+                        ) -> tuple[InputPort, list[InputPort], InputPort]:
+    """A team controller's inputs, as the team wiring feeds them
+    (:mod:`slung_drake.simulation.team_wiring`): ``"payload_state"`` (12), then
+    ``"vehicle{i}_plant_state"`` (12 each, i = 1..count), then ``"flat_reference"``
+    (:data:`~slung_drake.control.reference.TEAM_FLAT_REFERENCE_SIZE`)."""
+    payload = system.DeclareVectorInputPort(PayloadState.PORT, PayloadState.SIZE)
+    vehicles = [system.DeclareVectorInputPort(vehicle_port(i + 1, PlantState.PORT),
+                                              NUM_PLANT_STATES) for i in range(count)]
+    reference = system.DeclareVectorInputPort("flat_reference", TEAM_FLAT_REFERENCE_SIZE)
+    return payload, vehicles, reference
 
 
 class TeamGeometricController(LeafSystem):
@@ -74,11 +87,7 @@ class TeamGeometricController(LeafSystem):
         gains = TeamGains() if gains is None else gains
         self.model, self.constraints, self.gains = model, constraints, gains
         n = model.count
-        self._payload = self.DeclareVectorInputPort("payload_state", PayloadState.SIZE)
-        self._vehicles = [self.DeclareVectorInputPort(vehicle_port(i + 1, "plant_state"),
-                                                      NUM_PLANT_STATES) for i in range(n)]
-        self._reference = self.DeclareVectorInputPort("flat_reference",
-                                                      TEAM_FLAT_REFERENCE_SIZE)
+        self._payload, self._vehicles, self._reference = declare_team_inputs(self, n)
         hover_u, hover_t = self._nominal_hover()
         self._u = [self.DeclareDiscreteState(hover_u[i]) for i in range(n)]
         self._tensions = self.DeclareDiscreteState(hover_t)

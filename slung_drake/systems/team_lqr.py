@@ -52,10 +52,10 @@ from pydrake.systems.controllers import LinearQuadraticRegulator
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from slung_drake.control.reference import TEAM_FLAT_REFERENCE_SIZE
-from slung_drake.layouts import NUM_INPUTS, NUM_PLANT_STATES, PayloadState, PlantState
+from slung_drake.layouts import NUM_INPUTS, PayloadState, PlantState
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
-from slung_drake.systems.team_geometric import vehicle_port
+from slung_drake.systems.team_geometric import declare_team_inputs, vehicle_port
 
 __all__ = ["hover_jacobians", "design_team_lqr", "reference_state", "TeamLqrController"]
 
@@ -132,11 +132,7 @@ class TeamLqrController(LeafSystem):
         self.yaw_step = yaw_step
         self._gains: dict[int, np.ndarray] = {}
         n = model.num_vehicles
-        self._payload = self.DeclareVectorInputPort(PayloadState.PORT, PayloadState.SIZE)
-        self._vehicles = [self.DeclareVectorInputPort(vehicle_port(i + 1, "plant_state"),
-                                                      NUM_PLANT_STATES) for i in range(n)]
-        self._reference = self.DeclareVectorInputPort("flat_reference",
-                                                      TEAM_FLAT_REFERENCE_SIZE)
+        self._payload, self._vehicles, self._reference = declare_team_inputs(self, n)
         _, hover_u = self.hover(initial_yaw)
         self.gain(initial_yaw)  # designed now: a weight that cannot stabilise fails here
         self._u = [self.DeclareDiscreteState(hover_u[model.layout.input(i)]) for i in range(n)]
