@@ -14,6 +14,7 @@ import pytest
 
 from slung_drake import controllers
 from slung_drake.control.reference import team_flat_reference
+from slung_drake.control.team_reference import team_reference_state as reference_state
 from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import EnvironmentParams, PayloadParams, TeamMember, VehicleParams
 from slung_drake.params.team import TeamWeights
@@ -26,12 +27,7 @@ from slung_drake.scenario import (
     scenario_from_data,
 )
 from slung_drake.simulation.team_flight import fly_team
-from slung_drake.systems.team_lqr import (
-    TeamLqrController,
-    design_team_lqr,
-    hover_jacobians,
-    reference_state,
-)
+from slung_drake.systems.team_lqr import TeamLqrController, design_team_lqr, hover_jacobians
 
 SPREAD = math.radians(30.0)
 #: team_plate's triangle: attachments 0.4 m from the centre, 1 m cables

@@ -291,10 +291,13 @@ class FigureEightReference(Reference):
 
 @dataclass(frozen=True)
 class PreviewGrid:
-    """The times a reference preview samples: ``t + k step`` for k = 0 .. count - 1."""
+    """The times a reference preview samples: ``t + k step`` for k = 0 .. count - 1, each
+    sample ``width`` numbers (a prediction-model state for one vehicle; a team's
+    ``"flat_reference"``, :data:`TEAM_FLAT_REFERENCE_SIZE`, for a team)."""
 
     step: float  #: sample spacing [s], > 0
     count: int   #: number of samples, >= 1
+    width: int = NUM_PREDICTION_STATES  #: numbers per sample
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.step) and self.step > 0.0):
@@ -305,8 +308,12 @@ class PreviewGrid:
 
     @property
     def size(self) -> int:
-        """Length of the preview vector: ``count`` prediction-model states, node-major."""
-        return self.count * NUM_PREDICTION_STATES
+        """Length of the preview vector: ``count`` samples of ``width``, node-major."""
+        return self.count * self.width
+
+    def times(self, t: float) -> np.ndarray:
+        """The sample times from ``t`` [s]: ``t + k step``, (count,)."""
+        return t + self.step * np.arange(self.count)
 
 
 class ReferenceSource(LeafSystem):
@@ -425,27 +432,44 @@ class TeamReferenceSource(LeafSystem):
         output_ports:
         - flat_reference
         - payload_reference
+        - reference_preview
 
     Outputs ``"flat_reference"`` (:data:`TEAM_FLAT_REFERENCE_SIZE`): the payload's position and
     its derivatives 1..5 (``reference.flat_output(t, 0)``, blended at the corners, the cable
     length 0 since the reference's positions are the payload's) flattened derivative by
     derivative, then ``(psi, psi', psi'')``; ``"payload_reference"`` (4): the unblended
-    reference ``(x, y, z, psi)`` [m, rad], what the RMSDs are measured against. Both depend on
-    time only.
+    reference ``(x, y, z, psi)`` [m, rad], what the RMSDs are measured against; and, only when
+    built with a ``preview`` grid (of width :data:`TEAM_FLAT_REFERENCE_SIZE`),
+    ``"reference_preview"`` (``preview.size``): the flat reference at ``t + k step``, node by
+    node, for a controller that plans ahead (the team NMPC). All depend on time only.
     """
 
-    def __init__(self, reference: Reference, yaw: YawSchedule) -> None:
+    def __init__(self, reference: Reference, yaw: YawSchedule,
+                 preview: PreviewGrid | None = None) -> None:
         super().__init__()
         self.reference, self.yaw = reference, yaw
         self.DeclareVectorOutputPort("flat_reference", TEAM_FLAT_REFERENCE_SIZE, self._calc_flat,
                                      {self.time_ticket()})
         self.DeclareVectorOutputPort("payload_reference", 4, self._calc_point,
                                      {self.time_ticket()})
+        self.preview = preview
+        if preview is not None:
+            if preview.width != TEAM_FLAT_REFERENCE_SIZE:
+                raise ValueError(f"a team preview's width must be {TEAM_FLAT_REFERENCE_SIZE} "
+                                 f"(the flat reference), got {preview.width}")
+            self.DeclareVectorOutputPort("reference_preview", preview.size,
+                                         self._calc_preview, {self.time_ticket()})
+
+    def flat_at(self, t: float) -> np.ndarray:
+        """The ``"flat_reference"`` at time ``t`` [s]."""
+        return team_flat_reference(self.reference.flat_output(t, 0.0), self.yaw.at(t))
 
     def _calc_flat(self, context: Context, output: BasicVector) -> None:
-        t = context.get_time()
-        output.SetFromVector(team_flat_reference(self.reference.flat_output(t, 0.0),
-                                                 self.yaw.at(t)))
+        output.SetFromVector(self.flat_at(context.get_time()))
+
+    def _calc_preview(self, context: Context, output: BasicVector) -> None:
+        times = self.preview.times(context.get_time())
+        output.SetFromVector(np.concatenate([self.flat_at(t) for t in times]))
 
     def _calc_point(self, context: Context, output: BasicVector) -> None:
         t = context.get_time()

@@ -14,6 +14,7 @@ what couples them::
     gust.wind                         -> every plant's wind, payload.wind
     payload.payload_state             -> controller.payload_state
     reference.flat_reference          -> controller.flat_reference
+    reference.reference_preview       -> controller.reference_preview  (if it plans ahead)
     controller.vehicle{i}_u           -> vehicle{i}_attitude.command
 
 * ``"payload"``: :class:`~slung_drake.systems.payload.Payload` (point or rigid, N hybrid
@@ -22,7 +23,10 @@ what couples them::
   ``"vehicle{i}_plant_state"`` (12 each) and ``"flat_reference"``
   (:data:`~slung_drake.control.reference.TEAM_FLAT_REFERENCE_SIZE`) and outputs
   ``"vehicle{i}_u"`` (3 each, (phi_dot, theta_dot, T)): a registered controller's ``team``
-  factory builds one (:mod:`slung_drake.controllers`).
+  factory builds one (:mod:`slung_drake.controllers`). A controller that plans ahead (the
+  team NMPC) also has an input ``"reference_preview"`` and says where it samples the
+  reference by its attribute ``preview`` (a :class:`~slung_drake.control.reference.
+  PreviewGrid` of the flat reference's width).
 * ``"reference"``: :class:`~slung_drake.control.reference.TeamReferenceSource`.
 
 The controller is fed the true states (a team flies on perfect feedback: sensors and
@@ -172,7 +176,9 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
         drag_area=payload.drag_area if payload_drag else 0.0, env=env))
     wind, wind_port = add_wind(builder, gust)
     _add(builder, "controller", controller)
-    source = _add(builder, "reference", TeamReferenceSource(reference, yaw))
+    # A controller that plans ahead says where it samples the reference (its ``preview``).
+    preview = getattr(controller, "preview", None)
+    source = _add(builder, "reference", TeamReferenceSource(reference, yaw, preview))
     connect = partial(_connect, builder)
     for i, loop in enumerate(loops, start=1):
         connect(loop.plant_state, payload_block.GetInputPort(f"vehicle{i}_plant_state"))
@@ -191,6 +197,9 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
             controller.GetInputPort("payload_state"))
     connect(source.GetOutputPort("flat_reference"),
             controller.GetInputPort("flat_reference"))
+    if preview is not None:
+        connect(source.GetOutputPort("reference_preview"),
+                controller.GetInputPort("reference_preview"))
 
     systems: dict[str, System] = {"payload": payload_block, "gust": wind,
                                   "controller": controller, "reference": source}

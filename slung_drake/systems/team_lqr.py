@@ -52,16 +52,16 @@ from pydrake.systems.controllers import LinearQuadraticRegulator
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from slung_drake.control.reference import TEAM_FLAT_REFERENCE_SIZE
+from slung_drake.control.team_reference import team_reference_state
 from slung_drake.layouts import NUM_INPUTS, PayloadState, PlantState
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems.team_geometric import declare_team_inputs, vehicle_port
 
-__all__ = ["hover_jacobians", "design_team_lqr", "reference_state", "TeamLqrController"]
+__all__ = ["hover_jacobians", "design_team_lqr", "TeamLqrController"]
 
-#: Where the flat reference keeps the payload's velocity and the yaw and its rate.
-_VELOCITY = slice(3, 6)
-_YAW, _YAW_RATE = TEAM_FLAT_REFERENCE_SIZE - 3, TEAM_FLAT_REFERENCE_SIZE - 2
+#: Where the flat reference keeps the yaw.
+_YAW = TEAM_FLAT_REFERENCE_SIZE - 3
 
 
 def hover_jacobians(model: TeamPredictionModel, x: np.ndarray, u: np.ndarray
@@ -84,24 +84,6 @@ def design_team_lqr(model: TeamPredictionModel, hover_x: np.ndarray, hover_u: np
         raise ValueError("team LQR: the Riccati equation at this hover has no stabilising "
                          "solution; allowed: a model with a Baumgarte rate > 0") from exc
     return np.asarray(K)
-
-
-def reference_state(hover_x: np.ndarray, model: TeamPredictionModel,
-                    flat_reference: np.ndarray) -> np.ndarray:
-    """``x_ref`` (module docstring) from a hover ``hover_x`` with its payload at the origin
-    (and yawed to the reference's yaw, if rigid)."""
-    layout, flat = model.layout, np.asarray(flat_reference, float)
-    position, velocity = flat[0:3], flat[_VELOCITY]
-    x = np.array(hover_x, float)
-    x[layout.payload_position] += position
-    x[layout.payload_velocity] = velocity
-    if model.rigid:
-        x[PayloadState.ANGULAR_VELOCITY] = (0.0, 0.0, flat[_YAW_RATE])
-    for i in range(model.num_vehicles):
-        block = layout.vehicle(i)
-        x[block.start:block.start + 3] += position
-        x[block.start + 3:block.start + 6] = velocity
-    return x
 
 
 class TeamLqrController(LeafSystem):
@@ -176,7 +158,7 @@ class TeamLqrController(LeafSystem):
         flat = self._reference.Eval(context)
         yaw = float(flat[_YAW])
         hover_x, hover_u = self.hover(yaw)
-        error = self.model_state(context) - reference_state(hover_x, self.model, flat)
+        error = self.model_state(context) - team_reference_state(hover_x, self.model, flat)
         if self.model.rigid:
             psi = PayloadState.PSI
             error[psi] = math.remainder(error[psi], 2.0 * math.pi)
