@@ -39,13 +39,22 @@ from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionSta
 from slung_drake.params import ControlConstraints, CostWeights, NmpcSettings
 from slung_drake.physics.dynamics import PredictionModel
 
-__all__ = ["SlungLoadOcp", "DIVERGENCE_LIMIT"]
+__all__ = ["SlungLoadOcp", "DIVERGENCE_LIMIT", "shift_plan"]
 
 #: Largest magnitude [SI] any plan state, input or sensitivity may have before the plan counts
 #: as diverged: 1 km, 1 km/s or 1e6 in a Jacobian is far outside any flight this models.
 DIVERGENCE_LIMIT = 1e3
 
 
+def shift_plan(X: np.ndarray, U: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """A plan (K+1, n), (K, m) with its first ``count`` intervals dropped and its last node
+    and input repeated at the end (the warm start of the next control step)."""
+    if count <= 0:
+        return X.copy(), U.copy()
+    count = min(count, U.shape[0])
+    Xs = np.concatenate([X[count:], np.repeat(X[-1:], count, axis=0)])
+    Us = np.concatenate([U[count:], np.repeat(U[-1:], count, axis=0)])
+    return Xs, Us
 
 class SlungLoadOcp:
     """Problem data and evaluation of the multiple-shooting OCP (see module docstring)."""
@@ -279,13 +288,5 @@ class SlungLoadOcp:
         U = np.tile(np.clip(self.u_ref, self.u_lb, self.u_ub), (self.N, 1))
         return self.rollout(x0, U), U
 
-    @staticmethod
-    def shift(X: np.ndarray, U: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """Drop the first ``count`` intervals and repeat the last node/input at the end."""
-        if count <= 0:
-            return X.copy(), U.copy()
-        count = min(count, U.shape[0])
-        Xs = np.concatenate([X[count:], np.repeat(X[-1:], count, axis=0)])
-        Us = np.concatenate([U[count:], np.repeat(U[-1:], count, axis=0)])
-        return Xs, Us
+    shift = staticmethod(shift_plan)
 

@@ -25,6 +25,7 @@ bounds (``set_bounds``) change. Its decision vector is z = (x_0, u_0, x_1, u_1, 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
@@ -45,7 +46,7 @@ from slung_drake.control.nmpc.result import (
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import NmpcSettings
 
-__all__ = ["GaussNewtonSqp", "Diverged"]
+__all__ = ["GaussNewtonSqp", "Diverged", "gauss_newton", "QpStep"]
 
 
 class Diverged(ArithmeticError):
@@ -202,28 +203,41 @@ class GaussNewtonSqp:
 
         ``u_prev``: the input applied now, for the OCP's input-change penalty (None: none
         on the first input)."""
-        start = time.perf_counter()
-        settings = self.settings
-        max_iter = 1 if settings.solver == "rti" else settings.max_iterations
-        Xbar, Ubar = X_guess.copy(), U_guess.copy()
-        for iteration in range(1, max_iter + 1):
-            try:
-                dX, dU, ok, message = self._qp_step(x0, Xref, Xbar, Ubar, u_prev)
-            except IntegrationError as exc:
-                return SolveResult(Xbar, Ubar, STATUS_NUMERICAL_ERROR, iteration, str(exc))
-            except Diverged as exc:
-                return SolveResult(Xbar, Ubar, STATUS_DIVERGED, iteration, str(exc))
-            if not ok:
-                return SolveResult(Xbar, Ubar, STATUS_SOLVER_FAILURE, iteration, message)
-            Xbar = Xbar + dX
-            Ubar = Ubar + dU
-            step = float(max(np.max(np.abs(dX)), np.max(np.abs(dU))))
-            if settings.solver == "rti":
-                return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}, {message}",
-                                   step)
-            if step < settings.tolerance:
-                return SolveResult(Xbar, Ubar, STATUS_OK, iteration, f"step {step:.3g}")
-            if time.perf_counter() - start > settings.time_budget:
-                return SolveResult(Xbar, Ubar, STATUS_TIME_LIMIT, iteration,
-                                   f"time budget {settings.time_budget:g} s, step {step:.3g}")
-        return SolveResult(Xbar, Ubar, STATUS_ITERATION_LIMIT, max_iter, f"step {step:.3g}")
+        return gauss_newton(lambda X, U: self._qp_step(x0, Xref, X, U, u_prev), X_guess,
+                            U_guess, self.settings)
+
+
+#: One Gauss-Newton step: the QP about (Xbar, Ubar) solved, ``(dX, dU, ok, message)``.
+QpStep = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, bool, str]]
+
+
+def gauss_newton(qp_step: QpStep, X_guess: np.ndarray, U_guess: np.ndarray,
+                 settings: NmpcSettings) -> SolveResult:
+    """Full Gauss-Newton steps from the guess: one for ``settings.solver == "rti"``, else until
+    the largest step component is below ``settings.tolerance`` (or the iteration limit, or the
+    time budget). ``qp_step`` raises :class:`IntegrationError` or :class:`Diverged` where the
+    model cannot be evaluated; each ends the solve with its status, the last iterate kept."""
+    start = time.perf_counter()
+    max_iter = 1 if settings.solver == "rti" else settings.max_iterations
+    Xbar, Ubar = X_guess.copy(), U_guess.copy()
+    for iteration in range(1, max_iter + 1):
+        try:
+            dX, dU, ok, message = qp_step(Xbar, Ubar)
+        except IntegrationError as exc:
+            return SolveResult(Xbar, Ubar, STATUS_NUMERICAL_ERROR, iteration, str(exc))
+        except Diverged as exc:
+            return SolveResult(Xbar, Ubar, STATUS_DIVERGED, iteration, str(exc))
+        if not ok:
+            return SolveResult(Xbar, Ubar, STATUS_SOLVER_FAILURE, iteration, message)
+        Xbar = Xbar + dX
+        Ubar = Ubar + dU
+        step = float(max(np.max(np.abs(dX)), np.max(np.abs(dU))))
+        if settings.solver == "rti":
+            return SolveResult(Xbar, Ubar, STATUS_OK, 1, f"RTI step {step:.3g}, {message}",
+                               step)
+        if step < settings.tolerance:
+            return SolveResult(Xbar, Ubar, STATUS_OK, iteration, f"step {step:.3g}")
+        if time.perf_counter() - start > settings.time_budget:
+            return SolveResult(Xbar, Ubar, STATUS_TIME_LIMIT, iteration,
+                               f"time budget {settings.time_budget:g} s, step {step:.3g}")
+    return SolveResult(Xbar, Ubar, STATUS_ITERATION_LIMIT, max_iter, f"step {step:.3g}")
