@@ -118,9 +118,9 @@ def test_a_rigid_payloads_gain_follows_the_yaw() -> None:
     gain at 0 leaves a pole at +0.014 there)."""
     model = _model(3, True)
     block = TeamLqrController(model, SPREAD)
-    turned = block.gain(math.pi / 2)
+    turned = block.law.gain(math.pi / 2)
     assert _closed_loop_poles(model, math.pi / 2, turned).real.max() < -0.5
-    assert np.abs(turned - block.gain(0.0)).max() > 0.1
+    assert np.abs(turned - block.law.gain(0.0)).max() > 0.1
 
 
 def test_no_baumgarte_term_no_gain() -> None:
@@ -190,7 +190,7 @@ def test_block_wraps_the_yaw_error_and_corrects_against_it() -> None:
     x = reference_state(hover_x, model, flat)
     x[PayloadState.PSI] = -math.pi + 0.05  # yaw + 0.1, wrapped
     u = _updated_u(block, _fix_inputs(block, x, flat))
-    expected = hover_u - block.gain(yaw)[:, PayloadState.PSI] * 0.1
+    expected = hover_u - block.law.gain(yaw)[:, PayloadState.PSI] * 0.1
     assert np.abs(u - expected).max() < 1e-9
 
 
@@ -236,7 +236,7 @@ def test_a_team_file_asks_lqr_and_may_set_its_weights() -> None:
     assert scenario.controllers == ("geometric", "lqr")
     assert scenario.weights == TeamWeights(payload_position=100.0)
     block = controllers.entry("lqr").team(scenario)
-    assert block.weights.payload_position == 100.0 and block.num_output_ports() == 3
+    assert block.law.weights.payload_position == 100.0 and block.num_output_ports() == 3
     data["weights"] = {"payload_mass": 1.0}
     with pytest.raises(ScenarioError) as caught:
         scenario_from_data(data, "plate.toml")

@@ -58,7 +58,8 @@ from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems.team_geometric import declare_team_inputs, vehicle_port
 
-__all__ = ["hover_jacobians", "design_team_lqr", "TeamLqrController"]
+__all__ = ["hover_jacobians", "design_team_lqr", "team_model_state", "TeamLqrLaw",
+           "TeamLqrController"]
 
 #: Where the flat reference keeps the yaw.
 _YAW = TEAM_FLAT_REFERENCE_SIZE - 3
@@ -86,6 +87,64 @@ def design_team_lqr(model: TeamPredictionModel, hover_x: np.ndarray, hover_u: np
     return np.asarray(K)
 
 
+def team_model_state(model: TeamPredictionModel, payload: np.ndarray,
+                     vehicles: list[np.ndarray]) -> np.ndarray:
+    """The model's state from the payload's state (12, :class:`~slung_drake.layouts.
+    PayloadState`) and each vehicle's plant state (12, :class:`~slung_drake.layouts.
+    PlantState`; yaw is the attitude loop's and is dropped)."""
+    layout = model.layout
+    x = np.empty(layout.size)
+    x[layout.payload_position] = payload[PayloadState.POSITION]
+    x[layout.payload_velocity] = payload[PayloadState.VELOCITY]
+    if model.rigid:
+        x[PayloadState.EULER] = payload[PayloadState.EULER]
+        x[PayloadState.ANGULAR_VELOCITY] = payload[PayloadState.ANGULAR_VELOCITY]
+    for i, vehicle in enumerate(vehicles):
+        x[layout.vehicle(i)] = np.concatenate([
+            vehicle[PlantState.POSITION], vehicle[PlantState.VELOCITY],
+            vehicle[[PlantState.PHI, PlantState.THETA]]])
+    return x
+
+
+class TeamLqrLaw:
+    """``u = u_hover - K (x - x_ref)`` (module docstring), its gain scheduled on the
+    reference yaw for a rigid payload; plain numbers in, plain numbers out (the team NMPC's
+    backup law as well as :class:`TeamLqrController`'s)."""
+
+    def __init__(self, model: TeamPredictionModel, spread_angle: float,
+                 weights: TeamWeights | None = None, yaw_step: float = math.radians(5.0),
+                 initial_yaw: float = 0.0) -> None:
+        self.model, self.spread_angle = model, spread_angle
+        self.weights = TeamWeights() if weights is None else weights
+        self.yaw_step = yaw_step
+        self._gains: dict[int, np.ndarray] = {}
+        self.gain(initial_yaw)  # designed now: a weight that cannot stabilise fails here
+
+    def hover(self, yaw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The hover ``(x, u)`` with the payload at the origin, yawed ``yaw`` if rigid."""
+        x, u, _ = self.model.hover((0.0, 0.0, 0.0), self.spread_angle,
+                                   yaw if self.model.rigid else 0.0)
+        return x, u
+
+    def gain(self, yaw: float = 0.0) -> np.ndarray:
+        """The gain designed at the grid yaw nearest ``yaw`` (a point payload's: one gain)."""
+        key = round(yaw / self.yaw_step) if self.model.rigid else 0
+        if key not in self._gains:
+            x, u = self.hover(key * self.yaw_step)
+            self._gains[key] = design_team_lqr(self.model, x, u, self.weights)
+        return self._gains[key]
+
+    def __call__(self, x: np.ndarray, flat: np.ndarray) -> np.ndarray:
+        """``u`` (3N) at the model state ``x`` and the flat reference ``flat``."""
+        yaw = float(flat[_YAW])
+        hover_x, hover_u = self.hover(yaw)
+        error = x - team_reference_state(hover_x, self.model, flat)
+        if self.model.rigid:
+            psi = PayloadState.PSI
+            error[psi] = math.remainder(error[psi], 2.0 * math.pi)
+        return hover_u - self.gain(yaw) @ error
+
+
 class TeamLqrController(LeafSystem):
     """``u = u_hover - K (x - x_ref)`` for a team (module docstring). The ports as declared for
     N = 3 (``vehicle{i}_...`` for i = 1..N in general):
@@ -109,60 +168,25 @@ class TeamLqrController(LeafSystem):
                  weights: TeamWeights | None = None, control_period: float = 0.01,
                  yaw_step: float = math.radians(5.0), initial_yaw: float = 0.0) -> None:
         super().__init__()
-        self.model, self.spread_angle = model, spread_angle
-        self.weights = TeamWeights() if weights is None else weights
-        self.yaw_step = yaw_step
-        self._gains: dict[int, np.ndarray] = {}
+        self.model = model
+        #: the law (its gains, designed lazily per yaw grid point)
+        self.law = TeamLqrLaw(model, spread_angle, weights, yaw_step, initial_yaw)
         n = model.num_vehicles
         self._payload, self._vehicles, self._reference = declare_team_inputs(self, n)
-        _, hover_u = self.hover(initial_yaw)
-        self.gain(initial_yaw)  # designed now: a weight that cannot stabilise fails here
+        _, hover_u = self.law.hover(initial_yaw)
         self._u = [self.DeclareDiscreteState(hover_u[model.layout.input(i)]) for i in range(n)]
         self.DeclarePeriodicDiscreteUpdateEvent(control_period, 0.0, self._update)
         for i in range(n):
             self.DeclareStateOutputPort(vehicle_port(i + 1, "u"), self._u[i])
 
-    def hover(self, yaw: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """The hover ``(x, u)`` with the payload at the origin, yawed ``yaw`` if rigid."""
-        x, u, _ = self.model.hover((0.0, 0.0, 0.0), self.spread_angle,
-                                   yaw if self.model.rigid else 0.0)
-        return x, u
-
-    def gain(self, yaw: float = 0.0) -> np.ndarray:
-        """The gain designed at the grid yaw nearest ``yaw`` (a point payload's: one gain)."""
-        key = round(yaw / self.yaw_step) if self.model.rigid else 0
-        if key not in self._gains:
-            x, u = self.hover(key * self.yaw_step)
-            self._gains[key] = design_team_lqr(self.model, x, u, self.weights)
-        return self._gains[key]
-
     def model_state(self, context: Context) -> np.ndarray:
         """The model's state from the input ports (module docstring)."""
-        model, layout = self.model, self.model.layout
-        payload = self._payload.Eval(context)
-        x = np.empty(layout.size)
-        x[layout.payload_position] = payload[PayloadState.POSITION]
-        x[layout.payload_velocity] = payload[PayloadState.VELOCITY]
-        if model.rigid:
-            x[PayloadState.EULER] = payload[PayloadState.EULER]
-            x[PayloadState.ANGULAR_VELOCITY] = payload[PayloadState.ANGULAR_VELOCITY]
-        for i, port in enumerate(self._vehicles):
-            vehicle = port.Eval(context)
-            x[layout.vehicle(i)] = np.concatenate([
-                vehicle[PlantState.POSITION], vehicle[PlantState.VELOCITY],
-                vehicle[[PlantState.PHI, PlantState.THETA]]])
-        return x
+        return team_model_state(self.model, self._payload.Eval(context),
+                                [port.Eval(context) for port in self._vehicles])
 
     def command(self, context: Context) -> np.ndarray:
         """``u`` (3N) at the inputs of ``context``."""
-        flat = self._reference.Eval(context)
-        yaw = float(flat[_YAW])
-        hover_x, hover_u = self.hover(yaw)
-        error = self.model_state(context) - team_reference_state(hover_x, self.model, flat)
-        if self.model.rigid:
-            psi = PayloadState.PSI
-            error[psi] = math.remainder(error[psi], 2.0 * math.pi)
-        return hover_u - self.gain(yaw) @ error
+        return self.law(self.model_state(context), self._reference.Eval(context))
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         u = self.command(context)
