@@ -36,10 +36,9 @@ from slung_drake.control.nmpc.result import (
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import NmpcSettings
 
-__all__ = ["DrakeNlpSolver", "set_quadratic_error_cost"]
+__all__ = ["MultipleShootingNlp", "DrakeNlpSolver", "set_quadratic_error_cost"]
 
-_NX = NUM_PREDICTION_STATES  #: prediction-model states per node
-_NZ = _NX + NUM_INPUTS       #: decision variables per node, (x_k, u_k)
+_NX = NUM_PREDICTION_STATES  #: the single prediction model's states per node
 
 # SNOPT "INFO" codes (SNOPT 7 user guide, table of exit conditions).
 _SNOPT_OK = {1}
@@ -82,9 +81,9 @@ class _DefectChunk:
     conversion, which grows with (variables) x (variables + rows) of the binding.
     """
 
-    def __init__(self, nlp: DrakeNlpSolver, k0: int, k1: int) -> None:
-        self.ocp, self.nlp = nlp.ocp, nlp
-        n, nx, nu = k1 - k0, _NX, NUM_INPUTS
+    def __init__(self, nlp: MultipleShootingNlp, k0: int, k1: int) -> None:
+        self.nlp = nlp
+        n, nx, nu = k1 - k0, nlp.nx, nlp.nu
         self.n, self._nx_all = n, (n + 1) * nx
         k, i, j = np.meshgrid(np.arange(n), np.arange(nx), np.arange(nx), indexing="ij")
         self._a_rows, self._a_cols = (k * nx + i).ravel(), (k * nx + j).ravel()
@@ -102,57 +101,61 @@ class _DefectChunk:
             list(zip(pattern_rows.tolist(), pattern_cols.tolist())))
 
     def _split(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return (v[:self._nx_all].reshape(self.n + 1, _NX),
-                v[self._nx_all:].reshape(self.n, NUM_INPUTS))
+        return (v[:self._nx_all].reshape(self.n + 1, self.nlp.nx),
+                v[self._nx_all:].reshape(self.n, self.nlp.nu))
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         if z.dtype != object:
             X, U = self._split(z)
-            return self.ocp.defects(X, U).flatten()
+            return (self.nlp.intervals(X[:-1], U) - X[1:]).flatten()
         self.nlp.jacobian_evaluations += 1
         X, U = self._split(ExtractValue(z)[:, 0])
-        xn, A, B = self.ocp.integrator.integrate_with_sensitivities(X[:-1], U)
+        xn, A, B = self.nlp.intervals_with_sensitivities(X[:-1], U)
         jac = self._template.copy()
         jac[self._a_rows, self._a_cols] = A.ravel()
         jac[self._b_rows, self._b_cols] = B.ravel()
         return _autodiff_output((xn - X[1:]).flatten(), jac, z)
 
 
-class DrakeNlpSolver:
-    """Ipopt or SNOPT on the multiple-shooting NLP (see module docstring)."""
+class MultipleShootingNlp:
+    """Ipopt or SNOPT on a multiple-shooting NLP (module docstring): the variables, the
+    quadratic costs, the bounds and the shooting defects of any OCP with
 
-    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings) -> None:
+    * ``q`` (nx,), ``r`` (nu,): diagonal stage weights; ``P`` (nx, nx): terminal weight;
+      ``s`` (nu,): the weight of the first input's change from the applied one;
+    * ``x_lb``, ``x_ub`` (nx,) on nodes 1..K and ``u_lb``, ``u_ub`` (nu,) on every input;
+
+    and of the intervals :meth:`intervals` / :meth:`intervals_with_sensitivities` integrate.
+    A subclass adds its OCP's own costs and constraints (:meth:`_add_problem_terms`) and
+    rewrites their bounds per solve (:meth:`_update_problem_terms`).
+    """
+
+    def __init__(self, ocp, settings: NmpcSettings, nx: int, nu: int, horizon: int) -> None:
         if settings.solver not in ("ipopt", "snopt"):
-            raise ValueError(f"DrakeNlpSolver needs solver 'ipopt' or 'snopt', "
+            raise ValueError(f"{type(self).__name__} needs solver 'ipopt' or 'snopt', "
                              f"got {settings.solver!r}")
-        self.ocp = ocp
-        self.settings = settings
-        N = ocp.N
+        self.ocp, self.settings = ocp, settings
+        self.nx, self.nu, self.horizon = nx, nu, horizon
+        N, nz = horizon, nx + nu
         prog = MathematicalProgram()
-        self.X = prog.NewContinuousVariables(N + 1, _NX, "x")
-        self.U = prog.NewContinuousVariables(N, NUM_INPUTS, "u")
+        self.X = prog.NewContinuousVariables(N + 1, nx, "x")
+        self.U = prog.NewContinuousVariables(N, nu, "u")
         self.prog = prog
         self.jacobian_evaluations = 0  #: defect-Jacobian evaluations (all chunks) this solve
 
         # Costs: one quadratic per node, reference written into the linear terms per solve.
         self._stage_costs = [
-            prog.AddQuadraticCost(np.eye(_NZ), np.zeros(_NZ), 0.0,
+            prog.AddQuadraticCost(np.eye(nz), np.zeros(nz), 0.0,
                                   np.concatenate([self.X[k], self.U[k]]), is_convex=True)
             for k in range(N)]
         self._terminal_cost = prog.AddQuadraticCost(
-            np.eye(_NX), np.zeros(_NX), 0.0, self.X[N], is_convex=True)
-        # Input-change penalty: fixed between consecutive inputs, u_0 against u_prev per solve.
+            np.eye(nx), np.zeros(nx), 0.0, self.X[N], is_convex=True)
+        # The first input's change from the one applied now, written per solve.
         self._first_change = prog.AddQuadraticCost(
-            np.eye(NUM_INPUTS), np.zeros(NUM_INPUTS), 0.0, self.U[0], is_convex=True)
-        S = settings.nlp_cost_scale * np.diag(ocp.s)
-        for k in range(1, N):
-            prog.AddQuadraticCost(2.0 * np.block([[S, -S], [-S, S]]), np.zeros(2 * NUM_INPUTS),
-                                  0.0, np.concatenate([self.U[k - 1], self.U[k]]),
-                                  is_convex=True)
+            np.eye(nu), np.zeros(nu), 0.0, self.U[0], is_convex=True)
 
         # Initial state, state and input bounds.
-        self._x0_bounds = prog.AddBoundingBoxConstraint(
-            np.zeros(_NX), np.zeros(_NX), self.X[0])
+        self._x0_bounds = prog.AddBoundingBoxConstraint(np.zeros(nx), np.zeros(nx), self.X[0])
         prog.AddBoundingBoxConstraint(np.tile(ocp.x_lb, N), np.tile(ocp.x_ub, N),
                                       self.X[1:].flatten())
         self._u_bounds = prog.AddBoundingBoxConstraint(np.tile(ocp.u_lb, N),
@@ -166,26 +169,27 @@ class DrakeNlpSolver:
         # Dynamics defects, one batched callback per chunk of consecutive intervals.
         size = settings.nlp_chunk
         self._chunks = [_DefectChunk(self, k0, min(k0 + size, N)) for k0 in range(0, N, size)]
-
-        # Sphere-surface constraints on (r_k, s_k), k = 1..N.
-        swing_vars = np.concatenate([self.X[1:, PredictionState.R], self.X[1:, PredictionState.S]])
-        sw = prog.AddConstraint(self._swing, np.full(2 * N, -np.inf),
-                                np.full(2 * N, ocp.swing_limit), swing_vars, "sphere surface")
-        self._swing_binding = sw
-        rows, cols = ocp.swing_jacobian_pattern(N)
-        sw.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
+        self._add_problem_terms()
 
         self.solver = IpoptSolver() if settings.solver == "ipopt" else SnoptSolver()
         self.options = self._solver_options(settings)
 
-    # Callbacks ---------------------------------------------------------------------------
-    def _swing(self, z: np.ndarray) -> np.ndarray:
-        N = self.ocp.N
-        v = ExtractValue(z)[:, 0] if z.dtype == object else np.asarray(z, dtype=float)
-        g, G = self.ocp.swing(v[:N], v[N:])
-        if z.dtype != object:
-            return g.flatten()
-        return _autodiff_output(g.flatten(), self.ocp.swing_jacobian(G), z)
+    # Hooks -------------------------------------------------------------------------------
+    def intervals(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """End states (M, nx) of the intervals from X (M, nx) under U (M, nu)."""
+        raise NotImplementedError
+
+    def intervals_with_sensitivities(self, X: np.ndarray, U: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """End states (M, nx) and their sensitivities A (M, nx, nx), B (M, nx, nu)."""
+        raise NotImplementedError
+
+    def _add_problem_terms(self) -> None:
+        """Add the OCP's own costs and constraints to :attr:`prog`."""
+
+    def _update_problem_terms(self) -> None:
+        """Rewrite the bounds of :meth:`_add_problem_terms`' constraints (they may move with
+        the OCP's model between solves)."""
 
     # Solve -------------------------------------------------------------------------------
     @staticmethod
@@ -211,9 +215,10 @@ class DrakeNlpSolver:
                 opts.SetOption(sid, name, value)
         return opts
 
-    def update(self, x0: np.ndarray, Xref: np.ndarray, u_prev: np.ndarray | None = None) -> None:
-        """Write the measured state, the reference (N+1, 12) and the applied input into the
-        program.
+    def update(self, x0: np.ndarray, Xref: np.ndarray, Uref: np.ndarray,
+               u_prev: np.ndarray | None = None) -> None:
+        """Write the measured state, the reference states (N+1, nx) and inputs (N, nu) and
+        the applied input into the program.
 
         The program's objective is the OCP cost times ``settings.nlp_cost_scale`` (same
         minimiser; it sets what the solvers' optimality tolerance means).
@@ -221,23 +226,23 @@ class DrakeNlpSolver:
         ocp, scale = self.ocp, self.settings.nlp_cost_scale
         self._x0_bounds.evaluator().set_bounds(x0, x0)
         # the bounds an adaptive controller moves with its model (SlungLoadOcp.set_model)
-        N = ocp.N
+        N, nu = self.horizon, self.nu
         self._u_bounds.evaluator().set_bounds(np.tile(ocp.u_lb, N), np.tile(ocp.u_ub, N))
-        self._swing_binding.evaluator().set_bounds(np.full(2 * N, -np.inf),
-                                                   np.full(2 * N, ocp.swing_limit))
+        self._update_problem_terms()
         stage_weights = scale * np.concatenate([ocp.q, ocp.r])
         for k, binding in enumerate(self._stage_costs):
-            set_quadratic_error_cost(binding, stage_weights,
-                                     np.concatenate([Xref[k], ocp.u_ref]))
+            set_quadratic_error_cost(binding, stage_weights, np.concatenate([Xref[k], Uref[k]]))
         set_quadratic_error_cost(self._terminal_cost, scale * ocp.P, Xref[-1])
-        first = np.zeros(NUM_INPUTS) if u_prev is None else scale * ocp.s
+        first = np.zeros(nu) if u_prev is None else scale * ocp.s
         set_quadratic_error_cost(self._first_change, first,
-                                 np.zeros(NUM_INPUTS) if u_prev is None else u_prev)
+                                 np.zeros(nu) if u_prev is None else u_prev)
 
-    def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
-              U_guess: np.ndarray, u_prev: np.ndarray | None = None) -> SolveResult:
-        """Solve from the guess; the result's X, U are the solver's last iterate."""
-        self.update(x0, Xref, u_prev)
+    def solve_towards(self, x0: np.ndarray, Xref: np.ndarray, Uref: np.ndarray,
+                      X_guess: np.ndarray, U_guess: np.ndarray,
+                      u_prev: np.ndarray | None = None) -> SolveResult:
+        """Solve from the guess towards the reference states and inputs; the result's X, U
+        are the solver's last iterate."""
+        self.update(x0, Xref, Uref, u_prev)
         guess = np.empty(self.prog.num_vars())
         guess[self._guess_index] = np.concatenate([X_guess.flatten(), U_guess.flatten()])
         self.jacobian_evaluations = 0
@@ -274,3 +279,55 @@ class DrakeNlpSolver:
         if info in _SNOPT_TIME:
             return STATUS_TIME_LIMIT, message
         return STATUS_SOLVER_FAILURE, message
+
+
+class DrakeNlpSolver(MultipleShootingNlp):
+    """Ipopt or SNOPT on the single vehicle's multiple-shooting NLP (module docstring): the
+    generic problem plus the input-change penalty between consecutive inputs and the
+    sphere-surface constraints."""
+
+    def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings) -> None:
+        super().__init__(ocp, settings, _NX, NUM_INPUTS, ocp.N)
+
+    def intervals(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        return self.ocp.integrator.integrate(X, U)
+
+    def intervals_with_sensitivities(self, X: np.ndarray, U: np.ndarray
+                                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.ocp.integrator.integrate_with_sensitivities(X, U)
+
+    def _add_problem_terms(self) -> None:
+        ocp, prog, N = self.ocp, self.prog, self.horizon
+        # Input-change penalty between consecutive inputs (fixed).
+        S = self.settings.nlp_cost_scale * np.diag(ocp.s)
+        for k in range(1, N):
+            prog.AddQuadraticCost(2.0 * np.block([[S, -S], [-S, S]]), np.zeros(2 * NUM_INPUTS),
+                                  0.0, np.concatenate([self.U[k - 1], self.U[k]]),
+                                  is_convex=True)
+        # Sphere-surface constraints on (r_k, s_k), k = 1..N.
+        swing_vars = np.concatenate([self.X[1:, PredictionState.R], self.X[1:, PredictionState.S]])
+        sw = prog.AddConstraint(self._swing, np.full(2 * N, -np.inf),
+                                np.full(2 * N, ocp.swing_limit), swing_vars, "sphere surface")
+        self._swing_binding = sw
+        rows, cols = ocp.swing_jacobian_pattern(N)
+        sw.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
+
+    def _update_problem_terms(self) -> None:
+        # the bound an adaptive controller moves with its model (SlungLoadOcp.set_model)
+        N = self.horizon
+        self._swing_binding.evaluator().set_bounds(np.full(2 * N, -np.inf),
+                                                   np.full(2 * N, self.ocp.swing_limit))
+
+    def _swing(self, z: np.ndarray) -> np.ndarray:
+        N = self.horizon
+        v = ExtractValue(z)[:, 0] if z.dtype == object else np.asarray(z, dtype=float)
+        g, G = self.ocp.swing(v[:N], v[N:])
+        if z.dtype != object:
+            return g.flatten()
+        return _autodiff_output(g.flatten(), self.ocp.swing_jacobian(G), z)
+
+    def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
+              U_guess: np.ndarray, u_prev: np.ndarray | None = None) -> SolveResult:
+        """Solve from the guess towards the reference (N+1, 12) and the hover input."""
+        return self.solve_towards(x0, Xref, np.tile(self.ocp.u_ref, (self.horizon, 1)),
+                                  X_guess, U_guess, u_prev)
