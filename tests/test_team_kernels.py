@@ -156,9 +156,8 @@ def test_a_changed_model_changes_the_results_without_a_recompile() -> None:
     kernels = TeamKernels(first)
     X, U = _samples(first, kernels, 4, seed=4)
     before = kernels.derivatives(X, U)
-    compiled = {k: len(k.signatures) for k in (team_kernels._derivatives_kernel,
-                                               team_kernels._sensitivities_kernel,
-                                               team_kernels._tensions_kernel)}
+    compiled = {k: len(k.signatures) for k in (team_kernels._point_kernel,
+                                               team_kernels._interval_kernel)}
     kernels.set_model(second)
     after = kernels.derivatives(X, U)
     assert kernels.model is second

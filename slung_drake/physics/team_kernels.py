@@ -357,11 +357,8 @@ def _rk4(x, u, xd, ud, h, substeps, masses, arms, lengths, consts, rigid, work, 
     n, K = xd.shape
     for _ in range(substeps):
         for stage in range(4):
-            if stage == 0:
-                _rates(x, u, xd, ud, masses, arms, lengths, consts, rigid, work, kk, kkd, t, td)
-            else:
-                _rates(xs, u, xsd, ud, masses, arms, lengths, consts, rigid, work, kk, kkd, t,
-                       td)
+            at, atd = (x, xd) if stage == 0 else (xs, xsd)  # one call site: one inlined copy
+            _rates(at, u, atd, ud, masses, arms, lengths, consts, rigid, work, kk, kkd, t, td)
             weight = 1.0 if stage == 0 or stage == 3 else 2.0
             ahead = 0.5 * h if stage < 2 else h
             for r in range(n):
@@ -392,9 +389,11 @@ def _rk4_scratch(n, N, K):
 @njit(cache=True, error_model="numpy")
 def _seed(seeded, m, xd, ud):
     """The unit tangents: seed j < len(seeded) is state column ``seeded[j]``, the rest the
-    inputs in order."""
+    inputs in order (none where the tangents have no columns)."""
     xd[:, :] = 0.0
     ud[:, :] = 0.0
+    if xd.shape[1] == 0:
+        return
     for j in range(seeded.shape[0]):
         xd[seeded[j], j] = 1.0
     for j in range(m):
@@ -402,58 +401,68 @@ def _seed(seeded, m, xd, ud):
 
 
 @njit(cache=True, error_model="numpy")
-def _derivatives_kernel(X, U, masses, arms, lengths, consts, rigid):
-    """f at every row of X (M, n), U (M, 3N): (M, n)."""
-    M, n = X.shape
-    N = masses.shape[0]
-    out = np.empty_like(X)
-    work = _workspace(N, 0)
-    none, t, td = np.empty((n, 0)), np.empty(N), np.empty((N, 0))
-    f, fd = np.empty(n), np.empty((n, 0))
-    for c in range(M):
-        _rates(X[c], U[c], none, np.empty((U.shape[1], 0)), masses, arms, lengths, consts,
-               rigid, work, f, fd, t, td)
-        out[c] = f
-    return out
-
-
-@njit(cache=True, error_model="numpy")
-def _integrate_kernel(X, U, h, substeps, masses, arms, lengths, consts, rigid):
-    """RK4 end states (M, n) from the rows of X under the rows of U."""
-    M, n = X.shape
-    N = masses.shape[0]
-    out = np.empty_like(X)
-    work, scratch = _workspace(N, 0), _rk4_scratch(n, N, 0)
-    x, xd, ud = np.empty(n), np.empty((n, 0)), np.empty((U.shape[1], 0))
-    for c in range(M):
-        x[:] = X[c]
-        _rk4(x, U[c], xd, ud, h, substeps, masses, arms, lengths, consts, rigid, work, scratch)
-        out[c] = x
-    return out
-
-
-@njit(cache=True, error_model="numpy")
-def _sensitivities_kernel(X, U, h, substeps, seeded, masses, arms, lengths, consts, rigid):
-    """RK4 end states (M, n) and their derivatives with respect to the start state (M, n, n)
-    and the input (M, n, 3N), the payload's position and velocity columns from the
-    translation and common-velocity invariances (module docstring)."""
+def _point_kernel(X, U, seeded, masses, arms, lengths, consts, rigid, jacobians):
+    """f (M, n) and the tensions (M, N) at the rows of X (M, n), U (M, 3N) and, if
+    ``jacobians``, the tensions' derivatives (M, N, n) and (M, N, 3N) (else (M, N, 0)), the
+    payload's position and velocity columns minus the vehicles' sums (module docstring)."""
     M, n = X.shape
     m = U.shape[1]
     N = masses.shape[0]
     ns = seeded.shape[0]
-    K = ns + m
+    K = ns + m if jacobians else 0
+    base, ivel = (12, 6) if rigid else (6, 3)
+    F = np.empty_like(X)
+    tens = np.empty((M, N))
+    Tx = np.zeros((M, N, n if jacobians else 0))
+    Tu = np.zeros((M, N, m if jacobians else 0))
+    work = _workspace(N, K)
+    xd, ud = np.empty((n, K)), np.empty((m, K))
+    fd, td = np.empty((n, K)), np.empty((N, K))
+    _seed(seeded, m, xd, ud)
+    for c in range(M):
+        _rates(X[c], U[c], xd, ud, masses, arms, lengths, consts, rigid, work, F[c], fd,
+               tens[c], td)
+        if jacobians:
+            for r in range(N):
+                for j in range(ns):
+                    Tx[c, r, seeded[j]] = td[r, j]
+                for j in range(m):
+                    Tu[c, r, j] = td[r, ns + j]
+                for j in range(3):
+                    for i in range(N):  # a vehicle column's seed is its index less 6
+                        o = base + _VEHICLE * i - 6
+                        Tx[c, r, j] -= td[r, o + j]
+                        Tx[c, r, ivel + j] -= td[r, o + 3 + j]
+    return F, tens, Tx, Tu
+
+
+@njit(cache=True, error_model="numpy")
+def _interval_kernel(X, U, h, substeps, seeded, masses, arms, lengths, consts, rigid,
+                     sensitivities):
+    """``substeps`` RK4 steps of h [s] from every row of X (M, n) under the row of U (M, 3N)
+    held constant: the end states (M, n) and, if ``sensitivities``, their derivatives with
+    respect to the start state (M, n, n) and the input (M, n, 3N) (else (M, n, 0)), the
+    payload's position and velocity columns from the translation and common-velocity
+    invariances (module docstring)."""
+    M, n = X.shape
+    m = U.shape[1]
+    N = masses.shape[0]
+    ns = seeded.shape[0]
+    K = ns + m if sensitivities else 0
     base, ivel = (12, 6) if rigid else (6, 3)
     duration = h * substeps
     Xn = np.empty_like(X)
-    A = np.empty((M, n, n))
-    B = np.empty((M, n, m))
+    A = np.empty((M, n, n if sensitivities else 0))
+    B = np.empty((M, n, m if sensitivities else 0))
     work, scratch = _workspace(N, K), _rk4_scratch(n, N, K)
-    x, xd, ud = np.empty(n), np.empty((n, K)), np.empty((m, K))
+    xd, ud = np.empty((n, K)), np.empty((m, K))
     for c in range(M):
-        x[:] = X[c]
+        Xn[c] = X[c]
         _seed(seeded, m, xd, ud)
-        _rk4(x, U[c], xd, ud, h, substeps, masses, arms, lengths, consts, rigid, work, scratch)
-        Xn[c] = x
+        _rk4(Xn[c], U[c], xd, ud, h, substeps, masses, arms, lengths, consts, rigid, work,
+             scratch)
+        if not sensitivities:
+            continue
         for r in range(n):
             for j in range(ns):
                 A[c, r, seeded[j]] = xd[r, j]
@@ -477,41 +486,6 @@ def _sensitivities_kernel(X, U, h, substeps, seeded, masses, arms, lengths, cons
                 A[c, o + 3 + j, ivel + j] += 1.0
                 A[c, o + j, ivel + j] += duration
     return Xn, A, B
-
-
-@njit(cache=True, error_model="numpy")
-def _tensions_kernel(X, U, seeded, masses, arms, lengths, consts, rigid, jacobians):
-    """Tensions (M, N) at the rows of X, U and, if ``jacobians``, their derivatives (M, N, n)
-    and (M, N, 3N) (payload position and velocity columns minus the vehicles' sums)."""
-    M, n = X.shape
-    m = U.shape[1]
-    N = masses.shape[0]
-    ns = seeded.shape[0]
-    K = ns + m if jacobians else 0
-    base, ivel = (12, 6) if rigid else (6, 3)
-    tens = np.empty((M, N))
-    Tx = np.zeros((M, N, n if jacobians else 0))
-    Tu = np.zeros((M, N, m if jacobians else 0))
-    work = _workspace(N, K)
-    xd, ud = np.empty((n, K)), np.empty((m, K))
-    f, fd, t, td = np.empty(n), np.empty((n, K)), np.empty(N), np.empty((N, K))
-    if jacobians:
-        _seed(seeded, m, xd, ud)
-    for c in range(M):
-        _rates(X[c], U[c], xd, ud, masses, arms, lengths, consts, rigid, work, f, fd, t, td)
-        tens[c] = t
-        if jacobians:
-            for r in range(N):
-                for j in range(ns):
-                    Tx[c, r, seeded[j]] = td[r, j]
-                for j in range(m):
-                    Tu[c, r, j] = td[r, ns + j]
-                for j in range(3):
-                    for i in range(N):
-                        o = base + _VEHICLE * i
-                        Tx[c, r, j] -= td[r, o + j - 6]
-                        Tx[c, r, ivel + j] -= td[r, o + 3 + j - 6]
-    return tens, Tx, Tu
 
 
 # The Python interface ------------------------------------------------------------------------
@@ -569,32 +543,32 @@ class TeamKernels:
 
     def derivatives(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """``x_dot = f(x, u)`` (M, n) at every row."""
-        return _derivatives_kernel(*self._batch(X, U), *self._constants)
+        return _point_kernel(*self._batch(X, U), self.seeded, *self._constants, False)[0]
 
     def integrate(self, X: np.ndarray, U: np.ndarray, step: float, substeps: int
                   ) -> np.ndarray:
         """The end states (M, n) of ``substeps`` classical RK4 steps of ``step`` [s] from
         every row of X under the row of U held constant."""
-        return _integrate_kernel(*self._batch(X, U), float(step), int(substeps),
-                                 *self._constants)
+        return _interval_kernel(*self._batch(X, U), float(step), int(substeps), self.seeded,
+                                *self._constants, False)[0]
 
     def integrate_with_sensitivities(self, X: np.ndarray, U: np.ndarray, step: float,
                                      substeps: int
                                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`integrate`'s end states ``Xn`` (M, n) and their exact derivatives (to
         rounding) ``A = dXn/dX`` (M, n, n) and ``B = dXn/dU`` (M, n, 3N), of the RK4 map."""
-        return _sensitivities_kernel(*self._batch(X, U), float(step), int(substeps),
-                                     self.seeded, *self._constants)
+        return _interval_kernel(*self._batch(X, U), float(step), int(substeps), self.seeded,
+                                *self._constants, True)
 
     def tensions(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """The cable tensions (M, N) [N] (the model assumes them positive)."""
-        return _tensions_kernel(*self._batch(X, U), self.seeded, *self._constants, False)[0]
+        return _point_kernel(*self._batch(X, U), self.seeded, *self._constants, False)[1]
 
     def tensions_with_jacobians(self, X: np.ndarray, U: np.ndarray
                                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The tensions ``t`` (M, N) [N] and their derivatives ``dt/dx`` (M, N, n) and
         ``dt/du`` (M, N, 3N)."""
-        return _tensions_kernel(*self._batch(X, U), self.seeded, *self._constants, True)
+        return _point_kernel(*self._batch(X, U), self.seeded, *self._constants, True)[1:]
 
 
 def compile_kernels() -> None:
@@ -607,11 +581,9 @@ def compile_kernels() -> None:
     X[0, 2] = 1.0
     constants = (np.ones(1), np.zeros((1, 3)), np.ones(1), np.ones(6), False)
     seeded = np.arange(6, 14)
-    _derivatives_kernel(X, U, *constants)
-    _integrate_kernel(X, U, 0.1, 1, *constants)
-    _sensitivities_kernel(X, U, 0.1, 1, seeded, *constants)
-    for jacobians in (False, True):
-        _tensions_kernel(X, U, seeded, *constants, jacobians)
+    for flag in (False, True):
+        _point_kernel(X, U, seeded, *constants, flag)
+        _interval_kernel(X, U, 0.1, 1, seeded, *constants, flag)
     _compiled.append(True)
 
 
