@@ -6,8 +6,9 @@ the NMPC and the estimator), the rotor aerodynamics and blade flapping (:mod:`.r
 (:mod:`.aero`), the hybrid cable's geometry, snap and views (:mod:`.cable`), the frames: ZYX
 Euler angles, body-axis rotation and the specific force (:mod:`.frames`), and the models'
 envelope and the errors raised outside it (:mod:`.envelope`); a team's cables and payload
-(:mod:`.team`) and the team's prediction model (:mod:`.team_model`). Frames, units and signs:
-docs/model.md#frames-units-and-signs (inertial z down, thrust negative, SI).
+(:mod:`.team`), the team's prediction model (:mod:`.team_model`) and its compiled batched
+kernels with exact RK4 sensitivities for a team NMPC (:mod:`.team_kernels`). Frames, units
+and signs: docs/model.md#frames-units-and-signs (inertial z down, thrust negative, SI).
 
 May import: :mod:`slung_drake.params`, :mod:`slung_drake.layouts`,
 :mod:`slung_drake.loop_linalg` (the layers below; ``pyproject.toml``'s import-linter contract,
