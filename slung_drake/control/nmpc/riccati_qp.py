@@ -51,7 +51,8 @@ _FAST = {"reassoc", "contract", "nsz", "arcp"}
 PIVOT_FLOOR = 1e-13
 #: Status codes of the kernel.
 _CONVERGED, _ITERATION_LIMIT, _NON_FINITE = 0, 1, 2
-_MESSAGES = {_CONVERGED: "converged", _ITERATION_LIMIT: "iteration limit (infeasible or ill-posed?)",
+_MESSAGES = {_CONVERGED: "converged",
+             _ITERATION_LIMIT: "iteration limit (infeasible or ill-posed?)",
              _NON_FINITE: "non-finite value in the iteration (bad data or a diverging problem)"}
 
 
@@ -122,7 +123,8 @@ class StageQp:
 
     def cost(self, X: np.ndarray, U: np.ndarray) -> float:
         """The objective at states X (K+1, nx) and inputs U (K, nu)."""
-        quad = 0.5 * (np.einsum("ki,kij,kj->", X, self.Q, X) + np.einsum("ki,kij,kj->", U, self.R, U))
+        quad = 0.5 * (np.einsum("ki,kij,kj->", X, self.Q, X)
+                      + np.einsum("ki,kij,kj->", U, self.R, U))
         return float(quad + np.einsum("ki,kij,kj->", U, self.S, X[:-1])
                      + np.sum(self.q * X) + np.sum(self.r * U))
 
@@ -529,10 +531,14 @@ def _ipm(Hc, gc, BA, c, Cst, h, mask, x0, nu, tol, max_iterations):
                     mu_aff += (s[k, i] + alpha * ds[k, i]) * (lam[k, i] + alpha * dlam[k, i])
         mu_aff = mu_aff / n_active if n_active else 0.0
         sigma = (mu_aff / mu) ** 3 if mu > 0.0 else 0.0
-        # Corrector: rc = s lam + ds_aff dlam_aff - sigma mu.
+        # Corrector: rc = s lam + ds_aff dlam_aff - target, the centring target sigma mu
+        # floored at a tenth of the tolerance: s and lam going to zero much faster than the
+        # stationarity converges only makes W = lam / s, and the Riccati factors' cancellation
+        # errors, huge (measured: stationarity stalling at ~1e-9 with s' lam / n ~ 1e-15).
+        target = max(sigma * mu, 0.1 * tol * scale)
         for k in range(K + 1):
             for i in range(ni):
-                rc[k, i] = s[k, i] * lam[k, i] + ds[k, i] * dlam[k, i] - sigma * mu
+                rc[k, i] = s[k, i] * lam[k, i] + ds[k, i] * dlam[k, i] - target
         _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
                 dZ, pi_new, ds, dlam, p, y, v, gt, tmp)
         alpha = min(1.0, 0.995 * min(_max_step(s, ds, mask), _max_step(lam, dlam, mask)))
@@ -612,3 +618,46 @@ def solve_stage_qp(qp: StageQp, tol: float = 1e-8, max_iterations: int = 50) -> 
         lam_u_lb=lam[:K, o[0]:o[1]].copy(), lam_u_ub=lam[:K, o[1]:o[2]].copy(),
         lam_x_lb=lam[:, o[2]:o[3]].copy(), lam_x_ub=lam[:, o[3]:o[4]].copy(),
         lam_d=lam[:, o[4]:].copy(), residuals=(float(res_d), float(res_p), float(mu)))
+
+
+def condense_stage_qp(qp: StageQp) -> tuple[np.ndarray, ...]:
+    """The same QP condensed onto the inputs, in :func:`~.dense_qp.solve_dense_qp`'s form.
+
+    With ``X = w + G U`` (U stacked (K nu,), ``w`` (K+1, nx), ``G`` (K+1, nx, K nu) from the
+    dynamics), returns ``(H, g, lb, ub, C, b, w, G)``: the cost ``0.5 U' H U + g' U`` (up to a
+    constant), the input box and the state bounds and general rows as ``C U <= b`` (the finite
+    ones only). A reference form for cross-checks and baselines: forming it costs
+    ``O(K^3 nu^2 nx)`` flops, solving it ``O((K nu)^3)`` per interior-point iteration.
+    """
+    K, nx, nu, _ = qp.sizes
+    n = K * nu
+    G = np.zeros((K + 1, nx, n))
+    w = np.empty((K + 1, nx))
+    w[0] = qp.x0
+    for k in range(K):
+        w[k + 1] = qp.A[k] @ w[k] + qp.c[k]
+        G[k + 1, :, :k * nu] = qp.A[k] @ G[k, :, :k * nu]
+        G[k + 1, :, k * nu:(k + 1) * nu] = qp.B[k]
+    E = np.zeros((K, nu, n))                       # u_k = E_k U
+    for k in range(K):
+        E[k, :, k * nu:(k + 1) * nu] = np.eye(nu)
+    Gt = G.transpose(0, 2, 1)
+    SG = qp.S @ G[:K]                              # (K, nu, n)
+    ESG = np.sum(E.transpose(0, 2, 1) @ SG, axis=0)
+    H = np.sum(Gt @ qp.Q @ G, axis=0) + ESG + ESG.T
+    for k in range(K):
+        H[k * nu:(k + 1) * nu, k * nu:(k + 1) * nu] += qp.R[k]
+    g = (np.einsum("kan,ka->n", G, np.einsum("kij,kj->ki", qp.Q, w) + qp.q)
+         + np.einsum("kan,ka->n", E, np.einsum("kij,kj->ki", qp.S, w[:K]) + qp.r))
+    rows, rhs = [], []
+    for k in range(1, K + 1):
+        hi, lo = np.isfinite(qp.x_ub[k]), np.isfinite(qp.x_lb[k])
+        rows += [G[k][hi], -G[k][lo]]
+        rhs += [qp.x_ub[k][hi] - w[k][hi], w[k][lo] - qp.x_lb[k][lo]]
+    for k in range(K + 1):
+        on = np.isfinite(qp.d[k])
+        Ck = qp.Cx[k] @ G[k] + (qp.Cu[k] @ E[k] if k < K else 0.0)
+        rows.append(Ck[on])
+        rhs.append(qp.d[k][on] - qp.Cx[k][on] @ w[k])
+    return (0.5 * (H + H.T), g, qp.u_lb.reshape(-1), qp.u_ub.reshape(-1),
+            np.concatenate(rows), np.concatenate(rhs), w, G)
