@@ -7,6 +7,8 @@
   model's analytic batched Jacobians (:mod:`slung_drake.physics.jacobians`).
 * :mod:`.nlp` -- Drake ``MathematicalProgram`` solved by Ipopt or SNOPT.
 * :mod:`.sqp` -- Gauss-Newton SQP: real-time iteration ("rti") and converged ("sqp").
+* :mod:`.riccati_qp` -- stage-wise QP by a Riccati-recursion interior point (HPIPM-style),
+  for QPs too large to condense (team sizes); not yet wired into the SQP.
 
 The Drake block is :class:`slung_drake.systems.nmpc.NmpcController`.
 """
