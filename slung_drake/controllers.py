@@ -220,6 +220,36 @@ def _team_lqr(scenario: TeamScenario) -> System:
                              initial_yaw=scenario.initial.payload_rpy[2])
 
 
+def _team_nmpc(scenario: TeamScenario, solver: str | None = None) -> System:
+    """The team NMPC (:mod:`slung_drake.systems.team_nmpc`): multiple shooting over the team
+    prediction model with the file's ``[nmpc]`` settings (``solver`` overrides its solver),
+    ``[weights]``, Table 1's vehicle bounds and ``[team]``'s tension, spacing and payload-tilt
+    bounds; the hover of its cost at the file's spread (the cable vertical for a team of one)."""
+    import numpy as np
+
+    from slung_drake.control.nmpc.team_ocp import TeamOcpBounds
+    from slung_drake.physics.team_model import TeamPredictionModel
+    from slung_drake.systems.nmpc import reserved_thrust_bound
+    from slung_drake.systems.team_nmpc import TeamNmpcController
+
+    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
+                                            scenario.members, scenario.environment)
+    settings = (scenario.nmpc if solver is None
+                else dataclasses.replace(scenario.nmpc, solver=solver))
+    bounds = TeamOcpBounds(tension_min=scenario.team.min_tension,
+                           tension_max=scenario.max_tension,
+                           min_distance=scenario.team.min_vehicle_distance,
+                           payload_tilt_max=scenario.team.max_payload_tilt)
+    spread = scenario.team.cable_angle if scenario.num_vehicles > 1 else 0.0
+    # The plan keeps each vehicle's torque reserve, as one vehicle's NMPC does: the most
+    # loaded vehicle's hover thrust sets the share the reserve may take.
+    hover_thrust = float(np.min(model.hover((0.0, 0.0, 0.0), spread)[1][2::3]))
+    constraints = dataclasses.replace(scenario.constraints, thrust_min=max(
+        scenario.constraints.thrust_min,
+        reserved_thrust_bound(scenario.vehicle, scenario.environment, settings, hover_thrust)))
+    return TeamNmpcController(model, spread, settings, bounds, scenario.weights, constraints)
+
+
 #: The built-in controllers, in their listing order.
 BUILTIN: tuple[ControllerEntry, ...] = (
     ControllerEntry(
@@ -227,7 +257,7 @@ BUILTIN: tuple[ControllerEntry, ...] = (
         "the paper's nonlinear MPC: multiple shooting over the prediction model, every "
         "Table 1 constraint (docs/nmpc.md)",
         options=("solver",), solve_times=True, failures=True, plans=True, disturbance=True,
-        adaptive=True, design_problem=_nmpc_problem,
+        adaptive=True, design_problem=_nmpc_problem, team=_team_nmpc,
         paper={"load_displacement": {"ground_contact": False, "settling_s": 4.0},
                "wind_gust": {"ground_contact": False},
                "waypoint_square": {"rmsd_quad_m": 0.064, "rmsd_load_m": 0.091},

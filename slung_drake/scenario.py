@@ -48,8 +48,9 @@ docs/model.md#teams-several-vehicles-one-payload): ``[payload]``, one ``[[vehicl
 per vehicle (attachment, cable length, restitution), ``[team]`` (spread, spacing, tension
 bounds), ``[initial]`` ``payload_position`` and ``payload_rpy``, a ``[reference]`` of the
 payload with a ``yaw_schedule`` for a rigid one, and the shared ``[vehicle]``,
-``[environment]``, ``[constraints]``, ``[weights]`` (the team LQR's), ``[gust]`` and
-``[low_level]``.
+``[environment]``, ``[constraints]``, ``[weights]`` (the team LQR's and NMPC's), ``[gust]``,
+``[low_level]`` and ``[nmpc]`` (the team NMPC's: the keys of ``TEAM_NMPC_KEYS`` over
+``TEAM_NMPC_DEFAULTS``, :mod:`slung_drake.params.team`).
 """
 
 from __future__ import annotations
@@ -94,6 +95,8 @@ from slung_drake.params.scenario import (
     WaypointSpec,
 )
 from slung_drake.params.team import (
+    TEAM_NMPC_DEFAULTS,
+    TEAM_NMPC_KEYS,
     PayloadParams,
     TeamInitial,
     TeamMember,
@@ -400,7 +403,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | 
 
 _TEAM_KEYS = {"name", "description", "duration", "controllers", "vehicle", "environment",
               "constraints", "payload", "vehicles", "team", "initial", "reference", "gust",
-              "low_level", "weights"}
+              "low_level", "weights", "nmpc"}
 _TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight")
 #: Most vehicles in one team (the payload block's: its tension LCP is solved exactly).
 MAX_TEAM_SIZE = MAX_VEHICLES
@@ -446,7 +449,7 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         team=team, initial=initial, reference=reference,
         low_level=_read_low_level(reader, vehicle), yaw_schedule=yaw_schedule,
         gust=reader.params("gust", GustParams) if "gust" in data else None,
-        weights=reader.params("weights", TeamWeights))
+        weights=reader.params("weights", TeamWeights), nmpc=_read_team_nmpc(reader))
     try:
         scenario.gains  # noqa: B018 (checks the spread and the tension bounds together)
     except ParameterError as error:
@@ -460,6 +463,18 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         if problem is not None:
             raise reader.fail("controllers", problem)
     return scenario
+
+
+def _read_team_nmpc(reader: TableReader) -> NmpcSettings:
+    """A team file's ``[nmpc]``: :data:`~slung_drake.params.team.TEAM_NMPC_KEYS` only, over
+    :data:`~slung_drake.params.team.TEAM_NMPC_DEFAULTS`."""
+    data = reader.section("nmpc")
+    for key in data:
+        if key not in TEAM_NMPC_KEYS:
+            raise reader.fail(f"nmpc.{key}", "is not a team NMPC setting (its QP is the "
+                              "Riccati interior point, its integrator RK4); allowed: "
+                              f"{', '.join(TEAM_NMPC_KEYS)}")
+    return reader.params("nmpc", NmpcSettings, **TEAM_NMPC_DEFAULTS)
 
 
 def _read_members(reader: TableReader, payload: PayloadParams) -> tuple[TeamMember, ...]:

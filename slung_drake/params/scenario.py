@@ -42,6 +42,7 @@ from slung_drake.params.physical import (
     VehicleParams,
 )
 from slung_drake.params.team import (
+    TEAM_NMPC_DEFAULTS,
     PayloadParams,
     TeamGains,
     TeamInitial,
@@ -184,8 +185,10 @@ class TeamScenario:
     #: (t [s], yaw [rad]) knots of the payload's yaw, held before the first and after the last
     yaw_schedule: tuple[tuple[float, float], ...] = ()
     gust: GustParams | None = None
-    #: the team LQR's weights (a team file's optional ``[weights]``)
+    #: the team LQR's and the team NMPC's weights (a team file's optional ``[weights]``)
     weights: TeamWeights = field(default_factory=TeamWeights)
+    #: the team NMPC's settings (a team file's optional ``[nmpc]``, TEAM_NMPC_DEFAULTS)
+    nmpc: NmpcSettings = field(default_factory=lambda: NmpcSettings(**TEAM_NMPC_DEFAULTS))
 
     @property
     def num_vehicles(self) -> int:

@@ -24,7 +24,7 @@ from slung_drake.params.physical import COORDINATE, EnvironmentParams, VehiclePa
 
 __all__ = ["PAYLOAD_KINDS", "PAYLOAD_SHAPES", "PayloadParams", "TeamMember", "TeamParams",
            "TeamInitial", "rotor_span", "default_max_tension", "TENSION_SOLVERS", "TeamGains",
-           "TeamWeights"]
+           "TeamWeights", "TEAM_NMPC_DEFAULTS", "TEAM_NMPC_KEYS"]
 
 #: ``"point"``: every cable at the payload's one point, no attitude; ``"rigid"``: a 6-DoF body.
 PAYLOAD_KINDS: tuple[str, ...] = ("point", "rigid")
@@ -130,11 +130,20 @@ class TeamParams(ParamSet):
     min_tension: float = ranged(1.0, NON_NEGATIVE, "least tension a controller plans [N]")
     max_tension: float = ranged(0.0, NON_NEGATIVE,
                                 "most tension a controller plans [N] (0: the default)")
+    #: 30 deg: a plate tilted more than this spills what it carries; the NMPC plans within it
+    max_payload_tilt_deg: float = ranged(30.0, Range(0.0, 89.0, lo_open=True),
+                                         "largest payload roll or pitch a controller plans "
+                                         "[deg] (rigid payloads)")
 
     @property
     def cable_angle(self) -> float:
         """The spread [rad]."""
         return math.radians(self.cable_angle_deg)
+
+    @property
+    def max_payload_tilt(self) -> float:
+        """The payload's roll and pitch bound [rad]."""
+        return math.radians(self.max_payload_tilt_deg)
 
 
 @dataclass(frozen=True)
@@ -162,6 +171,22 @@ def spread_directions(attachments: np.ndarray, rotation: np.ndarray) -> np.ndarr
         out[i, :2] = math.cos(angle), math.sin(angle)
     return out
 
+
+#: A team file's ``[nmpc]`` defaults where they differ from one vehicle's (NmpcSettings): a
+#: 2 s horizon of 20 intervals (the payload's pendulum period on 1 m cables is 2 s), updates
+#: at 50 Hz as for one vehicle, and no rate-change weight: the team OCP weighs only its
+#: first input's change (a penalty between later inputs would couple the Riccati stages),
+#: and that alone made team_plate's flight oscillate into motor clipping (rates alternating
+#: +-3 rad/s within 3 s at 10; payload RMSD 0.05 m over 6 s without it, no clipping). The
+#: team NMPC's QP is always the Riccati interior point and its integrator RK4, so a team
+#: file's ``[nmpc]`` takes only TEAM_NMPC_KEYS.
+TEAM_NMPC_DEFAULTS: dict[str, float | int | str] = {"horizon": 20, "step": 0.1,
+                                                    "control_period": 0.02,
+                                                    "rate_change_weight": 0.0}
+#: The ``[nmpc]`` keys a team file may set.
+TEAM_NMPC_KEYS: tuple[str, ...] = (
+    "solver", "horizon", "step", "substeps", "control_period", "max_iterations", "time_budget",
+    "tolerance", "constraint_tolerance", "nlp_cost_scale", "nlp_chunk", "rate_change_weight")
 
 #: Solvers the tension QP may use through Drake's ``MathematicalProgram``.
 TENSION_SOLVERS = ("clarabel", "osqp")

@@ -83,7 +83,9 @@ def thrust_needs(scenario: Scenario) -> list[ThrustNeed]:
     vehicle, load, env = scenario.vehicle, scenario.load, scenario.environment
     motors = _motor_thrust(scenario)
     planned = -max(scenario.constraints.thrust_min,
-                   reserved_thrust_bound(vehicle, scenario.believed_load, env, scenario.nmpc))
+                   reserved_thrust_bound(vehicle, env, scenario.nmpc,
+                                         -(vehicle.mass + scenario.believed_load.mass)
+                                         * env.gravity))
     weight = (vehicle.mass + load.mass) * env.gravity
 
     def need(what: str, thrust: float) -> ThrustNeed:

@@ -101,21 +101,22 @@ RECOVERY_STEP = 0.5
 _LIMITED = (STATUS_ITERATION_LIMIT, STATUS_TIME_LIMIT)
 
 
-def reserved_thrust_bound(vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
-                          settings: NmpcSettings) -> float:
+def reserved_thrust_bound(vehicle: VehicleParams, env: EnvironmentParams,
+                          settings: NmpcSettings, hover_thrust: float) -> float:
     """The NMPC's strongest planned thrust [N] (negative): room left for attitude control.
 
     Table 1's -1.6 M g is all four rotors at full speed, which leaves no torque at all. The
     plan stops where each of roll and pitch still has ``settings.torque_reserve`` [N m] with
     the thrust kept (:meth:`MotorEnvelope.thrust_with_reserve`), except that the reserve may
-    take at most ``settings.reserve_share`` of the thrust margin between hover and the motors'
-    full thrust, so a heavily loaded vehicle can still plan above hover.
+    take at most ``settings.reserve_share`` of the thrust margin between the vehicle's hover
+    thrust ``hover_thrust`` [N] (negative: ``-(M + m) g`` with a load, a team vehicle's share
+    of the payload in a team) and the motors' full thrust, so a heavily loaded vehicle can
+    still plan above hover.
     """
     envelope = MotorEnvelope(RotorModel.from_params(vehicle, env), vehicle.min_rotor_speed,
                              vehicle.max_rotor_speed)
     strongest = envelope.thrust_range[0]
-    hover = -(vehicle.mass + load.mass) * env.gravity
-    floor = hover + (1.0 - settings.reserve_share) * (strongest - hover)
+    floor = hover_thrust + (1.0 - settings.reserve_share) * (strongest - hover_thrust)
     return min(envelope.thrust_with_reserve(settings.torque_reserve), floor)
 
 
@@ -205,7 +206,8 @@ class NmpcController(LeafSystem):
         """The strongest thrust [N] the plan may use with ``load``: Table 1's bound or the
         torque reserve's (:func:`reserved_thrust_bound`), whichever is weaker."""
         return max(self.constraints.thrust_min,
-                   reserved_thrust_bound(self._vehicle, load, self._env, self.settings))
+                   reserved_thrust_bound(self._vehicle, self._env, self.settings,
+                                         -(self._vehicle.mass + load.mass) * self._env.gravity))
 
     @staticmethod
     def _key(model: PredictionModel) -> tuple[float, float]:

@@ -36,7 +36,7 @@ from slung_drake.control.nmpc.result import (
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import NmpcSettings
 
-__all__ = ["MultipleShootingNlp", "DrakeNlpSolver", "set_quadratic_error_cost"]
+__all__ = ["MultipleShootingNlp", "DrakeNlpSolver", "set_quadratic_error_cost", "autodiff_output"]
 
 _NX = NUM_PREDICTION_STATES  #: the single prediction model's states per node
 
@@ -58,7 +58,7 @@ def set_quadratic_error_cost(binding, weights: np.ndarray, target: np.ndarray) -
     binding.evaluator().UpdateCoefficients(2.0 * W, -2.0 * Wt, float(target @ Wt), True)
 
 
-def _autodiff_output(value: np.ndarray, jac: np.ndarray, z: np.ndarray) -> np.ndarray:
+def autodiff_output(value: np.ndarray, jac: np.ndarray, z: np.ndarray) -> np.ndarray:
     """AutoDiff result ``value`` with gradient ``jac @ dz/dw``.
 
     Drake's Ipopt and SNOPT wrappers seed each binding's variables with the identity
@@ -114,7 +114,7 @@ class _DefectChunk:
         jac = self._template.copy()
         jac[self._a_rows, self._a_cols] = A.ravel()
         jac[self._b_rows, self._b_cols] = B.ravel()
-        return _autodiff_output((xn - X[1:]).flatten(), jac, z)
+        return autodiff_output((xn - X[1:]).flatten(), jac, z)
 
 
 class MultipleShootingNlp:
@@ -324,7 +324,7 @@ class DrakeNlpSolver(MultipleShootingNlp):
         g, G = self.ocp.swing(v[:N], v[N:])
         if z.dtype != object:
             return g.flatten()
-        return _autodiff_output(g.flatten(), self.ocp.swing_jacobian(G), z)
+        return autodiff_output(g.flatten(), self.ocp.swing_jacobian(G), z)
 
     def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
               U_guess: np.ndarray, u_prev: np.ndarray | None = None) -> SolveResult:
