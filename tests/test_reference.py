@@ -7,13 +7,15 @@ import pytest
 
 from slung_drake.control.reference import (
     ConstantReference,
+    FigureEightReference,
     LoadCircleReference,
     PreviewGrid,
     ReferenceSource,
     WaypointReference,
 )
 from slung_drake.layouts import PredictionState
-from slung_drake.params import STATE_NAMES
+from slung_drake.params import STATE_NAMES, ParameterError
+from slung_drake.params.scenario import FigureEightSpec
 
 IDX = {name: i for i, name in enumerate(STATE_NAMES)}
 
@@ -82,3 +84,81 @@ def test_reference_source_plays_the_reference_now_and_over_a_horizon() -> None:
     assert not ReferenceSource(reference).HasOutputPort("reference_preview")
     with pytest.raises(ValueError, match="count"):
         PreviewGrid(step=0.1, count=0)
+
+
+def _ramped_eight() -> FigureEightReference:
+    """The team figure-eight's shape: 4 m wide, 2 m/s peak, a 4 s ramp from t = 1 s."""
+    spec = FigureEightSpec(centre=(0.5, -0.5, -2.0), size=4.0, peak_speed=2.0, start_time=1.0,
+                           ramp_time=4.0)
+    return FigureEightReference(spec.centre, spec.size, spec.lap_time, spec.start_time,
+                                spec.ramp_time)
+
+
+def test_figure_eight_peak_speed_sets_the_lap_and_is_reached_at_the_crossing() -> None:
+    reference = _ramped_eight()
+    assert reference.peak_speed == pytest.approx(2.0, rel=1e-12)
+    assert reference.period == pytest.approx(2 * np.pi * 2.0 * np.sqrt(2.0) / 2.0, rel=1e-12)
+    # After the ramp the phase runs w (t - start - T_r / 2): it is 0 mod pi at the crossings.
+    w = 2 * np.pi / reference.period
+    crossing = 1.0 + 2.0 + np.pi / w
+    velocity = reference.at(crossing)[PredictionState.VELOCITY]
+    assert np.linalg.norm(velocity) == pytest.approx(2.0, rel=1e-9)
+    speeds = [np.linalg.norm(reference.at(t)[PredictionState.VELOCITY])
+              for t in np.linspace(0.0, 30.0, 3001)]
+    assert max(speeds) <= 2.0 + 1e-9
+
+
+def test_ramped_figure_eight_starts_at_rest_and_its_flat_output_is_its_derivatives() -> None:
+    """Each flat-output row is the finite difference of the row below it, through the ramp,
+    beside its end and on the curve; every derivative to the 5th is continuous at the start
+    (all vanish there) and at the ramp's end (only the 6th jumps), so the flat output needs
+    no blend."""
+    reference = _ramped_eight()
+    assert reference.knots() == ()
+    at_start = reference.flat_output(1.0, 0.0)
+    np.testing.assert_array_equal(at_start[0], [0.5, -0.5, -2.0])
+    np.testing.assert_array_equal(at_start[1:], 0.0)
+    np.testing.assert_allclose(reference.flat_output(1.0 + 1e-3, 0.0)[1:4], 0.0, atol=1e-6)
+    h = 1e-4
+    for t in (1.7, 3.0, 4.9998, 5.0002, 6.3, 11.2):
+        flat = reference.flat_output(t, 0.0)
+        rate = (reference.flat_output(t + h, 0.0) - reference.flat_output(t - h, 0.0)) / (2 * h)
+        np.testing.assert_allclose(rate[:-1], flat[1:], rtol=1e-6, atol=1e-6)
+        state = reference.at(t)
+        np.testing.assert_allclose(flat[0], state[PredictionState.POSITION], atol=1e-15)
+        np.testing.assert_allclose(flat[1], state[PredictionState.VELOCITY], atol=1e-12)
+    np.testing.assert_allclose(reference.flat_output(5.0 - 1e-9, 0.0),
+                               reference.flat_output(5.0, 0.0), atol=1e-6)
+    with_cable = reference.flat_output(6.3, 1.5)
+    np.testing.assert_allclose(with_cable[0] - [0.0, 0.0, 1.5], reference.flat_output(6.3, 0.0)[0])
+
+
+def test_figure_eight_without_a_ramp_is_the_old_curve() -> None:
+    """No ``ramp_time``: the phase w (t - start) and a knot at the start, bit for bit."""
+    reference = FigureEightReference([0.0, 0.0, -2.0], 4.0, 12.0, start_time=1.0)
+    assert reference.knots() == (1.0,)
+    w, t = 2.0 * np.pi / 12.0, 3.7
+    phase = w * (t - 1.0)
+    state = reference.at(t)
+    assert state[PredictionState.X] == 2.0 * np.sin(phase)
+    assert state[PredictionState.VY] == 2.0 * w * np.cos(2.0 * phase)
+
+
+@pytest.mark.parametrize(("given", "message"), [
+    ({"period": 10.0, "peak_speed": 1.0}, r"FigureEightSpec\.peak_speed = 1\.0 is invalid; "
+                                          r"allowed: no peak_speed with a period"),
+    ({"peak_speed": 0.0}, r"FigureEightSpec\.peak_speed = 0\.0 is invalid; allowed: a finite "
+                          r"number in \(0, 20\]"),
+    ({"ramp_time": -1.0}, r"FigureEightSpec\.ramp_time = -1\.0 is invalid"),
+])
+def test_figure_eight_spec_refuses_both_speeds_and_bad_numbers(given, message) -> None:
+    with pytest.raises(ParameterError, match=message):
+        FigureEightSpec(**given)
+
+
+def test_figure_eight_spec_defaults_and_round_trip() -> None:
+    assert FigureEightSpec().lap_time == 12.0
+    assert FigureEightSpec(period=9.0).lap_time == 9.0
+    spec = FigureEightSpec(peak_speed=1.0, ramp_time=4.0)
+    assert "period" not in spec.to_dict()
+    assert FigureEightSpec.from_dict(spec.to_dict()) == spec

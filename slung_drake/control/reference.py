@@ -12,14 +12,14 @@ controller that plans ahead the samples over its horizon (``"reference_preview"`
 The flat output is the load position the reference asks for, ``p_L = p + (r, s, zeta)``
 (``zeta = sqrt(l^2 - r^2 - s^2)`` on the controller's cable ``l``), and its derivatives 1 to
 :data:`FLAT_ORDER`: the quad's attitude depends on the 4th and the commanded rates on the
-5th, so it must be C^4. Hover and the load circle are smooth as they are (the circle from its
-start on, as the paper flies it); waypoints and the figure-eight, whose velocity jumps at the
-corners and at the start, are blended there by convolution with the kernel
-``k(tau) = 315 / (256 w) (1 - (tau / w)^2)^4`` on ``|tau| <= w`` (:data:`FLAT_BLEND`): C^3
-with unit integral, so the blended path is C^4 with a continuous 5th derivative, equal to the
-reference wherever it is straight (farther than w from a corner) and cutting a corner by
-``(63 / 512) |dv| w`` [m] at most (|dv| the velocity jump). Every RMSD is still measured
-against the reference itself (``at``).
+5th, so it must be C^4. Hover, the load circle and a figure-eight with a ``ramp_time`` are
+smooth as they are (the circle from its start on, as the paper flies it); waypoints and the
+figure-eight without a ramp, whose velocity jumps at the corners and at the start, are
+blended there by convolution with the kernel ``k(tau) = 315 / (256 w) (1 - (tau / w)^2)^4``
+on ``|tau| <= w`` (:data:`FLAT_BLEND`): C^3 with unit integral, so the blended path is C^4
+with a continuous 5th derivative, equal to the reference wherever it is straight (farther
+than w from a corner) and cutting a corner by ``(63 / 512) |dv| w`` [m] at most (|dv| the
+velocity jump). Every RMSD is still measured against the reference itself (``at``).
 """
 
 from __future__ import annotations
@@ -254,39 +254,108 @@ class LoadCircleReference(Reference):
         return out
 
 
+#: The phase rate's smooth start (:class:`FigureEightReference` with a ``ramp_time``): the
+#: smoothstep of order 4, ``S(u) = 126 u^5 - 420 u^6 + 540 u^7 - 315 u^8 + 70 u^9``, rising
+#: from 0 to 1 on [0, 1] with its derivatives 1..4 zero at both ends.
+_RAMP = np.polynomial.Polynomial([0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0])
+_RAMP_INTEGRAL = _RAMP.integ()  # its integral from 0; 1/2 at u = 1
+_RAMP_DERIVATIVES = tuple(_RAMP.deriv(k) for k in range(FLAT_ORDER))  # S, S', ..., S^(4)
+
+
+def _bell(n: int, k: int, x: Sequence[float]) -> float:
+    """The partial Bell polynomial ``B_{n,k}(x_1, ..., x_{n-k+1})`` (``x[i - 1]`` = x_i), the
+    weights of Faa di Bruno's formula ``(f o g)^(n) = sum_k f^(k)(g) B_{n,k}(g', g'', ...)``."""
+    if n == 0 and k == 0:
+        return 1.0
+    if n == 0 or k == 0:
+        return 0.0
+    return sum(math.comb(n - 1, i - 1) * x[i - 1] * _bell(n - i, k - 1, x)
+               for i in range(1, n - k + 2))
+
+
 class FigureEightReference(Reference):
     """A figure-eight (lemniscate of Gerono) at constant altitude, the load kept from swinging.
 
-    ``x = c_x + a sin(w t')``, ``y = c_y + a sin(w t') cos(w t')`` with ``t' = t - start_time``,
-    ``w = 2 pi / period`` and ``a`` the half-width [m] (``size`` / 2); ``z = c_z``. Before
-    ``start_time`` the quad holds the centre (where the curve starts and crosses itself). The
-    velocity reference is the curve's derivative; the load reference is no swing.
+    ``x = c_x + a sin(phi)``, ``y = c_y + a sin(phi) cos(phi)``, ``z = c_z``, ``a`` the
+    half-width [m] (``size`` / 2), along the phase ``phi(t)`` [rad]; before ``start_time``
+    the quad holds the centre (where the curve starts and crosses itself). The phase runs at
+    ``w = 2 pi / period`` [rad/s]; the speed is greatest at the crossing, ``a w sqrt(2)``
+    [m/s] (:attr:`peak_speed`). The velocity reference is the curve's derivative; the load
+    reference is no swing.
+
+    * ``ramp_time`` = 0: ``phi = w (t - start_time)``, so the velocity jumps from rest to the
+      peak speed at the start (a knot, blended in :meth:`flat_output`).
+    * ``ramp_time`` T_r > 0: the phase rate rises smoothly, ``phi' = w S((t - start_time) /
+      T_r)`` over the ramp (``S`` the smoothstep of order 4, :data:`_RAMP`), then ``w``; the
+      ramp covers half a ramp at full rate, ``phi = w (t - start_time - T_r / 2)`` after it.
+      The phase is C^5 (its 6th derivative jumps), so is the path, with no knot: the flat
+      output is the path's own derivatives (Faa di Bruno's formula on the phase's).
     """
 
     def __init__(self, centre: Sequence[float], size: float, period: float,
-                 start_time: float = 0.0) -> None:
+                 start_time: float = 0.0, ramp_time: float = 0.0) -> None:
         centre = np.asarray(centre, dtype=float)
         if centre.shape != (3,) or not np.all(np.isfinite(centre)):
             raise ValueError(f"centre must be 3 finite numbers, got {centre}")
-        if not (size > 0 and period > 0 and start_time >= 0):
-            raise ValueError("size and period must be > 0 and start_time >= 0")
+        if not (size > 0 and period > 0 and start_time >= 0 and ramp_time >= 0):
+            raise ValueError("size and period must be > 0, start_time and ramp_time >= 0")
         self.centre, self.size, self.period, self.start_time = centre, size, period, start_time
+        self.ramp_time = ramp_time
+
+    @property
+    def peak_speed(self) -> float:
+        """The speed at the crossing once the phase runs at full rate [m/s]."""
+        return 0.5 * self.size * 2.0 * np.pi / self.period * math.sqrt(2.0)
+
+    def phase(self, t: float, order: int = 1) -> np.ndarray:
+        """The phase and its derivatives 1..``order`` (at most FLAT_ORDER) at ``t`` [rad,
+        rad/s^k], (order + 1,); all zero before the start."""
+        out = np.zeros(order + 1)
+        elapsed = t - self.start_time
+        if elapsed <= 0.0:
+            return out
+        w, ramp = 2.0 * np.pi / self.period, self.ramp_time
+        if elapsed >= ramp:
+            out[0] = w * (elapsed - 0.5 * ramp) if ramp else w * elapsed
+            out[1] = w
+            return out
+        u = elapsed / ramp
+        out[0] = w * ramp * _RAMP_INTEGRAL(u)
+        for k in range(1, order + 1):
+            out[k] = w * _RAMP_DERIVATIVES[k - 1](u) / ramp ** (k - 1)
+        return out
 
     def at(self, t: float) -> np.ndarray:
         x = np.zeros(NUM_PREDICTION_STATES)
         x[PredictionState.POSITION] = self.centre
         if t > self.start_time:
-            a, w = 0.5 * self.size, 2.0 * np.pi / self.period
-            phase = w * (t - self.start_time)
+            a = 0.5 * self.size
+            phase, rate = self.phase(t)
             x[PredictionState.X] += a * np.sin(phase)
             x[PredictionState.Y] += a * np.sin(phase) * np.cos(phase)
-            x[PredictionState.VX] = a * w * np.cos(phase)
-            x[PredictionState.VY] = a * w * np.cos(2.0 * phase)
+            x[PredictionState.VX] = a * rate * np.cos(phase)
+            x[PredictionState.VY] = a * rate * np.cos(2.0 * phase)
         return x
 
     def knots(self) -> tuple[float, ...]:
-        """The start, where the velocity jumps from rest to the curve's."""
-        return (self.start_time,)
+        """The start, where the velocity jumps from rest to the curve's; none with a ramp."""
+        return () if self.ramp_time else (self.start_time,)
+
+    def _smooth_flat_output(self, t: float, cable_length: float) -> np.ndarray:
+        """The path's derivatives 1..FLAT_ORDER (the load's, which hangs still below):
+        ``x^(n) = sum_k a sin^(k)(phi) B_{n,k}``, ``y = (a / 2) sin(2 phi)``: ``y^(n) = sum_k
+        (a / 2) 2^k sin^(k)(2 phi) B_{n,k}`` (``sin^(k)(v) = sin(v + k pi / 2)``, ``B_{n,k}``
+        the partial Bell polynomials of the phase's derivatives, :func:`_bell`)."""
+        out = np.zeros((FLAT_ORDER + 1, 3))
+        out[0] = _load_point(self.at(t), cable_length)
+        phase = self.phase(t, FLAT_ORDER)
+        a, rates = 0.5 * self.size, phase[1:]
+        for n in range(1, FLAT_ORDER + 1):
+            for k in range(1, n + 1):
+                weight = _bell(n, k, rates)
+                out[n, 0] += a * math.sin(phase[0] + k * np.pi / 2) * weight
+                out[n, 1] += 0.5 * a * 2.0**k * math.sin(2.0 * phase[0] + k * np.pi / 2) * weight
+        return out
 
 
 @dataclass(frozen=True)

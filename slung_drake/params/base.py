@@ -1,7 +1,8 @@
 """The machinery every parameter set shares: validated frozen dataclasses.
 
 A parameter set subclasses :class:`ParamSet` and declares each field with one of the field
-helpers: :func:`ranged` (a number, or a tuple of numbers, inside a :class:`Range`),
+helpers: :func:`ranged` (a number, or a tuple of numbers, inside a :class:`Range`; one whose
+default is None is optional and may stay None),
 :func:`integer_field`, :func:`choice_field` (one of a few strings) or :func:`flag_field`
 (true or false). Each helper also takes a one-line description with the unit. Construction
 checks every field, then the cross-field rules of ``_check_relations``; a value that is not
@@ -155,8 +156,8 @@ class ParamSet:
                 self._fail(f.name, list(value) if isinstance(value, tuple) else value,
                            "a list of distinct names from " + ", ".join(map(repr, subset)))
             allowed: Range | None = f.metadata.get("range")
-            if allowed is None:
-                continue
+            if allowed is None or (value is None and f.default is None):
+                continue  # not a number, or an optional one (default None) left unset
             values = value if isinstance(value, tuple) else (value,)
             for item in values:
                 self._check(f.name, item, allowed, value)
@@ -183,8 +184,8 @@ class ParamSet:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if "subset" in f.metadata and not value:
-                continue  # an empty subset is the default; a file never writes it
+            if ("subset" in f.metadata and not value) or (value is None and f.default is None):
+                continue  # an empty subset or an unset optional is the default; never written
             out[f.name] = list(value) if isinstance(value, tuple) else value
         return out
 

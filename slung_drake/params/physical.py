@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -220,17 +219,9 @@ class GustParams(ParamSet):
                 object.__setattr__(self, "nominal_airspeed", DEFAULT_NOMINAL_AIRSPEED)
         super().__post_init__()
 
-    def _check(self, name: str, item: Any, allowed: Range, whole: Any) -> None:
-        if item is None and name in self._OPTIONAL:
-            return  # the unused rise form; __post_init__ has checked the forms
-        super()._check(name, item, allowed, whole)
-
     def _check_relations(self) -> None:
         if len(self.amplitude) != 3:
             self._fail("amplitude", self.amplitude, "exactly 3 finite numbers (x, y, z) [m/s]")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {name: value for name, value in super().to_dict().items() if value is not None}
 
     @property
     def rise_duration(self) -> float:

@@ -16,6 +16,7 @@ Frames and units: the paper's inertial frame (z down), SI.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,8 +52,8 @@ from slung_drake.params.team import (
     default_max_tension,
 )
 
-__all__ = ["FigureEightSpec", "HoverSpec", "LoadCircleSpec", "ReferenceSpec", "Scenario",
-           "TeamScenario", "WaypointSpec"]
+__all__ = ["DEFAULT_FIGURE_EIGHT_PERIOD", "FigureEightSpec", "HoverSpec", "LoadCircleSpec",
+           "ReferenceSpec", "Scenario", "TeamScenario", "WaypointSpec"]
 
 
 @dataclass(frozen=True)
@@ -90,15 +91,40 @@ class LoadCircleSpec(ParamSet):
         {"step": 0.4, "substeps": 2, "time_budget": 10.0})
 
 
+#: The figure-eight's lap time a file giving neither ``period`` nor ``peak_speed`` flies [s].
+DEFAULT_FIGURE_EIGHT_PERIOD = 12.0
+
+
 @dataclass(frozen=True)
 class FigureEightSpec(ParamSet):
-    """Fly a figure-eight of ``size`` [m] (width) once per ``period`` [s] around ``centre``."""
+    """Fly a figure-eight of ``size`` [m] (width) around ``centre``, once per ``period`` [s]
+    or at ``peak_speed`` [m/s] at the crossing (at most one of them; neither: a 12 s lap),
+    the phase rate rising smoothly over ``ramp_time`` [s] (0: at once)
+    (:class:`~slung_drake.control.reference.FigureEightReference`)."""
 
     centre: tuple[float, float, float] = ranged((0.0, 0.0, -2.0), COORDINATE,
                                                 "centre and altitude of the figure [m] (z down)")
     size: float = ranged(4.0, Range(0.0, 1e3, lo_open=True), "width of the figure [m]")
-    period: float = ranged(12.0, Range(0.0, 1e3, lo_open=True), "time for one figure [s]")
+    period: float | None = ranged(None, Range(0.0, 1e3, lo_open=True),
+                                  "time for one figure [s]")
     start_time: float = ranged(1.0, Range(0.0, 1e3), "hover time before the figure starts [s]")
+    peak_speed: float | None = ranged(None, Range(0.0, 20.0, lo_open=True),
+                                      "speed at the crossing, instead of a period [m/s]")
+    ramp_time: float = ranged(0.0, Range(0.0, 1e3),
+                              "time the phase rate takes to rise from 0 to full [s]")
+
+    def _check_relations(self) -> None:
+        if self.period is not None and self.peak_speed is not None:
+            self._fail("peak_speed", self.peak_speed,
+                       "no peak_speed with a period (one of period, peak_speed)")
+
+    @property
+    def lap_time(self) -> float:
+        """The time of one lap at full rate [s]: ``period``, or from ``peak_speed`` ``v`` the
+        lap ``2 pi a sqrt(2) / v`` (``a`` = ``size`` / 2), or the default 12 s."""
+        if self.peak_speed is not None:
+            return 2.0 * math.pi * 0.5 * self.size * math.sqrt(2.0) / self.peak_speed
+        return DEFAULT_FIGURE_EIGHT_PERIOD if self.period is None else self.period
 
 
 #: The shapes of a ``[reference]`` table, one per ``kind``.

@@ -74,7 +74,8 @@ def build_reference(scenario: Scenario) -> Reference:
     if isinstance(spec, LoadCircleSpec):
         return LoadCircleReference(spec.position, spec.radius, spec.period)
     if isinstance(spec, FigureEightSpec):
-        return FigureEightReference(spec.centre, spec.size, spec.period, spec.start_time)
+        return FigureEightReference(spec.centre, spec.size, spec.lap_time, spec.start_time,
+                                    spec.ramp_time)
     raise TypeError(f"unknown reference spec {type(spec).__name__}")
 
 
