@@ -49,7 +49,8 @@ per vehicle (attachment, cable length, restitution), ``[team]`` (spread, spacing
 bounds), ``[initial]`` ``payload_position`` and ``payload_rpy``, a ``[reference]`` of the
 payload with a ``yaw_schedule`` for a rigid one, and the shared ``[vehicle]``,
 ``[environment]``, ``[constraints]``, ``[weights]`` (the team LQR's), ``[gust]`` and
-``[low_level]``.
+``[low_level]``, and ``[metrics]`` ``rmsd_window = [t0, t1]`` [s] (the RMSDs over that
+window, :class:`MetricsSettings`; a team file's only).
 """
 
 from __future__ import annotations
@@ -88,6 +89,7 @@ from slung_drake.params.scenario import (
     FigureEightSpec,
     HoverSpec,
     LoadCircleSpec,
+    MetricsSettings,
     ReferenceSpec,
     Scenario,
     TeamScenario,
@@ -400,7 +402,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | 
 
 _TEAM_KEYS = {"name", "description", "duration", "controllers", "vehicle", "environment",
               "constraints", "payload", "vehicles", "team", "initial", "reference", "gust",
-              "low_level", "weights"}
+              "low_level", "weights", "metrics"}
 _TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight")
 #: Most vehicles in one team (the payload block's: its tension LCP is solved exactly).
 MAX_TEAM_SIZE = MAX_VEHICLES
@@ -446,7 +448,8 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         team=team, initial=initial, reference=reference,
         low_level=_read_low_level(reader, vehicle), yaw_schedule=yaw_schedule,
         gust=reader.params("gust", GustParams) if "gust" in data else None,
-        weights=reader.params("weights", TeamWeights))
+        weights=reader.params("weights", TeamWeights),
+        metrics=_read_metrics(reader, duration))
     try:
         scenario.gains  # noqa: B018 (checks the spread and the tension bounds together)
     except ParameterError as error:
@@ -460,6 +463,16 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         if problem is not None:
             raise reader.fail("controllers", problem)
     return scenario
+
+
+def _read_metrics(reader: TableReader, duration: float) -> MetricsSettings:
+    """``[metrics]`` (:class:`MetricsSettings`), its window inside ``[0, duration]``."""
+    metrics = reader.params("metrics", MetricsSettings)
+    window = metrics.rmsd_window
+    if window is not None and window[1] > duration:
+        raise reader.fail("metrics.rmsd_window", f"{list(window)} ends after the flight; "
+                          f"allowed: [t0, t1] [s] with 0 <= t0 < t1 <= duration = {duration:g}")
+    return metrics
 
 
 def _read_members(reader: TableReader, payload: PayloadParams) -> tuple[TeamMember, ...]:

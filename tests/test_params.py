@@ -132,8 +132,9 @@ def _all_subclasses(cls: type) -> set[type]:
 
 def test_every_parameter_set_lives_in_slung_drake_params():
     """One place for parameters: importing the whole library finds no ParamSet elsewhere, and
-    every set is exported by slung_drake.params itself, but the scenario's [reference] specs,
-    exported by slung_drake.params.scenario (which the blocks' layers may not import)."""
+    every set is exported by slung_drake.params itself, but the scenario's [reference] specs
+    and a team file's [metrics] (how flights are scored, no block's), exported by
+    slung_drake.params.scenario (which the blocks' layers may not import)."""
     import importlib
     import pkgutil
 
@@ -150,7 +151,8 @@ def test_every_parameter_set_lives_in_slung_drake_params():
     inside = {cls for cls in _all_subclasses(ParamSet)
               if cls.__module__.startswith("slung_drake.params.")}
     specs = {cls for cls in inside if cls.__module__ == scenario.__name__}
-    assert {cls.__name__ for cls in specs} == {"HoverSpec", "LoadCircleSpec", "FigureEightSpec"}
+    assert {cls.__name__ for cls in specs} == {"HoverSpec", "LoadCircleSpec", "FigureEightSpec",
+                                               "MetricsSettings"}
     assert all(getattr(scenario, cls.__name__) is cls and cls.__name__ in scenario.__all__
                for cls in specs)
     assert inside - specs and all(getattr(params, cls.__name__) is cls for cls in inside - specs)

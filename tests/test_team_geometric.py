@@ -352,9 +352,10 @@ def test_block_at_an_exact_hover_equilibrium(factory) -> None:
     assert [block.get_input_port(k).size() for k in range(block.num_input_ports())] == (
         [12] * (n + 1) + [21])
     assert [block.get_output_port(k).get_name() for k in range(block.num_output_ports())] == (
-        [f"vehicle{i}_u" for i in range(1, n + 1)] + ["tension_setpoints", "qp_failures"])
+        [f"vehicle{i}_u" for i in range(1, n + 1)]
+        + ["tension_setpoints", "failures", "solve_time"])
     assert [block.get_output_port(k).size() for k in range(block.num_output_ports())] == (
-        [3] * n + [n, 1])
+        [3] * n + [n, 1, 1])
     payload, vehicles, thrusts, t = _hover(model, gains, np.array([1.0, -2.0, -5.0]))
     reference = np.zeros((6, 3))
     reference[0] = (1.0, -2.0, -5.0)
@@ -371,7 +372,7 @@ def test_block_at_an_exact_hover_equilibrium(factory) -> None:
         assert u[2] == pytest.approx(thrusts[i], abs=1e-9)
     np.testing.assert_allclose(block.GetOutputPort("tension_setpoints").Eval(context), t,
                                rtol=0.0, atol=1e-9)
-    assert block.GetOutputPort("qp_failures").Eval(context)[0] == 0.0
+    assert block.GetOutputPort("failures").Eval(context)[0] == 0.0
 
 
 def test_block_docstring_lists_the_ports_for_three_vehicles() -> None:
@@ -400,7 +401,7 @@ def test_block_counts_failed_updates() -> None:
     for i, state in enumerate(vehicles):
         block.GetInputPort(vehicle_port(i + 1, "plant_state")).FixValue(context, state)
     Simulator(block, context).AdvanceTo(4.5 * gains.control_period)  # t = 0, .01, .., .04
-    assert block.GetOutputPort("qp_failures").Eval(context)[0] == 5.0
+    assert block.GetOutputPort("failures").Eval(context)[0] == 5.0
     assert np.all(block.GetOutputPort("tension_setpoints").Eval(context) <= 5.0 + EXACT)
 
 
@@ -610,7 +611,7 @@ def _fly(model: TeamModel, gains: TeamGains, offset: np.ndarray, duration: float
         payload, vehicles = team.measured(z)
         history.append(((k + 1) * gains.control_period, payload,
                         np.array([s[0:3] for s in vehicles]), tension, u))
-    return history, block.GetOutputPort("qp_failures").Eval(context)[0]
+    return history, block.GetOutputPort("failures").Eval(context)[0]
 
 
 def _sampled_poles(model: TeamModel, gains: TeamGains) -> np.ndarray:

@@ -53,7 +53,7 @@ from slung_drake.params.team import (
 )
 
 __all__ = ["DEFAULT_FIGURE_EIGHT_PERIOD", "FigureEightSpec", "HoverSpec", "LoadCircleSpec",
-           "ReferenceSpec", "Scenario", "TeamScenario", "WaypointSpec"]
+           "MetricsSettings", "ReferenceSpec", "Scenario", "TeamScenario", "WaypointSpec"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,30 @@ class FigureEightSpec(ParamSet):
         if self.peak_speed is not None:
             return 2.0 * math.pi * 0.5 * self.size * math.sqrt(2.0) / self.peak_speed
         return DEFAULT_FIGURE_EIGHT_PERIOD if self.period is None else self.period
+
+
+@dataclass(frozen=True)
+class MetricsSettings(ParamSet):
+    """A team file's optional ``[metrics]``: how its flights are scored.
+
+    ``rmsd_window = [t0, t1]`` [s]: the payload's position and attitude RMSDs
+    (``rmsd_payload_m``, ``rmsd_payload_attitude_rad``) are taken over ``t0 <= t <= t1``
+    only (e.g. the figure-eight's second lap), the whole flight's beside them
+    (``..._flight_...``); unset, both are the whole flight's. The file's reader also keeps
+    the window inside ``[0, duration]``."""
+
+    rmsd_window: tuple[float, float] | None = ranged(
+        None, Range(0.0, 3600.0), "time window [t0, t1] of the RMSDs [s]")
+
+    def __post_init__(self) -> None:
+        if isinstance(self.rmsd_window, list):
+            object.__setattr__(self, "rmsd_window", tuple(self.rmsd_window))
+        super().__post_init__()
+
+    def _check_relations(self) -> None:
+        window = self.rmsd_window
+        if window is not None and (len(window) != 2 or not window[0] < window[1]):
+            self._fail("rmsd_window", list(window), "[t0, t1] [s] with 0 <= t0 < t1")
 
 
 #: The shapes of a ``[reference]`` table, one per ``kind``.
@@ -212,6 +236,8 @@ class TeamScenario:
     gust: GustParams | None = None
     #: the team LQR's weights (a team file's optional ``[weights]``)
     weights: TeamWeights = field(default_factory=TeamWeights)
+    #: how the flights are scored (a team file's optional ``[metrics]``)
+    metrics: MetricsSettings = field(default_factory=MetricsSettings)
 
     @property
     def num_vehicles(self) -> int:

@@ -216,6 +216,30 @@ class SimulatedLoop:
         return SimulationResult(time=times, signals=signals, columns=dict(self.columns),
                                 num_steps=num_steps, wall_time=wall_time, stopped=stopped)
 
+    def controller_solve_times(self, result: SimulationResult) -> np.ndarray:
+        """The controller's ``"solve_time"`` [s] of each of its periodic updates in ``result``.
+
+        Needs ``controller_logs=True`` and a controller (subsystem ``"controller"``) with one
+        periodic discrete update and an output ``"solve_time"`` (the NMPC, a team's
+        geometric controller). The output is held between updates and a
+        publish at an update instant runs before that update, so update k (at t_k) is read
+        at the first sample in (t_k, t_k + period]; hence ``log_period <= period`` is required.
+        """
+        if "solve_time" not in result.signals:
+            raise KeyError("no 'solve_time' logged: build with controller_logs=True and a "
+                           "controller that has a 'solve_time' output")
+        timing = self.systems["controller"].GetUniquePeriodicDiscreteUpdateAttribute()
+        if timing is None:
+            raise ValueError("the controller has no unique periodic discrete update")
+        period, offset = timing.period_sec(), timing.offset_sec()
+        if self.log_period > period * (1.0 + 1e-9):
+            raise ValueError(f"log_period = {self.log_period:g} s exceeds the controller period "
+                             f"{period:g} s; every update needs a sample")
+        tol = 1e-9 * period
+        updates = np.arange(offset, result.time[-1] - tol, period)
+        samples = np.searchsorted(result.time, updates + tol, side="left")
+        return result["solve_time"][samples, 0]
+
 
 @dataclass(kw_only=True)
 class ClosedLoop(SimulatedLoop):
@@ -248,29 +272,6 @@ class ClosedLoop(SimulatedLoop):
             estimator = self.systems["estimator"]
             estimator.set_initial_estimate(estimator.GetMyMutableContextFromRoot(context), x0,
                                            self.cable_length)
-
-    def controller_solve_times(self, result: SimulationResult) -> np.ndarray:
-        """The controller's ``"solve_time"`` [s] of each of its periodic updates in ``result``.
-
-        Needs ``controller_logs=True`` and a controller with one periodic discrete update
-        and an output ``"solve_time"`` (the NMPC). The output is held between updates and a
-        publish at an update instant runs before that update, so update k (at t_k) is read
-        at the first sample in (t_k, t_k + period]; hence ``log_period <= period`` is required.
-        """
-        if "solve_time" not in result.signals:
-            raise KeyError("no 'solve_time' logged: build with controller_logs=True and a "
-                           "controller that has a 'solve_time' output")
-        timing = self.systems["controller"].GetUniquePeriodicDiscreteUpdateAttribute()
-        if timing is None:
-            raise ValueError("the controller has no unique periodic discrete update")
-        period, offset = timing.period_sec(), timing.offset_sec()
-        if self.log_period > period * (1.0 + 1e-9):
-            raise ValueError(f"log_period = {self.log_period:g} s exceeds the controller period "
-                             f"{period:g} s; every update needs a sample")
-        tol = 1e-9 * period
-        updates = np.arange(offset, result.time[-1] - tol, period)
-        samples = np.searchsorted(result.time, updates + tol, side="left")
-        return result["solve_time"][samples, 0]
 
 
 

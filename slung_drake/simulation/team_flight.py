@@ -88,7 +88,10 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
 
     ``live_meshcat`` (a ``pydrake.geometry.Meshcat``) shows the flight while it simulates.
     ``on_progress``, when there is no progress bar, is called with the simulated time [s]
-    after each hundredth of the flight; an exception it raises ends the flight."""
+    after each hundredth of the flight; an exception it raises ends the flight. A controller
+    with a ``"solve_time"`` output [s] (one periodic update) and a cumulative ``"failures"``
+    one, the single NMPC's diagnostics, has them in ``solve_ms_*`` and ``solver_failures``
+    (whatever its registry entry says: the team wiring logs every output but the commands)."""
     duration = scenario.duration if duration is None else duration
     closed = team_closed_loop(scenario, controller_name, live_meshcat, solver=solver)
     bar = ProgressBar(f"{scenario.name}/{controller_name}", duration) if progress else None
@@ -96,12 +99,16 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
                              stop_on_model_error=True)
     if bar is not None:
         bar.close()
-    failures = (int(result["qp_failures"][-1, 0]) if "qp_failures" in result.signals else 0)
+    # the controller's diagnostics, logged under their port names when it has them
+    solve_times = (closed.controller_solve_times(result) if "solve_time" in result.signals
+                   else np.array([]))
+    failures = int(result["failures"][-1, 0]) if "failures" in result.signals else 0
     record = team_record(scenario, result)
     log = TeamLog(
         record=record,
         clipped_count=_vehicles(result, scenario.num_vehicles, "clipped_count")[:, :, 0],
         slack_events=result["slack_events"][:, 0], slack_time=result["slack_time"][:, 0],
-        solve_times=np.array([]), solver_failures=failures)
+        solve_times=solve_times, solver_failures=failures,
+        rmsd_window=scenario.metrics.rmsd_window)
     metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
-    return ControllerRun(controller_name, result, metrics, np.array([]), record)
+    return ControllerRun(controller_name, result, metrics, solve_times, record)

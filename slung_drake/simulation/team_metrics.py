@@ -7,6 +7,13 @@ clipping, the least and greatest tension of any cable); every vehicle's own valu
 from below). The attitude error of a rigid payload is the angle of ``R_ref' R`` (the rotation
 taking the reference attitude, level at the reference yaw, to the flown one) [rad]; its tilt
 the angle between its body z axis and the vertical. A point payload has neither (null).
+
+The RMSDs ``rmsd_payload_m`` and ``rmsd_payload_attitude_rad`` are taken over the file's
+``[metrics] rmsd_window`` when it sets one (null when the flight did not reach the window's
+end: it stopped early, or ``--duration`` cut it), over the whole flight otherwise; the
+whole flight's are ``rmsd_payload_flight_m`` and ``rmsd_payload_attitude_flight_rad``
+either way. ``solve_ms_*`` are the controller's ``solve_time`` outputs at its updates
+(null for a controller without one), ``solver_failures`` its cumulative ``failures``.
 """
 
 from __future__ import annotations
@@ -19,14 +26,15 @@ import numpy as np
 
 from slung_drake.params import ControlConstraints
 from slung_drake.physics.frames import rotation_matrix
-from slung_drake.simulation.metrics import rmsd, solve_ms
+from slung_drake.simulation.metrics import solve_ms
 from slung_drake.simulation.team_record import TeamRecord
 
 __all__ = ["TEAM_METRIC_KEYS", "VEHICLE_METRIC_KEYS", "TeamLog", "compute_team_metrics"]
 
 #: The keys of a team's metrics object, in report order (then ``vehicles``, a list).
 TEAM_METRIC_KEYS: tuple[str, ...] = (
-    "rmsd_payload_m", "rmsd_payload_attitude_rad", "max_payload_tilt_rad",
+    "rmsd_payload_m", "rmsd_payload_attitude_rad", "rmsd_payload_flight_m",
+    "rmsd_payload_attitude_flight_rad", "max_payload_tilt_rad",
     "min_vehicle_distance_m", "max_tilt_rad", "thrust_min_n", "thrust_max_n",
     "motor_clipping_s", "constraint_violations", "ground_contact_s", "min_cable_tension_n",
     "max_cable_tension_n", "slack_events", "slack_time_s", "solve_ms_median", "solve_ms_p95",
@@ -52,6 +60,7 @@ class TeamLog:
         slack_time: (K,) cumulative time with a cable slack [s].
         solve_times: the controller's solve times [s] (empty if it reports none).
         solver_failures: the controller's counted failures.
+        rmsd_window: ``(t0, t1)`` [s] of the RMSDs (module docstring), or None.
     """
 
     record: TeamRecord
@@ -60,6 +69,7 @@ class TeamLog:
     slack_time: np.ndarray
     solve_times: np.ndarray
     solver_failures: int = 0
+    rmsd_window: tuple[float, float] | None = None
 
 
 def _attitude_errors(record: TeamRecord) -> tuple[np.ndarray, np.ndarray]:
@@ -71,6 +81,24 @@ def _attitude_errors(record: TeamRecord) -> tuple[np.ndarray, np.ndarray]:
         errors[k] = math.acos(min(1.0, max(-1.0, 0.5 * (np.trace(relative) - 1.0))))
         tilts[k] = math.acos(min(1.0, max(-1.0, rotation[2, 2])))
     return errors, tilts
+
+
+def _window(time: np.ndarray, window: tuple[float, float] | None) -> np.ndarray | None:
+    """The samples (a boolean mask) inside ``window`` [s], all without one; None when the
+    flight ends before the window does (by more than half a sample)."""
+    if window is None:
+        return np.ones(time.size, dtype=bool)
+    step = float(np.median(np.diff(time))) if time.size > 1 else 0.0
+    if time.size == 0 or time[-1] < window[1] - 0.5 * step:
+        return None
+    return (time >= window[0]) & (time <= window[1])
+
+
+def _root_mean(squares: np.ndarray | None, mask: np.ndarray | None) -> float | None:
+    """The root of the mean of ``squares`` (K,) over ``mask``; None without either."""
+    if squares is None or mask is None:
+        return None
+    return float(np.sqrt(np.mean(squares[mask])))
 
 
 def _vehicle(log: TeamLog, i: int, limits: ControlConstraints, dt: float) -> dict[str, Any]:
@@ -110,10 +138,14 @@ def compute_team_metrics(log: TeamLog, limits: ControlConstraints,
         ("max_tilt_rad", max), ("thrust_min_n", min), ("thrust_max_n", max),
         ("motor_clipping_s", max), ("min_cable_tension_n", min),
         ("max_cable_tension_n", max))}
+    distance = np.sum((payload - record.reference[:, 0:3]) ** 2, axis=1)  # squared [m^2]
+    attitude = None if errors is None else errors ** 2
+    whole, window = np.ones(time.size, dtype=bool), _window(time, log.rmsd_window)
     metrics = {
-        "rmsd_payload_m": rmsd(payload, record.reference[:, 0:3]),
-        "rmsd_payload_attitude_rad": (None if errors is None
-                                      else float(np.sqrt(np.mean(errors ** 2)))),
+        "rmsd_payload_m": _root_mean(distance, window),
+        "rmsd_payload_attitude_rad": _root_mean(attitude, window),
+        "rmsd_payload_flight_m": _root_mean(distance, whole),
+        "rmsd_payload_attitude_flight_rad": _root_mean(attitude, whole),
         "max_payload_tilt_rad": None if tilts is None else float(np.max(tilts)),
         "min_vehicle_distance_m": (float(min(np.min(d) for d in distances)) if distances
                                    else None),

@@ -14,14 +14,18 @@ Ports (N vehicles, i = 1..N):
   the yaw reference ``(psi_d, psi_d', psi_d'')`` (:func:`~slung_drake.control.team.
   team_flat_reference`; a point payload ignores the yaw);
 * outputs ``"vehicle{i}_u"`` (3): (phi_dot, theta_dot [rad/s], T [N]);
-  ``"tension_setpoints"`` (N): the distributed tensions ``|f_i|`` [N]; ``"qp_failures"``
-  (1): how many updates the tension QP failed (and the fallback flew).
+  ``"tension_setpoints"`` (N): the distributed tensions ``|f_i|`` [N]; ``"failures"``
+  (1): how many updates the tension QP failed (and the fallback flew); ``"solve_time"``
+  (1): the wall-clock time of the last update (wrench, tension QP and every vehicle's
+  command) [s], the single NMPC's diagnostics' names (logged and reported as its).
 
 Every ``gains.control_period`` seconds (first at t = 0) it runs the payload wrench, the
 tension QP and each vehicle's force tracking, and holds the results between updates.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, InputPort, LeafSystem
@@ -78,7 +82,8 @@ class TeamGeometricController(LeafSystem):
         - vehicle2_u
         - vehicle3_u
         - tension_setpoints
-        - qp_failures
+        - failures
+        - solve_time
     """
 
     def __init__(self, model: TeamModel, constraints: ControlConstraints,
@@ -92,13 +97,15 @@ class TeamGeometricController(LeafSystem):
         self._u = [self.DeclareDiscreteState(hover_u[i]) for i in range(n)]
         self._tensions = self.DeclareDiscreteState(hover_t)
         self._failures = self.DeclareDiscreteState(np.zeros(1))
+        self._solve_time = self.DeclareDiscreteState(np.zeros(1))
         # each vehicle's desired (phi, theta) at the last update, NaN before the first
         self._angles = self.DeclareDiscreteState(np.full(2 * n, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(gains.control_period, 0.0, self._update)
         for i in range(n):
             self.DeclareStateOutputPort(vehicle_port(i + 1, "u"), self._u[i])
         self.DeclareStateOutputPort("tension_setpoints", self._tensions)
-        self.DeclareStateOutputPort("qp_failures", self._failures)
+        self.DeclareStateOutputPort("failures", self._failures)
+        self.DeclareStateOutputPort("solve_time", self._solve_time)
 
     def _nominal_hover(self) -> tuple[np.ndarray, np.ndarray]:
         """The commands and tensions before the first update: the payload hovering at rest,
@@ -120,6 +127,7 @@ class TeamGeometricController(LeafSystem):
                               self._reference.Eval(context))
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        start = time.perf_counter()
         model, gains = self.model, self.gains
         payload = self._payload.Eval(context)
         demand = payload_wrench(model, gains, payload, self._reference.Eval(context))
@@ -137,3 +145,4 @@ class TeamGeometricController(LeafSystem):
         failures = context.get_discrete_state(self._failures).value()[0]
         discrete_state.set_value(self._failures, [failures + float(dist.failed)])
         discrete_state.set_value(self._angles, angles.reshape(-1))
+        discrete_state.set_value(self._solve_time, [time.perf_counter() - start])
