@@ -5,7 +5,8 @@
     slung-drake run SCENARIO [--controller NAME ...] [--solver rti|sqp|ipopt|snopt]
                              [--duration S] [--mixer priority|airmode|clip] [--out DIR]
                              [--meshcat] [--no-plots] [--no-replay]
-    slung-drake compare [--duration S] [--solver rti|sqp|ipopt|snopt] [--out DIR]
+    slung-drake compare [--duration S] [--solver rti|sqp|ipopt|snopt] [--out DIR] [--teams]
+                        [--publish]
     slung-drake lqr-demo [--r0 M] [--duration S] [--out DIR]
     slung-drake sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
                             [--duration S]
@@ -240,23 +241,25 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from slung_drake.report.compare import README_MARKERS, compare_with_paper, publish_table
+    from slung_drake.report.compare import README_MARKERS, TEAM_MARKERS, compare, publish_tables
 
-    if args.publish:  # checked before flying: both files, the README's markers
+    markers = [TEAM_MARKERS] if args.teams else [README_MARKERS, TEAM_MARKERS]
+    if args.publish:  # checked before flying: both files, their markers
         for path in _PUBLISHED:
             if not path.is_file():
                 raise OptionError("--publish", f"{path} not found; allowed: run it from the "
                                   "repository's top folder")
-        readme = _PUBLISHED[1].read_text(encoding="utf-8")
-        if not all(marker in readme for marker in README_MARKERS):
-            raise OptionError("--publish", f"{_PUBLISHED[1]} lacks the results-table "
-                              f"markers; allowed: a README holding {README_MARKERS[0]!r} and "
-                              f"{README_MARKERS[1]!r}")
+            text = path.read_text(encoding="utf-8")
+            for pair in markers:
+                if not all(marker in text for marker in pair):
+                    raise OptionError("--publish", f"{path} lacks the table markers; allowed: "
+                                      f"a file holding {pair[0]!r} and {pair[1]!r}")
     out = _make_out_folder(args.out, "compare")
-    table = compare_with_paper(out, duration=args.duration, solver=args.solver)
+    tables = compare(out, duration=args.duration, solver=args.solver, paper=not args.teams)
     if args.publish:
-        publish_table(table, *_PUBLISHED)
-        print(f"table written to {_PUBLISHED[0]} and {_PUBLISHED[1]}")
+        publish_tables(tables, *_PUBLISHED)
+        print(f"{'team table' if args.teams else 'tables'} written to {_PUBLISHED[0]} and "
+              f"{_PUBLISHED[1]}")
     return 0
 
 
@@ -354,15 +357,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_run)
 
     compare = commands.add_parser("compare", help="all four scenarios, their controllers, "
-                                                  "next to the paper's figures")
+                                                  "next to the paper's figures; the team "
+                                                  "table")
     compare.add_argument("--duration", type=number_argument(DURATION), default=None,
                          help=f"fly every scenario for this many seconds, in {DURATION}")
     compare.add_argument("--solver", choices=SOLVERS, default=None, help="NMPC solver")
     compare.add_argument("--out", type=_out_folder, default=None,
                          help="output folder (default: a new runs/compare-<time>)")
+    compare.add_argument("--teams", action="store_true",
+                         help="only the team table: every bundled team file, every team "
+                              "controller")
     compare.add_argument("--publish", action="store_true",
-                         help="also write the table to docs/compare.md and the README "
-                              "(run from the repository's top folder)")
+                         help="also write the table(s) to docs/compare.md and the README "
+                              "between their markers (run from the repository's top folder)")
     compare.set_defaults(func=_compare)
 
     demo = commands.add_parser("lqr-demo", help="LQR damping a displaced load on the "

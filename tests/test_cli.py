@@ -26,6 +26,7 @@ from slung_drake.report.compare import PAPER_ERA_ROWS, paper_scenarios
 from slung_drake.scenario import bundled_scenarios, load_scenario, resolve_scenario
 from slung_drake.simulation import flight
 from slung_drake.simulation.metrics import METRIC_KEYS
+from slung_drake.simulation.team_metrics import TEAM_METRIC_KEYS
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING_KEYS = {"solve_ms_median", "solve_ms_p95", "solve_ms_max", "wall_s", "realtime_factor"}
@@ -153,7 +154,8 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
     monkeypatch.setattr(runner, "write_plots", lambda *args: [])
     monkeypatch.setattr(runner, "write_replay", lambda *args: None)
     assert main(["compare", "--duration", "0.3", "--out", str(tmp_path)]) == 0
-    table = (tmp_path / "compare.md").read_text()
+    written = (tmp_path / "compare.md").read_text()
+    table = written[:written.index(compare.README_MARKERS[1])]
     rows = [line for line in table.splitlines() if line.startswith("| ") and "scenario" not in line]
     flown = sum(len(load_scenario(path).controllers) for path in paper_scenarios().values())
     assert flown == 3 * len(paper_scenarios())  # nmpc, lqr and geometric each
@@ -164,6 +166,38 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
     data = json.loads((tmp_path / "compare.json").read_text())
     assert set(data["metrics"]) == set(paper_scenarios())
     assert "wind_gust_estimated" not in paper_scenarios()  # beyond the paper
+    teams = written[written.index(compare.TEAM_MARKERS[0]):]  # every team file x controller
+    team_rows = [line for line in teams.splitlines() if line.startswith("| team_")]
+    assert len(team_rows) == 2 * len(compare.team_scenarios())  # lqr and geometric today
+    assert set(data["teams"]["metrics"]) == set(compare.team_scenarios())
+
+
+def test_compare_teams_flies_only_the_team_table_and_publishes_it_alone(
+        tmp_path: Path, monkeypatch, capsys) -> None:
+    """``compare --teams``: the paper's scenarios are not flown; ``--publish`` writes the
+    team table between its markers only, and refuses files without them before flying."""
+    flown: list[str] = []
+    metrics = dict.fromkeys(TEAM_METRIC_KEYS, 0.0)
+
+    def fake_run(scenario, controllers, *args, **kwargs) -> dict[str, SimpleNamespace]:
+        flown.append(scenario.name)
+        return {c: SimpleNamespace(metrics=metrics, stopped=None) for c in controllers}
+    monkeypatch.setattr(compare, "run_scenario", fake_run)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "docs").mkdir()
+    for path in (tmp_path / "README.md", tmp_path / "docs" / "compare.md"):
+        path.write_text(f"{compare.README_MARKERS[0]}\npaper\n{compare.README_MARKERS[1]}\n")
+    assert main(["compare", "--teams", "--publish", "--out", "out"]) == 2
+    assert "lacks the table markers" in capsys.readouterr().err and not flown
+    begin, end = compare.TEAM_MARKERS
+    for path in (tmp_path / "README.md", tmp_path / "docs" / "compare.md"):
+        path.write_text(path.read_text() + f"{begin}\n{end}\n")
+    assert main(["compare", "--teams", "--publish", "--out", "out"]) == 0
+    assert set(flown) == set(compare.team_scenarios())
+    readme = (tmp_path / "README.md").read_text()
+    assert "\npaper\n" in readme and "| team_figure_eight | geometric |" in readme
+    assert json.loads((tmp_path / "out" / "compare.json").read_text()).keys() == {"teams"}
+    assert cli.build_parser().parse_args(["compare"]).teams is False
 
 
 def test_a_flight_that_leaves_the_model_envelope_is_stopped_and_reported(tmp_path: Path,
@@ -404,7 +438,7 @@ def test_metrics_json_is_strict_when_a_metric_is_infinite(tmp_path: Path, monkey
 
 
 def test_compare_json_is_strict_when_a_metric_is_not_finite(tmp_path: Path, monkeypatch) -> None:
-    metrics = {**dict.fromkeys(METRIC_KEYS, 0.0), "ground_contact_s": None,
+    metrics = {**dict.fromkeys(METRIC_KEYS + TEAM_METRIC_KEYS, 0.0), "ground_contact_s": None,
                "load_settling_s": None, "rmsd_quad_m": math.nan, "realtime_factor": math.inf}
 
     def fake_run(scenario, controllers, *args, **kwargs) -> dict[str, SimpleNamespace]:

@@ -45,13 +45,16 @@ def test_bundled_scenarios_load() -> None:
     names = bundled_scenarios()
     assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
                           "wind_gust_estimated", "model_mismatch", "load_toss", "team_lift",
-                          "team_plate", "team_box_gust"}
+                          "team_plate", "team_box_gust", "team_figure_eight",
+                          "team_figure_eight_fast"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
                      "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
                      "wind_gust_estimated": HoverSpec, "model_mismatch": HoverSpec,
                      "load_toss": HoverSpec, "team_lift": WaypointSpec,
-                     "team_plate": FigureEightSpec, "team_box_gust": HoverSpec}
+                     "team_plate": FigureEightSpec, "team_box_gust": HoverSpec,
+                     "team_figure_eight": FigureEightSpec,
+                     "team_figure_eight_fast": FigureEightSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])
@@ -211,3 +214,49 @@ def test_a_file_that_is_not_readable_text_is_one_line_naming_the_file(tmp_path: 
     message = str(info.value)
     assert "\n" not in message and message.startswith(f"{path}: file: {problem}"), message
     assert message.endswith("allowed: a readable UTF-8 TOML file")
+
+
+@pytest.mark.parametrize(("name", "speed", "window"), [
+    ("team_figure_eight", 1.0, (22.77, 40.54)), ("team_figure_eight_fast", 2.0, (13.89, 22.77))])
+def test_team_figure_eights_score_the_second_lap_after_the_ramp(name, speed, window) -> None:
+    """4 m wide at 1 and 2 m/s peak speed, a 4 s ramp from 1 s, then two laps: the window is
+    the second (to 0.01 s), the flight ends with it, every team controller flies it."""
+    from slung_drake.controllers import team_names
+
+    scenario = load_scenario(bundled_scenarios()[name])
+    spec, lap = scenario.reference, scenario.reference.lap_time
+    assert (spec.size, spec.peak_speed, spec.period) == (4.0, speed, None)
+    laps_from = spec.start_time + spec.ramp_time
+    assert scenario.metrics.rmsd_window == pytest.approx((laps_from + lap, laps_from + 2 * lap),
+                                                         abs=0.01)
+    assert 0.0 <= scenario.duration - window[1] < 0.1 and scenario.controllers == team_names()
+    assert scenario.payload.mass == 1.4 and set(scenario.cable_lengths) == {1.0}
+
+
+@pytest.mark.parametrize(("table", "message"), [
+    ("rmsd_window = [5.0, 50.0]", r"metrics\.rmsd_window: \[5\.0, 50\.0\] ends after the "
+                                  r"flight; allowed: \[t0, t1\] \[s\] with 0 <= t0 < t1 <= "
+                                  r"duration = 40\.6"),
+    ("rmsd_window = [5.0, 2.0]", r"metrics\.rmsd_window: MetricsSettings\.rmsd_window = "
+                                 r"\[5\.0, 2\.0\] is invalid; allowed: \[t0, t1\]"),
+    ("rmsd_window = [-1.0, 2.0]", r"metrics\.rmsd_window: .* allowed: a finite number in "
+                                  r"\[0, 3600\]"),
+    ("window = [1.0, 2.0]", r"metrics\.window: .*unknown key"),
+])
+def test_a_bad_metrics_window_is_one_line_naming_the_key(tmp_path, table, message) -> None:
+    text = bundled_scenarios()["team_figure_eight"].read_text()
+    text = text[:text.index("[metrics]")] + f"[metrics]\n{table}\n"
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(path)
+
+
+def test_a_figure_eight_with_period_and_peak_speed_is_refused(tmp_path) -> None:
+    text = bundled_scenarios()["team_figure_eight"].read_text().replace(
+        "peak_speed = 1.0", "period = 12.0\npeak_speed = 1.0")
+    path = tmp_path / "both.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=r"reference\.peak_speed: .*no peak_speed with a "
+                                            r"period"):
+        load_scenario(path)

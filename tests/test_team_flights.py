@@ -240,3 +240,19 @@ def test_a_sweep_of_a_team_is_refused_at_load_time(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError) as caught:
         load_sweep(path)
     assert caught.value.key == "scenario" and "team" in str(caught.value)
+
+
+def test_a_team_controllers_solve_times_and_failures_reach_the_metrics() -> None:
+    """The geometric team block's ``solve_time`` and ``failures`` outputs are its
+    ``solve_ms_*`` and ``solver_failures`` (the LQR has none: null); a flight cut before the
+    file's RMSD window ends has no windowed RMSD, the whole flight's beside it."""
+    scenario = _team("team_figure_eight_fast")
+    geometric = fly_team(scenario, "geometric", duration=0.5, progress=False)
+    metrics = geometric.metrics
+    assert geometric.solve_times.size == 50 and np.all(geometric.solve_times > 0.0)
+    assert 0.0 < metrics["solve_ms_median"] <= metrics["solve_ms_p95"] <= metrics["solve_ms_max"]
+    assert metrics["solver_failures"] == 0
+    assert metrics["rmsd_payload_m"] is None and metrics["rmsd_payload_attitude_rad"] is None
+    assert metrics["rmsd_payload_flight_m"] < 0.01
+    lqr = fly_team(scenario, "lqr", duration=0.5, progress=False).metrics
+    assert lqr["solve_ms_median"] is None and lqr["solver_failures"] == 0
