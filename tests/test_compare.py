@@ -87,7 +87,8 @@ def _team_metrics(**values) -> dict:
 def test_team_table_rows_windows_solve_times_and_sun_et_al() -> None:
     results = {
         "team_plate": {"geometric": _team_metrics(rmsd_payload_m=0.05, solve_ms_median=1.234,
-                                                  solve_ms_p95=5.0, solver_failures=2)},
+                                                  solve_ms_p95=5.0, solver_failures=2),
+                       "lqr": _team_metrics(tension_excess_n=1.5, spacing_shortfall_m=0.04)},
         "team_figure_eight_fast": {"lqr": _team_metrics(rmsd_payload_m=None),
                                    "geometric": _team_metrics(rmsd_payload_m=0.149)}}
     left = StopReason(kind="gimbal_lock", time=9.5, block="payload", message="...")
@@ -95,10 +96,11 @@ def test_team_table_rows_windows_solve_times_and_sun_et_al() -> None:
     windows = {"team_plate": None, "team_figure_eight_fast": (13.89, 22.77)}
     table, note = team_table(results, stopped, windows).split("\n\n")
     rows = table.splitlines()
-    assert len(rows) == 5 and rows[0].startswith("| scenario | controller | payload rmsd m")
-    assert "| 0.050 | whole flight |" in rows[2] and "| 1.23 / 5.00 | 2 | yes | - |" in rows[2]
-    assert "| - | 13.89-22.77 s |" in rows[3] and "left the envelope at 9.500 s" in rows[3]
-    assert rows[4].endswith("| yes | 0.135 / 0.159 / 0.093 |") and "| - / - |" in rows[4]
+    assert len(rows) == 6 and rows[0].startswith("| scenario | controller | payload rmsd m")
+    assert "| 0.050 | whole flight |" in rows[2] and "| yes | 1.23 / 5.00 | 2 | yes | - |" in rows[2]
+    assert "| no: tension 1.50 N, spacing 0.04 m |" in rows[3]
+    assert "| - | 13.89-22.77 s |" in rows[4] and "left the envelope at 9.500 s" in rows[4]
+    assert rows[5].endswith("| yes | 0.135 / 0.159 / 0.093 |") and "| - / - |" in rows[5]
     assert SUN_FIGURE_EIGHT["team_figure_eight"] == (0.032, 0.036, 0.102)
     assert note.startswith("Sun et al.:") and "crashed" in note
 

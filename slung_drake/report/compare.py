@@ -171,12 +171,21 @@ def team_scenarios() -> dict[str, Path]:
 
 
 _TEAM_COLUMNS = ("scenario", "controller", "payload rmsd m", "scored", "attitude rmsd rad",
-                 "min distance m", "tension min / max N", "solve ms median / p95",
+                 "min distance m", "tension min / max N", "team bounds kept",
+                 "solve ms median / p95",
                  "failures", "flew to the end", "Sun et al. rmse m")
 
 
 def _number(value: float | None, digits: int = 3) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _bounds_kept(m: dict[str, Any]) -> str:
+    """'yes', or which of the team's bounds a flight broke and by how much."""
+    broken = [f"{what} {m[key]:.2f} {unit}" for key, what, unit in (
+        ("tension_excess_n", "tension", "N"), ("spacing_shortfall_m", "spacing", "m"))
+        if m.get(key)]
+    return "yes" if not broken else "no: " + ", ".join(broken)
 
 
 def team_table(results: dict[str, dict[str, dict[str, Any]]],
@@ -196,6 +205,7 @@ def team_table(results: dict[str, dict[str, dict[str, Any]]],
                 "whole flight" if window is None else f"{window[0]:g}-{window[1]:g} s",
                 _number(m["rmsd_payload_attitude_rad"]), _number(m["min_vehicle_distance_m"]),
                 f"{m['min_cable_tension_n']:.1f} / {m['max_cable_tension_n']:.1f}",
+                _bounds_kept(m),
                 f"{_number(m['solve_ms_median'], 2)} / {_number(m['solve_ms_p95'], 2)}",
                 str(m["solver_failures"]), _ended(stopped.get(scenario, {}).get(controller)),
                 "-" if sun is None else " / ".join(f"{v:.3f}" for v in sun),

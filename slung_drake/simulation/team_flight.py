@@ -109,6 +109,8 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
         clipped_count=_vehicles(result, scenario.num_vehicles, "clipped_count")[:, :, 0],
         slack_events=result["slack_events"][:, 0], slack_time=result["slack_time"][:, 0],
         solve_times=solve_times, solver_failures=failures,
-        rmsd_window=scenario.metrics.rmsd_window)
+        rmsd_window=scenario.metrics.rmsd_window,
+        tension_bounds=(scenario.team.min_tension, scenario.max_tension),
+        min_distance=scenario.team.min_vehicle_distance)
     metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
     return ControllerRun(controller_name, result, metrics, solve_times, record)

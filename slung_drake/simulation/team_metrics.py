@@ -8,6 +8,12 @@ from below). The attitude error of a rigid payload is the angle of ``R_ref' R`` 
 taking the reference attitude, level at the reference yaw, to the flown one) [rad]; its tilt
 the angle between its body z axis and the vertical. A point payload has neither (null).
 
+The team's own bounds, which the NMPC plans within and the other controllers are not built
+to keep: ``tension_excess_n`` [N] is how far any cable's tension went outside the ``[team]``
+band ``[min_tension, max_tension]`` (0: kept; a slack cable is ``min_tension`` below it), and
+``spacing_shortfall_m`` [m] how far two vehicle centres came inside ``min_vehicle_distance``
+(0: kept).
+
 The RMSDs ``rmsd_payload_m`` and ``rmsd_payload_attitude_rad`` are taken over the file's
 ``[metrics] rmsd_window`` when it sets one (null when the flight did not reach the window's
 end: it stopped early, or ``--duration`` cut it), over the whole flight otherwise; the
@@ -37,7 +43,8 @@ TEAM_METRIC_KEYS: tuple[str, ...] = (
     "rmsd_payload_attitude_flight_rad", "max_payload_tilt_rad",
     "min_vehicle_distance_m", "max_tilt_rad", "thrust_min_n", "thrust_max_n",
     "motor_clipping_s", "constraint_violations", "ground_contact_s", "min_cable_tension_n",
-    "max_cable_tension_n", "slack_events", "slack_time_s", "solve_ms_median", "solve_ms_p95",
+    "max_cable_tension_n", "tension_excess_n", "spacing_shortfall_m", "slack_events",
+    "slack_time_s", "solve_ms_median", "solve_ms_p95",
     "solve_ms_max", "solver_failures", "wall_s", "realtime_factor",
 )
 #: The keys of each entry of ``vehicles``.
@@ -61,6 +68,9 @@ class TeamLog:
         solve_times: the controller's solve times [s] (empty if it reports none).
         solver_failures: the controller's counted failures.
         rmsd_window: ``(t0, t1)`` [s] of the RMSDs (module docstring), or None.
+        tension_bounds: the ``[team]`` tension band ``(t_min, t_max)`` [N] the controllers
+            plan within, or None.
+        min_distance: the ``[team]`` least distance between vehicle centres [m], or None.
     """
 
     record: TeamRecord
@@ -70,6 +80,8 @@ class TeamLog:
     solve_times: np.ndarray
     solver_failures: int = 0
     rmsd_window: tuple[float, float] | None = None
+    tension_bounds: tuple[float, float] | None = None
+    min_distance: float | None = None
 
 
 def _attitude_errors(record: TeamRecord) -> tuple[np.ndarray, np.ndarray]:
@@ -151,6 +163,12 @@ def compute_team_metrics(log: TeamLog, limits: ControlConstraints,
                                    else None),
         **worst,
         "constraint_violations": sum(v["constraint_violations"] for v in per_vehicle),
+        "tension_excess_n": (None if log.tension_bounds is None else float(max(
+            worst["max_cable_tension_n"] - log.tension_bounds[1],
+            log.tension_bounds[0] - worst["min_cable_tension_n"], 0.0))),
+        "spacing_shortfall_m": (None if log.min_distance is None or not distances else
+                                max(log.min_distance - float(min(np.min(d) for d in distances)),
+                                    0.0)),
         "ground_contact_s": float(time[ground[0]]) if ground.size else None,
         "slack_events": int(log.slack_events[-1]) if log.slack_events.size else 0,
         "slack_time_s": float(log.slack_time[-1]) if log.slack_time.size else 0.0,
