@@ -109,7 +109,7 @@ __all__ = [
     "LoadCircleSpec", "FigureEightSpec", "load_scenario", "read_toml", "scenario_from_data",
     "bundled_scenarios", "bundled_files", "resolve_bundled", "TableReader", "read_name",
     "resolve_scenario", "controllers_problem", "team_start", "DURATION", "number_problem",
-    "load_offset_limit",
+    "load_offset_limit", "MAX_TEAM_SIZE",
 ]
 
 #: The package holding the bundled ``*.toml`` files: the top-level ``scenarios/`` folder,

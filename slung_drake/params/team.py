@@ -15,6 +15,7 @@ cooperative team controller's gains and bounds (docs/controllers.md#teams), read
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +25,7 @@ from slung_drake.params.physical import COORDINATE, EnvironmentParams, VehiclePa
 
 __all__ = ["PAYLOAD_KINDS", "PAYLOAD_SHAPES", "PayloadParams", "TeamMember", "TeamParams",
            "TeamInitial", "rotor_span", "default_max_tension", "TENSION_SOLVERS", "TeamGains",
-           "TeamWeights"]
+           "TeamWeights", "even_team"]
 
 #: ``"point"``: every cable at the payload's one point, no attitude; ``"rigid"``: a 6-DoF body.
 PAYLOAD_KINDS: tuple[str, ...] = ("point", "rigid")
@@ -91,6 +92,35 @@ class TeamMember(ParamSet):
     restitution: float = ranged(
         0.0, Range(0.0, 1.0),
         "coefficient of restitution e [-] of this cable snapping taut (docs/slung_load.md)")
+
+
+def even_team(members: Sequence[TeamMember], count: int) -> tuple[TeamMember, ...]:
+    """A team of ``count`` vehicles made from ``members``' (a sweep's ``vehicles.count``).
+
+    ``count`` equal to ``len(members)`` gives ``members`` themselves. Otherwise every new
+    vehicle gets the mean cable length and the mean restitution of ``members``, and its
+    attachment [m, body frame] on the circle of the mean horizontal radius of ``members``'
+    attachments at their mean height (body z), evenly in azimuth: vehicle k (0-based) at
+    ``psi_0 + 2 pi k / count``, where ``psi_0`` is the azimuth of the first member's attachment
+    (0 when it is within 1 mm of the centre's vertical, as :func:`spread_directions`). A point
+    payload's attachments are all ``[0, 0, 0]`` (the scenario reader's rule), so are the new.
+    """
+    if count == len(members):
+        return tuple(members)
+    attachments = np.array([m.attachment for m in members], dtype=float)
+    radius = float(np.mean(np.hypot(attachments[:, 0], attachments[:, 1])))
+    height = float(np.mean(attachments[:, 2]))
+    first = attachments[0, :2]
+    phase = math.atan2(first[1], first[0]) if np.hypot(*first) > 1e-3 else 0.0
+    length = float(np.mean([m.cable_length for m in members]))
+    restitution = float(np.mean([m.restitution for m in members]))
+    team = []
+    for k in range(count):
+        azimuth = phase + 2.0 * math.pi * k / count
+        team.append(TeamMember(
+            attachment=(radius * math.cos(azimuth), radius * math.sin(azimuth), height),
+            cable_length=length, restitution=restitution))
+    return tuple(team)
 
 
 def rotor_span(vehicle: VehicleParams) -> float:
