@@ -29,7 +29,16 @@ page, no Meshcat server. Outputs in the sweep's folder:
   killed sweep loses only the flights in progress;
 * ``sweep.json`` — the resolved sweep, every variant's values, the software versions;
 * ``signals/<flight>.csv`` — when the sweep's ``signals = true`` (the workers write it, so an
-  external cluster needs the folder on a file system they share).
+  external cluster needs the folder on a file system they share);
+* ``vehicles/<flight>.json`` — a team flight's per-vehicle metrics (``metrics.json``'s
+  ``vehicles`` list: :data:`~slung_drake.simulation.team_metrics.VEHICLE_METRIC_KEYS` of each
+  vehicle, in order), which do not fit a row; the row's team metrics
+  (:data:`~slung_drake.simulation.team_metrics.TEAM_METRIC_KEYS`) are each the worst vehicle
+  or cable. Written by this process, as the rows, for every flight that returned metrics.
+
+A team sweep (its base scenario a team) flies each flight with
+:func:`~slung_drake.simulation.team_flight.fly_team` and its metric columns are the team's
+(:func:`metric_keys`); everything else (statuses, timeouts, resume) is the same.
 
 ``resume=True`` keeps the rows of ``results.csv`` and flies only the other flights, once
 :func:`check_out_folder` has found the folder to be this sweep's: every row's flight key (a hash
@@ -60,17 +69,21 @@ from typing import Any, TextIO
 
 from dask.distributed import Client, LocalCluster, as_completed
 
+from slung_drake.params.scenario import TeamScenario
 from slung_drake.report.outputs import write_json, write_signals_csv
 from slung_drake.scenario import ScenarioError, scenario_from_data
 from slung_drake.simulation.feasibility import feasibility_warnings
 from slung_drake.simulation.flight import fly
 from slung_drake.simulation.metrics import METRIC_KEYS
+from slung_drake.simulation.team_flight import fly_team
+from slung_drake.simulation.team_metrics import TEAM_METRIC_KEYS
 from slung_drake.sweep.flight_process import HANG_GRACE, Died, Hung, call_isolated
 from slung_drake.sweep.spec import Flight, Sweep
 
 __all__ = ["FlightTask", "FlightTimeout", "SchedulerUnreachable", "CONNECT_TIMEOUT", "STATUSES",
            "IDENTITY_FIELDS", "SWEEP_JSON_MATCH", "local_cluster",
-           "sweep_client", "run_flight", "fly_task", "run_sweep", "result_fields", "read_results",
+           "sweep_client", "run_flight", "fly_task", "run_sweep", "result_fields", "metric_keys",
+           "read_results",
            "check_out_folder", "Progress"]
 
 #: A flight's outcome (module docstring).
@@ -153,7 +166,8 @@ def fly_task(task: FlightTask) -> dict[str, Any]:
     try:
         scenario = scenario_from_data(task.data, task.label)
         warnings = " | ".join(feasibility_warnings(scenario))
-        run = fly(scenario, task.controller, progress=False, on_progress=check_wall_clock)
+        flies = fly_team if isinstance(scenario, TeamScenario) else fly
+        run = flies(scenario, task.controller, progress=False, on_progress=check_wall_clock)
     except FlightTimeout as error:
         return {"status": "timeout", "reason": str(error), "warnings": warnings}
     except Exception as error:  # a flight's failure is a row (docstring)
@@ -167,9 +181,15 @@ def fly_task(task: FlightTask) -> dict[str, Any]:
             "warnings": warnings, **run.metrics}
 
 
+def metric_keys(sweep: Sweep) -> tuple[str, ...]:
+    """The metric columns of ``results.csv``: a team's scalar metrics for a team sweep (its
+    per-vehicle list goes to ``vehicles/<flight>.json``), else one vehicle's."""
+    return TEAM_METRIC_KEYS if sweep.team else METRIC_KEYS
+
+
 def result_fields(sweep: Sweep) -> list[str]:
     """The columns of ``results.csv``: identity, varied values, outcome, every metric."""
-    return ["index", "flight", "controller", *sweep.keys, *_OUTCOME_FIELDS, *METRIC_KEYS]
+    return ["index", "flight", "controller", *sweep.keys, *_OUTCOME_FIELDS, *metric_keys(sweep)]
 
 
 def _cell(value: Any) -> str:
@@ -183,10 +203,11 @@ def _cell(value: Any) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def _row(flight: Flight, outcome: Mapping[str, Any]) -> dict[str, str]:
+def _row(flight: Flight, outcome: Mapping[str, Any], metrics: tuple[str, ...]
+         ) -> dict[str, str]:
     identity = {"index": flight.variant.index, "flight": flight.key,
                 "controller": flight.controller, **flight.variant.values}
-    fields = {**identity, **{k: outcome.get(k) for k in (*_OUTCOME_FIELDS, *METRIC_KEYS)}}
+    fields = {**identity, **{k: outcome.get(k) for k in (*_OUTCOME_FIELDS, *metrics)}}
     return {k: _cell(v) for k, v in fields.items()}
 
 
@@ -256,7 +277,7 @@ def _check_rows(sweep: Sweep, path: Path, rows: list[dict[str, str]]
         if key in kept:
             raise ResultsRefused(path, f"line {number}: flight", f"{key!r} is a second row of "
                                  "one flight; allowed: one row per flight")
-        expected = {k: v for k, v in _row(flight, {}).items()
+        expected = {k: v for k, v in _row(flight, {}, ()).items()
                     if k in (*IDENTITY_FIELDS, *sweep.keys)}
         for column, value in expected.items():
             if row[column] != value:
@@ -488,7 +509,10 @@ def run_sweep(sweep: Sweep, out_dir: Path, workers: int | None = None,
             except Exception as error:  # e.g. KilledWorker: a row, not a stop
                 outcome = {"status": "error",
                            "reason": _one_line(f"{type(error).__name__}: {error}")}
-            rows[flight.key] = _row(flight, outcome)
+            rows[flight.key] = _row(flight, outcome, metric_keys(sweep))
+            if "vehicles" in outcome:  # a team flight's per-vehicle metrics
+                (out_dir / "vehicles").mkdir(exist_ok=True)
+                write_json(outcome["vehicles"], out_dir / "vehicles" / f"{flight.key}.json")
             ordered = save()
             progress.finished(outcome["status"] != "ok", sum(client.nthreads().values()))
         progress.close()
