@@ -1,25 +1,28 @@
 """What a person looks at after a sweep: per-parameter figures and a summary table.
 
-A flight is a **success** when it flew its whole duration (status ``ok``) and neither the quad
-nor the load touched the ground (``ground_contact_s`` empty). For each varied key,
-``sweep_<key>.png`` shows, per controller, against the key's values: the success rate, and the
-distributions of the quad and load RMSD [m], the load settling time [s] (flights whose swing
-settled) and the motor clipping time [s] — every flight a dot, the median of each group a line.
+A flight is a **success** when it flew its whole duration (status ``ok``) and no body touched
+the ground (``ground_contact_s`` empty). For each varied key, ``sweep_<key>.png`` shows, per
+controller, against the key's values: the success rate, and the distributions of the sweep's
+:class:`Layout` metrics — for one vehicle (:data:`SINGLE`) the quad and load RMSD [m], the
+load settling time [s] (flights whose swing settled) and the motor clipping time [s]; for a
+team (:data:`TEAM`) the payload's RMSD [m] (the headline), its attitude RMSD [rad] (null for a
+point payload), the least distance between two vehicles [m] and the longest motor clipping of
+any vehicle [s] — every flight a dot, the median of each group a line.
 A group is one value of the key when it takes at most :data:`MAX_GROUPS` values (a grid), else
 one of :data:`MAX_GROUPS` equal bins of its range (random draws). Values that are not numbers
 (e.g. a whole vector) are categories, in order of first appearance.
 
-``summary.md`` holds the summary table (also printed), the definition above and every flight
-that did not fly to the end, with its reason. The table counts the flights whose cable went
-slack and gives their slack times (``slack_events``, ``slack_time_s``; every flight's own are in
-``results.csv``).
+``summary.md`` holds the summary table (also printed; the same metrics, median [10th, 90th
+percentile]), the definition above and every flight that did not fly to the end, with its
+reason. The table counts the flights whose cable (any of a team's) went slack and gives their
+slack times (``slack_events``, ``slack_time_s``; every flight's own are in ``results.csv``).
 """
 
 from __future__ import annotations
 
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,14 +33,45 @@ from slung_drake.report.plots import controller_colours
 from slung_drake.sweep.run import STATUSES
 from slung_drake.sweep.spec import Sweep
 
-__all__ = ["MAX_GROUPS", "is_success", "summary_table", "plot_parameter", "write_report"]
+__all__ = ["MAX_GROUPS", "Layout", "SINGLE", "TEAM", "layout", "is_success", "summary_table",
+           "plot_parameter", "write_report"]
 
 MAX_GROUPS = 12
-#: Panels below the success rate: (metric column, axis label).
-_PANELS = (("rmsd_quad_m", "RMSD quad [m]"), ("rmsd_load_m", "RMSD load [m]"),
-           ("load_settling_s", "load settling [s]\n(settled flights)"),
-           ("motor_clipping_s", "motor clipping [s]"))
 _MARKERS = ("o", "s", "^")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """The metrics a sweep's report shows, the headline first.
+
+    ``metrics`` are (``results.csv`` column, figure panel label, table header); ``counted``
+    holds the columns whose table entry also counts the flights that have the metric (under
+    the header ``counted[column]``), e.g. the settled flights.
+    """
+
+    metrics: tuple[tuple[str, str, str], ...]
+    counted: Mapping[str, str]
+
+
+#: One vehicle's sweep.
+SINGLE = Layout(
+    metrics=(("rmsd_quad_m", "RMSD quad [m]", "RMSD quad m"),
+             ("rmsd_load_m", "RMSD load [m]", "RMSD load m"),
+             ("load_settling_s", "load settling [s]\n(settled flights)", "settling s"),
+             ("motor_clipping_s", "motor clipping [s]", "clipping s")),
+    counted={"load_settling_s": "settled"})
+#: A team's sweep: the payload's RMSD the headline.
+TEAM = Layout(
+    metrics=(("rmsd_payload_m", "RMSD payload [m]", "RMSD payload m"),
+             ("rmsd_payload_attitude_rad", "RMSD payload\nattitude [rad]", "RMSD attitude rad"),
+             ("min_vehicle_distance_m", "least vehicle\ndistance [m]", "min distance m"),
+             ("motor_clipping_s", "motor clipping [s]\n(any vehicle)", "clipping s")),
+    counted={})
+
+
+def layout(sweep: Sweep) -> Layout:
+    """The sweep's report metrics: :data:`TEAM` for a team sweep, else :data:`SINGLE`."""
+    return TEAM if sweep.team else SINGLE
 
 
 def is_success(row: dict[str, str]) -> bool:
@@ -59,9 +93,12 @@ def _quantiles(values: Sequence[float]) -> str:
 
 def summary_table(sweep: Sweep, rows: Sequence[dict[str, str]]) -> str:
     """The per-controller summary as a Markdown table (readable on a terminal too)."""
-    lines = ["| controller | flights | success | ok / envelope / timeout / error | "
-             "RMSD quad m | RMSD load m | settled | settling s | clipping s | slack | slack s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    shown = layout(sweep)
+    headers = ["controller", "flights", "success", "ok / envelope / timeout / error"]
+    for column, _, header in shown.metrics:
+        headers += [shown.counted[column], header] if column in shown.counted else [header]
+    headers += ["slack", "slack s"]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for controller in sweep.controllers:
         mine = [r for r in rows if r["controller"] == controller]
         if not mine:
@@ -72,14 +109,14 @@ def summary_table(sweep: Sweep, rows: Sequence[dict[str, str]]) -> str:
         def values(key: str, group: list[dict[str, str]] = mine) -> list[float]:
             return [v for v in (_number(r[key]) for r in group) if v is not None]
 
-        settling = values("load_settling_s")
+        cells = [controller, str(len(mine)), f"{success / len(mine):.0%}", counts]
+        for column, _, _ in shown.metrics:
+            found = values(column)
+            cells += ([f"{len(found)}/{len(mine)}"] if column in shown.counted else []) + [
+                _quantiles(found)]
         slacked = [r for r in mine if (_number(r.get("slack_events", "")) or 0.0) > 0.0]
-        lines.append(
-            f"| {controller} | {len(mine)} | {success / len(mine):.0%} | {counts} | "
-            f"{_quantiles(values('rmsd_quad_m'))} | {_quantiles(values('rmsd_load_m'))} | "
-            f"{len(settling)}/{len(mine)} | {_quantiles(settling)} | "
-            f"{_quantiles(values('motor_clipping_s'))} | {len(slacked)}/{len(mine)} | "
-            f"{_quantiles(values('slack_time_s', slacked))} |")
+        cells += [f"{len(slacked)}/{len(mine)}", _quantiles(values("slack_time_s", slacked))]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -120,8 +157,9 @@ def _axis(cells: Sequence[str]) -> _Axis:
 def plot_parameter(sweep: Sweep, rows: Sequence[dict[str, str]], key: str, path: Path) -> Path:
     """``path`` (PNG): success rate and metric distributions against ``key``, per controller."""
     axis = _axis([r[key] for r in rows])
+    metrics = [(column, label) for column, label, _ in layout(sweep).metrics]
     figure = Figure(figsize=(7.0, 11.0), layout="constrained")
-    panels = figure.subplots(1 + len(_PANELS), 1, sharex=True)
+    panels = figure.subplots(1 + len(metrics), 1, sharex=True)
     step = np.min(np.diff(axis.centres)) if axis.centres.size > 1 else 1.0
     colours = controller_colours(sweep.controllers)
     for k, controller in enumerate(sweep.controllers):
@@ -135,7 +173,7 @@ def plot_parameter(sweep: Sweep, rows: Sequence[dict[str, str]], key: str, path:
         rate = [success[mine & (axis.group == g)].mean() * 100.0 for g in groups]
         panels[0].plot(axis.centres[groups] + offset, rate, _MARKERS[k % len(_MARKERS)] + "-",
                        color=colour, label=controller)  # offset: equal rates stay visible
-        for panel, (metric, _) in zip(panels[1:], _PANELS):
+        for panel, (metric, _) in zip(panels[1:], metrics):
             value = np.array([_number(r[metric]) if r[metric] else np.nan for r in rows])
             have = mine & ~np.isnan(value)
             panel.plot(axis.x[have] + offset, value[have], ".", color=colour, alpha=0.5)
@@ -146,7 +184,7 @@ def plot_parameter(sweep: Sweep, rows: Sequence[dict[str, str]], key: str, path:
     panels[0].set_ylabel("success [%]")
     panels[0].set_ylim(-5.0, 105.0)
     panels[0].legend(loc="best", fontsize="small")
-    for panel, (_, label) in zip(panels[1:], _PANELS):
+    for panel, (_, label) in zip(panels[1:], metrics):
         panel.set_ylabel(label)
     for panel in panels:
         panel.grid(True, alpha=0.3)
