@@ -342,12 +342,14 @@ def test_mutated_bytes_of_bundled_files_are_accepted_or_refused_in_one_line(
 
 # --- Sweep files ------------------------------------------------------------------------------
 def _small_bundled_sweeps(folder: Path) -> dict[str, Path]:
-    """The bundled sweeps with each grid cut to its first two values and at most 3 draws (a
-    40-variant sweep takes 0.4 s to validate), next to copies of the scenarios they name."""
+    """The bundled sweeps with each grid cut to its first two values (or scale factors) and at
+    most 3 draws (a 40-variant sweep takes 0.4 s to validate), next to copies of the scenarios
+    they name."""
     small = {}
     for name, path in bundled_sweeps().items():
         data = read_toml(path)
-        data["grid"] = {k: v[:2] for k, v in data.get("grid", {}).items()}
+        data["grid"] = {k: {"scale": v["scale"][:2]} if isinstance(v, dict) else v[:2]
+                        for k, v in data.get("grid", {}).items()}
         if "random" in data:
             data["random"]["count"] = min(data["random"]["count"], 3)
         small[name] = _write_toml(folder, data, f"{name}.toml")

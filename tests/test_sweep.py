@@ -31,7 +31,7 @@ from slung_drake.sweep.run import (
     read_results,
     run_sweep,
 )
-from slung_drake.sweep.spec import bundled_sweeps, load_sweep
+from slung_drake.sweep.spec import load_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Measured, not flown: the only columns that may differ between two runs of one flight.
@@ -59,8 +59,12 @@ def flown(rows: list[dict[str, str]]) -> list[dict[str, str]]:
 
 # --- The file: variants, draws, keys ------------------------------------------------------------
 def test_the_bundled_sweeps_load_with_the_variants_the_issue_asks_for() -> None:
-    sweeps = {name: load_sweep(path) for name, path in bundled_sweeps().items()}
-    assert set(sweeps) == {"load_robustness", "gust_robustness", "model_robustness"}
+    # This source tree's sweeps (an editable install elsewhere maps bundled names to its own
+    # tree; tests/test_packaging.py checks that the names map here). team_robustness:
+    # tests/test_team_sweep.py.
+    sweeps = {path.stem: load_sweep(path) for path in sorted((ROOT / "sweeps").glob("*.toml"))}
+    assert set(sweeps) == {"load_robustness", "gust_robustness", "model_robustness",
+                           "team_robustness"}
     load = sweeps["load_robustness"]
     masses = {v.scenario.load.mass for v in load.variants}
     cables = {v.scenario.load.cable_length for v in load.variants}
