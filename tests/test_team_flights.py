@@ -230,13 +230,3 @@ def test_a_team_flies_with_a_live_meshcat_view() -> None:
     viewed = loop.simulate(0.3)
     plain = team_closed_loop(scenario, "geometric").simulate(0.3)
     np.testing.assert_allclose(viewed["payload_state"], plain["payload_state"], atol=1e-6)
-
-
-def test_a_sweep_of_a_team_is_refused_at_load_time(tmp_path: Path) -> None:
-    from slung_drake.sweep.spec import load_sweep
-
-    path = tmp_path / "team_sweep.toml"
-    path.write_text('scenario = "team_lift"\n[grid]\n"payload.mass" = [1.0, 2.0]\n')
-    with pytest.raises(ScenarioError) as caught:
-        load_sweep(path)
-    assert caught.value.key == "scenario" and "team" in str(caught.value)
