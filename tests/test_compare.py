@@ -97,7 +97,8 @@ def test_team_table_rows_windows_solve_times_and_sun_et_al() -> None:
     table, note = team_table(results, stopped, windows).split("\n\n")
     rows = table.splitlines()
     assert len(rows) == 6 and rows[0].startswith("| scenario | controller | payload rmsd m")
-    assert "| 0.050 | whole flight |" in rows[2] and "| yes | 1.23 / 5.00 | 2 | yes | - |" in rows[2]
+    assert "| 0.050 | whole flight |" in rows[2]
+    assert "| yes | 1.23 / 5.00 | 2 | yes | - |" in rows[2]
     assert "| no: tension 1.50 N, spacing 0.04 m |" in rows[3]
     assert "| - | 13.89-22.77 s |" in rows[4] and "left the envelope at 9.500 s" in rows[4]
     assert rows[5].endswith("| yes | 0.135 / 0.159 / 0.093 |") and "| - / - |" in rows[5]
