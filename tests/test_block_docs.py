@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from slung_drake.control.adaptation import AdaptationRule
+from slung_drake.control.nmpc.team_ocp import TeamOcpBounds
 from slung_drake.control.reference import (
+    TEAM_FLAT_REFERENCE_SIZE,
     ConstantReference,
     PreviewGrid,
     ReferenceSource,
@@ -51,6 +53,7 @@ from slung_drake.systems import (
 )
 from slung_drake.systems.payload import Payload
 from slung_drake.systems.team_lqr import TeamLqrController
+from slung_drake.systems.team_nmpc import TeamNmpcController
 from slung_drake.view.live import SlungLoadMeshcatPublisher
 from slung_drake.view.scene import SlungLoadVisualizer, start_meshcat
 from slung_drake.view.team_scene import TeamMeshcatPublisher, TeamVisualizer
@@ -89,7 +92,13 @@ BLOCKS = {
     "Payload": lambda: Payload(1.0, [1.0], [VEHICLE.mass]),
     "TeamLqrController": lambda: TeamLqrController(TeamPredictionModel.from_params(
         VEHICLE, PayloadParams(), [TeamMember()] * 3, ENV), math.radians(30.0)),
-    "TeamReferenceSource": lambda: TeamReferenceSource(HOVER, YawSchedule()),
+    "TeamNmpcController": lambda: TeamNmpcController(
+        TeamPredictionModel.from_params(VEHICLE, PayloadParams(),
+                                        [TeamMember(cable_length=1.5)] * 3, ENV),
+        math.radians(30.0), NmpcSettings(horizon=5),
+        TeamOcpBounds(1.0, 25.0, 1.2, math.radians(30.0))),
+    "TeamReferenceSource": lambda: TeamReferenceSource(
+        HOVER, YawSchedule(), PreviewGrid(0.1, 4, TEAM_FLAT_REFERENCE_SIZE)),
     "TeamMeshcatPublisher": lambda: TeamMeshcatPublisher(
         TeamVisualizer(start_meshcat(0), VEHICLE, PayloadParams(), 2), np.zeros((2, 3))),
 }

@@ -19,6 +19,7 @@ import pytest
 
 from slung_drake import cli
 from slung_drake.cli import main
+from slung_drake.controllers import team_names
 from slung_drake.params.scenario import TeamScenario
 from slung_drake.report import compare
 from slung_drake.report import outputs as runner
@@ -168,7 +169,7 @@ def test_compare_runs_every_scenario_and_writes_the_table(tmp_path: Path, capsys
     assert "wind_gust_estimated" not in paper_scenarios()  # beyond the paper
     teams = written[written.index(compare.TEAM_MARKERS[0]):]  # every team file x controller
     team_rows = [line for line in teams.splitlines() if line.startswith("| team_")]
-    assert len(team_rows) == 2 * len(compare.team_scenarios())  # lqr and geometric today
+    assert len(team_rows) == len(team_names()) * len(compare.team_scenarios())
     assert set(data["teams"]["metrics"]) == set(compare.team_scenarios())
 
 

@@ -149,7 +149,7 @@ def test_a_team_of_one_flies_as_the_single_vehicle_does() -> None:
     (lambda d: d["vehicles"][0].update(attachment=[0.1, 0.0, 0.0]), "vehicles[0].attachment"),
     (lambda d: d["payload"].update(shape="box"), "payload.shape"),
     (lambda d: d["reference"].update(yaw_schedule=[[0.0, 0.0]]), "reference.yaw_schedule"),
-    (lambda d: d.update(controllers=["nmpc"]), "controllers"),
+    (lambda d: d.update(controllers=["mpc"]), "controllers"),
     (lambda d: d.update(reference={"kind": "load_circle"}), "reference.kind"),
     (lambda d: d.update(vehicles=[{"cable_length": 1.2}] * 7), "vehicles"),
     (lambda d: d["initial"].update(payload_position=[0.0, 0.0, -0.05]),

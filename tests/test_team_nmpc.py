@@ -116,18 +116,19 @@ def test_qp_cost_is_the_ocp_cost_and_its_rows_the_linearised_constraints(n: int,
     t_new = ocp.dynamics.tensions(Xbar[:-1] + dX[:-1], Ubar + dU)
     rows = (np.einsum("kij,kj->ki", qp.Cx[:-1], dX[:-1])
             + np.einsum("kij,kj->ki", qp.Cu, dU))
-    t_bar = BOUNDS.tension_max - qp.d[:-1, :n]
+    t_bar = ocp.bounds.tension_max - qp.d[:-1, :n]
     assert np.abs(t_bar + rows[:, :n] - t_new).max() < 1e-7
     d2_new = ocp.distances_squared(Xbar[1:] + dX[1:])
-    d2_lin = (qp.d[1:, 2 * n:] + BOUNDS.min_distance ** 2
+    d2_lin = (qp.d[1:, 2 * n:] + ocp.bounds.min_distance ** 2
               - np.einsum("kij,kj->ki", qp.Cx[1:, 2 * n:], dX[1:]))
     assert np.abs(d2_lin - d2_new).max() < 1e-7
 
 
 def test_sqp_and_snopt_reach_the_same_optimum_with_active_tension_bounds() -> None:
     """From a swinging start (payload 0.3 m off and moving) with a tension ceiling the plan
-    must lean on (6 N; the hover needs 5.3 N each), converged SQP on the Riccati QP meets
-    every constraint to 1e-6 with a cable at its ceiling, and SNOPT on the
+    must lean on (6 N, planned at 5.88 N with the 2 % margin; the hover needs 5.3 N each),
+    converged SQP on the Riccati QP meets every constraint to 1e-6 with a cable at its
+    ceiling, and SNOPT on the
     MathematicalProgram, from the same guess, finds the same optimum: costs within 1e-6
     relative (measured 1.1e-8), first inputs within 1e-3 N (measured 9e-5). (Ipopt gets there
     too, but Drake runs it with a limited-memory Hessian: ~500 iterations, 11 s, to 2e-7.)"""
@@ -146,7 +147,7 @@ def test_sqp_and_snopt_reach_the_same_optimum_with_active_tension_bounds() -> No
     ours = TeamGaussNewton(ocp, sqp).solve(x0, Xref, Uref, X0, U0, Uref[0])
     assert ours.status == STATUS_OK, ours.message
     assert max(ocp.violations(ours.X, ours.U, x0).values()) < 1e-6
-    assert ocp.dynamics.tensions(ours.X[:-1], ours.U).max() > 6.0 - 1e-6
+    assert ocp.dynamics.tensions(ours.X[:-1], ours.U).max() > 6.0 * (1 - 0.02) - 1e-6
     theirs = TeamDrakeNlp(_ocp(model, snopt, bounds), snopt).solve(x0, Xref, Uref, X0, U0,
                                                                   Uref[0])
     assert theirs.status == STATUS_OK, theirs.message

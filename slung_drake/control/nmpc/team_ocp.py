@@ -50,7 +50,7 @@ from slung_drake.params import ControlConstraints
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
 
-__all__ = ["TeamDynamics", "TeamOcpBounds", "TeamOcp"]
+__all__ = ["TeamDynamics", "TeamOcpBounds", "TeamOcp", "BOUND_MARGIN"]
 
 
 class TeamDynamics(Protocol):
@@ -70,14 +70,29 @@ class TeamDynamics(Protocol):
                                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
+#: The fraction by which the OCP tightens the team's tension and spacing bounds: the plant is
+#: not the model (blade flapping, drag, the attitude loop's lag), and on team_rated_cables a
+#: plan at exactly the 6 N rating pulled 6.006 N on the detailed plant; 2 % plans at 5.88 N.
+BOUND_MARGIN = 0.02
+
+
 @dataclass(frozen=True)
 class TeamOcpBounds:
-    """The team's own constraints (module docstring)."""
+    """The team's own constraints (module docstring), as the team file states them; the OCP
+    plans within them tightened by ``margin`` (:meth:`tightened`)."""
 
     tension_min: float       #: t_min [N]
     tension_max: float       #: t_max [N]
     min_distance: float      #: d_min between vehicle centres [m]
     payload_tilt_max: float  #: |phi|, |theta| of a rigid payload [rad]
+    margin: float = BOUND_MARGIN  #: fraction each tension and spacing bound is tightened by
+
+    def tightened(self) -> TeamOcpBounds:
+        """The bounds the OCP plans within: ``[t_min (1 + margin), t_max (1 - margin)]`` and
+        ``d_min (1 + margin)``, margin 0."""
+        m = self.margin
+        return TeamOcpBounds(self.tension_min * (1.0 + m), self.tension_max * (1.0 - m),
+                             self.min_distance * (1.0 + m), self.payload_tilt_max, 0.0)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.tension_min < self.tension_max:
@@ -88,6 +103,8 @@ class TeamOcpBounds:
         if not 0.0 < self.payload_tilt_max < np.pi / 2:
             raise ValueError(f"payload_tilt_max = {self.payload_tilt_max} rad; allowed: "
                              "(0, pi/2)")
+        if not 0.0 <= self.margin < 0.5:
+            raise ValueError(f"margin = {self.margin}; allowed: [0, 0.5)")
 
 
 class TeamOcp:
@@ -96,7 +113,8 @@ class TeamOcp:
     Args:
         model: the team prediction model.
         dynamics: its batched intervals and tensions (:class:`TeamDynamics`).
-        weights, constraints, bounds: Q and R; Table 1's vehicle bounds; the team's.
+        weights, constraints, bounds: Q and R; Table 1's vehicle bounds; the team's (planned
+            within, tightened by their margin: :meth:`TeamOcpBounds.tightened`).
         horizon, step, substeps: K intervals of ``step`` [s], RK4 steps per interval.
         spread_angle: the cables' angle from the vertical in the hover [rad].
         rate_change_weight: S on each vehicle's rates [s^2/rad^2].
@@ -106,7 +124,9 @@ class TeamOcp:
                  weights: TeamWeights, constraints: ControlConstraints, bounds: TeamOcpBounds,
                  horizon: int, step: float, substeps: int, spread_angle: float,
                  rate_change_weight: float = 0.0) -> None:
-        self.model, self.dynamics, self.bounds = model, dynamics, bounds
+        self.model, self.dynamics = model, dynamics
+        #: the bounds planned within: the team's, tightened (TeamOcpBounds.tightened)
+        self.bounds = bounds.tightened()
         self.K, self.step, self.substeps = int(horizon), float(step), int(substeps)
         layout = model.layout
         self.nx, self.nu, self.count = layout.size, layout.num_inputs, model.num_vehicles
