@@ -1,7 +1,8 @@
 """Matrix products as plain loops, for the numba kernels.
 
-Numba compiles ``@`` and ``np.dot`` on arrays through SciPy's BLAS, which this project does
-not depend on; the kernels' matrices are small (at most 18 x 18 in the filter, 12 x 12 blocks
+Numba compiles ``@`` and ``np.dot`` on arrays through SciPy's BLAS, which only the Riccati QP's
+kernels use (:mod:`slung_drake.control.nmpc.riccati_qp`, at sizes where BLAS pays); these
+kernels' matrices are small (at most 18 x 18 in the filter, 12 x 12 blocks
 in the condensing, 4 x 4 in the mixer), so loops cost microseconds. Each sum runs over the
 inner index in ascending order, so every caller gets the same rounding.
 """

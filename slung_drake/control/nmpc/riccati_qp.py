@@ -20,13 +20,24 @@ inequalities written ``G_k z_k + s_k = h_k``, ``s, lam > 0``, eliminating the sl
 multiplier steps from each Newton system leaves an equality-constrained LQ problem of the same
 stage structure: the barrier's weights ``W = lam / s`` add ``G_k' W G_k`` (diagonal for the
 boxes, ``C' W C`` for the general rows) to the stage Hessians and the complementarity residuals
-add to the gradients. That LQ problem is solved by a backward Riccati recursion (a Cholesky
-factor of ``R_k + B_k' P_{k+1} B_k + ..`` per stage, its tiny pivots floored so a singular
-Hessian still solves) and a forward pass, so an iteration costs
-``O(K (nx^2 (nx + nu) + m (nx + nu)^2))`` instead of the ``O((K nu)^3)`` of a condensed dense QP.
-The predictor and corrector share one factorisation; the corrector only repeats the vector
-passes. The whole iteration is one numba kernel (numba's ``np.dot`` needs SciPy's BLAS, which
-the project does not depend on, so the products are loops that compile to SIMD code).
+add to the gradients. That LQ problem is solved by a backward Riccati recursion in square-root
+form (as HPIPM's): with the cost-to-go ``P_{k+1} = Lx_{k+1} Lx_{k+1}'`` kept as its Cholesky
+factor, the stage's reduced Hessian ``Hbar_k = H_k + G_k' W G_k + [B A]' P_{k+1} [B A]`` is
+``H_k + diag(W_boxes) + D' D`` with ``D = [Lx_{k+1}' [B A]; W_rows^1/2 C_k]`` (a triangular
+product and a symmetric rank-k update, about half the flops of forming ``P [B A]`` and then
+``[B A]' (P [B A])``), and one Cholesky factor of ``Hbar_k`` (z = (u, x) ordered) holds the
+input block's factor, the feedback and ``Lx_k``. Its pivots are floored, which regularises
+a singular input block or a semidefinite ``P_k`` (directions of no cost) by at most
+:data:`PIVOT_FLOOR` relative. A forward pass follows; an iteration costs
+``O(K (nx^2 (nx + nu) + (nx + m) (nx + nu)^2))`` instead of the ``O((K nu)^3)`` of a
+condensed dense QP. The predictor and corrector share one factorisation; the corrector only
+repeats the vector passes. The whole iteration is one numba kernel; the dense products and the
+Cholesky factor's panels call BLAS (dtrmm, dsyrk, dtrsm) through SciPy's Cython bindings,
+which numba calls without Python overhead: Drake has no BLAS callable from compiled code, and
+for one stage's products at nx = 84, nu = 27 BLAS was measured 2x faster than numba's own
+SIMD loops and the square-root form another 1.6x (benchmarks/riccati_qp_speed.py: the team
+QPs' solves, 1.1x - 1.7x faster for 3 - 9 vehicles). The other loops
+stay plain numba code. BLAS runs single-threaded under ``OPENBLAS_NUM_THREADS=1``.
 
 Sign conventions of the multipliers (all returned ``>= 0``; zero where a bound is infinite):
 ``lam_u_lb`` for ``-u <= -u_lb``, ``lam_u_ub`` for ``u <= u_ub``, likewise for x, ``lam_d`` for the
@@ -40,7 +51,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from llvmlite import binding
+from numba import njit, types
+from numba.extending import get_cython_function_address
 
 __all__ = ["StageQp", "StageQpResult", "solve_stage_qp", "condense_stage_qp"]
 
@@ -149,74 +162,97 @@ class StageQpResult:
 
 
 # ----------------------------------------------------------------------------------------------
-# Small dense kernels (row-major loops with contiguous inner loops: SIMD under _FAST).
+# Dense kernels. The arrays are row-major; BLAS is column-major, so a row-major X (r x c, row
+# stride ld) is handed over as the column-major X' (c x r, ld), and a lower triangle becomes an
+# upper one. The BLAS routines are SciPy's (scipy.linalg.cython_blas), linked by symbol name
+# so the numba kernels stay cacheable.
 
-
-@njit(cache=True, fastmath=_FAST)
-def _gemm_into(X, Y, out):
-    """``out = X Y``."""
-    n, p = X.shape
-    for i in range(n):
-        out[i, :] = 0.0
-        for l in range(p):
-            a = X[i, l]
-            if a != 0.0:
-                for j in range(Y.shape[1]):
-                    out[i, j] += a * Y[l, j]
-
-
-@njit(cache=True, fastmath=_FAST)
-def _tgemm_add(L, Rm, rows, out, i_end, sign):
-    """Rows ``< i_end`` of ``out += sign L[rows]' Rm[rows]`` (rows: bool per row of L).
-
-    The full rows, not a triangle: full-length inner loops vectorise, and were measured 3x
-    faster than the triangle's shrinking ones at these sizes."""
-    n = out.shape[1]
-    for l in range(L.shape[0]):
-        if not rows[l]:
-            continue
-        for i in range(i_end):
-            a = sign * L[l, i]
-            if a != 0.0:
-                for j in range(n):
-                    out[i, j] += a * Rm[l, j]
+for _name in ("dsyrk", "dtrmm", "dtrsm"):
+    binding.add_symbol(f"slung_drake_{_name}",
+                       get_cython_function_address("scipy.linalg.cython_blas", _name))
+_dsyrk = types.ExternalFunction("slung_drake_dsyrk", types.void(*(types.voidptr,) * 10))
+_dtrmm = types.ExternalFunction("slung_drake_dtrmm", types.void(*(types.voidptr,) * 11))
+_dtrsm = types.ExternalFunction("slung_drake_dtrsm", types.void(*(types.voidptr,) * 11))
+#: Block size of the Cholesky factorisation (the diagonal blocks are factorised by loops).
+_BLOCK = 32
 
 
 @njit(cache=True)
-def _symmetric_part_into(M, out):
-    """``out = (M + M') / 2``."""
-    n = M.shape[0]
-    for i in range(n):
-        for j in range(n):
-            out[i, j] = 0.5 * (M[i, j] + M[j, i])
+def _syrk_lower(A, C, alpha, gram):
+    """The lower triangle of ``C += alpha A' A`` (gram) or ``C += alpha A A'`` (dsyrk)."""
+    r, c = A.shape
+    n, k = (c, r) if gram else (r, c)
+    if n == 0 or k == 0:
+        return
+    ch = np.array([ord("U"), ord("N") if gram else ord("T")], np.uint8)
+    iv = np.array([n, k, A.strides[0] // 8, C.strides[0] // 8], np.int32)
+    fv = np.array([alpha, 1.0])
+    _dsyrk(ch[0:].ctypes, ch[1:].ctypes, iv[0:].ctypes, iv[1:].ctypes, fv[0:].ctypes,
+           A.ctypes, iv[2:].ctypes, fv[1:].ctypes, C.ctypes, iv[3:].ctypes)
+
+
+@njit(cache=True)
+def _lower_t_times(L, X):
+    """``X = L' X`` in place, L lower triangular (dtrmm)."""
+    r, c = X.shape
+    ch = np.array([ord("R"), ord("U"), ord("T"), ord("N")], np.uint8)
+    iv = np.array([c, r, L.strides[0] // 8, X.strides[0] // 8], np.int32)
+    fv = np.array([1.0])
+    _dtrmm(ch[0:].ctypes, ch[1:].ctypes, ch[2:].ctypes, ch[3:].ctypes, iv[0:].ctypes,
+           iv[1:].ctypes, fv.ctypes, L.ctypes, iv[2:].ctypes, X.ctypes, iv[3:].ctypes)
+
+
+@njit(cache=True)
+def _times_lower_inv_t(L, X):
+    """``X = X L'^-1`` in place, L lower triangular (dtrsm)."""
+    r, c = X.shape
+    ch = np.array([ord("L"), ord("U"), ord("T"), ord("N")], np.uint8)
+    iv = np.array([c, r, L.strides[0] // 8, X.strides[0] // 8], np.int32)
+    fv = np.array([1.0])
+    _dtrsm(ch[0:].ctypes, ch[1:].ctypes, ch[2:].ctypes, ch[3:].ctypes, iv[0:].ctypes,
+           iv[1:].ctypes, fv.ctypes, L.ctypes, iv[2:].ctypes, X.ctypes, iv[3:].ctypes)
 
 
 @njit(cache=True, fastmath=_FAST)
-def _cholesky_rows(H, nu, L, Y):
-    """Cholesky ``H[:nu, :nu] = L L'`` (pivots floored at PIVOT_FLOOR (1 + H_jj)) from its
-    upper triangle, and ``Y = L^-1 H[:nu, nu:]``."""
-    for i in range(nu):
+def _cholesky(H):
+    """Cholesky ``H = L L'`` in place from (and into) the lower triangle of H, the pivots
+    floored at PIVOT_FLOOR (1 + |H_jj|): blocked, the diagonal blocks by loops, the panels
+    and trailing updates by dtrsm and dsyrk. A floored pivot adds to that diagonal entry, so
+    a semidefinite H (a cost-to-go P with directions of no cost) still factorises."""
+    n = H.shape[0]
+    floors = np.empty(n)
+    for i in range(n):
+        floors[i] = PIVOT_FLOOR * (1.0 + abs(H[i, i]))
+    for j0 in range(0, n, _BLOCK):
+        j1 = min(j0 + _BLOCK, n)
+        for i in range(j0, j1):
+            for j in range(j0, i + 1):
+                acc = H[i, j]
+                for t in range(j0, j):
+                    acc -= H[i, t] * H[j, t]
+                if i == j:
+                    H[i, i] = np.sqrt(acc if acc > floors[i] else floors[i])
+                else:
+                    H[i, j] = acc / H[j, j]
+        if j1 < n:
+            _times_lower_inv_t(H[j0:j1, j0:j1], H[j1:, j0:j1])
+            _syrk_lower(H[j1:, j0:j1], H[j1:, j1:], -1.0, False)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _cost_to_go_add(Lx, z, w, out):
+    """``out += P z`` with ``P = Lx Lx'`` (Lx lower triangular); w is work space."""
+    n = z.size
+    w[:] = 0.0
+    for i in range(n):
+        a = z[i]
         for j in range(i + 1):
-            acc = H[j, i]
-            for t in range(j):
-                acc -= L[i, t] * L[j, t]
-            if i == j:
-                floor = PIVOT_FLOOR * (1.0 + abs(H[i, i]))
-                L[i, i] = np.sqrt(acc if acc > floor else floor)
-            else:
-                L[i, j] = acc / L[j, j]
-        for t in range(L.shape[1]):
-            if t > i:
-                L[i, t] = 0.0
-    for i in range(nu):
-        Y[i, :] = H[i, nu:]
-        for t in range(i):
-            a = L[i, t]
-            for j in range(Y.shape[1]):
-                Y[i, j] -= a * Y[t, j]
-        inv = 1.0 / L[i, i]
-        for j in range(Y.shape[1]):
-            Y[i, j] *= inv
+            w[j] += Lx[i, j] * a
+    for i in range(n):
+        acc = 0.0
+        for j in range(i + 1):
+            acc += Lx[i, j] * w[j]
+        out[i] += acc
 
 
 @njit(cache=True)
@@ -301,9 +337,9 @@ def _sym_matvec_add(H, z, out):
 
 
 @njit(cache=True)
-def _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
-            dZ, pi_new, ds, dlam, p, y, v, gt, tmp):
-    """Vector passes of one Newton step with the factorisation (P, L, Y) in place.
+def _newton(BA, Cst, mask, L, gr, rb, s, lam, rp, rc, nu, nx,
+            dZ, pi_new, ds, dlam, p, y, v, w, gt, tmp):
+    """Vector passes of one Newton step with the factors L (:func:`_ipm`) in place.
 
     The LQ gradient is ``gt = gr + G' ((lam rp - rc) / s)``; writes the steps
     dZ, ds, dlam and the new costates pi_new (all (K+1, .) arrays)."""
@@ -315,13 +351,13 @@ def _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
             tmp[i] = (lam[k, i] * rp[k, i] - rc[k, i]) / s[k, i] if mask[k, i] else 0.0
         _gt_add(Cst[k], tmp, nu, nx, gt[k])
     # Backward: p_K = gt_K(x); v = P_{k+1} rb_k + p_{k+1}, gbar = gt_k + BA' v,
-    # y_k = L^-1 gbar_u, p_k = gbar_x - Y' y_k.
+    # y_k = Luu^-1 gbar_u, p_k = gbar_x - Lxu y_k.
     p[K, :] = gt[K, nu:]
     gbar = np.empty(nz)
     for k in range(K - 1, -1, -1):
         for i in range(nx):
             v[i] = p[k + 1, i]
-        _sym_matvec_add(P[k + 1], rb[k], v)
+        _cost_to_go_add(L[k + 1, nu:, nu:], rb[k], w, v)
         gbar[:] = gt[k]
         for l in range(nx):
             a = v[l]
@@ -333,17 +369,17 @@ def _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
             for j in range(nx):
                 acc = gbar[nu + j]
                 for t in range(nu):
-                    acc -= Y[k, t, j] * y[k, t]
+                    acc -= L[k, nu + j, t] * y[k, t]
                 p[k, j] = acc
-    # Forward: dx_0 = 0, du_k = -L'^-1 (Y dx_k + y_k), dx_{k+1} = BA dz_k + rb_k.
+    # Forward: dx_0 = 0, du_k = -Luu'^-1 (Lxu' dx_k + y_k), dx_{k+1} = BA dz_k + rb_k.
     dZ[0, nu:] = 0.0
     t_u = np.empty(nu)
     for k in range(K):
-        for t in range(nu):
-            acc = y[k, t]
-            for j in range(nx):
-                acc += Y[k, t, j] * dZ[k, nu + j]
-            t_u[t] = acc
+        t_u[:] = y[k]
+        for j in range(nx):
+            a = dZ[k, nu + j]
+            for t in range(nu):
+                t_u[t] += L[k, nu + j, t] * a
         _backward_solve(L[k], t_u, dZ[k, :nu])
         for t in range(nu):
             dZ[k, t] = -dZ[k, t]
@@ -354,7 +390,7 @@ def _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
             dZ[k + 1, nu + i] = acc
         # pi_{k+1} = P_{k+1} dx_{k+1} + p_{k+1}
         pi_new[k + 1, :] = p[k + 1]
-        _sym_matvec_add(P[k + 1], dZ[k + 1, nu:], pi_new[k + 1])
+        _cost_to_go_add(L[k + 1, nu:, nu:], dZ[k + 1, nu:], w, pi_new[k + 1])
     dZ[K, :nu] = 0.0
     for k in range(K + 1):
         _g_times(Cst[k], dZ[k], nu, nx, tmp)
@@ -423,14 +459,8 @@ def _ipm(Hc, gc, BA, c, Cst, h, mask, x0, nu, tol, max_iterations):
     rb = np.empty((K, nx))
     rp = np.zeros((K + 1, ni))
     rc = np.empty((K + 1, ni))
-    P = np.zeros((K + 1, nx, nx))
-    L = np.zeros((K, nu, nu))
-    Y = np.zeros((K, nu, nx))
-    Hbar = np.empty((nz, nz))
-    PBA = np.empty((nx, nz))
-    Cw = np.empty((m, nz))
-    rows = np.ones(max(nx, nu), dtype=np.bool_)
-    rows_c = np.ones(m, dtype=np.bool_)
+    L = np.zeros((K + 1, nz, nz))
+    D = np.empty((nx + m, nz))
     W = np.zeros((K + 1, ni))
     dZ = np.zeros((K + 1, nz))
     pi_new = np.zeros((K + 1, nx))
@@ -439,6 +469,7 @@ def _ipm(Hc, gc, BA, c, Cst, h, mask, x0, nu, tol, max_iterations):
     p = np.zeros((K + 1, nx))
     y = np.zeros((K, nu))
     v = np.empty(nx)
+    w = np.empty(nx)
     gt = np.empty((K + 1, nz))
     res_d = res_p = mu = np.inf
     status = _ITERATION_LIMIT
@@ -490,39 +521,41 @@ def _ipm(Hc, gc, BA, c, Cst, h, mask, x0, nu, tol, max_iterations):
             break
         if iteration == max_iterations:
             break
-        # Factorise: Hbar_k = Hc_k + G' W G + BA' P_{k+1} BA, L L' = Hbar_uu, Y = L^-1 Hbar_ux,
-        # P_k = Hbar_xx - Y' Y.
+        # Factorise (square-root Riccati): Hbar_k = Hc_k + G' W G + BA' P_{k+1} BA = L_k L_k',
+        # the Gram part as D' D with D = [Lx_{k+1}' BA; W^1/2 C], so that L_k's blocks are
+        # [[Luu, 0], [Lxu, Lx]] with Lx Lx' = P_k (stage K: Lx only).
         for k in range(K + 1):
             for i in range(ni):
                 W[k, i] = lam[k, i] / s[k, i] if mask[k, i] else 0.0
         for k in range(K, -1, -1):
-            Hbar[:, :] = Hc[k]
+            Hk = L[k]
+            for i in range(nz):
+                for j in range(i + 1):
+                    Hk[i, j] = Hc[k, i, j]
             for i in range(nu):
-                Hbar[i, i] += W[k, i] + W[k, nu + i]
+                Hk[i, i] += W[k, i] + W[k, nu + i]
             for i in range(nx):
-                Hbar[nu + i, nu + i] += W[k, 2 * nu + i] + W[k, 2 * nu + nx + i]
-            i_end = nz if k > 0 else nu
+                Hk[nu + i, nu + i] += W[k, 2 * nu + i] + W[k, 2 * nu + nx + i]
+            rows = 0
+            if k < K:
+                D[:nx] = BA[k]
+                _lower_t_times(L[k + 1, nu:, nu:], D[:nx])
+                rows = nx
             for r in range(m):
-                w = W[k, 2 * nu + 2 * nx + r]
-                rows_c[r] = w != 0.0
-                for j in range(nz):
-                    Cw[r, j] = w * Cst[k, r, j]
-            _tgemm_add(Cst[k], Cw, rows_c, Hbar, i_end, 1.0)
-            if k == K:
-                _symmetric_part_into(Hbar[nu:, nu:], P[K])
-                continue
-            _gemm_into(P[k + 1], BA[k], PBA)
-            _tgemm_add(BA[k], PBA, rows, Hbar, i_end, 1.0)
-            _cholesky_rows(Hbar, nu, L[k], Y[k])
-            if k > 0:
-                _tgemm_add(Y[k], Y[k], rows, Hbar[nu:, nu:], nx, -1.0)
-                _symmetric_part_into(Hbar[nu:, nu:], P[k])
+                wr = W[k, 2 * nu + 2 * nx + r]
+                if wr != 0.0:
+                    root = np.sqrt(wr)
+                    for j in range(nz):
+                        D[rows, j] = root * Cst[k, r, j]
+                    rows += 1
+            _syrk_lower(D[:rows], Hk, 1.0, True)
+            _cholesky(Hk[nu:, nu:] if k == K else Hk)
         # Predictor (affine): rc = s lam.
         for k in range(K + 1):
             for i in range(ni):
                 rc[k, i] = s[k, i] * lam[k, i]
-        _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
-                dZ, pi_new, ds, dlam, p, y, v, gt, tmp)
+        _newton(BA, Cst, mask, L, gr, rb, s, lam, rp, rc, nu, nx,
+                dZ, pi_new, ds, dlam, p, y, v, w, gt, tmp)
         alpha = min(1.0, _max_step(s, ds, mask), _max_step(lam, dlam, mask))
         mu_aff = 0.0
         for k in range(K + 1):
@@ -539,8 +572,8 @@ def _ipm(Hc, gc, BA, c, Cst, h, mask, x0, nu, tol, max_iterations):
         for k in range(K + 1):
             for i in range(ni):
                 rc[k, i] = s[k, i] * lam[k, i] + ds[k, i] * dlam[k, i] - target
-        _newton(BA, Cst, mask, P, L, Y, gr, rb, s, lam, rp, rc, nu, nx,
-                dZ, pi_new, ds, dlam, p, y, v, gt, tmp)
+        _newton(BA, Cst, mask, L, gr, rb, s, lam, rp, rc, nu, nx,
+                dZ, pi_new, ds, dlam, p, y, v, w, gt, tmp)
         alpha = min(1.0, 0.995 * min(_max_step(s, ds, mask), _max_step(lam, dlam, mask)))
         if not np.isfinite(alpha + np.sum(dZ) + np.sum(pi_new) + np.sum(ds) + np.sum(dlam)):
             status = _NON_FINITE  # keep the last finite iterate
