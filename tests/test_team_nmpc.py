@@ -53,9 +53,9 @@ def _model(n: int, rigid: bool, lengths: tuple[float, ...] | None = None
 
 
 def _ocp(model: TeamPredictionModel, settings: NmpcSettings = SETTINGS,
-         bounds: TeamOcpBounds = BOUNDS) -> TeamOcp:
+         bounds: TeamOcpBounds = BOUNDS, weights: TeamWeights | None = None) -> TeamOcp:
     constraints = ControlConstraints.for_vehicle(VehicleParams(), EnvironmentParams())
-    return TeamOcp(model, TeamKernels(model), TeamWeights(), constraints, bounds,
+    return TeamOcp(model, TeamKernels(model), weights or TeamWeights(), constraints, bounds,
                    settings.horizon, settings.step, settings.substeps, SPREAD,
                    settings.rate_change_weight)
 
@@ -95,24 +95,25 @@ def test_hover_on_the_reference_is_the_rti_fixed_point(n: int, rigid: bool) -> N
 def test_qp_cost_is_the_ocp_cost_and_its_rows_the_linearised_constraints(n: int,
                                                                           rigid: bool) -> None:
     """About a perturbed guess: the QP's objective at a step equals the OCP's cost at the
-    stepped plan minus its cost at the guess (the cost is quadratic: to rounding); its
+    stepped plan minus its cost at the guess (to 1e-9 relative without the tension-sharing
+    term, whose Gauss-Newton model drops the tensions' curvature: to 1e-4 with it); its
     tension and distance rows predict the stepped plan's values to second order (steps of
     1e-5 leave residuals ~1e-8 N and m^2; 1e-4 left 1e-6)."""
     model = _model(n, rigid)
     ocp = _ocp(model)
+    quadratic = _ocp(model, weights=TeamWeights(tension_share=0.0))
     rng = np.random.default_rng(4)
     Xref, Uref = ocp.reference(_flats(ocp, velocity=(0.5, 0.2, 0.0)))
     Xbar = Xref + 0.02 * rng.standard_normal(Xref.shape)
     Ubar = Uref + 0.2 * rng.standard_normal(Uref.shape)
     u_prev = Uref[0] + 0.1
-    qp = ocp.linearise(Xbar[0], Xbar, Ubar, Xref, Uref, u_prev)
     dX = 1e-5 * rng.standard_normal(Xbar.shape)
     dU = 1e-5 * rng.standard_normal(Ubar.shape)
-    objective = sum(0.5 * dX[k] @ qp.Q[k] @ dX[k] + qp.q[k] @ dX[k] for k in range(ocp.K + 1))
-    objective += sum(0.5 * dU[k] @ qp.R[k] @ dU[k] + qp.r[k] @ dU[k] for k in range(ocp.K))
-    change = (ocp.cost(Xbar + dX, Ubar + dU, Xref, Uref, u_prev)
-              - ocp.cost(Xbar, Ubar, Xref, Uref, u_prev))
-    assert objective == pytest.approx(change, rel=1e-9, abs=1e-12)
+    for problem, tolerance in ((quadratic, 1e-9), (ocp, 1e-4)):
+        qp = problem.linearise(Xbar[0], Xbar, Ubar, Xref, Uref, u_prev)
+        change = (problem.cost(Xbar + dX, Ubar + dU, Xref, Uref, u_prev)
+                  - problem.cost(Xbar, Ubar, Xref, Uref, u_prev))
+        assert qp.cost(dX, dU) == pytest.approx(change, rel=tolerance, abs=1e-12)
     t_new = ocp.dynamics.tensions(Xbar[:-1] + dX[:-1], Ubar + dU)
     rows = (np.einsum("kij,kj->ki", qp.Cx[:-1], dX[:-1])
             + np.einsum("kij,kj->ki", qp.Cu, dU))

@@ -282,7 +282,8 @@ class TeamWeights(ParamSet):
     weight is ``1 / e^2`` for the error ``e`` (in the field's unit) the team accepts, so the
     defaults read as 5 cm of payload position, 0.5 m/s of its velocity, 0.05 rad of its
     attitude, 0.5 rad/s of its body rates, 0.3 m of each vehicle's position, 1 m/s of its
-    velocity, 0.3 rad of its roll and pitch, 2 rad/s of commanded rate and 10 N of thrust.
+    velocity, 0.3 rad of its roll and pitch, 2 rad/s of commanded rate and 10 N of thrust;
+    the team NMPC also weighs 2 N of each cable's tension off its hover share.
     The payload's 5 cm and 0.05 rad, not the first analysis's 0.1 m and 0.1 rad: the figure-
     eight's RMSD falls from 0.187 m and 0.119 rad to 0.141 m and 0.089 rad, while the sampled
     loop with the attitude loop's lag keeps a least damping of 0.15 (3 cm and 0.03 rad: 0.09).
@@ -300,6 +301,13 @@ class TeamWeights(ParamSet):
     vehicle_angle: float = ranged(11.0, POSITIVE, "each vehicle's roll and pitch [1/rad^2]")
     rate_input: float = ranged(0.25, POSITIVE, "commanded roll and pitch rates [s^2/rad^2]")
     thrust_input: float = ranged(0.01, POSITIVE, "commanded thrust [1/N^2]")
+    #: the team NMPC only (the LQR's state has no tensions): a cable's tension against its
+    #: hover share, 2 N accepted. Without it a team with more cables than the payload needs
+    #: (six on a box) is free to shift its weight between them, and the NMPC's plans ran
+    #: cables at their planned floor, which the plant then pulled 0.7 N below
+    tension_share: float = ranged(0.25, NON_NEGATIVE,
+                                  "each cable's tension against its hover share [1/N^2] "
+                                  "(team NMPC)")
 
     def Q(self, num_vehicles: int, rigid: bool) -> np.ndarray:
         """The state weight (n, n) for a team of ``num_vehicles`` on a point or rigid payload."""

@@ -8,7 +8,8 @@ rows (:class:`~slung_drake.control.nmpc.team_ocp.TeamOcp`'s module docstring): e
 tension ``t_i(x_k, u_k)`` in ``[t_min, t_max]`` for k < K, and every pair of vehicles'
 squared distance at least ``d_min^2`` on nodes 1..K, each group one batched callback with
 its exact Jacobian (the tensions' from :class:`~slung_drake.physics.team_kernels.
-TeamKernels`) and its block-sparse pattern declared. Units: the OCP's.
+TeamKernels`) and its block-sparse pattern declared; the tension-sharing term is one more
+cost over the same variables, with its gradient. Units: the OCP's.
 """
 
 from __future__ import annotations
@@ -57,6 +58,8 @@ class TeamDrakeNlp(MultipleShootingNlp):
             mask[rows, k * nx:(k + 1) * nx] = True
             mask[rows, K * nx + k * nu:K * nx + (k + 1) * nu] = True
         _set_pattern(binding, mask)
+        if ocp.w_t:
+            prog.AddCost(self._sharing, variables, description="tension sharing")
         if not len(ocp.pairs):
             return
         # Squared distances of every pair on nodes 1..K, over the vehicles' positions.
@@ -86,6 +89,21 @@ class TeamDrakeNlp(MultipleShootingNlp):
             jac[rows, k * nx:(k + 1) * nx] = Tx[k]
             jac[rows, K * nx + k * nu:K * nx + (k + 1) * nu] = Tu[k]
         return autodiff_output(t.reshape(-1), jac, z)
+
+    def _sharing(self, z: np.ndarray):
+        """``scale w_t sum |t(x_k, u_k) - t_h|^2`` over (x_0..x_{K-1}, u_0..u_{K-1})."""
+        K, nx, nu, ocp = self.horizon, self.nx, self.nu, self.ocp
+        weight = self.settings.nlp_cost_scale * ocp.w_t
+        v = ExtractValue(z)[:, 0] if z.dtype == object else np.asarray(z, dtype=float)
+        X, U = v[:K * nx].reshape(K, nx), v[K * nx:].reshape(K, nu)
+        if z.dtype != object:
+            return weight * float(np.sum((ocp.dynamics.tensions(X, U) - ocp.hover_t) ** 2))
+        t, Tx, Tu = ocp.dynamics.tensions_with_jacobians(X, U)
+        share = t - ocp.hover_t                                           # (K, N)
+        gradient = 2.0 * weight * np.concatenate([
+            np.einsum("ki,kix->kx", share, Tx).reshape(-1),
+            np.einsum("ki,kiu->ku", share, Tu).reshape(-1)])
+        return autodiff_output(np.array([weight * np.sum(share ** 2)]), gradient[None, :], z)[0]
 
     def _distances(self, z: np.ndarray) -> np.ndarray:
         ocp, K, count = self.ocp, self.horizon, self.ocp.count

@@ -7,8 +7,8 @@ inputs ``U = (u_0 .. u_{K-1})`` (K, 3N), each held over an interval of ``step`` 
 units, thrust ``T < 0`` lifting; the state is the payload's block then each vehicle's
 ``(x, y, z, vx, vy, vz, phi, theta)``, the input each vehicle's ``(phi_dot, theta_dot, T)``)::
 
-    min  sum_{k<K} |x_k - xr_k|^2_Q + |u_k - ur_k|^2_R  +  |x_K - xr_K|^2_P
-         + |u_0 - u_prev|^2_S                       (the command applied now; S on the rates)
+    min  sum_{k<K} |x_k - xr_k|^2_Q + |u_k - ur_k|^2_R + w_t |t(x_k, u_k) - t_h|^2
+         + |x_K - xr_K|^2_P + |u_0 - u_prev|^2_S    (the command applied now; S on the rates)
     s.t. x_0 = measured state
          x_{k+1} = F(x_k, u_k)                      (RK4 over one interval: the defects)
          |phi_i|, |theta_i| <= roll_max, pitch_max  every vehicle, nodes 1..K   (Table 1)
@@ -19,7 +19,10 @@ units, thrust ``T < 0`` lifting; the state is the payload's block then each vehi
 
 ``(xr_k, ur_k)`` is the hover at the spread carried along the payload's reference at node k
 (:func:`~slung_drake.control.team_reference.team_reference_trajectory`); Q and R are the
-team LQR's Bryson weights (:class:`~slung_drake.params.team.TeamWeights`) and P the
+team LQR's Bryson weights (:class:`~slung_drake.params.team.TeamWeights`), ``w_t`` its
+``tension_share`` weight on each cable's tension against its hover share ``t_h`` (a team
+with more cables than the payload needs is otherwise free to shift its weight between
+them: its plans then ran cables at their floor), and P the
 cost-to-go of this discretisation at hover (the discrete Riccati equation, Drake's
 ``DiscreteTimeLinearQuadraticRegulator``), so the horizon does not decide how hard the slow
 payload modes are pulled in. Only the first input's change is weighed (S = ``rate_change_
@@ -28,7 +31,8 @@ would cost the Riccati recursion 3N more states.
 
 The tension rows are the model's tensions (``A t = b``; the cables assumed taut, which the
 lower bound keeps true) linearised in (x_k, u_k); the distance rows linearise the squared
-distance. The QP of one Gauss-Newton step about a guess ``(Xbar, Ubar)`` is stage-wise
+distance; the tension-sharing term enters the QP as Gauss-Newton least squares (its
+Jacobian's Gram matrix, the tensions' curvature dropped). The QP of one Gauss-Newton step about a guess ``(Xbar, Ubar)`` is stage-wise
 (:meth:`TeamOcp.linearise`) and solved by the Riccati interior point
 (:mod:`slung_drake.control.nmpc.riccati_qp`).
 """
@@ -133,8 +137,9 @@ class TeamOcp:
         self.q = np.diag(weights.Q(self.count, model.rigid)).copy()
         self.r = np.diag(weights.R(self.count)).copy()
         self.s = np.tile([rate_change_weight, rate_change_weight, 0.0], self.count)
-        #: the hover at the spread with the payload at the origin, yaw 0
-        self.hover_x, self.hover_u, _ = model.hover((0.0, 0.0, 0.0), spread_angle)
+        self.w_t = weights.tension_share  #: the tension-sharing weight [1/N^2]
+        #: the hover at the spread with the payload at the origin, yaw 0, and its tensions
+        self.hover_x, self.hover_u, self.hover_t = model.hover((0.0, 0.0, 0.0), spread_angle)
         self.x_lb, self.x_ub = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
         for i in range(self.count):
             start = layout.vehicle(i).start
@@ -181,8 +186,10 @@ class TeamOcp:
         """The objective (module docstring); no change term when ``u_prev`` is None."""
         dx, du = X - Xref, U - Uref
         change = 0.0 if u_prev is None else float(np.sum((U[0] - u_prev) ** 2 * self.s))
+        sharing = self.w_t * float(np.sum((self.dynamics.tensions(X[:-1], U) - self.hover_t)
+                                          ** 2)) if self.w_t else 0.0
         return float(np.sum(dx[:-1] ** 2 * self.q) + np.sum(du ** 2 * self.r)
-                     + dx[-1] @ self.P @ dx[-1]) + change
+                     + dx[-1] @ self.P @ dx[-1]) + change + sharing
 
     # Constraints -------------------------------------------------------------------------
     def defects(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -244,6 +251,14 @@ class TeamOcp:
         if u_prev is not None:
             R[0] += 2.0 * np.diag(self.s)
             r[0] += 2.0 * self.s * (Ubar[0] - u_prev)
+        S = np.zeros((K, nu, nx))
+        if self.w_t:  # w |t - t_h|^2 by Gauss-Newton: 2 w J'J and 2 w J' (t - t_h), J = (Tx, Tu)
+            w, share = 2.0 * self.w_t, t - self.hover_t
+            Q[:K] += w * np.einsum("kix,kiy->kxy", Tx, Tx)
+            S += w * np.einsum("kiu,kix->kux", Tu, Tx)
+            R += w * np.einsum("kiu,kiv->kuv", Tu, Tu)
+            q[:K] += w * np.einsum("kix,ki->kx", Tx, share)
+            r += w * np.einsum("kiu,ki->ku", Tu, share)
         x_lb = np.vstack([np.full(nx, -np.inf), self.x_lb - Xbar[1:]])
         x_ub = np.vstack([np.full(nx, np.inf), self.x_ub - Xbar[1:]])
         # General rows: tensions (k < K), then distances (k >= 1), C_x dx + C_u du <= d.
@@ -265,7 +280,7 @@ class TeamOcp:
                 g[:, rows, self.position_columns[self.pairs[:, 1], c]] = 2.0 * gap[:, :, c]
             Cx[1:, 2 * count:] = g
             d[1:, 2 * count:] = np.sum(gap * gap, axis=2) - b.min_distance ** 2
-        return StageQp(Q=Q, S=np.zeros((K, nu, nx)), R=R, q=q, r=r, A=A, B=B,
+        return StageQp(Q=Q, S=S, R=R, q=q, r=r, A=A, B=B,
                        c=Fbar - Xbar[1:], x0=x0 - Xbar[0], u_lb=self.u_lb - Ubar,
                        u_ub=self.u_ub - Ubar, x_lb=x_lb, x_ub=x_ub, Cx=Cx, Cu=Cu, d=d)
 
