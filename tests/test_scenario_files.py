@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -46,7 +47,7 @@ def test_bundled_scenarios_load() -> None:
     assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
                           "wind_gust_estimated", "model_mismatch", "load_toss", "team_lift",
                           "team_plate", "team_box_gust", "team_figure_eight",
-                          "team_figure_eight_fast"}
+                          "team_figure_eight_fast", "team_rated_cables"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
                      "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
@@ -54,7 +55,8 @@ def test_bundled_scenarios_load() -> None:
                      "load_toss": HoverSpec, "team_lift": WaypointSpec,
                      "team_plate": FigureEightSpec, "team_box_gust": HoverSpec,
                      "team_figure_eight": FigureEightSpec,
-                     "team_figure_eight_fast": FigureEightSpec}
+                     "team_figure_eight_fast": FigureEightSpec,
+                     "team_rated_cables": FigureEightSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])
@@ -217,7 +219,8 @@ def test_a_file_that_is_not_readable_text_is_one_line_naming_the_file(tmp_path: 
 
 
 @pytest.mark.parametrize(("name", "speed", "window"), [
-    ("team_figure_eight", 1.0, (22.77, 40.54)), ("team_figure_eight_fast", 2.0, (13.89, 22.77))])
+    ("team_figure_eight", 1.0, (22.77, 40.54)), ("team_figure_eight_fast", 2.0, (13.89, 22.77)),
+    ("team_rated_cables", 2.0, (13.89, 22.77))])
 def test_team_figure_eights_score_the_second_lap_after_the_ramp(name, speed, window) -> None:
     """4 m wide at 1 and 2 m/s peak speed, a 4 s ramp from 1 s, then two laps: the window is
     the second (to 0.01 s), the flight ends with it, every team controller flies it."""
@@ -231,6 +234,24 @@ def test_team_figure_eights_score_the_second_lap_after_the_ramp(name, speed, win
                                                          abs=0.01)
     assert 0.0 <= scenario.duration - window[1] < 0.1 and scenario.controllers == team_names()
     assert scenario.payload.mass == 1.4 and set(scenario.cable_lengths) == {1.0}
+
+
+def test_rated_cables_is_the_fast_figure_eight_with_a_6_n_ceiling() -> None:
+    """team_rated_cables flies team_figure_eight_fast's flight with only the tension ceiling
+    changed (6 N, 13 % above the plate's 5.3 N hover share, which the file's comment says)."""
+    import dataclasses
+
+    rated = load_scenario(bundled_scenarios()["team_rated_cables"])
+    fast = load_scenario(bundled_scenarios()["team_figure_eight_fast"])
+    assert rated.max_tension == 6.0 and fast.max_tension > 25.0
+    same = {"name", "description", "path", "team"}
+    for field in dataclasses.fields(rated):
+        if field.name not in same:
+            assert getattr(rated, field.name) == getattr(fast, field.name), field.name
+    assert dataclasses.replace(rated.team, max_tension=0.0) == fast.team
+    hover_share = rated.payload.mass * rated.environment.gravity / (
+        3 * math.cos(rated.team.cable_angle))
+    assert 5.2 < hover_share < 5.4
 
 
 @pytest.mark.parametrize(("table", "message"), [

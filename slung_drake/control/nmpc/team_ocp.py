@@ -32,9 +32,9 @@ would cost the Riccati recursion 3N more states.
 The tension rows are the model's tensions (``A t = b``; the cables assumed taut, which the
 lower bound keeps true) linearised in (x_k, u_k); the distance rows linearise the squared
 distance; the tension-sharing term enters the QP as Gauss-Newton least squares (its
-Jacobian's Gram matrix, the tensions' curvature dropped). The QP of one Gauss-Newton step about a guess ``(Xbar, Ubar)`` is stage-wise
-(:meth:`TeamOcp.linearise`) and solved by the Riccati interior point
-(:mod:`slung_drake.control.nmpc.riccati_qp`).
+Jacobian's Gram matrix, the tensions' curvature dropped). The QP of one Gauss-Newton step
+about a guess ``(Xbar, Ubar)`` is stage-wise (:meth:`TeamOcp.linearise`) and solved by the
+Riccati interior point (:mod:`slung_drake.control.nmpc.riccati_qp`).
 """
 
 from __future__ import annotations
