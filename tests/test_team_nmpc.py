@@ -236,3 +236,21 @@ def test_registry_flies_teams_with_nmpc_and_files_name_their_team_nmpc_keys() ->
     with pytest.raises(ScenarioError, match=r"nmpc\.qp_solver.*allowed") as error:
         scenario_from_data(data, path)
     assert "\n" not in str(error.value)
+
+
+def test_on_rated_cables_the_nmpc_keeps_the_ceiling_the_others_break() -> None:
+    """team_rated_cables' first 7 s (the figure-eight's smooth start to 2 m/s): the LQR and
+    the geometric controller pull a cable past the 6 N rating (measured 6.64 and 6.68 N, from
+    ~4 s); the NMPC, planning 2 % inside it, keeps every tension within [1, 6] N and every
+    pair 1.2 m apart, with no failed solve, on the detailed plant."""
+    from slung_drake.scenario import bundled_scenarios, load_scenario
+    from slung_drake.simulation.team_flight import fly_team
+
+    scenario = load_scenario(bundled_scenarios()["team_rated_cables"])
+    runs = {c: fly_team(scenario, c, duration=7.0, progress=False).metrics
+            for c in ("nmpc", "lqr", "geometric")}
+    nmpc = runs["nmpc"]
+    assert nmpc["tension_excess_n"] == 0.0 and nmpc["spacing_shortfall_m"] == 0.0
+    assert nmpc["max_cable_tension_n"] <= 6.0 and nmpc["solver_failures"] == 0
+    for other in ("lqr", "geometric"):
+        assert runs[other]["tension_excess_n"] > 0.3, other
