@@ -28,6 +28,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from casadi_rti import rk4_function, rti_options, setup_casadi  # noqa: E402
 
 from slung_drake.control.nmpc import make_solver
 from slung_drake.control.nmpc.ocp import SlungLoadOcp
@@ -85,11 +88,7 @@ class CasadiPeer:
     METHODS = ("ipopt", "ipopt-lbfgs", "rti", "fatrop")
 
     def __init__(self, ocp: SlungLoadOcp, settings: NmpcSettings, method: str) -> None:
-        import casadi as ca
-        try:
-            ca.GlobalOptions.setNumpyMode(-1)  # numpy ufuncs on SX: legacy, silent
-        except AttributeError:
-            pass
+        ca = setup_casadi()  # numpy ufuncs on SX: legacy, silent
         if settings.integrator != "rk4":
             raise ValueError("CasadiPeer mirrors the rk4 integrator only")
         if method not in self.METHODS:
@@ -102,14 +101,7 @@ class CasadiPeer:
         xs, us = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
         rhs, _ = ocp.model.rhs_components([xs[i] for i in range(nx)], [us[i] for i in range(nu)])
         f = ca.Function("f", [xs, us], [ca.vertcat(*rhs)])
-        h, xe = ocp.integrator.h, xs
-        for _ in range(ocp.integrator.substeps):
-            k1 = f(xe, us)
-            k2 = f(xe + h / 2 * k1, us)
-            k3 = f(xe + h / 2 * k2, us)
-            k4 = f(xe + h * k3, us)
-            xe = xe + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function("F", [xs, us], [xe])
+        step = rk4_function(ca, f, xs, us, ocp.integrator.h, ocp.integrator.substeps)
         X = [ca.SX.sym(f"x{k}", nxl) for k in range(N + 1)]
         U = [ca.SX.sym(f"u{k}", nu) for k in range(N)]
         Xref = ca.SX.sym("Xref", nx, N + 1)
@@ -170,21 +162,12 @@ class CasadiPeer:
                            "max_iter": settings.max_iterations, "print_level": 0}}
         # rti: the Gauss-Newton Hessian (the cost is quadratic: its Hessian is constant) with
         # the Levenberg-Marquardt term on the inputs, mu R scaled as the cost.
-        w = nlp["x"]
-        lm = np.zeros(w.shape[0])
+        lm = np.zeros(nlp["x"].shape[0])
         for k in range(N):
             lm[k * (nxl + nu) + nxl:(k + 1) * (nxl + nu)] = (
                 2.0 * settings.levenberg_marquardt * settings.nlp_cost_scale * self.ocp.r)
-        hessian = ca.hessian(nlp["f"], w)[0] + ca.diag(lm)
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
-        hess_lag = ca.Function("gauss_newton", [w, nlp["p"], lam_f, lam_g], [lam_f * hessian])
         stages = {"N": N, "nx": [nxl] * (N + 1), "nu": [nu] * N + [0], "ng": [0] + [2] * N}
-        return "sqpmethod", nlp, {
-            "max_iter": 1, "max_iter_ls": 0, "error_on_fail": False, "hess_lag": hess_lag,
-            "print_time": False, "print_header": False, "print_iteration": False,
-            "print_status": False, "qpsol": "hpipm",
-            "qpsol_options": {**stages, "inf": 1e4, "print_time": False,
-                              "error_on_fail": False}}
+        return rti_options(ca, nlp, stages, lm)
 
     def solve(self, x0, Xref, X_guess, U_guess, u_prev=None) -> SolveResult:
         """Same contract as the project's solvers (states (N+1, 12), inputs (N, 3), SI)."""
