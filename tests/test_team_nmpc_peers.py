@@ -22,8 +22,8 @@ import team_nmpc_speed  # noqa: E402
 def test_casadi_rti_step_equals_ours(n: int) -> None:
     """N = 2 and 3 on the benchmark's rigid disc, K = 6, from the cold guess at the displaced
     figure-eight start (a step of ~14 SI, thrust bounds active): casadi-rti's whole plan
-    equals ours with the QP solved to the end to 1e-5 SI (measured 5e-10 and 2e-6 at K = 8),
-    and ours at the default QP tolerance is within 2e-2 (measured 2e-5 and 6e-3)."""
+    equals ours with the QP solved to the end to 1e-5 SI (measured 4e-10 and 1e-7), and
+    ours at the default QP tolerance is within 2e-2 (measured 2e-5 and 6e-3)."""
     row = team_nmpc_speed.check_peer(n, horizon=6)
     assert row["status"] == 0 and row["ours_status"] == 0, row
     assert row["step"] > 1.0, row  # a real step: the comparison means something
