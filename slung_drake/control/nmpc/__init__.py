@@ -5,12 +5,17 @@
 * :mod:`.ocp` -- the multiple-shooting OCP: cost, bounds, sphere-surface constraints.
 * :mod:`.integrators` -- RK4 and Gauss-Legendre integrators with sensitivities, on the
   model's analytic batched Jacobians (:mod:`slung_drake.physics.jacobians`).
-* :mod:`.nlp` -- Drake ``MathematicalProgram`` solved by Ipopt or SNOPT.
+* :mod:`.nlp` -- Drake ``MathematicalProgram`` solved by Ipopt or SNOPT (a base class over any
+  OCP's dimensions, and the single vehicle's program).
 * :mod:`.sqp` -- Gauss-Newton SQP: real-time iteration ("rti") and converged ("sqp").
 * :mod:`.riccati_qp` -- stage-wise QP by a Riccati-recursion interior point (HPIPM-style),
-  for QPs too large to condense (team sizes); not yet wired into the SQP.
+  for QPs too large to condense (team sizes).
+* Teams (docs/nmpc.md#team-nmpc): :mod:`.team_ocp` -- the team's multiple-shooting OCP
+  (tensions, spacing, payload tilt); :mod:`.team_sqp` -- its RTI / SQP on the Riccati QP;
+  :mod:`.team_nlp` -- its ``MathematicalProgram`` for Ipopt or SNOPT.
 
-The Drake block is :class:`slung_drake.systems.nmpc.NmpcController`.
+The Drake blocks are :class:`slung_drake.systems.nmpc.NmpcController` and, for a team,
+:class:`slung_drake.systems.team_nmpc.TeamNmpcController`.
 """
 
 from __future__ import annotations
