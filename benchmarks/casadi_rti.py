@@ -37,16 +37,22 @@ def rk4_function(ca: Any, f: Any, xs: Any, us: Any, h: float, substeps: int) -> 
     return ca.Function("F", [xs, us], [xe])
 
 
-def rti_options(ca: Any, nlp: dict, stages: dict, extra_diagonal: np.ndarray | None = None
-                ) -> tuple[str, dict, dict]:
+def rti_options(ca: Any, nlp: dict, stages: dict, extra_diagonal: np.ndarray | None = None,
+                residual: Any = None) -> tuple[str, dict, dict]:
     """``(plugin, nlp, options)`` for ``ca.nlpsol``: ``sqpmethod`` limited to one full step
     (``max_iter=1``, no line search) with the Gauss-Newton Hessian (the cost's own, the
     constraints' curvature left out, plus ``diag(extra_diagonal)`` if given: a
     Levenberg-Marquardt term) and HPIPM with the stage structure ``stages`` (HPIPM's ``N``,
     ``nx``, ``nu``, ``ng``; variables and rows stage by stage). HPIPM needs ``inf=1e4``
-    (with its default 1e8 every QP of nmpc_speed.py ran into its iteration limit)."""
+    (with its default 1e8 every QP of nmpc_speed.py ran into its iteration limit). A cost with
+    a nonlinear least-squares part ``|residual|^2`` (an SX vector, already inside
+    ``nlp["f"]``) gets that part's Gauss-Newton Hessian ``2 J' J``, as the project's RTI."""
     w = nlp["x"]
-    hessian = ca.hessian(nlp["f"], w)[0]
+    if residual is None:
+        hessian = ca.hessian(nlp["f"], w)[0]
+    else:
+        J = ca.jacobian(residual, w)
+        hessian = ca.hessian(nlp["f"] - ca.sumsqr(residual), w)[0] + 2 * ca.mtimes(J.T, J)
     if extra_diagonal is not None:
         hessian = hessian + ca.diag(extra_diagonal)
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
@@ -59,6 +65,6 @@ def rti_options(ca: Any, nlp: dict, stages: dict, extra_diagonal: np.ndarray | N
 
 
 def rti_solver(ca: Any, name: str, nlp: dict, stages: dict,
-               extra_diagonal: np.ndarray | None = None) -> Any:
+               extra_diagonal: np.ndarray | None = None, residual: Any = None) -> Any:
     """The ``ca.nlpsol`` of :func:`rti_options`."""
-    return ca.nlpsol(name, *rti_options(ca, nlp, stages, extra_diagonal))
+    return ca.nlpsol(name, *rti_options(ca, nlp, stages, extra_diagonal, residual))

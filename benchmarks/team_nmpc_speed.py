@@ -133,8 +133,9 @@ class TeamCasadiPeer:
     (:meth:`TeamPredictionModel.tensions` on SX) in ``[tension_min, tension_max]`` for k < K,
     and the squared pair distances ``>= d_min^2`` for k >= 1 (node K's close the list). Cost:
     ``ocp.q``, ``ocp.r`` on nodes and inputs, ``ocp.P`` on node K, ``ocp.s`` on
-    ``u_0 - u_prev`` (a parameter, switched off without ``u_prev``, as :meth:`TeamOcp.cost`);
-    bounds ``ocp.x_lb/x_ub`` on nodes 1..K, ``ocp.u_lb/u_ub``; node 0 fixed to the measured
+    ``u_0 - u_prev`` (a parameter, switched off without ``u_prev``, as :meth:`TeamOcp.cost`),
+    ``ocp.w_t`` on each node's tensions against ``ocp.hover_t`` (a least-squares residual with
+    its Gauss-Newton Hessian, as our QP has it); bounds ``ocp.x_lb/x_ub`` on nodes 1..K, ``ocp.u_lb/u_ub``; node 0 fixed to the measured
     state. The reference states and inputs per node and ``u_prev`` are parameters.
     """
 
@@ -160,6 +161,10 @@ class TeamCasadiPeer:
         eK = X[K] - Xref[:, K]
         cost += ca.dot(eK, ca.mtimes(ca.DM(ocp.P), eK))
         cost += change * ca.sum1(ocp.s * (U[0] - u_prev) ** 2)
+        # tension sharing, w_t |t(x_k, u_k) - t_h|^2: a least-squares residual (Gauss-Newton)
+        sharing = ca.vertcat(*[np.sqrt(ocp.w_t) * (tension(X[k], U[k]) - ocp.hover_t)
+                               for k in range(K)])
+        cost += ca.sumsqr(sharing)
         npair = len(ocp.pairs)
         rows, lbg, ubg = [], [], []
         for k in range(K):
@@ -180,7 +185,7 @@ class TeamCasadiPeer:
         nlp = {"x": w, "f": cost, "g": ca.vertcat(*rows), "p": p}
         stages = {"N": K, "nx": [nx] * (K + 1), "nu": [nu] * K + [0],
                   "ng": [ocp.count] + [ocp.count + npair] * (K - 1) + [npair]}
-        self.solver = rti_solver(ca, f"team_rti_{ocp.count}", nlp, stages)
+        self.solver = rti_solver(ca, f"team_rti_{ocp.count}", nlp, stages, residual=sharing)
         self._z_lb = np.concatenate([np.tile(np.concatenate([ocp.x_lb, ocp.u_lb]), K), ocp.x_lb])
         self._z_ub = np.concatenate([np.tile(np.concatenate([ocp.x_ub, ocp.u_ub]), K), ocp.x_ub])
 
