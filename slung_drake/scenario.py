@@ -87,6 +87,7 @@ from slung_drake.params import (
     SensorParams,
     VehicleParams,
 )
+from slung_drake.params.course import ObstacleParams, PlanParams, PlanSpec
 from slung_drake.params.scenario import (
     FigureEightSpec,
     HoverSpec,
@@ -170,12 +171,12 @@ def load_offset_limit(cable_length: float, other: float, swing_ratio_max: float)
 
 _TOP_KEYS = {"name", "description", "duration", "controllers", "vehicle", "load",
              "environment", "constraints", "weights", "initial", "reference", "gust", "nmpc",
-             "low_level", "sensors", "estimator", "model"}
+             "low_level", "sensors", "estimator", "model", "obstacles", "plan"}
 _PARAM_SECTIONS: dict[str, type[ParamSet]] = {
     "vehicle": VehicleParams, "load": LoadParams, "environment": EnvironmentParams,
     "weights": CostWeights, "initial": InitialCondition,
 }
-_REFERENCE_KINDS = ("hover", "waypoints", "load_circle", "figure_eight")
+_REFERENCE_KINDS = ("hover", "waypoints", "load_circle", "figure_eight", "plan")
 
 
 class TableReader:
@@ -255,6 +256,12 @@ def _read_reference(reader: TableReader, load: LoadParams | None,
         return reader.params("reference", HoverSpec, data)
     if kind == "figure_eight":
         return reader.params("reference", FigureEightSpec, data)
+    if kind == "plan":
+        reader.check_keys(data, set(), "reference.")
+        if "plan" not in reader.data:
+            raise reader.fail("plan", "missing; required: a [plan] table (goal, bounds, "
+                              "clearance) for [reference] kind = 'plan'")
+        return PlanSpec()
     if kind == "load_circle":
         spec = reader.params("reference", LoadCircleSpec, data)
         if spec.radius >= load.cable_length:
@@ -380,6 +387,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | 
     estimator = reader.params("estimator", EstimatorParams) if "estimator" in data else None
     model = (reader.params("model", ModelBelief, **ModelBelief.of(load).to_dict())
              if "model" in data else None)
+    obstacles, plan = _read_course(reader, reference)
     scenario = Scenario(
         name=name,
         description=reader.string(data, "description", "", default=""),
@@ -387,7 +395,7 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | 
         vehicle=vehicle, load=load, environment=env, constraints=constraints,
         weights=sections["weights"], initial=initial,
         reference=reference, gust=gust, nmpc=nmpc, low_level=low_level,
-        sensors=sensors, estimator=estimator, model=model)
+        sensors=sensors, estimator=estimator, model=model, obstacles=obstacles, plan=plan)
     try:  # degenerate numbers in range (a 5e-324 kg mass): no hover, or a division by zero
         with np.errstate(all="raise"):
             problem = design_problem(scenario)
@@ -406,8 +414,8 @@ def scenario_from_data(data: Mapping[str, Any], path: Path | str) -> Scenario | 
 
 _TEAM_KEYS = {"name", "description", "duration", "controllers", "vehicle", "environment",
               "constraints", "payload", "vehicles", "team", "initial", "reference", "gust",
-              "low_level", "weights", "nmpc", "metrics"}
-_TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight")
+              "low_level", "weights", "nmpc", "metrics", "obstacles", "plan"}
+_TEAM_REFERENCE_KINDS = ("hover", "waypoints", "figure_eight", "plan")
 #: Most vehicles in one team (the payload block's: its tension LCP is solved exactly).
 MAX_TEAM_SIZE = MAX_VEHICLES
 _YAW = Range(-100.0, 100.0)
@@ -440,6 +448,7 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
                           "rotor radius): closer, two vehicles' blades would cross)")
     initial = reader.params("initial", TeamInitial)
     reference = _read_reference(reader, None, _TEAM_REFERENCE_KINDS)
+    obstacles, plan = _read_course(reader, reference)
     yaw_schedule = _read_yaw_schedule(reader, payload)
     controllers = data.get("controllers", list(registry.team_names()))
     problem = controllers_problem(controllers)
@@ -453,7 +462,7 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         low_level=_read_low_level(reader, vehicle), yaw_schedule=yaw_schedule,
         gust=reader.params("gust", GustParams) if "gust" in data else None,
         weights=reader.params("weights", TeamWeights), nmpc=_read_team_nmpc(reader),
-        metrics=_read_metrics(reader, duration))
+        metrics=_read_metrics(reader, duration), obstacles=obstacles, plan=plan)
     try:
         scenario.gains  # noqa: B018 (checks the spread and the tension bounds together)
     except ParameterError as error:
@@ -467,6 +476,24 @@ def _team_from_data(reader: TableReader) -> TeamScenario:
         if problem is not None:
             raise reader.fail("controllers", problem)
     return scenario
+
+
+def _read_course(reader: TableReader, reference: ReferenceSpec
+                 ) -> tuple[tuple[ObstacleParams, ...], PlanParams | None]:
+    """``[[obstacles]]`` (each one line naming ``obstacles[i].key``) and ``[plan]`` (only
+    with ``[reference] kind = "plan"``; docs/planning.md)."""
+    tables = reader.data.get("obstacles", [])
+    if not isinstance(tables, list) or not all(isinstance(t, Mapping) for t in tables):
+        raise reader.fail("obstacles", f"{tables!r} is not allowed; allowed: [[obstacles]] "
+                          "tables (kind = 'box' with center and size, or 'cylinder' with "
+                          "center, radius and height)")
+    obstacles = tuple(reader.params(f"obstacles[{i}]", ObstacleParams, table)
+                      for i, table in enumerate(tables))
+    if "plan" in reader.data and not isinstance(reference, PlanSpec):
+        raise reader.fail("plan", "a [plan] is flown only by [reference] kind = 'plan'; "
+                          "allowed: kind = 'plan', or no [plan]")
+    plan = reader.params("plan", PlanParams) if "plan" in reader.data else None
+    return obstacles, plan
 
 
 def _read_team_nmpc(reader: TableReader) -> NmpcSettings:

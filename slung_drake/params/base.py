@@ -214,6 +214,8 @@ class ParamSet:
                         f"{cls.__name__}.{name} = {value!r} is invalid; "
                         f"allowed: a list of {len(default)} numbers", name)
                 value = tuple(value)
+            elif default is None and isinstance(value, list):  # an optional tuple of numbers
+                value = tuple(value)
             kwargs[name] = value
         return cls(**kwargs)
 

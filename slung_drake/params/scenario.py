@@ -32,6 +32,7 @@ from slung_drake.params.control import (
     LowLevelSettings,
     NmpcSettings,
 )
+from slung_drake.params.course import ObstacleParams, PlanParams, PlanSpec
 from slung_drake.params.estimation import EstimatorParams, SensorParams
 from slung_drake.params.physical import (
     COORDINATE,
@@ -153,7 +154,7 @@ class MetricsSettings(ParamSet):
 
 
 #: The shapes of a ``[reference]`` table, one per ``kind``.
-ReferenceSpec = HoverSpec | WaypointSpec | LoadCircleSpec | FigureEightSpec
+ReferenceSpec = HoverSpec | WaypointSpec | LoadCircleSpec | FigureEightSpec | PlanSpec
 
 
 @dataclass(frozen=True)
@@ -179,6 +180,10 @@ class Scenario:
     estimator: EstimatorParams | None = None  #: None: perfect feedback, no offset-free control
     #: what the controllers and the estimator believe about the load; None: the truth, [load]
     model: ModelBelief | None = None
+    #: the obstacles (``[[obstacles]]``; the ground is always one) and the plan through them
+    #: (``[plan]``, with ``[reference] kind = "plan"``; docs/planning.md)
+    obstacles: tuple[ObstacleParams, ...] = ()
+    plan: PlanParams | None = None
 
     @property
     def believed_load(self) -> LoadParams:
@@ -241,6 +246,9 @@ class TeamScenario:
     nmpc: NmpcSettings = field(default_factory=lambda: NmpcSettings(**TEAM_NMPC_DEFAULTS))
     #: how the flights are scored (a team file's optional ``[metrics]``)
     metrics: MetricsSettings = field(default_factory=MetricsSettings)
+    #: the obstacles and the payload's plan through them, as a single scenario's
+    obstacles: tuple[ObstacleParams, ...] = ()
+    plan: PlanParams | None = None
 
     @property
     def num_vehicles(self) -> int:
