@@ -31,17 +31,18 @@ from slung_drake.control.reference import (
 )
 from slung_drake.layouts import NUM_PREDICTION_STATES, PlantState, PredictionState
 from slung_drake.physics.aero import drag_force
+from slung_drake.physics.clearance import load_radius, quad_radius
 from slung_drake.physics.dynamics import load_positions
 from slung_drake.physics.envelope import StopReason
 from slung_drake.scenario import FigureEightSpec, HoverSpec, LoadCircleSpec, Scenario, WaypointSpec
 from slung_drake.simulation.closed_loop import ClosedLoop, SimulationResult
-from slung_drake.simulation.metrics import STEADY_DELAY_S, FlightLog, compute_metrics
+from slung_drake.simulation.metrics import STEADY_DELAY_S, Course, FlightLog, compute_metrics
 from slung_drake.simulation.record import FlightRecord
 from slung_drake.simulation.team_record import TeamRecord
 from slung_drake.simulation.wiring import build_closed_loop
 
 __all__ = ["ControllerRun", "ProgressBar", "build_reference", "build_controller",
-           "flight_record", "fly", "scenario_closed_loop", "stop_record"]
+           "flight_record", "fly", "scenario_closed_loop", "scenario_course", "stop_record"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,16 @@ class ProgressBar:
             self.stream.flush()
 
 
+def scenario_course(scenario: Scenario) -> Course | None:
+    """What ``scenario``'s flight is scored against (:class:`Course`: its obstacles, its plan's
+    goal, the quad's and the load's clearance spheres), None with neither obstacles nor a
+    plan (the course metrics are then null)."""
+    if not scenario.obstacles and scenario.plan is None:
+        return None
+    return Course(scenario.obstacles, None if scenario.plan is None else scenario.plan.goal,
+                  quad_radius(scenario.vehicle), load_radius(scenario.load))
+
+
 def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.ndarray,
                 failures: int, suboptimal: int) -> FlightLog:
     return FlightLog(
@@ -132,7 +143,7 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
         steady_time=(None if scenario.gust is None else scenario.gust.start_time
                      + scenario.gust.rise_duration + STEADY_DELAY_S),
         load_parameters=result["load_parameters"] if scenario.identify else None,
-        identified=scenario.identify)
+        identified=scenario.identify, course=scenario_course(scenario))
 
 
 def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str | None = None,

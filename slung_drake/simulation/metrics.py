@@ -4,12 +4,29 @@ All positions are in the paper's inertial frame (z down, so the ground z = 0 is 
 below: contact is z >= 0). The paper's accuracy measure is the RMSD: the root-mean-square of
 the Euclidean distance between the flown and the reference position, over the logged samples
 (uniform log period, so the sample mean is the time mean).
+
+A flight through clutter (a scenario with ``[[obstacles]]`` or a ``[plan]``: a
+:class:`Course`) is scored too; without one these keys are null, so that the ground alone
+(always an obstacle, and already ``ground_contact_s``) does not turn every flight's results:
+
+* ``min_clearance_m`` [m]: the least signed clearance of the quad's and the load's spheres and
+  the cable to every obstacle and the ground over the flight
+  (:func:`slung_drake.physics.clearance.vehicle_clearance`; negative: overlapping), taken on
+  samples at most :data:`CLEARANCE_SPACING_M` of travel apart (the log linearly interpolated
+  where a body moved more between two samples, :func:`fine_samples`);
+* ``collision_s`` [s]: the first of those times with a clearance <= 0, null if none (as
+  ``ground_contact_s``);
+* ``goal_error_m`` [m]: the load's distance to ``[plan] goal`` at the last sample (null
+  without a plan);
+* ``plan_s`` and ``plan_duration_s`` [s]: the planner's wall time and the planned
+  trajectory's duration, as the flight passes them in ``FlightLog.plan_info``
+  (:data:`PLAN_INFO_KEYS`; null without).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,10 +34,22 @@ import numpy as np
 
 from slung_drake.layouts import PredictionState
 from slung_drake.params import INPUT_NAMES, STATE_NAMES, ControlConstraints
+from slung_drake.params.course import ObstacleParams
+from slung_drake.physics.clearance import vehicle_clearance
 from slung_drake.physics.dynamics import load_positions
 
-__all__ = ["METRIC_KEYS", "STEADY_DELAY_S", "STEADY_WINDOW_S", "FlightLog", "chi2_quantile",
-           "compute_metrics", "rmsd", "settling_time", "format_table", "solve_ms"]
+__all__ = ["CLEARANCE_SPACING_M", "COURSE_METRIC_KEYS", "METRIC_KEYS", "PLAN_INFO_KEYS",
+           "STEADY_DELAY_S", "STEADY_WINDOW_S", "Course", "FlightLog", "chi2_quantile",
+           "compute_metrics", "course_metrics", "fine_samples", "format_table", "rmsd",
+           "settling_time", "solve_ms", "vehicle_clearance_history"]
+
+#: A course's keys (module docstring), last in :data:`METRIC_KEYS` and a team's keys.
+COURSE_METRIC_KEYS: tuple[str, ...] = (
+    "min_clearance_m", "collision_s", "goal_error_m", "plan_s", "plan_duration_s")
+#: What a planner reports for ``plan_info``: its wall time and the plan's duration [s].
+PLAN_INFO_KEYS: tuple[str, ...] = ("plan_s", "plan_duration_s")
+#: The clearance is taken on samples at most this far apart along every body's path [m].
+CLEARANCE_SPACING_M = 0.01
 
 #: The keys of every metrics object, in report order.
 METRIC_KEYS: tuple[str, ...] = (
@@ -31,6 +60,7 @@ METRIC_KEYS: tuple[str, ...] = (
     "solve_ms_max", "solver_failures", "solver_suboptimal", "wall_s", "realtime_factor",
     "estimation_rmse_position_m", "estimation_rmse_attitude_rad", "estimation_rmse_swing_m",
     "steady_offset_m", "estimated_load_mass_kg", "estimated_cable_length_m",
+    *COURSE_METRIC_KEYS,
 )
 
 #: steady_offset_m is measured this long after a gust has fully risen [s] (issue 12's target)...
@@ -42,6 +72,25 @@ STEADY_WINDOW_S = 1.0
 SWING_SETTLED_M = 0.05  #: load_settling_s threshold: swing error under 5 cm
 _S = {name: i for i, name in enumerate(STATE_NAMES)}
 _U = {name: i for i, name in enumerate(INPUT_NAMES)}
+
+
+@dataclass(frozen=True)
+class Course:
+    """What a flight through clutter is scored against (module docstring).
+
+    Attributes:
+        obstacles: the scenario's obstacles (the ground is always one besides).
+        goal: the load's (a team: the payload's) ``[plan] goal`` in I [m], or None.
+        quad_radius: each quad's clearance sphere [m]
+            (:func:`~slung_drake.physics.clearance.quad_radius`).
+        load_radius: the load's clearance sphere [m]
+            (:func:`~slung_drake.physics.clearance.load_radius`; a team: the payload's reach).
+    """
+
+    obstacles: tuple[ObstacleParams, ...]
+    goal: tuple[float, float, float] | None
+    quad_radius: float
+    load_radius: float
 
 
 @dataclass(frozen=True)
@@ -70,6 +119,8 @@ class FlightLog:
         load_parameters: (K, 2) the estimator's load mass [kg] and cable length [m], or None
             when it identifies neither.
         identified: which of ``"load_mass"``, ``"cable_length"`` it identifies.
+        course: the obstacles and goal to score against, or None (no course: null keys).
+        plan_info: the planner's :data:`PLAN_INFO_KEYS` [s], or None without a plan.
     """
 
     time: np.ndarray
@@ -89,6 +140,61 @@ class FlightLog:
     load_parameters: np.ndarray | None = None
     identified: tuple[str, ...] = ()
     slack_time: np.ndarray | None = None
+    course: Course | None = None
+    plan_info: Mapping[str, float] | None = None
+
+
+def fine_samples(time: np.ndarray, bodies: np.ndarray,
+                 spacing: float = CLEARANCE_SPACING_M) -> tuple[np.ndarray, np.ndarray]:
+    """The log ``time`` (K,) [s] and body positions ``bodies`` (K, M, 3) [m], linearly
+    interpolated so that no body moves more than ``spacing`` [m] between two samples: the
+    interval between log samples k and k + 1 is cut into ``ceil(max_m |p_m(k+1) - p_m(k)|
+    / spacing)`` equal steps (one where none moved more). Every log sample is kept."""
+    time, bodies = np.asarray(time, dtype=float), np.asarray(bodies, dtype=float)
+    if time.size < 2:
+        return time, bodies
+    travel = np.max(np.linalg.norm(np.diff(bodies, axis=0), axis=-1), axis=1)
+    steps = np.maximum(np.ceil(travel / spacing), 1).astype(int)
+    start = np.repeat(np.arange(time.size - 1), steps)
+    offsets = np.arange(start.size) - np.repeat(np.cumsum(steps) - steps, steps)
+    fraction = np.append(offsets / np.repeat(steps, steps), 0.0)
+    start = np.append(start, time.size - 2)
+    fraction[-1] = 1.0
+    fine_t = time[start] + fraction * (time[start + 1] - time[start])
+    fine = bodies[start] + fraction[:, None, None] * (bodies[start + 1] - bodies[start])
+    return fine_t, fine
+
+
+def vehicle_clearance_history(course: Course, time: np.ndarray, quad_position: np.ndarray,
+                              load_position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One vehicle's clearance [m] to ``course``'s obstacles and the ground on the fine
+    samples (:func:`fine_samples`) of its quad and load positions (K, 3) [m] logged at
+    ``time`` (K,) [s]: the fine times and clearances."""
+    fine_t, fine = fine_samples(time, np.stack([quad_position, load_position], axis=1))
+    return fine_t, vehicle_clearance(course.obstacles, fine[:, 0], fine[:, 1],
+                                     course.quad_radius, course.load_radius)
+
+
+def course_metrics(course: Course | None, clearance: tuple[np.ndarray, np.ndarray] | None,
+                   final_load: np.ndarray, plan_info: Mapping[str, float] | None
+                   ) -> dict[str, float | None]:
+    """:data:`COURSE_METRIC_KEYS` (module docstring) from the fine ``clearance`` history
+    ``(time, clearance)`` (None without a course) and the load's last position [m]."""
+    info: dict[str, float | None] = dict.fromkeys(PLAN_INFO_KEYS)
+    if plan_info is not None:
+        if set(plan_info) != set(PLAN_INFO_KEYS):
+            raise ValueError(f"plan_info has keys {sorted(plan_info)}; allowed: exactly "
+                             f"{list(PLAN_INFO_KEYS)}")
+        info = {key: float(plan_info[key]) for key in PLAN_INFO_KEYS}
+    if course is None or clearance is None:
+        return {"min_clearance_m": None, "collision_s": None, "goal_error_m": None, **info}
+    time, values = clearance
+    hit = np.nonzero(values <= 0.0)[0]
+    return {"min_clearance_m": float(np.min(values)),
+            "collision_s": float(time[hit[0]]) if hit.size else None,
+            "goal_error_m": (None if course.goal is None else
+                             float(np.linalg.norm(final_load - np.asarray(course.goal)))),
+            **info}
 
 
 def rmsd(actual: np.ndarray, reference: np.ndarray) -> float:
@@ -181,6 +287,9 @@ def compute_metrics(log: FlightLog, limits: ControlConstraints, cable_length: fl
                                           ("cable_length", "estimated_cable_length_m"))):
         identified = name in log.identified and log.load_parameters is not None
         metrics[key] = float(log.load_parameters[-1, column]) if identified else None
+    clearance = (None if log.course is None else
+                 vehicle_clearance_history(log.course, log.time, quad, log.load_position))
+    metrics.update(course_metrics(log.course, clearance, log.load_position[-1], log.plan_info))
     return metrics
 
 

@@ -21,11 +21,13 @@ from slung_drake import controllers as registry
 from slung_drake.control.reference import YawSchedule
 from slung_drake.layouts import PlantState
 from slung_drake.params.scenario import TeamScenario
+from slung_drake.physics.clearance import quad_radius
 from slung_drake.physics.frames import rotation_matrix
 from slung_drake.scenario import team_start
 from slung_drake.simulation.closed_loop import SimulationResult
 from slung_drake.simulation.feasibility import team_hover_attitudes
 from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference
+from slung_drake.simulation.metrics import Course
 from slung_drake.simulation.team_metrics import TeamLog, compute_team_metrics
 from slung_drake.simulation.team_record import TeamRecord
 from slung_drake.simulation.team_wiring import (
@@ -35,7 +37,7 @@ from slung_drake.simulation.team_wiring import (
     vehicle_signal,
 )
 
-__all__ = ["fly_team", "team_closed_loop", "team_record"]
+__all__ = ["fly_team", "team_closed_loop", "team_course", "team_record"]
 
 
 def team_closed_loop(scenario: TeamScenario, controller_name: str, live_meshcat: Any = None,
@@ -80,6 +82,16 @@ def team_record(scenario: TeamScenario, result: SimulationResult) -> TeamRecord:
         payload=scenario.payload)
 
 
+def team_course(scenario: TeamScenario) -> Course | None:
+    """What a team's flight is scored against: its obstacles, its plan's goal for the
+    payload, each quad's sphere and the payload's reach; None with neither obstacles nor a
+    plan (:func:`slung_drake.simulation.flight.scenario_course`)."""
+    if not scenario.obstacles and scenario.plan is None:
+        return None
+    return Course(scenario.obstacles, None if scenario.plan is None else scenario.plan.goal,
+                  quad_radius(scenario.vehicle), scenario.payload.reach)
+
+
 def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = None,
              duration: float | None = None, progress: bool = True,
              live_meshcat: Any = None,
@@ -111,6 +123,6 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
         solve_times=solve_times, solver_failures=failures,
         rmsd_window=scenario.metrics.rmsd_window,
         tension_bounds=(scenario.team.min_tension, scenario.max_tension),
-        min_distance=scenario.team.min_vehicle_distance)
+        min_distance=scenario.team.min_vehicle_distance, course=team_course(scenario))
     metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
     return ControllerRun(controller_name, result, metrics, solve_times, record)

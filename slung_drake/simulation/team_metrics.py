@@ -20,22 +20,39 @@ end: it stopped early, or ``--duration`` cut it), over the whole flight otherwis
 whole flight's are ``rmsd_payload_flight_m`` and ``rmsd_payload_attitude_flight_rad``
 either way. ``solve_ms_*`` are the controller's ``solve_time`` outputs at its updates
 (null for a controller without one), ``solver_failures`` its cumulative ``failures``.
+
+Through clutter (a :class:`~slung_drake.simulation.metrics.Course`), the single vehicle's
+course keys (:data:`~slung_drake.simulation.metrics.COURSE_METRIC_KEYS`, null without a
+course): ``min_clearance_m`` and ``collision_s`` over every quad's sphere, every cable (the
+segment from its quad's CoG to its end on the payload) and the payload's sphere of its reach
+(:func:`slung_drake.physics.clearance.team_clearance`), on samples at most 1 cm of travel
+apart; ``goal_error_m`` the payload centre's distance to the goal at the end; ``plan_s``,
+``plan_duration_s`` from ``TeamLog.plan_info``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from slung_drake.params import ControlConstraints
+from slung_drake.physics.clearance import team_clearance
 from slung_drake.physics.frames import rotation_matrix
-from slung_drake.simulation.metrics import solve_ms
+from slung_drake.simulation.metrics import (
+    COURSE_METRIC_KEYS,
+    Course,
+    course_metrics,
+    fine_samples,
+    solve_ms,
+)
 from slung_drake.simulation.team_record import TeamRecord
 
-__all__ = ["TEAM_METRIC_KEYS", "VEHICLE_METRIC_KEYS", "TeamLog", "compute_team_metrics"]
+__all__ = ["TEAM_METRIC_KEYS", "VEHICLE_METRIC_KEYS", "TeamLog", "compute_team_metrics",
+           "team_clearance_history"]
 
 #: The keys of a team's metrics object, in report order (then ``vehicles``, a list).
 TEAM_METRIC_KEYS: tuple[str, ...] = (
@@ -45,7 +62,7 @@ TEAM_METRIC_KEYS: tuple[str, ...] = (
     "motor_clipping_s", "constraint_violations", "ground_contact_s", "min_cable_tension_n",
     "max_cable_tension_n", "tension_excess_n", "spacing_shortfall_m", "slack_events",
     "slack_time_s", "solve_ms_median", "solve_ms_p95",
-    "solve_ms_max", "solver_failures", "wall_s", "realtime_factor",
+    "solve_ms_max", "solver_failures", "wall_s", "realtime_factor", *COURSE_METRIC_KEYS,
 )
 #: The keys of each entry of ``vehicles``.
 VEHICLE_METRIC_KEYS: tuple[str, ...] = (
@@ -71,6 +88,8 @@ class TeamLog:
         tension_bounds: the ``[team]`` tension band ``(t_min, t_max)`` [N] the controllers
             plan within, or None.
         min_distance: the ``[team]`` least distance between vehicle centres [m], or None.
+        course: the obstacles and the payload's goal to score against, or None.
+        plan_info: the planner's ``plan_s`` and ``plan_duration_s`` [s], or None.
     """
 
     record: TeamRecord
@@ -82,6 +101,20 @@ class TeamLog:
     rmsd_window: tuple[float, float] | None = None
     tension_bounds: tuple[float, float] | None = None
     min_distance: float | None = None
+    course: Course | None = None
+    plan_info: Mapping[str, float] | None = None
+
+
+def team_clearance_history(course: Course, record: TeamRecord) -> tuple[np.ndarray, np.ndarray]:
+    """A team's clearance [m] to ``course``'s obstacles and the ground on the fine samples
+    (:func:`~slung_drake.simulation.metrics.fine_samples`) of every quad, cable end and the
+    payload in ``record``: the fine times [s] and clearances."""
+    count = record.num_vehicles
+    bodies = np.concatenate([record.vehicle_position, record.attachment_position,
+                             record.payload_position[:, None, :]], axis=1)
+    fine_t, fine = fine_samples(record.t, bodies)
+    return fine_t, team_clearance(course.obstacles, fine[:, :count], fine[:, count:2 * count],
+                                  fine[:, 2 * count], course.quad_radius, course.load_radius)
 
 
 def _attitude_errors(record: TeamRecord) -> tuple[np.ndarray, np.ndarray]:
@@ -179,6 +212,8 @@ def compute_team_metrics(log: TeamLog, limits: ControlConstraints,
         "wall_s": float(wall_s),
         "realtime_factor": simulated / wall_s if wall_s > 0 else math.inf,
     }
+    clearance = None if log.course is None else team_clearance_history(log.course, record)
+    metrics.update(course_metrics(log.course, clearance, payload[-1], log.plan_info))
     metrics = {key: metrics[key] for key in TEAM_METRIC_KEYS}
     metrics["vehicles"] = per_vehicle
     return metrics
