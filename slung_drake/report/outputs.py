@@ -8,7 +8,8 @@ writes into the output folder:
 * ``metrics.json`` — one object per controller (keys
   :data:`slung_drake.simulation.metrics.METRIC_KEYS`);
 * ``signals_<controller>.csv`` — every logged signal, one column per component;
-* the plots (paper figures 6-10 style, controllers overlaid) as PNG;
+* the plots (paper figures 6-10 style, controllers overlaid) as PNG; with obstacles,
+  ``clearance.png`` (the clearance over time, :func:`slung_drake.report.plots.plot_clearance`);
 * ``replay.html`` — a self-contained Meshcat replay of every controller's flight.
 
 JSON outputs are strict (:func:`write_json`): a non-finite number, e.g. ``realtime_factor`` when
@@ -31,11 +32,17 @@ from slung_drake import controllers as registry
 from slung_drake.params.scenario import LoadCircleSpec, Scenario, TeamScenario, WaypointSpec
 from slung_drake.simulation.closed_loop import SimulationResult
 from slung_drake.simulation.feasibility import feasibility_warnings
-from slung_drake.simulation.flight import ControllerRun, build_reference, fly, stop_record
-from slung_drake.simulation.metrics import METRIC_KEYS, format_table
+from slung_drake.simulation.flight import (
+    ControllerRun,
+    build_reference,
+    fly,
+    scenario_course,
+    stop_record,
+)
+from slung_drake.simulation.metrics import METRIC_KEYS, format_table, vehicle_clearance_history
 from slung_drake.simulation.record import reference_record
-from slung_drake.simulation.team_flight import fly_team
-from slung_drake.simulation.team_metrics import TEAM_METRIC_KEYS
+from slung_drake.simulation.team_flight import fly_team, team_course
+from slung_drake.simulation.team_metrics import TEAM_METRIC_KEYS, team_clearance_history
 
 __all__ = ["run_scenario", "write_json", "write_plots", "write_replay", "write_signals_csv",
            "write_team_plots", "write_team_replay"]
@@ -89,6 +96,12 @@ def write_plots(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pat
             waypoints=np.array(scenario.reference.waypoints), reference=reference))
     if isinstance(scenario.reference, LoadCircleSpec):
         paths.append(plots.plot_load_circle(records, out_dir / "load_circle.png", reference))
+    if scenario.obstacles:
+        course = scenario_course(scenario)
+        histories = {name: vehicle_clearance_history(course, record.t, record.quad_position,
+                                                     record.load_position)
+                     for name, record in records.items()}
+        paths.append(plots.plot_clearance(histories, out_dir / "clearance.png", _kept(scenario)))
     if scenario.identify:
         histories = {name: (run.result.time, run.result["load_parameters"],
                             run.result["load_parameter_sigma"]) for name, run in runs.items()}
@@ -117,21 +130,36 @@ def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pa
     meshcat = start_meshcat(0, announce=False)
     path = _reference_path(scenario, runs)
     record_replay(meshcat, {name: run.record for name, run in runs.items()},
-                  scenario.vehicle, scenario.load, reference_path=path)
+                  scenario.vehicle, scenario.load, reference_path=path,
+                  obstacles=scenario.obstacles)
     return save_replay_html(meshcat, out_dir / "replay.html")
 
 
 def write_team_plots(scenario: TeamScenario, runs: dict[str, ControllerRun],
                      out_dir: Path) -> list[Path]:
     """A team flight's figures: time histories (payload, attitude, tensions, thrusts, spacing)
-    and the paths seen from above and from the side, every controller overlaid."""
+    and the paths seen from above and from the side, every controller overlaid; with
+    obstacles, the clearance over time."""
     from slung_drake.report import team_plots  # matplotlib: imported only when drawn
 
     records = {name: run.record for name, run in runs.items()}
     title = scenario.description or scenario.name
-    return [team_plots.plot_team_time_histories(records, out_dir / "time_histories.png",
-                                                title=title),
-            team_plots.plot_team_paths(records, out_dir / "paths.png")]
+    paths = [team_plots.plot_team_time_histories(records, out_dir / "time_histories.png",
+                                                 title=title),
+             team_plots.plot_team_paths(records, out_dir / "paths.png")]
+    if scenario.obstacles:
+        from slung_drake.report.plots import plot_clearance
+
+        course = team_course(scenario)
+        histories = {name: team_clearance_history(course, record)
+                     for name, record in records.items()}
+        paths.append(plot_clearance(histories, out_dir / "clearance.png", _kept(scenario)))
+    return paths
+
+
+def _kept(scenario: Scenario | TeamScenario) -> float | None:
+    """The clearance the scenario's plan keeps [m], None without a plan."""
+    return None if scenario.plan is None else scenario.plan.clearance
 
 
 def write_team_replay(scenario: TeamScenario, runs: dict[str, ControllerRun],
@@ -144,7 +172,7 @@ def write_team_replay(scenario: TeamScenario, runs: dict[str, ControllerRun],
     meshcat = start_meshcat(0, announce=False)
     path = _reference_path(scenario, runs)
     record_team_replay(meshcat, {name: run.record for name, run in runs.items()},
-                       scenario.vehicle, reference_path=path)
+                       scenario.vehicle, reference_path=path, obstacles=scenario.obstacles)
     return save_replay_html(meshcat, out_dir / "replay.html")
 
 

@@ -43,6 +43,8 @@ __all__ = [
     "plot_waypoint_circuit",
     "plot_load_circle",
     "plot_identification",
+    "plot_clearance",
+    "clearance_figure",
     "identification_figure",
     "time_histories_figure",
     "wind_and_drag_figure",
@@ -413,6 +415,44 @@ def load_circle_figure(runs: Mapping[str, FlightRecord | Mapping[str, Any]],
         points.append(reference.load_position)
     _space_axes(space, "3-D view", points)
     fig.suptitle(title)
+    return fig
+
+
+def plot_clearance(runs: Mapping[str, tuple[np.ndarray, np.ndarray]], path: str | Path,
+                   kept: float | None = None,
+                   title: str = "Clearance to the obstacles and the ground") -> Path:
+    """:func:`clearance_figure` as a PNG at ``path``; returns the path."""
+    return _save(clearance_figure(runs, kept, title), path)
+
+
+def clearance_figure(runs: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                     kept: float | None = None,
+                     title: str = "Clearance to the obstacles and the ground") -> Figure:
+    """The clearance against time of every run (its controller's colour), its least value
+    marked, with contact (0, red) and the plan's ``kept`` clearance [m] (dashed) when given.
+
+    ``runs``: name -> ``(t (K,) [s], clearance (K,) [m])``, the signed least distance of any
+    body or cable to any obstacle or the ground
+    (:func:`slung_drake.simulation.metrics.vehicle_clearance_history`, a team's
+    :func:`slung_drake.simulation.team_metrics.team_clearance_history`; negative:
+    overlapping). One figure serves a vehicle and a team.
+    """
+    if not runs:
+        raise ParameterError("clearance_figure: runs is empty; allowed: at least one run")
+    colours = controller_colours(list(runs))
+    fig, axes = _time_figure((10.0, 4.2), 1, 1, title)
+    ax = axes[0, 0]
+    for index, (name, (t, clearance)) in enumerate(runs.items()):
+        least = int(np.argmin(clearance))
+        ax.plot(t, clearance, color=colours[name], linewidth=_line_width(index),
+                label=f"{name} (least {clearance[least]:.3f} m)")
+        ax.plot(t[least], clearance[least], "o", color=colours[name])
+    ax.axhline(0.0, color="tab:red", linewidth=1.2, label="contact")
+    if kept is not None:
+        ax.axhline(kept, label="plan's clearance", **_LIMIT_STYLE)
+    _decorate(ax, "time [s]", "clearance [m]",
+              "Least distance of the quad, the load and the cable to any obstacle")
+    ax.legend(loc="upper right", fontsize="small")
     return fig
 
 

@@ -20,12 +20,13 @@ from matplotlib.colors import to_rgba
 from pydrake.geometry import Meshcat, Rgba
 
 from slung_drake.params import LoadParams, ParameterError, SceneStyle, VehicleParams, checked_array
+from slung_drake.params.course import ObstacleParams
 from slung_drake.report.plots import controller_colours
 from slung_drake.simulation.record import FlightRecord
 from slung_drake.view.scene import BODY_RGBA, LOAD_RGBA, SlungLoadVisualizer
 
 __all__ = ["frame_sample_indices", "record_replay", "save_replay_html", "coloured",
-           "checked_reference_path", "record_frames"]
+           "checked_reference_path", "draw_course", "record_frames"]
 
 
 def frame_sample_indices(t: np.ndarray, fps: float) -> np.ndarray:
@@ -51,6 +52,17 @@ def checked_reference_path(caller: str, path: np.ndarray | None) -> np.ndarray |
         raise ParameterError(f"{caller}.reference_path has {path.shape[0]} point(s); "
                              "allowed: at least 2")
     return path
+
+
+def draw_course(visualizer: Any, obstacles: Sequence[ObstacleParams],
+                planned_path: np.ndarray | None, scene_points: list[np.ndarray]) -> None:
+    """Draw ``obstacles`` and ``planned_path`` (P, 3) [m] with ``visualizer`` (a
+    ``SlungLoadVisualizer`` or a ``TeamVisualizer``) and add the path to ``scene_points`` (the
+    camera frames it; obstacles may stand far away and are not framed)."""
+    visualizer.set_obstacles(obstacles)
+    if planned_path is not None:
+        visualizer.set_planned_path(planned_path)
+        scene_points.append(np.asarray(planned_path, dtype=float))
 
 
 def coloured(flights: Any | Mapping[str, Any], single: type, prefix: str, argument: str
@@ -90,7 +102,9 @@ def record_replay(meshcat: Meshcat,
                   trajectory: FlightRecord | Mapping[str, FlightRecord],
                   vehicle: VehicleParams = VehicleParams(), load: LoadParams = LoadParams(),
                   fps: float = 30.0, style: SceneStyle = SceneStyle(),
-                  prefix: str = "slung_load", reference_path: np.ndarray | None = None) -> int:
+                  prefix: str = "slung_load", reference_path: np.ndarray | None = None,
+                  obstacles: Sequence[ObstacleParams] = (),
+                  planned_path: np.ndarray | None = None) -> int:
     """Record one flight, or several overlaid, as a Meshcat animation; returns the frame count.
 
     ``trajectory`` is one :class:`~slung_drake.simulation.record.FlightRecord` (drawn under
@@ -100,7 +114,10 @@ def record_replay(meshcat: Meshcat,
     :func:`slung_drake.report.plots.controller_colours`; a flight that ends first holds its last
     frame). Every record needs ``quad_euler``; its ``predicted_quad`` / ``predicted_load``, when
     present, are drawn too. ``reference_path`` (P, 3) [m] in I, P >= 2, is drawn as a static
-    line with each flight. Any previous recording in ``meshcat`` is deleted. Frame k shows each
+    line with each flight. ``obstacles`` (translucent) and ``planned_path`` (P, 3) [m] in I
+    (a static line) are drawn once, with the first flight (under its path; they stay when
+    another flight is hidden in Meshcat's controls, not when the first is). Any previous
+    recording in ``meshcat`` is deleted. Frame k shows each
     flight's latest sample at or before ``t[0] + k / fps`` (:func:`frame_sample_indices`);
     replay time starts at 0. The camera is aimed at everything drawn, and the recording is
     published so that :func:`save_replay_html` (or a connected browser) can play it.
@@ -122,6 +139,7 @@ def record_replay(meshcat: Meshcat,
             scene_points.append(reference_path)
         scene_points += [flight.quad_position, flight.load_position]
         drawn.append((visualizer, flight, indices))
+    draw_course(drawn[0][0], obstacles, planned_path, scene_points)
     drawn[0][0].set_camera(np.vstack(scene_points))
 
     def draw(visualizer: SlungLoadVisualizer, flight: FlightRecord, k: int, at: float) -> None:

@@ -10,15 +10,17 @@ frame I placed in Meshcat's z-up world) and colours are
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from pydrake.geometry import Meshcat
 
 from slung_drake.params import SceneStyle, VehicleParams
+from slung_drake.params.course import ObstacleParams
 from slung_drake.report.replay import (
     checked_reference_path,
     coloured,
+    draw_course,
     frame_sample_indices,
     record_frames,
 )
@@ -31,7 +33,9 @@ __all__ = ["record_team_replay"]
 def record_team_replay(meshcat: Meshcat, flights: TeamRecord | Mapping[str, TeamRecord],
                        vehicle: VehicleParams = VehicleParams(), fps: float = 30.0,
                        prefix: str = "team", reference_path: np.ndarray | None = None,
-                       style: SceneStyle = SceneStyle()) -> int:
+                       style: SceneStyle = SceneStyle(),
+                       obstacles: Sequence[ObstacleParams] = (),
+                       planned_path: np.ndarray | None = None) -> int:
     """Record one team flight, or several overlaid, as a Meshcat animation; returns the
     frame count (the longest flight's).
 
@@ -40,7 +44,9 @@ def record_team_replay(meshcat: Meshcat, flights: TeamRecord | Mapping[str, Team
     plot colour, :func:`~slung_drake.report.plots.controller_colours`; a flight that ends first
     holds its last frame). The reference path drawn with each flight is ``reference_path``
     (P, 3) [m] in I, P >= 2, or, None, that flight's own payload reference ``(x, y, z)`` when
-    it moves. Frame k shows each flight's latest sample at or before ``t[0] + k / fps``
+    it moves. ``obstacles`` and the payload's ``planned_path`` (P, 3) [m] in I are drawn once,
+    with the first flight (:func:`~slung_drake.report.replay.draw_course`). Frame k shows
+    each flight's latest sample at or before ``t[0] + k / fps``
     (:func:`~slung_drake.report.replay.frame_sample_indices`); replay time starts at 0. Any
     previous recording in ``meshcat`` is deleted; the camera is aimed at everything drawn and
     the recording is published, ready for ``save_replay_html``.
@@ -58,6 +64,7 @@ def record_team_replay(meshcat: Meshcat, flights: TeamRecord | Mapping[str, Team
             visualizer.set_reference_path(path)
         scene_points += [path, flight.payload_position, flight.vehicle_position.reshape(-1, 3)]
         drawn.append((visualizer, flight, indices))
+    draw_course(drawn[0][0], obstacles, planned_path, scene_points)
     drawn[0][0].set_camera(np.vstack(scene_points))
 
     def draw(visualizer: TeamVisualizer, flight: TeamRecord, k: int, at: float) -> None:

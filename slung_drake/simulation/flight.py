@@ -162,7 +162,8 @@ def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str |
         constraints=scenario.constraints, low_level=scenario.low_level,
         controller_logs=registry.entry(controller_name).logs,
         meshcat=live_meshcat, feedback=scenario.feedback, sensors=scenario.sensors,
-        estimator=scenario.estimator, belief=scenario.believed_load)
+        estimator=scenario.estimator, belief=scenario.believed_load,
+        obstacles=scenario.obstacles)
 
 
 def fly(scenario: Scenario, controller_name: str, solver: str | None = None,

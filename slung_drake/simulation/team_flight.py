@@ -56,7 +56,8 @@ def team_closed_loop(scenario: TeamScenario, controller_name: str, live_meshcat:
         found.team(scenario, **registry.options_for(controller_name, **options)),
         build_reference(scenario), YawSchedule(scenario.yaw_schedule), payload, vehicles,
         team_hover_attitudes(scenario), gust=scenario.gust, low_level=scenario.low_level,
-        constraints=scenario.constraints, controller_logs=True, meshcat=live_meshcat)
+        constraints=scenario.constraints, controller_logs=True, meshcat=live_meshcat,
+        obstacles=scenario.obstacles)
 
 
 def _vehicles(result: SimulationResult, count: int, name: str) -> np.ndarray:

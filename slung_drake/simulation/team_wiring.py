@@ -37,7 +37,7 @@ a plant's ``non_cable_force`` does not depend on its ``external_force``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
 
@@ -62,6 +62,7 @@ from slung_drake.params import (
     TeamMember,
     VehicleParams,
 )
+from slung_drake.params.course import ObstacleParams
 from slung_drake.simulation.closed_loop import SimulatedLoop, integration_step_cap
 from slung_drake.simulation.wiring import (
     _add,
@@ -137,7 +138,8 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
                     constraints: ControlConstraints | None = None, flapping: bool = True,
                     body_drag: bool = True, payload_drag: bool = True,
                     log_period: float = 0.01, controller_logs: bool = False,
-                    meshcat: Meshcat | None = None) -> TeamLoop:
+                    meshcat: Meshcat | None = None,
+                    obstacles: Sequence[ObstacleParams] = ()) -> TeamLoop:
     """Wire the team's closed loop (module docstring) and its loggers.
 
     Args:
@@ -157,6 +159,7 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
         controller_logs: also log the controller's outputs other than the commands.
         meshcat: if given, a live view (subsystem ``"meshcat"``, 30 Hz) of every vehicle,
             cable and the payload, with the payload's reference path over the first minute.
+        obstacles: what the live view draws besides (a scenario's ``[[obstacles]]``).
     """
     if not (math.isfinite(log_period) and log_period > 0.0):
         raise ValueError(f"log_period = {log_period!r} s is invalid; allowed: a finite number > 0")
@@ -209,7 +212,7 @@ def build_team_loop(vehicle: VehicleParams, env: EnvironmentParams, payload: Pay
         path = reference.positions(np.linspace(0.0, 60.0, 601))
         systems["meshcat"] = add_team_live_view(
             builder, meshcat, vehicle, payload, np.asarray(attachments), path, payload_block,
-            [loop.plant for loop in loops])
+            [loop.plant for loop in loops], obstacles)
     sources, columns = _team_signals(builder, systems, loops, wind_port, controller,
                                      controller_logs)
     loggers = add_loggers(builder, sources, log_period)

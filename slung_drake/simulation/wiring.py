@@ -136,6 +136,7 @@ from slung_drake.params import (
     SensorParams,
     VehicleParams,
 )
+from slung_drake.params.course import ObstacleParams
 from slung_drake.params.estimation import FEEDBACKS
 from slung_drake.physics.dynamics import DISTURBANCE_NAMES
 from slung_drake.simulation.closed_loop import (
@@ -459,7 +460,8 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                       meshcat: Meshcat | None = None, feedback: str = "perfect",
                       sensors: SensorParams | None = None,
                       estimator: EstimatorParams | None = None,
-                      belief: LoadParams | None = None) -> ClosedLoop:
+                      belief: LoadParams | None = None,
+                      obstacles: Sequence[ObstacleParams] = ()) -> ClosedLoop:
     """Wire the detailed closed loop (module docstring) and its loggers.
 
     Args:
@@ -485,7 +487,7 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
             under the port's name; a name clashing with :data:`LOGGED_SIGNALS` is an error.
         meshcat: if given, a live view: a ``SlungLoadMeshcatPublisher`` (subsystem
             ``"meshcat"``) draws quad, cable and load at 30 Hz while simulating, with the
-            reference path over the first minute.
+            reference path over the first minute and ``obstacles``.
         feedback: ``"perfect"`` (the true state, the paper's y = x) or ``"estimated"`` (the
             estimator's estimate from ``sensors``); see the module docstring.
         sensors, estimator: the sensors and the filter (defaults ``SensorParams()``,
@@ -493,6 +495,7 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
             reads ``"disturbance"`` or ``"load_parameters"``, or ``estimator.identify``.
         belief: the load the controller (built by the caller) and the estimator believe in;
             ``load`` (the truth) if None. See the module docstring.
+        obstacles: what the live view draws besides (a scenario's ``[[obstacles]]``).
     """
     if feedback not in FEEDBACKS:
         raise ValueError(f"feedback = {feedback!r} is invalid; allowed: "
@@ -544,7 +547,7 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     connect(feedback_port, controller.GetInputPort(PredictionState.PORT))
     if meshcat is not None:
         systems["meshcat"] = add_live_view(builder, meshcat, vehicle, load, reference,
-                                           loop.plant, load_block)
+                                           loop.plant, load_block, obstacles)
     loggers, columns = _loggers(builder, systems, wind_port, controller, identify,
                                 controller_logs, log_period)
     diagram = builder.Build()

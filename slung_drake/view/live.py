@@ -6,6 +6,8 @@ paper's frame (z down) in it. The reference path is sampled over its first minut
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, LeafSystem, System
@@ -14,6 +16,7 @@ from pydrake.systems.primitives import Selector, SelectorParams
 from slung_drake.control.reference import Reference
 from slung_drake.layouts import NUM_PLANT_STATES, PlantState
 from slung_drake.params import LoadParams, ParameterError, VehicleParams
+from slung_drake.params.course import ObstacleParams
 from slung_drake.view.scene import SlungLoadVisualizer
 
 __all__ = ["SlungLoadMeshcatPublisher", "add_live_view"]
@@ -65,16 +68,17 @@ class SlungLoadMeshcatPublisher(LeafSystem):
 
 def add_live_view(builder: DiagramBuilder, meshcat: Meshcat, vehicle: VehicleParams,
                   load: LoadParams, reference: Reference, plant: System,
-                  load_block: System) -> System:
+                  load_block: System, obstacles: Sequence[ObstacleParams] = ()) -> System:
     """Wire a live Meshcat view of the plant and load states into ``builder``.
 
     Adds a ``SlungLoadMeshcatPublisher`` (subsystem ``"meshcat"``, 30 Hz) fed by the plant's
-    state and the load's position, and returns it.
+    state and the load's position, and returns it; ``obstacles`` are drawn in the scene.
     """
     visualizer = SlungLoadVisualizer(meshcat, vehicle, load)
     path = reference.positions(np.linspace(0.0, 60.0, 601))
     if np.ptp(path, axis=0).max() > 1e-9:
         visualizer.set_reference_path(path)
+    visualizer.set_obstacles(obstacles)
     visualizer.set_camera(np.vstack([path, path + [0.0, 0.0, load.cable_length]]))
     publisher = builder.AddSystem(SlungLoadMeshcatPublisher(visualizer))
     publisher.set_name("meshcat")

@@ -21,7 +21,10 @@ What is drawn (paths relative to ``/<prefix>``)
 ``ground`` (plane z = 0), ``reference`` (static line strip), ``quad`` (body, two arms, four rotor
 discs; rotor 1 in red so the nose is visible), ``cable`` (thin cylinder, quad CoG to load;
 while the cable is slack it is hidden and ``slack_cable``, a thin amber line, is shown),
-``load`` (sphere), ``prediction/quad`` and ``prediction/load`` (the NMPC's predicted paths).
+``load`` (sphere), ``prediction/quad`` and ``prediction/load`` (the NMPC's predicted paths),
+``obstacles/obstacle_<i>`` (a scenario's ``[[obstacles]]``, translucent boxes and vertical
+cylinders: Drake's ``Cylinder`` is along its local z, which is I's vertical) and ``plan``
+(a planned path, a static line strip, :func:`add_obstacles`, :func:`add_planned_path`).
 The ground is translucent: the simulation has no ground contact, so a vehicle or load that
 flies through it stays visible. Rotor speeds are not drawn.
 
@@ -55,10 +58,12 @@ from slung_drake.params import (
     VehicleParams,
     checked_array,
 )
+from slung_drake.params.course import ObstacleParams
 from slung_drake.physics.rotor import rotor_positions
 
 __all__ = ["X_WI", "SlungLoadVisualizer", "start_meshcat", "quad_pose", "segment_pose",
-           "add_scene_root", "add_quad", "add_unit_piece", "set_piece", "aim_camera"]
+           "add_scene_root", "add_quad", "add_unit_piece", "set_piece", "aim_camera",
+           "add_obstacles", "add_planned_path"]
 
 #: Pose of the paper's z-down inertial frame I in Drake's z-up world W: rotation by pi about x.
 X_WI = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
@@ -75,6 +80,9 @@ GROUND_RGBA = Rgba(0.75, 0.85, 0.7, 0.6)
 REFERENCE_RGBA = Rgba(0.0, 0.6, 0.0, 1.0)
 PREDICTED_QUAD_RGBA = Rgba(0.6, 0.0, 0.8, 1.0)
 PREDICTED_LOAD_RGBA = Rgba(0.9, 0.4, 0.6, 1.0)
+#: Obstacles: translucent brick, so that what flies behind or through one stays visible.
+OBSTACLE_RGBA = Rgba(0.7, 0.35, 0.2, 0.35)
+PLAN_RGBA = Rgba(0.0, 0.45, 0.95, 1.0)
 
 # Length below which a segment is drawn with the length floor, so that its scale matrix stays
 # invertible (three.js inverts it for normals) [m].
@@ -144,6 +152,32 @@ def add_scene_root(meshcat: Meshcat, root: str, style: SceneStyle) -> None:
     meshcat.SetObject(f"{root}/ground", Box(style.ground_size, style.ground_size, _GROUND_SLAB),
                       GROUND_RGBA)
     meshcat.SetTransform(f"{root}/ground", RigidTransform([0.0, 0.0, _GROUND_SLAB / 2.0]))
+
+
+def add_obstacles(meshcat: Meshcat, root: str, obstacles: Sequence[ObstacleParams]) -> None:
+    """Draw ``obstacles`` under ``root`` (a scene root, frame I) as translucent static
+    geometry, ``{root}/obstacles/obstacle_<i>`` (0-based): a box of edges ``size`` or a
+    vertical cylinder of ``radius`` and ``height``, centred on ``center`` [m]. Obstacles drawn
+    there before are deleted first."""
+    meshcat.Delete(f"{root}/obstacles")
+    for i, obstacle in enumerate(obstacles):
+        path = f"{root}/obstacles/obstacle_{i}"
+        shape = (Box(*obstacle.size) if obstacle.kind == "box"
+                 else Cylinder(obstacle.radius, obstacle.height))
+        meshcat.SetObject(path, shape, OBSTACLE_RGBA)
+        meshcat.SetTransform(path, RigidTransform(np.asarray(obstacle.center, dtype=float)))
+
+
+def add_planned_path(meshcat: Meshcat, root: str, points: np.ndarray, line_width: float,
+                     owner: str = "add_planned_path") -> None:
+    """Draw a planned path, ``points`` (P, 3) in I [m], P >= 2, as a static line strip at
+    ``{root}/plan`` (``line_width`` pixels); a wrong array raises ParameterError naming
+    ``owner``."""
+    points = checked_array(owner, "points", points, (None, 3))
+    if points.shape[0] < 2:
+        raise ParameterError(f"{owner}.points has {points.shape[0]} point(s); allowed: at "
+                             "least 2 (P, 3) points in I [m]", "points")
+    meshcat.SetLine(f"{root}/plan", points.T.copy(), line_width, PLAN_RGBA)
 
 
 def add_quad(meshcat: Meshcat, path: str, vehicle: VehicleParams, style: SceneStyle,
@@ -236,6 +270,15 @@ class SlungLoadVisualizer:
         points = checked_array("set_reference_path", "points", points, (None, 3))
         self.meshcat.SetLine(f"{self.root}/reference", points.T.copy(), self.style.line_width,
                              REFERENCE_RGBA)
+
+    def set_obstacles(self, obstacles: Sequence[ObstacleParams]) -> None:
+        """Draw ``obstacles`` (translucent boxes and cylinders, :func:`add_obstacles`)."""
+        add_obstacles(self.meshcat, self.root, obstacles)
+
+    def set_planned_path(self, points: np.ndarray) -> None:
+        """Draw a planned path, (P, 3) points in I [m], as a static line strip."""
+        add_planned_path(self.meshcat, self.root, points, self.style.line_width,
+                         "SlungLoadVisualizer.set_planned_path")
 
     def set_camera(self, points: np.ndarray) -> None:
         """Aim the camera at the centre of ``points`` (M, 3) in I [m], from behind, right, above.

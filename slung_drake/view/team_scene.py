@@ -24,7 +24,8 @@ What is drawn (paths relative to ``/<prefix>``)
 ``ground`` (the plane z = 0, translucent), ``reference`` (static line strip),
 ``vehicle{i}`` (body, two arms, four rotor discs, rotor 1 red; i = 1..N), ``cable{i}`` (a black
 cylinder from vehicle i's CoG to attachment i while taut; hidden while slack, when
-``slack_cable{i}``, an amber line, is shown) and ``payload``. Moving straight pieces are unit
+``slack_cable{i}``, an amber line, is shown), ``payload``, and, when asked, ``obstacles`` and
+``plan`` (as :mod:`slung_drake.view.scene`'s). Moving straight pieces are unit
 pieces along local +z, posed by :func:`~slung_drake.view.scene.segment_pose` and stretched by
 the ``scale`` property, so that a Meshcat recording can animate them.
 
@@ -50,6 +51,7 @@ from slung_drake.params import (
     VehicleParams,
     checked_array,
 )
+from slung_drake.params.course import ObstacleParams
 from slung_drake.physics.team import attachment_kinematics
 from slung_drake.view.scene import (
     BODY_RGBA,
@@ -57,6 +59,8 @@ from slung_drake.view.scene import (
     LOAD_RGBA,
     REFERENCE_RGBA,
     SLACK_CABLE_RGBA,
+    add_obstacles,
+    add_planned_path,
     add_quad,
     add_scene_root,
     add_unit_piece,
@@ -144,6 +148,16 @@ class TeamVisualizer:
         points = checked_array("TeamVisualizer.set_reference_path", "points", points, (None, 3))
         self.meshcat.SetLine(f"{self.root}/reference", points.T.copy(), self.style.line_width,
                              REFERENCE_RGBA)
+
+    def set_obstacles(self, obstacles: Sequence[ObstacleParams]) -> None:
+        """Draw ``obstacles`` (translucent boxes and cylinders,
+        :func:`~slung_drake.view.scene.add_obstacles`)."""
+        add_obstacles(self.meshcat, self.root, obstacles)
+
+    def set_planned_path(self, points: np.ndarray) -> None:
+        """Draw the payload's planned path, (P, 3) points in I [m], as a static line strip."""
+        add_planned_path(self.meshcat, self.root, points, self.style.line_width,
+                         "TeamVisualizer.set_planned_path")
 
     def set_camera(self, points: np.ndarray) -> None:
         """Aim the camera at the centre of ``points`` (M, 3) in I [m], from behind, right, above.
@@ -249,19 +263,22 @@ class TeamMeshcatPublisher(LeafSystem):
 def add_team_live_view(builder: DiagramBuilder, meshcat: Meshcat, vehicle: VehicleParams,
                        payload: PayloadParams, attachments: np.ndarray,
                        reference_path: np.ndarray, payload_block: System,
-                       plants: Sequence[System]) -> TeamMeshcatPublisher:
+                       plants: Sequence[System],
+                       obstacles: Sequence[ObstacleParams] = ()) -> TeamMeshcatPublisher:
     """Wire a live Meshcat view of a team into ``builder``; returns the publisher.
 
     Adds a :class:`TeamMeshcatPublisher` (subsystem ``"meshcat"``, 30 Hz) fed by
     ``payload_block``'s ``"payload_state"`` and ``"slack"`` and each of ``plants``' (the N
     ``QuadrotorPlant`` s, vehicle 1 first) ``"plant_state"``. ``attachments`` (N, 3) [m] in
     the payload frame; ``reference_path`` (P, 3) [m] in I, the payload's reference sampled
-    by the caller, is drawn when it moves, and the camera is aimed at it.
+    by the caller, is drawn when it moves, and the camera is aimed at it; ``obstacles``
+    are drawn too.
     """
     visualizer = TeamVisualizer(meshcat, vehicle, payload, len(plants))
     path = checked_array("add_team_live_view", "reference_path", reference_path, (None, 3))
     if path.shape[0] > 1 and np.ptp(path, axis=0).max() > 1e-9:
         visualizer.set_reference_path(path)
+    visualizer.set_obstacles(obstacles)
     visualizer.set_camera(path)
     publisher = builder.AddSystem(TeamMeshcatPublisher(visualizer, attachments))
     publisher.set_name("meshcat")
