@@ -147,3 +147,48 @@ def test_a_box_around_the_load_is_a_collision(tmp_path: Path) -> None:
     assert metrics["collision_s"] == 0.0
     assert metrics["min_clearance_m"] == pytest.approx(-(0.25 + math.sqrt(0.05 / math.pi)),
                                                        abs=0.01)
+
+
+TEAM = """
+name = "team_beside_a_box"
+duration = 0.3
+controllers = ["geometric"]
+[payload]
+kind = "point"
+mass = 3.0
+shape = "point"
+size = [0.25, 0.25, 0.25]
+[[vehicles]]
+cable_length = 1.2
+[[vehicles]]
+cable_length = 1.2
+[team]
+cable_angle_deg = 30.0
+min_vehicle_distance = 1.0
+[initial]
+payload_position = [0.0, 0.0, -2.0]
+[reference]
+kind = "hover"
+position = [0.0, 0.0, -2.0]
+[[obstacles]]
+kind = "box"
+center = [0.0, 0.0, -2.0]
+size = [1.0, 1.0, 0.5]
+"""
+
+
+def test_a_team_flight_scores_its_course(tmp_path: Path) -> None:
+    """A box around the payload (its centre 0.25 m inside, its sphere 0.125 m more): the
+    team's course keys are its record's clearance history's."""
+    from slung_drake.simulation.team_flight import fly_team, team_course
+
+    path = tmp_path / "team.toml"
+    path.write_text(TEAM)
+    scenario = load_scenario(path)
+    assert team_course(scenario).load_radius == pytest.approx(0.125)
+    run = fly_team(scenario, "geometric", progress=False)
+    _, clearance = team_clearance_history(team_course(scenario), run.record)
+    metrics = run.metrics
+    assert metrics["min_clearance_m"] == pytest.approx(float(np.min(clearance)))
+    assert metrics["collision_s"] == 0.0 and metrics["goal_error_m"] is None
+    assert metrics["min_clearance_m"] == pytest.approx(-0.25 - 0.125, abs=0.01)

@@ -7,7 +7,8 @@ the NMPC and the estimator), the rotor aerodynamics and blade flapping (:mod:`.r
 Euler angles, body-axis rotation and the specific force (:mod:`.frames`), and the models'
 envelope and the errors raised outside it (:mod:`.envelope`); a team's cables and payload
 (:mod:`.team`), the team's prediction model (:mod:`.team_model`) and its compiled batched
-kernels with exact RK4 sensitivities for a team NMPC (:mod:`.team_kernels`). Frames, units
+kernels with exact RK4 sensitivities for a team NMPC (:mod:`.team_kernels`); the signed
+clearance of bodies and cables to obstacles and the ground (:mod:`.clearance`). Frames, units
 and signs: docs/model.md#frames-units-and-signs (inertial z down, thrust negative, SI).
 
 May import: :mod:`slung_drake.params`, :mod:`slung_drake.layouts`,
