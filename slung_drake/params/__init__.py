@@ -29,6 +29,8 @@ needs to know which module holds which set:
   :class:`TeamMember` (its cable), :class:`TeamParams` (spread, spacing, tension bounds),
   :class:`TeamInitial`, :class:`TeamGains`, the cooperative team controller's gains
   (docs/controllers.md#teams), and :class:`TeamWeights`, the team LQR's weights.
+* :mod:`.course` -- a course through clutter: :class:`ObstacleParams` (``[[obstacles]]``) and
+  :class:`PlanParams` (``[plan]``).
 * :mod:`.scenario` -- :class:`~slung_drake.params.scenario.Scenario`, one flight's sets
   together, and the specs of its ``[reference]`` table (read from files by
   :mod:`slung_drake.scenario`; imported from :mod:`.scenario`, not re-exported here).
@@ -64,6 +66,7 @@ from slung_drake.params.control import (
     LowLevelSettings,
     NmpcSettings,
 )
+from slung_drake.params.course import OBSTACLE_KINDS, ObstacleParams, PlanParams
 from slung_drake.params.display import SceneStyle
 from slung_drake.params.estimation import EstimatorParams, SensorParams
 from slung_drake.params.physical import (
@@ -106,4 +109,6 @@ __all__ = [
     # a team carrying one payload
     "PayloadParams", "TeamMember", "TeamParams", "TeamInitial", "TeamGains", "TENSION_SOLVERS",
     "TeamWeights",
+    # a course through clutter
+    "OBSTACLE_KINDS", "ObstacleParams", "PlanParams",
 ]
