@@ -7,6 +7,7 @@
                              [--meshcat] [--no-plots] [--no-replay]
     slung-drake compare [--duration S] [--solver rti|sqp|ipopt|snopt] [--out DIR] [--teams]
                         [--publish]
+    slung-drake plan SCENARIO [--out DIR]
     slung-drake lqr-demo [--r0 M] [--duration S] [--out DIR]
     slung-drake sweep SWEEP [--workers N] [--scheduler ADDRESS] [--out DIR] [--resume]
                             [--duration S]
@@ -321,6 +322,49 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from slung_drake.control.planning.planner import SAMPLE_STEP
+    from slung_drake.report.plan_plot import plot_plan
+    from slung_drake.scenario import load_scenario, resolve_scenario
+    from slung_drake.simulation.flight import plan_scenario
+
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    if scenario.plan is None:
+        raise OptionError(args.scenario, "has no [plan]; allowed: a scenario with "
+                          "[reference] kind = 'plan'")
+    plan = plan_scenario(scenario)
+    out = _make_out_folder(args.out, scenario.name)
+    checks = plan.checks
+    print(f"{scenario.name}: plan {plan.duration:.2f} s (from t = {plan.params.start_time:g} s),"
+          f" planned in {plan.plan_s:.2f} s; lower bound {plan.minimum_time():.2f} s, "
+          f"fastest keeping the load's bounds {plan.bounds_duration:.2f} s, GCS route "
+          f"{plan.gcs_duration:.2f} s")
+    print(f"regions: {len(plan.regions)} free boxes, {len(plan.corridor)} in the corridor, "
+          f"{len(plan.piece_boxes)} pieces; re-solves {plan.resolves}")
+    print("checked on samples every {:g} s: ".format(SAMPLE_STEP)
+          + ", ".join(f"{k} {v:.3f}" for k, v in checks.items()))
+    times = np.arange(0.0, plan.duration + SAMPLE_STEP, SAMPLE_STEP)
+    record = {"duration": plan.duration, "plan_s": plan.plan_s, "start_time":
+              plan.params.start_time, "gcs_duration": plan.gcs_duration,
+              "bounds_duration": plan.bounds_duration, "minimum_time": plan.minimum_time(),
+              "resolves": plan.resolves, "checks": checks,
+              "pieces": [{"duration": float(h), "control_points": p.tolist(),
+                          "box": [lo.tolist(), hi.tolist()]}
+                         for h, p, (lo, hi) in zip(plan.trajectory.durations,
+                                                   plan.trajectory.points, plan.piece_boxes)],
+              "regions": [[lo.tolist(), hi.tolist()] for lo, hi in plan.regions],
+              "path": {"t": times.tolist(),
+                       "position": plan.trajectory.positions(times).tolist()}}
+    (out / "plan.json").write_text(json.dumps(record, indent=1))
+    plot_plan(plan, out / "plan.png")
+    print(f"wrote {out / 'plan.json'} and {out / 'plan.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="slung-drake",
@@ -355,6 +399,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="write no PNG plots (batch use)")
     run.add_argument("--no-replay", action="store_true", help="write no replay.html")
     run.set_defaults(func=_run)
+
+    plan = commands.add_parser("plan", help="plan a scenario's course (docs/planning.md): "
+                                            "plan.json and plan.png, nothing flown")
+    plan.add_argument("scenario", help="a bundled scenario name (see `list`) or a TOML file")
+    plan.add_argument("--out", type=_out_folder, default=None,
+                      help="output folder (default: a new runs/<name>-<time>)")
+    plan.set_defaults(func=_plan)
 
     compare = commands.add_parser("compare", help="all four scenarios, their controllers, "
                                                   "next to the paper's figures; the team "
@@ -405,9 +456,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from slung_drake.control.planning.planner import PlanningError
+
     try:
         return args.func(args)
-    except (ScenarioError, OptionError, RegistryError) as error:
+    except (ScenarioError, OptionError, RegistryError, PlanningError) as error:
         print(f"slung-drake: error: {error}", file=sys.stderr)
         return 2
 

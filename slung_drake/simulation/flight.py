@@ -22,6 +22,15 @@ import numpy as np
 from pydrake.systems.framework import System
 
 from slung_drake import controllers as registry
+from slung_drake.control.planning.planner import (
+    Plan,
+    PlanningError,
+    plan_course,
+    vehicle_footprint,
+    vertical_acceleration_bound,
+)
+from slung_drake.control.planning.reference import PlanReference
+from slung_drake.control.planning.regions import Footprint, tilt_bound
 from slung_drake.control.reference import (
     ConstantReference,
     FigureEightReference,
@@ -30,8 +39,12 @@ from slung_drake.control.reference import (
     WaypointReference,
 )
 from slung_drake.layouts import NUM_PREDICTION_STATES, PlantState, PredictionState
+from slung_drake.params.course import PlanSpec
+from slung_drake.params.display import SceneStyle
+from slung_drake.params.scenario import TeamScenario
+from slung_drake.params.team import rotor_span
 from slung_drake.physics.aero import drag_force
-from slung_drake.physics.dynamics import load_positions
+from slung_drake.physics.dynamics import PredictionModel, load_depth, load_positions
 from slung_drake.physics.envelope import StopReason
 from slung_drake.scenario import FigureEightSpec, HoverSpec, LoadCircleSpec, Scenario, WaypointSpec
 from slung_drake.simulation.closed_loop import ClosedLoop, SimulationResult
@@ -39,8 +52,9 @@ from slung_drake.simulation.metrics import STEADY_DELAY_S, FlightLog, compute_me
 from slung_drake.simulation.record import FlightRecord
 from slung_drake.simulation.team_record import TeamRecord
 from slung_drake.simulation.wiring import build_closed_loop
+from slung_drake.systems.nmpc import reserved_thrust_bound
 
-__all__ = ["ControllerRun", "ProgressBar", "build_reference", "build_controller",
+__all__ = ["ControllerRun", "ProgressBar", "build_reference", "build_controller", "plan_scenario",
            "flight_record", "fly", "scenario_closed_loop", "stop_record"]
 
 
@@ -61,9 +75,74 @@ class ControllerRun:
         return self.result.stopped
 
 
-def build_reference(scenario: Scenario) -> Reference:
-    """The reference object a scenario's ``[reference]`` table describes."""
+_PLANS: dict[str, Plan] = {}
+
+
+def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
+    """The plan through ``scenario``'s course (docs/planning.md): the load's (a team: the
+    payload's) from its ``[initial]`` position to ``[plan] goal``, the vertical acceleration
+    bound and the thrust cap from the NMPC's reserved thrust; one vehicle checked by flatness
+    on its prediction model, a team by its formation's footprint (the cables at the spread).
+    Planned once per course (cached). Raises :class:`PlanningError` (one line), also when
+    the plan would not end before ``duration``."""
+    plan, env = scenario.plan, scenario.environment
+    team = isinstance(scenario, TeamScenario)
+    if team:
+        count = scenario.num_vehicles
+        share = scenario.vehicle.mass + scenario.payload.mass / count
+        start = np.asarray(scenario.initial.payload_position, dtype=float)
+        start_field, model = "initial.payload_position", None
+    else:
+        share = scenario.vehicle.mass + scenario.believed_load.mass
+        r, s = scenario.initial.load_offset
+        start = np.asarray(scenario.initial.position, dtype=float) + np.array(
+            [r, s, load_depth(r, s, scenario.load.cable_length)])
+        start_field = "initial.position"
+        model = PredictionModel.from_params(scenario.vehicle, scenario.believed_load, env)
+    key = repr((start.tolist(), scenario.obstacles, plan, scenario.vehicle, env,
+                scenario.constraints, scenario.nmpc, model,
+                scenario.team if team else None, scenario.members if team else None))
+    if key in _PLANS:
+        return _PLANS[key]
+    cap = reserved_thrust_bound(scenario.vehicle, env, scenario.nmpc, -share * env.gravity)
+    vertical = vertical_acceleration_bound(plan, share, env.gravity, cap,
+                                           scenario.constraints.thrust_max)
+    quad_radius = 0.5 * rotor_span(scenario.vehicle)
+    if team:
+        lengths = scenario.cable_lengths
+        angle = scenario.team.cable_angle
+        reach = float(np.max(np.hypot(scenario.attachments[:, 0], scenario.attachments[:, 1])))
+        footprint = Footprint(
+            load_radius=scenario.payload.reach,
+            cable_height=float(np.max(lengths)) * np.cos(angle),
+            quad_radius=quad_radius, tilt_max=tilt_bound(plan.max_acceleration, vertical,
+                                                         env.gravity),
+            spread_radius=reach + float(np.max(lengths)) * np.sin(angle),
+            azimuths=tuple(2.0 * np.pi * k / count for k in range(count)))
+    else:
+        footprint = vehicle_footprint(SceneStyle().load_radius,
+                                      scenario.believed_load.cable_length, quad_radius, plan,
+                                      vertical, env.gravity)
+    planned = plan_course(start, scenario.obstacles, plan, footprint, env.gravity, vertical,
+                          model=model, constraints=scenario.constraints, thrust_cap=cap,
+                          start_field=start_field)
+    end = plan.start_time + planned.duration
+    if end > scenario.duration:
+        raise PlanningError("duration", f"{scenario.duration:g} s ends before the plan "
+                            f"(start {plan.start_time:g} s + {planned.duration:.2f} s); "
+                            f"allowed: >= {end:.2f} s")
+    _PLANS[key] = planned
+    return planned
+
+
+def build_reference(scenario: Scenario | TeamScenario) -> Reference:
+    """The reference object a scenario's ``[reference]`` table describes (a plan: planned
+    first, :func:`plan_scenario`)."""
     spec = scenario.reference
+    if isinstance(spec, PlanSpec):
+        model = (None if isinstance(scenario, TeamScenario) else PredictionModel.from_params(
+            scenario.vehicle, scenario.believed_load, scenario.environment))
+        return PlanReference(plan_scenario(scenario), scenario.plan.start_time, model)
     if isinstance(spec, HoverSpec):
         state = np.zeros(NUM_PREDICTION_STATES)
         state[PredictionState.POSITION] = spec.position

@@ -37,7 +37,6 @@ from slung_drake.control.planning.regions import (
 )
 from slung_drake.control.planning.trajectory import (
     CONTINUITY,
-    ORDER,
     BezierProgram,
     PiecewiseBezier,
 )
@@ -387,7 +386,7 @@ def plan_course(start: Sequence[float], obstacles: Sequence[ObstacleParams],
                                 f"{bounds[1][2]:.3f} m (z down)")
         for i, (lo, hi) in enumerate(inflated):
             if np.all(point > lo) and np.all(point < hi):
-                raise PlanningError(name, f"{list(np.round(point, 3))} m is within the "
+                raise PlanningError(name, f"{[round(float(v), 3) for v in point]} m is within the "
                                     f"vehicle's reach and the clearance of obstacles[{i}]; "
                                     "allowed: a point the whole vehicle clears from")
     regions = free_boxes(bounds, inflated)
@@ -395,7 +394,7 @@ def plan_course(start: Sequence[float], obstacles: Sequence[ObstacleParams],
     starts, goals = box_of(start, regions), box_of(goal, regions)
     chosen = corridor_regions(regions, edges, starts, goals) if starts and goals else None
     if chosen is None:
-        raise PlanningError("plan.goal", f"{list(goal)} m cannot be reached from the start: "
+        raise PlanningError("plan.goal", f"{[float(v) for v in goal]} m cannot be reached from the start: "
                             "the inflated obstacles wall it in; allowed: a goal joined to the "
                             "start by passages the vehicle fits through")
     local = {g: k for k, g in enumerate(chosen)}
