@@ -345,7 +345,7 @@ def _plan(args: argparse.Namespace) -> int:
           f"{plan.gcs_duration:.2f} s")
     print(f"regions: {len(plan.regions)} free boxes, {len(plan.corridor)} in the corridor, "
           f"{len(plan.piece_boxes)} pieces; re-solves {plan.resolves}")
-    print("checked on samples every {:g} s: ".format(SAMPLE_STEP)
+    print(f"checked on samples every {SAMPLE_STEP:g} s: "
           + ", ".join(f"{k} {v:.3f}" for k, v in checks.items()))
     times = np.arange(0.0, plan.duration + SAMPLE_STEP, SAMPLE_STEP)
     record = {"duration": plan.duration, "plan_s": plan.plan_s, "start_time":

@@ -394,8 +394,8 @@ def plan_course(start: Sequence[float], obstacles: Sequence[ObstacleParams],
     starts, goals = box_of(start, regions), box_of(goal, regions)
     chosen = corridor_regions(regions, edges, starts, goals) if starts and goals else None
     if chosen is None:
-        raise PlanningError("plan.goal", f"{[float(v) for v in goal]} m cannot be reached from the start: "
-                            "the inflated obstacles wall it in; allowed: a goal joined to the "
+        raise PlanningError("plan.goal", f"{[float(v) for v in goal]} m cannot be reached "
+                            "from the start: the inflated obstacles wall it in; allowed: a goal joined to the "
                             "start by passages the vehicle fits through")
     local = {g: k for k, g in enumerate(chosen)}
     corridor = [regions[i] for i in chosen]
