@@ -395,8 +395,8 @@ def plan_course(start: Sequence[float], obstacles: Sequence[ObstacleParams],
     chosen = corridor_regions(regions, edges, starts, goals) if starts and goals else None
     if chosen is None:
         raise PlanningError("plan.goal", f"{[float(v) for v in goal]} m cannot be reached "
-                            "from the start: the inflated obstacles wall it in; allowed: a goal joined to the "
-                            "start by passages the vehicle fits through")
+                            "from the start: the inflated obstacles wall it in; allowed: a "
+                            "goal joined to the start by passages the vehicle fits through")
     local = {g: k for k, g in enumerate(chosen)}
     corridor = [regions[i] for i in chosen]
     corridor_edges = [(local[i], local[j]) for i, j in edges if i in local and j in local]
