@@ -129,9 +129,10 @@ def write_replay(scenario: Scenario, runs: dict[str, ControllerRun], out_dir: Pa
     # A private server, unannounced: the page is all that is kept (no live view asked for).
     meshcat = start_meshcat(0, announce=False)
     path = _reference_path(scenario, runs)
+    planned = scenario.plan is not None  # a plan's reference path is the load's planned path
     record_replay(meshcat, {name: run.record for name, run in runs.items()},
-                  scenario.vehicle, scenario.load, reference_path=path,
-                  obstacles=scenario.obstacles)
+                  scenario.vehicle, scenario.load, reference_path=None if planned else path,
+                  obstacles=scenario.obstacles, planned_path=path if planned else None)
     return save_replay_html(meshcat, out_dir / "replay.html")
 
 
@@ -171,8 +172,10 @@ def write_team_replay(scenario: TeamScenario, runs: dict[str, ControllerRun],
 
     meshcat = start_meshcat(0, announce=False)
     path = _reference_path(scenario, runs)
+    planned = scenario.plan is not None  # the payload's planned path
     record_team_replay(meshcat, {name: run.record for name, run in runs.items()},
-                       scenario.vehicle, reference_path=path, obstacles=scenario.obstacles)
+                       scenario.vehicle, reference_path=None if planned else path,
+                       obstacles=scenario.obstacles, planned_path=path if planned else None)
     return save_replay_html(meshcat, out_dir / "replay.html")
 
 

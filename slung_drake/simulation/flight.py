@@ -40,7 +40,6 @@ from slung_drake.control.reference import (
 )
 from slung_drake.layouts import NUM_PREDICTION_STATES, PlantState, PredictionState
 from slung_drake.params.course import PlanSpec
-from slung_drake.params.display import SceneStyle
 from slung_drake.params.scenario import TeamScenario
 from slung_drake.params.team import rotor_span
 from slung_drake.physics.aero import drag_force
@@ -56,7 +55,8 @@ from slung_drake.simulation.wiring import build_closed_loop
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
 __all__ = ["ControllerRun", "ProgressBar", "build_reference", "build_controller", "plan_scenario",
-           "flight_record", "fly", "scenario_closed_loop", "scenario_course", "stop_record"]
+           "plan_info", "flight_record", "fly", "scenario_closed_loop", "scenario_course",
+           "stop_record"]
 
 
 @dataclass(frozen=True)
@@ -121,7 +121,7 @@ def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
             spread_radius=reach + float(np.max(lengths)) * np.sin(angle),
             azimuths=tuple(2.0 * np.pi * k / count for k in range(count)))
     else:
-        footprint = vehicle_footprint(SceneStyle().load_radius,
+        footprint = vehicle_footprint(load_radius(scenario.load),
                                       scenario.believed_load.cable_length, quad_radius, plan,
                                       vertical, env.gravity)
     planned = plan_course(start, scenario.obstacles, plan, footprint, env.gravity, vertical,
@@ -134,6 +134,15 @@ def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
                             f"allowed: >= {end:.2f} s")
     _PLANS[key] = planned
     return planned
+
+
+def plan_info(scenario: Scenario | TeamScenario) -> dict[str, float] | None:
+    """The plan's ``plan_s`` (planning wall time) and ``plan_duration_s`` [s] for the course
+    metrics, None without a plan."""
+    if not isinstance(scenario.reference, PlanSpec):
+        return None
+    planned = plan_scenario(scenario)
+    return {"plan_s": planned.plan_s, "plan_duration_s": planned.duration}
 
 
 def build_reference(scenario: Scenario | TeamScenario) -> Reference:
@@ -222,7 +231,8 @@ def _flight_log(scenario: Scenario, result: SimulationResult, solve_times: np.nd
         steady_time=(None if scenario.gust is None else scenario.gust.start_time
                      + scenario.gust.rise_duration + STEADY_DELAY_S),
         load_parameters=result["load_parameters"] if scenario.identify else None,
-        identified=scenario.identify, course=scenario_course(scenario))
+        identified=scenario.identify, course=scenario_course(scenario),
+        plan_info=plan_info(scenario))
 
 
 def scenario_closed_loop(scenario: Scenario, controller_name: str, solver: str | None = None,

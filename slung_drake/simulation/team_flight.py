@@ -26,7 +26,7 @@ from slung_drake.physics.frames import rotation_matrix
 from slung_drake.scenario import team_start
 from slung_drake.simulation.closed_loop import SimulationResult
 from slung_drake.simulation.feasibility import team_hover_attitudes
-from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference
+from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference, plan_info
 from slung_drake.simulation.metrics import Course
 from slung_drake.simulation.team_metrics import TeamLog, compute_team_metrics
 from slung_drake.simulation.team_record import TeamRecord
@@ -124,6 +124,7 @@ def fly_team(scenario: TeamScenario, controller_name: str, solver: str | None = 
         solve_times=solve_times, solver_failures=failures,
         rmsd_window=scenario.metrics.rmsd_window,
         tension_bounds=(scenario.team.min_tension, scenario.max_tension),
-        min_distance=scenario.team.min_vehicle_distance, course=team_course(scenario))
+        min_distance=scenario.team.min_vehicle_distance, course=team_course(scenario),
+        plan_info=plan_info(scenario))
     metrics = compute_team_metrics(log, scenario.constraints, result.wall_time)
     return ControllerRun(controller_name, result, metrics, solve_times, record)
