@@ -1,0 +1,15 @@
+"""Descend to pass quad, cable and load through a window in a wall, then climb.
+
+Run it (the same options as `slung-drake run`; edit window.toml beside this file to change it):
+
+    python scenarios/window.py [--controller NAME ...] [--duration S]
+                              [--out DIR] [--meshcat]
+"""
+
+import sys
+from pathlib import Path
+
+from slung_drake.cli import scenario_script_main
+
+if __name__ == "__main__":
+    sys.exit(scenario_script_main(Path(__file__).with_suffix(".toml")))
