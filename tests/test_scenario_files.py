@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from slung_drake.layouts import PredictionState
+from slung_drake.params.course import PlanSpec
 from slung_drake.scenario import (
     FigureEightSpec,
     HoverSpec,
@@ -47,7 +48,8 @@ def test_bundled_scenarios_load() -> None:
     assert set(names) == {"load_displacement", "wind_gust", "waypoint_square", "load_circle",
                           "wind_gust_estimated", "model_mismatch", "load_toss", "team_lift",
                           "team_plate", "team_box_gust", "team_figure_eight",
-                          "team_figure_eight_fast", "team_rated_cables"}
+                          "team_figure_eight_fast", "team_rated_cables", "forest", "window",
+                          "warehouse"}
     kinds = {name: type(load_scenario(path).reference) for name, path in names.items()}
     assert kinds == {"load_displacement": HoverSpec, "wind_gust": HoverSpec,
                      "waypoint_square": WaypointSpec, "load_circle": LoadCircleSpec,
@@ -56,7 +58,8 @@ def test_bundled_scenarios_load() -> None:
                      "team_plate": FigureEightSpec, "team_box_gust": HoverSpec,
                      "team_figure_eight": FigureEightSpec,
                      "team_figure_eight_fast": FigureEightSpec,
-                     "team_rated_cables": FigureEightSpec}
+                     "team_rated_cables": FigureEightSpec, "forest": PlanSpec,
+                     "window": PlanSpec, "warehouse": PlanSpec}
     gust = load_scenario(names["wind_gust"]).gust
     assert gust.amplitude == (3.5, 0.0, 0.0)
     one = load_scenario(names["load_displacement"])
@@ -281,3 +284,18 @@ def test_a_figure_eight_with_period_and_peak_speed_is_refused(tmp_path) -> None:
     with pytest.raises(ScenarioError, match=r"reference\.peak_speed: .*no peak_speed with a "
                                             r"period"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize("name", ["forest", "window", "warehouse"])
+def test_bundled_courses_plan_cold_inside_their_duration(name: str) -> None:
+    """Each bundled course plans (cold, in well under 2 s on this machine; measured 0.2-1.2 s)
+    a trajectory that ends at least 2 s before the flight does, its samples clearing every
+    obstacle (load, cable and quad) by the plan's clearance."""
+    from slung_drake.simulation.flight import plan_scenario
+
+    scenario = load_scenario(bundled_scenarios()[name])
+    plan = plan_scenario(scenario)
+    assert scenario.plan.start_time + plan.duration <= scenario.duration - 2.0
+    clearance = scenario.plan.clearance
+    for key in ("min_clearance_load", "min_clearance_cable", "min_clearance_quad"):
+        assert plan.checks[key] >= clearance, key
