@@ -102,3 +102,33 @@ def team_plant(vehicles: Sequence[VehicleParams], payload: Payload, env: Environ
             builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
         builder.Connect(wind.GetOutputPort("wind"), payload.GetInputPort("wind"))
     return TeamPlant(diagram=builder.Build(), vehicles=plants, payload=payload)
+
+
+def team_block_context(block: LeafSystem, x: np.ndarray, flat: np.ndarray,
+                       preview: np.ndarray | None = None, vehicle_yaw: float = 0.0) -> Context:
+    """A context of a team controller ``block`` (its ``model``'s ports) with the model state
+    ``x`` written on its detailed inputs: the payload's state, each vehicle's plant state
+    (yaw ``vehicle_yaw``: the attitude loop's, not the model's), the flat reference ``flat``
+    and, if given, the ``"reference_preview"`` (flat references node by node)."""
+    from slung_drake.layouts import PayloadState, PlantState
+
+    model, layout = block.model, block.model.layout
+    context = block.CreateDefaultContext()
+    payload = np.zeros(PayloadState.SIZE)
+    payload[PayloadState.POSITION] = x[layout.payload_position]
+    payload[PayloadState.VELOCITY] = x[layout.payload_velocity]
+    if model.rigid:
+        payload[PayloadState.EULER] = x[PayloadState.EULER]
+        payload[PayloadState.ANGULAR_VELOCITY] = x[PayloadState.ANGULAR_VELOCITY]
+    block.GetInputPort("payload_state").FixValue(context, payload)
+    for i in range(model.num_vehicles):
+        vehicle = np.zeros(PlantState.SIZE)
+        v = x[layout.vehicle(i)]
+        vehicle[PlantState.POSITION], vehicle[PlantState.VELOCITY] = v[0:3], v[3:6]
+        vehicle[PlantState.PHI], vehicle[PlantState.THETA] = v[6], v[7]
+        vehicle[PlantState.PSI] = vehicle_yaw
+        block.GetInputPort(f"vehicle{i + 1}_plant_state").FixValue(context, vehicle)
+    block.GetInputPort("flat_reference").FixValue(context, flat)
+    if preview is not None:
+        block.GetInputPort("reference_preview").FixValue(context, np.ravel(preview))
+    return context

@@ -11,11 +11,12 @@ import math
 
 import numpy as np
 import pytest
+from team_plant import team_block_context
 
 from slung_drake import controllers
 from slung_drake.control.reference import team_flat_reference
 from slung_drake.control.team_reference import team_reference_state as reference_state
-from slung_drake.layouts import PayloadState, PlantState
+from slung_drake.layouts import PayloadState
 from slung_drake.params import EnvironmentParams, PayloadParams, TeamMember, VehicleParams
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
@@ -132,25 +133,9 @@ def test_no_baumgarte_term_no_gain() -> None:
 
 
 def _fix_inputs(block: TeamLqrController, x: np.ndarray, flat: np.ndarray):
-    """A context with the detailed layouts of the model state ``x`` on the ports."""
-    model, layout = block.model, block.model.layout
-    context = block.CreateDefaultContext()
-    payload = np.zeros(PayloadState.SIZE)
-    payload[PayloadState.POSITION] = x[layout.payload_position]
-    payload[PayloadState.VELOCITY] = x[layout.payload_velocity]
-    if model.rigid:
-        payload[PayloadState.EULER] = x[PayloadState.EULER]
-        payload[PayloadState.ANGULAR_VELOCITY] = x[PayloadState.ANGULAR_VELOCITY]
-    block.GetInputPort("payload_state").FixValue(context, payload)
-    for i in range(model.num_vehicles):
-        vehicle = np.zeros(PlantState.SIZE)
-        v = x[layout.vehicle(i)]
-        vehicle[PlantState.POSITION], vehicle[PlantState.VELOCITY] = v[0:3], v[3:6]
-        vehicle[PlantState.PHI], vehicle[PlantState.THETA] = v[6], v[7]
-        vehicle[PlantState.PSI] = 0.3  # the attitude loop's, not the model's
-        block.GetInputPort(f"vehicle{i + 1}_plant_state").FixValue(context, vehicle)
-    block.GetInputPort("flat_reference").FixValue(context, flat)
-    return context
+    """A context with the detailed layouts of the model state ``x`` on the ports (the
+    vehicles yawed 0.3 rad: the attitude loop's, which the model ignores)."""
+    return team_block_context(block, x, flat, vehicle_yaw=0.3)
 
 
 def _updated_u(block: TeamLqrController, context) -> np.ndarray:

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from team_plant import team_block_context
 
 from slung_drake import controllers
 from slung_drake.control.nmpc.result import STATUS_OK
@@ -16,7 +17,6 @@ from slung_drake.control.nmpc.team_nlp import TeamDrakeNlp
 from slung_drake.control.nmpc.team_ocp import TeamOcp, TeamOcpBounds
 from slung_drake.control.nmpc.team_sqp import TeamGaussNewton
 from slung_drake.control.reference import team_flat_reference
-from slung_drake.layouts import PayloadState, PlantState
 from slung_drake.params import (
     ControlConstraints,
     EnvironmentParams,
@@ -160,24 +160,7 @@ def test_sqp_and_snopt_reach_the_same_optimum_with_active_tension_bounds() -> No
 
 
 def _context(block: TeamNmpcController, x: np.ndarray, flats: np.ndarray):
-    model, layout = block.model, block.model.layout
-    context = block.CreateDefaultContext()
-    payload = np.zeros(PayloadState.SIZE)
-    payload[PayloadState.POSITION] = x[layout.payload_position]
-    payload[PayloadState.VELOCITY] = x[layout.payload_velocity]
-    if model.rigid:
-        payload[PayloadState.EULER] = x[PayloadState.EULER]
-        payload[PayloadState.ANGULAR_VELOCITY] = x[PayloadState.ANGULAR_VELOCITY]
-    block.GetInputPort("payload_state").FixValue(context, payload)
-    for i in range(model.num_vehicles):
-        vehicle = np.zeros(PlantState.SIZE)
-        v = x[layout.vehicle(i)]
-        vehicle[PlantState.POSITION], vehicle[PlantState.VELOCITY] = v[0:3], v[3:6]
-        vehicle[PlantState.PHI], vehicle[PlantState.THETA] = v[6], v[7]
-        block.GetInputPort(f"vehicle{i + 1}_plant_state").FixValue(context, vehicle)
-    block.GetInputPort("flat_reference").FixValue(context, flats[0])
-    block.GetInputPort("reference_preview").FixValue(context, flats.reshape(-1))
-    return context
+    return team_block_context(block, x, flats[0], preview=flats)
 
 
 def _outputs(block: TeamNmpcController, context) -> dict[str, np.ndarray]:
