@@ -92,6 +92,9 @@ class ControllerEntry:
     disturbance: bool = False
     #: can read ``"load_parameters"`` (``[estimator] adaptive``)
     adaptive: bool = False
+    #: built for a plan reference, has a ``"corridor"`` input the closed loop feeds from the
+    #: plan's free boxes (docs/planning.md#the-corridor)
+    corridor: bool = False
     #: why the scenario's settings give this controller no design (e.g. no Riccati solution),
     #: or None; run on every scenario file when it is read, whatever it lists
     design_problem: Callable[[Scenario], str | None] | None = None
@@ -149,13 +152,27 @@ def _nmpc(scenario: Scenario, solver: str | None = None) -> System:
                 else dataclasses.replace(scenario.nmpc, solver=solver))
     return NmpcController(scenario.vehicle, scenario.believed_load, scenario.environment,
                           settings, weights=scenario.weights, constraints=scenario.constraints,
-                          offset_free=scenario.offset_free, adaptation=_adaptation(scenario))
+                          offset_free=scenario.offset_free, adaptation=_adaptation(scenario),
+                          corridor=_flies_corridor(scenario, settings.corridor))
+
+
+def _flies_corridor(scenario: Scenario, enabled: bool) -> bool:
+    """Whether the NMPC keeps to the plan's corridor: a plan reference, ``[nmpc] corridor``."""
+    from slung_drake.params.course import PlanSpec
+
+    return enabled and isinstance(scenario.reference, PlanSpec)
 
 
 def _nmpc_problem(scenario: Scenario) -> str | None:
     from slung_drake.control.nmpc import SlungLoadOcp
     from slung_drake.physics.dynamics import PredictionModel
+    from slung_drake.systems.nmpc import CORRIDOR_SOLVERS
 
+    if (_flies_corridor(scenario, scenario.nmpc.corridor)
+            and scenario.nmpc.solver not in CORRIDOR_SOLVERS):
+        return (f"[nmpc] solver = {scenario.nmpc.solver!r} does not carry the plan's corridor "
+                f"rows; allowed: {', '.join(map(repr, CORRIDOR_SOLVERS))}, or "
+                "[nmpc] corridor = false")
     if scenario.nmpc.terminal_cost != "riccati":
         return None
     try:
@@ -257,7 +274,7 @@ BUILTIN: tuple[ControllerEntry, ...] = (
         "the paper's nonlinear MPC: multiple shooting over the prediction model, every "
         "Table 1 constraint (docs/nmpc.md)",
         options=("solver",), solve_times=True, failures=True, plans=True, disturbance=True,
-        adaptive=True, design_problem=_nmpc_problem, team=_team_nmpc,
+        adaptive=True, corridor=True, design_problem=_nmpc_problem, team=_team_nmpc,
         paper={"load_displacement": {"ground_contact": False, "settling_s": 4.0},
                "wind_gust": {"ground_contact": False},
                "waypoint_square": {"rmsd_quad_m": 0.064, "rmsd_load_m": 0.091},

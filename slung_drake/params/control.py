@@ -268,6 +268,9 @@ class NmpcSettings(ParamSet):
                                    "roll/pitch torque kept free of the thrust bound [N m]")
     reserve_share: float = ranged(0.5, Range(0.0, 1.0),
                                   "most of the thrust margin above hover the reserve may take")
+    corridor: bool = flag_field(
+        True, "with a plan reference: keep the load and the quad inside the plan's free boxes "
+        "(docs/planning.md#the-corridor; rti / sqp only)")
     terminal_cost: str = choice_field(
         "riccati", TERMINAL_COSTS,
         "terminal weight P: the Riccati cost-to-go at hover, or the weights' P (paper: P = Q)")

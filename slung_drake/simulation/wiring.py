@@ -115,6 +115,7 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
+from slung_drake.control.planning.reference import CorridorSource, PlanReference
 from slung_drake.control.reference import PreviewGrid, Reference, ReferenceSource
 from slung_drake.layouts import (
     INPUT_NAMES,
@@ -510,6 +511,7 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
                          "the estimator identifies nothing; allowed: estimator.identify set")
     builder = DiagramBuilder()
     connect = partial(_connect, builder)
+    systems: dict[str, System] = {}
     loop = add_vehicle(builder, vehicle, env, low_level or LowLevelSettings(), constraints,
                        flapping=flapping, body_drag=body_drag)
     load_block = _add(builder, "load", SlungLoad(vehicle, load, env, load_drag=load_drag))
@@ -520,12 +522,21 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     flat = belief.cable_length if controller.HasInputPort("flat_reference") else None
     reference_source = _add(builder, "reference", ReferenceSource(reference, preview, flat))
     connect_reference(builder, reference_source, controller)
+    if controller.HasInputPort("corridor"):
+        if not isinstance(reference, PlanReference):
+            raise ValueError(f"controller {controller.get_name()!r} reads 'corridor' but the "
+                             f"reference is a {type(reference).__name__}; allowed: a "
+                             "PlanReference (a [reference] kind = \"plan\")")
+        systems["corridor"] = _add(builder, "corridor", CorridorSource(reference, preview))
+        connect(systems["corridor"].GetOutputPort("corridor"),
+                controller.GetInputPort("corridor"))
     connect(controller.GetOutputPort("u"), loop.command)
     measurement = _add(builder, "measurement", StateMeasurement())
     connect(loop.plant_state, measurement.GetInputPort(PlantState.PORT))
     connect(load_block.GetOutputPort("load_state"), measurement.GetInputPort("load_state"))
-    systems = {**loop.systems(), "load": load_block, "gust": wind, "controller": controller,
-               "reference": reference_source, "measurement": measurement}
+    systems.update({**loop.systems(), "load": load_block, "gust": wind,
+                    "controller": controller, "reference": reference_source,
+                    "measurement": measurement})
 
     if feedback == "estimated" or controller.HasInputPort("disturbance") or identify:
         systems["sensors"], systems["estimator"] = add_estimation(

@@ -27,6 +27,11 @@ reference over its horizon instead of the reference now):
   (:meth:`~slung_drake.control.nmpc.SlungLoadOcp.set_model`: hover input, sphere bound,
   planned-thrust bound, Riccati terminal weight, memoised by value), nothing rebuilt or compiled;
   the adopted values are discrete state (docs/estimation.md#adaptive-control);
+* input ``"corridor"`` ((N+1) * 48, only when built with ``corridor=True``: a plan's
+  :class:`~slung_drake.control.planning.reference.CorridorSource` on the preview grid): per
+  node 12 rows ``(a_x, a_y, a_z, b)``, 6 on the load's position then 6 on the quad's; the OCP
+  keeps nodes 1..N inside them (:meth:`~slung_drake.control.nmpc.SlungLoadOcp.set_corridor`,
+  docs/planning.md#the-corridor). Solvers "rti" and "sqp" only (others refused when built);
 * diagnostics: ``"solve_time"`` (1, wall-clock s of the last update), ``"status"`` (1; 0 ok,
   codes in :mod:`slung_drake.control.nmpc.result`), ``"iterations"`` (1), ``"failures"`` (1,
   cumulative count), ``"suboptimal"`` (1, cumulative count of limited solves flown),
@@ -75,6 +80,7 @@ from slung_drake.control.nmpc.result import (
     SolveResult,
 )
 from slung_drake.control.offset_free import target_correction
+from slung_drake.control.planning.reference import CORRIDOR_NODE_SIZE, CORRIDOR_ROWS
 from slung_drake.control.reference import PreviewGrid
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import (
@@ -99,6 +105,8 @@ _PLAN = 13
 #: is below this (SI units: the thrust's newtons dominate; 0.5 N is 1 % of the hover thrust).
 RECOVERY_STEP = 0.5
 _LIMITED = (STATUS_ITERATION_LIMIT, STATUS_TIME_LIMIT)
+#: the solvers that carry the corridor rows (the Gauss-Newton QPs, dense and sparse)
+CORRIDOR_SOLVERS = ("rti", "sqp")
 
 
 def reserved_thrust_bound(vehicle: VehicleParams, env: EnvironmentParams,
@@ -132,6 +140,7 @@ class NmpcController(LeafSystem):
         - disturbance
         - load_modelled
         - load_parameters
+        - corridor
         output_ports:
         - u
         - solve_time
@@ -152,10 +161,15 @@ class NmpcController(LeafSystem):
     def __init__(self, vehicle: VehicleParams, load: LoadParams, env: EnvironmentParams,
                  settings: NmpcSettings, weights: CostWeights | None = None,
                  constraints: ControlConstraints | None = None,
-                 offset_free: bool = False, adaptation: AdaptationRule | None = None) -> None:
+                 offset_free: bool = False, adaptation: AdaptationRule | None = None,
+                 corridor: bool = False) -> None:
         super().__init__()
         if not isinstance(settings, NmpcSettings):
             raise TypeError(f"settings must be NmpcSettings, got {type(settings).__name__}")
+        if corridor and settings.solver not in CORRIDOR_SOLVERS:
+            raise ValueError(f"NMPC corridor (a plan reference): solver {settings.solver!r} "
+                             f"does not carry its rows; allowed: "
+                             f"{', '.join(CORRIDOR_SOLVERS)} (or [nmpc] corridor = false)")
         self.settings = settings
         #: where the ``"reference_preview"`` input samples the reference: the plan's N + 1 nodes
         self.preview = PreviewGrid(settings.step, settings.horizon + 1)
@@ -167,6 +181,8 @@ class NmpcController(LeafSystem):
             self.constraints, thrust_min=self._planned_thrust_min(load))
         self.ocp = SlungLoadOcp.from_settings(self.model, self.weights, self.planning_constraints,
                                               settings)
+        if corridor:
+            self.ocp.enable_corridor(*CORRIDOR_ROWS)
         self.solver = make_solver(self.ocp, settings)
         #: the backup law, flown while the load is outside the prediction model and until the
         #: RTI has converged again (module docstring)
@@ -186,6 +202,8 @@ class NmpcController(LeafSystem):
         self._disturbance = (self.DeclareVectorInputPort("disturbance", NUM_DISTURBANCES)
                              if offset_free else None)
         self._modelled = self.DeclareVectorInputPort("load_modelled", 1)
+        self._corridor = (self.DeclareVectorInputPort(
+            "corridor", self.preview.count * CORRIDOR_NODE_SIZE) if corridor else None)
         #: how the identified load is taken up (None: the belief, fixed)
         self.adaptation = adaptation
         if adaptation is not None:
@@ -299,7 +317,8 @@ class NmpcController(LeafSystem):
         v = self.ocp.violations(result.X, result.U, x)
         tol = self.settings.constraint_tolerance
         return (v["defects"] <= self.settings.usable_defect and v["initial"] <= tol
-                and v["state_bounds"] <= tol and v["input_bounds"] <= tol and v["swing"] <= tol)
+                and v["state_bounds"] <= tol and v["input_bounds"] <= tol and v["swing"] <= tol
+                and v.get("corridor", 0.0) <= tol)
 
     # Plan bookkeeping --------------------------------------------------------------------
     def _plan(self, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -326,6 +345,9 @@ class NmpcController(LeafSystem):
             disturbance = self._disturbance.Eval(context)
             self.ocp.set_disturbance(disturbance)
             Xref = Xref + target_correction(self.model, disturbance)[0]
+        if self._corridor is not None:  # nodes 1..N of the preview grid
+            rows = self._corridor.Eval(context).reshape(self.preview.count, -1, 4)[1:]
+            self.ocp.set_corridor(rows[:, :, :3], rows[:, :, 3])
         d = context.get_discrete_state(self._group).value().copy()
         has_plan = d[_HAS_PLAN] > 0.5
         if has_plan:

@@ -8,8 +8,9 @@ fixed ``dx_0 = x0 - xbar_0``, the state deltas are affine in the input deltas,
 
     min 0.5 dU' H dU + g' dU,   H = 2 (G' W G + (1 + mu) R + E' S E),
                                 g = 2 (G' W (w - ex) - R eu + E' S (E ubar - c)),
-    s.t. input bounds (a box on dU) and general rows C dU <= d for the angle bounds and the
-    linearised sphere-surface constraints at nodes 1..N,
+    s.t. input bounds (a box on dU) and general rows C dU <= d for the angle bounds, the
+    linearised sphere-surface constraints and, with a plan, the corridor rows
+    (:meth:`SlungLoadOcp.corridor_of_states`, linearised) at nodes 1..N,
 
 where W holds the node weights (block diagonal: Q per node, the full terminal P last),
 ``ex = xref - xbar``, ``eu = u_ref - ubar``, ``E`` the input-change operator with
@@ -190,7 +191,12 @@ class CondensedQp:
             return False
         lin = ocp.swing_linearised(Xbar[1:, PredictionState.R], Xbar[1:, PredictionState.S],
                                    dX[1:, PredictionState.R], dX[1:, PredictionState.S])
-        return bool(np.all(lin <= ocp.swing_limit + slack))
+        if not np.all(lin <= ocp.swing_limit + slack):
+            return False
+        if ocp.corridor is None:
+            return True
+        values, J = ocp.corridor_of_states(Xbar[1:])
+        return bool(np.all(values + np.einsum("kmi,ki->km", J, dX[1:]) <= slack))
 
     def _general_rows(self, Xbar: np.ndarray, w: np.ndarray, G: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -207,5 +213,9 @@ class CondensedQp:
         d_sw = (ocp.swing_limit - g_sw - np.einsum("kij,kj->ki", J, w_rs)).reshape(-1)
         C = np.concatenate([Gb, -Gb, C_sw])
         d = np.concatenate([x_ub - base, base - x_lb, d_sw])
+        if ocp.corridor is not None:  # A (p(xbar) + J dx) <= b, dx = w + G dU
+            values, J = ocp.corridor_of_states(Xbar[1:])
+            C = np.concatenate([C, np.einsum("kmi,kin->kmn", J, G[1:]).reshape(-1, G.shape[2])])
+            d = np.concatenate([d, (-values - np.einsum("kmi,ki->km", J, w[1:])).reshape(-1)])
         keep = np.isfinite(d)
         return C[keep], d[keep]

@@ -87,6 +87,49 @@ class SlungLoadOcp:
         self.u_ub = np.array([c.roll_rate_max, c.pitch_rate_max, c.thrust_max])
         self.swing_c2 = c.swing_ratio_max**2
         self.swing_limit = self.swing_c2 * model.cable_length**2
+        #: corridor rows per node (0: none; :meth:`enable_corridor`) and their data at nodes
+        #: 1..N: ``A`` (N, m, 3), ``b`` (N, m), the load's rows then the quad's
+        self.corridor_rows = 0
+        self.corridor: tuple[np.ndarray, np.ndarray, int] | None = None
+
+    def enable_corridor(self, load_rows: int = 6, quad_rows: int = 6) -> None:
+        """Give the OCP corridor rows (docs/planning.md#the-corridor): at nodes 1..N,
+        ``A_L p_L <= b_L`` on the load's position ``p_L = p_Q + (r, s, zeta(r, s))`` and
+        ``A_Q p_Q <= b_Q`` on the quad's, the data set by :meth:`set_corridor` before each
+        solve. Solvers built after this carry the rows; until data is set they are empty."""
+        self.corridor_rows = load_rows + quad_rows
+        self._load_rows = load_rows
+
+    def set_corridor(self, A: np.ndarray, b: np.ndarray) -> None:
+        """The corridor at nodes 1..N: ``A`` (N, m, 3) [-], ``b`` (N, m) [m], the first
+        ``load_rows`` of each node on the load's position, the rest on the quad's."""
+        if self.corridor_rows == 0:
+            raise ValueError("set_corridor on an OCP without corridor rows "
+                             "(allowed: after enable_corridor)")
+        A, b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
+        N, m = self.N, self.corridor_rows
+        if A.shape != (N, m, 3) or b.shape != (N, m):
+            raise ValueError(f"corridor A {A.shape}, b {b.shape}; allowed: ({N}, {m}, 3), "
+                             f"({N}, {m})")
+        self.corridor = (A, b, self._load_rows)
+
+    def corridor_of_states(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Corridor values ``A p - b`` (N, m) [m] (<= 0 inside) at states X (N, 12) of nodes
+        1..N and their Jacobians with respect to the state (N, m, 12): exact in the quad's
+        position, the load's depth ``zeta = sqrt(l^2 - r^2 - s^2)`` linearised in (r, s)."""
+        A, b, nl = self.corridor
+        R, S = X[:, PredictionState.R], X[:, PredictionState.S]
+        zeta = np.sqrt(self.model.cable_length**2 - R * R - S * S)
+        quad = X[:, PredictionState.POSITION]
+        load = quad + np.stack([R, S, zeta], axis=1)
+        values = np.concatenate([np.einsum("kmi,ki->km", A[:, :nl], load),
+                                 np.einsum("kmi,ki->km", A[:, nl:], quad)], axis=1) - b
+        J = np.zeros((X.shape[0], self.corridor_rows, NUM_PREDICTION_STATES))
+        J[:, :, PredictionState.POSITION] = A
+        AL = A[:, :nl]
+        J[:, :nl, PredictionState.R] = AL[:, :, 0] - AL[:, :, 2] * (R / zeta)[:, None]
+        J[:, :nl, PredictionState.S] = AL[:, :, 1] - AL[:, :, 2] * (S / zeta)[:, None]
+        return values, J
 
     def set_disturbance(self, disturbance: np.ndarray | None) -> None:
         """Predict with the constant disturbance forces ``(f_q, f_l)`` (6,) [N] in I, and
@@ -250,6 +293,8 @@ class SlungLoadOcp:
             "state_bounds": float(max(np.max(X[1:] - self.x_ub), np.max(self.x_lb - X[1:]), 0.0)),
             "input_bounds": float(max(np.max(U - self.u_ub), np.max(self.u_lb - U), 0.0)),
             "swing": float(max(np.max(g - self.swing_limit), 0.0)),
+            **({} if self.corridor is None else {"corridor": float(max(np.max(
+                self.corridor_of_states(X[1:])[0]), 0.0))}),
         }
 
     def implausibility(self, X: np.ndarray, U: np.ndarray) -> str | None:

@@ -11,6 +11,7 @@ Around a linearisation point (Xbar, Ubar) the QP is, in the deltas (dx_k, du_k),
          dx_{k+1} = A_k dx_k + B_k du_k + (F(xbar_k, ubar_k) - xbar_{k+1})
          state / input bounds shifted by Xbar, Ubar
          g(rbar_k, sbar_k) + G_k (dr_k, ds_k) <= c^2 l^2          (sphere surface, linearised)
+         c_k(xbar_k) + J_k dx_k <= 0         (with a plan: the corridor rows, k = 1..N)
 
 with A_k, B_k the integrator's sensitivities. The OCP's cost is already quadratic, so the
 Gauss-Newton Hessian is its exact Hessian; constraint curvature is dropped (so the full-step
@@ -116,6 +117,10 @@ class GaussNewtonSqp:
                                             self._x_index[1:, PredictionState.S]])
         self._swing = prog.AddLinearConstraint(np.eye(2 * N), np.full(2 * N, -np.inf),
                                                np.zeros(2 * N), z[self._swing_index])
+        m = ocp.corridor_rows  # the corridor's rows per node (docs/planning.md#the-corridor)
+        self._corridor = [prog.AddLinearConstraint(
+            np.zeros((m, _NX)), np.full(m, -np.inf), np.zeros(m), z[self._x_index[k]])
+            for k in range(1, N + 1)] if m else []
         if settings.qp_solver == "osqp":
             self.qp_solver = OsqpSolver()
             self.options = SolverOptions()
@@ -196,6 +201,11 @@ class GaussNewtonSqp:
         g, G = ocp.swing_of_states(Xbar[1:])
         self._swing.evaluator().UpdateCoefficients(
             ocp.swing_jacobian(G), np.full(2 * N, -np.inf), (ocp.swing_limit - g).flatten())
+        if self._corridor and ocp.corridor is not None:
+            values, J = ocp.corridor_of_states(Xbar[1:])
+            lower = np.full(ocp.corridor_rows, -np.inf)
+            for k, binding in enumerate(self._corridor):
+                binding.evaluator().UpdateCoefficients(J[k], lower, -values[k])
 
     def solve(self, x0: np.ndarray, Xref: np.ndarray, X_guess: np.ndarray,
               U_guess: np.ndarray, u_prev: np.ndarray | None = None) -> SolveResult:
