@@ -73,7 +73,7 @@ BLOCKS = {
     "LqrController": lambda: LqrController(design_lqr(VEHICLE, LOAD, ENV, CostWeights()), True),
     "NmpcController": lambda: NmpcController(VEHICLE, LOAD, ENV, NmpcSettings(horizon=3),
                                              offset_free=True,
-                                             adaptation=AdaptationRule(0.5, 0.01)),
+                                             adaptation=AdaptationRule(0.5, 0.01), corridor=True),
     "AdaptiveLqrController": lambda: AdaptiveLqrController(
         VEHICLE, LOAD, ENV, CostWeights(), AdaptationRule(0.5, 0.01), offset_free=True),
     "CableBelief": lambda: CableBelief(None, None),

@@ -139,8 +139,8 @@ class NmpcController(LeafSystem):
         - reference_preview
         - disturbance
         - load_modelled
-        - load_parameters
         - corridor
+        - load_parameters
         output_ports:
         - u
         - solve_time
