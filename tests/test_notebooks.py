@@ -29,7 +29,7 @@ def code_cells(path: Path) -> list[str]:
 
 def test_the_walkthroughs_exist() -> None:
     assert {p.stem for p in NOTEBOOKS} == {"build_and_simulate", "nmpc_vs_lqr", "estimation",
-                                           "your_controller", "team_transport"}
+                                           "your_controller", "team_transport", "planning"}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -111,6 +111,20 @@ def _check_team(ns: dict) -> None:
     assert all(p.stat().st_size > 10_000 for p in ns["paths"])
 
 
+def _check_planning(ns: dict) -> None:
+    # The flatness check recomputed in the notebook is the plan's own, inside Table 1 ...
+    for key, value in ns["recomputed"].items():
+        assert abs(value - ns["plan"].checks[key]) < 1e-9, key
+    assert ns["recomputed"]["max_pitch_rate"] <= ns["bounds"]["max_pitch_rate"]
+    # ... and both controllers flew the course to the requested end, untouched.
+    assert list(ns["runs"]) == ["geometric", "nmpc"]
+    for run in ns["runs"].values():
+        assert not run.stopped and abs(run.result.time[-1] - 0.8) < 1e-9
+        assert run.metrics["collision_s"] is None and run.metrics["min_clearance_m"] > 0
+        assert run.metrics["plan_duration_s"] == ns["plan"].duration
+    assert all(p.stat().st_size > 10_000 for p in ns["paths"])
+
+
 CHECKS = {"build_and_simulate": _check_build, "nmpc_vs_lqr": _check_compare,
           "estimation": _check_estimation, "your_controller": _check_your_controller,
-          "team_transport": _check_team}
+          "team_transport": _check_team, "planning": _check_planning}
