@@ -17,10 +17,12 @@ __all__ = ["plot_plan"]
 
 def plot_plan(plan: Plan, path: Path) -> Figure:
     """Draw ``plan`` to ``path`` (PNG): obstacles grey, inflated obstacles dashed, the
-    corridor's boxes blue, the path red."""
+    corridor's boxes blue, the path red. From above, an obstacle wholly over the vehicle
+    (a roof) is outlined only, so that it does not hide what is under it."""
     figure = Figure(figsize=(12, 5))
     top, side = figure.subplots(1, 2)
     points = plan.trajectory.positions(np.arange(0.0, plan.duration + SAMPLE_STEP, SAMPLE_STEP))
+    overhead = points[:, 2].min() - plan.footprint.cable_height  # the quad's highest z [m]
     for axes, (i, j), sign in ((top, (0, 1), 1.0), (side, (0, 2), -1.0)):
         for lo, hi in plan.corridor:
             a, b = sorted((lo[j] * sign, hi[j] * sign))
@@ -37,6 +39,10 @@ def plot_plan(plan: Plan, path: Path) -> Figure:
                                       color="grey", alpha=0.7))
                 continue
             a, b = sorted((lo[j] * sign, hi[j] * sign))
+            if j == 1 and hi[2] < overhead:  # over the vehicle throughout: outline it
+                axes.add_patch(Rectangle((lo[i], a), hi[i] - lo[i], b - a, fill=False,
+                                         edgecolor="grey", hatch="//", alpha=0.4))
+                continue
             axes.add_patch(Rectangle((lo[i], a), hi[i] - lo[i], b - a, color="grey",
                                      alpha=0.7))
         axes.plot(points[:, i], sign * points[:, j], color="tab:red", label="load")
