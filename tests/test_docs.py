@@ -162,18 +162,19 @@ def test_reported_results_equal_compare_paper_figures() -> None:
 def test_make_docs_redraws_the_pictures_the_readme_shows() -> None:
     """slung_drake.report.docs (make docs) knows every generated README picture: each it writes is
     shown by the README, and each picture the README shows is generated or listed here."""
-    from slung_drake.report.docs import README_PICTURES
+    from slung_drake.report.docs import PLAN_PICTURES, README_PICTURES
 
     readme = (ROOT / "README.md").read_text()
     shown = set(re.findall(r"!\[[^\]]*\]\((docs/[^)]+\.(?:png|svg))\)", readme))
-    assert set(README_PICTURES) <= shown
+    drawn = set(README_PICTURES) | set(PLAN_PICTURES)
+    assert drawn <= shown
     # diagram.svg: python -m slung_drake.report.diagram_figure; the replay frame is a Chromium
     # screenshot; the sweep figures are `slung-drake sweep load_robustness` (80 flights, half an
     # hour) and `slung-drake sweep model_robustness` (36 flights): the README names the commands and
     # runs.
-    assert shown - set(README_PICTURES) == {"docs/diagram.svg", "docs/replay_waypoint_square.png",
-                                            "docs/sweep_load_robustness_mass.png",
-                                            "docs/sweep_model_robustness_adaptive.png"}
+    assert shown - drawn == {"docs/diagram.svg", "docs/replay_waypoint_square.png",
+                             "docs/sweep_load_robustness_mass.png",
+                             "docs/sweep_model_robustness_adaptive.png"}
     makefile = (ROOT / "Makefile").read_text()
     for step in ("slung_drake.report.docs notebooks",
                  "slung_drake.report.loop_analysis docs/attitude_loop.md",

@@ -8,7 +8,9 @@
     (``pip install -e ".[docs]"``: nbclient, nbformat, ipykernel).
 ``python -m slung_drake.report.docs pictures``
     Flies scenarios 1 and 3 with their files' controllers, as ``slung-drake run`` does, and
-    copies the runner's figures to the README's pictures: :data:`README_PICTURES`.
+    copies the runner's figures to the README's pictures: :data:`README_PICTURES`; plans the
+    bundled courses, as ``slung-drake plan`` does, and draws their ``plan.png`` to
+    :data:`PLAN_PICTURES` (nothing flown: a few seconds).
 
 The other generated files have their own entry points, which ``make docs`` also runs:
 ``python -m slung_drake.report.loop_analysis docs/attitude_loop.md`` and
@@ -33,10 +35,17 @@ README_PICTURES: dict[str, tuple[str, str]] = {
     "docs/scenario1_load_displacement.png": ("load_displacement", "time_histories.png"),
     "docs/scenario3_waypoint_circuit.png": ("waypoint_square", "waypoint_circuit.png"),
 }
+#: README picture -> the bundled course whose plan (``slung-drake plan``'s plan.png) it is.
+PLAN_PICTURES: dict[str, str] = {
+    "docs/plan_forest.png": "forest",
+    "docs/plan_window.png": "window",
+    "docs/plan_warehouse.png": "warehouse",
+}
 #: Longest a notebook cell may run [s] (scenario 4 at full length takes about two minutes).
 CELL_TIMEOUT = 1800
 
-__all__ = ["README_PICTURES", "execute_notebook", "draw_readme_pictures", "main"]
+__all__ = ["PLAN_PICTURES", "README_PICTURES", "execute_notebook", "draw_plan_pictures",
+           "draw_readme_pictures", "main"]
 
 
 def execute_notebook(path: Path) -> None:
@@ -81,6 +90,19 @@ def draw_readme_pictures(root: Path = ROOT) -> list[Path]:
     return written
 
 
+def draw_plan_pictures(root: Path = ROOT) -> list[Path]:
+    """Plan each course of :data:`PLAN_PICTURES` and draw its plan into ``root``."""
+    from slung_drake.report.plan_plot import plot_plan
+    from slung_drake.scenario import load_scenario, resolve_scenario
+    from slung_drake.simulation.flight import plan_scenario
+
+    written = []
+    for target, name in PLAN_PICTURES.items():
+        plot_plan(plan_scenario(load_scenario(resolve_scenario(name))), root / target)
+        written.append(root / target)
+    return written
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m slung_drake.report.docs",
                                      description=__doc__.splitlines()[0])
@@ -88,14 +110,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     notebooks = commands.add_parser("notebooks", help="execute the notebooks in place")
     notebooks.add_argument("paths", nargs="*", type=Path,
                            help="notebooks to execute (default: notebooks/*.ipynb)")
-    commands.add_parser("pictures", help="redraw the README's scenario pictures")
+    commands.add_parser("pictures", help="redraw the README's scenario and plan pictures")
     args = parser.parse_args(argv)
     if args.command == "notebooks":
         for path in args.paths or sorted(NOTEBOOKS.glob("*.ipynb")):
             print(f"executing {path}", file=sys.stderr, flush=True)
             execute_notebook(path)
     else:
-        for path in draw_readme_pictures():
+        for path in [*draw_readme_pictures(), *draw_plan_pictures()]:
             print(f"wrote {path}", file=sys.stderr)
     return 0
 
