@@ -135,8 +135,9 @@ class TeamCasadiPeer:
     ``ocp.q``, ``ocp.r`` on nodes and inputs, ``ocp.P`` on node K, ``ocp.s`` on
     ``u_0 - u_prev`` (a parameter, switched off without ``u_prev``, as :meth:`TeamOcp.cost`),
     ``ocp.w_t`` on each node's tensions against ``ocp.hover_t`` (a least-squares residual with
-    its Gauss-Newton Hessian, as our QP has it); bounds ``ocp.x_lb/x_ub`` on nodes 1..K, ``ocp.u_lb/u_ub``; node 0 fixed to the measured
-    state. The reference states and inputs per node and ``u_prev`` are parameters.
+    its Gauss-Newton Hessian, as our QP has it); bounds ``ocp.x_lb/x_ub`` on nodes 1..K,
+    ``ocp.u_lb/u_ub``; node 0 fixed to the measured state. The reference states and inputs per
+    node and ``u_prev`` are parameters.
     """
 
     def __init__(self, ocp: TeamOcp) -> None:
