@@ -1,6 +1,7 @@
 """Three vehicles fly a 1.4 kg plate through a 4 m figure-eight at 1 m/s peak speed.
 
-Run it (the same options as `slung-drake run`; edit team_figure_eight.toml beside this file to change it):
+Run it (the same options as `slung-drake run`; edit team_figure_eight.toml beside this file to
+change it):
 
     python scenarios/team_figure_eight.py [--controller NAME ...] [--duration S]
                               [--out DIR] [--meshcat]

@@ -1,6 +1,7 @@
 """The 2 m/s team figure-eight on cables rated for 6 N.
 
-Run it (the same options as `slung-drake run`; edit team_rated_cables.toml beside this file to change it):
+Run it (the same options as `slung-drake run`; edit team_rated_cables.toml beside this file to
+change it):
 
     python scenarios/team_rated_cables.py [--controller NAME ...] [--duration S]
                               [--out DIR] [--meshcat]
