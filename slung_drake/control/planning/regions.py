@@ -184,11 +184,14 @@ def box_of(point: np.ndarray, boxes: Sequence[Box], tol: float = 1e-9) -> list[i
 
 def corridor_regions(boxes: Sequence[Box], edges: Sequence[tuple[int, int]],
                      starts: Sequence[int], goals: Sequence[int], detour: float = 1.5,
-                     keep: int = 40
+                     keep: int = 12
                      ) -> list[int] | None:
     """The boxes worth handing to GCS: those on some route from start to goal at most
     ``detour`` times the shortest (a Dijkstra over box centres from both ends), the
-    ``keep`` best; None when no route joins the start's boxes to the goal's."""
+    ``keep`` best (the shortest route's boxes first); None when no route joins the start's
+    boxes to the goal's. GCS's time grows steeply with its regions: a random 10-obstacle
+    course's 40 boxes took 49 s to route, its best 12 0.4 s (benchmarks/planning_speed.py:
+    every course of 5-30 obstacles, one vehicle or a team, planned in 0.2-1.3 s with 12)."""
     centres = np.array([0.5 * (lo + hi) for lo, hi in boxes])
     n = len(boxes)
     rows = [i for i, _ in edges]
