@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from pydrake.systems.controllers import LinearQuadraticRegulator
 from team_plant import team_block_context
 
 from slung_drake import controllers
@@ -124,12 +125,19 @@ def test_a_rigid_payloads_gain_follows_the_yaw() -> None:
     assert np.abs(turned - block.law.gain(0.0)).max() > 0.1
 
 
-def test_no_baumgarte_term_no_gain() -> None:
-    """Without the Baumgarte term the gaps' modes sit at 0 uncontrollable: a ValueError."""
+def test_no_baumgarte_term_the_gaps_are_left_alone() -> None:
+    """Without the Baumgarte term the gaps' 2N modes sit at 0 uncontrollable: Drake's Riccati
+    refuses the model, and the design on its controllable part leaves exactly those at 0 (to
+    1e-6: double eigenvalues) and stabilises every other pole (below -0.5 /s)."""
     model = dataclasses.replace(_model(2, False), baumgarte_rate=0.0)
     x, u, _ = model.hover((0.0, 0.0, -2.0), SPREAD)
-    with pytest.raises(ValueError, match="no stabilising solution"):
-        design_team_lqr(model, x, u, TeamWeights())
+    A, B = hover_jacobians(model, x, u)
+    weights = TeamWeights()
+    with pytest.raises((RuntimeError, SystemExit)):
+        LinearQuadraticRegulator(A, B, weights.Q(2, False), weights.R(2))
+    poles = np.linalg.eigvals(A - B @ design_team_lqr(model, x, u, weights))
+    assert np.sum(np.abs(poles) < 1e-6) == 2 * 2
+    assert np.all(poles[np.abs(poles) >= 1e-6].real < -0.5)
 
 
 def _fix_inputs(block: TeamLqrController, x: np.ndarray, flat: np.ndarray):

@@ -4,9 +4,11 @@ The gain comes from Drake: :func:`design_team_lqr` linearises
 :class:`~slung_drake.physics.team_model.TeamPredictionModel` at a hover (AutoDiffXd through
 its generic ``derivatives``) and solves the continuous algebraic Riccati equation with
 ``LinearQuadraticRegulator(A, B, Q, R)``, the weights :class:`~slung_drake.params.team.
-TeamWeights` (docs/controllers.md#team-lqr). The model's Baumgarte term is what makes the
-design possible: without it the 2N cable-gap directions are uncontrollable modes at the
-origin (docs/model.md#the-team-prediction-model).
+TeamWeights` (docs/controllers.md#team-lqr). The model's Baumgarte term moves the 2N
+cable-gap directions, uncontrollable modes at the origin without it, to ``-w``
+(docs/model.md#the-team-prediction-model). Where a mode is still out of every cable's reach
+(a bar on two cables cannot be turned about their line) Drake's Riccati refuses, and the
+design is made on the controllable part (:mod:`slung_drake.control.controllable`).
 
 Frames, units and signs: the paper's inertial frame I (x forward, y right, **z down**),
 gravity ``+g e3``, thrust ``T < 0`` lifting, SI units. The state is the model's
