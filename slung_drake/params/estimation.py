@@ -33,7 +33,7 @@ from slung_drake.params.base import (
 )
 
 __all__ = ["SensorParams", "EstimatorParams", "SENSOR_CHANNELS", "FEEDBACKS", "IDENTIFIABLE",
-           "PARAMETER_BOUNDS"]
+           "PARAMETER_BOUNDS", "IDENTIFICATION_METHODS"]
 
 #: How the controllers learn the state: the true state (y = x, the paper's) or the estimate.
 FEEDBACKS = ("perfect", "estimated")
@@ -50,6 +50,10 @@ IDENTIFIABLE = ("load_mass", "cable_length")
 #: every update): a load of at least 10 g on a cable of at least 10 cm; at most 20 kg (beyond
 #: any multirotor of this class) on a 10 m cable.
 PARAMETER_BOUNDS = {"load_mass": (0.01, 20.0), "cable_length": (0.1, 10.0)}
+#: How the identified parameters are estimated: the EKF's augmentation alone, or a
+#: moving-horizon estimator over its recent records that resets its estimate at ``mhe_rate``
+#: (:mod:`slung_drake.estimation.mhe`, docs/estimation.md#moving-horizon-identification).
+IDENTIFICATION_METHODS = ("ekf", "mhe")
 
 #: The sensor channels: name -> its size.
 SENSOR_CHANNELS: dict[str, int] = {"position": 3, "attitude": 2, "rates": 3, "acceleration": 3,
@@ -184,11 +188,49 @@ class EstimatorParams(ParamSet):
         0.01, Range(0.0, 1.0),
         "relative change of an identified parameter that makes an adaptive controller "
         "redesign (its gain, terminal weight, hover input) [-]")
+    identification_method: str = choice_field(
+        "ekf", IDENTIFICATION_METHODS,
+        "how the identified parameters are estimated: the EKF alone, or a moving-horizon "
+        "estimator feeding it (needs identify)")
+    mhe_horizon: float = ranged(2.0, Range(0.1, 10.0), "the MHE's window [s]")
+    mhe_rate: float = ranged(5.0, Range(0.1, 100.0), "how often the MHE runs [Hz]")
+    mhe_node_period: float = ranged(
+        0.1, Range(0.0, 1.0, lo_open=True),
+        "the MHE's spacing of state nodes [s] (a multiple of the filter's period)")
+    mhe_iterations: int = integer_field(2, Range(1, 20), "Gauss-Newton iterations per MHE solve")
+    mhe_model_noise_scale: float = ranged(
+        1.0, Range(0.0, 10.0, lo_open=True),
+        "the MHE's model-error densities (its defect sigmas) relative to the EKF's process "
+        "noise [-]")
 
     def _check_relations(self) -> None:
         if self.adaptive and not self.identify:
             self._fail("adaptive", self.adaptive,
                        "false unless identify names the parameters to adapt to")
+        if self.identification_method == "mhe":
+            if not self.identify:
+                self._fail("identification_method", self.identification_method,
+                           '"ekf" unless identify names the parameters to identify')
+            period = 1.0 / self.rate
+            for name, value in (("mhe_node_period", self.mhe_node_period),
+                                ("mhe_horizon", self.mhe_horizon),
+                                ("mhe_rate", 1.0 / self.mhe_rate)):
+                unit = period if name == "mhe_node_period" else self.mhe_node_period
+                steps = value / unit
+                if round(steps) < 1 or abs(steps - round(steps)) > 1e-6 * steps:
+                    shown = self.mhe_rate if name == "mhe_rate" else value
+                    what = ("1 / a multiple of mhe_node_period" if name == "mhe_rate"
+                            else "a multiple of " + ("1 / rate" if name == "mhe_node_period"
+                                                     else "mhe_node_period"))
+                    self._fail(name, shown, what)
+
+    def mhe_steps(self) -> tuple[int, int, int]:
+        """The MHE's filter steps per node, nodes per window and filter steps between
+        solves."""
+        period = 1.0 / self.rate
+        per_node = round(self.mhe_node_period / period)
+        return (per_node, round(self.mhe_horizon / self.mhe_node_period),
+                round(1.0 / (self.mhe_rate * period)))
 
     def prior_sigma(self, name: str) -> float:
         """The prior standard deviation of the identified parameter ``name`` [kg or m]."""

@@ -85,11 +85,12 @@ so it lags the true state by at most one period ``1 / rate``).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from slung_drake.estimation import kalman
+from slung_drake.estimation import kalman, mhe
 from slung_drake.estimation.kalman import NUM_ESTIMATED
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.params import (
@@ -205,6 +206,14 @@ class SlungLoadEstimator(LeafSystem):
             (k, list(SENSOR_CHANNELS).index(c), self._inputs[c], start, size)
             for k, (c, (start, size)) in enumerate(kalman.MEASURED_LAYOUT.items())
             if c in self.channels)
+        #: the moving-horizon estimator's settings and records (``identification_method =
+        #: "mhe"``, :meth:`_moving_horizon`); None for the EKF alone
+        self._mhe = None
+        if params.identification_method == "mhe" and self.identified:
+            per_node, nodes, every = params.mhe_steps()
+            self._mhe = dict(per_node=per_node, nodes=nodes, every=every,
+                             defect_weight=1.0 / self._defect_variance(per_node * self.period),
+                             records=[], last_time=-math.inf, solve_times=[])
 
     def set_initial_estimate(self, context: Context, state: np.ndarray,
                              cable_length: float | None = None) -> None:
@@ -239,6 +248,17 @@ class SlungLoadEstimator(LeafSystem):
             q[_NX + 2] = q[_NX + 5] = 0.0  # m g + f_z: the mass takes it (class docstring)
         walks = [p.walk(name) ** 2 for name in self.identified]
         return np.concatenate([q, walks])
+
+    def _defect_variance(self, span: float) -> np.ndarray:
+        """The variance of the model's error over ``span`` [s] per state (12,), the MHE's
+        defect weights: the process noise's integral, and for the positions and the load's
+        offset the integral of their rates' (``q span^3 / 3``), the densities scaled by
+        ``mhe_model_noise_scale``."""
+        q = self._process_noise()[:_NX]
+        var = q * span
+        var[_AT.POSITION] = q[_AT.VELOCITY] * span**3 / 3.0
+        var[_AT.LOAD_OFFSET] = q[_AT.LOAD_RATE] * span**3 / 3.0
+        return np.maximum(var * self.params.mhe_model_noise_scale**2, 1e-12)
 
     def _initial_variance(self) -> np.ndarray:
         p = self.params
@@ -283,14 +303,19 @@ class SlungLoadEstimator(LeafSystem):
         if self.identified:
             parameters = context.get_discrete_state(self._parameters).value()
             parts.append(parameters[self._parameter_index])
-        z, P = kalman.filter_update(
-            np.concatenate(parts),
-            # a writable copy: the kernel is compiled for writable arrays only
-            context.get_discrete_state(self._covariance).value().reshape(
-                self.size, self.size).copy(),
-            self._u.Eval(context), gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
-            self._variance, self._q_dt, self.period, t > estimate_time, self._kinds,
-            *self._constants)
+        z0 = np.concatenate(parts)
+        # a writable copy: the kernel is compiled for writable arrays only
+        P0 = context.get_discrete_state(self._covariance).value().reshape(
+            self.size, self.size).copy()
+        command = self._u.Eval(context)
+        if self._mhe is None:
+            z, P = kalman.filter_update(
+                z0, P0, command, gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
+                self._variance, self._q_dt, self.period, t > estimate_time, self._kinds,
+                *self._constants)
+        else:
+            z, P = self._moving_horizon(z0, P0, command, gyro, measured, ages, new, t,
+                                        t > estimate_time)
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(P))):
             # A diverged update (seen when an identified cable is driven far from the truth
             # and the load's offset crosses its sphere) is dropped: the estimate and its
@@ -306,6 +331,82 @@ class SlungLoadEstimator(LeafSystem):
         discrete_state.set_value(self._disturbance, z[_NX:NUM_ESTIMATED])
         discrete_state.set_value(self._covariance, P.reshape(-1))
         discrete_state.set_value(self._clock, clock)
+
+    def _moving_horizon(self, z0: np.ndarray, P0: np.ndarray, command: np.ndarray,
+                        gyro: np.ndarray, measured: np.ndarray, ages: np.ndarray,
+                        new: np.ndarray, t: float, predict: bool
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """The EKF's update with the MHE (:mod:`slung_drake.estimation.mhe`): the correction,
+        the step recorded (prior, measurements, input), and every ``mhe_rate`` the window's
+        solution replacing the corrected state and covariance, then the prediction.
+
+        The records live on the system, not in its context: one flight per estimator at a
+        time (a flight that starts earlier than the last record clears them)."""
+        state = self._mhe
+        if t < state["last_time"]:
+            state["records"].clear()
+        state["last_time"] = t
+        use_gyro = math.isfinite(gyro[-1])
+        z, P = kalman.filter_update(
+            z0, P0, command, gyro[:3], use_gyro, measured, ages, new, self._variance,
+            self._q_dt, self.period, False, self._kinds, *self._constants)
+        if not predict:
+            return z, P
+        records = state["records"]
+        u = kalman._driving_input(z, command, gyro[:3], use_gyro)
+        records.append((z0, P0, u, measured, ages, new))
+        span = state["per_node"] * state["nodes"]
+        if len(records) > span + 1:
+            del records[0]
+        if len(records) > state["per_node"] and self._due(t):
+            started = time.perf_counter()
+            # the whole nodes of the records: the window grows to the horizon from the start
+            whole = (len(records) - 1) // state["per_node"] * state["per_node"]
+            z, P = self._solve_window(z, P, records[len(records) - 1 - whole:])
+            state["solve_times"].append(time.perf_counter() - started)
+            u = kalman._driving_input(z, command, gyro[:3], use_gyro)
+            records[-1] = (z0, P0, u, measured, ages, new)
+        if not (np.all(np.isfinite(z)) and np.all(np.isfinite(P))):
+            return z, P
+        return kalman.propagate(z, P, u, self._q_dt, self.period, self._kinds,
+                                *self._constants)
+
+    def _due(self, t: float) -> bool:
+        """Whether the MHE runs at this update (every ``mhe_rate``)."""
+        every = self._mhe["every"]
+        return round(t / self.period) % every == 0
+
+    def _solve_window(self, z: np.ndarray, P: np.ndarray, records: list
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """The MHE's solution over the records: the end node and c with their posterior
+        covariance, as the EKF's corrected state (a failed solve keeps the EKF's)."""
+        state = self._mhe
+        K = state["per_node"]
+        N = (len(records) - 1) // K
+        nc = self.size - _NX
+        window = mhe.Window(
+            nodes=np.array([records[k * K][0][:_NX] for k in range(N)] + [z[:_NX]]),
+            c=z[_NX:].copy(),
+            U=np.array([r[2] for r in records[:-1]]),
+            measured=np.array([r[3] for r in records]),
+            ages=np.array([r[4] for r in records]),
+            new=np.array([r[5] for r in records]),
+            variance=self._variance, K=K, h=self.period,
+            defect_weight=state["defect_weight"], kinds=self._kinds,
+            constants=self._constants, prior=records[0][0], prior_covariance=records[0][1],
+            bounds=self._bounds)
+        try:
+            result = mhe.solve(window, iterations=self.params.mhe_iterations)
+        except np.linalg.LinAlgError:
+            return z, P
+        z_new = np.concatenate([result.nodes[-1], result.c])
+        if result.covariance.shape != (self.size, self.size) or nc != result.c.size:
+            return z, P
+        return z_new, result.covariance
+
+    def mhe_solve_times(self) -> np.ndarray:
+        """Wall times [s] of the MHE's solves so far (empty for the EKF alone)."""
+        return np.array([] if self._mhe is None else self._mhe["solve_times"])
 
     def _keep_load_in_view(self, z: np.ndarray) -> None:
         """The estimated load offset kept where the prediction model can hold it, within

@@ -1,0 +1,134 @@
+"""The moving-horizon estimator (slung_drake.estimation.mhe, docs/estimation.md#moving-horizon-
+identification): its normal equations against finite differences of its cost, its Gauss-Newton
+against the same problem solved by Ipopt, the truth recovered from a synthetic swing, and its
+settings validated at load time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slung_drake.estimation import kalman, mhe
+from slung_drake.layouts import PredictionState
+from slung_drake.params import EstimatorParams
+from slung_drake.params.base import ParameterError
+from slung_drake.physics.dynamics import PredictionModel
+from slung_drake.physics.jacobians import kernel_constants, rk4_steps
+
+_M, _G = 2.5, 9.81
+TRUTH = (1.0, 1.8)   # kg, m
+BELIEF = (1.5, 1.5)
+KINDS = np.array([0, 1], dtype=np.int64)
+
+
+def _window(nodes: int = 20, per_node: int = 5, h: float = 0.02
+            ) -> tuple[mhe.Window, np.ndarray]:
+    """A noise-free swing of the truth under the hover input, measured as the EKF would
+    (position every 5th step, attitude and accelerometer every step), with the EKF's prior
+    at the belief; and the true node states."""
+    truth = PredictionModel(_M, *TRUTH, _G)
+    x = np.zeros(12)
+    x[PredictionState.Z] = -3.0
+    x[PredictionState.R], x[PredictionState.S] = 0.5, -0.2
+    u = np.array([0.0, 0.0, -(_M + TRUTH[0]) * _G])
+    steps = nodes * per_node
+    # the sensors' noises, the accelerometer without the EKF's 1 m/s^2 model error (the data
+    # are the model's own)
+    variance = np.array([0.019**2] * 3 + [0.003**2] * 2 + [0.1**2] * 2 + [1.0] * 2)
+    states, measured = [], np.zeros((steps + 1, 9))
+    new = np.zeros((steps + 1, 4), dtype=bool)
+    constants = kernel_constants(truth)
+    for j in range(steps + 1):
+        states.append(x.copy())
+        z = np.concatenate([x, np.zeros(6), TRUTH])
+        measured[j, :3] = x[:3]
+        measured[j, 3:5] = x[PredictionState.PHI], x[PredictionState.THETA]
+        measured[j, 5:7] = kalman.accelerometer(z, u, KINDS, *constants)[0]
+        new[j, :3] = (j % 5 == 0, True, True)
+        x = rk4_steps(truth, x[:, None], u[:, None], h, 1)[:, 0]
+    states = np.array(states)
+    prior = np.concatenate([states[0], np.zeros(6), BELIEF])
+    prior[PredictionState.R:PredictionState.S + 1] += (0.1, 0.05)  # a wrong swing too
+    sigma = np.r_[[0.05] * 3, [0.1] * 3, [0.02] * 2, [0.3] * 4, [0.5] * 2, [0.0] * 4,
+                  0.5, 0.3]
+    belief = PredictionModel(_M, *BELIEF, _G)
+    guess = np.array([prior[:12]] * (nodes + 1))
+    window = mhe.Window(
+        nodes=guess, c=prior[12:].copy(), U=np.tile(u, (steps, 1)), measured=measured,
+        ages=np.zeros((steps + 1, 4)), new=new, variance=variance, K=per_node, h=h,
+        defect_weight=np.full(12, 1e8), kinds=KINDS, constants=kernel_constants(belief),
+        prior=prior, prior_covariance=np.diag(sigma**2),
+        bounds=np.array([[0.01, 20.0], [0.1, 10.0]]))
+    return window, states[::per_node]
+
+
+def test_the_normal_equations_are_the_cost_s_derivatives() -> None:
+    """g is half the cost's gradient (central differences of the real-valued cost)."""
+    window, _ = _window(nodes=3)
+    window.defect_weight[:] = 1e4  # a cost of O(1e3): central differences resolve it
+    cost, H, g = window.total(window.nodes, window.c, True)
+    v = np.concatenate([window.nodes.reshape(-1), window.c])
+    rng = np.random.default_rng(0)
+    for i in rng.choice(np.flatnonzero(np.diag(H) > 0), 12, replace=False):
+        step = 1e-6 * max(1.0, abs(v[i]))
+        plus, minus = v.copy(), v.copy()
+        plus[i] += step
+        minus[i] -= step
+        costs = [window.total(w[:-8].reshape(-1, 12), w[-8:], False)[0] for w in (plus, minus)]
+        assert (costs[0] - costs[1]) / (2 * step) == pytest.approx(2 * g[i], rel=1e-4, abs=1e-3)
+
+
+def test_gauss_newton_recovers_the_truth_from_the_belief() -> None:
+    """From 1.5 kg on 1.5 m, 2 s of noise-free swing of 1.0 kg on 1.8 m: both within 1 %
+    (measured 0.0 % and 0.4 %: the prior's pull remains), the truth inside 1 sigma (measured
+    0.009 kg, 0.049 m), the nodes on the true trajectory (measured 0.14 mm)."""
+    window, true_nodes = _window()
+    result = mhe.solve(window, iterations=10)
+    assert result.c[6:] == pytest.approx(TRUTH, rel=0.01)
+    assert np.max(np.abs(result.nodes[:, :3] - true_nodes[:, :3])) < 0.001
+    sigma = np.sqrt(np.diag(result.covariance)[-2:])
+    assert np.all(sigma > 0.0) and np.all(np.abs(result.c[6:] - TRUTH) < sigma)
+
+
+def test_gauss_newton_matches_ipopt_on_the_same_problem() -> None:
+    """The problem as a Drake MathematicalProgram solved by Ipopt: the same cost and
+    parameters as our Gauss-Newton (measured: cost 1.4415514 both, the parameters within
+    4e-6). Ipopt's quasi-Newton Hessian (Drake's) needs ~3000 iterations (13 s) where the
+    Gauss-Newton takes 6 (30 ms); it ends at its iteration limit, so its status is not
+    asserted, its optimum is."""
+    from pydrake.solvers import IpoptSolver, SolverOptions
+
+    window, _ = _window(nodes=4)
+    window.defect_weight[:] = 1e4  # conditioned for Ipopt's quasi-Newton Hessian
+    ours = mhe.solve(window, iterations=20, tolerance=1e-9)
+    prog, X, C = mhe.mathematical_program(window)
+    solver = IpoptSolver()
+    if not solver.available():
+        pytest.skip("Ipopt not available")
+    options = SolverOptions()
+    options.SetOption(solver.solver_id(), "max_iter", 3000)
+    options.SetOption(solver.solver_id(), "print_level", 0)
+    result = solver.Solve(prog, None, options)
+    assert result.get_optimal_cost() == pytest.approx(ours.cost, rel=1e-6)
+    assert result.GetSolution(C)[6:] == pytest.approx(ours.c[6:], abs=1e-4)
+    assert ours.iterations < 10
+
+
+@pytest.mark.parametrize("settings, key", [
+    ({"identification_method": "mhe"}, "identification_method"),
+    ({"identification_method": "mhe", "identify": ("load_mass",), "mhe_node_period": 0.015},
+     "mhe_node_period"),
+    ({"identification_method": "mhe", "identify": ("load_mass",), "mhe_horizon": 2.05},
+     "mhe_horizon"),
+    ({"identification_method": "mhe", "identify": ("load_mass",), "mhe_rate": 3.0},
+     "mhe_rate"),
+])
+def test_bad_mhe_settings_are_refused_in_one_line(settings, key) -> None:
+    with pytest.raises(ParameterError) as error:
+        EstimatorParams(**settings)
+    assert key in str(error.value) and "\n" not in str(error.value)
+
+
+def test_the_mhe_steps() -> None:
+    params = EstimatorParams(identification_method="mhe", identify=("cable_length",))
+    assert params.mhe_steps() == (10, 20, 20)
