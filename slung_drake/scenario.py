@@ -69,6 +69,7 @@ import numpy as np
 
 from slung_drake import controllers as registry
 from slung_drake.control.reference import WAYPOINT_PROFILES
+from slung_drake.layouts import TEAM_VEHICLE_STATE_NAMES, TeamPredictionLayout
 from slung_drake.params import (
     COORDINATE,
     ControlConstraints,
@@ -109,6 +110,7 @@ from slung_drake.params.team import (
     rotor_span,
 )
 from slung_drake.physics.team import spread_start
+from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems.payload import MAX_VEHICLES
 
 __all__ = [
@@ -569,9 +571,45 @@ def team_start(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
                         scenario.cable_lengths, scenario.team.cable_angle)
 
 
+def team_start_hover(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The team prediction model's hover at the start (its state, input and tensions):
+    :meth:`~slung_drake.physics.team_model.TeamPredictionModel.spread_hover` at the start's
+    payload position, attitude and spread, whether or not it balances."""
+    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
+                                            scenario.members, scenario.environment)
+    x, u, t, _ = model.spread_hover(scenario.initial.payload_position,
+                                    scenario.team.cable_angle, scenario.initial.payload_rpy)
+    return x, u, t
+
+
+def team_start_attitudes(scenario: TeamScenario) -> np.ndarray:
+    """Each vehicle's roll and pitch (N, 2) [rad] at :func:`team_start_hover` (yaw 0), its
+    thrust along its body's -z. A team starts there, so that no vehicle has to tilt at once."""
+    x, _, _ = team_start_hover(scenario)
+    layout = TeamPredictionLayout(scenario.num_vehicles, scenario.payload.rigid)
+    angles = slice(TEAM_VEHICLE_STATE_NAMES.index("phi"),
+                   TEAM_VEHICLE_STATE_NAMES.index("theta") + 1)
+    return np.array([x[layout.vehicle(i)][angles] for i in range(scenario.num_vehicles)])
+
+
 def _check_start(reader: TableReader, scenario: TeamScenario) -> None:
     """The start geometry: every pair of vehicles ``min_vehicle_distance`` apart, every body
-    above the ground (z < 0, the payload's lowest point included)."""
+    above the ground (z < 0, the payload's lowest point included), every vehicle's start
+    attitude (its hover's, :func:`team_start_attitudes`) inside Table 1's roll and pitch."""
+    try:  # degenerate numbers in range (a 5e-324 gravity): no hover to compute
+        with np.errstate(all="raise"):
+            attitudes = np.abs(team_start_attitudes(scenario))
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as error:
+        raise reader.fail("team", "no hover at the start's spread can be computed for this "
+                          f"team ({' '.join(str(error).split())}); allowed: masses, lengths "
+                          "and gravity whose hover the team prediction model holds") from None
+    for k, key in enumerate(("roll_max", "pitch_max")):
+        need = float(np.max(attitudes[:, k]))
+        bound = getattr(scenario.constraints, key)
+        if need > bound:
+            raise reader.fail(f"constraints.{key}", f"{bound:g} rad is below the {need:.3g} rad "
+                              "a vehicle tilts to hold its cable at the start's spread; "
+                              f"allowed: at least {need:.3g} rad")
     payload, vehicles = team_start(scenario)
     least = scenario.team.min_vehicle_distance
     for i in range(len(vehicles)):

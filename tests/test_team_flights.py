@@ -25,12 +25,9 @@ from slung_drake.scenario import (
     resolve_scenario,
     scenario_from_data,
     team_start,
+    team_start_attitudes,
 )
-from slung_drake.simulation.feasibility import (
-    feasibility_warnings,
-    team_hover_attitudes,
-    team_hover_statics,
-)
+from slung_drake.simulation.feasibility import feasibility_warnings, team_hover_statics
 from slung_drake.simulation.flight import fly, scenario_closed_loop
 from slung_drake.simulation.team_flight import fly_team, team_closed_loop
 from slung_drake.simulation.team_metrics import TEAM_METRIC_KEYS, VEHICLE_METRIC_KEYS
@@ -128,7 +125,7 @@ def test_a_team_of_one_flies_as_the_single_vehicle_does() -> None:
         team=TeamParams(cable_angle_deg=20.0, min_vehicle_distance=1.0),
         reference=HoverSpec(position=(0.0, 0.0, -2.0)))
     _, vehicles = team_start(team)
-    (phi, theta), = team_hover_attitudes(team)
+    (phi, theta), = team_start_attitudes(team)
     single = load_scenario(resolve_scenario("load_displacement"))
     single = dataclasses.replace(
         single, load=LoadParams(mass=1.5, cable_length=length, drag_coeff=0.0),
@@ -156,6 +153,8 @@ def test_a_team_of_one_flies_as_the_single_vehicle_does() -> None:
      "initial.payload_position"),
     (lambda d: d["team"].update(min_tension=30.0), "team"),
     (lambda d: d["vehicles"][1].update(cable_length=-1.0), "vehicles[1].cable_length"),
+    # both vehicles along x: they pitch (0.08 rad) to hold their cables at the spread
+    (lambda d: d.update(constraints={"pitch_max": 0.01}), "constraints.pitch_max"),
 ])
 def test_a_bad_team_file_is_one_line_naming_the_key(edit, key: str) -> None:
     data = read_toml(resolve_scenario("team_lift"))

@@ -32,16 +32,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from slung_drake.control.allocation import MotorEnvelope
-from slung_drake.layouts import TEAM_VEHICLE_STATE_NAMES, Input, TeamPredictionLayout
+from slung_drake.layouts import Input
 from slung_drake.params.scenario import TeamScenario
 from slung_drake.physics.aero import drag_force
 from slung_drake.physics.rotor import RotorModel
-from slung_drake.physics.team_model import TeamPredictionModel
-from slung_drake.scenario import LoadCircleSpec, Scenario
+from slung_drake.scenario import LoadCircleSpec, Scenario, team_start_hover
 from slung_drake.systems.nmpc import reserved_thrust_bound
 
 __all__ = ["ThrustNeed", "thrust_needs", "feasibility_warnings", "belief_disagreement",
-           "load_circle_thrust", "team_hover_statics", "team_hover_attitudes"]
+           "load_circle_thrust", "team_hover_statics"]
 
 
 @dataclass(frozen=True)
@@ -144,17 +143,6 @@ def feasibility_warnings(scenario: Scenario | TeamScenario) -> list[str]:
     return lines
 
 
-def _team_hover(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The team prediction model's hover at the start (its state, input and tensions):
-    :meth:`~slung_drake.physics.team_model.TeamPredictionModel.spread_hover` at the start's
-    payload position, attitude and spread, whether or not it balances."""
-    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
-                                            scenario.members, scenario.environment)
-    x, u, t, _ = model.spread_hover(scenario.initial.payload_position,
-                                    scenario.team.cable_angle, scenario.initial.payload_rpy)
-    return x, u, t
-
-
 def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
     """A team's hover at the start's spread: each cable's tension [N] and each vehicle's
     thrust magnitude [N], the payload at rest at its start attitude. The tensions are the
@@ -162,19 +150,8 @@ def team_hover_statics(scenario: TeamScenario) -> tuple[np.ndarray, np.ndarray]:
     a symmetric point payload); a negative one means this spread cannot hold the payload
     still with taut cables. The vehicle's thrust holds its weight and its cable,
     ``|M g e3 - t_i u_i|`` (``u_i`` up the cable)."""
-    _, u, t = _team_hover(scenario)
+    _, u, t = team_start_hover(scenario)
     return t, -u[Input.THRUST::Input.SIZE]
-
-
-def team_hover_attitudes(scenario: TeamScenario) -> np.ndarray:
-    """Each vehicle's roll and pitch (N, 2) [rad] at the hover of :func:`team_hover_statics`
-    (yaw 0), its thrust along its body's -z. A team starts there, so that no vehicle has to
-    tilt at once."""
-    x, _, _ = _team_hover(scenario)
-    layout = TeamPredictionLayout(scenario.num_vehicles, scenario.payload.rigid)
-    names = TEAM_VEHICLE_STATE_NAMES
-    angles = slice(names.index("phi"), names.index("theta") + 1)
-    return np.array([x[layout.vehicle(i)][angles] for i in range(scenario.num_vehicles)])
 
 
 def team_warnings(scenario: TeamScenario) -> list[str]:

@@ -23,9 +23,8 @@ from slung_drake.layouts import PlantState
 from slung_drake.params.scenario import TeamScenario
 from slung_drake.physics.clearance import quad_radius
 from slung_drake.physics.frames import rotation_matrix
-from slung_drake.scenario import team_start
+from slung_drake.scenario import team_start, team_start_attitudes
 from slung_drake.simulation.closed_loop import SimulationResult
-from slung_drake.simulation.feasibility import team_hover_attitudes
 from slung_drake.simulation.flight import ControllerRun, ProgressBar, build_reference, plan_info
 from slung_drake.simulation.metrics import Course
 from slung_drake.simulation.team_metrics import TeamLog, compute_team_metrics
@@ -44,7 +43,7 @@ def team_closed_loop(scenario: TeamScenario, controller_name: str, live_meshcat:
                      **options: Any) -> TeamLoop:
     """The team loop :func:`fly_team` simulates, around the team controller that
     ``controller_name``'s ``team`` factory builds, every vehicle starting at its hover
-    attitude (:func:`~slung_drake.simulation.feasibility.team_hover_attitudes`); a controller
+    attitude (:func:`~slung_drake.scenario.team_start_attitudes`); a controller
     without one is refused (``ValueError``, one line)."""
     problem = registry.unsupported_problem(controller_name, scenario)
     if problem is not None:
@@ -55,7 +54,7 @@ def team_closed_loop(scenario: TeamScenario, controller_name: str, live_meshcat:
         scenario.vehicle, scenario.environment, scenario.payload, scenario.members,
         found.team(scenario, **registry.options_for(controller_name, **options)),
         build_reference(scenario), YawSchedule(scenario.yaw_schedule), payload, vehicles,
-        team_hover_attitudes(scenario), gust=scenario.gust, low_level=scenario.low_level,
+        team_start_attitudes(scenario), gust=scenario.gust, low_level=scenario.low_level,
         constraints=scenario.constraints, controller_logs=True, meshcat=live_meshcat,
         obstacles=scenario.obstacles)
 
