@@ -149,3 +149,73 @@ def test_hover_outside_the_plan(corridor):
     assert np.allclose(reference.at(0.0)[:3], [0.0, 0.0, -4.5])
     end = reference.at(reference.end_time + 1.0)
     assert np.allclose(end[:3], [10.0, 0.0, -4.5]) and math.isclose(end[3], 0.0, abs_tol=1e-12)
+
+
+ROOM = """
+name = "room"
+duration = 80.0
+controllers = ["geometric"]
+[initial]
+position = [0.0, 0.0, -2.0]
+[[obstacles]]
+kind = "box"
+center = [4.0, -2.65, -1.75]
+size = [0.3, 4.0, 3.5]
+[[obstacles]]
+kind = "box"
+center = [4.0, 2.65, -1.75]
+size = [0.3, 4.0, 3.5]
+[[obstacles]]
+kind = "box"
+center = [4.0, 0.0, -3.05]
+size = [0.3, 1.3, 0.9]
+[[obstacles]]
+kind = "box"
+center = [9.0, 0.0, -1.75]
+size = [0.3, 9.6, 3.5]
+[[obstacles]]
+kind = "box"
+center = [6.5, -4.65, -1.75]
+size = [5.3, 0.3, 3.5]
+[[obstacles]]
+kind = "box"
+center = [6.5, 4.65, -1.75]
+size = [5.3, 0.3, 3.5]
+[[obstacles]]
+kind = "box"
+center = [6.5, 0.0, -3.65]
+size = [5.3, 9.6, 0.3]
+[plan]
+goal = [6.5, 0.0, -0.4]
+max_speed = 1.0
+max_acceleration = 2.0
+clearance = 0.1
+[reference]
+kind = "plan"
+"""
+
+
+def test_a_door_too_narrow_at_the_file_bound_is_flown_through_gently(tmp_path) -> None:
+    """A closed room whose only way in is a 1.3 m door: at the file's 2 m/s^2 the vehicle's
+    inflation (0.94 m each side for the 1.5 m cable tilted by that acceleration) closes the
+    door, and planning at that bound alone is refused; the planner then tries gentler bounds
+    (GENTLE_SHARES) and flies in at 0.2 m/s^2 (0.61 m each side), every sample clearing
+    load, cable and quad by the clearance and keeping the gentler bound."""
+    from slung_drake.scenario import load_scenario
+    from slung_drake.simulation import flight
+
+    path = tmp_path / "room.toml"
+    path.write_text(ROOM)
+    scenario = load_scenario(path)
+    plan = flight.plan_scenario(scenario)
+    trajectory = plan.trajectory
+    assert np.linalg.norm(trajectory.derivatives(trajectory.duration, 1)[0]
+                          - np.array(scenario.plan.goal)) < 1e-6
+    assert plan.params.max_acceleration == pytest.approx(
+        flight.GENTLE_SHARES[-1] * scenario.plan.max_acceleration)
+    assert plan.checks["max_horizontal_acceleration"] <= plan.params.max_acceleration + 1e-6
+    for key in ("min_clearance_load", "min_clearance_cable", "min_clearance_quad"):
+        assert plan.checks[key] >= scenario.plan.clearance, key
+    with pytest.raises(PlanningError, match="wall it in"):
+        _plan(scenario.obstacles, np.array([0.0, 0.0, -0.5]), scenario.plan.goal,
+              max_speed=1.0, max_acceleration=2.0)

@@ -12,6 +12,7 @@ and the replay draw. Writing outputs is :mod:`slung_drake.report.outputs`'s.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from collections.abc import Callable
@@ -39,7 +40,7 @@ from slung_drake.control.reference import (
     WaypointReference,
 )
 from slung_drake.layouts import NUM_PREDICTION_STATES, PlantState, PredictionState
-from slung_drake.params.course import PlanSpec
+from slung_drake.params.course import PlanParams, PlanSpec
 from slung_drake.params.scenario import TeamScenario
 from slung_drake.params.team import rotor_span
 from slung_drake.physics.aero import drag_force
@@ -106,27 +107,30 @@ def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
     if key in _PLANS:
         return _PLANS[key]
     cap = reserved_thrust_bound(scenario.vehicle, env, scenario.nmpc, -share * env.gravity)
-    vertical = vertical_acceleration_bound(plan, share, env.gravity, cap,
-                                           scenario.constraints.thrust_max)
-    quad_radius = 0.5 * rotor_span(scenario.vehicle)
-    if team:
-        lengths = scenario.cable_lengths
-        angle = scenario.team.cable_angle
-        reach = float(np.max(np.hypot(scenario.attachments[:, 0], scenario.attachments[:, 1])))
-        footprint = Footprint(
-            load_radius=scenario.payload.reach,
-            cable_height=float(np.max(lengths)) * np.cos(angle),
-            quad_radius=quad_radius, tilt_max=tilt_bound(plan.max_acceleration, vertical,
-                                                         env.gravity),
-            spread_radius=reach + float(np.max(lengths)) * np.sin(angle),
-            azimuths=tuple(2.0 * np.pi * k / count for k in range(count)))
+
+    def plan_with(params: PlanParams) -> Plan:
+        vertical = vertical_acceleration_bound(params, share, env.gravity, cap,
+                                               scenario.constraints.thrust_max)
+        return plan_course(start, scenario.obstacles, params,
+                           _footprint(scenario, params, vertical), env.gravity, vertical,
+                           model=model, constraints=scenario.constraints, thrust_cap=cap,
+                           start_field=start_field)
+
+    # The inflation grows with the cable's tilt, so the file's acceleration bound can close a
+    # passage a gentler plan flies through: where no plan exists at the bound itself,
+    # GENTLE_SHARES of it are tried in turn (each within the file's bounds; plan_s counts every
+    # attempt; the bound's own reason is the one reported if none plans).
+    clock, failure = time.perf_counter(), None
+    for share_of_bound in (1.0, *GENTLE_SHARES):
+        try:
+            planned = plan_with(dataclasses.replace(
+                plan, max_acceleration=share_of_bound * plan.max_acceleration))
+            break
+        except PlanningError as error:
+            failure = failure or error
     else:
-        footprint = vehicle_footprint(load_radius(scenario.load),
-                                      scenario.believed_load.cable_length, quad_radius, plan,
-                                      vertical, env.gravity)
-    planned = plan_course(start, scenario.obstacles, plan, footprint, env.gravity, vertical,
-                          model=model, constraints=scenario.constraints, thrust_cap=cap,
-                          start_field=start_field)
+        raise failure
+    planned = dataclasses.replace(planned, plan_s=time.perf_counter() - clock)
     end = plan.start_time + planned.duration
     if end > scenario.duration:
         raise PlanningError("duration", f"{scenario.duration:g} s ends before the plan "
@@ -134,6 +138,34 @@ def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
                             f"allowed: >= {end:.2f} s")
     _PLANS[key] = planned
     return planned
+
+
+#: Fractions of a file's horizontal acceleration bound the planner tries in turn where no plan
+#: exists at the bound itself: a gentler plan tilts the cable less, so the obstacles are
+#: inflated less (a 1.3 m door, closed to a 1.5 m cable's vehicle tilted at 2 m/s^2 by 0.94 m
+#: of inflation each side, is open at 0.2 m/s^2, 0.61 m).
+GENTLE_SHARES = (0.25, 0.1)
+
+
+def _footprint(scenario: Scenario | TeamScenario, plan: PlanParams,
+               vertical: float) -> Footprint:
+    """The vehicle's (a team: its formation's) footprint under ``plan``'s bounds."""
+    env = scenario.environment
+    quad_radius = 0.5 * rotor_span(scenario.vehicle)
+    if not isinstance(scenario, TeamScenario):
+        return vehicle_footprint(load_radius(scenario.load),
+                                 scenario.believed_load.cable_length, quad_radius, plan,
+                                 vertical, env.gravity)
+    count, lengths = scenario.num_vehicles, scenario.cable_lengths
+    angle = scenario.team.cable_angle
+    reach = float(np.max(np.hypot(scenario.attachments[:, 0], scenario.attachments[:, 1])))
+    return Footprint(
+        load_radius=scenario.payload.reach,
+        cable_height=float(np.max(lengths)) * np.cos(angle),
+        quad_radius=quad_radius, tilt_max=tilt_bound(plan.max_acceleration, vertical,
+                                                     env.gravity),
+        spread_radius=reach + float(np.max(lengths)) * np.sin(angle),
+        azimuths=tuple(2.0 * np.pi * k / count for k in range(count)))
 
 
 def plan_info(scenario: Scenario | TeamScenario) -> dict[str, float] | None:
