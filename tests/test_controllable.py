@@ -11,7 +11,11 @@ from pydrake.systems.controllers import (
     LinearQuadraticRegulator,
 )
 
-from slung_drake.control.controllable import controllable_basis, riccati_on_controllable
+from slung_drake.control.controllable import (
+    controllable_basis,
+    riccati_on_controllable,
+    stabilising_lqr,
+)
 from slung_drake.params import EnvironmentParams, PayloadParams, TeamMember, VehicleParams
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_model import TeamPredictionModel
@@ -53,6 +57,7 @@ def test_on_a_controllable_system_it_is_drakes_design(discrete: bool) -> None:
     Q, R = np.diag(rng.uniform(1.0, 5.0, 6)), np.diag([0.5, 2.0])
     design = DiscreteTimeLinearQuadraticRegulator if discrete else LinearQuadraticRegulator
     K0, P0 = design(A, B, Q, R)
+    np.testing.assert_array_equal(stabilising_lqr(A, B, Q, R, discrete)[0], K0)
     K, P = riccati_on_controllable(A, B, Q, R, discrete)
     np.testing.assert_allclose(K, K0, rtol=1e-8, atol=1e-8 * np.abs(K0).max())
     np.testing.assert_allclose(P, P0, rtol=1e-8, atol=1e-8 * np.abs(P0).max())
@@ -66,6 +71,7 @@ def test_the_free_rotor_is_left_alone_and_the_rest_stabilised() -> None:
     with pytest.raises((RuntimeError, SystemExit)):
         LinearQuadraticRegulator(A, B, np.eye(4), np.eye(1))
     K, _ = riccati_on_controllable(A, B, np.eye(4), np.eye(1), discrete=False)
+    np.testing.assert_array_equal(stabilising_lqr(A, B, np.eye(4), np.eye(1), False)[0], K)
     poles = np.sort_complex(np.linalg.eigvals(A - B @ K))
     assert np.sum(np.abs(poles) < 1e-6) == 2
     assert np.all(poles[np.abs(poles) > 1e-6].real < -0.1)

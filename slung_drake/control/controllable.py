@@ -19,7 +19,7 @@ from pydrake.systems.controllers import (
     LinearQuadraticRegulator,
 )
 
-__all__ = ["controllable_basis", "riccati_on_controllable"]
+__all__ = ["controllable_basis", "riccati_on_controllable", "stabilising_lqr"]
 
 
 def controllable_basis(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> np.ndarray:
@@ -59,3 +59,17 @@ def riccati_on_controllable(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.n
                          "allowed: weights that are positive on every state") from exc
     P = V @ np.asarray(Pc) @ V.T
     return np.asarray(Kc) @ V.T, 0.5 * (P + P.T)
+
+
+def stabilising_lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                    discrete: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, P)`` of Drake's own design on ``(A, B)``, or, where Drake finds no stabilising
+    solution because a mode is out of every input's reach, of the design on the controllable
+    part (:func:`riccati_on_controllable`; module docstring). Raises ``ValueError`` where
+    neither has one."""
+    design = DiscreteTimeLinearQuadraticRegulator if discrete else LinearQuadraticRegulator
+    try:
+        K, P = design(A, B, Q, R)
+    except (RuntimeError, SystemExit):  # Drake's stabilisability check fails by SystemExit
+        return riccati_on_controllable(A, B, Q, R, discrete)
+    return np.asarray(K), np.asarray(P)

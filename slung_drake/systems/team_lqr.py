@@ -50,10 +50,9 @@ import math
 
 import numpy as np
 from pydrake.autodiffutils import InitializeAutoDiff
-from pydrake.systems.controllers import LinearQuadraticRegulator
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from slung_drake.control.controllable import riccati_on_controllable
+from slung_drake.control.controllable import stabilising_lqr
 from slung_drake.control.reference import TEAM_FLAT_REFERENCE_SIZE
 from slung_drake.control.team_reference import team_reference_state
 from slung_drake.layouts import NUM_INPUTS, PayloadState, PlantState
@@ -82,17 +81,11 @@ def design_team_lqr(model: TeamPredictionModel, hover_x: np.ndarray, hover_u: np
     """The LQR gain K (3N, n) on the model linearised at the hover ``(hover_x, hover_u)``."""
     A, B = hover_jacobians(model, np.asarray(hover_x, float), np.asarray(hover_u, float))
     Q, R = weights.Q(model.num_vehicles, model.rigid), weights.R(model.num_vehicles)
-    try:
-        K, _ = LinearQuadraticRegulator(A, B, Q, R)
-    except (RuntimeError, SystemExit):
-        # a mode no cable can reach (a bar's roll about the line of its two attachments):
-        # design on the controllable part (slung_drake.control.controllable)
-        try:
-            K, _ = riccati_on_controllable(A, B, Q, R, discrete=False)
-        except ValueError as exc:
-            raise ValueError("team LQR: the Riccati equation at this hover has no "
-                             "stabilising solution; allowed: a model with a Baumgarte rate "
-                             "> 0") from exc
+    try:  # a bar's roll about its attachments' line: designed on the controllable part
+        K, _ = stabilising_lqr(A, B, Q, R, discrete=False)
+    except ValueError as exc:
+        raise ValueError("team LQR: the Riccati equation at this hover has no stabilising "
+                         "solution; allowed: a model with a Baumgarte rate > 0") from exc
     return np.asarray(K)
 
 

@@ -44,9 +44,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
-from slung_drake.control.controllable import riccati_on_controllable
+from slung_drake.control.controllable import stabilising_lqr
 from slung_drake.control.nmpc.ocp import DIVERGENCE_LIMIT, shift_plan
 from slung_drake.control.nmpc.riccati_qp import StageQp
 from slung_drake.control.team_reference import team_reference_trajectory
@@ -172,18 +171,12 @@ class TeamOcp:
         """The infinite-horizon cost-to-go (n, n) of this discretisation at the hover."""
         _, A, B = self.dynamics.integrate_with_sensitivities(
             self.hover_x[None], self.hover_u[None], self.step, self.substeps)
-        Q, R = np.diag(self.q), np.diag(self.r)
-        try:
-            _, P = DiscreteTimeLinearQuadraticRegulator(A[0], B[0], Q, R)
-        except (RuntimeError, SystemExit):
-            # a mode no cable can reach (a bar's roll about its attachments' line): the
-            # cost-to-go of the controllable part (slung_drake.control.controllable)
-            try:
-                _, P = riccati_on_controllable(A[0], B[0], Q, R, discrete=True)
-            except ValueError as exc:
-                raise ValueError("team NMPC: the discrete Riccati equation at hover has no "
-                                 "stabilising solution for these weights; allowed: positive "
-                                 "weights and a model with a Baumgarte rate > 0") from exc
+        try:  # a bar's roll about its attachments' line: the controllable part's cost-to-go
+            _, P = stabilising_lqr(A[0], B[0], np.diag(self.q), np.diag(self.r), discrete=True)
+        except ValueError as exc:
+            raise ValueError("team NMPC: the discrete Riccati equation at hover has no "
+                             "stabilising solution for these weights; allowed: positive "
+                             "weights and a model with a Baumgarte rate > 0") from exc
         P = np.asarray(P)
         return 0.5 * (P + P.T)
 
