@@ -37,18 +37,24 @@ def team_reference_state(hover_x: np.ndarray, model: TeamPredictionModel,
     """``x_ref``: the hover ``hover_x`` (payload at the origin, yawed to the reference's yaw
     if rigid) moved to the reference's payload position, every body moving at the reference's
     velocity, a rigid payload turning at the reference's yaw rate about its body z."""
-    layout, flat = model.layout, np.asarray(flat_reference, float)
-    position, velocity = flat[0:3], flat[_VELOCITY]
-    x = np.array(hover_x, float)
-    x[layout.payload_position] += position
-    x[layout.payload_velocity] = velocity
+    X = np.array(hover_x, float)[None]
+    _carry(model, X, np.atleast_2d(np.asarray(flat_reference, float)))
+    return X[0]
+
+
+def _carry(model: TeamPredictionModel, X: np.ndarray, flats: np.ndarray) -> None:
+    """Move hovers ``X`` (M, n) with the payload at the origin, in place, along the flat
+    references ``flats`` (M, ...) (:func:`team_reference_state`)."""
+    layout = model.layout
+    X[:, layout.payload_position] += flats[:, 0:3]
+    X[:, layout.payload_velocity] = flats[:, _VELOCITY]
     if model.rigid:
-        x[PayloadState.ANGULAR_VELOCITY] = (0.0, 0.0, flat[_YAW_RATE])
+        X[:, PayloadState.ANGULAR_VELOCITY] = 0.0
+        X[:, PayloadState.OMEGA_Z] = flats[:, _YAW_RATE]
     for i in range(model.num_vehicles):
-        block = layout.vehicle(i)
-        x[block.start:block.start + 3] += position
-        x[block.start + 3:block.start + 6] = velocity
-    return x
+        start = layout.vehicle(i).start
+        X[:, start:start + 3] += flats[:, 0:3]
+        X[:, start + 3:start + 6] = flats[:, _VELOCITY]
 
 
 def yawed_hover(model: TeamPredictionModel, hover_x: np.ndarray, hover_u: np.ndarray,
@@ -88,14 +94,5 @@ def team_reference_trajectory(model: TeamPredictionModel, hover_x: np.ndarray,
     (:func:`team_reference_state`)."""
     flats = np.atleast_2d(np.asarray(flats, float))
     X, U = yawed_hover(model, hover_x, hover_u, flats[:, _YAW])
-    layout = model.layout
-    X[:, layout.payload_position] += flats[:, 0:3]
-    X[:, layout.payload_velocity] = flats[:, _VELOCITY]
-    if model.rigid:
-        X[:, PayloadState.ANGULAR_VELOCITY] = 0.0
-        X[:, PayloadState.OMEGA_Z] = flats[:, _YAW_RATE]
-    for i in range(model.num_vehicles):
-        start = layout.vehicle(i).start
-        X[:, start:start + 3] += flats[:, 0:3]
-        X[:, start + 3:start + 6] = flats[:, _VELOCITY]
+    _carry(model, X, flats)
     return X, U
