@@ -40,6 +40,7 @@ if TYPE_CHECKING:
     from pydrake.systems.framework import System
 
     from slung_drake.params.scenario import Scenario
+    from slung_drake.physics.team_model import TeamPredictionModel
 
 __all__ = ["ControllerEntry", "RegistryError", "ENTRY_POINT_GROUP", "ALIASES",
            "DEFAULT_CONTROLLERS", "BUILTIN", "registry", "register", "entry", "names", "colour",
@@ -220,6 +221,17 @@ def _team_geometric(scenario: TeamScenario) -> System:
     return TeamGeometricController(model, scenario.constraints, scenario.gains)
 
 
+def _team_prediction_model(scenario: TeamScenario) -> tuple[TeamPredictionModel, float]:
+    """The team prediction model of ``scenario`` and the spread [rad] its designs hover at:
+    the file's, or the cable vertical for a team of one (one cable cannot hold the payload
+    still off the vertical)."""
+    from slung_drake.physics.team_model import TeamPredictionModel
+
+    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
+                                            scenario.members, scenario.environment)
+    return model, scenario.team.cable_angle if scenario.num_vehicles > 1 else 0.0
+
+
 def _team_lqr(scenario: TeamScenario) -> System:
     """The paper's LQR for a team (:mod:`slung_drake.systems.team_lqr`): designed on the team
     prediction model at the hover of the reference's start (the cables at the file's spread,
@@ -227,12 +239,9 @@ def _team_lqr(scenario: TeamScenario) -> System:
     TeamWeights`. A team of one is the team model with N = 1 (the single LQR's ports are the
     prediction state's and its output a direct feedthrough, which the detailed payload's
     witness functions do not allow), designed at its only hover, the cable vertical."""
-    from slung_drake.physics.team_model import TeamPredictionModel
     from slung_drake.systems.team_lqr import TeamLqrController
 
-    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
-                                            scenario.members, scenario.environment)
-    spread = scenario.team.cable_angle if scenario.num_vehicles > 1 else 0.0
+    model, spread = _team_prediction_model(scenario)
     return TeamLqrController(model, spread, scenario.weights,
                              initial_yaw=scenario.initial.payload_rpy[2])
 
@@ -245,19 +254,16 @@ def _team_nmpc(scenario: TeamScenario, solver: str | None = None) -> System:
     import numpy as np
 
     from slung_drake.control.nmpc.team_ocp import TeamOcpBounds
-    from slung_drake.physics.team_model import TeamPredictionModel
     from slung_drake.systems.nmpc import reserved_thrust_bound
     from slung_drake.systems.team_nmpc import TeamNmpcController
 
-    model = TeamPredictionModel.from_params(scenario.vehicle, scenario.payload,
-                                            scenario.members, scenario.environment)
+    model, spread = _team_prediction_model(scenario)
     settings = (scenario.nmpc if solver is None
                 else dataclasses.replace(scenario.nmpc, solver=solver))
     bounds = TeamOcpBounds(tension_min=scenario.team.min_tension,
                            tension_max=scenario.max_tension,
                            min_distance=scenario.team.min_vehicle_distance,
                            payload_tilt_max=scenario.team.max_payload_tilt)
-    spread = scenario.team.cable_angle if scenario.num_vehicles > 1 else 0.0
     # The plan keeps each vehicle's torque reserve, as one vehicle's NMPC does: the most
     # loaded vehicle's hover thrust sets the share the reserve may take.
     hover_thrust = float(np.min(model.hover((0.0, 0.0, 0.0), spread)[1][2::3]))
