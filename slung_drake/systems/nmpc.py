@@ -95,7 +95,7 @@ from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel
 from slung_drake.physics.rotor import RotorModel
 from slung_drake.systems.lqr import design_lqr, lqr_command
 
-__all__ = ["NmpcController", "reserved_thrust_bound"]
+__all__ = ["NmpcController", "reserved_thrust_bound", "discrete_slice"]
 
 # Discrete-state layout (offsets of the scalar entries; the plan follows them).
 _U, _SOLVE_TIME, _STATUS, _ITERATIONS, _FAILURES, _PLAN_TIME, _HAS_PLAN = 0, 3, 4, 5, 6, 7, 8
@@ -107,6 +107,15 @@ RECOVERY_STEP = 0.5
 _LIMITED = (STATUS_ITERATION_LIMIT, STATUS_TIME_LIMIT)
 #: the solvers that carry the corridor rows (the Gauss-Newton QPs, dense and sparse)
 CORRIDOR_SOLVERS = ("rti", "sqp")
+
+
+def discrete_slice(group: int, start: int, size: int):
+    """An output calc copying entries ``start .. start + size`` of discrete-state group
+    ``group``: a block whose commands and diagnostics live in one group (the NMPCs') declares
+    each output port as a slice of it."""
+    def calc(context: Context, output: BasicVector) -> None:
+        output.SetFromVector(context.get_discrete_state(group).value()[start:start + size])
+    return calc
 
 
 def reserved_thrust_bound(vehicle: VehicleParams, env: EnvironmentParams,
@@ -218,7 +227,8 @@ class NmpcController(LeafSystem):
                                   ("status", _STATUS, 1), ("iterations", _ITERATIONS, 1),
                                   ("failures", _FAILURES, 1), ("suboptimal", _SUBOPTIMAL, 1),
                                   ("predicted_states", _PLAN, self._nX)):
-            self.DeclareVectorOutputPort(name, size, self._slice_output(start, size), ticket)
+            self.DeclareVectorOutputPort(name, size,
+                                         discrete_slice(self._group, start, size), ticket)
 
     def _planned_thrust_min(self, load: LoadParams) -> float:
         """The strongest thrust [N] the plan may use with ``load``: Table 1's bound or the
@@ -300,12 +310,6 @@ class NmpcController(LeafSystem):
     def _fallback_input(self) -> np.ndarray:
         """Hover thrust of the model in use, inside Table 1."""
         return np.clip(self.model.hover_input(), self.ocp.u_lb, self.ocp.u_ub)
-
-    def _slice_output(self, start: int, size: int):
-        def calc(context: Context, output: BasicVector) -> None:
-            output.SetFromVector(
-                context.get_discrete_state(self._group).value()[start:start + size])
-        return calc
 
     def _feasible(self, result: SolveResult, x: np.ndarray) -> bool:
         """Whether an unconverged (iteration- or time-limited) plan is still safe to fly:

@@ -50,6 +50,7 @@ from slung_drake.params import ControlConstraints, NmpcSettings
 from slung_drake.params.team import TeamWeights
 from slung_drake.physics.team_kernels import TeamKernels
 from slung_drake.physics.team_model import TeamPredictionModel
+from slung_drake.systems.nmpc import discrete_slice
 from slung_drake.systems.team_geometric import declare_team_inputs, vehicle_port
 from slung_drake.systems.team_lqr import TeamLqrLaw, team_model_state
 
@@ -113,16 +114,12 @@ class TeamNmpcController(LeafSystem):
         ticket = {self.discrete_state_ticket(self._group)}
         for i in range(model.num_vehicles):
             self.DeclareVectorOutputPort(vehicle_port(i + 1, "u"), NUM_INPUTS,
-                                         self._slice_output(i * NUM_INPUTS, NUM_INPUTS), ticket)
+                                         discrete_slice(self._group, i * NUM_INPUTS, NUM_INPUTS),
+                                         ticket)
         for name, offset in (("solve_time", _SOLVE_TIME), ("status", _STATUS),
                              ("iterations", _ITERATIONS), ("failures", _FAILURES)):
-            self.DeclareVectorOutputPort(name, 1, self._slice_output(nu + offset, 1), ticket)
-
-    def _slice_output(self, start: int, size: int):
-        def calc(context: Context, output) -> None:
-            values = context.get_discrete_state(self._group).value()
-            output.SetFromVector(values[start:start + size])
-        return calc
+            self.DeclareVectorOutputPort(name, 1, discrete_slice(self._group, nu + offset, 1),
+                                         ticket)
 
     def model_state(self, context: Context) -> np.ndarray:
         """The model's state from the input ports."""
