@@ -228,6 +228,10 @@ def _run(args: argparse.Namespace) -> int:
             scenario, estimator=dataclasses.replace(estimator, feedback=args.feedback))
     controllers = _chosen_controllers(args.controller or ["both"], scenario)
     _check_solver_taken(args.solver, controllers)
+    if scenario.plan is not None:  # planned now (cached for the flights): a course with no
+        from slung_drake.simulation.flight import plan_scenario  # plan writes nothing
+
+        plan_scenario(scenario)
     out = _make_out_folder(args.out, scenario.name)
     meshcat = None
     if args.meshcat:

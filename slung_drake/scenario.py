@@ -259,7 +259,10 @@ def _read_reference(reader: TableReader, load: LoadParams | None,
     if kind == "figure_eight":
         return reader.params("reference", FigureEightSpec, data)
     if kind == "plan":
-        reader.check_keys(data, set(), "reference.")
+        if data:
+            raise reader.fail(f"reference.{sorted(data)[0]}", "is not a key of kind = 'plan' "
+                              "(the plan is [plan]'s: goal, bounds, clearance, start_time); "
+                              "allowed: no other [reference] key")
         if "plan" not in reader.data:
             raise reader.fail("plan", "missing; required: a [plan] table (goal, bounds, "
                               "clearance) for [reference] kind = 'plan'")

@@ -450,3 +450,24 @@ def test_compare_json_is_strict_when_a_metric_is_not_finite(tmp_path: Path, monk
     data = _strict_json(tmp_path / "compare.json")
     assert data["metrics"]["load_circle"]["nmpc"]["realtime_factor"] is None
     assert data["metrics"]["load_circle"]["nmpc"]["rmsd_quad_m"] is None
+
+
+@pytest.mark.parametrize(("edit", "key"), [
+    (("duration = 40.0", "duration = 5.0"), "duration"),
+    (("goal = [10.0, 0.0, -3.0]", "goal = [10.0, 0.0, 3.0]"), "plan.goal"),
+    (('kind = "plan"', 'kind = "plan"\nstart_time = 2.0'), "reference.start_time"),
+])
+def test_a_course_without_a_plan_is_one_line_exit_2_and_writes_nothing(
+        tmp_path, capsys, edit, key) -> None:
+    """`run` on a course whose plan ends after the flight, whose goal is in the ground, or
+    whose plan reference carries a key of its own: one line on stderr naming the key, exit
+    2, no output folder (the plan is made before the folder)."""
+    text = resolve_scenario("window").read_text().replace(*edit)
+    path = tmp_path / "course.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--no-replay"]) == 2
+    lines = [line for line in capsys.readouterr().err.strip().splitlines()
+             if "INFO" not in line]  # Drake's own log lines from a GCS solve
+    assert len(lines) == 1 and lines[0].startswith("slung-drake: error: ") and key in lines[0]
+    assert not out.exists()
