@@ -19,6 +19,8 @@ this problem, a 30-step solve took ~0.1 s with them against ~1.6 s with SPRAL's 
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
@@ -117,7 +119,7 @@ class _DefectChunk:
         return autodiff_output((xn - X[1:]).flatten(), jac, z)
 
 
-class MultipleShootingNlp:
+class MultipleShootingNlp(ABC):
     """Ipopt or SNOPT on a multiple-shooting NLP (module docstring): the variables, the
     quadratic costs, the bounds and the shooting defects of any OCP with
 
@@ -175,19 +177,20 @@ class MultipleShootingNlp:
         self.options = self._solver_options(settings)
 
     # Hooks -------------------------------------------------------------------------------
+    @abstractmethod
     def intervals(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """End states (M, nx) of the intervals from X (M, nx) under U (M, nu)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def intervals_with_sensitivities(self, X: np.ndarray, U: np.ndarray
                                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """End states (M, nx) and their sensitivities A (M, nx, nx), B (M, nx, nu)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def _add_problem_terms(self) -> None:
         """Add the OCP's own costs and constraints to :attr:`prog`."""
 
-    def _update_problem_terms(self) -> None:
+    def _update_problem_terms(self) -> None:  # noqa: B027 (optional: most rows keep bounds)
         """Rewrite the bounds of :meth:`_add_problem_terms`' constraints (they may move with
         the OCP's model between solves)."""
 
