@@ -219,3 +219,18 @@ def test_a_door_too_narrow_at_the_file_bound_is_flown_through_gently(tmp_path) -
     with pytest.raises(PlanningError, match="wall it in"):
         _plan(scenario.obstacles, np.array([0.0, 0.0, -0.5]), scenario.plan.goal,
               max_speed=1.0, max_acceleration=2.0)
+
+
+def test_a_cached_plan_still_refuses_a_flight_that_ends_before_it() -> None:
+    """Plans are cached per course, whatever the flight's duration: a second flight of the
+    same course that ends before the plan does is refused as the first would be."""
+    import dataclasses
+
+    from slung_drake.scenario import bundled_scenarios, load_scenario
+    from slung_drake.simulation import flight
+
+    scenario = load_scenario(bundled_scenarios()["window"])
+    plan = flight.plan_scenario(scenario)
+    short = dataclasses.replace(scenario, duration=plan.duration)
+    with pytest.raises(PlanningError, match=r"^duration: .* ends before the plan"):
+        flight.plan_scenario(short)

@@ -105,7 +105,7 @@ def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
                 scenario.constraints, scenario.nmpc, model,
                 scenario.team if team else None, scenario.members if team else None))
     if key in _PLANS:
-        return _PLANS[key]
+        return _within_duration(scenario, _PLANS[key])
     cap = reserved_thrust_bound(scenario.vehicle, env, scenario.nmpc, -share * env.gravity)
 
     def plan_with(params: PlanParams) -> Plan:
@@ -131,12 +131,18 @@ def plan_scenario(scenario: Scenario | TeamScenario) -> Plan:
     else:
         raise failure
     planned = dataclasses.replace(planned, plan_s=time.perf_counter() - clock)
-    end = plan.start_time + planned.duration
+    _PLANS[key] = planned
+    return _within_duration(scenario, planned)
+
+
+def _within_duration(scenario: Scenario | TeamScenario, planned: Plan) -> Plan:
+    """``planned``, or the one-line refusal of a flight that ends before it does (checked on
+    every call: the cached plan serves flights of any duration)."""
+    end = scenario.plan.start_time + planned.duration
     if end > scenario.duration:
         raise PlanningError("duration", f"{scenario.duration:g} s ends before the plan "
-                            f"(start {plan.start_time:g} s + {planned.duration:.2f} s); "
-                            f"allowed: >= {end:.2f} s")
-    _PLANS[key] = planned
+                            f"(start {scenario.plan.start_time:g} s + {planned.duration:.2f} "
+                            f"s); allowed: >= {end:.2f} s")
     return planned
 
 
