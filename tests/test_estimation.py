@@ -26,7 +26,6 @@ from slung_drake.params import (
 )
 from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.physics.frames import specific_force
-from slung_drake.physics.jacobians import kernel_constants
 from slung_drake.simulation.metrics import chi2_quantile
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
 from slung_drake.systems.sensors import Sensors, cable_angles
@@ -63,7 +62,7 @@ def test_filter_propagation_is_the_rk4_step_and_its_transition_jacobian(model) -
         z = np.concatenate([x, DISTURBANCE])
         P, q_dt = _spd(rng, NUM_ESTIMATED), rng.uniform(0.0, 1e-3, NUM_ESTIMATED)
         z_next, P_next = kalman.propagate(z, P, u, q_dt, step, NO_LOAD_PARAMETERS,
-                                           *kernel_constants(model))
+                                           *kalman.filter_constants(model))
         rk4.disturbance = DISTURBANCE
         x_plain, A, _ = rk4.integrate_with_sensitivities(x[None], u[None])
         np.testing.assert_allclose(z_next[:AT.SIZE], x_plain[0], rtol=0, atol=1e-14)
@@ -95,11 +94,33 @@ def test_joseph_correction_equals_the_textbook_formula() -> None:
         S = H @ P @ H.T + np.diag(variance)
         K = np.linalg.solve(S, H @ P).T
         IKH = np.eye(NUM_ESTIMATED) - K @ H
-        z_new, P_new = kalman.joseph_update(z, P, residual, H, variance)
+        z_new, P_new = kalman.joseph_update(z, P, residual, H, variance, NUM_ESTIMATED)
         np.testing.assert_allclose(z_new, z + K @ residual, rtol=0, atol=1e-10)
         np.testing.assert_allclose(P_new, IKH @ P @ IKH.T + (K * variance) @ K.T, rtol=0,
                                    atol=1e-10)
         assert np.trace(P_new) < np.trace(P)
+
+
+def test_a_schmidt_correction_holds_the_considered_components() -> None:
+    """``held``: the components from it on keep their value (their gain rows are zero) and
+    the covariance is the Joseph form with that gain, the textbook Schmidt-Kalman update
+    (rounding only); the considered block itself is unchanged (nothing was learnt about
+    it), its cross-covariance with the corrected states is not."""
+    rng = np.random.default_rng(6)
+    held = NUM_ESTIMATED - 2
+    z, P = rng.normal(size=NUM_ESTIMATED), _spd(rng, NUM_ESTIMATED)
+    H = rng.normal(size=(3, NUM_ESTIMATED))
+    residual, variance = rng.normal(size=3), rng.uniform(1e-4, 1.0, 3)
+    K = np.linalg.solve(H @ P @ H.T + np.diag(variance), H @ P).T
+    K[held:] = 0.0
+    IKH = np.eye(NUM_ESTIMATED) - K @ H
+    z_new, P_new = kalman.joseph_update(z, P, residual, H, variance, held)
+    np.testing.assert_array_equal(z_new[held:], z[held:])
+    np.testing.assert_allclose(z_new, z + K @ residual, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(P_new, IKH @ P @ IKH.T + (K * variance) @ K.T, rtol=0,
+                               atol=1e-10)
+    np.testing.assert_allclose(P_new[held:, held:], P[held:, held:], rtol=0, atol=1e-12)
+    assert np.abs(P_new[:held, held:] - P[:held, held:]).max() > 1e-3
 
 
 def test_to_body_is_the_transpose_of_drakes_roll_pitch_yaw_rotation() -> None:
@@ -131,7 +152,7 @@ def test_accelerometer_jacobian_matches_drake_autodiff_through_the_model(model) 
     X, U = _samples(model, 5, 7)
     for x, u in zip(X, U):
         z = np.concatenate([x, DISTURBANCE])
-        value, H = kalman.accelerometer(z, u, NO_LOAD_PARAMETERS, *kernel_constants(model))
+        value, H = kalman.accelerometer(z, u, NO_LOAD_PARAMETERS, *kalman.filter_constants(model))
         q = InitializeAutoDiff(z).reshape(-1)
         xdot = model.derivatives(q[:AT.SIZE], u, q[AT.SIZE:])
         reference = specific_force((q[AT.PHI], q[AT.THETA], 0.0 * q[AT.PHI]),
@@ -168,7 +189,7 @@ def test_fused_filter_update_is_the_stacked_correction_then_the_prediction(model
     flagged new leave no trace, and with no channel new and no prediction nothing changes."""
     from slung_drake.systems.quadrotor import euler_rates
 
-    constants = kernel_constants(model)
+    constants = kalman.filter_constants(model)
     rng = np.random.default_rng(9)
     X, U = _samples(model, 4, 11)
     q_dt, h = rng.uniform(0.0, 1e-3, NUM_ESTIMATED), 0.01
@@ -208,18 +229,18 @@ def test_fused_filter_update_is_the_stacked_correction_then_the_prediction(model
                                for k, (start, size) in enumerate(layout.values()) if new[k]])
         z_ref, P_ref = kalman.joseph_update(z, P, np.concatenate(rows),
                                             np.ascontiguousarray(np.vstack(jacobians)),
-                                            variance[used])
+                                            variance[used], NUM_ESTIMATED)
         z_ref, P_ref = kalman.propagate(z_ref, P_ref, driving(z_ref), q_dt, h,
                                          NO_LOAD_PARAMETERS, *constants)
         z_new, P_new = kalman.filter_update(z, P, command, gyro, True, measured, ages, new,
-                                            variance, q_dt, h, True, NO_LOAD_PARAMETERS,
-                                            *constants)
+                                            variance, q_dt, h, True, NUM_ESTIMATED,
+                                            NO_LOAD_PARAMETERS, *constants)
         np.testing.assert_allclose(z_new, z_ref, rtol=0, atol=1e-12)
         np.testing.assert_allclose(P_new, P_ref, rtol=0, atol=1e-12)
     nothing = np.zeros(4, dtype=bool)
     z_same, P_same = kalman.filter_update(z, P, command, gyro, True, measured, ages, nothing,
-                                          variance, q_dt, h, False, NO_LOAD_PARAMETERS,
-                                          *constants)
+                                          variance, q_dt, h, False, NUM_ESTIMATED,
+                                          NO_LOAD_PARAMETERS, *constants)
     np.testing.assert_array_equal(z_same, z)
     np.testing.assert_array_equal(P_same, P)
 
@@ -334,7 +355,8 @@ def test_noise_free_filter_converges_to_the_true_state_and_disturbance(
         **dict.fromkeys(("position_noise_density", "attitude_noise_density",
                          "rates_noise_density", "acceleration_noise_density"), 0.0))
     estimator = SlungLoadEstimator(vehicle, load, env, sensors,
-                                   EstimatorParams(specific_force_sigma=0.0))
+                                   # the truth below is the prediction model: no rotor drag
+                                   EstimatorParams(specific_force_sigma=0.0, rotor_drag=False))
     # Truth: the load 0.4 m out and swinging, which the filter does not know (it starts with
     # the load straight below), and a constant disturbance on quad and load.
     x0 = model.hover_state((0.0, 0.0, -2.0))
@@ -371,7 +393,7 @@ def test_an_accelerometer_reading_the_model_cannot_explain_is_gated(model) -> No
     """Innovation gating (kalman.GATE_SIGMA): an accelerometer reading 1e3 sigmas from the
     prediction (a slack cable's missing pull, say) leaves the update as if the channel had
     no new sample; one at 3 sigmas is used."""
-    constants = kernel_constants(model)
+    constants = kalman.filter_constants(model)
     rng = np.random.default_rng(3)
     z = np.concatenate([model.hover_state(), DISTURBANCE])
     P = _spd(rng, NUM_ESTIMATED) * 1e-2
@@ -387,7 +409,7 @@ def test_an_accelerometer_reading_the_model_cannot_explain_is_gated(model) -> No
         measured[start:start + 2] = predicted + offset_sigmas * sigma
         return kalman.filter_update(z, P, command, gyro, False, measured, ages,
                                     only_accelerometer, variance, np.zeros(NUM_ESTIMATED),
-                                    0.01, False, NO_LOAD_PARAMETERS, *constants)
+                                    0.01, False, NUM_ESTIMATED, NO_LOAD_PARAMETERS, *constants)
 
     gated_z, gated_P = update(1e3)
     # a variance of 1e12 instead of 1e-2: what is left of the reading is ~1e-14 of it

@@ -20,7 +20,6 @@ from slung_drake.estimation import kalman
 from slung_drake.layouts import PredictionState
 from slung_drake.params import EstimatorParams, LoadParams, ModelBelief, NmpcSettings, SensorParams
 from slung_drake.physics.dynamics import PredictionModel, rescaled_cable
-from slung_drake.physics.jacobians import kernel_constants
 from slung_drake.scenario import ScenarioError, load_scenario, resolve_scenario, scenario_from_data
 from slung_drake.systems.cable_belief import CableBelief
 from slung_drake.systems.estimator import NUM_ESTIMATED, SlungLoadEstimator
@@ -31,7 +30,8 @@ AT = PredictionState
 NOISE_FREE = SensorParams(**dict.fromkeys(
     ("position_noise_density", "attitude_noise_density", "rates_noise_density",
      "acceleration_noise_density"), 0.0))
-IDENTIFY_BOTH = EstimatorParams(specific_force_sigma=0.0,
+# The truth of run_filter is the prediction model itself: no rotor drag in the filter either.
+IDENTIFY_BOTH = EstimatorParams(specific_force_sigma=0.0, rotor_drag=False,
                                 identify=("load_mass", "cable_length"))
 
 
@@ -102,7 +102,8 @@ def test_with_the_vertical_force_free_the_mass_alone_is_unidentified_in_hover(
     model = PredictionModel(vehicle.mass, 1.8, 1.2, env.gravity)
     estimator = SlungLoadEstimator(
         vehicle, LoadParams(), env, NOISE_FREE,
-        EstimatorParams(specific_force_sigma=0.0, identify=("cable_length",)),
+        EstimatorParams(specific_force_sigma=0.0, rotor_drag=False,
+                        identify=("cable_length",)),
         initial_load_known=True)
     history: list = []
     _, estimate, _ = run_filter(model, estimator, model.hover_state((0.0, 0.0, -2.0)),
@@ -131,7 +132,7 @@ def test_parameter_derivatives_match_drake_autodiff(vehicle, env) -> None:
         u = base.hover_input() + rng.normal(size=3) * [0.3, 0.3, 3.0]
         p = np.array([rng.uniform(0.5, 2.5), rng.uniform(1.0, 2.0)])
         z = np.concatenate([x, d, p])
-        _, H = kalman.accelerometer(z, u, kinds, *kernel_constants(base))
+        _, H = kalman.accelerometer(z, u, kinds, *kalman.filter_constants(base))
         q = InitializeAutoDiff(p).reshape(-1)
         model = PredictionModel(vehicle.mass, q[0], q[1], env.gravity)
         xdot = model.derivatives(x, u, d)

@@ -13,7 +13,7 @@ from slung_drake.layouts import PredictionState
 from slung_drake.params import EstimatorParams
 from slung_drake.params.base import ParameterError
 from slung_drake.physics.dynamics import PredictionModel
-from slung_drake.physics.jacobians import kernel_constants, rk4_steps
+from slung_drake.physics.jacobians import rk4_steps
 
 _M, _G = 2.5, 9.81
 TRUTH = (1.0, 1.8)   # kg, m
@@ -37,7 +37,7 @@ def _window(nodes: int = 20, per_node: int = 5, h: float = 0.02
     variance = np.array([0.019**2] * 3 + [0.003**2] * 2 + [0.1**2] * 2 + [1.0] * 2)
     states, measured = [], np.zeros((steps + 1, 9))
     new = np.zeros((steps + 1, 4), dtype=bool)
-    constants = kernel_constants(truth)
+    constants = kalman.filter_constants(truth)
     for j in range(steps + 1):
         states.append(x.copy())
         z = np.concatenate([x, np.zeros(6), TRUTH])
@@ -56,7 +56,7 @@ def _window(nodes: int = 20, per_node: int = 5, h: float = 0.02
     window = mhe.Window(
         nodes=guess, c=prior[12:].copy(), U=np.tile(u, (steps, 1)), measured=measured,
         ages=np.zeros((steps + 1, 4)), new=new, variance=variance, K=per_node, h=h,
-        defect_weight=np.full(12, 1e8), kinds=KINDS, constants=kernel_constants(belief),
+        defect_weight=np.full(12, 1e8), kinds=KINDS, constants=kalman.filter_constants(belief),
         prior=prior, prior_covariance=np.diag(sigma**2),
         bounds=np.array([[0.01, 20.0], [0.1, 10.0]]))
     return window, states[::per_node]
@@ -100,7 +100,7 @@ def test_gauss_newton_matches_ipopt_on_the_same_problem() -> None:
 
     window, _ = _window(nodes=4)
     window.defect_weight[:] = 1e4  # conditioned for Ipopt's quasi-Newton Hessian
-    ours = mhe.solve(window, iterations=20, tolerance=1e-9)
+    ours = mhe.solve(window, iterations=20, tolerance=1e-9, settled=0.0)
     prog, X, C = mhe.mathematical_program(window)
     solver = IpoptSolver()
     if not solver.available():
@@ -131,4 +131,35 @@ def test_bad_mhe_settings_are_refused_in_one_line(settings, key) -> None:
 
 def test_the_mhe_steps() -> None:
     params = EstimatorParams(identification_method="mhe", identify=("cable_length",))
-    assert params.mhe_steps() == (10, 20, 20)
+    assert params.mhe_steps() == (10, 30, 20)  # 0.1 s nodes, a 3 s window, 5 Hz
+
+
+def test_marginalising_the_first_nodes_keeps_the_window_s_answer() -> None:
+    """The arrival cost of a window starting later (mhe.marginal_prior: the first nodes
+    eliminated from this window's problem at its solution) holds all they knew: solving the
+    shorter window with it gives the whole window's answer -- the same problem, split
+    exactly for its quadratic model, so only the cost's departure from that model around the
+    answer is left (measured: the parameters 5e-7 sigma apart, the end node 4e-10 m, the
+    sigmas 4e-8 relative; bounds 1e-4 sigma, 1e-8 m, 1e-6)."""
+    window, _ = _window(nodes=12)
+    whole = mhe.solve(window, iterations=20, tolerance=1e-12, settled=0.0)
+    drop = 4
+    mean, covariance = mhe.marginal_prior(window, whole, drop)
+    K = window.K
+    later = mhe.Window(
+        nodes=whole.nodes[drop:].copy(), c=whole.c.copy(), U=window.U[drop * K:],
+        measured=window.measured[drop * K:], ages=window.ages[drop * K:],
+        new=window.new[drop * K:], variance=window.variance, K=K, h=window.h,
+        defect_weight=window.defect_weight, kinds=window.kinds, constants=window.constants,
+        prior=mean, prior_covariance=covariance, bounds=window.bounds)
+    # from a guess away from the answer: the marginal, not the guess, must bring it back
+    later.c[-1] += 0.05
+    shorter = mhe.solve(later, iterations=20, tolerance=1e-12, settled=0.0)
+    sigma_whole = np.sqrt(np.diag(whole.covariance)[-2:])
+    sigma_shorter = np.sqrt(np.diag(shorter.covariance)[-2:])
+    assert np.all(np.abs(shorter.c[6:] - whole.c[6:]) <= 1e-4 * sigma_whole)
+    np.testing.assert_allclose(shorter.nodes[-1][:3], whole.nodes[-1][:3], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(sigma_shorter, sigma_whole, rtol=1e-6)
+    # and the held components stay held: zero variance where the EKF's prior had none
+    held = np.diag(window.prior_covariance)[12:] == 0.0
+    assert np.all(np.diag(covariance)[12:][held] == 0.0)

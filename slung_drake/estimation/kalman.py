@@ -37,7 +37,7 @@ from numba import njit, types
 
 from slung_drake.layouts import NUM_INPUTS, NUM_PREDICTION_STATES, PredictionState
 from slung_drake.loop_linalg import product
-from slung_drake.physics.dynamics import NUM_DISTURBANCES, load_depth
+from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel, load_depth
 from slung_drake.physics.frames import euler_rates_kernel, to_body
 from slung_drake.physics.jacobians import (
     COMPLEX_STEP,
@@ -45,11 +45,13 @@ from slung_drake.physics.jacobians import (
     _rates_load_kernel,
     _rk4_kernel,
     _rk4_load_kernel,
+    kernel_constants,
 )
+from slung_drake.physics.rotor_drag import NO_ROTOR_DRAG, add_rotor_drag
 
 __all__ = ["propagate", "accelerometer", "cable_encoder", "joseph_update", "filter_update",
-           "compile_kernels", "KERNEL_SIGNATURES", "NUM_ESTIMATED", "MEASURED_LAYOUT",
-           "NUM_MEASURED", "NO_LOAD_PARAMETERS", "LOAD_PARAMETER_KINDS"]
+           "compile_kernels", "filter_constants", "KERNEL_SIGNATURES", "NUM_ESTIMATED",
+           "MEASURED_LAYOUT", "NUM_MEASURED", "NO_LOAD_PARAMETERS", "LOAD_PARAMETER_KINDS"]
 
 _NX, _ND = NUM_PREDICTION_STATES, NUM_DISTURBANCES
 NUM_ESTIMATED = _NX + _ND  #: the augmented state (x, d), before any identified load parameter
@@ -118,13 +120,16 @@ def _sandwich(A, P):
 
 
 @njit(cache=True, error_model="numpy")
-def propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq):
+def propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq, drag):
     """Mean z (n,) and covariance P (n, n) one RK4 step of h [s] ahead under the input u
     (3,) held constant, the disturbance z[12:18] and the identified load parameters z[18:]
     (``kinds``: :func:`_seeded_load`; random walks: their means are kept), with the
     process-noise variances ``q_dt`` (n,) added: ``(z_next, P_next)``. ``M, m, l, g,
-    floor_sq``: :func:`slung_drake.physics.jacobians.kernel_constants`."""
+    floor_sq``: :func:`slung_drake.physics.jacobians.kernel_constants`; ``drag`` the rotor
+    drag's gains (:func:`slung_drake.physics.rotor_drag.rotor_drag_gains`, zeros: none),
+    evaluated at the step's start and held over it."""
     X, U, D = _seeded(z, u)
+    D = add_rotor_drag(X, U, D, drag)
     # one step; a typed int, not the literal 1, which would compile another _rk4_kernel
     if kinds.size == 0:
         Y = _rk4_kernel(X, U, D, h, np.int64(1), M, m, l, g, floor_sq)
@@ -149,10 +154,11 @@ def propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq):
 
 
 @njit(cache=True, error_model="numpy")
-def accelerometer(z, u, kinds, M, m, l, g, floor_sq):
+def accelerometer(z, u, kinds, M, m, l, g, floor_sq, drag):
     """The accelerometer's body x and y [m/s^2] predicted from z (n,) under u (3,) at yaw 0,
     and its Jacobian (2, n): ``(value, H)``. ``kinds`` and constants as :func:`propagate`'s."""
     X, U, D = _seeded(z, u)
+    D = add_rotor_drag(X, U, D, drag)
     if kinds.size == 0:
         F = _rates_kernel(X, U, D, M, m, l, g, floor_sq)
     else:
@@ -209,11 +215,15 @@ def cable_encoder(z, l, l_at):
 
 
 @njit(cache=True, error_model="numpy")
-def joseph_update(z, P, residual, H, variance):
-    """One Joseph-form correction of z (18,), P (18, 18) by the innovation ``residual`` (k,)
-    with Jacobian H (k, 18) and independent noise variances ``variance`` (k,):
+def joseph_update(z, P, residual, H, variance, held):
+    """One Joseph-form correction of z (n,), P (n, n) by the innovation ``residual`` (k,)
+    with Jacobian H (k, n) and independent noise variances ``variance`` (k,):
     ``K = P H' S^-1``, ``S = H P H' + diag(variance)``; ``z + K residual`` and
-    ``(I - K H) P (I - K H)' + K diag(variance) K'``."""
+    ``(I - K H) P (I - K H)' + K diag(variance) K'``.
+
+    The components from ``held`` on (``held = n``: none) are *considered*, not estimated
+    (Schmidt-Kalman): their rows of K are zero, so they keep their value while their
+    covariance with the rest is updated (the Joseph form holds for any gain)."""
     k, n = H.shape
     HP = product(H, P)
     # S = HP H' + diag(variance), factored S = L L' (Cholesky).
@@ -239,6 +249,9 @@ def joseph_update(z, P, residual, H, variance):
             for c in range(a + 1, k):
                 total -= L[c, a] * KT[c, j]
             KT[a, j] = total / L[a, a]
+    for j in range(held, n):
+        for a in range(k):
+            KT[a, j] = 0.0
     z_new = z.copy()
     IKH = np.eye(n)
     for i in range(n):
@@ -312,7 +325,7 @@ def _driving_input(z, command, gyro, use_gyro):
 
 @njit(cache=True, error_model="numpy")
 def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, q_dt, h,
-                  predict, kinds, M, m, l, g, floor_sq):
+                  predict, held, kinds, M, m, l, g, floor_sq, drag):
     """One whole filter update: correct z (n,), P (n, n) with the channels flagged in
     ``new`` (4,), stacked into one :func:`joseph_update` linearised at the prior, then, if
     ``predict``, :func:`propagate` them ``h`` [s] ahead: ``(z, P)``.
@@ -325,7 +338,8 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
     (:func:`cable_encoder`). ``command`` (3,) is what the vehicle receives, ``gyro`` (3,)
     the latest body rates; the model is driven by :func:`_driving_input`, re-evaluated at
     the corrected attitude for the prediction. ``kinds``: the identified load parameters
-    appended to z (:func:`_seeded_load`; empty: none).
+    appended to z (:func:`_seeded_load`; empty: none); ``held``: the first component the
+    correction leaves unchanged (:func:`joseph_update`; n: none).
     """
     n = z.size
     l_at = -1
@@ -362,7 +376,7 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
                 H[row + 1, _THETA] = 1.0
             else:
                 if channel == _ACCELERATION:
-                    predicted, Hc = accelerometer(z, u, kinds, M, m, l, g, floor_sq)
+                    predicted, Hc = accelerometer(z, u, kinds, M, m, l, g, floor_sq, drag)
                 else:
                     predicted, Hc = cable_encoder(z, l, l_at)
                 H[row:row + 2, :] = Hc
@@ -372,26 +386,34 @@ def filter_update(z, P, command, gyro, use_gyro, measured, ages, new, variance, 
             if channel != _ATTITUDE:
                 _gate(P, residual, H, var, row)
             row += 2
-        z, P = joseph_update(z, P, residual, H, var)
+        z, P = joseph_update(z, P, residual, H, var, held)
     if predict:
         u = _driving_input(z, command, gyro, use_gyro)
-        z, P = propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq)
+        z, P = propagate(z, P, u, q_dt, h, kinds, M, m, l, g, floor_sq, drag)
     return z, P
 
 
 _VECTOR, _MATRIX, _FLOAT = types.float64[::1], types.float64[:, ::1], types.float64
 _KINDS = types.int64[::1]
-_CONSTANTS = (_FLOAT,) * 5  # M, m, l, g, floor_sq
+_CONSTANTS = (*(_FLOAT,) * 5, _VECTOR)  # M, m, l, g, floor_sq, the rotor drag's gains
 #: Every specialisation the kernels are called with (the estimator passes exactly these).
 KERNEL_SIGNATURES = {
     propagate: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, _FLOAT, _KINDS, *_CONSTANTS)],
     accelerometer: [(_VECTOR, _VECTOR, _KINDS, *_CONSTANTS)],
-    joseph_update: [(_VECTOR, _MATRIX, _VECTOR, _MATRIX, _VECTOR)],
+    joseph_update: [(_VECTOR, _MATRIX, _VECTOR, _MATRIX, _VECTOR, types.int64)],
     cable_encoder: [(_VECTOR, _FLOAT, types.int64)],
     filter_update: [(_VECTOR, _MATRIX, _VECTOR, _VECTOR, types.boolean, _VECTOR, _VECTOR,
-                     types.boolean[::1], _VECTOR, _VECTOR, _FLOAT, types.boolean, _KINDS,
+                     types.boolean[::1], _VECTOR, _VECTOR, _FLOAT, types.boolean, types.int64,
+                     _KINDS,
                      *_CONSTANTS)],
 }
+
+
+def filter_constants(model: PredictionModel, drag: np.ndarray = NO_ROTOR_DRAG) -> tuple:
+    """The constants every kernel here takes after its own arguments: the model's
+    (:func:`slung_drake.physics.jacobians.kernel_constants`) and the rotor drag's gains
+    ``drag`` (:func:`slung_drake.physics.rotor_drag.rotor_drag_gains`; zeros: none)."""
+    return (*kernel_constants(model), np.ascontiguousarray(drag, dtype=float))
 
 
 def compile_kernels() -> None:

@@ -45,6 +45,7 @@ from slung_drake.layouts import NUM_PREDICTION_STATES, PredictionState
 from slung_drake.physics.dynamics import NUM_DISTURBANCES, load_depth
 from slung_drake.physics.frames import to_body
 from slung_drake.physics.jacobians import COMPLEX_STEP, _rates_load_kernel, _rk4_load_kernel
+from slung_drake.physics.rotor_drag import add_rotor_drag
 
 __all__ = ["Window", "solve", "normal_equations", "window_cost", "mathematical_program",
            "MheResult"]
@@ -160,7 +161,7 @@ def _accumulate(Hn, gv, index, J, w, r):
 
 @njit(cache=True, error_model="numpy")
 def normal_equations(nodes, c, U, measured, ages, new, variance, K, h, defect_weight,
-                     kinds, M, m, l, g, floor_sq, jacobians):
+                     kinds, M, m, l, g, floor_sq, drag, jacobians):
     """The window's cost without the arrival term, and (``jacobians``) its Gauss-Newton
     normal equations ``(H, g)`` over the variables ``(X_0 .. X_N, c)``: for residuals r with
     Jacobians J, ``H = sum J' W J`` and ``g = sum J' W r`` (the step is ``-H^-1 g``).
@@ -193,7 +194,9 @@ def normal_equations(nodes, c, U, measured, ages, new, variance, K, h, defect_we
             for col in range(columns):
                 for a in range(3):
                     Uc[a, col] = u[a]
-            r, Jm, var = _measurements(X, Uc, D, ms, ls, u, measured[j], ages[j], new[j],
+            # the rotor drag at the step's start, held over it (as the EKF's)
+            Dj = add_rotor_drag(X, Uc, D, drag)
+            r, Jm, var = _measurements(X, Uc, Dj, ms, ls, u, measured[j], ages[j], new[j],
                                        variance, M, g)
             w = 1.0 / var
             for a in range(r.size):
@@ -201,7 +204,7 @@ def normal_equations(nodes, c, U, measured, ages, new, variance, K, h, defect_we
             if jacobians and r.size > 0:
                 _accumulate(Hn, gv, index, Jm, w, r)
             if k < N:
-                X = _rk4_load_kernel(X, Uc, D, ms, ls, h, np.int64(1), M, g)
+                X = _rk4_load_kernel(X, Uc, Dj, ms, ls, h, np.int64(1), M, g)
         if k < N:
             e = np.empty(_NX)
             for a in range(_NX):
@@ -285,11 +288,16 @@ class MheResult:
     iterations: int
 
 
-def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3) -> MheResult:
+def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3,
+          settled: float = 0.1) -> MheResult:
     """Gauss-Newton on the window's problem (module docstring), from its initial guess: at
-    most ``iterations`` steps, ended when the step's predicted decrease of the cost is below
-    ``tolerance`` (the cost is a sum of squares in units of sigma: 1e-3 is nothing); a step
-    that raises the cost is halved (at most 4 times). The covariance is that of the last
+    most ``iterations`` steps, ended when the next step's predicted decrease of the cost is
+    below ``tolerance`` (the cost is a sum of squares in units of sigma: 1e-3 is nothing) or
+    after a step whose actual decrease its linearisation predicted to within ``settled``
+    (0.1, a tenth of one residual's expected share: the cost is quadratic there to that
+    accuracy, so the next step would predict about nothing; measured in flight: a first
+    step predicting 1e3, the next 1e-4); a step that raises the cost is halved (at most 4
+    times). The covariance is that of the last
     linearisation (after the last step, the Hessian is not re-evaluated)."""
     nodes, c = window.nodes.copy(), window.c.copy()
     N = nodes.shape[0] - 1
@@ -316,8 +324,11 @@ def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3) -> MheRe
             break
         nodes, c = trial_nodes, trial_c
         taken += 1
-        if iteration == iterations - 1:
-            cost = trial_cost  # the covariance from the last linearisation: no new one
+        if iteration == iterations - 1 or abs(cost - trial_cost + g @ step) < settled:
+            # the covariance from the last linearisation: the last allowed step, or one whose
+            # decrease the linearisation predicted to within ``settled`` (the cost is that
+            # close to quadratic here: the next step would predict about nothing)
+            cost = trial_cost
             break
         cost, H, g = window.total(nodes, c, True)
         factor = np.linalg.cholesky(H[np.ix_(free, free)])
@@ -332,6 +343,52 @@ def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3) -> MheRe
     covariance = np.zeros((wanted.size, wanted.size))
     covariance[np.ix_(inside, inside)] = 0.5 * (block + block.T)
     return MheResult(nodes, c, covariance, cost, taken)
+
+
+def marginal_prior(window: Window, result: MheResult, drop: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The arrival cost of the window that starts ``drop`` nodes later, by marginalising the
+    first ``drop`` nodes out of this window's problem at its solution (the sliding-window
+    filters of visual-inertial odometry do the same): ``(mean, covariance)`` of
+    ``(X_drop, c)``, in the EKF prior's layout (zero variance for the held components of c).
+
+    The part of the cost that the next window no longer holds -- this window's arrival
+    term, the measurements of the first ``drop`` segments and their defects -- is, to second
+    order at the solution ``v``, ``2 g' dv + dv' H dv`` (Gauss-Newton). Its dropped nodes
+    ``a`` are eliminated exactly (Schur complement) to leave a Gaussian in the kept variables
+    ``b = (X_drop, c)``: information ``H_bb - H_ba H_aa^-1 H_ab`` and mean
+    ``v_b - H_m^-1 (g_b - H_ba H_aa^-1 g_a)``. It holds the information of every measurement
+    before ``X_drop`` once and none after it, and no filter's linearisation of the swing
+    (the EKF's prior there is overconfident about a swing it linearised at the wrong length,
+    and taking it as the next arrival cost echoes this window's errors a horizon later)."""
+    K, nc = window.K, result.c.size
+    cut = drop * K
+    new = window.new[:cut + 1].copy()
+    new[cut] = False  # the measurements at X_drop belong to the next window
+    old = Window(nodes=result.nodes[:drop + 1], c=result.c, U=window.U[:cut],
+                 measured=window.measured[:cut + 1], ages=window.ages[:cut + 1], new=new,
+                 variance=window.variance, K=K, h=window.h,
+                 defect_weight=window.defect_weight, kinds=window.kinds,
+                 constants=window.constants, prior=window.prior,
+                 prior_covariance=window.prior_covariance, bounds=window.bounds)
+    _, H, g = old.total(old.nodes, old.c, True)
+    free = old.free_indices()
+    dropped = free[free < _NX * drop]
+    kept = free[free >= _NX * drop]
+    Haa = H[np.ix_(dropped, dropped)]
+    Hab = H[np.ix_(dropped, kept)]
+    L = np.linalg.cholesky(Haa)
+    info = H[np.ix_(kept, kept)] - Hab.T @ _cho_solve(L, Hab)
+    gm = g[kept] - Hab.T @ _cho_solve(L, g[dropped])
+    info = 0.5 * (info + info.T)
+    covariance_kept = np.linalg.inv(info)
+    point = np.concatenate([old.nodes[drop], old.c])
+    mean = point.copy()
+    at = kept - _NX * drop  # positions in (X_drop, c)
+    mean[at] -= covariance_kept @ gm
+    covariance = np.zeros((_NX + nc, _NX + nc))
+    covariance[np.ix_(at, at)] = 0.5 * (covariance_kept + covariance_kept.T)
+    return mean, covariance
 
 
 def _cho_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:

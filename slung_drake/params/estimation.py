@@ -156,6 +156,9 @@ class EstimatorParams(ParamSet):
     vertical_force_walk: float = ranged(
         1.0, _WALK, "random walk of the vertical forces on quad and load [N/sqrt(s)] (thrust "
         "model error; wind is mostly horizontal)")
+    rotor_drag: bool = flag_field(
+        True, "whether the filter's model has the rotors' first-order flapping force on the "
+        "quad (rotor drag, docs/estimation.md#rotor-drag-in-the-estimators-model)")
     specific_force_sigma: float = ranged(
         1.0, _WALK, "model error of the predicted body x, y specific force (blade flapping and "
         "rotor drag the prediction model lacks) [m/s^2]")
@@ -192,16 +195,20 @@ class EstimatorParams(ParamSet):
         "ekf", IDENTIFICATION_METHODS,
         "how the identified parameters are estimated: the EKF alone, or a moving-horizon "
         "estimator feeding it (needs identify)")
-    mhe_horizon: float = ranged(2.0, Range(0.1, 10.0), "the MHE's window [s]")
+    mhe_horizon: float = ranged(3.0, Range(0.1, 10.0), "the MHE's window [s]")
     mhe_rate: float = ranged(5.0, Range(0.1, 100.0), "how often the MHE runs [Hz]")
     mhe_node_period: float = ranged(
         0.1, Range(0.0, 1.0, lo_open=True),
         "the MHE's spacing of state nodes [s] (a multiple of the filter's period)")
-    mhe_iterations: int = integer_field(2, Range(1, 20), "Gauss-Newton iterations per MHE solve")
+    mhe_iterations: int = integer_field(
+        6, Range(1, 20), "most Gauss-Newton iterations per MHE solve (it stops when converged)")
     mhe_model_noise_scale: float = ranged(
-        1.0, Range(0.0, 10.0, lo_open=True),
+        0.2, Range(0.0, 10.0, lo_open=True),
         "the MHE's model-error densities (its defect sigmas) relative to the EKF's process "
         "noise [-]")
+    mhe_specific_force_sigma: float = ranged(
+        0.03, _WALK, "the MHE's model error of the predicted body x, y specific force [m/s^2] "
+        "(the EKF's is specific_force_sigma)")
 
     def _check_relations(self) -> None:
         if self.adaptive and not self.identify:

@@ -103,7 +103,7 @@ from slung_drake.params import (
 from slung_drake.params.estimation import IDENTIFIABLE, PARAMETER_BOUNDS, SENSOR_CHANNELS
 from slung_drake.physics.cable import inside_view
 from slung_drake.physics.dynamics import NUM_DISTURBANCES, PredictionModel, rescaled_cable
-from slung_drake.physics.jacobians import kernel_constants
+from slung_drake.physics.rotor_drag import NO_ROTOR_DRAG, rotor_drag_gains
 from slung_drake.systems.quadrotor import check_gimbal
 
 __all__ = ["SlungLoadEstimator", "MIN_SIGMA", "NUM_ESTIMATED", "NUM_LOAD_PARAMETERS"]
@@ -152,7 +152,9 @@ class SlungLoadEstimator(LeafSystem):
         self.model = PredictionModel.from_params(vehicle, load, env)
         self.sensors, self.params = sensors, params
         self.period = 1.0 / params.rate
-        self._constants = kernel_constants(self.model)
+        #: the kernels' model constants and the rotor drag's gains (zeros without it)
+        self._constants = kalman.filter_constants(
+            self.model, rotor_drag_gains(vehicle, env) if params.rotor_drag else NO_ROTOR_DRAG)
         #: the identified parameters, in :data:`IDENTIFIABLE` order, appended to z
         self.identified = tuple(name for name in IDENTIFIABLE if name in params.identify)
         self._kinds = np.array([kalman.LOAD_PARAMETER_KINDS[n] for n in self.identified],
@@ -166,14 +168,9 @@ class SlungLoadEstimator(LeafSystem):
         kalman.compile_kernels()
         self.channels = tuple(c for c in SENSOR_CHANNELS if c != "cable" or sensors.cable_encoder)
         self._q_dt = self._process_noise() * self.period
-        sigma = {c: max(sensors.sigma(c), MIN_SIGMA) for c in self.channels}
-        sigma["acceleration"] = math.hypot(sigma["acceleration"], params.specific_force_sigma)
         #: the noise variance of each measured component [its SI unit squared], in the
         #: kernel's layout (:data:`slung_drake.estimation.kalman.MEASURED_LAYOUT`)
-        self._variance = np.ones(kalman.NUM_MEASURED)
-        for channel, (start, size) in kalman.MEASURED_LAYOUT.items():
-            if channel in self.channels:
-                self._variance[start:start + size] = sigma[channel] ** 2
+        self._variance = self._measurement_variance(params.specific_force_sigma)
 
         # Discrete state: the estimate, the disturbance and the covariance (each the output
         # port of its name, read without a computation), and the filter's clock.
@@ -213,7 +210,10 @@ class SlungLoadEstimator(LeafSystem):
             per_node, nodes, every = params.mhe_steps()
             self._mhe = dict(per_node=per_node, nodes=nodes, every=every,
                              defect_weight=1.0 / self._defect_variance(per_node * self.period),
-                             records=[], last_time=-math.inf, solve_times=[])
+                             variance=self._measurement_variance(
+                                 params.mhe_specific_force_sigma),
+                             records=[], last_time=-math.inf, solve_times=[], solution={},
+                             recorded=0, marginal=None)
 
     def set_initial_estimate(self, context: Context, state: np.ndarray,
                              cable_length: float | None = None) -> None:
@@ -231,6 +231,19 @@ class SlungLoadEstimator(LeafSystem):
             x = rescaled_cable(x, cable_length, self.model.cable_length)
         context.SetDiscreteState(self._estimate, x)
         context.SetDiscreteState(self._disturbance, np.zeros(_ND))
+
+    def _measurement_variance(self, specific_force_sigma: float) -> np.ndarray:
+        """Each measured component's noise variance (:data:`kalman.MEASURED_LAYOUT`; 1 for
+        the channels the vehicle lacks): the sensor's, floored at :data:`MIN_SIGMA`, and
+        for the accelerometer's body x and y ``specific_force_sigma`` [m/s^2] of model
+        error beside it."""
+        sigma = {c: max(self.sensors.sigma(c), MIN_SIGMA) for c in self.channels}
+        sigma["acceleration"] = math.hypot(sigma["acceleration"], specific_force_sigma)
+        variance = np.ones(kalman.NUM_MEASURED)
+        for channel, (start, size) in kalman.MEASURED_LAYOUT.items():
+            if channel in self.channels:
+                variance[start:start + size] = sigma[channel] ** 2
+        return variance
 
     def _process_noise(self) -> np.ndarray:
         """Continuous process-noise densities squared (18,), per state (class docstring)."""
@@ -311,8 +324,8 @@ class SlungLoadEstimator(LeafSystem):
         if self._mhe is None:
             z, P = kalman.filter_update(
                 z0, P0, command, gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
-                self._variance, self._q_dt, self.period, t > estimate_time, self._kinds,
-                *self._constants)
+                self._variance, self._q_dt, self.period, t > estimate_time, self.size,
+                self._kinds, *self._constants)
         else:
             z, P = self._moving_horizon(z0, P0, command, gyro, measured, ages, new, t,
                                         t > estimate_time)
@@ -345,56 +358,76 @@ class SlungLoadEstimator(LeafSystem):
         state = self._mhe
         if t < state["last_time"]:
             state["records"].clear()
+            state["solution"] = {}
+            state["recorded"] = 0
+            state["marginal"] = None
         state["last_time"] = t
         use_gyro = math.isfinite(gyro[-1])
         z, P = kalman.filter_update(
             z0, P0, command, gyro[:3], use_gyro, measured, ages, new, self._variance,
-            self._q_dt, self.period, False, self._kinds, *self._constants)
+            self._q_dt, self.period, False, NUM_ESTIMATED, self._kinds, *self._constants)
         if not predict:
             return z, P
         records = state["records"]
         u = kalman._driving_input(z, command, gyro[:3], use_gyro)
-        records.append((z0, P0, u, measured, ages, new))
+        records.append((z0, P0, u, measured, ages, new, round(t / self.period)))
+        state["recorded"] += 1
         span = state["per_node"] * state["nodes"]
         if len(records) > span + 1:
             del records[0]
-        if len(records) > state["per_node"] and self._due(t):
+        if len(records) > state["per_node"] and self._due():
             started = time.perf_counter()
             # the whole nodes of the records: the window grows to the horizon from the start
             whole = (len(records) - 1) // state["per_node"] * state["per_node"]
             z, P = self._solve_window(z, P, records[len(records) - 1 - whole:])
             state["solve_times"].append(time.perf_counter() - started)
             u = kalman._driving_input(z, command, gyro[:3], use_gyro)
-            records[-1] = (z0, P0, u, measured, ages, new)
+            records[-1] = (z0, P0, u, measured, ages, new, records[-1][6])
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(P))):
             return z, P
         return kalman.propagate(z, P, u, self._q_dt, self.period, self._kinds,
                                 *self._constants)
 
-    def _due(self, t: float) -> bool:
-        """Whether the MHE runs at this update (every ``mhe_rate``)."""
-        every = self._mhe["every"]
-        return round(t / self.period) % every == 0
+    def _due(self) -> bool:
+        """Whether the MHE runs at this update: every ``mhe_rate``, counted in records from
+        the first, so that a solve's window of whole nodes starts at the oldest record (while
+        the window grows, the first: the EKF's prior there is the flight's initial one; a
+        window starting a few steps later would take the EKF's prior after those steps as
+        its arrival cost, overconfident about the swing it has not yet seen)."""
+        return (self._mhe["recorded"] - 1) % self._mhe["every"] == 0
 
     def _solve_window(self, z: np.ndarray, P: np.ndarray, records: list
                       ) -> tuple[np.ndarray, np.ndarray]:
         """The MHE's solution over the records: the end node and c with their posterior
-        covariance, as the EKF's corrected state (a failed solve keeps the EKF's)."""
+        covariance, as the EKF's corrected state (a failed solve keeps the EKF's).
+
+        The initial guess is warm: the last solution's node where it had one at the same
+        step, the EKF's prior at the steps after it (the EKF ran on from that solution), the
+        EKF's corrected state at the end, and the EKF's current c."""
         state = self._mhe
         K = state["per_node"]
         N = (len(records) - 1) // K
         nc = self.size - _NX
+        last = state["solution"]
+        steps = [records[k * K][6] for k in range(N + 1)]
+        guess = [last.get(step, records[k * K][0][:_NX]) for k, step in enumerate(steps[:-1])]
+        # the arrival cost: the last window's marginal where this window starts (sliding),
+        # else the EKF's prior there (the first record while the window grows)
+        marginal = state["marginal"]
+        prior, prior_covariance = (marginal[1:] if marginal and marginal[0] == steps[0]
+                                   else records[0][:2])
         window = mhe.Window(
-            nodes=np.array([records[k * K][0][:_NX] for k in range(N)] + [z[:_NX]]),
+            nodes=np.array([*guess, z[:_NX]]),
             c=z[_NX:].copy(),
-            U=np.array([r[2] for r in records[:-1]]),
+            U=self._step_inputs(records),
             measured=np.array([r[3] for r in records]),
             ages=np.array([r[4] for r in records]),
             new=np.array([r[5] for r in records]),
-            variance=self._variance, K=K, h=self.period,
+            variance=state["variance"], K=K, h=self.period,
             defect_weight=state["defect_weight"], kinds=self._kinds,
-            constants=self._constants, prior=records[0][0], prior_covariance=records[0][1],
+            constants=self._constants, prior=prior, prior_covariance=prior_covariance,
             bounds=self._bounds)
+        state["marginal"] = None
         try:
             result = mhe.solve(window, iterations=self.params.mhe_iterations)
         except np.linalg.LinAlgError:
@@ -402,7 +435,25 @@ class SlungLoadEstimator(LeafSystem):
         z_new = np.concatenate([result.nodes[-1], result.c])
         if result.covariance.shape != (self.size, self.size) or nc != result.c.size:
             return z, P
+        state["solution"] = dict(zip(steps, result.nodes))
+        drop = state["every"] // K
+        if N == state["nodes"] and drop < N:  # the window is full: the next one slides
+            try:
+                state["marginal"] = (steps[drop], *mhe.marginal_prior(window, result, drop))
+            except np.linalg.LinAlgError:
+                pass
         return z_new, result.covariance
+
+    @staticmethod
+    def _step_inputs(records: list) -> np.ndarray:
+        """The model's input over each step of the window (S, 3): the mean of the inputs
+        recorded at its two ends. The filter, causal, holds the input at a step's start over
+        the step; the window knows the end's too, and the body rates change within a step
+        (by up to 0.7 rad/s in 10 ms under the LQR at the motors' limits, measured): the
+        mean is the input's trapezoidal rule, second-order accurate where the hold is
+        first-order."""
+        u = np.array([r[2] for r in records])
+        return 0.5 * (u[:-1] + u[1:])
 
     def mhe_solve_times(self) -> np.ndarray:
         """Wall times [s] of the MHE's solves so far (empty for the EKF alone)."""
