@@ -30,6 +30,7 @@ tensions and the spacing tightened by 2 %) are pinned the same way, without flig
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ import pytest
 
 from slung_drake import controllers as registry
 from slung_drake.control.adaptation import AdaptationRule
+from slung_drake.control.nmpc import SlungLoadOcp, make_solver
 from slung_drake.control.reference import ConstantReference
 from slung_drake.params.scenario import Scenario, TeamScenario
 from slung_drake.scenario import load_scenario, resolve_scenario
@@ -57,7 +59,8 @@ PHI_DOT, THETA_DOT, THRUST = 0, 1, 2
 NX = 12
 
 # A vehicle that is the X-4 but for its mass and arm; a light load on a short cable; tight,
-# unequal attitude and rate bounds; a file value for the weakest thrust; a larger reserve.
+# unequal attitude and rate bounds; a file value for the weakest thrust; a larger reserve
+# and another share (0.5 would hide a share flipped to 1 - share).
 RESERVE_TOML = """
 name = "bounds_reserve"
 description = "the planned thrust bound set by the torque reserve"
@@ -92,6 +95,7 @@ horizon = 15
 step = 0.1
 control_period = 0.05
 torque_reserve = 1.0
+reserve_share = 0.7
 """
 
 # Faster motors (full thrust far above Table 1's -1.6 M g), another mass and gravity, a
@@ -201,7 +205,7 @@ def implied(*, M: float, m: float, l: float, g: float, w_max: float = 1090.0,
 #: Each scenario's implied bounds, from the numbers in its file (load_displacement: Table 3).
 IMPLIED: dict[str, Implied] = {
     "default": implied(M=4.0, m=1.5, l=1.5, g=9.81),
-    "reserve": implied(M=3.8, m=0.5, l=1.1, g=9.81, d=0.3, tau=1.0, roll_max=0.3,
+    "reserve": implied(M=3.8, m=0.5, l=1.1, g=9.81, d=0.3, tau=1.0, share=0.7, roll_max=0.3,
                        pitch_max=0.25, roll_rate_max=1.2, pitch_rate_max=0.9, thrust_max=-12.0,
                        c=0.9),
     "table1": implied(M=3.5, m=1.5, l=1.25, g=9.7, w_max=1250.0, share=0.6, roll_max=1.1,
@@ -431,11 +435,11 @@ def test_an_adapted_load_moves_the_sphere_and_the_thrust_bound_with_it(
 LINEAR_TOL = 1e-8
 #: The sphere rows on the plans' nodes [fraction of c^2 l^2]: one RTI step meets them only
 #: linearised, and the rows are convex, so the plan exceeds them by the step's
-#: ``dr^2 + c^2 ds^2`` (0.5 % of the 0.25 m^2 limit is a step of 3.5 cm; measured 0.3 %).
+#: ``dr^2 + c^2 ds^2`` (1 % of the 0.25 m^2 limit is a step of 5 cm; measured 0.6 %).
 SWING_PLAN_TOL = 0.01
 #: The same on the plant, sampled every 0.01 s between the 0.1 s nodes: a swing peaking
 #: between nodes overshoots them by about ``w^2 A h^2 / 8`` (w = 3.3 rad/s, A = 0.5 m,
-#: h = 0.1 s: 7 mm, 2.7 % of the limit in ``r^2``); measured 0.8 %.
+#: h = 0.1 s: 7 mm, 2.8 % of the limit in ``r^2``); measured 0.4 %.
 SWING_PLANT_TOL = 0.02
 
 
@@ -464,10 +468,16 @@ def fly(scenario: Scenario, x0: np.ndarray, target: tuple[float, float, float],
 
 
 def hover_at(scenario: Scenario, altitude: float) -> np.ndarray:
+    """At rest at ``altitude`` [m] above the origin, the load straight below."""
     x0 = scenario.initial_state()
     x0[[R, S]] = 0.0
     x0[Z] = -altitude
     return x0
+
+
+def hover_at_model(nmpc: NmpcController, altitude: float) -> np.ndarray:
+    """The same from the NMPC's prediction model."""
+    return nmpc.model.hover_state((0.0, 0.0, -altitude))
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -476,7 +486,10 @@ def test_a_long_diagonal_step_flies_at_the_tilt_and_rate_bounds(
     """A 28 m diagonal step (``reserve``: roll 0.3, pitch 0.25 rad, rates 1.2, 0.9 rad/s):
     the plan tilts as far as Table 1 lets it on both axes, at the rate bounds. The plant's
     roll and pitch and every planned node stay within the bounds (LINEAR_TOL) and reach them
-    (to 1e-6), the applied rates likewise; both signs of each bound, one per direction."""
+    (to 1e-6), the applied rates likewise, and so do the plans' own rates: the angle rows
+    of the plan are exactly ``phi_{k+1} = phi_k + h phi_dot_k`` (the block clips the command
+    it applies to the bounds, so only the plan shows a QP that let its inputs out); both signs
+    of each bound, one per direction."""
     scenario, expected = scenarios["reserve"], IMPLIED["reserve"]
     flight = fly(scenario, hover_at(scenario, 2.0), (20.0 * sign, 20.0 * sign, -2.0), 2.5)
     assert np.all(flight.status == 0)
@@ -487,9 +500,11 @@ def test_a_long_diagonal_step_flies_at_the_tilt_and_rate_bounds(
             assert np.max(direction * values) >= bound - 1e-6
     for index, bound, direction in ((PHI_DOT, expected.roll_rate_max, sign),
                                     (THETA_DOT, expected.pitch_rate_max, -sign)):
-        rates = flight.U[:, index]
-        assert np.max(np.abs(rates)) <= bound + LINEAR_TOL
-        assert np.max(direction * rates) >= bound - 1e-6
+        angle = PHI if index == PHI_DOT else THETA
+        planned = np.diff(flight.plans[:, :, angle], axis=1) / scenario.nmpc.step
+        for rates in (flight.U[:, index], planned.ravel()):
+            assert np.max(np.abs(rates)) <= bound + LINEAR_TOL
+            assert np.max(direction * rates) >= bound - 1e-6
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -521,7 +536,7 @@ def test_a_10_m_descent_flies_at_the_weakest_thrust_bound(
 def test_a_load_swinging_out_is_held_inside_the_sphere_surface(
         scenarios: dict[str, Scenario], axis: int) -> None:
     """``table1``: c = 0.4 on 1.25 m, so |r| (or |s|) <= 0.5 m. The load starts at 0.3 m
-    swinging out at 1.5 m/s, an amplitude of 0.56 m left alone: the NMPC holds it at the
+    swinging out at 1.5 m/s, an amplitude of 0.54 m left alone: the NMPC holds it at the
     sphere surface. The row of that axis (``r^2 + c^2 s^2`` for r) stays within c^2 l^2 on
     the plans' nodes (SWING_PLAN_TOL) and the plant (SWING_PLANT_TOL) and comes within 1 %."""
     scenario, expected = scenarios["table1"], IMPLIED["table1"]
@@ -696,3 +711,83 @@ def test_the_team_ocp_plans_tensions_and_spacing_2_percent_inside_the_files(
             bounds.payload_tilt_max) == pytest.approx(
         (1.02 * expected.tension_min, 0.98 * expected.tension_max,
          1.02 * expected.min_distance, expected.payload_tilt), rel=REL)
+
+
+# --- The solvers' converged plans against the bounds --------------------------------------------
+#: Gauss-Newton's QPs (the condensed dense QP the RTI uses; Clarabel on the sparse QP) meet
+#: boxes and linear rows to 1e-10 and the SQP stops at steps below ``tolerance`` 1e-4, so the
+#: convex sphere rows are met to that step squared; Ipopt to its ``constr_viol_tol``
+#: (``constraint_tolerance``, 1e-6 SI). ``(within, reached)``, relative to the bound.
+SOLVER_TOL: dict[str, tuple[float, float]] = {"dense": (1e-9, 1e-6), "clarabel": (1e-9, 1e-6),
+                                              "ipopt": (1e-6, 1e-5)}
+
+
+@pytest.fixture(scope="module")
+def solvers(nmpcs: dict[str, NmpcController]) -> dict[tuple[str, str], object]:
+    """Each scenario's OCP under a converged SQP on the dense or the Clarabel QP, and Ipopt."""
+    found: dict[tuple[str, str], object] = {}
+    for name in ("reserve", "table1"):
+        settings = nmpcs[name].settings
+        for method in SOLVER_TOL:
+            found[name, method] = make_solver(nmpcs[name].ocp, dataclasses.replace(
+                settings, solver="ipopt" if method == "ipopt" else "sqp",
+                qp_solver="dense" if method == "ipopt" else method))
+    return found
+
+
+def converged_plan(nmpc: NmpcController, solver: object, x0: np.ndarray,
+                   target: tuple[float, float, float]
+                   ) -> tuple[SlungLoadOcp, np.ndarray, np.ndarray]:
+    """The OCP's solution from x0 to hover at ``target``, from the NMPC's cold start."""
+    ocp = nmpc.ocp
+    reference = np.tile(nmpc.model.hover_state(target), (ocp.N + 1, 1))
+    X, U = ocp.initial_guess(x0)
+    result = solver.solve(x0, reference, X, U, ocp.u_ref.copy())
+    assert result.status == 0, result.message
+    return ocp, result.X, result.U
+
+
+def pressed(values: np.ndarray, bound: float, method: str) -> None:
+    """``values <= bound`` holds and is active: the largest value is the bound, to the
+    solver's tolerances (SOLVER_TOL) relative to it."""
+    within, reached = SOLVER_TOL[method]
+    assert np.max(values) <= bound + within * abs(bound)
+    assert np.max(values) >= bound - reached * abs(bound)
+
+
+@pytest.mark.parametrize("method", list(SOLVER_TOL))
+def test_every_solver_plans_a_step_at_the_tilt_rate_and_thrust_bounds(
+        nmpcs: dict[str, NmpcController], solvers: dict[tuple[str, str], object],
+        method: str) -> None:
+    """The plans the NMPC would fly, converged, without the block's clip of the command: the
+    28 m step's plan at roll, pitch and both rate bounds on nodes 1..N and its inputs; a
+    10 m climb's at the strongest planned thrust, a 10 m descent's at the weakest."""
+    nmpc, expected = nmpcs["reserve"], IMPLIED["reserve"]
+    solver = solvers["reserve", method]
+    within = SOLVER_TOL[method][0]
+    _, X, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 2.0), (20.0, 20.0, -2.0))
+    for values, bound in ((X[1:, PHI], expected.roll_max), (-X[1:, THETA], expected.pitch_max),
+                          (U[:, PHI_DOT], expected.roll_rate_max),
+                          (-U[:, THETA_DOT], expected.pitch_rate_max)):
+        pressed(values, bound, method)
+        assert np.min(values) >= -bound * (1.0 + within)  # the other side: inside
+    _, _, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 2.0), (0.0, 0.0, -12.0))
+    pressed(-U[:, THRUST], -expected.thrust_strongest, method)
+    _, _, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 12.0), (0.0, 0.0, -2.0))
+    pressed(U[:, THRUST], expected.thrust_weakest, method)
+
+
+@pytest.mark.parametrize("method", list(SOLVER_TOL))
+@pytest.mark.parametrize("axis", [R, S])
+def test_every_solver_plans_a_swing_on_the_sphere_surface(
+        nmpcs: dict[str, NmpcController], solvers: dict[tuple[str, str], object],
+        method: str, axis: int) -> None:
+    """The swing of the flight above (``table1``: the load at 0.3 m going out at 1.5 m/s),
+    converged: its row on nodes 1..N at ``c^2 l^2`` and not beyond."""
+    nmpc, expected = nmpcs["table1"], IMPLIED["table1"]
+    other = S if axis == R else R
+    x0 = hover_at_model(nmpc, 2.0)
+    x0[axis], x0[R_DOT if axis == R else S_DOT], x0[other] = 0.3, 1.5, -0.1
+    _, X, _ = converged_plan(nmpc, solvers["table1", method], x0, (0.0, 0.0, -2.0))
+    row = X[1:, axis] ** 2 + expected.swing_ratio**2 * X[1:, other] ** 2
+    pressed(row, expected.swing_limit, method)
