@@ -16,6 +16,10 @@ Two kinds of test per bound (issue 32, item 1):
   model it plans with) from a state or towards a reference that makes the bound active; the
   recorded quantity (the plant's state and the applied command, and every node of every
   plan) stays within the bound, and reaches it, so a looser or a tighter bound fails.
+* **The solvers' converged plans.** The same problems solved to convergence by the SQP on
+  the condensed dense QP (the RTI's) and on the sparse QP (Clarabel), and by Ipopt: the plan's
+  own inputs and states at the bound and inside it. The block clips the command it applies to
+  the bounds, so a QP that let its inputs out shows in its plan, not in the flown command.
 
 Three scenarios, so that a bound that ignores its input is caught: the bundled
 ``load_displacement`` (the paper's vehicle and load; the planned thrust bound is set by the
@@ -41,7 +45,8 @@ import pytest
 
 from slung_drake import controllers as registry
 from slung_drake.control.adaptation import AdaptationRule
-from slung_drake.control.nmpc import SlungLoadOcp, make_solver
+from slung_drake.control.nmpc import DrakeNlpSolver, GaussNewtonSqp, make_solver
+from slung_drake.control.nmpc.team_ocp import TeamOcp
 from slung_drake.control.reference import ConstantReference
 from slung_drake.params.scenario import Scenario, TeamScenario
 from slung_drake.scenario import load_scenario, resolve_scenario
@@ -216,6 +221,7 @@ NAMES = tuple(IMPLIED)
 
 @pytest.fixture(scope="module")
 def scenarios(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Scenario]:
+    """The three scenarios, read from their files as ``slung-drake run`` reads them."""
     folder: Path = tmp_path_factory.mktemp("bounds")
     files = {"reserve": RESERVE_TOML, "table1": TABLE1_TOML}
     for name, text in files.items():
@@ -239,8 +245,8 @@ def test_each_scenario_exercises_its_own_branch_of_the_thrust_bound() -> None:
     any one of the three formulas changes some scenario's bound."""
     assert {name: implied.regime for name, implied in IMPLIED.items()} == {
         "default": "floor", "reserve": "reserve", "table1": "table1"}
-    for implied in IMPLIED.values():
-        values = sorted([implied.thrust_table1, implied.thrust_reserve, implied.thrust_floor])
+    for bounds in IMPLIED.values():
+        values = sorted([bounds.thrust_table1, bounds.thrust_reserve, bounds.thrust_floor])
         assert min(np.diff(values)) > 0.25
 
 
@@ -653,7 +659,7 @@ TEAM_IMPLIED: dict[str, TeamImplied] = {
 
 
 @pytest.fixture(scope="module")
-def team_ocps(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+def team_ocps(tmp_path_factory: pytest.TempPathFactory) -> dict[str, TeamOcp]:
     """The registry's team NMPC's OCP for two bundled team files and one written here."""
     path = tmp_path_factory.mktemp("team_bounds") / "bounds_team.toml"
     path.write_text(TEAM_TOML)
@@ -673,14 +679,14 @@ def test_the_team_files_exercise_each_branch_of_the_thrust_bound() -> None:
 
 
 @pytest.mark.parametrize("name", list(TEAM_IMPLIED))
-def test_the_team_ocp_bounds_every_vehicle_by_table_1(team_ocps: dict[str, object],
+def test_the_team_ocp_bounds_every_vehicle_by_table_1(team_ocps: dict[str, TeamOcp],
                                                         name: str) -> None:
     """Each vehicle's roll and pitch (entries 6, 7 of its block (x, y, z, vx, vy, vz, phi,
     theta), after the payload's 6 or 12, docs/model.md#the-team-prediction-model), a rigid
     payload's roll and pitch (entries 3, 4) within ``max_payload_tilt``, nothing else; each
-    vehicle's rates and thrust as one vehicle's, the planned thrust from its hover (1e-9
-    relative: the team's hover thrust is solved numerically; the vehicles of the plate,
-    symmetric to 5 digits in the file, differ by 3e-8 relative)."""
+    vehicle's rates and thrust as one vehicle's, the planned thrust from its hover. 1e-12,
+    but 1e-6 on the plate's hover thrusts, which the model solves for attachments that are
+    symmetric to the file's 5 digits (0.34641 for 0.2 sqrt 3)."""
     ocp, expected = team_ocps[name], TEAM_IMPLIED[name]
     vehicle = expected.vehicle
     payload_size = 12 if expected.rigid else 6
@@ -698,12 +704,14 @@ def test_the_team_ocp_bounds_every_vehicle_by_table_1(team_ocps: dict[str, objec
     np.testing.assert_allclose(ocp.u_lb, np.tile([-vehicle.roll_rate_max,
                                                   -vehicle.pitch_rate_max,
                                                   vehicle.thrust_strongest], expected.count),
-                               rtol=1e-7 if vehicle.regime == "floor" else REL, atol=0.0)
+                               rtol=REL, atol=0.0)
+    np.testing.assert_allclose(-ocp.hover_u[THRUST::3], expected.hover,
+                               rtol=1e-6 if expected.rigid else REL, atol=0.0)
 
 
 @pytest.mark.parametrize("name", list(TEAM_IMPLIED))
 def test_the_team_ocp_plans_tensions_and_spacing_2_percent_inside_the_files(
-        team_ocps: dict[str, object], name: str) -> None:
+        team_ocps: dict[str, TeamOcp], name: str) -> None:
     """docs/nmpc.md#team-nmpc: the tension and spacing bounds are planned 2 % inside the
     file's (``[t_min 1.02, t_max 0.98]``, ``d_min 1.02``), the payload's tilt as given. 1e-12."""
     bounds, expected = team_ocps[name].bounds, TEAM_IMPLIED[name]
@@ -718,14 +726,15 @@ def test_the_team_ocp_plans_tensions_and_spacing_2_percent_inside_the_files(
 #: boxes and linear rows to 1e-10 and the SQP stops at steps below ``tolerance`` 1e-4, so the
 #: convex sphere rows are met to that step squared; Ipopt to its ``constr_viol_tol``
 #: (``constraint_tolerance``, 1e-6 SI). ``(within, reached)``, relative to the bound.
+Solver = DrakeNlpSolver | GaussNewtonSqp
 SOLVER_TOL: dict[str, tuple[float, float]] = {"dense": (1e-9, 1e-6), "clarabel": (1e-9, 1e-6),
                                               "ipopt": (1e-6, 1e-5)}
 
 
 @pytest.fixture(scope="module")
-def solvers(nmpcs: dict[str, NmpcController]) -> dict[tuple[str, str], object]:
+def solvers(nmpcs: dict[str, NmpcController]) -> dict[tuple[str, str], Solver]:
     """Each scenario's OCP under a converged SQP on the dense or the Clarabel QP, and Ipopt."""
-    found: dict[tuple[str, str], object] = {}
+    found: dict[tuple[str, str], Solver] = {}
     for name in ("reserve", "table1"):
         settings = nmpcs[name].settings
         for method in SOLVER_TOL:
@@ -735,16 +744,15 @@ def solvers(nmpcs: dict[str, NmpcController]) -> dict[tuple[str, str], object]:
     return found
 
 
-def converged_plan(nmpc: NmpcController, solver: object, x0: np.ndarray,
-                   target: tuple[float, float, float]
-                   ) -> tuple[SlungLoadOcp, np.ndarray, np.ndarray]:
+def converged_plan(nmpc: NmpcController, solver: Solver, x0: np.ndarray,
+                   target: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
     """The OCP's solution from x0 to hover at ``target``, from the NMPC's cold start."""
     ocp = nmpc.ocp
     reference = np.tile(nmpc.model.hover_state(target), (ocp.N + 1, 1))
     X, U = ocp.initial_guess(x0)
     result = solver.solve(x0, reference, X, U, ocp.u_ref.copy())
     assert result.status == 0, result.message
-    return ocp, result.X, result.U
+    return result.X, result.U
 
 
 def pressed(values: np.ndarray, bound: float, method: str) -> None:
@@ -757,7 +765,7 @@ def pressed(values: np.ndarray, bound: float, method: str) -> None:
 
 @pytest.mark.parametrize("method", list(SOLVER_TOL))
 def test_every_solver_plans_a_step_at_the_tilt_rate_and_thrust_bounds(
-        nmpcs: dict[str, NmpcController], solvers: dict[tuple[str, str], object],
+        nmpcs: dict[str, NmpcController], solvers: dict[tuple[str, str], Solver],
         method: str) -> None:
     """The plans the NMPC would fly, converged, without the block's clip of the command: the
     28 m step's plan at roll, pitch and both rate bounds on nodes 1..N and its inputs; a
@@ -765,22 +773,22 @@ def test_every_solver_plans_a_step_at_the_tilt_rate_and_thrust_bounds(
     nmpc, expected = nmpcs["reserve"], IMPLIED["reserve"]
     solver = solvers["reserve", method]
     within = SOLVER_TOL[method][0]
-    _, X, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 2.0), (20.0, 20.0, -2.0))
+    X, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 2.0), (20.0, 20.0, -2.0))
     for values, bound in ((X[1:, PHI], expected.roll_max), (-X[1:, THETA], expected.pitch_max),
                           (U[:, PHI_DOT], expected.roll_rate_max),
                           (-U[:, THETA_DOT], expected.pitch_rate_max)):
         pressed(values, bound, method)
         assert np.min(values) >= -bound * (1.0 + within)  # the other side: inside
-    _, _, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 2.0), (0.0, 0.0, -12.0))
+    _, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 2.0), (0.0, 0.0, -12.0))
     pressed(-U[:, THRUST], -expected.thrust_strongest, method)
-    _, _, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 12.0), (0.0, 0.0, -2.0))
+    _, U = converged_plan(nmpc, solver, hover_at_model(nmpc, 12.0), (0.0, 0.0, -2.0))
     pressed(U[:, THRUST], expected.thrust_weakest, method)
 
 
 @pytest.mark.parametrize("method", list(SOLVER_TOL))
 @pytest.mark.parametrize("axis", [R, S])
 def test_every_solver_plans_a_swing_on_the_sphere_surface(
-        nmpcs: dict[str, NmpcController], solvers: dict[tuple[str, str], object],
+        nmpcs: dict[str, NmpcController], solvers: dict[tuple[str, str], Solver],
         method: str, axis: int) -> None:
     """The swing of the flight above (``table1``: the load at 0.3 m going out at 1.5 m/s),
     converged: its row on nodes 1..N at ``c^2 l^2`` and not beyond."""
@@ -788,6 +796,6 @@ def test_every_solver_plans_a_swing_on_the_sphere_surface(
     other = S if axis == R else R
     x0 = hover_at_model(nmpc, 2.0)
     x0[axis], x0[R_DOT if axis == R else S_DOT], x0[other] = 0.3, 1.5, -0.1
-    _, X, _ = converged_plan(nmpc, solvers["table1", method], x0, (0.0, 0.0, -2.0))
+    X, _ = converged_plan(nmpc, solvers["table1", method], x0, (0.0, 0.0, -2.0))
     row = X[1:, axis] ** 2 + expected.swing_ratio**2 * X[1:, other] ** 2
     pressed(row, expected.swing_limit, method)
