@@ -249,7 +249,8 @@ def _mixer(vehicle: str, mode: str) -> ControlMixer:
 def test_applied_wrench_is_the_hand_derived_known_answer(case: Case, mode: str) -> None:
     """Through the Drake ports: the squared speeds, the signed rotor speeds, the wrench they
     realise (by the documented rotor formulas and by the plant's own rotor model), the
-    demand given up and the applied thrust are the hand-derived values of ``CASES``."""
+    demand given up and the applied thrust are the hand-derived values of ``CASES``; the
+    clipped count is the number of rotors whose unconstrained request leaves the box."""
     vehicle = VEHICLES[case.vehicle]
     mixer = _mixer(case.vehicle, mode)
     requested = _demand(vehicle, *case.demand)
@@ -279,6 +280,11 @@ def test_applied_wrench_is_the_hand_derived_known_answer(case: Case, mode: str) 
                                atol=RTOL * HI)
     np.testing.assert_allclose(allocation.clipping, unconstrained - expected_sq, rtol=RTOL,
                                atol=RTOL * HI)
+    # The documented count: rotors whose unconstrained request leaves the box (in the
+    # priority modes more rotors than those are moved, so it is not "rotors changed").
+    lo, hi = vehicle.min_rotor_speed**2, vehicle.max_rotor_speed**2
+    outside = int(np.count_nonzero((unconstrained < lo) | (unconstrained > hi)))
+    assert mixer.GetOutputPort("clipped_count").Eval(context)[0] == outside
 
 
 @pytest.mark.parametrize("mode", ["priority", "airmode"])

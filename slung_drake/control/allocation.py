@@ -75,6 +75,7 @@ class Allocation:
     applied: np.ndarray       #: (4,) wrench the applied squared speeds realise
     requested_sq: np.ndarray  #: (4,) unconstrained ``B^-1 requested`` [rad^2/s^2] (may be < 0)
     applied_sq: np.ndarray    #: (4,) squared speeds inside the motor box [rad^2/s^2]
+    box: tuple[float, float]  #: the motor box ``(w_min^2, w_max^2)`` [rad^2/s^2]
 
     @property
     def rotor_speeds(self) -> np.ndarray:
@@ -83,13 +84,16 @@ class Allocation:
 
     @property
     def clipping(self) -> np.ndarray:
-        """(4,) unconstrained minus applied ``w_i^2`` [rad^2/s^2]; 0 where nothing changed."""
+        """(4,) unconstrained minus applied ``w_i^2`` [rad^2/s^2]; 0 where nothing changed
+        (``"priority"`` and ``"airmode"`` also move rotors whose own request fits)."""
         return self.requested_sq - self.applied_sq
 
     @property
     def clipped_count(self) -> int:
-        """Rotors whose unconstrained request lies outside the motor range."""
-        return int(np.count_nonzero(self.clipping))
+        """Rotors whose unconstrained request lies outside the motor range (not the rotors
+        the desaturation moved: those are all four whenever it shifts the collective)."""
+        lo, hi = self.box
+        return int(np.count_nonzero((self.requested_sq < lo) | (self.requested_sq > hi)))
 
     @property
     def unmet(self) -> np.ndarray:
@@ -174,7 +178,7 @@ class MotorEnvelope:
                              + ", ".join(map(repr, MIXER_MODES)))
         wrench = np.ascontiguousarray(wrench, dtype=float)
         requested_sq, applied_sq, applied = allocate_kernel(wrench, index, *self._arguments)
-        return Allocation(wrench, applied, requested_sq, applied_sq)
+        return Allocation(wrench, applied, requested_sq, applied_sq, (self.lo, self.hi))
 
     def kernel_arguments(self) -> tuple:
         """This envelope as :func:`allocate_kernel` takes it, after ``wrench`` and ``mode``."""

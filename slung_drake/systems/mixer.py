@@ -37,9 +37,10 @@ paper's mixer: ``w^2 = B^-1 (thrust, tau)`` clipped rotor by rotor). The result 
 ``s_i sqrt(w_i^2)``.
 
 Ports: inputs ``"thrust"`` (1), ``"torques"`` (3); outputs ``"rotor_speeds"`` (4, signed
-rad/s), ``"clipping"`` (4, unconstrained minus applied ``w_i^2`` [rad^2/s^2], exactly 0 for a
-rotor whose request fits), ``"clipped_count"`` (1, rotors whose unconstrained request lies
-outside the motor range: the demand exceeded the motors) and ``"unmet_demand"`` (4, the
+rad/s), ``"clipping"`` (4, unconstrained minus applied ``w_i^2`` [rad^2/s^2], exactly 0 on
+every rotor when the demand fits; ``"clip"`` changes only the rotors whose request does not,
+the priority modes move the others too), ``"clipped_count"`` (1, rotors whose unconstrained
+request lies outside the motor range: the demand exceeded the motors) and ``"unmet_demand"`` (4, the
 wrench given up, requested minus realised ``(thrust [N], tau_x, tau_y, tau_z [N m])``).
 """
 
