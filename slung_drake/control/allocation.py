@@ -20,9 +20,10 @@ the contributions of thrust, roll/pitch and yaw, and each lower-priority part is
 until the sum fits. The strategies (:data:`slung_drake.params.MIXER_MODES`):
 
 ``"priority"`` (default)
-    Collective thrust first (clipped only to what four rotors can give at all), then roll and
-    pitch together, scaled by one factor so that the torque keeps its direction, then yaw,
-    scaled into what is left. Lift is never traded for attitude.
+    Collective thrust clipped to what four rotors can give at all; then roll and pitch
+    together: at the top of the envelope lift is given up as far as they need, at the bottom
+    none is added and they are scaled by one factor so that the torque keeps its direction;
+    then yaw, scaled into what is left (the collective is never moved for yaw).
 ``"airmode"``
     Roll and pitch first: the collective thrust is shifted (up at low throttle, down at full
     throttle) as far as needed to give the full roll/pitch demand, then yaw is scaled into what
