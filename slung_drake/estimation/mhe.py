@@ -279,13 +279,21 @@ class Window:
 @dataclass
 class MheResult:
     """The solution: ``nodes`` (N + 1, 12), ``c``; ``covariance`` of ``(X_N, c)``
-    (12 + nc)^2 (zero rows for held components); the cost and the iterations taken."""
+    (12 + nc)^2 (zero rows for held components); the cost, the iterations taken and the
+    number of residuals (measured components, defects, arrival terms)."""
 
     nodes: np.ndarray
     c: np.ndarray
     covariance: np.ndarray
     cost: float
     iterations: int
+    residuals: int
+
+    @property
+    def fit(self) -> float:
+        """The cost per residual, ``chi^2 / n`` (about 1 where the weights are the errors'
+        variances; well above 1 where the model cannot explain the data)."""
+        return self.cost / max(self.residuals, 1)
 
 
 def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3,
@@ -342,7 +350,10 @@ def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3,
     block = _cho_solve(factor, E)[cols]
     covariance = np.zeros((wanted.size, wanted.size))
     covariance[np.ix_(inside, inside)] = 0.5 * (block + block.T)
-    return MheResult(nodes, c, covariance, cost, taken)
+    sizes = np.array([3, 2, 2, 2])  # rows of each channel (_measurements)
+    residuals = (int((window.new[:N * window.K + 1] * sizes).sum()) + _NX * N
+                 + window.arrival()[0].size)
+    return MheResult(nodes, c, covariance, cost, taken, residuals)
 
 
 def marginal_prior(window: Window, result: MheResult, drop: int

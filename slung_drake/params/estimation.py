@@ -191,6 +191,10 @@ class EstimatorParams(ParamSet):
         0.01, Range(0.0, 1.0),
         "relative change of an identified parameter that makes an adaptive controller "
         "redesign (its gain, terminal weight, hover input) [-]")
+    adaptation_sigma: float = ranged(
+        0.1, Range(0.0, 1e3),
+        "an identified parameter's standard deviation, relative to its value, at or below "
+        "which adaptive controllers adopt it; they fly the belief until then [-]")
     identification_method: str = choice_field(
         "ekf", IDENTIFICATION_METHODS,
         "how the identified parameters are estimated: the EKF alone, or a moving-horizon "
@@ -206,6 +210,10 @@ class EstimatorParams(ParamSet):
         0.2, Range(0.0, 10.0, lo_open=True),
         "the MHE's model-error densities (its defect sigmas) relative to the EKF's process "
         "noise [-]")
+    mhe_max_fit: float = ranged(
+        3.0, Range(1.0, 1e6),
+        "the worst cost per residual (chi^2 / n) of an MHE solve that is used; a worse one "
+        "is rejected and counted, the EKF's estimate kept [-]")
     mhe_specific_force_sigma: float = ranged(
         0.03, _WALK, "the MHE's model error of the predicted body x, y specific force [m/s^2] "
         "(the EKF's is specific_force_sigma)")

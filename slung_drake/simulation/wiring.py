@@ -73,9 +73,13 @@ with the load on the cable they believe in through ``"cable_belief"``
 the offset rescaled), added only where source and target cables can differ::
 
     measurement or estimator .prediction_state -> cable_belief -> controller.prediction_state
-    estimator.load_parameters -> cable_belief.source_parameters (estimated, l identified, not
-                                 adaptive) or .target_parameters (perfect, adaptive)
-    estimator.load_parameters -> controller.load_parameters   (an adaptive controller)
+    estimator.load_parameters -> cable_belief.source_parameters (estimated, l identified)
+    estimator.confident_parameters -> cable_belief.target_parameters (adaptive, l identified)
+    estimator.confident_parameters -> controller.load_parameters   (an adaptive controller)
+
+An adaptive controller flies on ``confident_parameters``: each identified parameter once its
+sigma is at most ``[estimator] adaptation_sigma`` of it, the belief until then
+(docs/estimation.md#adaptation-that-waits).
 
 With ``estimator.identify`` the estimator runs even with perfect feedback: on noise-free
 sensors, as a parameter observer.
@@ -269,9 +273,11 @@ def _cable_belief(feedback: str, load: LoadParams, belief: LoadParams,
     identified length for an adaptive controller."""
     identified = "cable_length" in identify
     if feedback == "estimated":
-        if adaptive or not identified:
+        if not identified:
             return None  # the controller believes the estimator's own cable
-        return CableBelief(None, belief.cable_length)  # from the identified cable
+        # from the identified cable to the belief, or for an adaptive controller to the
+        # length it flies on (the estimator's confident one)
+        return CableBelief(None, None if adaptive else belief.cable_length)
     target = None if adaptive and identified else belief.cable_length
     if target == load.cable_length:
         return None
@@ -392,9 +398,11 @@ def add_estimation(builder: DiagramBuilder, loop: VehicleLoop, load_block: Syste
     _connect(builder, split.get_output_port(0), received.get_input_port(0))
     _connect(builder, loop.mixer.GetOutputPort("applied_thrust"), received.get_input_port(1))
     _connect(builder, received.get_output_port(0), filter_block.GetInputPort("u"))
-    for port in ("disturbance", "load_parameters"):
+    # an adaptive controller flies on the parameters the estimator is confident of
+    for port, output in (("disturbance", "disturbance"),
+                         ("load_parameters", "confident_parameters")):
         if controller.HasInputPort(port):
-            _connect(builder, filter_block.GetOutputPort(port), controller.GetInputPort(port))
+            _connect(builder, filter_block.GetOutputPort(output), controller.GetInputPort(port))
     return sensor_block, filter_block
 
 
@@ -550,9 +558,10 @@ def build_closed_loop(vehicle: VehicleParams, load: LoadParams, env: Environment
     if view is not None:
         systems["cable_belief"] = _add(builder, "cable_belief", view)
         connect(feedback_port, view.GetInputPort(PredictionState.PORT))
-        for side in ("source", "target"):
+        for side, output in (("source", "load_parameters"),
+                             ("target", "confident_parameters")):
             if view.HasInputPort(f"{side}_parameters"):
-                connect(systems["estimator"].GetOutputPort("load_parameters"),
+                connect(systems["estimator"].GetOutputPort(output),
                         view.GetInputPort(f"{side}_parameters"))
         feedback_port = view.GetOutputPort(PredictionState.PORT)
     connect(feedback_port, controller.GetInputPort(PredictionState.PORT))

@@ -75,8 +75,10 @@ Ports:
   (n x n, row-major; states, disturbances, then the identified parameters, SI units squared;
   n = 18 + the number identified);
 * with ``identify``: ``"load_parameters"`` (2: m [kg], l [m]; a parameter not identified is
-  the belief) and ``"load_parameter_sigma"`` (2: their standard deviations, 0 when not
-  identified).
+  the belief), ``"load_parameter_sigma"`` (2: their standard deviations, 0 when not
+  identified) and ``"confident_parameters"`` (2: for each parameter the latest estimate whose
+  sigma was at most ``adaptation_sigma`` of it, the belief until there is one: what an
+  adaptive controller flies on, docs/estimation.md#adaptation-that-waits).
 
 The estimate is the prediction to the latest update time (a zero-order hold between updates,
 so it lags the true state by at most one period ``1 / rate``).
@@ -138,6 +140,7 @@ class SlungLoadEstimator(LeafSystem):
         - covariance
         - load_parameters
         - load_parameter_sigma
+        - confident_parameters
 
     The ``cable`` input exists only when ``sensors.cable_encoder`` is true, the
     ``load_parameters`` outputs only when ``params.identify`` names a parameter.
@@ -194,8 +197,11 @@ class SlungLoadEstimator(LeafSystem):
             sigma = np.zeros(NUM_LOAD_PARAMETERS)
             sigma[self._parameter_index] = [params.prior_sigma(n) for n in self.identified]
             self._parameter_sigma = self.DeclareDiscreteState(sigma)
+            #: the parameters an adaptive controller flies on, and when they last changed
+            self._confident = self.DeclareDiscreteState(self.belief)
             self.DeclareStateOutputPort("load_parameters", self._parameters)
             self.DeclareStateOutputPort("load_parameter_sigma", self._parameter_sigma)
+            self.DeclareStateOutputPort("confident_parameters", self._confident)
         #: the fitted channels the correction uses: (position in the kernel's ``new``, index
         #: in SENSOR_CHANNELS (its stamp's place in the state), input port, start and size in
         #: the kernel's layout)
@@ -206,14 +212,17 @@ class SlungLoadEstimator(LeafSystem):
         #: the moving-horizon estimator's settings and records (``identification_method =
         #: "mhe"``, :meth:`_moving_horizon`); None for the EKF alone
         self._mhe = None
-        if params.identification_method == "mhe" and self.identified:
+        # noise-free sensors (perfect feedback's parameter observer) leave the window weighted
+        # by MIN_SIGMA alone, a problem no model fits: the EKF identifies alone there
+        noisy = any(sensors.sigma(c) > 0.0 for c in self.channels)
+        if params.identification_method == "mhe" and self.identified and noisy:
             per_node, nodes, every = params.mhe_steps()
             self._mhe = dict(per_node=per_node, nodes=nodes, every=every,
                              defect_weight=1.0 / self._defect_variance(per_node * self.period),
                              variance=self._measurement_variance(
                                  params.mhe_specific_force_sigma),
                              records=[], last_time=-math.inf, solve_times=[], solution={},
-                             recorded=0, marginal=None)
+                             recorded=0, marginal=None, rejected=0, rejected_last=False)
 
     def set_initial_estimate(self, context: Context, state: np.ndarray,
                              cable_length: float | None = None) -> None:
@@ -361,11 +370,16 @@ class SlungLoadEstimator(LeafSystem):
             state["solution"] = {}
             state["recorded"] = 0
             state["marginal"] = None
+            state["rejected"] = 0
+            state["rejected_last"] = False
         state["last_time"] = t
         use_gyro = math.isfinite(gyro[-1])
         z, P = kalman.filter_update(
             z0, P0, command, gyro[:3], use_gyro, measured, ages, new, self._variance,
-            self._q_dt, self.period, False, NUM_ESTIMATED, self._kinds, *self._constants)
+            self._q_dt, self.period, False,
+            # the parameters held (the MHE's) unless its last solve was rejected
+            self.size if state["rejected_last"] else NUM_ESTIMATED, self._kinds,
+            *self._constants)
         if not predict:
             return z, P
         records = state["records"]
@@ -442,7 +456,18 @@ class SlungLoadEstimator(LeafSystem):
                 state["marginal"] = (steps[drop], *mhe.marginal_prior(window, result, drop))
             except np.linalg.LinAlgError:
                 pass
-        return z_new, result.covariance
+        # a fit worse than the weights allow (chi^2 / n > 1: measured 4-7 where a saturating
+        # LQR's first second breaks the model, 0.5 elsewhere) widens the posterior by it, the
+        # a-posteriori variance of unit weight of least-squares adjustment
+        if result.fit > self.params.mhe_max_fit:
+            # the model cannot explain the window (measured: a saturating LQR's first second,
+            # the vehicle yawing 3-6 degrees under the priority mixer, which the yaw-0 model
+            # lacks): the EKF's estimate stays, the solve is counted as rejected
+            state["rejected"] += 1
+            state["rejected_last"] = True
+            return z, P
+        state["rejected_last"] = False
+        return z_new, result.covariance * max(1.0, result.fit)
 
     @staticmethod
     def _step_inputs(records: list) -> np.ndarray:
@@ -458,6 +483,10 @@ class SlungLoadEstimator(LeafSystem):
     def mhe_solve_times(self) -> np.ndarray:
         """Wall times [s] of the MHE's solves so far (empty for the EKF alone)."""
         return np.array([] if self._mhe is None else self._mhe["solve_times"])
+
+    def mhe_rejected(self) -> int:
+        """The MHE's solves so far whose fit was worse than ``mhe_max_fit`` (not used)."""
+        return 0 if self._mhe is None else self._mhe["rejected"]
 
     def _keep_load_in_view(self, z: np.ndarray) -> None:
         """The estimated load offset kept where the prediction model can hold it, within
@@ -475,7 +504,9 @@ class SlungLoadEstimator(LeafSystem):
     def _store_parameters(self, z: np.ndarray, P: np.ndarray,
                           discrete_state: DiscreteValues) -> None:
         """The identified parameters of z, projected onto their physical bounds (in place in
-        z), and their sigmas, into the ``load_parameters`` groups."""
+        z), and their sigmas, into the ``load_parameters`` groups; and each identified
+        parameter whose sigma is at most ``adaptation_sigma`` of it into
+        ``confident_parameters``."""
         identified = z[NUM_ESTIMATED:]
         np.clip(identified, self._bounds[:, 0], self._bounds[:, 1], out=identified)
         parameters, sigma = self.belief.copy(), np.zeros(NUM_LOAD_PARAMETERS)
@@ -484,3 +515,6 @@ class SlungLoadEstimator(LeafSystem):
             np.diag(P)[NUM_ESTIMATED:], 0.0))
         discrete_state.set_value(self._parameters, parameters)
         discrete_state.set_value(self._parameter_sigma, sigma)
+        confident = discrete_state.get_mutable_vector(self._confident).get_mutable_value()
+        known = sigma[self._parameter_index] <= self.params.adaptation_sigma * identified
+        confident[self._parameter_index[known]] = identified[known]
