@@ -14,11 +14,13 @@ untimed short round that takes the process's one-time costs).
 ``--pairing identification`` (issue 20: < 25 %) pairs instead the scenario's estimated-feedback
 flight without identification against the same flight with ``identify = ["load_mass",
 "cable_length"]`` and ``adaptive = true`` (the scenario's own ``[estimator]`` otherwise, or the
-defaults; the belief ``[model]`` the same in both).
+defaults; the belief ``[model]`` the same in both). ``--pairing mhe`` (issue 31: at most
+1.5x, i.e. +50 %) pairs that identifying, adaptive flight with the EKF alone
+(``identification_method = "ekf"``) against the same with the moving-horizon estimator.
 
 Usage: python benchmarks/estimator_overhead.py [--scenario load_displacement]
            [--controller nmpc|lqr] [--duration 4] [--chunk 0.1] [--rounds 5] [--json FILE]
-           [--pairing estimator|identification]
+           [--pairing estimator|identification|mhe]
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated seconds per turn")
     parser.add_argument("--rounds", type=integer_argument(ROUNDS), default=5)
     parser.add_argument("--json", type=Path, default=None, help="also write the numbers here")
-    parser.add_argument("--pairing", choices=("estimator", "identification"),
+    parser.add_argument("--pairing", choices=("estimator", "identification", "mhe"),
                         default="estimator")
     args = parser.parse_args(argv)
     try:
@@ -95,6 +97,15 @@ def main(argv: list[str] | None = None) -> int:
             "perfect": dataclasses.replace(base, estimator=None),
             "estimated": dataclasses.replace(
                 base, estimator=EstimatorParams(feedback="estimated", offset_free=False)),
+        }
+    elif args.pairing == "mhe":  # the baseline identifies with the EKF, the other adds the MHE
+        own = dataclasses.replace(base.estimator or EstimatorParams(), feedback="estimated",
+                                  identify=("load_mass", "cable_length"), adaptive=True)
+        scenarios = {
+            "perfect": dataclasses.replace(
+                base, estimator=dataclasses.replace(own, identification_method="ekf")),
+            "estimated": dataclasses.replace(
+                base, estimator=dataclasses.replace(own, identification_method="mhe")),
         }
     else:  # the baseline is the estimated flight; "estimated" the one that identifies
         own = dataclasses.replace(base.estimator or EstimatorParams(), feedback="estimated")

@@ -131,7 +131,7 @@ def test_bad_mhe_settings_are_refused_in_one_line(settings, key) -> None:
 
 def test_the_mhe_steps() -> None:
     params = EstimatorParams(identification_method="mhe", identify=("cable_length",))
-    assert params.mhe_steps() == (10, 30, 20)  # 0.1 s nodes, a 3 s window, 5 Hz
+    assert params.mhe_steps() == (10, 10, 20)  # 0.1 s nodes, a 1 s window, 5 Hz
 
 
 def test_marginalising_the_first_nodes_keeps_the_window_s_answer() -> None:

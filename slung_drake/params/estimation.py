@@ -199,7 +199,7 @@ class EstimatorParams(ParamSet):
         "ekf", IDENTIFICATION_METHODS,
         "how the identified parameters are estimated: the EKF alone, or a moving-horizon "
         "estimator feeding it (needs identify)")
-    mhe_horizon: float = ranged(3.0, Range(0.1, 10.0), "the MHE's window [s]")
+    mhe_horizon: float = ranged(1.0, Range(0.1, 10.0), "the MHE's window [s]")
     mhe_rate: float = ranged(5.0, Range(0.1, 100.0), "how often the MHE runs [Hz]")
     mhe_node_period: float = ranged(
         0.1, Range(0.0, 1.0, lo_open=True),

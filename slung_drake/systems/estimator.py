@@ -412,12 +412,15 @@ class SlungLoadEstimator(LeafSystem):
 
     def _solve_window(self, z: np.ndarray, P: np.ndarray, records: list
                       ) -> tuple[np.ndarray, np.ndarray]:
-        """The MHE's solution over the records: the end node and c with their posterior
-        covariance, as the EKF's corrected state (a failed solve keeps the EKF's).
+        """The EKF's corrected ``(z, P)`` with the MHE's identified parameters and their
+        posterior covariance (widened by the fit) put in; unchanged for a failed solve or one
+        whose fit is worse than ``mhe_max_fit`` (counted).
 
         The initial guess is warm: the last solution's node where it had one at the same
-        step, the EKF's prior at the steps after it (the EKF ran on from that solution), the
-        EKF's corrected state at the end, and the EKF's current c."""
+        step, the EKF's prior at the steps after it, the EKF's corrected state at the end,
+        and the EKF's current c. The next window's arrival cost is this one's marginal at
+        its start (:func:`slung_drake.estimation.mhe.marginal_prior`) once the window is
+        full."""
         state = self._mhe
         K = state["per_node"]
         N = (len(records) - 1) // K
@@ -446,7 +449,6 @@ class SlungLoadEstimator(LeafSystem):
             result = mhe.solve(window, iterations=self.params.mhe_iterations)
         except np.linalg.LinAlgError:
             return z, P
-        z_new = np.concatenate([result.nodes[-1], result.c])
         if result.covariance.shape != (self.size, self.size) or nc != result.c.size:
             return z, P
         state["solution"] = dict(zip(steps, result.nodes))
@@ -467,18 +469,32 @@ class SlungLoadEstimator(LeafSystem):
             state["rejected_last"] = True
             return z, P
         state["rejected_last"] = False
-        return z_new, result.covariance * max(1.0, result.fit)
+        # The EKF takes the identified parameters and their covariance, uncorrelated with its
+        # states; its state estimate is not replaced by the window's end node (a feedback
+        # that jumped at every solve cost the adaptive NMPC up to 50 % more quad RMSD, measured
+        # on benchmarks/identification_class.py's draws)
+        covariance = result.covariance * max(1.0, result.fit)
+        z_new, P_new = z.copy(), P.copy()
+        at = slice(NUM_ESTIMATED, self.size)
+        z_new[at] = result.c[_ND:]
+        P_new[at, :] = 0.0
+        P_new[:, at] = 0.0
+        P_new[at, at] = covariance[at, at]
+        return z_new, P_new
 
     @staticmethod
     def _step_inputs(records: list) -> np.ndarray:
-        """The model's input over each step of the window (S, 3): the mean of the inputs
-        recorded at its two ends. The filter, causal, holds the input at a step's start over
-        the step; the window knows the end's too, and the body rates change within a step
-        (by up to 0.7 rad/s in 10 ms under the LQR at the motors' limits, measured): the
-        mean is the input's trapezoidal rule, second-order accurate where the hold is
-        first-order."""
-        u = np.array([r[2] for r in records])
-        return 0.5 * (u[:-1] + u[1:])
+        """The model's input over each step of the window (S, 3): the roll and pitch rates
+        recorded at the step's start (the gyros there), the thrust recorded one step
+        earlier. The window fits best so (measured on a 3 s window of a saturating LQR's
+        hover: chi^2 892 against 1044 with the thrust recorded at the step's start, 1367
+        with the two ends' mean, 2825 with the end's; the cable's bias +3 cm against +7, +12
+        and +18 cm; no change under the NMPC, whose input is held 20 ms): what the mixer
+        reports at an update is the thrust of the step before it, the controllers' outputs
+        changing only after the update."""
+        u = np.array([r[2] for r in records[:-1]])
+        u[1:, 2] = u[:-1, 2].copy()
+        return u
 
     def mhe_solve_times(self) -> np.ndarray:
         """Wall times [s] of the MHE's solves so far (empty for the EKF alone)."""
