@@ -485,16 +485,19 @@ class SlungLoadEstimator(LeafSystem):
     @staticmethod
     def _step_inputs(records: list) -> np.ndarray:
         """The model's input over each step of the window (S, 3): the roll and pitch rates
-        recorded at the step's start (the gyros there), the thrust recorded one step
-        earlier. The window fits best so (measured on a 3 s window of a saturating LQR's
-        hover: chi^2 892 against 1044 with the thrust recorded at the step's start, 1367
-        with the two ends' mean, 2825 with the end's; the cable's bias +3 cm against +7, +12
-        and +18 cm; no change under the NMPC, whose input is held 20 ms): what the mixer
-        reports at an update is the thrust of the step before it, the controllers' outputs
-        changing only after the update."""
-        u = np.array([r[2] for r in records[:-1]])
-        u[1:, 2] = u[:-1, 2].copy()
-        return u
+        the mean of those recorded at the step's two ends (the gyros there: the trapezoidal
+        rule, where the filter, causal, holds the start's), the thrust the one recorded a
+        step earlier (what the mixer reports at an update is the thrust of the step before
+        it: the controllers' outputs change only after the update). Measured on the windows
+        of a saturating LQR's hover, against holding both at the step's start: chi^2 281
+        against 299 and the cable's bias +3.7 cm against +4.7 (1.9 kg on 1.1 m), with the
+        start's thrust +7 cm, with the end's +18 cm; no change under the NMPC, whose input
+        is held 20 ms."""
+        u = np.array([r[2] for r in records])
+        inputs = u[:-1].copy()
+        inputs[:, :2] = 0.5 * (u[:-1, :2] + u[1:, :2])
+        inputs[1:, 2] = u[:-2, 2]
+        return inputs
 
     def mhe_solve_times(self) -> np.ndarray:
         """Wall times [s] of the MHE's solves so far (empty for the EKF alone)."""
