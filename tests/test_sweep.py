@@ -20,6 +20,7 @@ from dask.distributed import Client
 
 from slung_drake.cli import main
 from slung_drake.params import CostWeights
+from slung_drake.scenario import ScenarioError
 from slung_drake.simulation.metrics import METRIC_KEYS
 from slung_drake.sweep import run as sweep_run
 from slung_drake.sweep.flight_process import SINGLE_THREADED_BLAS
@@ -64,7 +65,7 @@ def test_the_bundled_sweeps_load_with_the_variants_the_issue_asks_for() -> None:
     # tests/test_team_sweep.py.
     sweeps = {path.stem: load_sweep(path) for path in sorted((ROOT / "sweeps").glob("*.toml"))}
     assert set(sweeps) == {"load_robustness", "gust_robustness", "model_robustness",
-                           "team_robustness"}
+                           "team_robustness", "identification_class"}
     load = sweeps["load_robustness"]
     masses = {v.scenario.load.mass for v in load.variants}
     cables = {v.scenario.load.cable_length for v in load.variants}
@@ -89,6 +90,47 @@ def test_the_bundled_sweeps_load_with_the_variants_the_issue_asks_for() -> None:
     assert {(v.scenario.load.mass, v.scenario.load.cable_length) for v in model.variants} == {
         (1.5, 1.5)}
     assert {v.scenario.identify for v in model.variants} == {("load_mass", "cable_length")}
+    # issue 31: its sibling across the class, each draw flown by the EKF and the MHE,
+    # adaptation off and on; beliefs relative to each draw's truth; the load's lowest point
+    # at least 1 m above the ground
+    cls = sweeps["identification_class"]
+    assert len(cls.variants) == 48 and cls.controllers == ("nmpc", "lqr")
+    settings = {(v.scenario.estimator.identification_method, v.scenario.adaptive)
+                for v in cls.variants}
+    assert settings == {(m, a) for m in ("ekf", "mhe") for a in (False, True)}
+    for v in cls.variants:
+        truth, belief, start = v.scenario.load, v.scenario.believed_load, v.scenario.initial
+        assert 0.5 <= truth.mass <= 2.0 and 0.75 <= truth.cable_length <= 2.0
+        assert 0.6 <= belief.mass / truth.mass <= 1.1
+        assert 0.6 <= belief.cable_length / truth.cable_length <= 1.4
+        assert 0.3 <= start.load_offset[0] <= 0.6
+        assert start.position[2] + truth.cable_length <= -1.0
+        assert v.scenario.reference.position == start.position
+    # the same draws under every setting
+    assert len({(v.scenario.load.mass, v.scenario.load.cable_length)
+                for v in cls.variants}) == 12
+
+
+def test_a_factor_of_another_path_multiplies_that_path_s_variant_value(tmp_path: Path) -> None:
+    """``{scale = ..., of = "path"}``: the value is the factor times the variant's own value
+    at the other path (written after it, whichever table sets either), its column
+    ``path/other``; the other path itself, a non-string and vehicles.count are refused in one
+    line naming the key."""
+    sweep = load_sweep(write(tmp_path, FOUR_FLIGHTS.replace(
+        '"load.mass" = [1.0, 2.0]',
+        '"load.mass" = [1.0, 2.0]\n"model.load_mass" = {scale = [0.5, 1.5], of = "load.mass"}')))
+    got = [(v.scenario.load.mass, v.scenario.believed_load.mass) for v in sweep.variants]
+    assert got == [(1.0, 0.5), (1.0, 1.5), (2.0, 1.0), (2.0, 3.0)]
+    assert "model.load_mass/load.mass" in sweep.keys
+    assert [v.values["model.load_mass/load.mass"] for v in sweep.variants] == [0.5, 1.5] * 2
+    for entry, key in (('{scale = [0.5], of = "model.load_mass"}', "of"),
+                       ('{scale = [0.5], of = 3}', "of"),
+                       ('{scale = [0.5], of = "vehicles.count"}', "of")):
+        text = FOUR_FLIGHTS.replace('"load.mass" = [1.0, 2.0]',
+                                    f'"load.mass" = [1.0, 2.0]\n"model.load_mass" = {entry}')
+        with pytest.raises(ScenarioError) as error:
+            load_sweep(write(tmp_path, text))
+        assert f"model.load_mass.{key}" in str(error.value) and "\n" not in str(error.value)
 
 
 def test_a_grid_is_the_cartesian_product_first_key_slowest(tmp_path: Path) -> None:

@@ -62,7 +62,11 @@ after anything but ``vehicles``, ``vehicles`` without one (but ``vehicles.count`
 index beyond the team are refused, each one line naming the key and what is allowed.
 
 **Scaling.** ``{scale = ...}`` in place of a value multiplies the variant's current value at
-the path (the base file's, else its parameter set's default) by a factor: ``[grid]``
+the path (the base file's, else its parameter set's default) by a factor; ``{scale = ...,
+of = "other.path"}`` multiplies the variant's value at another path instead (after every
+other value is written: ``"model.load_mass" = {scale = {uniform = [0.6, 1.4]}, of =
+"load.mass"}`` believes each drawn load 40 % lighter to 40 % heavier; its column is
+``model.load_mass/load.mass``): ``[grid]``
 ``{scale = [0.5, 1.0, 1.5]}`` (distinct factors), ``[random]`` ``{scale = {uniform = [0.5,
 1.5]}}`` (any distribution of the factor), ``[set]`` ``{scale = 1.2}``. A number is scaled, a
 list of numbers element by element (``payload.inertia`` scaled by 1.5 scales all three
@@ -135,6 +139,9 @@ _TEAM_SECTIONS = ("vehicles", "payload", "team")
 _TEAM_SIZE = Range(1, MAX_TEAM_SIZE)
 #: Appended to a scaled path's column in ``keys`` and ``results.csv``: its cells are factors.
 SCALE_SUFFIX = ":scale"
+#: Between a path and the one whose value its factor multiplies (``{scale = ..., of = ...}``),
+#: in its column: ``model.load_mass/load.mass``, the cells the factors.
+RATIO_SEPARATOR = "/"
 _FIXED_KEYS = {"name", "description", "controllers"}
 _DISTRIBUTIONS = ("uniform", "normal", "choice")
 
@@ -227,13 +234,17 @@ class _Path:
 @dataclass(frozen=True)
 class _Varied:
     """A path written by a table of the sweep: its value itself, or (``scale``) the factor its
-    current value is multiplied by; ``column`` names it in ``keys`` and ``results.csv``."""
+    current value -- or, with ``of``, another path's value -- is multiplied by; ``column``
+    names it in ``keys`` and ``results.csv``."""
 
     path: _Path
     scale: bool
+    of: _Path | None = None
 
     @property
     def column(self) -> str:
+        if self.of is not None:
+            return f"{self.path.text}{RATIO_SEPARATOR}{self.of.text}"
         return self.path.text + (SCALE_SUFFIX if self.scale else "")
 
 
@@ -266,11 +277,21 @@ def _value_spec(reader: TableReader, where: str, text: str, value: Any, team: bo
     """A table's entry: the path, and the value itself or, for ``{scale = ...}``, what
     follows ``scale`` (a factor, a list of factors, a distribution of factors)."""
     path = _parse_path(reader, where, text, team)
-    scale = isinstance(value, Mapping) and set(value) == {"scale"}
+    scale = isinstance(value, Mapping) and set(value) in ({"scale"}, {"scale", "of"})
     if scale and path.count:
         raise reader.fail(f"{where}.{text}", "cannot be scaled; allowed: the team sizes "
                           f"themselves, integers in {_TEAM_SIZE}")
-    return _Varied(path, scale), value["scale"] if scale else value
+    of = None
+    if scale and "of" in value:
+        named = value["of"]
+        if not isinstance(named, str):
+            raise reader.fail(f"{where}.{text}.of", f"{named!r} is not allowed; allowed: a "
+                              "key path (the value the factor multiplies)")
+        of = _parse_path(reader, f"{where}.{text}.of", named, team)
+        if of.count or of.overlaps(path):
+            raise reader.fail(f"{where}.{text}.of", f"{named!r} is not allowed; allowed: "
+                              "another key path than the scaled one, not vehicles.count")
+    return _Varied(path, scale, of), value["scale"] if scale else value
 
 
 def _number(value: Any) -> bool:
@@ -330,12 +351,25 @@ class _Writer:
                                    f"{len(tables) - 1}] (0-based) or vehicles[*]")
         return [(tables[path.vehicle], self.members[path.vehicle])]
 
+    def read(self, data: dict[str, Any], path: _Path, key: str) -> Any:
+        """The variant's current value at ``path`` (a ``[*]`` path: the first vehicle's)."""
+        table, owner = self._targets(data, path, key)[0]
+        current = table.get(path.key, getattr(owner, path.key, None))
+        if path.index is None:
+            return current
+        if not isinstance(current, (list, tuple)) or path.index >= len(current):
+            return None
+        return current[path.index]
+
     def write(self, data: dict[str, Any], varied: _Varied, value: Any, where: str) -> None:
         """Write ``value`` (or scale by it) at ``varied``'s path into ``data`` (in place)."""
         path, key = varied.path, f"{where}.{varied.column}"
         if path.count:
             self.team_size(data, value, where)
             return
+        if varied.of is not None:  # the factor on another path's value, written as a value
+            base = self.read(data, varied.of, key)
+            varied, value = _Varied(path, False), _scaled(self.reader, key, base, value)
         for table, owner in self._targets(data, path, key):
             if path.index is None:
                 current = table.get(path.key, getattr(owner, path.key, None))
@@ -526,16 +560,22 @@ _Write = tuple[str, _Varied, Any]  # (the sweep's table, the path, the value or 
 def _variant_table(writer: _Writer, base_data: Mapping[str, Any], fixed: list[_Write],
                    varied: list[_Write], duration: float | None) -> dict[str, Any]:
     """A variant's scenario table: the base file's with the team size (``vehicles.count``)
-    made first, then the ``[set]`` values, the duration override [s], the varied values."""
+    made first, then the ``[set]`` values, the duration override [s], the varied values,
+    and last the factors of other paths' values (``of``)."""
     data = copy.deepcopy(dict(base_data))
     sizes = [w for w in fixed + varied if w[1].path.count]
-    for where, entry, value in sizes + [w for w in fixed if not w[1].path.count]:
+    relative = [w for w in fixed + varied if w[1].of is not None]
+    for where, entry, value in sizes + [w for w in fixed if not w[1].path.count
+                                        and w[1].of is None]:
         writer.write(data, entry, value, where)
     if duration is not None:
         data["duration"] = duration
     for where, entry, value in varied:
-        if not entry.path.count:
+        if not entry.path.count and entry.of is None:
             writer.write(data, entry, value, where)
+    # the factors of another path's value last, when that value is the variant's own
+    for where, entry, value in relative:
+        writer.write(data, entry, value, where)
     return data
 
 
