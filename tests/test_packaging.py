@@ -68,10 +68,10 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_wheel_holds_every_package_and_the_scenario_and_sweep_files(wheel: Path) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert len(SCENARIO_FILES) == 16 and len(SWEEP_FILES) == 4  # 4 + wind_gust_estimated,
+    assert len(SCENARIO_FILES) == 16 and len(SWEEP_FILES) == 5  # 4 + wind_gust_estimated,
     # model_mismatch, load_toss, team_lift, team_plate, team_box_gust, team_figure_eight(_fast),
     # team_rated_cables, forest, window, warehouse;
-    # load, gust, model and team robustness
+    # load, gust, model and team robustness, identification_class
     assert {f"slung_drake/scenarios/{name}" for name in SCENARIO_FILES} <= names
     assert {f"slung_drake/sweeps/{name}" for name in SWEEP_FILES} <= names
     packages = {p.relative_to(ROOT).as_posix() for p in (ROOT / "slung_drake").rglob("__init__.py")}
