@@ -278,6 +278,8 @@ _STARTS = tuple(start for start, _ in MEASURED_LAYOUT.values())
 _SIZES = tuple(size for _, size in MEASURED_LAYOUT.values())
 _POSITION, _ATTITUDE, _ACCELERATION, _CABLE = (
     list(MEASURED_LAYOUT).index(c) for c in ("position", "attitude", "acceleration", "cable"))
+#: The accelerometer's place in an update's ``new`` and ``ages``.
+ACCELERATION_CHANNEL = _ACCELERATION
 
 
 #: A model-based channel (accelerometer, cable encoder) whose innovation is beyond this many of

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from slung_drake.estimation.kalman import MEASURED_LAYOUT
+from slung_drake.estimation.kalman import MEASURED_LAYOUT, NUM_MEASURED
 from slung_drake.layouts import NUM_PREDICTION_STATES, PredictionState
 from slung_drake.physics.dynamics import NUM_DISTURBANCES, load_depth
 from slung_drake.physics.frames import to_body
@@ -56,6 +56,9 @@ _VX = int(PredictionState.VX)
 _R, _S = int(PredictionState.R), int(PredictionState.S)
 _STARTS = tuple(start for start, _ in MEASURED_LAYOUT.values())
 _POSITION, _ATTITUDE, _ACCELERATION, _CABLE = range(4)
+#: Where a window's measured rows (and its variance) hold the accelerometer's body z, after
+#: the EKF's :data:`~slung_drake.estimation.kalman.MEASURED_LAYOUT` (NaN: none).
+VERTICAL = NUM_MEASURED
 
 
 @njit(cache=True, error_model="numpy")
@@ -93,13 +96,17 @@ def _seeds(x, c, kinds, M, m, l, columns):
 def _measurements(X, U, D, ms, ls, u, measured, ages, new, variance, M, g):
     """The residuals (rows,), their derivatives (rows, columns - 1) along the seeds and the
     variances (rows,) of one step's measurements predicted from the seeded columns X: the
-    EKF's models (:func:`slung_drake.estimation.kalman.filter_update`)."""
+    EKF's models (:func:`slung_drake.estimation.kalman.filter_update`), and where
+    ``measured`` has a finite tenth entry (:data:`VERTICAL`) with a new accelerometer sample,
+    the accelerometer's body z as well (the EKF does not use it)."""
     columns = X.shape[1]
-    rows = 0
-    sizes = (3, 2, 2, 2)
+    vertical = (new[_ACCELERATION] and measured.size > VERTICAL
+                and np.isfinite(measured[VERTICAL]))
+    rows = 1 if vertical else 0
+    sizes = (3, 2, 3 if vertical else 2, 2)
     for channel in range(4):
         if new[channel]:
-            rows += sizes[channel]
+            rows += sizes[channel] - (1 if channel == _ACCELERATION and vertical else 0)
     residual = np.empty(rows)
     J = np.zeros((rows, columns - 1))
     var = np.empty(rows)
@@ -125,6 +132,8 @@ def _measurements(X, U, D, ms, ls, u, measured, ages, new, variance, M, g):
                 body = to_body((phi, X[_THETA, col], 0.0 * phi),
                                (F[_VX, col], F[_VX + 1, col], F[_VX + 2, col] - g))
                 predicted[row, col], predicted[row + 1, col] = body[0], body[1]
+                if vertical:
+                    predicted[row + 2, col] = body[2]
             else:
                 phi, r, s_ = X[_PHI, col], X[_R, col], X[_S, col]
                 bx, by, bz = to_body((phi, X[_THETA, col], 0.0 * phi),
@@ -132,8 +141,9 @@ def _measurements(X, U, D, ms, ls, u, measured, ages, new, variance, M, g):
                 predicted[row, col] = np.arctan(bx / bz)
                 predicted[row + 1, col] = np.arctan(by / bz)
         for i in range(size):
-            residual[row + i] = measured[start + i] - predicted[row + i, 0].real
-            var[row + i] = variance[start + i]
+            at = VERTICAL if channel == _ACCELERATION and i == 2 else start + i
+            residual[row + i] = measured[at] - predicted[row + i, 0].real
+            var[row + i] = variance[at]
             for col in range(1, columns):
                 J[row + i, col - 1] = -predicted[row + i, col].imag / COMPLEX_STEP
         row += size
@@ -351,8 +361,11 @@ def solve(window: Window, iterations: int = 3, tolerance: float = 1e-3,
     covariance = np.zeros((wanted.size, wanted.size))
     covariance[np.ix_(inside, inside)] = 0.5 * (block + block.T)
     sizes = np.array([3, 2, 2, 2])  # rows of each channel (_measurements)
-    residuals = (int((window.new[:N * window.K + 1] * sizes).sum()) + _NX * N
-                 + window.arrival()[0].size)
+    new = window.new[:N * window.K + 1]
+    residuals = int((new * sizes).sum()) + _NX * N + window.arrival()[0].size
+    if window.measured.shape[1] > VERTICAL:  # the accelerometer's body z where there is one
+        residuals += int((new[:, _ACCELERATION]
+                          & np.isfinite(window.measured[:N * window.K + 1, VERTICAL])).sum())
     return MheResult(nodes, c, covariance, cost, taken, residuals)
 
 

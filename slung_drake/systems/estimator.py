@@ -219,8 +219,7 @@ class SlungLoadEstimator(LeafSystem):
             per_node, nodes, every = params.mhe_steps()
             self._mhe = dict(per_node=per_node, nodes=nodes, every=every,
                              defect_weight=1.0 / self._defect_variance(per_node * self.period),
-                             variance=self._measurement_variance(
-                                 params.mhe_specific_force_sigma),
+                             variance=self._mhe_variance(),
                              records=[], last_time=-math.inf, solve_times=[], solution={},
                              recorded=0, marginal=None, rejected=0, rejected_last=False)
 
@@ -253,6 +252,14 @@ class SlungLoadEstimator(LeafSystem):
             if channel in self.channels:
                 variance[start:start + size] = sigma[channel] ** 2
         return variance
+
+    def _mhe_variance(self) -> np.ndarray:
+        """The window's measurement variances (10,): the EKF's layout with the MHE's model
+        error of the accelerometer, and the accelerometer's body z after it
+        (:data:`slung_drake.estimation.mhe.VERTICAL`) with the same."""
+        variance = self._measurement_variance(self.params.mhe_specific_force_sigma)
+        start, _ = kalman.MEASURED_LAYOUT["acceleration"]
+        return np.append(variance, variance[start])
 
     def _process_noise(self) -> np.ndarray:
         """Continuous process-noise densities squared (18,), per state (class docstring)."""
@@ -330,14 +337,17 @@ class SlungLoadEstimator(LeafSystem):
         P0 = context.get_discrete_state(self._covariance).value().reshape(
             self.size, self.size).copy()
         command = self._u.Eval(context)
+        vertical = math.nan  # the accelerometer's body z, for the MHE (the EKF uses x, y)
+        if self._mhe is not None and new[kalman.ACCELERATION_CHANNEL]:
+            vertical = float(self._inputs["acceleration"].Eval(context)[2])
         if self._mhe is None:
             z, P = kalman.filter_update(
                 z0, P0, command, gyro[:3], math.isfinite(gyro[-1]), measured, ages, new,
                 self._variance, self._q_dt, self.period, t > estimate_time, self.size,
                 self._kinds, *self._constants)
         else:
-            z, P = self._moving_horizon(z0, P0, command, gyro, measured, ages, new, t,
-                                        t > estimate_time)
+            z, P = self._moving_horizon(z0, P0, command, gyro, np.append(measured, vertical),
+                                        ages, new, t, t > estimate_time)
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(P))):
             # A diverged update (seen when an identified cable is driven far from the truth
             # and the load's offset crosses its sphere) is dropped: the estimate and its
@@ -359,8 +369,10 @@ class SlungLoadEstimator(LeafSystem):
                         new: np.ndarray, t: float, predict: bool
                         ) -> tuple[np.ndarray, np.ndarray]:
         """The EKF's update with the MHE (:mod:`slung_drake.estimation.mhe`): the correction,
-        the step recorded (prior, measurements, input), and every ``mhe_rate`` the window's
-        solution replacing the corrected state and covariance, then the prediction.
+        the step recorded (prior, measurements with the accelerometer's body z appended,
+        input), and every ``mhe_rate`` the window's identified parameters and their
+        covariance put into the corrected estimate (:meth:`_solve_window`), then the
+        prediction.
 
         The records live on the system, not in its context: one flight per estimator at a
         time (a flight that starts earlier than the last record clears them)."""
@@ -375,7 +387,8 @@ class SlungLoadEstimator(LeafSystem):
         state["last_time"] = t
         use_gyro = math.isfinite(gyro[-1])
         z, P = kalman.filter_update(
-            z0, P0, command, gyro[:3], use_gyro, measured, ages, new, self._variance,
+            z0, P0, command, gyro[:3], use_gyro, measured[:kalman.NUM_MEASURED], ages, new,
+            self._variance,
             self._q_dt, self.period, False,
             # the parameters held (the MHE's) unless its last solve was rejected
             self.size if state["rejected_last"] else NUM_ESTIMATED, self._kinds,
