@@ -106,13 +106,15 @@ def _consistency(run, truth: np.ndarray, k: float) -> np.ndarray:
     return np.mean(np.abs(value[late] - truth) <= k * sigma[late], axis=0)
 
 
-@pytest.mark.parametrize("controller", ["nmpc", "lqr"])
-def test_the_mhe_identifies_the_long_cable_with_honest_sigmas(controller) -> None:
-    """1.0 kg on 1.8 m (the EKF ends 23 cm short): the mass within 3 % and the cable within
-    3 cm at the end (measured +0.0 %, -1.9 / -0.9 cm, sigma 5 cm: the swing is damped within
-    2 s), the truth inside 3 sigma on 95 % and inside 1 sigma on half of the samples after
-    3 s (measured 100 % both), no stop."""
-    run, truth = _flown("long", controller)
+@pytest.mark.parametrize("name, controller", [("long", "nmpc"), ("long", "lqr"),
+                                              ("heavy", "nmpc")])
+def test_the_mhe_identifies_issue_31_s_flights_with_honest_sigmas(name, controller) -> None:
+    """1.0 kg on 1.8 m (the EKF ends 23 cm short) and 1.9 kg on 1.1 m under the NMPC (which
+    fell flying the prior at its thrust limit before the accelerometer's body z was in the
+    window): the mass within 3 % and the cable within 3 cm at the end (measured 0.0 %; +0.0,
+    +0.3 and -0.3 cm with sigmas of 3.7, 3.8 and 1.3 cm), the truth inside 3 sigma on 95 % and
+    inside 1 sigma on half of the samples after 3 s (measured 100 % both), no stop."""
+    run, truth = _flown(name, controller)
     assert run.stopped is None
     value = run.result["load_parameters"][-1]
     assert abs(value[0] - truth[0]) <= 0.03 * truth[0]
@@ -123,9 +125,9 @@ def test_the_mhe_identifies_the_long_cable_with_honest_sigmas(controller) -> Non
 
 def test_the_heavy_load_under_the_lqr_is_identified_inside_three_sigma() -> None:
     """1.9 kg on 1.1 m under the LQR, whose first second saturates the motors: the mass
-    within 3 %, the cable within 3 cm (measured +0.3 %, +2.8 cm), the truth inside 3 sigma
-    after 3 s (measured 100 %); not inside 1 sigma (3 %: the cable's sigma, 2.2 cm, is below
-    its error; docs/estimation.md#measured-across-the-class)."""
+    within 3 %, the cable within 3 cm (measured +0.0 %, +1.6 cm), the truth inside 3 sigma
+    after 3 s (measured 100 %); not inside 1 sigma (the cable's sigma, 1.2 cm, is below its
+    error: docs/estimation.md#measured-across-the-class)."""
     run, truth = _flown("heavy", "lqr")
     assert run.stopped is None
     value = run.result["load_parameters"][-1]
