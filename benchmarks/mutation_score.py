@@ -1,61 +1,73 @@
-"""Single-token mutation testing of the physics and reporting formulas.
+"""Single-token mutation testing of the physics, control, estimation and metrics modules.
 
-    python benchmarks/mutation_score.py                 # every mutant (about 40 minutes)
-    python benchmarks/mutation_score.py --every 4       # every 4th mutation site of each file
-    python benchmarks/mutation_score.py --list          # the mutants, none run
-    python benchmarks/mutation_score.py --file slung_drake/simulation/metrics.py   # one file's
-    mutants
+    python benchmarks/mutation_score.py --coverage       # the line -> tests map (one suite run)
+    python benchmarks/mutation_score.py                  # every mutant, 2 jobs (resumes)
+    python benchmarks/mutation_score.py --module slung_drake.physics --jobs 2
+    python benchmarks/mutation_score.py --file slung_drake/simulation/metrics.py
+    python benchmarks/mutation_score.py --list           # the mutants and their tests, none run
+    python benchmarks/mutation_score.py --report         # the tables from the results, none run
 
-A *mutant* changes one token inside the functions listed in :data:`TARGETS`: an arithmetic
-operator (``+`` and ``-``, ``*`` and ``/``, ``**`` to ``*``), a comparison (``<`` and ``<=``,
-``>`` and ``>=``, ``==`` and ``!=``) or a number (``0`` to ``1``, any other ``n`` to ``n + 1``,
-so an index points at another component). Each mutant is written into a copy of the package
-(the worktree is never changed) and the tests that own the file are run against it with
-``pytest -x``; the mutant is *caught* when they fail (or do not finish within
-:data:`TIMEOUT_S`). The score is caught / mutants, per file and overall; the mutants that
-survived are listed (some are equivalent: the change cannot alter any result, e.g. ``0.0 * x``
-made ``1.0 * x`` where x is 0 by construction, or a bound's ``<`` made ``<=``).
+A *site* is one token inside the body of any function (docstrings excluded) of the modules of
+:data:`TARGETS`: an arithmetic operator (``+`` and ``-``, ``*`` and ``/``, ``**`` to ``*``), a
+comparison (``<`` and ``<=``, ``>`` and ``>=``, ``==`` and ``!=``) or a number (``0`` to ``1``,
+any other ``n`` to ``n + 1``, so an index points at another component); a change that is not
+valid Python (``f(*args)`` made ``f(/args)``) is no site. Each *mutant* (one site changed) is
+written into a worker's own copy of the package (the worktree is never changed) and the tests
+that cover the site's statement run against it with ``pytest -x``; the mutant is *caught* when
+they fail (or do not finish within their time limit), and *survives* when they pass or when no
+test covers the site ("not covered").
+
+Which tests cover which line: ``--coverage`` runs the whole suite once under coverage.py with
+per-test contexts (pytest-cov's ``--cov-context=test``) and ``NUMBA_DISABLE_JIT=1``, so that
+the lines inside the ``@njit`` kernels are seen too; a line run while a test's fixtures were
+set up (a module-scoped flight) counts for every later test of that file, which may check the
+flight. Tests that fail under ``NUMBA_DISABLE_JIT=1`` are kept out of the map and listed.
+
+Speed: ``--jobs`` worker processes (``concurrent.futures``), each with one copy of the package
+and its own ``NUMBA_CACHE_DIR``, kept across its mutants: only the mutated module's kernels and
+those of the modules that import it (when the mutant is inside a kernel, which they may have
+compiled in) are set aside and recompiled, the rest load from the warm cache. Each mutant's
+tests run file by file, the cheapest first, and stop at the first failure.
+
+Results: one JSON line per mutant, appended to ``--results`` as each finishes; a run that is
+stopped resumes where it was (a mutant whose file changed since is run again).
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import concurrent.futures
+import datetime
+import hashlib
 import io
+import json
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 import tokenize
-from dataclasses import dataclass
+import xml.etree.ElementTree as ElementTree
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-#: Wall-clock limit of one mutant's tests [s]: a mutant that makes them hang is caught.
-TIMEOUT_S = 600.0
-KNOWN = "tests/test_known_answers.py"
-#: file -> (the functions whose tokens are mutated, the tests run against each mutant)
-TARGETS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "slung_drake/physics/aero.py": (("drag_gain", "gained_drag", "drag_force"),
-                            (KNOWN, "tests/test_aero.py")),
-    "slung_drake/physics/rotor.py": (("rotor_positions", "rotor_wrench", "__post_init__"),
-                                     (KNOWN,)),
-    "slung_drake/physics/dynamics.py": (("thrust_direction", "load_depth", "load_offset",
-                                 "load_positions", "cable_coupling", "rhs_components"),
-                                (KNOWN, "tests/test_dynamics.py")),
-    "slung_drake/simulation/metrics.py": (("rmsd", "settling_time", "_violations", "_ms",
-                                "compute_metrics", "_estimation_errors"),
-                               (KNOWN, "tests/test_metrics.py")),
-    "slung_drake/sweep/report.py": (("is_success", "_number", "_quantiles", "summary_table"),
-                                    (KNOWN,)),
-    "slung_drake/systems/slung_load.py": (("_coupling",), (KNOWN,)),
-    "slung_drake/systems/quadrotor.py": (("_wrench",), (KNOWN,)),
-    "slung_drake/params/physical.py": (("disc_area", "torque_coeff", "thrust_constant",
-                                        "torque_constant", "blade_inertia", "lock_number"),
-                                       (KNOWN,)),
-}
+#: The coverage map and the default results file (git-ignored).
+STATE = ROOT / ".mutation"
+COVERAGE_MAP = STATE / "coverage.json"
+RESULTS = STATE / "results.jsonl"
+#: The mutated modules, in the order they are run (the most important first).
+TARGETS = ("slung_drake/physics", "slung_drake/simulation/metrics.py", "slung_drake/estimation",
+           "slung_drake/control/allocation.py", "slung_drake/control/nmpc",
+           "slung_drake/control", "slung_drake/simulation/team_metrics.py")
+#: A mutant's time limit: TIME_BASE_S (and COMPILE_S more when kernels recompile) plus
+#: TIME_FACTOR x its tests' time in the map's run (a mutant that makes them hang is caught).
+TIME_BASE_S = 45.0
+COMPILE_S = 60.0
+TIME_FACTOR = 3.0
 _SWAPS = {"+": "-", "-": "+", "*": "/", "/": "*", "**": "*", "<": "<=", "<=": "<",
           ">": ">=", ">=": ">", "==": "!=", "!=": "=="}
 
@@ -69,6 +81,13 @@ class Mutant:
     column: int
     original: str
     replacement: str
+    kernel: bool  # inside an @njit function: the modules importing this one recompile too
+    source: str  # sha256 of the unmutated file: a result is stale once the file changed
+
+    @property
+    def key(self) -> str:
+        return (f"{self.file}:{self.line}:{self.column}:{self.original}:{self.replacement}:"
+                f"{self.source[:16]}")
 
     def apply(self, source: str) -> str:
         lines = source.splitlines(keepends=True)
@@ -82,35 +101,69 @@ class Mutant:
         return f"{self.file}:{self.line}: {self.original!r} -> {self.replacement!r}"
 
 
+# --- the sites --------------------------------------------------------------------------------
+
+def target_files(chosen: tuple[str, ...] = TARGETS) -> list[str]:
+    """The .py files of ``chosen`` (folders recursively), each once, in order."""
+    files: list[str] = []
+    for target in chosen:
+        path = ROOT / target
+        found = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        files += [str(p.relative_to(ROOT)) for p in found if str(p.relative_to(ROOT)) not in files]
+    return files
+
+
+def _docstring_lines(node: ast.AST) -> set[int]:
+    body = getattr(node, "body", None)
+    if (isinstance(body, list) and body and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str)):
+        return set(range(body[0].lineno, body[0].end_lineno + 1))
+    return set()
+
+
+def _is_kernel(node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    for decorator in node.decorator_list:
+        target = decorator.func if isinstance(decorator, ast.Call) else decorator
+        name = target.attr if isinstance(target, ast.Attribute) else getattr(target, "id", "")
+        if name in ("njit", "jit", "vectorize", "guvectorize", "register_jitable", "overload"):
+            return True
+    return False
+
+
+def _has_kernels(file: str) -> bool:
+    """Whether ``file`` has numba kernels (compiled when its tests first call them)."""
+    return bool(re.search(r"^\s*@(njit|jit|numba\.)", (ROOT / file).read_text("utf-8"), re.M))
+
+
 def _number_mutation(text: str) -> str | None:
     try:
         value = int(text, 0) if text.isdigit() else float(text)
-    except ValueError:  # complex or other literals: not in these formulas
+    except ValueError:  # complex literals
         return None
     return repr(type(value)(1) if value == 0 else value + 1)
 
 
-def _function_lines(tree: ast.Module, names: tuple[str, ...]) -> set[int]:
-    """The lines of the bodies (docstrings excepted) of the functions named ``names``."""
-    lines: set[int] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name in names:
-            body = node.body
-            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
-                body = body[1:]
-            for statement in body:
-                lines.update(range(statement.lineno, statement.end_lineno + 1))
-    return lines
-
-
-def mutants(file: str, functions: tuple[str, ...]) -> list[Mutant]:
-    """Every single-token mutant of ``file`` inside ``functions`` (module docstring)."""
+def mutants(file: str) -> list[Mutant]:
+    """Every valid single-token mutant of the function bodies of ``file``."""
     source = (ROOT / file).read_text(encoding="utf-8")
-    lines = _function_lines(ast.parse(source), functions)
+    digest = hashlib.sha256(source.encode()).hexdigest()
+    tree = ast.parse(source)
+    body: set[int] = set()
+    kernel: set[int] = set()
+    docs = _docstring_lines(tree)
+    for node in ast.walk(tree):
+        docs |= _docstring_lines(node) if isinstance(
+            node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) else set()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for statement in node.body:
+                body.update(range(statement.lineno, statement.end_lineno + 1))
+            if _is_kernel(node):
+                kernel.update(range(node.lineno, node.end_lineno + 1))
+    body -= docs
     found = []
     for token in tokenize.generate_tokens(io.StringIO(source).readline):
         row, column = token.start
-        if row not in lines:
+        if row not in body:
             continue
         if token.type == tokenize.OP and token.string in _SWAPS:
             replacement = _SWAPS[token.string]
@@ -118,75 +171,421 @@ def mutants(file: str, functions: tuple[str, ...]) -> list[Mutant]:
             replacement = _number_mutation(token.string)
         else:
             continue
-        if replacement is not None:
-            found.append(Mutant(file, row, column, token.string, replacement))
+        if replacement is None:
+            continue
+        mutant = Mutant(file, row, column, token.string, replacement, row in kernel, digest)
+        if token.string in ("*", "**"):  # the only swaps that can make invalid Python
+            try:
+                compile(mutant.apply(source), file, "exec")
+            except SyntaxError:  # f(*args) made f(/args): not a program
+                continue
+        found.append(mutant)
     return found
 
 
-def caught(mutant: Mutant, copy: Path, tests: tuple[str, ...]) -> bool:
-    """Whether ``tests`` fail with ``mutant`` written into the package copy at ``copy``."""
-    target = copy / mutant.file
-    original = target.read_text(encoding="utf-8")
-    target.write_text(mutant.apply(original), encoding="utf-8")
-    env = {**os.environ, "PYTHONPATH": str(copy), "OPENBLAS_NUM_THREADS": "1"}
+def _statement_lines(tree: ast.Module, line: int) -> range:
+    """The lines of the innermost statement holding ``line`` (a compound one's header only):
+    coverage records a multi-line statement on any of its lines."""
+    best: ast.stmt | None = None
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.stmt) and node.lineno <= line <= node.end_lineno
+                and (best is None or node.lineno >= best.lineno
+                     and node.end_lineno <= best.end_lineno)):
+            best = node
+    if best is None:
+        return range(line, line + 1)
+    inner = [s.lineno for f in ("body", "orelse", "finalbody", "handlers")
+             for s in getattr(best, f, []) or []]
+    end = min(inner) - 1 if inner and min(inner) > line else best.end_lineno
+    return range(best.lineno, max(end, line) + 1)
+
+
+def _module_name(file: str) -> str:
+    return file.removesuffix(".py").removesuffix("/__init__").replace("/", ".")
+
+
+def importers(files: list[str]) -> dict[str, set[str]]:
+    """file -> every package file that imports it, directly or through others."""
+    package = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "slung_drake").rglob("*.py"))]
+    by_module = {_module_name(f): f for f in package}
+    imported_by: dict[str, set[str]] = {f: set() for f in package}
+    for file in package:
+        module = _module_name(file)
+        for node in ast.walk(ast.parse((ROOT / file).read_text(encoding="utf-8"))):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parts = module.split(".")
+                    parts = parts[:len(parts) - node.level + file.endswith("__init__.py")]
+                    base = ".".join(parts + ([base] if base else []))
+                names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+            for name in names:
+                if name in by_module and by_module[name] != file:
+                    imported_by[by_module[name]].add(file)
+    closure: dict[str, set[str]] = {}
+    for file in files:
+        seen, todo = set(), [file]
+        while todo:
+            for other in imported_by.get(todo.pop(), ()):
+                if other not in seen:
+                    seen.add(other)
+                    todo.append(other)
+        closure[file] = seen
+    return closure
+
+
+# --- the coverage map -------------------------------------------------------------------------
+
+def _commit() -> str:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                          capture_output=True, text=True).stdout.strip()
+
+
+def _junit_tests(path: Path) -> tuple[dict[str, float], list[str]]:
+    """The node ids of a junit (xunit1) file in run order with their times, and the failed."""
+    durations: dict[str, float] = {}
+    failed = []
+    for case in ElementTree.parse(path).iter("testcase"):
+        file = case.get("file", "")
+        module = file.removesuffix(".py").replace("/", ".")
+        classes = case.get("classname", "").removeprefix(module).strip(".")
+        node = "::".join([file, *([classes] if classes else []), case.get("name", "")])
+        durations[node] = durations.get(node, 0.0) + float(case.get("time", 0.0))
+        if case.find("failure") is not None or case.find("error") is not None:
+            failed.append(node)
+    return durations, failed
+
+
+def build_coverage_map(jobs: int) -> None:
+    """Run the suite once under coverage with per-test contexts; write COVERAGE_MAP."""
+    STATE.mkdir(exist_ok=True)
+    data_file = STATE / "coverage-data"
+    for stale in STATE.glob("coverage-data*"):
+        stale.unlink()
+    rc = STATE / "coveragerc"
+    rc.write_text(f"[run]\nsource = slung_drake\ndata_file = {data_file}\n", encoding="utf-8")
+    junit = STATE / "junit.xml"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1",
+           "NUMBA_DISABLE_JIT": "1", "PYTHONSAFEPATH": "1"}
+    start = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-P", "-m", "pytest", "-q", "-p", "no:cacheprovider",
+         *(["-n", str(jobs), "--dist", "loadfile"] if jobs > 1 else ["-p", "no:xdist"]),
+         "--cov=slung_drake", f"--cov-config={rc}", "--cov-context=test", "--cov-report=",
+         f"--junitxml={junit}", "-o", "junit_family=xunit1"], cwd=ROOT, env=env)
+    write_coverage_map(data_file, junit, time.perf_counter() - start)
+
+
+def write_coverage_map(data_file: Path, junit: Path, seconds: float) -> None:
+    """The coverage data and junit file of a suite run as COVERAGE_MAP: line -> tests."""
+    from coverage import CoverageData
+
+    durations, failed = _junit_tests(junit)
+    order = list(durations)
+    index = {node: i for i, node in enumerate(order)}
+    data = CoverageData(basename=str(data_file))
+    data.read()
+    lines: dict[str, dict[str, list[int]]] = {}
+    wanted = set(target_files())
+    for measured in data.measured_files():
+        file = os.path.relpath(measured, ROOT)
+        if file not in wanted:
+            continue
+        by_line: dict[str, list[int]] = {}
+        for line, contexts in data.contexts_by_lineno(measured).items():
+            tests: set[int] = set()
+            for context in contexts:
+                node, _, phase = context.rpartition("|")
+                if node not in index:
+                    continue
+                tests.add(index[node])
+                if phase == "setup":  # a fixture (a flight) that later tests may check
+                    test_file = node.split("::")[0]
+                    tests.update(i for i in range(index[node], len(order))
+                                 if order[i].startswith(test_file + "::"))
+            if tests:
+                by_line[str(line)] = sorted(tests)
+        lines[file] = by_line
+    sources = {f: hashlib.sha256((ROOT / f).read_bytes()).hexdigest() for f in wanted}
+    COVERAGE_MAP.write_text(json.dumps({
+        "date": datetime.date.today().isoformat(), "commit": _commit(),
+        "seconds": round(seconds, 1), "tests": order,
+        "durations": [round(durations[n], 3) for n in order], "failed": failed,
+        "sources": sources, "lines": lines}), encoding="utf-8")
+    print(f"coverage map: {len(order)} tests ({len(failed)} failed under NUMBA_DISABLE_JIT=1, "
+          f"left out) in {seconds / 60:.1f} min -> {COVERAGE_MAP}")
+    for node in failed:
+        print(f"  failed: {node}")
+
+
+class Selection:
+    """The tests each mutant runs, from the coverage map."""
+
+    def __init__(self, path: Path = COVERAGE_MAP) -> None:
+        if not path.exists():
+            raise SystemExit(f"no coverage map at {path}: run with --coverage first")
+        self.map = json.loads(path.read_text(encoding="utf-8"))
+        self.tests = self.map["tests"]
+        self.durations = self.map["durations"]
+        self.failed = {self.tests.index(n) for n in self.map["failed"]}
+        self._trees: dict[str, ast.Module] = {}
+
+    def tests_for(self, mutant: Mutant) -> list[str]:
+        """The node ids covering the mutant's statement: file by file, cheapest file first."""
+        if self.map["sources"].get(mutant.file) != mutant.source:
+            raise SystemExit(f"{mutant.file} changed since the coverage map: run --coverage")
+        if mutant.file not in self._trees:
+            self._trees[mutant.file] = ast.parse((ROOT / mutant.file).read_text("utf-8"))
+        by_line = self.map["lines"].get(mutant.file, {})
+        chosen: set[int] = set()
+        for line in _statement_lines(self._trees[mutant.file], mutant.line):
+            chosen.update(by_line.get(str(line), ()))
+        chosen -= self.failed
+        files: dict[str, list[int]] = {}
+        for i in sorted(chosen):
+            files.setdefault(self.tests[i].split("::")[0], []).append(i)
+        ordered = sorted(files.values(), key=lambda ids: sum(self.durations[i] for i in ids))
+        return [self.tests[i] for ids in ordered for i in ids]
+
+    def seconds(self, tests: list[str]) -> float:
+        index = {n: i for i, n in enumerate(self.tests)}
+        return sum(self.durations[index[n]] for n in tests)
+
+
+# --- one mutant, in a worker ------------------------------------------------------------------
+
+_SLOT: Path | None = None
+_RUNS = 0
+
+
+def _start_worker(base: str) -> None:
+    """A worker's copy of the package and its numba cache, kept across its mutants."""
+    global _SLOT
+    _SLOT = Path(tempfile.mkdtemp(prefix="worker-", dir=base))
+    shutil.copytree(ROOT / "slung_drake", _SLOT / "slung_drake",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    (_SLOT / "numba").mkdir()
+    imported = subprocess.run(
+        [sys.executable, "-P", "-c", "import slung_drake; print(slung_drake.__file__)"],
+        cwd=ROOT, env=_env(), capture_output=True, text=True, check=True).stdout.strip()
+    if not imported.startswith(str(_SLOT)):
+        raise SystemExit(f"the tests would import {imported}, not the mutated copy")
+
+
+def _env() -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(_SLOT), "OPENBLAS_NUM_THREADS": "1",
+           "NUMBA_CACHE_DIR": str(_SLOT / "numba"),
+           "PYTHONSAFEPATH": "1"}  # subprocesses (python -m ...) import the copy too
+    env.pop("NUMBA_DISABLE_JIT", None)
+    return env
+
+
+def _cache_files(file: str) -> list[Path]:
+    """The numba cache files of ``file``'s kernels in this worker's cache (numba's layout)."""
+    folder = os.path.dirname(os.path.abspath(_SLOT / file))
+    sub = f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
+    return list((_SLOT / "numba" / sub).glob(f"{Path(file).stem}.*"))
+
+
+def run_mutant(mutant: Mutant, tests: list[str], timeout: float,
+               recompiled: list[str]) -> dict:
+    """Run ``tests`` against ``mutant`` in this worker's copy; the result record."""
+    global _RUNS
+    _RUNS += 1
+    target = _SLOT / mutant.file
+    original = target.read_bytes()
+    stat = target.stat()
+    aside = _SLOT / "aside"
+    aside.mkdir(exist_ok=True)
+    moved = []
+    for file in recompiled:  # set aside the kernels the mutant changes; restored afterwards
+        for path in _cache_files(file):
+            moved.append((path, aside / path.name))
+            path.rename(aside / path.name)
+    target.write_text(mutant.apply(original.decode("utf-8")), encoding="utf-8")
+    # A new whole-second mtime: a stale .pyc of an earlier mutant of the same size is not used.
+    os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns + _RUNS * 10**9))
+    start = time.perf_counter()
+    record = {**asdict(mutant), "key": mutant.key, "tests": len(tests), "failed": None}
     try:
-        # -P: the working folder (the worktree) is not put before PYTHONPATH (the copy).
-        result = subprocess.run(
+        done = subprocess.run(
             [sys.executable, "-P", "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-             "-p", "no:xdist", *tests], cwd=ROOT, env=env, capture_output=True,
-            timeout=TIMEOUT_S)
-        return result.returncode != 0
+             "-p", "no:xdist", *tests], cwd=ROOT, env=_env(), capture_output=True, text=True,
+            timeout=timeout)
+        failure = re.search(r"^(?:FAILED|ERROR) (\S+)", done.stdout, re.MULTILINE)
+        record["failed"] = failure.group(1) if failure else None
+        if done.returncode in (1, 2, 3):  # failed, collection error, internal error
+            record["status"] = "caught"
+        elif done.returncode == 0:
+            record["status"] = "survived"
+        else:  # 4 usage error (a test not found), 5 none collected: the tool's fault
+            record["status"] = "error"
+            record["output"] = (done.stdout + done.stderr)[-2000:]
     except subprocess.TimeoutExpired:
-        return True
+        record["status"] = "caught"
+        record["failed"] = f"timeout {timeout:.0f} s"
     finally:
-        target.write_text(original, encoding="utf-8")
+        record["seconds"] = round(time.perf_counter() - start, 2)
+        target.write_bytes(original)
+        os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+        for file in recompiled:  # the mutant's kernels go, the unmutated ones come back
+            for path in _cache_files(file):
+                path.unlink()
+        for path, kept in moved:
+            kept.rename(path)
+    return record
+
+
+# --- the run ----------------------------------------------------------------------------------
+
+def read_results(path: Path) -> dict[str, dict]:
+    results = {}
+    if path.exists():
+        for line in path.read_text(encoding="utf-8").splitlines():
+            if line.strip():
+                try:
+                    record = json.loads(line)
+                except json.JSONDecodeError:  # a line cut short by a killed run
+                    continue
+                if record.get("status") != "error":
+                    results[record["key"]] = record
+    return results
+
+
+def _clock(seconds: float) -> str:
+    seconds = int(seconds)
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+
+
+def run(chosen: list[Mutant], selection: Selection, jobs: int, results_path: Path) -> None:
+    done = read_results(results_path)
+    todo = [m for m in chosen if m.key not in done]
+    print(f"{len(chosen)} mutants, {len(chosen) - len(todo)} already done, {len(todo)} to run "
+          f"on {jobs} workers", flush=True)
+    spread = importers(sorted({m.file for m in todo}))
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    caught = total = 0
+    start = time.perf_counter()
+    with (tempfile.TemporaryDirectory(prefix="mutation-") as base,
+          results_path.open("a", encoding="utf-8") as out,
+          concurrent.futures.ProcessPoolExecutor(jobs, initializer=_start_worker,
+                                                 initargs=(base,)) as pool):
+        futures = {}
+        for mutant in todo:
+            tests = selection.tests_for(mutant)
+            if not tests:
+                record = {**asdict(mutant), "key": mutant.key, "tests": 0, "failed": None,
+                          "status": "not covered", "seconds": 0.0}
+                future: concurrent.futures.Future = concurrent.futures.Future()
+                future.set_result(record)
+            else:
+                recompiled = [mutant.file] + (sorted(spread[mutant.file]) if mutant.kernel
+                                              else [])
+                timeout = (TIME_BASE_S + COMPILE_S * any(map(_has_kernels, recompiled))
+                           + TIME_FACTOR * selection.seconds(tests))
+                future = pool.submit(run_mutant, mutant, tests, timeout, recompiled)
+            futures[future] = mutant
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                record = future.result()
+                record["date"] = datetime.datetime.now().isoformat(timespec="seconds")
+                record["commit"] = _commit()
+                out.write(json.dumps(record) + "\n")
+                out.flush()
+                os.fsync(out.fileno())
+                total += 1
+                caught += record["status"] == "caught"
+                elapsed = time.perf_counter() - start
+                eta = elapsed / total * (len(todo) - total)
+                print(f"[{total}/{len(todo)}] caught {caught}, elapsed {_clock(elapsed)}, "
+                      f"eta {_clock(eta)}: {futures[future]} {record['status']} "
+                      f"({record['tests']} tests, {record['seconds']:.1f} s"
+                      f"{', ' + record['failed'] if record['failed'] else ''})", flush=True)
+        except KeyboardInterrupt:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def report(chosen: list[Mutant], results_path: Path) -> None:
+    """The score per module and the survivors, from the results file."""
+    results = read_results(results_path)
+    rows: dict[str, list[int]] = {}
+    survivors = []
+    seconds = []
+    for mutant in chosen:
+        row = rows.setdefault(mutant.file, [0, 0, 0, 0])  # sites, run, caught, not covered
+        row[0] += 1
+        record = results.get(mutant.key)
+        if record is None:
+            continue
+        row[1] += 1
+        row[2] += record["status"] == "caught"
+        row[3] += record["status"] == "not covered"
+        if record["status"] != "caught":
+            survivors.append((mutant, record["status"]))
+        if record["tests"]:
+            seconds.append(record["seconds"])
+    print("| module | sites | run | caught | survived (not covered) | score |")
+    print("|---|---|---|---|---|---|")
+    totals = [0, 0, 0, 0]
+    for file, (sites, ran, hit, bare) in rows.items():
+        totals = [a + b for a, b in zip(totals, (sites, ran, hit, bare))]
+        score = f"{hit / ran:.1%}" if ran else "-"
+        print(f"| `{file}` | {sites} | {ran} | {hit} | {ran - hit} ({bare}) | {score} |")
+    sites, ran, hit, bare = totals
+    print(f"| **all** | **{sites}** | **{ran}** | **{hit}** | **{ran - hit}** ({bare}) | "
+          f"**{hit / max(ran, 1):.1%}** |")
+    if seconds:
+        seconds.sort()
+        print(f"\nper mutant with tests: median {seconds[len(seconds) // 2]:.1f} s, "
+              f"mean {sum(seconds) / len(seconds):.1f} s, max {seconds[-1]:.1f} s")
+    print(f"\nsurvivors ({len(survivors)}):")
+    for mutant, status in survivors:
+        text = (ROOT / mutant.file).read_text("utf-8").splitlines()[mutant.line - 1].strip()
+        print(f"  {mutant} [{status}]   {text}")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--every", type=int, default=1,
-                        help="run every n-th mutant of each file (default 1: all)")
-    parser.add_argument("--list", action="store_true", help="list the mutants, run none")
-    parser.add_argument("--file", action="append", choices=sorted(TARGETS), default=None,
+    parser.add_argument("--coverage", action="store_true",
+                        help="(re)build the line -> tests map: the whole suite, once")
+    parser.add_argument("--file", action="append", default=None,
                         help="mutate only this file (repeatable; default: every target)")
+    parser.add_argument("--module", action="append", default=None,
+                        help="mutate only this module or package, e.g. slung_drake.physics")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    parser.add_argument("--results", type=Path, default=RESULTS,
+                        help=f"results file, JSON lines, appended (default {RESULTS})")
+    parser.add_argument("--limit", type=int, default=None, help="run at most this many mutants")
+    parser.add_argument("--list", action="store_true", help="list the mutants, run none")
+    parser.add_argument("--report", action="store_true", help="only the tables, run none")
     args = parser.parse_args()
-    chosen = {file: mutants(file, functions)[::args.every]
-              for file, (functions, _) in TARGETS.items() if file in (args.file or TARGETS)}
+    files = target_files()
+    if args.file or args.module:
+        prefixes = [m.replace(".", "/") for m in args.module or ()]
+        asked = [os.path.relpath(Path(f).resolve(), ROOT) for f in args.file or ()]
+        files = [f for f in files if f in asked or any(
+            f == p + ".py" or f.startswith(p + "/") for p in prefixes)]
+        if not files:
+            raise SystemExit("no target file matches --file / --module")
+    if args.coverage:
+        build_coverage_map(args.jobs)
+        if not (args.file or args.module):
+            return 0
+    chosen = [m for f in files for m in mutants(f)]
     if args.list:
-        for group in chosen.values():
-            print("\n".join(map(str, group)))
-        print(f"{sum(map(len, chosen.values()))} mutants")
+        selection = Selection() if COVERAGE_MAP.exists() else None
+        for mutant in chosen:
+            count = len(selection.tests_for(mutant)) if selection else "?"
+            print(f"{mutant}  [{count} tests{', kernel' if mutant.kernel else ''}]")
+        print(f"{len(chosen)} mutants in {len(files)} files")
         return 0
-    survivors: list[Mutant] = []
-    total = killed = 0
-    start = time.perf_counter()
-    with tempfile.TemporaryDirectory() as folder:
-        copy = Path(folder)
-        shutil.copytree(ROOT / "slung_drake", copy / "slung_drake",
-                        ignore=shutil.ignore_patterns("__pycache__"))
-        imported = subprocess.run(
-            [sys.executable, "-P", "-c", "import slung_drake; print(slung_drake.__file__)"],
-            cwd=ROOT, env={**os.environ, "PYTHONPATH": str(copy)}, capture_output=True,
-            text=True, check=True).stdout.strip()
-        if not imported.startswith(str(copy)):
-            raise SystemExit(f"the tests would import {imported}, not the mutated copy")
-        for file, group in chosen.items():
-            tests = TARGETS[file][1]
-            if caught(Mutant(file, 1, 0, "", ""), copy, tests):
-                raise SystemExit(f"the tests of {file} fail without any mutation")
-            hits = 0
-            for mutant in group:
-                if caught(mutant, copy, tests):
-                    hits += 1
-                else:
-                    survivors.append(mutant)
-                    print(f"  survived: {mutant}", flush=True)
-            print(f"{file}: {hits}/{len(group)} caught", flush=True)
-            total += len(group)
-            killed += hits
-    minutes = (time.perf_counter() - start) / 60.0
-    print(f"mutation score: {killed}/{total} caught ({killed / max(total, 1):.0%}) "
-          f"in {minutes:.1f} min; {len(survivors)} survived")
+    if not args.report:
+        run(chosen[:args.limit], Selection(), args.jobs, args.results)
+    report(chosen, args.results)
     return 0
 
 
