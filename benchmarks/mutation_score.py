@@ -17,17 +17,22 @@ that cover the site's statement run against it with ``pytest -x``; the mutant is
 they fail (or do not finish within their time limit), and *survives* when they pass or when no
 test covers the site ("not covered").
 
-Which tests cover which line: ``--coverage`` runs the whole suite once under coverage.py with
-per-test contexts (pytest-cov's ``--cov-context=test``) and ``NUMBA_DISABLE_JIT=1``, so that
-the lines inside the ``@njit`` kernels are seen too; a line run while a test's fixtures were
-set up (a module-scoped flight) counts for every later test of that file, which may check the
-flight. Tests that fail under ``NUMBA_DISABLE_JIT=1`` are kept out of the map and listed.
+Which tests cover which line: ``--coverage`` runs the suite under coverage.py with per-test
+contexts (pytest-cov's ``--cov-context=test``), one test file per process on ``--jobs``
+processes, with ``NUMBA_DISABLE_JIT=1`` so that the lines inside the ``@njit`` kernels are
+seen too (coverage cannot look into compiled code) and a per-test limit of
+:data:`NO_JIT_LIMIT_S`; the tests that fail or run out of time that way (pure-Python team NMPC
+flights would take an hour) run again with the kernels compiled, and are given the kernels
+through their calls: a kernel's mutant also runs the tests that cover a line calling it. A
+line run while a test's fixtures were set up (a module-scoped flight) counts for every later
+test of that file, which may check the flight.
 
-Speed: ``--jobs`` worker processes (``concurrent.futures``), each with one copy of the package
-and its own ``NUMBA_CACHE_DIR``, kept across its mutants: only the mutated module's kernels and
-those of the modules that import it (when the mutant is inside a kernel, which they may have
-compiled in) are set aside and recompiled, the rest load from the warm cache. Each mutant's
-tests run file by file, the cheapest first, and stop at the first failure.
+Speed: ``--jobs`` worker processes (``concurrent.futures``), each with its own copy of the
+package and its numba cache (in the copy's ``__pycache__``, warmed once in a template copy by
+one covering test per kernel, then copied: an entry is keyed by its source's content), kept
+across its mutants: only the mutated module's kernels and, for a mutant inside a kernel, those
+of the modules importing it (which may have compiled it in) are set aside and recompiled.
+Each mutant's tests run file by file, the cheapest first, and stop at the first failure.
 
 Results: one JSON line per mutant, appended to ``--results`` as each finishes; a run that is
 stopped resumes where it was (a mutant whose file changed since is run again).
@@ -68,6 +73,9 @@ TARGETS = ("slung_drake/physics", "slung_drake/simulation/metrics.py", "slung_dr
 TIME_BASE_S = 45.0
 COMPILE_S = 60.0
 TIME_FACTOR = 3.0
+#: A test's time limit under NUMBA_DISABLE_JIT=1 [s] (pure-Python team NMPC flights take an
+#: hour): one that runs out is mapped again with the kernels compiled.
+NO_JIT_LIMIT_S = 60.0
 _SWAPS = {"+": "-", "-": "+", "*": "/", "/": "*", "**": "*", "<": "<=", "<=": "<",
           ">": ">=", ">=": ">", "==": "!=", "!=": "=="}
 
@@ -259,64 +267,115 @@ def _junit_tests(path: Path) -> tuple[dict[str, float], list[str]]:
     return durations, failed
 
 
-def build_coverage_map(jobs: int) -> None:
-    """Run the suite once under coverage with per-test contexts; write COVERAGE_MAP."""
-    STATE.mkdir(exist_ok=True)
-    data_file = STATE / "coverage-data"
-    for stale in STATE.glob("coverage-data*"):
-        stale.unlink()
-    rc = STATE / "coveragerc"
-    rc.write_text(f"[run]\nsource = slung_drake\ndata_file = {data_file}\n", encoding="utf-8")
-    junit = STATE / "junit.xml"
+def _coverage_chunk(name: str, tests: list[str], jit: bool) -> tuple[Path, Path]:
+    """One test file's (or some tests') run under coverage with per-test contexts: its data
+    and junit files (kept: an interrupted --coverage resumes with the next file)."""
+    folder = STATE / "coverage"
+    data, junit, rc = (folder / f"{name}.data", folder / f"{name}.xml", folder / f"{name}.rc")
+    if junit.exists():
+        return data, junit
+    rc.write_text(f"[run]\nsource = slung_drake\ndata_file = {data}\n", encoding="utf-8")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1",
-           "NUMBA_DISABLE_JIT": "1", "PYTHONSAFEPATH": "1"}
-    start = time.perf_counter()
+           "PYTHONSAFEPATH": "1", "NUMBA_DISABLE_JIT": "0" if jit else "1"}
     subprocess.run(
-        [sys.executable, "-P", "-m", "pytest", "-q", "-p", "no:cacheprovider",
-         *(["-n", str(jobs), "--dist", "loadfile"] if jobs > 1 else ["-p", "no:xdist"]),
+        [sys.executable, "-P", "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
          "--cov=slung_drake", f"--cov-config={rc}", "--cov-context=test", "--cov-report=",
-         f"--junitxml={junit}", "-o", "junit_family=xunit1"], cwd=ROOT, env=env)
-    write_coverage_map(data_file, junit, time.perf_counter() - start)
+         f"--junitxml={junit}.part", "-o", "junit_family=xunit1",
+         *([] if jit else [f"--timeout={NO_JIT_LIMIT_S:.0f}"]), *tests],
+        cwd=ROOT, env=env, capture_output=True)
+    if Path(f"{junit}.part").exists():
+        Path(f"{junit}.part").rename(junit)
+    return data, junit
 
 
-def write_coverage_map(data_file: Path, junit: Path, seconds: float) -> None:
-    """The coverage data and junit file of a suite run as COVERAGE_MAP: line -> tests."""
+def build_coverage_map(jobs: int) -> None:
+    """Run the suite under coverage with per-test contexts, file by file on ``jobs`` processes:
+    with NUMBA_DISABLE_JIT=1 (the kernels' lines seen), then the tests that failed or ran out
+    of time that way with the kernels compiled (their Python lines seen); write COVERAGE_MAP."""
+    (STATE / "coverage").mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    files = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("test_*.py"))
+    chunks = []
+    with concurrent.futures.ProcessPoolExecutor(jobs) as pool:
+        futures = {pool.submit(_coverage_chunk, Path(f).stem, [f], False): f for f in files}
+        for n, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            chunks.append(future.result())
+            print(f"coverage [{n}/{len(files)}] {futures[future]} "
+                  f"({_clock(time.perf_counter() - start)})", flush=True)
+        retry: dict[str, list[str]] = {}
+        for _, junit in chunks:
+            for node in _junit_tests(junit)[1] if junit.exists() else ():
+                retry.setdefault(node.split("::")[0], []).append(node)
+        futures = {pool.submit(_coverage_chunk, Path(f).stem + ".jit", nodes, True): f
+                   for f, nodes in retry.items()}
+        for future in concurrent.futures.as_completed(futures):
+            chunks.append(future.result())
+            print(f"coverage with kernels compiled: {futures[future]} "
+                  f"({_clock(time.perf_counter() - start)})", flush=True)
+    write_coverage_map(chunks, time.perf_counter() - start)
+
+
+def write_coverage_map(chunks: list[tuple[Path, Path]], seconds: float) -> None:
+    """The coverage data and junit files of the suite's chunks as COVERAGE_MAP: line -> tests
+    (a test that failed in a chunk counts only from the chunk it passed in)."""
     from coverage import CoverageData
 
-    durations, failed = _junit_tests(junit)
-    order = list(durations)
-    index = {node: i for i, node in enumerate(order)}
-    data = CoverageData(basename=str(data_file))
-    data.read()
-    lines: dict[str, dict[str, list[int]]] = {}
-    wanted = set(target_files())
-    for measured in data.measured_files():
-        file = os.path.relpath(measured, ROOT)
-        if file not in wanted:
+    order: list[str] = []
+    durations: dict[str, float] = {}
+    passed: dict[str, Path] = {}
+    failed_in: dict[str, Path] = {}
+    for _, junit in chunks:
+        if not junit.exists():
+            print(f"  {junit.stem}: no junit file (the run died), left out")
             continue
-        by_line: dict[str, list[int]] = {}
-        for line, contexts in data.contexts_by_lineno(measured).items():
-            tests: set[int] = set()
-            for context in contexts:
-                node, _, phase = context.rpartition("|")
-                if node not in index:
-                    continue
-                tests.add(index[node])
-                if phase == "setup":  # a fixture (a flight) that later tests may check
-                    test_file = node.split("::")[0]
-                    tests.update(i for i in range(index[node], len(order))
-                                 if order[i].startswith(test_file + "::"))
-            if tests:
-                by_line[str(line)] = sorted(tests)
-        lines[file] = by_line
+        times, failed = _junit_tests(junit)
+        for node, duration in times.items():
+            if node not in durations:
+                order.append(node)
+            if node in failed:
+                failed_in[node] = junit
+            else:
+                passed[node] = junit
+                durations[node] = duration
+            durations.setdefault(node, duration)
+    failed = [node for node in order if node not in passed]
+    no_jit = [node for node in order if node in passed and node in failed_in]
+    index = {node: i for i, node in enumerate(order)}
+    lines: dict[str, dict[str, list[int]]] = {}
+    wanted = {str(p.relative_to(ROOT)) for p in (ROOT / "slung_drake").rglob("*.py")}
+    for data_file, junit in chunks:
+        if not junit.exists() or not data_file.exists():
+            continue
+        data = CoverageData(basename=str(data_file))
+        data.read()
+        for measured in data.measured_files():
+            file = os.path.relpath(measured, ROOT)
+            if file not in wanted:
+                continue
+            by_line = lines.setdefault(file, {})
+            for line, contexts in data.contexts_by_lineno(measured).items():
+                tests: set[int] = set()
+                for context in contexts:
+                    node, _, phase = context.rpartition("|")
+                    if passed.get(node) != junit:
+                        continue
+                    tests.add(index[node])
+                    if phase == "setup":  # a fixture (a flight) that later tests may check
+                        test_file = node.split("::")[0]
+                        tests.update(i for i in range(index[node], len(order))
+                                     if order[i].startswith(test_file + "::"))
+                if tests:
+                    by_line[str(line)] = sorted(set(by_line.get(str(line), ())) | tests)
     sources = {f: hashlib.sha256((ROOT / f).read_bytes()).hexdigest() for f in wanted}
     COVERAGE_MAP.write_text(json.dumps({
         "date": datetime.date.today().isoformat(), "commit": _commit(),
         "seconds": round(seconds, 1), "tests": order,
         "durations": [round(durations[n], 3) for n in order], "failed": failed,
+        "compiled": no_jit,
         "sources": sources, "lines": lines}), encoding="utf-8")
-    print(f"coverage map: {len(order)} tests ({len(failed)} failed under NUMBA_DISABLE_JIT=1, "
-          f"left out) in {seconds / 60:.1f} min -> {COVERAGE_MAP}")
+    print(f"coverage map: {len(order)} tests in {seconds / 60:.1f} min -> {COVERAGE_MAP}; "
+          f"{len(no_jit)} failed or ran out of time under NUMBA_DISABLE_JIT=1 and were mapped "
+          f"with the kernels compiled, {len(failed)} failed both ways (left out)")
     for node in failed:
         print(f"  failed: {node}")
 
@@ -332,23 +391,73 @@ class Selection:
         self.durations = self.map["durations"]
         self.failed = {self.tests.index(n) for n in self.map["failed"]}
         self._trees: dict[str, ast.Module] = {}
+        self._calls: dict[str, list[tuple[str, int]]] | None = None
 
     def tests_for(self, mutant: Mutant) -> list[str]:
         """The node ids covering the mutant's statement: file by file, cheapest file first."""
         if self.map["sources"].get(mutant.file) != mutant.source:
             raise SystemExit(f"{mutant.file} changed since the coverage map: run --coverage")
-        if mutant.file not in self._trees:
-            self._trees[mutant.file] = ast.parse((ROOT / mutant.file).read_text("utf-8"))
-        by_line = self.map["lines"].get(mutant.file, {})
-        chosen: set[int] = set()
-        for line in _statement_lines(self._trees[mutant.file], mutant.line):
-            chosen.update(by_line.get(str(line), ()))
-        chosen -= self.failed
+        chosen = self._covering(mutant.file, mutant.line)
+        if mutant.kernel:  # and the tests that call it with the kernels compiled only
+            chosen |= self._calling(mutant.file, mutant.line, set())
         files: dict[str, list[int]] = {}
         for i in sorted(chosen):
             files.setdefault(self.tests[i].split("::")[0], []).append(i)
         ordered = sorted(files.values(), key=lambda ids: sum(self.durations[i] for i in ids))
         return [self.tests[i] for ids in ordered for i in ids]
+
+    def _tree(self, file: str) -> ast.Module:
+        if file not in self._trees:
+            self._trees[file] = ast.parse((ROOT / file).read_text("utf-8"))
+        return self._trees[file]
+
+    def _covering(self, file: str, line: int) -> set[int]:
+        by_line = self.map["lines"].get(file, {})
+        chosen: set[int] = set()
+        for number in _statement_lines(self._tree(file), line):
+            chosen.update(by_line.get(str(number), ()))
+        return chosen - self.failed
+
+    def _calling(self, file: str, line: int, seen: set[str]) -> set[int]:
+        """The tests covering the calls of the kernel holding ``file:line``: those mapped with
+        the kernels compiled (too slow without) never show the kernel's own lines."""
+        kernels = [node for node in ast.walk(self._tree(file))
+                   if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+                   and _is_kernel(node) and node.lineno <= line <= node.end_lineno]
+        if not kernels:
+            return set()
+        name = max(kernels, key=lambda node: node.lineno).name
+        if name in seen:
+            return set()
+        seen.add(name)
+        if self._calls is None:
+            self._calls = {}
+            for path in sorted((ROOT / "slung_drake").rglob("*.py")):
+                other = str(path.relative_to(ROOT))
+                for node in ast.walk(self._tree(other)):
+                    if isinstance(node, ast.Call):
+                        callee = getattr(node.func, "id", None) or getattr(node.func, "attr", "")
+                        self._calls.setdefault(callee, []).append((other, node.lineno))
+        chosen: set[int] = set()
+        for other, number in self._calls.get(name, ()):
+            chosen |= self._covering(other, number) or self._calling(other, number, seen)
+        return chosen
+
+    def warm_up(self) -> list[str]:
+        """The cheapest covering test of every kernel of the package: run once unmutated, they
+        compile all of them into the copy the workers start from."""
+        chosen: set[int] = set()
+        for path in sorted((ROOT / "slung_drake").rglob("*.py")):
+            file = str(path.relative_to(ROOT))
+            for node in ast.walk(self._tree(file)):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _is_kernel(node):
+                    tests: set[int] = set()
+                    for line in range(node.body[0].lineno, node.end_lineno + 1):
+                        tests |= self._covering(file, line)
+                    tests = tests or self._calling(file, node.body[0].lineno, set())
+                    if tests and not chosen & tests:
+                        chosen.add(min(tests, key=lambda i: self.durations[i]))
+        return [self.tests[i] for i in sorted(chosen)]
 
     def seconds(self, tests: list[str]) -> float:
         index = {n: i for i, n in enumerate(self.tests)}
@@ -361,33 +470,49 @@ _SLOT: Path | None = None
 _RUNS = 0
 
 
-def _start_worker(base: str) -> None:
-    """A worker's copy of the package and its numba cache, kept across its mutants."""
-    global _SLOT
-    _SLOT = Path(tempfile.mkdtemp(prefix="worker-", dir=base))
-    shutil.copytree(ROOT / "slung_drake", _SLOT / "slung_drake",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    (_SLOT / "numba").mkdir()
-    imported = subprocess.run(
-        [sys.executable, "-P", "-c", "import slung_drake; print(slung_drake.__file__)"],
-        cwd=ROOT, env=_env(), capture_output=True, text=True, check=True).stdout.strip()
-    if not imported.startswith(str(_SLOT)):
-        raise SystemExit(f"the tests would import {imported}, not the mutated copy")
-
-
-def _env() -> dict[str, str]:
-    env = {**os.environ, "PYTHONPATH": str(_SLOT), "OPENBLAS_NUM_THREADS": "1",
-           "NUMBA_CACHE_DIR": str(_SLOT / "numba"),
+def _env(copy: Path) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(copy), "OPENBLAS_NUM_THREADS": "1",
            "PYTHONSAFEPATH": "1"}  # subprocesses (python -m ...) import the copy too
+    # numba's cache in the copy's own __pycache__ folders: copied with it, still valid (an
+    # entry is keyed by its source file's content, not its path).
+    env.pop("NUMBA_CACHE_DIR", None)
     env.pop("NUMBA_DISABLE_JIT", None)
     return env
 
 
+def warm_template(base: Path, tests: list[str]) -> Path:
+    """A copy of the package whose kernels are compiled (``tests`` run on it once), for the
+    workers to copy; fails if the tests import another copy or fail unmutated."""
+    template = base / "template"
+    shutil.copytree(ROOT / "slung_drake", template / "slung_drake",
+                    ignore=shutil.ignore_patterns("*.pyc"))
+    imported = subprocess.run(
+        [sys.executable, "-P", "-c", "import slung_drake; print(slung_drake.__file__)"],
+        cwd=ROOT, env=_env(template), capture_output=True, text=True, check=True).stdout.strip()
+    if not imported.startswith(str(template)):
+        raise SystemExit(f"the tests would import {imported}, not the mutated copy")
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-P", "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           "-p", "no:xdist", *tests], cwd=ROOT, env=_env(template),
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit("the warm-up tests fail without any mutation:\n" + done.stdout[-3000:])
+    print(f"kernels compiled: {len(tests)} tests in {time.perf_counter() - start:.0f} s",
+          flush=True)
+    return template
+
+
+def _start_worker(template: str) -> None:
+    """A worker's copy of the package and its numba cache, kept across its mutants."""
+    global _SLOT
+    _SLOT = Path(tempfile.mkdtemp(prefix="worker-", dir=Path(template).parent))
+    shutil.copytree(Path(template) / "slung_drake", _SLOT / "slung_drake")
+
+
 def _cache_files(file: str) -> list[Path]:
-    """The numba cache files of ``file``'s kernels in this worker's cache (numba's layout)."""
-    folder = os.path.dirname(os.path.abspath(_SLOT / file))
-    sub = f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
-    return list((_SLOT / "numba" / sub).glob(f"{Path(file).stem}.*"))
+    """The numba cache files of ``file``'s kernels in this worker's copy (numba's layout)."""
+    return [p for p in (_SLOT / file).parent.glob(f"__pycache__/{Path(file).stem}.*")
+            if p.suffix in (".nbi", ".nbc")]
 
 
 def run_mutant(mutant: Mutant, tests: list[str], timeout: float,
@@ -413,8 +538,8 @@ def run_mutant(mutant: Mutant, tests: list[str], timeout: float,
     try:
         done = subprocess.run(
             [sys.executable, "-P", "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-             "-p", "no:xdist", *tests], cwd=ROOT, env=_env(), capture_output=True, text=True,
-            timeout=timeout)
+             "-p", "no:xdist", *tests], cwd=ROOT, env=_env(_SLOT), capture_output=True,
+            text=True, timeout=timeout)
         failure = re.search(r"^(?:FAILED|ERROR) (\S+)", done.stdout, re.MULTILINE)
         record["failed"] = failure.group(1) if failure else None
         if done.returncode in (1, 2, 3):  # failed, collection error, internal error
@@ -467,46 +592,53 @@ def run(chosen: list[Mutant], selection: Selection, jobs: int, results_path: Pat
           f"on {jobs} workers", flush=True)
     spread = importers(sorted({m.file for m in todo}))
     results_path.parent.mkdir(parents=True, exist_ok=True)
-    caught = total = 0
     start = time.perf_counter()
-    with (tempfile.TemporaryDirectory(prefix="mutation-") as base,
-          results_path.open("a", encoding="utf-8") as out,
-          concurrent.futures.ProcessPoolExecutor(jobs, initializer=_start_worker,
-                                                 initargs=(base,)) as pool):
-        futures = {}
-        for mutant in todo:
-            tests = selection.tests_for(mutant)
-            if not tests:
-                record = {**asdict(mutant), "key": mutant.key, "tests": 0, "failed": None,
-                          "status": "not covered", "seconds": 0.0}
-                future: concurrent.futures.Future = concurrent.futures.Future()
-                future.set_result(record)
-            else:
-                recompiled = [mutant.file] + (sorted(spread[mutant.file]) if mutant.kernel
-                                              else [])
-                timeout = (TIME_BASE_S + COMPILE_S * any(map(_has_kernels, recompiled))
-                           + TIME_FACTOR * selection.seconds(tests))
-                future = pool.submit(run_mutant, mutant, tests, timeout, recompiled)
-            futures[future] = mutant
-        try:
-            for future in concurrent.futures.as_completed(futures):
-                record = future.result()
-                record["date"] = datetime.datetime.now().isoformat(timespec="seconds")
-                record["commit"] = _commit()
-                out.write(json.dumps(record) + "\n")
-                out.flush()
-                os.fsync(out.fileno())
-                total += 1
-                caught += record["status"] == "caught"
-                elapsed = time.perf_counter() - start
-                eta = elapsed / total * (len(todo) - total)
-                print(f"[{total}/{len(todo)}] caught {caught}, elapsed {_clock(elapsed)}, "
-                      f"eta {_clock(eta)}: {futures[future]} {record['status']} "
-                      f"({record['tests']} tests, {record['seconds']:.1f} s"
-                      f"{', ' + record['failed'] if record['failed'] else ''})", flush=True)
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    with tempfile.TemporaryDirectory(prefix="mutation-") as base:
+        template = warm_template(Path(base), selection.warm_up())
+        with (results_path.open("a", encoding="utf-8") as out,
+              concurrent.futures.ProcessPoolExecutor(jobs, initializer=_start_worker,
+                                                     initargs=(str(template),)) as pool):
+            _run_in(pool, todo, selection, spread, out, start)
+
+
+def _run_in(pool: concurrent.futures.Executor, todo: list[Mutant], selection: Selection,
+            spread: dict[str, set[str]], out: io.TextIOBase, start: float) -> None:
+    """Submit every mutant of ``todo`` to ``pool``; write each result as it comes."""
+    caught = total = 0
+    futures = {}
+    for mutant in todo:
+        tests = selection.tests_for(mutant)
+        if not tests:
+            record = {**asdict(mutant), "key": mutant.key, "tests": 0, "failed": None,
+                      "status": "not covered", "seconds": 0.0}
+            future: concurrent.futures.Future = concurrent.futures.Future()
+            future.set_result(record)
+        else:
+            recompiled = [mutant.file] + (sorted(spread[mutant.file]) if mutant.kernel
+                                          else [])
+            timeout = (TIME_BASE_S + COMPILE_S * any(map(_has_kernels, recompiled))
+                       + TIME_FACTOR * selection.seconds(tests))
+            future = pool.submit(run_mutant, mutant, tests, timeout, recompiled)
+        futures[future] = mutant
+    try:
+        for future in concurrent.futures.as_completed(futures):
+            record = future.result()
+            record["date"] = datetime.datetime.now().isoformat(timespec="seconds")
+            record["commit"] = _commit()
+            out.write(json.dumps(record) + "\n")
+            out.flush()
+            os.fsync(out.fileno())
+            total += 1
+            caught += record["status"] == "caught"
+            elapsed = time.perf_counter() - start
+            eta = elapsed / total * (len(todo) - total)
+            print(f"[{total}/{len(todo)}] caught {caught}, elapsed {_clock(elapsed)}, "
+                  f"eta {_clock(eta)}: {futures[future]} {record['status']} "
+                  f"({record['tests']} tests, {record['seconds']:.1f} s"
+                  f"{', ' + record['failed'] if record['failed'] else ''})", flush=True)
+    except KeyboardInterrupt:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
 
 
 def report(chosen: list[Mutant], results_path: Path) -> None:
