@@ -260,7 +260,9 @@ def _junit_tests(path: Path) -> tuple[dict[str, float], list[str]]:
         file = case.get("file", "")
         module = file.removesuffix(".py").replace("/", ".")
         classes = case.get("classname", "").removeprefix(module).strip(".")
-        node = "::".join([file, *([classes] if classes else []), case.get("name", "")])
+        name = case.get("name", "")
+        node = (file if name == module  # the file's collection failed: the whole file
+                else "::".join([file, *([classes] if classes else []), name]))
         durations[node] = durations.get(node, 0.0) + float(case.get("time", 0.0))
         if case.find("failure") is not None or case.find("error") is not None:
             failed.append(node)
@@ -338,7 +340,8 @@ def write_coverage_map(chunks: list[tuple[Path, Path]], seconds: float) -> None:
                 passed[node] = junit
                 durations[node] = duration
             durations.setdefault(node, duration)
-    failed = [node for node in order if node not in passed]
+    failed = [node for node in order if node not in passed and not (  # a file that failed
+        "::" not in node and any(n.startswith(node + "::") for n in passed))]  # to collect
     no_jit = [node for node in order if node in passed and node in failed_in]
     index = {node: i for i, node in enumerate(order)}
     lines: dict[str, dict[str, list[int]]] = {}
@@ -471,8 +474,10 @@ _RUNS = 0
 
 
 def _env(copy: Path) -> dict[str, str]:
-    env = {**os.environ, "PYTHONPATH": str(copy), "OPENBLAS_NUM_THREADS": "1",
-           "PYTHONSAFEPATH": "1"}  # subprocesses (python -m ...) import the copy too
+    # The copy before the worktree (whose tests/ some tests import as a package); safe path:
+    # subprocesses (python -m ...) import the copy too, not the working folder's package.
+    env = {**os.environ, "PYTHONPATH": f"{copy}{os.pathsep}{ROOT}", "OPENBLAS_NUM_THREADS": "1",
+           "PYTHONSAFEPATH": "1"}
     # numba's cache in the copy's own __pycache__ folders: copied with it, still valid (an
     # entry is keyed by its source file's content, not its path).
     env.pop("NUMBA_CACHE_DIR", None)
@@ -697,10 +702,10 @@ def main() -> int:
     args = parser.parse_args()
     files = target_files()
     if args.file or args.module:
-        prefixes = [m.replace(".", "/") for m in args.module or ()]
         asked = [os.path.relpath(Path(f).resolve(), ROOT) for f in args.file or ()]
-        files = [f for f in files if f in asked or any(
-            f == p + ".py" or f.startswith(p + "/") for p in prefixes)]
+        asked += [m.replace(".", "/") for m in args.module or ()]
+        files = list(dict.fromkeys(f for a in asked for f in files  # in the order asked
+                                   if f in (a, a + ".py") or f.startswith(a + "/")))
         if not files:
             raise SystemExit("no target file matches --file / --module")
     if args.coverage:
