@@ -163,6 +163,8 @@ def mutants(file: str) -> list[Mutant]:
         docs |= _docstring_lines(node) if isinstance(
             node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) else set()
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            if "pragma: no cover" in source.splitlines()[node.lineno - 1]:
+                continue  # declared untested (a docs table printed by __main__)
             for statement in node.body:
                 body.update(range(statement.lineno, statement.end_lineno + 1))
             if _is_kernel(node):
@@ -429,7 +431,12 @@ class Selection:
                    and _is_kernel(node) and node.lineno <= line <= node.end_lineno]
         if not kernels:
             return set()
-        name = max(kernels, key=lambda node: node.lineno).name
+        kernel = max(kernels, key=lambda node: node.lineno)
+        name = kernel.name
+        for decorator in kernel.decorator_list:  # @overload(f): its callers call f
+            if (isinstance(decorator, ast.Call) and getattr(decorator.func, "id", "") == "overload"
+                    and decorator.args and isinstance(decorator.args[0], ast.Name)):
+                name = decorator.args[0].id
         if name in seen:
             return set()
         seen.add(name)
@@ -590,8 +597,11 @@ def _clock(seconds: float) -> str:
     return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
-def run(chosen: list[Mutant], selection: Selection, jobs: int, results_path: Path) -> None:
+def run(chosen: list[Mutant], selection: Selection, jobs: int, results_path: Path,
+        retry: bool = False) -> None:
     done = read_results(results_path)
+    if retry:  # the survivors again (new tests in the map): their new results come later
+        done = {key: r for key, r in done.items() if r["status"] == "caught"}
     todo = [m for m in chosen if m.key not in done]
     print(f"{len(chosen)} mutants, {len(chosen) - len(todo)} already done, {len(todo)} to run "
           f"on {jobs} workers", flush=True)
@@ -697,6 +707,8 @@ def main() -> int:
     parser.add_argument("--results", type=Path, default=RESULTS,
                         help=f"results file, JSON lines, appended (default {RESULTS})")
     parser.add_argument("--limit", type=int, default=None, help="run at most this many mutants")
+    parser.add_argument("--retry", action="store_true",
+                        help="run the survivors again (after new tests and --coverage)")
     parser.add_argument("--list", action="store_true", help="list the mutants, run none")
     parser.add_argument("--report", action="store_true", help="only the tables, run none")
     args = parser.parse_args()
@@ -721,7 +733,7 @@ def main() -> int:
         print(f"{len(chosen)} mutants in {len(files)} files")
         return 0
     if not args.report:
-        run(chosen[:args.limit], Selection(), args.jobs, args.results)
+        run(chosen[:args.limit], Selection(), args.jobs, args.results, args.retry)
     report(chosen, args.results)
     return 0
 

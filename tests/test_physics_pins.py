@@ -1,0 +1,44 @@
+"""Known answers that pin single tokens of the models (physics/, control/allocation.py)
+which the rest of the suite left free or never ran: each test names the mutant of
+benchmarks/mutation_score.py it kills."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slung_drake.params import EnvironmentParams, VehicleParams
+from slung_drake.physics.team import team_coupling
+from slung_drake.physics.team_model import TeamPredictionModel
+from slung_drake.systems.mixer import ControlMixer
+
+
+def test_the_envelope_names_the_allowed_modes_for_an_unknown_one() -> None:
+    """allocate(mode='fast') is a ValueError listing the modes (the message's ``+`` made
+    ``-`` would be a TypeError)."""
+    envelope = ControlMixer(VehicleParams(), EnvironmentParams()).envelope
+    with pytest.raises(ValueError, match="mixer mode 'fast' is unknown; allowed: 'priority'"):
+        envelope.allocate(np.array([-40.0, 0.0, 0.0, 0.0]), mode="fast")
+
+
+def test_cable_forces_are_tension_times_direction() -> None:
+    """Two vehicles 1 m above a 1 kg point payload on taut 1 m cables: each cable pulls its
+    vehicle straight down with ``t_i n_i`` (``*`` made ``/`` would divide)."""
+    payload = np.zeros(12)
+    vehicles = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]])
+    coupling = team_coupling(payload, False, 1.0, np.ones(3), np.zeros((2, 3)), np.ones(2),
+                             np.ones(2, bool), vehicles, np.zeros((2, 3)), np.zeros((2, 3)),
+                             np.ones(2), np.array([0.0, 0.0, 9.81]))
+    assert np.all(coupling.tension > 0.1)
+    np.testing.assert_allclose(coupling.cable_forces,
+                               coupling.tension[:, None] * coupling.direction, rtol=1e-15)
+    np.testing.assert_allclose(coupling.cable_forces[:, :2], 0.0, atol=1e-12)
+
+
+def test_hover_state_and_input_are_the_hovers_first_two() -> None:
+    """hover_state / hover_input are hover()'s x and u (an index made 1 or 2 is another)."""
+    model = TeamPredictionModel((2.0,) * 3, 1.0, (0.1, 0.1, 0.2), ((0.0, 0.0, 0.0),) * 3,
+                                (1.2,) * 3, 9.81, False)
+    x, u, _ = model.hover((0.0, 0.0, -2.0), 0.4)
+    np.testing.assert_array_equal(model.hover_state((0.0, 0.0, -2.0), 0.4), x)
+    np.testing.assert_array_equal(model.hover_input((0.0, 0.0, -2.0), 0.4), u)
