@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from slung_drake.params import EnvironmentParams, VehicleParams
+from slung_drake.physics.cable import REBOUND_SPEED_MIN, snap
 from slung_drake.physics.team import team_coupling
 from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems.mixer import ControlMixer
@@ -42,3 +43,11 @@ def test_hover_state_and_input_are_the_hovers_first_two() -> None:
     x, u, _ = model.hover((0.0, 0.0, -2.0), 0.4)
     np.testing.assert_array_equal(model.hover_state((0.0, 0.0, -2.0), 0.4), x)
     np.testing.assert_array_equal(model.hover_input((0.0, 0.0, -2.0), 0.4), u)
+
+
+def test_a_snap_at_exactly_the_rebound_speed_rebounds() -> None:
+    """e v_r equal to REBOUND_SPEED_MIN keeps the restitution (kills ``>=`` made ``>``)."""
+    rho_dot = np.array([0.0, 0.0, REBOUND_SPEED_MIN])
+    jerk = snap(np.array([0.0, 0.0, 1.5]), rho_dot, 4.0, 1.5, 1.0)
+    assert jerk.restitution == 1.0
+    np.testing.assert_allclose(jerk.rho_dot, -rho_dot, rtol=1e-15)
