@@ -44,4 +44,4 @@ def test_chi2_quantile_below_one_and_far_above_the_first_bracket(probability: fl
                                                                  quantile: float) -> None:
     """0.1026 (closed form for 2 dof; below the bisection's lower end made 1.0) and SciPy's
     249.4 for 200 dof (``chi2.ppf``; above ``10 dof + 100`` made ``10 / dof + 100``)."""
-    assert chi2_quantile(probability, dof) == pytest.approx(quantile, rel=1e-9)
+    assert chi2_quantile(probability, dof) == pytest.approx(quantile, rel=1e-10)

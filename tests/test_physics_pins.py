@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from slung_drake.params import EnvironmentParams, VehicleParams
-from slung_drake.physics.cable import REBOUND_SPEED_MIN, snap
+from slung_drake.physics.cable import REBOUND_SPEED_MIN, VIEW_RADIUS, inside_view, snap
 from slung_drake.physics.team import team_coupling
 from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems.mixer import ControlMixer
@@ -51,3 +51,16 @@ def test_a_snap_at_exactly_the_rebound_speed_rebounds() -> None:
     jerk = snap(np.array([0.0, 0.0, 1.5]), rho_dot, 4.0, 1.5, 1.0)
     assert jerk.restitution == 1.0
     np.testing.assert_allclose(jerk.rho_dot, -rho_dot, rtol=1e-15)
+
+
+def test_inside_view_cuts_the_offset_and_its_outward_rate_only() -> None:
+    """An offset (3, 4) m on a 1.5 m cable is cut to the view's edge along (0.6, 0.8) and its
+    rate (1, 2) m/s loses its outward 2.2 m/s; an inward rate is kept, and so is everything
+    at exactly the edge (kills the cut's ``*``, ``/``, ``+``, ``-`` and ``>`` swaps)."""
+    limit = VIEW_RADIUS * 1.5
+    r, s, r_dot, s_dot = inside_view(3.0, 4.0, 1.0, 2.0, 1.5)
+    np.testing.assert_allclose([r, s, r_dot, s_dot],
+                               [0.6 * limit, 0.8 * limit, 1.0 - 2.2 * 0.6, 2.0 - 2.2 * 0.8],
+                               rtol=1e-14)
+    np.testing.assert_allclose(inside_view(3.0, 4.0, -1.0, 0.0, 1.5)[2:], [-1.0, 0.0])
+    assert inside_view(limit, 0.0, 1.0, 0.5, 1.5) == (limit, 0.0, 1.0, 0.5)
