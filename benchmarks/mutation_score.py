@@ -68,11 +68,12 @@ RESULTS = STATE / "results.jsonl"
 TARGETS = ("slung_drake/physics", "slung_drake/simulation/metrics.py", "slung_drake/estimation",
            "slung_drake/control/allocation.py", "slung_drake/control/nmpc",
            "slung_drake/control", "slung_drake/simulation/team_metrics.py")
-#: A mutant's time limit: TIME_BASE_S (and COMPILE_S more when kernels recompile) plus
-#: TIME_FACTOR x its tests' time in the map's run (a mutant that makes them hang is caught).
-TIME_BASE_S = 45.0
-COMPILE_S = 60.0
-TIME_FACTOR = 3.0
+#: Each test's time limit under a mutant: TIME_BASE_S (and COMPILE_S more for the first, when
+#: kernels recompile) plus TIME_FACTOR x its time in the map's run (a mutant that makes it hang
+#: is caught); the whole run's limit is the sum.
+TIME_BASE_S = 10.0
+COMPILE_S = 30.0
+TIME_FACTOR = 2.0
 #: A test's time limit under NUMBA_DISABLE_JIT=1 [s] (pure-Python team NMPC flights take an
 #: hour): one that runs out is mapped again with the kernels compiled.
 NO_JIT_LIMIT_S = 60.0
@@ -527,11 +528,15 @@ def _cache_files(file: str) -> list[Path]:
             if p.suffix in (".nbi", ".nbc")]
 
 
-def run_mutant(mutant: Mutant, tests: list[str], timeout: float,
+def run_mutant(mutant: Mutant, tests: list[str], limits: list[float],
                recompiled: list[str]) -> dict:
-    """Run ``tests`` against ``mutant`` in this worker's copy; the result record."""
+    """Run ``tests`` against ``mutant`` in this worker's copy, each within its limit [s]; the
+    result record."""
     global _RUNS
     _RUNS += 1
+    timeout = sum(limits) + TIME_BASE_S
+    limits_file = _SLOT / "limits.json"
+    limits_file.write_text(json.dumps(dict(zip(tests, limits))), encoding="utf-8")
     target = _SLOT / mutant.file
     original = target.read_bytes()
     stat = target.stat()
@@ -550,7 +555,8 @@ def run_mutant(mutant: Mutant, tests: list[str], timeout: float,
     try:
         done = subprocess.run(
             [sys.executable, "-P", "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-             "-p", "no:xdist", *tests], cwd=ROOT, env=_env(_SLOT), capture_output=True,
+             "-p", "no:xdist", "-p", "benchmarks.mutation_timeouts", *tests], cwd=ROOT,
+            env={**_env(_SLOT), "MUTATION_TIMEOUTS": str(limits_file)}, capture_output=True,
             text=True, timeout=timeout)
         failure = re.search(r"^(?:FAILED|ERROR) (\S+)", done.stdout, re.MULTILINE)
         record["failed"] = failure.group(1) if failure else None
@@ -631,9 +637,9 @@ def _run_in(pool: concurrent.futures.Executor, todo: list[Mutant], selection: Se
         else:
             recompiled = [mutant.file] + (sorted(spread[mutant.file]) if mutant.kernel
                                           else [])
-            timeout = (TIME_BASE_S + COMPILE_S * any(map(_has_kernels, recompiled))
-                       + TIME_FACTOR * selection.seconds(tests))
-            future = pool.submit(run_mutant, mutant, tests, timeout, recompiled)
+            limits = [TIME_BASE_S + TIME_FACTOR * selection.seconds([test]) for test in tests]
+            limits[0] += COMPILE_S * any(map(_has_kernels, recompiled))
+            future = pool.submit(run_mutant, mutant, tests, limits, recompiled)
         futures[future] = mutant
     try:
         for future in concurrent.futures.as_completed(futures):
