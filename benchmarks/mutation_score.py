@@ -560,8 +560,9 @@ def run_mutant(mutant: Mutant, tests: list[str], limits: list[float],
             text=True, timeout=timeout)
         failure = re.search(r"^(?:FAILED|ERROR) (\S+)", done.stdout, re.MULTILINE)
         record["failed"] = failure.group(1) if failure else None
-        if done.returncode in (1, 2, 3):  # failed, collection error, internal error
-            record["status"] = "caught"
+        collection = re.search(r"^ERROR tests/\S+\.py$", done.stdout, re.MULTILINE)
+        if done.returncode in (1, 2, 3) or collection:  # failed, a test file no longer
+            record["status"] = "caught"  # collects (rc 4 then: its tests are not found)
         elif done.returncode == 0:
             record["status"] = "survived"
         else:  # 4 usage error (a test not found), 5 none collected: the tool's fault
@@ -606,9 +607,9 @@ def _clock(seconds: float) -> str:
 def run(chosen: list[Mutant], selection: Selection, jobs: int, results_path: Path,
         retry: bool = False) -> None:
     done = read_results(results_path)
-    if retry:  # the survivors again (new tests in the map): their new results come later
-        done = {key: r for key, r in done.items() if r["status"] == "caught"}
     todo = [m for m in chosen if m.key not in done]
+    if retry:  # only the survivors, again (new tests in the map): their new results come later
+        todo = [m for m in chosen if m.key in done and done[m.key]["status"] != "caught"]
     print(f"{len(chosen)} mutants, {len(chosen) - len(todo)} already done, {len(todo)} to run "
           f"on {jobs} workers", flush=True)
     spread = importers(sorted({m.file for m in todo}))
