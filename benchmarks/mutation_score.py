@@ -560,7 +560,7 @@ def run_mutant(mutant: Mutant, tests: list[str], limits: list[float],
             text=True, timeout=timeout)
         failure = re.search(r"^(?:FAILED|ERROR) (\S+)", done.stdout, re.MULTILINE)
         record["failed"] = failure.group(1) if failure else None
-        collection = re.search(r"^ERROR tests/\S+\.py$", done.stdout, re.MULTILINE)
+        collection = re.search(r"^ERROR tests/\S+\.py( - .*)?$", done.stdout, re.MULTILINE)
         if done.returncode in (1, 2, 3) or collection:  # failed, a test file no longer
             record["status"] = "caught"  # collects (rc 4 then: its tests are not found)
         elif done.returncode == 0:
