@@ -7,8 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from slung_drake.params import EnvironmentParams, VehicleParams
+from slung_drake.layouts import PredictionState
+from slung_drake.params import EnvironmentParams, LoadParams, VehicleParams
 from slung_drake.physics.cable import REBOUND_SPEED_MIN, VIEW_RADIUS, inside_view, snap
+from slung_drake.physics.dynamics import PredictionModel
 from slung_drake.physics.team import team_coupling
 from slung_drake.physics.team_model import TeamPredictionModel
 from slung_drake.systems.mixer import ControlMixer
@@ -64,3 +66,16 @@ def test_inside_view_cuts_the_offset_and_its_outward_rate_only() -> None:
                                rtol=1e-14)
     np.testing.assert_allclose(inside_view(3.0, 4.0, -1.0, 0.0, 1.5)[2:], [-1.0, 0.0])
     assert inside_view(limit, 0.0, 1.0, 0.5, 1.5) == (limit, 0.0, 1.0, 0.5)
+
+
+def test_an_equilibrium_exists_until_the_load_disturbance_cancels_its_weight() -> None:
+    """A load disturbance of exactly -m g leaves no hanging direction and is refused; 0.5 N
+    less lift still hangs the load straight down (kills ``hang[2] <= 0.0`` made ``< 0.0`` or
+    ``<= 1.0``)."""
+    model = PredictionModel.from_params(VehicleParams(), LoadParams(), EnvironmentParams())
+    weight = model.load_mass * model.gravity
+    with pytest.raises(ValueError, match="lifts the load above the quad"):
+        model.equilibrium((0.0, 0.0, -2.0), (0.0, 0.0, 0.0, 0.0, 0.0, -weight))
+    x, u = model.equilibrium((0.0, 0.0, -2.0), (0.0, 0.0, 0.0, 0.0, 0.0, 0.5 - weight))
+    assert x[PredictionState.R] == 0.0 and x[PredictionState.S] == 0.0
+    assert u[2] == pytest.approx(-(model.quad_mass * model.gravity + 0.5))
