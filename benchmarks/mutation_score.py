@@ -451,7 +451,7 @@ class Selection:
                         self._calls.setdefault(callee, []).append((other, node.lineno))
         chosen: set[int] = set()
         for other, number in self._calls.get(name, ()):
-            chosen |= self._covering(other, number) or self._calling(other, number, seen)
+            chosen |= self._covering(other, number) | self._calling(other, number, seen)
         return chosen
 
     def warm_up(self) -> list[str]:
