@@ -13,7 +13,8 @@ from slung_drake.layouts import PredictionState
 from slung_drake.params import EstimatorParams
 from slung_drake.params.base import ParameterError
 from slung_drake.physics.dynamics import PredictionModel
-from slung_drake.physics.jacobians import rk4_steps
+from slung_drake.physics.frames import to_body
+from slung_drake.physics.jacobians import prediction_rates, rk4_steps
 
 _M, _G = 2.5, 9.81
 TRUTH = (1.0, 1.8)   # kg, m
@@ -21,29 +22,40 @@ BELIEF = (1.5, 1.5)
 KINDS = np.array([0, 1], dtype=np.int64)
 
 
-def _window(nodes: int = 20, per_node: int = 5, h: float = 0.02
-            ) -> tuple[mhe.Window, np.ndarray]:
-    """A noise-free swing of the truth under the hover input, measured as the EKF would
-    (position every 5th step, attitude and accelerometer every step), with the EKF's prior
-    at the belief; and the true node states."""
+def _window(nodes: int = 20, per_node: int = 5, h: float = 0.02, rates=(0.0, 0.0),
+            ages=(0.0, 0.0), vertical: bool = False) -> tuple[mhe.Window, np.ndarray]:
+    """A noise-free swing of the truth under the hover thrust and constant Euler ``rates``
+    [rad/s], measured as the EKF would (position every 5th step, attitude and accelerometer
+    every step; position and attitude samples ``ages`` [s] old: ``p - age v``,
+    ``angles - age rates``; with ``vertical`` the accelerometer's body z too, in the
+    window's tenth column), with the EKF's prior at the belief; and the true node states."""
     truth = PredictionModel(_M, *TRUTH, _G)
     x = np.zeros(12)
     x[PredictionState.Z] = -3.0
     x[PredictionState.R], x[PredictionState.S] = 0.5, -0.2
-    u = np.array([0.0, 0.0, -(_M + TRUTH[0]) * _G])
+    u = np.array([*rates, -(_M + TRUTH[0]) * _G])
     steps = nodes * per_node
     # the sensors' noises, the accelerometer without the EKF's 1 m/s^2 model error (the data
     # are the model's own)
-    variance = np.array([0.019**2] * 3 + [0.003**2] * 2 + [0.1**2] * 2 + [1.0] * 2)
-    states, measured = [], np.zeros((steps + 1, 9))
+    variance = np.array([0.019**2] * 3 + [0.003**2] * 2 + [0.1**2] * 2 + [1.0] * 2
+                        + ([0.1**2] if vertical else []))
+    states, measured = [], np.zeros((steps + 1, 10 if vertical else 9))
     new = np.zeros((steps + 1, 4), dtype=bool)
+    age = np.zeros((steps + 1, 4))
+    age[:, :2] = ages
     constants = kalman.filter_constants(truth)
     for j in range(steps + 1):
         states.append(x.copy())
         z = np.concatenate([x, np.zeros(6), TRUTH])
-        measured[j, :3] = x[:3]
-        measured[j, 3:5] = x[PredictionState.PHI], x[PredictionState.THETA]
+        v = x[PredictionState.VX:PredictionState.VZ + 1]
+        measured[j, :3] = x[:3] - ages[0] * v
+        measured[j, 3:5] = (x[PredictionState.PHI] - ages[1] * u[0],
+                            x[PredictionState.THETA] - ages[1] * u[1])
         measured[j, 5:7] = kalman.accelerometer(z, u, KINDS, *constants)[0]
+        if vertical:
+            f = rk4_rates(truth, x, u)
+            measured[j, 9] = to_body((x[PredictionState.PHI], x[PredictionState.THETA], 0.0),
+                                     (f[3], f[4], f[5] - _G))[2]
         new[j, :3] = (j % 5 == 0, True, True)
         x = rk4_steps(truth, x[:, None], u[:, None], h, 1)[:, 0]
     states = np.array(states)
@@ -55,11 +67,34 @@ def _window(nodes: int = 20, per_node: int = 5, h: float = 0.02
     guess = np.array([prior[:12]] * (nodes + 1))
     window = mhe.Window(
         nodes=guess, c=prior[12:].copy(), U=np.tile(u, (steps, 1)), measured=measured,
-        ages=np.zeros((steps + 1, 4)), new=new, variance=variance, K=per_node, h=h,
+        ages=age, new=new, variance=variance, K=per_node, h=h,
         defect_weight=np.full(12, 1e8), kinds=KINDS, constants=kalman.filter_constants(belief),
         prior=prior, prior_covariance=np.diag(sigma**2),
         bounds=np.array([[0.01, 20.0], [0.1, 10.0]]))
     return window, states[::per_node]
+
+
+def rk4_rates(model: PredictionModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The model's state derivative at x under u (12,)."""
+    return prediction_rates(model, x[:, None], u[:, None])[:, 0]
+
+
+def test_aged_samples_and_the_accelerometer_s_body_z_are_predicted_as_measured() -> None:
+    """Position samples 30 ms old and attitude samples 20 ms old under constant rates (0.05,
+    -0.03 rad/s), and the accelerometer's body z: noise-free data of the model itself, so the
+    truth's nodes fit them: from the belief the answer's nodes are the true ones to 0.5 mm and
+    0.01 mrad (measured 0.17 mm, the prior's pull, and 4e-7 rad); a sample's age with the wrong
+    sign would leave 2 age v (~30 mm) and 2 age rate (2 mrad). The body z weighs the load: the
+    mass's sigma shrinks (measured 0.0087 -> 0.0034 kg) and the fit counts its 101 rows."""
+    plain, _ = _window(rates=(0.05, -0.03), ages=(0.03, 0.02))
+    window, true_nodes = _window(rates=(0.05, -0.03), ages=(0.03, 0.02), vertical=True)
+    for w in (plain, window):
+        result = mhe.solve(w, iterations=10, tolerance=1e-12, settled=0.0)
+        assert np.max(np.abs(result.nodes[:, :3] - true_nodes[:, :3])) < 5e-4
+        assert np.max(np.abs(result.nodes[:, 6:8] - true_nodes[:, 6:8])) < 1e-5
+    without = mhe.solve(plain, iterations=10, tolerance=1e-12, settled=0.0)
+    assert result.residuals == without.residuals + 101
+    assert np.sqrt(result.covariance[-2, -2]) < 0.5 * np.sqrt(without.covariance[-2, -2])
 
 
 def test_the_normal_equations_are_the_cost_s_derivatives() -> None:
