@@ -134,3 +134,25 @@ def test_the_heavy_load_under_the_lqr_is_identified_inside_three_sigma() -> None
     assert abs(value[0] - truth[0]) <= 0.03 * truth[0]
     assert abs(value[1] - truth[1]) <= 0.03
     assert np.all(_consistency(run, truth, 3.0) >= 0.95)
+
+
+def test_the_adaptation_rule_s_period_tolerance_and_refusals() -> None:
+    """AdaptationRule.should_adopt at its edges: not before ``period`` (0.5 s) has passed, at it
+    (to 1e-9 s) yes; a change of exactly ``tolerance`` (1 %) of the adopted value is not
+    taken, 1.01 % is (relative to the adopted, not the estimate); an estimate that is not
+    finite and positive never is, a small positive one (0.5 kg) is."""
+    from slung_drake.control.adaptation import AdaptationRule
+
+    rule = AdaptationRule(period=0.5, tolerance=0.01)
+    adopted = np.array([2.0, 1.0])
+    moved = np.array([2.0, 1.0101])
+    assert not rule.should_adopt(adopted, moved, 0.5 - 1e-6)
+    assert rule.should_adopt(adopted, moved, 0.5 - 1e-10)
+    assert not rule.should_adopt(adopted, np.array([2.02, 1.01]) - 1e-12, 1.0)
+    assert rule.should_adopt(adopted, np.array([2.0203, 1.0]), 1.0)
+    assert not rule.should_adopt(adopted, np.array([0.0, 1.5]), 1.0)
+    assert not rule.should_adopt(adopted, np.array([np.nan, 1.5]), 1.0)
+    assert rule.should_adopt(np.array([1.0, 1.0]), np.array([0.5, 1.0]), 1.0)
+    quarter = AdaptationRule(period=0.5, tolerance=0.25)  # exact in binary: 1 = 0.25 * 4
+    assert not quarter.should_adopt(np.array([4.0, 2.0]), np.array([5.0, 2.0]), 1.0)
+    assert quarter.should_adopt(np.array([4.0, 2.0]), np.array([5.0 + 1e-12, 2.0]), 1.0)
