@@ -22,7 +22,7 @@ run: $(STAMP)
 
 # Ruff, the package's layers (import-linter: docs/architecture.md), then the suite on every
 # core (at most 4, pytest-xdist), one test file per worker at a time, so that a file's
-# module-scoped flights are flown once (1,659 tests: 110 s on a 2-core machine once the
+# module-scoped flights are flown once (1,661 tests: 110 s on a 2-core machine once the
 # kernels are compiled; a fresh clone compiles them first).
 test: $(STAMP)
 	$(VENV)/bin/ruff check slung_drake tests benchmarks scenarios sweeps
