@@ -35,6 +35,7 @@ the same cost as a Drake ``MathematicalProgram`` (for Ipopt: the test's referenc
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -389,12 +390,9 @@ def marginal_prior(window: Window, result: MheResult, drop: int
     cut = drop * K
     new = window.new[:cut + 1].copy()
     new[cut] = False  # the measurements at X_drop belong to the next window
-    old = Window(nodes=result.nodes[:drop + 1], c=result.c, U=window.U[:cut],
-                 measured=window.measured[:cut + 1], ages=window.ages[:cut + 1], new=new,
-                 variance=window.variance, K=K, h=window.h,
-                 defect_weight=window.defect_weight, kinds=window.kinds,
-                 constants=window.constants, prior=window.prior,
-                 prior_covariance=window.prior_covariance, bounds=window.bounds)
+    old = dataclasses.replace(window, nodes=result.nodes[:drop + 1], c=result.c,
+                              U=window.U[:cut], measured=window.measured[:cut + 1],
+                              ages=window.ages[:cut + 1], new=new)
     _, H, g = old.total(old.nodes, old.c, True)
     free = old.free_indices()
     dropped = free[free < _NX * drop]

@@ -121,6 +121,14 @@ _AT = PredictionState
 _TIME, _STAMPS = 0, 1
 
 
+def _mhe_flight_state() -> dict:
+    """The MHE's records of one flight, empty: the filter steps recorded (and how many since
+    the start), the last solution's nodes by step, the next window's arrival cost, the
+    rejected solves and whether the last one was."""
+    return dict(records=[], recorded=0, solution={}, marginal=None, rejected=0,
+                rejected_last=False)
+
+
 class SlungLoadEstimator(LeafSystem):
     """EKF on the prediction model with a random-walk disturbance (module docstring).
 
@@ -219,9 +227,8 @@ class SlungLoadEstimator(LeafSystem):
             per_node, nodes, every = params.mhe_steps()
             self._mhe = dict(per_node=per_node, nodes=nodes, every=every,
                              defect_weight=1.0 / self._defect_variance(per_node * self.period),
-                             variance=self._mhe_variance(),
-                             records=[], last_time=-math.inf, solve_times=[], solution={},
-                             recorded=0, marginal=None, rejected=0, rejected_last=False)
+                             variance=self._mhe_variance(), last_time=-math.inf,
+                             solve_times=[], **_mhe_flight_state())
 
     def set_initial_estimate(self, context: Context, state: np.ndarray,
                              cable_length: float | None = None) -> None:
@@ -378,12 +385,7 @@ class SlungLoadEstimator(LeafSystem):
         time (a flight that starts earlier than the last record clears them)."""
         state = self._mhe
         if t < state["last_time"]:
-            state["records"].clear()
-            state["solution"] = {}
-            state["recorded"] = 0
-            state["marginal"] = None
-            state["rejected"] = 0
-            state["rejected_last"] = False
+            state.update(_mhe_flight_state())
         state["last_time"] = t
         use_gyro = math.isfinite(gyro[-1])
         z, P = kalman.filter_update(
@@ -406,10 +408,10 @@ class SlungLoadEstimator(LeafSystem):
             started = time.perf_counter()
             # the whole nodes of the records: the window grows to the horizon from the start
             whole = (len(records) - 1) // state["per_node"] * state["per_node"]
+            # (the solve changes only the identified parameters: the attitude u is driven
+            # at is the same)
             z, P = self._solve_window(z, P, records[len(records) - 1 - whole:])
             state["solve_times"].append(time.perf_counter() - started)
-            u = kalman._driving_input(z, command, gyro[:3], use_gyro)
-            records[-1] = (z0, P0, u, measured, ages, new, records[-1][6])
         if not (np.all(np.isfinite(z)) and np.all(np.isfinite(P))):
             return z, P
         return kalman.propagate(z, P, u, self._q_dt, self.period, self._kinds,
